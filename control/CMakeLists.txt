@@ -1,0 +1,13 @@
+# Slip controller, MAT strategies, estimators, filters: pure code, no I/O.
+add_library(matbench_params INTERFACE)
+target_link_libraries(matbench_params INTERFACE matbench::include matbench::warnings)
+add_library(matbench::params ALIAS matbench_params)
+
+add_library(matbench_control STATIC
+  disturbance_observer.cc
+  slip_controller.cc
+  strategy_registry.cc
+  strategies/constant.cc
+)
+target_link_libraries(matbench_control PUBLIC matbench::params Eigen3::Eigen PRIVATE matbench::warnings)
+add_library(matbench::control ALIAS matbench_control)

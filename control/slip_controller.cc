@@ -1,0 +1,116 @@
+#include "control/slip_controller.h"
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+namespace matbench::control {
+
+const ParamTable<SlipControlConfig>& SlipControlConfig::table() {
+  using C = SlipControlConfig;
+  static const ParamTable<C> t({
+      {{"kp", "N*m/(m/s)", 4.0, 0.0, 100.0,
+        "slip PI proportional gain; ~65 rad/s speed-loop bandwidth with J_W = 0.002 kg*m^2"},
+       &C::kp},
+      {{"ki", "N*m/m", 40.0, 0.0, 5000.0, "slip PI integral gain; integral corner ki/kp = 10 rad/s, well below the P bandwidth"},
+       &C::ki},
+      {{"detect_mps", "m/s", 0.10, 0.01, 2.0,
+        "slip detection threshold; below every built-in curve's peak slip so MAT can search"},
+       &C::detect_mps},
+      {{"release_mps", "m/s", 0.05, 0.0, 2.0,
+        "once the torque reference is back to zero, release the slip controller below this"},
+       &C::release_mps},
+  });
+  return t;
+}
+
+bool SlipControlConfig::set(std::string_view name, double value) {
+  if (table().find(name)) {
+    table().set(*this, name, value);
+    return true;
+  }
+  if (DisturbanceObserverConfig::table().find(name)) {
+    DisturbanceObserverConfig::table().set(dob, name, value);
+    return true;
+  }
+  return false;
+}
+
+void SlipControlConfig::validate() const {
+  table().validate(*this);
+  DisturbanceObserverConfig::table().validate(dob);
+  if (release_mps > detect_mps) {
+    throw ParamError("release_mps", "release_mps = " + format_number(release_mps) +
+                                        " must not exceed detect_mps = " + format_number(detect_mps));
+  }
+  if (!(torque_limit_Nm > 0) || !(r_W > 0) || !(Rg_W > 0) || !(r_R > 0) || !(Rg_R > 0)) {
+    throw ParamError("slip_controller", "torque limit, radii and gear ratios must be > 0");
+  }
+}
+
+SlipController::SlipController(const SlipControlConfig& cfg, std::unique_ptr<Strategy> strategy)
+    : cfg_(cfg), strategy_(std::move(strategy)), dob_((cfg.validate(), cfg.dob)) {
+  if (!strategy_) throw std::invalid_argument("SlipController needs a strategy");
+}
+
+void SlipController::reset() {
+  strategy_->reset();
+  dob_.reset();
+  integ_ = 0;
+  active_ = false;
+  last_cmd_ = 0;
+}
+
+SlipControlOutput SlipController::step(const SlipControlInput& in) {
+  SlipControlOutput out;
+  const double kw = cfg_.r_W / cfg_.Rg_W;  // motor rad/s -> wheel surface m/s
+  out.v_wheel = in.wheel_speed_rad_s * kw;
+  out.v_roller = in.roller_speed_rad_s * cfg_.r_R / cfg_.Rg_R;
+  out.v_slip = out.v_wheel - out.v_roller;
+
+  const auto obs = dob_.step(in.wheel_speed_rad_s, in.torque_est, in.dt);
+  out.mu_hat = obs.mu_hat;
+
+  // Slip detection with a latch: engage on slip; release only when the operator has taken the
+  // torque away and the wheel has re-adhered.
+  const double t_ref = std::clamp(in.torque_ref, -cfg_.torque_limit_Nm, cfg_.torque_limit_Nm);
+  if (!active_ && std::abs(out.v_slip) > cfg_.detect_mps) active_ = true;
+  if (active_ && std::abs(t_ref) < 1e-6 && std::abs(out.v_slip) < cfg_.release_mps) active_ = false;
+  out.active = active_;
+
+  StrategyInput si;
+  si.dt = in.dt;
+  si.active = active_;
+  si.v_wheel = out.v_wheel;
+  si.v_roller = out.v_roller;
+  si.v_slip = out.v_slip;
+  si.a_wheel = obs.accel_rad_s2 * kw;
+  si.torque_est = in.torque_est;
+  si.torque_ref = t_ref;
+  si.torque_cmd = last_cmd_;
+  si.mu_hat = obs.mu_hat;
+  const StrategyOutput so = strategy_->step(si);
+  out.v_slip_ref = so.v_slip_ref;
+  out.v_wheel_ref = so.v_wheel_ref;
+
+  // PI with the dynamic limiter: output confined to [min(0,T*), max(0,T*)]; the integrator is
+  // clamped so that kp*e + I stays inside, hence it tracks T* while the PI is not selected.
+  const double hi = std::max(0.0, t_ref), lo = std::min(0.0, t_ref);
+  const double e = out.v_wheel_ref - out.v_wheel;
+  double integ = integ_ + cfg_.ki * e * in.dt;
+  const double p = cfg_.kp * e;
+  integ = std::clamp(integ, lo - p, hi - p);
+  if (!std::isfinite(integ)) integ = 0;
+  integ_ = integ;
+  out.torque_pi = std::clamp(p + integ_, lo, hi);
+
+  // Min selector (in the direction of the reference).
+  double cmd = t_ref;
+  if (active_) cmd = t_ref >= 0 ? std::min(t_ref, out.torque_pi) : std::max(t_ref, out.torque_pi);
+  if (!std::isfinite(cmd)) cmd = 0;
+  out.torque_cmd = cmd;
+  last_cmd_ = cmd;
+  return out;
+}
+
+}  // namespace matbench::control

@@ -1,0 +1,70 @@
+#pragma once
+// The slip-velocity mode selector of the paper's Fig. "slip_control_all": a strategy turns the
+// drive's signals into a wheel-speed reference. Constant slip (section III-A) outputs
+// v_R + v*_slip; the MAT strategies adapt v*_slip (SG, FLC, PSO) or integrate a perturbed
+// wheel acceleration (P&O, which does not use v_R).
+//
+// A strategy is a plain class: validated Config, step(), reset(). No I/O, clock, thread or heap
+// allocation inside step(). It never sees the plant's true mu or curve.
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "control/params.h"
+
+namespace matbench::control {
+
+//! Signals available to a strategy each control period.
+struct StrategyInput {
+  double dt = 1e-3;          //!< [s] measured control period
+  bool active = false;       //!< slip control engaged (slip detected; Min selector may pick PI)
+  double v_wheel = 0;        //!< [m/s] measured wheel surface speed
+  double v_roller = 0;       //!< [m/s] measured roller surface speed ("train speed")
+  double v_slip = 0;         //!< [m/s] v_wheel - v_roller
+  double a_wheel = 0;        //!< [m/s^2] filtered wheel surface acceleration
+  double torque_est = 0;     //!< [N*m] drive's motor torque estimate T^_eW
+  double torque_ref = 0;     //!< [N*m] operator torque reference T*_eW
+  double torque_cmd = 0;     //!< [N*m] last torque command sent T''_eW (previous period)
+  double mu_hat = 0;         //!< [-] adhesion estimate from the disturbance observer (eq. 15)
+};
+
+//! What a strategy asks of the slip controller.
+struct StrategyOutput {
+  double v_slip_ref = 0;   //!< [m/s] slip-velocity reference v*_slip (reported/plotted)
+  double v_wheel_ref = 0;  //!< [m/s] wheel surface-speed reference the slip PI tracks
+};
+
+//! Identity and schema of a strategy, as REST `GET /strategies` lists it.
+struct StrategyInfo {
+  std::string id;                //!< "constant", "po", "sg", "flc", "pso"
+  std::string title;             //!< human name
+  std::vector<ParamSpec> params; //!< the strategy's own parameters
+};
+
+class Strategy {
+ public:
+  virtual ~Strategy() = default;
+  //! One control period. Must not allocate, block or throw.
+  virtual StrategyOutput step(const StrategyInput& in) = 0;
+  //! Forget all search state (new run).
+  virtual void reset() = 0;
+  //! Strategy id ("constant", ...).
+  virtual std::string_view id() const = 0;
+};
+
+//! Named parameter values as given by a user (`--set`, REST `params`).
+using ParamValues = std::vector<std::pair<std::string, double>>;
+
+//! Registry of strategies: the one place that knows every id.
+//! Builds the strategy with its schema defaults overridden by `values`; unknown ids or
+//! parameter names and out-of-range values throw ParamError naming the field.
+std::unique_ptr<Strategy> make_strategy(std::string_view id, const ParamValues& values,
+                                        std::uint64_t seed = 1);
+//! Every registered strategy, in the paper's order.
+const std::vector<StrategyInfo>& strategies();
+//! Info of one strategy or nullptr.
+const StrategyInfo* find_strategy(std::string_view id);
+
+}  // namespace matbench::control

@@ -1,0 +1,63 @@
+// The one place that knows every strategy id, its title and its schema.
+#include <stdexcept>
+
+#include "control/strategies/constant.h"
+#include "control/strategy.h"
+
+namespace matbench::control {
+namespace {
+
+template <class S>
+std::unique_ptr<Strategy> build(const ParamValues& values, std::string_view id) {
+  using Config = typename S::Config;
+  const auto& table = Config::table();
+  Config cfg = table.defaults();
+  for (const auto& [name, v] : values) {
+    if (!table.find(name)) {
+      throw ParamError(name, "unknown parameter '" + name + "' for strategy '" + std::string(id) + "'");
+    }
+    table.set(cfg, name, v);
+  }
+  return std::make_unique<S>(cfg);
+}
+
+struct Entry {
+  StrategyInfo info;
+  std::unique_ptr<Strategy> (*make)(const ParamValues&, std::uint64_t seed);
+};
+
+const std::vector<Entry>& entries() {
+  static const std::vector<Entry> e = {
+      {{"constant", "Constant slip velocity", ConstantSlip::Config::table().specs()},
+       [](const ParamValues& v, std::uint64_t) { return build<ConstantSlip>(v, "constant"); }},
+  };
+  return e;
+}
+
+}  // namespace
+
+std::unique_ptr<Strategy> make_strategy(std::string_view id, const ParamValues& values,
+                                        std::uint64_t seed) {
+  for (const auto& e : entries())
+    if (e.info.id == id) return e.make(values, seed);
+  std::string known;
+  for (const auto& e : entries()) known += (known.empty() ? "" : ", ") + e.info.id;
+  throw ParamError("strategy", "unknown strategy '" + std::string(id) + "' (known: " + known + ")");
+}
+
+const std::vector<StrategyInfo>& strategies() {
+  static const std::vector<StrategyInfo> v = [] {
+    std::vector<StrategyInfo> out;
+    for (const auto& e : entries()) out.push_back(e.info);
+    return out;
+  }();
+  return v;
+}
+
+const StrategyInfo* find_strategy(std::string_view id) {
+  for (const auto& s : strategies())
+    if (s.id == id) return &s;
+  return nullptr;
+}
+
+}  // namespace matbench::control

@@ -1,0 +1,108 @@
+#pragma once
+// SQLite run store: every run, its parameters, sequence, status, metrics, events and samples.
+// Schema versioned with forward migrations (db/migrations.cc), WAL journal. Thread-safe: one
+// connection guarded by a mutex (SQLite serialises writers anyway); the recorder batches.
+//
+// Crash safety: samples are committed in batches; a run left `queued` or `running` by a crash
+// or kill is marked `interrupted` by recover_interrupted() (called by the constructor), keeping
+// every sample committed before the crash.
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <functional>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "server/core/sample.h"
+
+namespace matbench::db {
+
+//! Run status values, exactly as REST reports them.
+inline constexpr const char* kStatusQueued = "queued";
+inline constexpr const char* kStatusRunning = "running";
+inline constexpr const char* kStatusCompleted = "completed";
+inline constexpr const char* kStatusAborted = "aborted";
+inline constexpr const char* kStatusFaulted = "faulted";
+inline constexpr const char* kStatusInterrupted = "interrupted";
+
+struct RunRecord {
+  std::int64_t id = 0;
+  std::string strategy;
+  nlohmann::json params = nlohmann::json::object();    //!< effective parameter values
+  nlohmann::json sequence = nlohmann::json::object();  //!< the full sequence object
+  nlohmann::json rig = nlohmann::json::object();       //!< rig kind and overrides
+  std::string pace = "fast";                           //!< "realtime" | "fast"
+  std::uint64_t seed = 1;
+  std::string status = kStatusQueued;
+  std::string reason;             //!< why aborted/faulted/interrupted ("" otherwise)
+  std::string created_at;         //!< ISO 8601 UTC
+  std::string ended_at;           //!< ISO 8601 UTC or ""
+  nlohmann::json metrics = nlohmann::json::array();  //!< [PhaseMetrics json ...]
+  std::int64_t sample_count = 0;
+  std::string source = "server";  //!< "server" | "cli" | "comparison"
+};
+
+struct RunFilter {
+  int limit = 50;
+  int offset = 0;
+  std::string strategy;  //!< "" = any
+  std::string status;    //!< "" = any
+};
+
+struct SampleRange {
+  double from = -1e300;  //!< [s] inclusive
+  double to = 1e300;     //!< [s] inclusive
+  int every = 1;         //!< keep every n-th sample (>= 1)
+};
+
+class RunStore {
+ public:
+  //! Opens (creating) the database, applies migrations, enables WAL, recovers interrupted runs.
+  //! ":memory:" works for tests. Throws std::runtime_error with SQLite's message on failure.
+  explicit RunStore(const std::string& path);
+  ~RunStore();
+  RunStore(const RunStore&) = delete;
+  RunStore& operator=(const RunStore&) = delete;
+
+  int schema_version() const;
+  //! Ids of runs marked interrupted at open.
+  const std::vector<std::int64_t>& recovered() const;
+
+  //! Inserts a run (id assigned) and returns its id.
+  std::int64_t create_run(const RunRecord& r);
+  void set_status(std::int64_t id, const std::string& status, const std::string& reason = {});
+  //! Appends samples in one transaction.
+  void append_samples(std::int64_t id, std::span<const core::Sample> samples);
+  //! Records an event (state change, phase change, alarm, run end).
+  void add_event(std::int64_t id, double t, const std::string& type, const nlohmann::json& data);
+  nlohmann::json events(std::int64_t id) const;
+  //! Final status, reason, metrics and end time.
+  void finish_run(std::int64_t id, const std::string& status, const std::string& reason,
+                  const nlohmann::json& metrics);
+
+  std::optional<RunRecord> get_run(std::int64_t id) const;
+  //! Newest first.
+  std::vector<RunRecord> list_runs(const RunFilter& f = {}) const;
+  std::int64_t count_runs(const RunFilter& f = {}) const;
+  //! Deletes a run with its samples and events; false if there was none.
+  bool delete_run(std::int64_t id);
+
+  //! Streams the samples of a run in time order without loading them all; the callback returns
+  //! false to stop early.
+  void for_each_sample(std::int64_t id, const SampleRange& range,
+                       const std::function<bool(const core::Sample&)>& fn) const;
+
+  std::int64_t create_comparison(const nlohmann::json& request, const nlohmann::json& result);
+  std::optional<nlohmann::json> get_comparison(std::int64_t id) const;
+
+  //! "ok" when PRAGMA integrity_check passes.
+  std::string integrity_check() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace matbench::db

@@ -1,0 +1,129 @@
+#pragma once
+// Simulated scaled roller rig (paper section II, Table 1; domain.md sections 1-2).
+//
+// States (all referred to the motor shafts):
+//   omega_W [rad/s]  wheel motor speed      omega_R [rad/s]  roller motor speed
+//   T_W     [N*m]    wheel motor torque (output of the drive's torque loop)
+//   I_R     [N*m]    roller speed-PI integrator state
+//   s       [-]      wetness in [0, 1]
+// Equations:
+//   v_W = omega_W r_W / Rg_W,  v_R = omega_R r_R / Rg_R,  v_slip = v_W - v_R
+//   J_W d(omega_W)/dt = T_W - beta_W omega_W - mu(v_slip) F_N r_W / Rg_W
+//   J_R d(omega_R)/dt = T_R - beta_R omega_R + mu(v_slip) F_N r_R / Rg_R
+//   tau_T dT_W/dt     = sat(T_cmd, +-T_rated_W) - T_W            (RFOC torque loop, first-order lag)
+//   T_R = sat(Kp_R e + I_R, +-T_rated_R),  dI_R/dt = Ki_R e (clamped), e = omega_R_ref - omega_R,
+//         omega_R_ref slewed at roller_accel_rpm_per_s toward the commanded roller rpm
+//   ds/dt = (target - s) / tau,  target = 1, tau = tau_wet while spraying; target 0, tau_dry after
+//   mu(v) = (1 - s) mu_dry(v) + s mu_wet(v)
+// Integration: fixed sub-steps of `substep_s` under the control period. The stiff adhesion
+// coupling is treated linearly implicitly (mu linearised about the sub-step start, 2x2 solve);
+// the torque lag is integrated exactly; wetness exactly.
+//
+// Sensors, sampled once per control period by sample():
+//   500-ppr quadrature encoders (4 * ppr counts/rev) on both motor shafts; speed estimate =
+//   count difference over a window of `speed_window` control periods;
+//   wheel torque estimate T_hat = T_W + N(0, torque_noise_Nm) from a seeded generator.
+#include <cstdint>
+#include <random>
+
+#include "control/params.h"
+#include "plant/adhesion.h"
+
+namespace matbench::plant {
+
+struct RigConfig {
+  // Table 1, wheel side
+  double r_W = 0.125;            //!< [m] wheel radius
+  double Rg_W = 3.75;            //!< [-] wheel gear ratio motor/wheel (90/24)
+  double J_W = 0.002;            //!< [kg*m^2] wheel-side inertia at the motor shaft
+  double beta_W = 0.001;         //!< [N*m*s/rad] wheel-side viscous friction at the motor shaft
+  double T_rated_W = 28.1;       //!< [N*m] wheel motor rated torque (drive limit)
+  double torque_lag_s = 0.0015;  //!< [s] wheel drive torque-loop time constant (RFOC)
+  // Table 1, roller side
+  double r_R = 0.25;             //!< [m] roller radius
+  double Rg_R = 192.0 / 26.0;    //!< [-] roller gear ratio motor/roller
+  double J_R = 0.007;            //!< [kg*m^2] roller-side inertia at the motor shaft
+  double beta_R = 0.002;         //!< [N*m*s/rad] roller-side viscous friction at the motor shaft
+  double T_rated_R = 28.5;       //!< [N*m] roller motor rated torque
+  double roller_kp = 2.0;        //!< [N*m*s/rad] roller drive speed-PI proportional gain
+  double roller_ki = 60.0;       //!< [N*m/rad] roller drive speed-PI integral gain
+  double roller_accel_rpm_per_s = 120.0;  //!< [rpm/s] roller drive speed-reference ramp (roller side)
+  // contact
+  double normal_force_N = 843.0;  //!< [N] spring load (sequences override it per test)
+  double tau_wet_s = 2.0;         //!< [s] wetting time constant while spraying
+  double tau_dry_s = 20.0;        //!< [s] drying time constant after spraying
+  // sensors
+  double encoder_ppr = 500;         //!< [pulses/rev] both encoders; quadrature gives 4x counts
+  double speed_window = 10;         //!< [periods] encoder speed-estimate window
+  double torque_noise_Nm = 0.02;    //!< [N*m] std of the drive's torque estimate noise
+  // integration
+  double substep_s = 50e-6;         //!< [s] integration sub-step (<= control period)
+
+  //! Schema (units, defaults, limits) of every field above; REST `rig` overrides use it.
+  static const ParamTable<RigConfig>& table();
+  //! Throws ParamError naming the field when a value is out of range.
+  void validate() const { table().validate(*this, "rig."); }
+};
+
+//! Actuator inputs held over one control period.
+struct RigInputs {
+  bool wheel_enabled = false;      //!< wheel drive power stage on; off = zero torque, coasting
+  double wheel_torque_cmd_Nm = 0;  //!< [N*m] torque command to the wheel drive (motor side)
+  bool roller_enabled = false;     //!< roller drive speed loop on; off = zero torque
+  double roller_speed_rpm = 0;     //!< [rpm] roller (not motor) speed command
+  bool spray_on = false;           //!< water spray
+};
+
+//! What the drives report, once per control period.
+struct RigSensors {
+  double wheel_speed_rad_s = 0;   //!< [rad/s] wheel motor speed estimate from encoder counts
+  double roller_speed_rad_s = 0;  //!< [rad/s] roller motor speed estimate from encoder counts
+  double wheel_torque_est_Nm = 0; //!< [N*m] drive's estimate of the wheel motor torque
+  std::int64_t wheel_counts = 0;  //!< raw encoder counts (quadrature)
+  std::int64_t roller_counts = 0;
+};
+
+//! The simulation's ground truth (never given to a controller).
+struct RigTruth {
+  double omega_W = 0, omega_R = 0;  //!< [rad/s] true motor speeds
+  double v_W = 0, v_R = 0, v_slip = 0;  //!< [m/s]
+  double torque_W = 0;             //!< [N*m] wheel motor torque actually produced
+  double torque_R = 0;             //!< [N*m] roller motor torque
+  double mu = 0;                   //!< [-] adhesion coefficient in force
+  double mu_peak = 0;              //!< [-] peak of the curve in force (blend at this wetness)
+  double v_peak = 0;               //!< [m/s] slip velocity of that peak
+  double wetness = 0;              //!< [-]
+};
+
+//! The rig: a pure model. No I/O, no clock; step() does not allocate.
+class RollerRig {
+ public:
+  explicit RollerRig(const RigConfig& config = {}, std::uint64_t seed = 1);
+
+  //! Back to rest (both shafts stopped, dry, torque zero), keeping curves and config.
+  void reset();
+  //! Advance the physics by dt [s] (any dt > 0; split into sub-steps of at most substep_s).
+  void step(const RigInputs& in, double dt);
+  //! Read the sensors as the drives would at the end of a control period of length dt [s].
+  //! Call once per control period after step().
+  RigSensors sample(double dt);
+  //! Ground truth now.
+  RigTruth truth() const;
+
+  //! Replace the dry or wet curve instantly (a sequence's set_adhesion).
+  void set_dry_curve(const AdhesionCurve& c);
+  void set_wet_curve(const AdhesionCurve& c);
+  //! Change the spring load [N] (per test).
+  void set_normal_force(double newtons);
+  //! Start the rig already rolling: roller at `roller_rpm`, wheel at the same surface speed.
+  void set_rolling(double roller_rpm);
+
+  const RigConfig& config() const { return cfg_; }
+
+ private:
+  RigConfig cfg_;
+  // ... implementation state (speeds, torque, integrator, wetness, encoder phase, rng,
+  //     window ring buffer of counts, cached blended peak)
+};
+
+}  // namespace matbench::plant

@@ -1,0 +1,58 @@
+#pragma once
+// Comparison metrics per phase (domain.md section 4; paper Figs. "comparison_charts").
+//  - steady window: the last min(steady_window_s, half the phase) of the phase
+//  - mu_hat, mu_true, mu_peak: means over the steady window; utilisation = mu_true / mu_peak
+//  - search_time_s: from max(phase start, slip-control activation) to the first time the
+//    100-ms moving mean of mu_hat enters and stays within 2 % of its steady value for 1 s
+//    (NaN / JSON null when it never settles)
+//  - ripple_pp = (max - min) / mean of the torque estimate over the steady window,
+//    ripple_std = std / mean
+//  - slip_mean, slip_max over the steady window; slip_peak = mean curve peak slip;
+//    slip_error = slip_mean - slip_peak
+#include <nlohmann/json.hpp>
+
+#include <string>
+#include <vector>
+
+#include "server/core/sample.h"
+#include "server/core/sequence.h"
+
+namespace matbench::core {
+
+struct MetricsConfig {
+  double steady_window_s = 5.0;  //!< [s] length of the steady-state window
+  double settle_band = 0.02;     //!< [-] relative band around the steady mu_hat
+  double settle_hold_s = 1.0;    //!< [s] time mu_hat must stay in the band
+  double smooth_s = 0.1;         //!< [s] moving-mean window applied to mu_hat before the test
+};
+
+struct PhaseMetrics {
+  std::string name;
+  double t_start = 0, t_end = 0;  //!< [s]
+  double mu_hat = kNaN, mu_true = kNaN, mu_peak = kNaN, utilisation = kNaN;
+  double search_time_s = kNaN;
+  double ripple_pp = kNaN, ripple_std = kNaN;
+  double slip_mean = kNaN, slip_max = kNaN, slip_peak = kNaN, slip_error = kNaN;
+};
+
+//! Accumulates the few channels the metrics need (reserve() first: push() must not allocate
+//! in the loop) and computes them on demand.
+class MetricsRecorder {
+ public:
+  MetricsRecorder(std::vector<Phase> phases, MetricsConfig cfg = {});
+  void reserve(std::size_t samples);
+  void push(const Sample& s);
+  //! activation_t: first slip-control activation time [s] or NaN.
+  std::vector<PhaseMetrics> compute(double activation_t) const;
+
+ private:
+  std::vector<Phase> phases_;
+  MetricsConfig cfg_;
+  std::vector<double> t_, mu_hat_, mu_true_, mu_peak_, v_peak_, torque_, slip_;
+};
+
+//! JSON object with the fields of `matbench run --json` (NaN becomes null).
+nlohmann::json to_json(const PhaseMetrics& m);
+PhaseMetrics phase_metrics_from_json(const nlohmann::json& j);
+
+}  // namespace matbench::core

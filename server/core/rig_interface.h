@@ -1,0 +1,56 @@
+#pragma once
+// The rig as the control loop sees it: feedback in, commands out, once per period. The
+// simulated rig (sim_rig.h) implements it now; CAN drive links implement it later. The loop
+// never knows which.
+#include <cstdint>
+#include <optional>
+#include <string>
+
+#include "plant/adhesion.h"
+
+namespace matbench::core {
+
+//! Feedback of one period. `fresh` false means the drives did not report this period.
+struct Feedback {
+  bool fresh = false;              //!< a new report arrived since the last read
+  double age_s = 0;                //!< [s] age of the newest report
+  bool wheel_enabled = false;      //!< wheel drive in operation-enabled
+  bool roller_enabled = false;     //!< roller drive running
+  bool drive_fault = false;        //!< either drive reports a fault
+  double wheel_speed_rad_s = 0;    //!< [rad/s] wheel motor speed
+  double roller_speed_rad_s = 0;   //!< [rad/s] roller motor speed
+  double wheel_torque_est_Nm = 0;  //!< [N*m] wheel drive torque estimate
+  // Ground truth, simulated rig only (NaN on hardware).
+  double mu_true, mu_peak, v_peak, wetness;
+};
+
+//! Command of one period.
+struct Command {
+  bool wheel_enable = false;
+  double wheel_torque_Nm = 0;   //!< [N*m] motor-side torque command
+  bool roller_enable = false;
+  double roller_speed_rpm = 0;  //!< [rpm] roller speed command (roller side)
+  bool spray_on = false;
+};
+
+class Rig {
+ public:
+  virtual ~Rig() = default;
+  //! "sim" or "can".
+  virtual std::string kind() const = 0;
+  //! Latest feedback (non-blocking).
+  virtual Feedback read() = 0;
+  //! Send a command (non-blocking).
+  virtual void write(const Command& cmd) = 0;
+  //! Let dt [s] of rig time pass. The simulated rig integrates its physics; a hardware link
+  //! sends SYNC. Non-blocking.
+  virtual void sync(double dt) = 0;
+  //! Safe state now: torque zero, wheel drive disabled. Must always succeed locally.
+  virtual void safe_stop() = 0;
+  //! Scenario hooks of the simulated rig (false = not supported by this rig).
+  virtual bool set_adhesion(bool wet_curve, const plant::AdhesionSpec& spec) = 0;
+  virtual bool set_normal_force(double newtons) = 0;
+  virtual bool supports_scenarios() const = 0;
+};
+
+}  // namespace matbench::core

@@ -1,0 +1,115 @@
+#pragma once
+// One test run: the control loop of one period, wired in a fixed order,
+//   read feedback -> sequence -> slip control/strategy -> safety -> write command -> publish,
+// and the sequence state machine
+//   idle -> arming -> running (named phases) -> stopping -> completed
+//                 \-> aborted (operator abort: torque ramped to zero, wheel drive disabled)
+//                 \-> faulted (safety violation: torque zero at once, wheel drive disabled)
+// The same Run is driven by `matbench run` (as fast as the CPU allows) and by the console
+// server's real-time runner; it never sleeps, blocks, logs or throws inside step().
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "control/slip_controller.h"
+#include "control/strategy.h"
+#include "plant/rig.h"
+#include "server/core/metrics.h"
+#include "server/core/rig_interface.h"
+#include "server/core/sample.h"
+#include "server/core/sequence.h"
+
+namespace matbench::core {
+
+enum class RunState : int { idle = 0, arming = 1, running = 2, stopping = 3, completed = 4,
+                            aborted = 5, faulted = 6 };
+const char* run_state_name(RunState s);
+inline bool is_final(RunState s) {
+  return s == RunState::completed || s == RunState::aborted || s == RunState::faulted;
+}
+
+//! Safety supervisor limits (validated, with schema).
+struct SafetyConfig {
+  double max_wheel_speed_rad_s = 130;  //!< [rad/s] wheel motor overspeed (~2x rated 604.8 rpm)
+  double max_slip_mps = 3.0;           //!< [m/s] slip-velocity limit
+  double max_torque_Nm = 28.1;         //!< [N*m] |torque command| limit (wheel motor rated)
+  double max_feedback_age_s = 0.005;   //!< [s] older feedback is stale -> fault
+  double stop_ramp_Nm_per_s = 20;      //!< [N*m/s] torque ramp-down on abort/stop
+  double arming_timeout_s = 15;        //!< [s] roller must reach speed within this
+  static const ParamTable<SafetyConfig>& table();
+};
+
+//! Everything a run needs, validated before anything moves.
+struct RunConfig {
+  std::string strategy = "constant";
+  control::ParamValues params;       //!< strategy and slip-block overrides (`--set`)
+  Sequence sequence;
+  plant::RigConfig rig;              //!< simulated rig (overrides from `--rig` / REST `rig`)
+  SafetyConfig safety;
+  double period_s = 1e-3;            //!< [s] nominal control period
+  std::uint64_t seed = 1;
+};
+
+//! Why a run left the running state abnormally.
+enum class Alarm : int { none = 0, abort_requested, estop, stale_feedback, non_finite,
+                         overspeed, overslip, overtorque, drive_fault, arming_timeout };
+const char* alarm_name(Alarm a);
+
+//! What happened in one step, for the runner to turn into events.
+struct StepEvents {
+  bool state_changed = false;
+  bool phase_changed = false;
+  Alarm alarm = Alarm::none;
+};
+
+class Run {
+ public:
+  //! Validates cfg (throws ParamError naming the field) and builds strategy, slip block and
+  //! sequence runner. The rig is borrowed and must outlive the Run.
+  Run(const RunConfig& cfg, Rig& rig);
+  ~Run();
+
+  //! One control period of measured length dt [s]. Returns the published sample.
+  const Sample& step(double dt, StepEvents* events = nullptr);
+  bool finished() const { return is_final(state_); }
+
+  //! Operator abort (any thread may set it; taken at the next step).
+  void request_abort();
+  //! Emergency stop: torque zero, wheel drive disabled at the next step, no ramp.
+  void request_estop();
+
+  RunState state() const { return state_; }
+  Alarm alarm() const { return alarm_; }
+  //! Phase name in force or "" (none).
+  const std::string& phase() const;
+  double t() const { return t_; }
+  const Sample& last() const { return last_; }
+  const RunConfig& config() const { return cfg_; }
+  double slip_activation_time() const;  //!< [s] first slip-control activation or NaN
+  //! Metrics per phase (computed from the samples accumulated so far).
+  std::vector<PhaseMetrics> metrics() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  RunConfig cfg_;
+  RunState state_ = RunState::idle;
+  Alarm alarm_ = Alarm::none;
+  double t_ = 0;
+  Sample last_;
+};
+
+//! Runs to completion as fast as the CPU allows on a fresh simulated rig; calls `on_sample`
+//! (may be empty) for every sample. Returns the metrics.
+struct RunResult {
+  RunState state;
+  Alarm alarm;
+  std::vector<PhaseMetrics> phases;
+  std::size_t samples = 0;
+};
+RunResult run_simulated(const RunConfig& cfg,
+                        const std::function<void(const Sample&)>& on_sample = {});
+
+}  // namespace matbench::core

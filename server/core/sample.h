@@ -1,0 +1,89 @@
+#pragma once
+// One control-period record: what the loop publishes to the recorder, the live stream and
+// `--csv`. Every channel is a double so the recorder, exporters and the WebSocket frame layout
+// can treat a sample as a flat row; kChannels names each column with its unit, once.
+#include <array>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <string_view>
+#include <cstdio>
+
+namespace matbench::core {
+
+inline constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+struct Sample {
+  double t = 0;            //!< [s] time since the sequence started (running state)
+  double state = 0;        //!< [-] RunState as a number (see run_state_name)
+  double phase = -1;       //!< [-] index of the metrics phase in force, -1 for none
+  double torque_ref = 0;   //!< [N*m] operator torque reference T*_eW (after its ramp)
+  double torque_cmd = 0;   //!< [N*m] torque command sent to the wheel drive T''_eW
+  double torque_est = 0;   //!< [N*m] drive's torque estimate T^_eW
+  double v_wheel = 0;      //!< [m/s] measured wheel surface speed
+  double v_roller = 0;     //!< [m/s] measured roller surface speed
+  double v_slip_ref = 0;   //!< [m/s] slip-velocity command v*_slip
+  double v_slip = 0;       //!< [m/s] measured slip velocity
+  double mu_hat = 0;       //!< [-] adhesion estimate (eq. 15 with the eq. 17 observer)
+  double mu_true = kNaN;   //!< [-] true adhesion (simulated rig only, NaN otherwise)
+  double mu_peak = kNaN;   //!< [-] peak of the curve in force (simulated rig only)
+  double v_peak = kNaN;    //!< [m/s] slip at that peak (simulated rig only)
+  double wetness = kNaN;   //!< [-] contact wetness 0..1 (simulated rig only)
+  double slip_active = 0;  //!< [-] 1 while the slip controller is engaged
+};
+
+struct Channel {
+  std::string_view name;
+  std::string_view unit;
+  double Sample::*member;
+  std::string_view description;
+};
+
+inline constexpr std::array<Channel, 16> kChannels{{
+    {"t", "s", &Sample::t, "time since the sequence started"},
+    {"state", "-", &Sample::state, "run state code"},
+    {"phase", "-", &Sample::phase, "metrics phase index, -1 none"},
+    {"torque_ref", "N*m", &Sample::torque_ref, "operator torque reference T*_eW"},
+    {"torque_cmd", "N*m", &Sample::torque_cmd, "torque command to the wheel drive T''_eW"},
+    {"torque_est", "N*m", &Sample::torque_est, "drive torque estimate T^_eW"},
+    {"v_wheel", "m/s", &Sample::v_wheel, "wheel surface speed"},
+    {"v_roller", "m/s", &Sample::v_roller, "roller surface speed"},
+    {"v_slip_ref", "m/s", &Sample::v_slip_ref, "slip velocity command"},
+    {"v_slip", "m/s", &Sample::v_slip, "slip velocity"},
+    {"mu_hat", "-", &Sample::mu_hat, "estimated adhesion coefficient"},
+    {"mu_true", "-", &Sample::mu_true, "true adhesion coefficient (simulation)"},
+    {"mu_peak", "-", &Sample::mu_peak, "peak adhesion of the curve in force (simulation)"},
+    {"v_peak", "m/s", &Sample::v_peak, "slip at the curve's peak (simulation)"},
+    {"wetness", "-", &Sample::wetness, "contact wetness (simulation)"},
+    {"slip_active", "-", &Sample::slip_active, "slip controller engaged"},
+}};
+
+inline constexpr std::size_t kChannelCount = kChannels.size();
+
+//! CSV header line: channel names, comma separated, '\n' terminated.
+inline std::string csv_header() {
+  std::string h;
+  for (std::size_t i = 0; i < kChannelCount; ++i) {
+    if (i) h += ',';
+    h += kChannels[i].name;
+  }
+  h += '\n';
+  return h;
+}
+
+//! Appends one sample as a CSV line ('.' decimal, %.9g, empty field for NaN: what MATLAB's
+//! readtable and pandas read as missing).
+inline void append_csv_row(std::string& out, const Sample& s) {
+  char buf[32];
+  for (std::size_t i = 0; i < kChannelCount; ++i) {
+    if (i) out += ',';
+    const double v = s.*(kChannels[i].member);
+    if (std::isfinite(v)) {
+      const int n = std::snprintf(buf, sizeof buf, "%.9g", v);
+      out.append(buf, static_cast<std::size_t>(n));
+    }
+  }
+  out += '\n';
+}
+
+}  // namespace matbench::core
