@@ -57,11 +57,17 @@ class Strategy {
 //! Named parameter values as given by a user (`--set`, REST `params`).
 using ParamValues = std::vector<std::pair<std::string, double>>;
 
+struct FlcRuleBase;  // control/strategies/flc.h
+//! Non-numeric strategy data (e.g. an FLC rule base loaded from JSON); null = built-in default.
+struct StrategyExtras {
+  std::shared_ptr<const FlcRuleBase> flc_rules;
+};
+
 //! Registry of strategies: the one place that knows every id.
 //! Builds the strategy with its schema defaults overridden by `values`; unknown ids or
 //! parameter names and out-of-range values throw ParamError naming the field.
 std::unique_ptr<Strategy> make_strategy(std::string_view id, const ParamValues& values,
-                                        std::uint64_t seed = 1);
+                                        std::uint64_t seed = 1, const StrategyExtras& extras = {});
 //! Every registered strategy, in the paper's order.
 const std::vector<StrategyInfo>& strategies();
 //! Info of one strategy or nullptr.

@@ -23,13 +23,13 @@ std::unique_ptr<Strategy> build(const ParamValues& values, std::string_view id) 
 
 struct Entry {
   StrategyInfo info;
-  std::unique_ptr<Strategy> (*make)(const ParamValues&, std::uint64_t seed);
+  std::unique_ptr<Strategy> (*make)(const ParamValues&, std::uint64_t seed, const StrategyExtras&);
 };
 
 const std::vector<Entry>& entries() {
   static const std::vector<Entry> e = {
       {{"constant", "Constant slip velocity", ConstantSlip::Config::table().specs()},
-       [](const ParamValues& v, std::uint64_t) { return build<ConstantSlip>(v, "constant"); }},
+       [](const ParamValues& v, std::uint64_t, const StrategyExtras&) { return build<ConstantSlip>(v, "constant"); }},
   };
   return e;
 }
@@ -37,9 +37,9 @@ const std::vector<Entry>& entries() {
 }  // namespace
 
 std::unique_ptr<Strategy> make_strategy(std::string_view id, const ParamValues& values,
-                                        std::uint64_t seed) {
+                                        std::uint64_t seed, const StrategyExtras& extras) {
   for (const auto& e : entries())
-    if (e.info.id == id) return e.make(values, seed);
+    if (e.info.id == id) return e.make(values, seed, extras);
   std::string known;
   for (const auto& e : entries()) known += (known.empty() ? "" : ", ") + e.info.id;
   throw ParamError("strategy", "unknown strategy '" + std::string(id) + "' (known: " + known + ")");

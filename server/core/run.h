@@ -8,6 +8,7 @@
 // The same Run is driven by `matbench run` (as fast as the CPU allows) and by the console
 // server's real-time runner; it never sleeps, blocks, logs or throws inside step().
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -50,7 +51,20 @@ struct RunConfig {
   SafetyConfig safety;
   double period_s = 1e-3;            //!< [s] nominal control period
   std::uint64_t seed = 1;
+  control::StrategyExtras extras;    //!< e.g. an FLC rule base from JSON
 };
+
+//! Builds a RunConfig from a REST body / CLI pieces:
+//! {"strategy":"constant", "params":{"v_slip_ref":1.0}, "sequence":"paper-dry-wet" | {...},
+//!  "rig":{"J_W":0.002,...}, "seed":1, "flc_rules":{...optional...}} (other keys ignored here,
+//! e.g. "pace"). Validates everything (strategy id, parameter names and ranges, sequence, rig);
+//! throws ParamError whose field() names the offending field ("params.v_slip_ref",
+//! "sequence.steps[1].rate_Nm_per_s", "rig.J_W", "strategy", "seed").
+RunConfig run_config_from_json(const nlohmann::json& j);
+//! The effective configuration (all parameter values, full sequence, rig overrides) as JSON.
+nlohmann::json to_json(const RunConfig& c);
+//! Applies {"name": value} rig overrides onto cfg (throws ParamError "rig.<name>").
+void apply_rig_overrides(plant::RigConfig& cfg, const nlohmann::json& j);
 
 //! Why a run left the running state abnormally.
 enum class Alarm : int { none = 0, abort_requested, estop, stale_feedback, non_finite,

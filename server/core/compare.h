@@ -1,0 +1,31 @@
+#pragma once
+// `matbench compare` and REST `POST /comparisons`: every strategy on the same sequence, on the
+// simulated rig at fast pace, in parallel over the cores; optionally repeated over K seeds.
+#include <nlohmann/json.hpp>
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "server/core/run.h"
+
+namespace matbench::core {
+
+struct CompareRequest {
+  std::vector<std::string> strategies;  //!< default: every registered strategy
+  RunConfig base;                       //!< sequence, rig, seed, params shared by all
+  int seeds = 1;                        //!< K >= 1: seeds base.seed .. base.seed + K - 1
+  int threads = 0;                      //!< 0 = hardware concurrency
+};
+
+//! Validates (throws ParamError) and runs. Result:
+//! {"sequence": name, "seeds": K, "results":[{"strategy": id, "phases":[{...run fields...,
+//!   and with K > 1 "<field>_std" spread over seeds}]}]}
+//! on_run (optional) gets every finished run's config and result (e.g. to store it).
+nlohmann::json compare(const CompareRequest& req,
+                       const std::function<void(const RunConfig&, const RunResult&)>& on_run = {});
+
+//! {"sequence":..,"strategies":[..],"seeds":K,"seed":S, ... RunConfig fields} -> request.
+CompareRequest compare_request_from_json(const nlohmann::json& j);
+
+}  // namespace matbench::core
