@@ -10,8 +10,10 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <span>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
@@ -26,6 +28,18 @@ inline constexpr const char* kStatusCompleted = "completed";
 inline constexpr const char* kStatusAborted = "aborted";
 inline constexpr const char* kStatusFaulted = "faulted";
 inline constexpr const char* kStatusInterrupted = "interrupted";
+
+//! Thrown by calls that need an existing run (set_status, append_samples, add_event,
+//! finish_run, events, for_each_sample) when there is none: REST maps it to 404.
+class RunNotFound : public std::out_of_range {
+ public:
+  explicit RunNotFound(std::int64_t id)
+      : std::out_of_range("run " + std::to_string(id) + " not found"), id_(id) {}
+  std::int64_t id() const { return id_; }
+
+ private:
+  std::int64_t id_;
+};
 
 struct RunRecord {
   std::int64_t id = 0;
@@ -77,6 +91,7 @@ class RunStore {
   void append_samples(std::int64_t id, std::span<const core::Sample> samples);
   //! Records an event (state change, phase change, alarm, run end).
   void add_event(std::int64_t id, double t, const std::string& type, const nlohmann::json& data);
+  //! [{"id", "t", "type", "data", "created_at"}, ...] in insertion order.
   nlohmann::json events(std::int64_t id) const;
   //! Final status, reason, metrics and end time.
   void finish_run(std::int64_t id, const std::string& status, const std::string& reason,
@@ -95,6 +110,7 @@ class RunStore {
                        const std::function<bool(const core::Sample&)>& fn) const;
 
   std::int64_t create_comparison(const nlohmann::json& request, const nlohmann::json& result);
+  //! {"id", "created_at", "request", "result"} or nullopt.
   std::optional<nlohmann::json> get_comparison(std::int64_t id) const;
 
   //! "ok" when PRAGMA integrity_check passes.

@@ -1,0 +1,109 @@
+#include "db/migrations.h"
+
+#include <stdexcept>
+#include <string>
+
+namespace matbench::db {
+
+namespace {
+
+// v1. Runs keep their configuration as JSON text (params, sequence, rig, metrics): the server
+// reads and writes them whole, and their shape belongs to core/, not to the store.
+// Samples are stored in chunks: one row holds n consecutive samples as n x 16 little-endian
+// float64 (sample-major, channel order of core::kChannels), with t_first/t_last for range
+// queries. See run_store.cc for the measurement behind this choice.
+constexpr const char* kV1 = R"sql(
+CREATE TABLE runs (
+  id           INTEGER PRIMARY KEY AUTOINCREMENT,
+  strategy     TEXT    NOT NULL,
+  params       TEXT    NOT NULL DEFAULT '{}',
+  sequence     TEXT    NOT NULL DEFAULT '{}',
+  rig          TEXT    NOT NULL DEFAULT '{}',
+  pace         TEXT    NOT NULL DEFAULT 'fast',
+  seed         INTEGER NOT NULL DEFAULT 1,
+  status       TEXT    NOT NULL CHECK (status IN
+                 ('queued','running','completed','aborted','faulted','interrupted')),
+  reason       TEXT    NOT NULL DEFAULT '',
+  created_at   TEXT    NOT NULL,
+  ended_at     TEXT    NOT NULL DEFAULT '',
+  metrics      TEXT    NOT NULL DEFAULT '[]',
+  sample_count INTEGER NOT NULL DEFAULT 0,
+  source       TEXT    NOT NULL DEFAULT 'server'
+);
+-- History pages are newest first (id DESC), optionally filtered by strategy and/or status.
+CREATE INDEX runs_strategy_id ON runs (strategy, id);
+CREATE INDEX runs_status_id ON runs (status, id);
+CREATE INDEX runs_strategy_status_id ON runs (strategy, status, id);
+
+CREATE TABLE events (
+  id         INTEGER PRIMARY KEY,
+  run_id     INTEGER NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
+  t          REAL,
+  type       TEXT    NOT NULL,
+  data       TEXT    NOT NULL DEFAULT '{}',
+  created_at TEXT    NOT NULL
+);
+CREATE INDEX events_run ON events (run_id, id);
+
+CREATE TABLE samples (
+  id       INTEGER PRIMARY KEY,
+  run_id   INTEGER NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
+  seq      INTEGER NOT NULL,
+  t_first  REAL,
+  t_last   REAL,
+  n        INTEGER NOT NULL CHECK (n > 0),
+  channels INTEGER NOT NULL CHECK (channels > 0),
+  data     BLOB    NOT NULL CHECK (length(data) = n * channels * 8),
+  UNIQUE (run_id, seq)
+);
+
+CREATE TABLE comparisons (
+  id         INTEGER PRIMARY KEY AUTOINCREMENT,
+  created_at TEXT NOT NULL,
+  request    TEXT NOT NULL,
+  result     TEXT NOT NULL
+);
+)sql";
+
+constexpr Migration kMigrations[] = {
+    {1, kV1},
+};
+
+int user_version(sqlite::Connection& c) {
+  sqlite::Statement st(c, "PRAGMA user_version");
+  return st.step() ? static_cast<int>(st.get_int(0)) : 0;
+}
+
+}  // namespace
+
+std::span<const Migration> migrations() { return kMigrations; }
+
+int latest_schema_version() { return kMigrations[std::size(kMigrations) - 1].version; }
+
+int migrate(sqlite::Connection& c) {
+  int v = user_version(c);
+  const int latest = latest_schema_version();
+  if (v > latest)
+    throw std::runtime_error("run store: database schema version " + std::to_string(v) +
+                             " is newer than this build supports (" + std::to_string(latest) +
+                             "); refusing to open it");
+  if (v < 0)
+    throw std::runtime_error("run store: invalid database schema version " + std::to_string(v));
+  for (const Migration& m : kMigrations) {
+    if (m.version <= v) continue;
+    sqlite::Transaction tx(c);
+    try {
+      c.exec(m.sql);
+    } catch (const std::exception& e) {
+      throw std::runtime_error("run store: migration to schema version " +
+                               std::to_string(m.version) + " failed: " + e.what());
+    }
+    // user_version is part of the database header, so it commits (or rolls back) with the step.
+    c.exec("PRAGMA user_version = " + std::to_string(m.version));
+    tx.commit();
+    v = m.version;
+  }
+  return v;
+}
+
+}  // namespace matbench::db
