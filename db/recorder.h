@@ -4,6 +4,9 @@
 #include <atomic>
 #include <cstdint>
 #include <memory>
+#include <string>
+
+#include <nlohmann/json.hpp>
 
 #include "db/run_store.h"
 #include "server/core/sample.h"
@@ -17,10 +20,20 @@ class Recorder {
   ~Recorder();  //!< flushes and joins
   //! Non-blocking; false (and counted) when the queue is full. Safe from one producer thread.
   bool push(const core::Sample& s);
-  //! Blocks until every pushed sample is committed; then stops the thread.
+  //! Blocks until every pushed sample is committed; then stops the thread. Stop pushing first:
+  //! a push after close() returns false and counts as dropped. Throws std::runtime_error if
+  //! queued events could not be stored (the destructor swallows it; last_error() keeps it).
   void close();
   std::uint64_t dropped() const;
   std::uint64_t committed() const;
+
+  //! Queues an event (state change, phase change, alarm) for the same run. Never dropped: the
+  //! event queue is unbounded and takes a mutex, so call it from the loop only through a
+  //! non-real-time path (events are rare). Committed with the next batch.
+  void event(double t, std::string type, nlohmann::json data);
+  //! The last commit error ("" when none). Samples of a failed batch are counted as dropped;
+  //! events of a failed batch are kept and retried.
+  std::string last_error() const;
 
  private:
   struct Impl;
