@@ -1,0 +1,323 @@
+#include "plant/rig.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+
+namespace matbench::plant {
+namespace {
+
+constexpr double kTwoPi = 2.0 * std::numbers::pi;
+constexpr double kRpmToRadS = kTwoPi / 60.0;
+// Wetness moves continuously, so the blended peak is refreshed only after this much change:
+// at most ~1000 refreshes per full wet-dry cycle, and mu_peak is off by far less than 1e-3.
+constexpr double kPeakRefreshWetness = 1e-3;
+
+double finite_or_zero(double x) { return std::isfinite(x) ? x : 0.0; }
+
+}  // namespace
+
+const ParamTable<RigConfig>& RigConfig::table() {
+  using C = RigConfig;
+  static const ParamTable<RigConfig> t({
+      {{"r_W", "m", 0.125, 0.01, 2.0, "wheel radius; Table 1: 0.125 m"}, &C::r_W},
+      {{"Rg_W", "-", 3.75, 0.1, 100.0,
+        "wheel gear ratio motor speed / wheel speed; Table 1: 90/24"},
+       &C::Rg_W},
+      {{"J_W", "kg*m^2", 0.002, 1e-5, 10.0,
+        "wheel-side inertia referred to the motor shaft; Table 1: 0.002"},
+       &C::J_W},
+      {{"beta_W", "N*m*s/rad", 0.001, 0.0, 1.0,
+        "wheel-side viscous friction at the motor shaft; not in Table 1, small bearing loss"},
+       &C::beta_W},
+      {{"T_rated_W", "N*m", 28.1, 0.1, 1000.0,
+        "wheel motor rated torque, the drive's torque limit; Table 1: 28.1"},
+       &C::T_rated_W},
+      {{"torque_lag_s", "s", 0.0015, 0.0, 0.1,
+        "wheel drive torque-loop time constant; 1.5 ms is typical of RFOC (domain.md: 1-2 ms)"},
+       &C::torque_lag_s},
+      {{"r_R", "m", 0.25, 0.01, 2.0, "roller radius; Table 1: 0.25 m"}, &C::r_R},
+      {{"Rg_R", "-", 192.0 / 26.0, 0.1, 100.0,
+        "roller gear ratio motor speed / roller speed; Table 1: 192/26"},
+       &C::Rg_R},
+      {{"J_R", "kg*m^2", 0.007, 1e-5, 10.0,
+        "roller-side inertia referred to the motor shaft; Table 1: 0.007"},
+       &C::J_R},
+      {{"beta_R", "N*m*s/rad", 0.002, 0.0, 1.0,
+        "roller-side viscous friction at the motor shaft; not in Table 1, small bearing loss"},
+       &C::beta_R},
+      {{"T_rated_R", "N*m", 28.5, 0.1, 1000.0,
+        "roller motor rated torque, the drive's torque limit; Table 1: 28.5"},
+       &C::T_rated_R},
+      {{"roller_kp", "N*m*s/rad", 2.0, 0.0, 1000.0,
+        "roller drive speed-PI proportional gain; 2 gives J_R/kp = 3.5 ms, a stiff drive"},
+       &C::roller_kp},
+      {{"roller_ki", "N*m/rad", 60.0, 0.0, 1e5,
+        "roller drive speed-PI integral gain; 60 puts the PI zero at 30 rad/s, well damped"},
+       &C::roller_ki},
+      {{"roller_accel_rpm_per_s", "rpm/s", 120.0, 1.0, 1e5,
+        "roller speed-reference ramp (roller side); 120 reaches 60 rpm in 0.5 s"},
+       &C::roller_accel_rpm_per_s},
+      {{"normal_force_N", "N", 843.0, 0.0, 20000.0,
+        "spring load; Table 1: 843 N (sequences set it per test, 0 lifts the wheel)"},
+       &C::normal_force_N},
+      {{"tau_wet_s", "s", 2.0, 0.01, 1000.0,
+        "wetting time constant while spraying; domain.md: about 2 s"},
+       &C::tau_wet_s},
+      {{"tau_dry_s", "s", 20.0, 0.01, 10000.0,
+        "drying time constant after spraying; domain.md: about 20 s"},
+       &C::tau_dry_s},
+      {{"encoder_ppr", "pulses/rev", 500.0, 1.0, 1e6,
+        "encoder pulses per revolution on both motors (4x by quadrature); Table 1: 500"},
+       &C::encoder_ppr},
+      {{"speed_window", "periods", 10.0, 1.0, kMaxSpeedWindow,
+        "encoder speed-estimate window; 10 periods give 0.31 rad/s resolution at 1 ms"},
+       &C::speed_window},
+      {{"torque_noise_Nm", "N*m", 0.02, 0.0, 10.0,
+        "std of the drive's torque-estimate noise; 0.02 is about 0.1 % of rated torque"},
+       &C::torque_noise_Nm},
+      {{"substep_s", "s", 50e-6, 1e-6, 1e-2,
+        "integration sub-step; 50 us converges (see the plant convergence test)"},
+       &C::substep_s},
+  });
+  return t;
+}
+
+RollerRig::RollerRig(const RigConfig& config, std::uint64_t seed)
+    : cfg_(config), wet_(AdhesionSpec{profiles::wet()}), seed_(seed) {
+  cfg_.validate();
+  normal_force_ = cfg_.normal_force_N;
+  reset();
+}
+
+void RollerRig::reset() {
+  omega_W_ = omega_R_ = 0;
+  T_W_ = T_R_ = I_R_ = 0;
+  ref_rpm_ = 0;
+  s_ = 0;
+  theta_W_ = theta_R_ = 0;
+  rng_.seed(seed_);
+  unit_normal_.reset();
+  last_speed_W_ = last_speed_R_ = 0;
+  restart_encoder_history();
+  peak_valid_ = false;
+}
+
+void RollerRig::set_dry_curve(const AdhesionCurve& c) {
+  dry_ = c;
+  peak_valid_ = false;
+}
+
+void RollerRig::set_wet_curve(const AdhesionCurve& c) {
+  wet_ = c;
+  peak_valid_ = false;
+}
+
+void RollerRig::set_normal_force(double newtons) {
+  // Called from a running sequence: no throw. A non-finite value is ignored, the rest is held
+  // inside the schema's limits.
+  if (!std::isfinite(newtons)) return;
+  const ParamSpec& spec = RigConfig::table().find("normal_force_N")->spec;
+  normal_force_ = std::clamp(newtons, spec.min, spec.max);
+  peak_valid_ = false;
+}
+
+void RollerRig::set_rolling(double roller_rpm) {
+  roller_rpm = finite_or_zero(roller_rpm);
+  const double kW = cfg_.r_W / cfg_.Rg_W, kR = cfg_.r_R / cfg_.Rg_R;
+  omega_R_ = roller_rpm * kRpmToRadS * cfg_.Rg_R;
+  omega_W_ = omega_R_ * kR / kW;  // same surface speed: zero slip, hence zero adhesion force
+  ref_rpm_ = roller_rpm;
+  // With e = 0 the PI output is its integrator; preload it with the viscous torque that holds
+  // this speed, so the roller neither sags nor kicks when the loop starts.
+  I_R_ = std::clamp(cfg_.beta_R * omega_R_, -cfg_.T_rated_R, cfg_.T_rated_R);
+  T_R_ = I_R_;
+  last_speed_W_ = omega_W_;
+  last_speed_R_ = omega_R_;
+  restart_encoder_history();
+}
+
+void RollerRig::update_substep_constants(double h) {
+  if (h == cached_h_) return;
+  cached_h_ = h;
+  if (cfg_.torque_lag_s > 0) {
+    const double x = h / cfg_.torque_lag_s;
+    lag_decay_ = std::exp(-x);
+    // Over a sub-step T(t) = T_cmd + (T0 - T_cmd) e^{-t/tau}; its mean is
+    // T_cmd + (T0 - T_cmd) (tau/h)(1 - e^{-h/tau}), which is what the speed equation integrates.
+    lag_mean_ = -std::expm1(-x) / x;
+  } else {
+    lag_decay_ = 0;
+    lag_mean_ = 0;
+  }
+  wet_decay_ = std::exp(-h / cfg_.tau_wet_s);
+  dry_decay_ = std::exp(-h / cfg_.tau_dry_s);
+}
+
+std::pair<double, double> RollerRig::blended_mu(double v_slip) const {
+  // Exactly dry or exactly wet skips the other curve's exponentials (half the cost).
+  if (s_ <= 0.0) return dry_.mu_and_slope(v_slip);
+  if (s_ >= 1.0) return wet_.mu_and_slope(v_slip);
+  const auto [md, sd] = dry_.mu_and_slope(v_slip);
+  const auto [mw, sw] = wet_.mu_and_slope(v_slip);
+  return {(1.0 - s_) * md + s_ * mw, (1.0 - s_) * sd + s_ * sw};
+}
+
+void RollerRig::step(const RigInputs& in, double dt) {
+  if (!(dt > 0.0) || !std::isfinite(dt)) return;
+  // The small margin keeps dt = 1 ms, substep = 50 us at 20 sub-steps despite rounding.
+  const int n = std::max(1, static_cast<int>(std::ceil(dt / cfg_.substep_s - 1e-9)));
+  const double h = dt / n;
+  update_substep_constants(h);
+
+  const double kW = cfg_.r_W / cfg_.Rg_W;  // [m/rad] wheel surface speed per motor rad/s
+  const double kR = cfg_.r_R / cfg_.Rg_R;
+  const double F = normal_force_;
+  const double T_cmd = in.wheel_enabled
+                           ? std::clamp(finite_or_zero(in.wheel_torque_cmd_Nm), -cfg_.T_rated_W,
+                                        cfg_.T_rated_W)
+                           : 0.0;
+  const double rpm_cmd = finite_or_zero(in.roller_speed_rpm);
+  const double ref_to_motor = kRpmToRadS * cfg_.Rg_R;  // roller rpm -> roller motor rad/s
+  const double dref_max = cfg_.roller_accel_rpm_per_s * h;
+  const double s_target = in.spray_on ? 1.0 : 0.0;
+  const double s_decay = in.spray_on ? wet_decay_ : dry_decay_;
+  const double TmaxR = cfg_.T_rated_R;
+
+  for (int i = 0; i < n; ++i) {
+    // Wheel torque loop: exact first-order lag of a held command. A disabled power stage
+    // produces no torque at once.
+    double Tw_mean = 0.0;
+    if (in.wheel_enabled) {
+      const double dT0 = T_W_ - T_cmd;
+      Tw_mean = T_cmd + dT0 * lag_mean_;
+      T_W_ = T_cmd + dT0 * lag_decay_;
+    } else {
+      T_W_ = 0.0;
+    }
+
+    // Roller drive speed PI at the sub-step start.
+    double T_R = 0.0, dTR_domega = 0.0, e = 0.0, u = 0.0;
+    if (in.roller_enabled) {
+      ref_rpm_ += std::clamp(rpm_cmd - ref_rpm_, -dref_max, dref_max);
+      e = ref_rpm_ * ref_to_motor - omega_R_;
+      u = cfg_.roller_kp * e + I_R_;
+      if (u > TmaxR) {
+        T_R = TmaxR;
+      } else if (u < -TmaxR) {
+        T_R = -TmaxR;
+      } else {
+        T_R = u;
+        dTR_domega = -cfg_.roller_kp;  // the P term is stiff for large kp: treat it implicitly
+      }
+    } else {
+      // Drive off: the reference follows the shaft and the integrator is cleared, so switching
+      // the loop on later ramps from the present speed without a kick.
+      ref_rpm_ = omega_R_ / ref_to_motor;
+      I_R_ = 0.0;
+    }
+
+    // Linearly implicit (Rosenbrock-Euler) step of the two shaft speeds:
+    //   (I - h A) dx = h f(x0),  A = df/dx at the sub-step start (mu linearised there).
+    const double v = kW * omega_W_ - kR * omega_R_;
+    const auto [mu, slope] = blended_mu(v);
+    const double f1 = (Tw_mean - cfg_.beta_W * omega_W_ - mu * F * kW) / cfg_.J_W;
+    const double f2 = (T_R - cfg_.beta_R * omega_R_ + mu * F * kR) / cfg_.J_R;
+    auto solve = [&](double m, double& dW, double& dR) {
+      const double a11 = (-cfg_.beta_W - m * F * kW * kW) / cfg_.J_W;
+      const double a12 = m * F * kW * kR / cfg_.J_W;
+      const double a21 = m * F * kR * kW / cfg_.J_R;
+      const double a22 = (-cfg_.beta_R + dTR_domega - m * F * kR * kR) / cfg_.J_R;
+      const double m11 = 1.0 - h * a11, m12 = -h * a12, m21 = -h * a21, m22 = 1.0 - h * a22;
+      const double det = m11 * m22 - m12 * m21;
+      dW = h * (m22 * f1 - m12 * f2) / det;
+      dR = h * (m11 * f2 - m21 * f1) / det;
+      return det;
+    };
+    double dW = 0.0, dR = 0.0;
+    if (solve(slope, dW, dR) < 0.5) {
+      // A steep falling flank (h * growth rate near 1) would make I - hA near-singular. With the
+      // slope clipped at 0 the determinant is >= 1 + h (tr of the damping) >= 1, so the step is
+      // always bounded; the unstable flank is then integrated explicitly, which is accurate
+      // exactly when the growth rate is slow compared to 1/h.
+      solve(std::max(slope, 0.0), dW, dR);
+    }
+    theta_W_ += h * (omega_W_ + 0.5 * dW);  // trapezoidal: the speed is linear over the sub-step
+    theta_R_ += h * (omega_R_ + 0.5 * dR);
+    omega_W_ += dW;
+    omega_R_ += dR;
+
+    if (in.roller_enabled) {
+      // Clamping anti-windup: stop integrating while the output is saturated and the error
+      // would drive it further into saturation.
+      const bool winding_up = (u > TmaxR && e > 0.0) || (u < -TmaxR && e < 0.0);
+      if (!winding_up) I_R_ = std::clamp(I_R_ + cfg_.roller_ki * e * h, -TmaxR, TmaxR);
+    }
+    T_R_ = T_R;
+
+    s_ = s_target + (s_ - s_target) * s_decay;  // exact for a held spray state
+  }
+}
+
+std::int64_t RollerRig::wheel_counts_now() const {
+  return static_cast<std::int64_t>(std::floor(theta_W_ * (4.0 * cfg_.encoder_ppr / kTwoPi)));
+}
+
+std::int64_t RollerRig::roller_counts_now() const {
+  return static_cast<std::int64_t>(std::floor(theta_R_ * (4.0 * cfg_.encoder_ppr / kTwoPi)));
+}
+
+void RollerRig::restart_encoder_history() {
+  hist_W_[0] = wheel_counts_now();
+  hist_R_[0] = roller_counts_now();
+  hist_next_ = 1;
+  hist_count_ = 1;
+}
+
+RigSensors RollerRig::sample(double dt) {
+  RigSensors out;
+  out.wheel_counts = wheel_counts_now();
+  out.roller_counts = roller_counts_now();
+  if (dt > 0.0 && std::isfinite(dt)) {
+    constexpr int kCap = kMaxSpeedWindow + 1;
+    hist_W_[hist_next_] = out.wheel_counts;
+    hist_R_[hist_next_] = out.roller_counts;
+    hist_next_ = (hist_next_ + 1) % kCap;
+    hist_count_ = std::min(hist_count_ + 1, kCap);
+    const int N = std::clamp(static_cast<int>(std::lround(cfg_.speed_window)), 1, kMaxSpeedWindow);
+    const int m = std::min(N, hist_count_ - 1);  // periods actually available
+    const int old = (hist_next_ - 1 - m + 2 * kCap) % kCap;
+    const double rad_per_count = kTwoPi / (4.0 * cfg_.encoder_ppr);
+    last_speed_W_ = static_cast<double>(out.wheel_counts - hist_W_[old]) * rad_per_count / (m * dt);
+    last_speed_R_ =
+        static_cast<double>(out.roller_counts - hist_R_[old]) * rad_per_count / (m * dt);
+  }
+  out.wheel_speed_rad_s = last_speed_W_;
+  out.roller_speed_rad_s = last_speed_R_;
+  out.wheel_torque_est_Nm = T_W_ + cfg_.torque_noise_Nm * unit_normal_(rng_);
+  return out;
+}
+
+RigTruth RollerRig::truth() const {
+  RigTruth t;
+  const double kW = cfg_.r_W / cfg_.Rg_W, kR = cfg_.r_R / cfg_.Rg_R;
+  t.omega_W = omega_W_;
+  t.omega_R = omega_R_;
+  t.v_W = kW * omega_W_;
+  t.v_R = kR * omega_R_;
+  t.v_slip = t.v_W - t.v_R;
+  t.torque_W = T_W_;
+  t.torque_R = T_R_;
+  t.mu = blended_mu(t.v_slip).first;
+  t.wetness = s_;
+  if (!peak_valid_ || std::abs(s_ - peak_s_) > kPeakRefreshWetness) {
+    peak_cache_ = blended_peak(dry_, wet_, s_);
+    peak_s_ = s_;
+    peak_valid_ = true;
+  }
+  t.mu_peak = peak_cache_.mu;
+  t.v_peak = peak_cache_.v_slip;
+  return t;
+}
+
+}  // namespace matbench::plant

@@ -23,13 +23,19 @@
 //   500-ppr quadrature encoders (4 * ppr counts/rev) on both motor shafts; speed estimate =
 //   count difference over a window of `speed_window` control periods;
 //   wheel torque estimate T_hat = T_W + N(0, torque_noise_Nm) from a seeded generator.
+#include <array>
 #include <cstdint>
 #include <random>
+#include <utility>
 
 #include "control/params.h"
 #include "plant/adhesion.h"
 
 namespace matbench::plant {
+
+//! Longest encoder speed-estimate window [periods]: the rig's count history is a fixed array of
+//! this size (sample() never allocates), and RigConfig's schema caps speed_window at it.
+inline constexpr int kMaxSpeedWindow = 200;
 
 struct RigConfig {
   // Table 1, wheel side
@@ -124,6 +130,48 @@ class RollerRig {
   RigConfig cfg_;
   // ... implementation state (speeds, torque, integrator, wetness, encoder phase, rng,
   //     window ring buffer of counts, cached blended peak)
+
+  //! (1 - s) mu_dry + s mu_wet and its slope d mu / d v_slip [s/m] at the current wetness.
+  std::pair<double, double> blended_mu(double v_slip) const;
+  //! Recomputes the per-sub-step exponential factors when the sub-step length changes.
+  void update_substep_constants(double h);
+  //! Empties the encoder history and records the current counts as its first entry.
+  void restart_encoder_history();
+  std::int64_t wheel_counts_now() const;
+  std::int64_t roller_counts_now() const;
+
+  AdhesionCurve dry_;
+  AdhesionCurve wet_;
+  double normal_force_ = 0;  // [N]
+  // State.
+  double omega_W_ = 0;  // [rad/s] wheel motor speed
+  double omega_R_ = 0;  // [rad/s] roller motor speed
+  double T_W_ = 0;      // [N*m] wheel motor torque (torque-loop output)
+  double T_R_ = 0;      // [N*m] roller motor torque of the last sub-step
+  double I_R_ = 0;      // [N*m] roller speed-PI integrator
+  double ref_rpm_ = 0;  // [rpm] slewed roller (not motor) speed reference
+  double s_ = 0;        // [-] wetness
+  double theta_W_ = 0;  // [rad] wheel motor shaft angle (encoder phase)
+  double theta_R_ = 0;  // [rad] roller motor shaft angle
+  // Sub-step constants, cached per sub-step length h.
+  double cached_h_ = -1;
+  double lag_decay_ = 0;  // exp(-h / tau_T)
+  double lag_mean_ = 0;   // (tau_T / h) (1 - exp(-h / tau_T)): mean weight of the lag transient
+  double wet_decay_ = 1;  // exp(-h / tau_wet)
+  double dry_decay_ = 1;  // exp(-h / tau_dry)
+  // Sensors.
+  std::uint64_t seed_ = 1;
+  std::mt19937_64 rng_;
+  std::normal_distribution<double> unit_normal_{0.0, 1.0};
+  std::array<std::int64_t, kMaxSpeedWindow + 1> hist_W_{};  // ring buffers of past counts
+  std::array<std::int64_t, kMaxSpeedWindow + 1> hist_R_{};
+  int hist_next_ = 0;   // slot the next sample goes to
+  int hist_count_ = 0;  // valid entries
+  double last_speed_W_ = 0, last_speed_R_ = 0;  // [rad/s] estimates, kept over a bad dt
+  // truth()'s blended peak, recomputed only when wetness moved (blended_peak scans the curve).
+  mutable bool peak_valid_ = false;
+  mutable double peak_s_ = 0;
+  mutable Peak peak_cache_;
 };
 
 }  // namespace matbench::plant
