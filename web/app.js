@@ -164,18 +164,28 @@ function renderParamForm() {
   box.replaceChildren();
   if (!s) return;
   $('#strategy-desc').textContent = s.description ?? s.title ?? '';
-  const groups = [[null, paramSpecs(s)]];
-  // A strategy may also list slip-block / shared parameters under another key.
-  for (const k of ['slip', 'common', 'slip_params', 'shared']) {
-    if (s[k]) groups.push([k, listOf(s[k], 'params')]);
+  // The server tags each parameter with its group ("strategy" or "slip" for the slip-control
+  // block shared by every strategy); show them under separate headings.
+  const GROUP_TITLES = { strategy: `${s.id} parameters`, slip: 'slip controller (all strategies)' };
+  const groups = new Map();
+  for (const p of paramSpecs(s)) {
+    const g = p.group ?? 'strategy';
+    if (!groups.has(g)) groups.set(g, []);
+    groups.get(g).push(p);
   }
+  for (const k of ['slip', 'common', 'slip_params', 'shared']) {
+    if (s[k] && !groups.has(k)) groups.set(k, listOf(s[k], 'params'));
+  }
+  const multi = groups.size > 1;
   for (const [group, specs] of groups) {
-    if (group) box.append(el('h4', { text: group }));
+    if (multi) box.append(el('h4', { text: GROUP_TITLES[group] ?? group }));
     for (const p of specs) {
       const id = `param-${p.name}`;
       const d = specDefault(p);
-      const span = (Number(p.max) - Number(p.min));
-      const step = p.step ?? (Number.isFinite(span) && span > 0 ? 'any' : 'any');
+      // Arrow-key step: about a hundredth of the range, rounded to a power of ten.
+      const span = Number(p.max) - Number(p.min);
+      const step = p.step ?? (Number.isFinite(span) && span > 0
+        ? Number((10 ** Math.floor(Math.log10(span / 100))).toPrecision(1)) : 'any');
       const input = el('input', {
         id, type: 'number', name: p.name, value: d, step,
         min: p.min, max: p.max, 'data-default': d, 'data-field': `params.${p.name}`,

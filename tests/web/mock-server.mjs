@@ -23,14 +23,16 @@ const CHANNELS = [
 
 const STRATEGIES = [
   { id: 'constant', title: 'Constant slip velocity', params: [
-    { name: 'v_slip_ref', unit: 'm/s', default: 1.0, min: 0.05, max: 3.0, description: 'slip-velocity set point' }] },
+    { name: 'v_slip_ref', unit: 'm/s', default: 1.0, min: 0.05, max: 3.0, description: 'slip-velocity set point', group: 'strategy' },
+    { name: 'kp', unit: 'N*m/(m/s)', default: 4, min: 0, max: 100, description: 'slip PI proportional gain', group: 'slip' }] },
   { id: 'po', title: 'MAT perturb and observe', params: [
     { name: 'delta_a', unit: 'm/s^2', default: 0.5, min: 0.01, max: 10, description: 'perturbation step of the wheel acceleration' },
-    { name: 'period_s', unit: 's', default: 0.05, min: 0.001, max: 1, description: 'perturbation period' }] },
+    { name: 'period_s', unit: 's', default: 0.05, min: 0.001, max: 1, description: 'perturbation period' },
+    { name: 'kp', unit: 'N*m/(m/s)', default: 4, min: 0, max: 100, description: 'slip PI proportional gain', group: 'slip' }] },
 ];
 const SEQUENCES = [
-  { name: 'paper-dry-wet', duration_s: 75, description: 'paper §V-B dry then wet' },
-  { name: 'paper-sim', duration_s: 22, description: 'paper simulation P1 P2 P3' },
+  { name: 'paper-dry-wet', duration_s: 75, normal_force_N: 450, steps: [{ at_s: 5, action: 'torque_ramp', target_Nm: 10, rate_Nm_per_s: 5, phase: 'dry' }] },
+  { name: 'paper-sim', duration_s: 22, normal_force_N: 450, steps: [] },
 ];
 
 const runs = new Map();
@@ -131,7 +133,7 @@ function startRun(body) {
   return id;
 }
 
-const summary = ({ samples, ...r }) => r;
+const summary = ({ samples, sequence, ...r }) => ({ ...r, sequence_name: sequence.name });
 
 async function handleApi(req, res, url) {
   const p = url.pathname.slice('/api/v1'.length);
@@ -141,7 +143,7 @@ async function handleApi(req, res, url) {
     return send(res, 200, { rig: { kind: 'sim', state: active ? 'running' : 'idle' },
       run: active ? { id: active.id, phase: active.phase, t: active.t } : null,
       loop: { period_s: 1e-3, wake_latency_us: { p50: 12, p99: 48, max: 130 }, overruns: 0 },
-      drops: { recorder: 0, broadcast: 0 } });
+      queues: { recorder_dropped: 0, live_dropped: 0, events_lost: 0, live_capacity: 65536 } });
   }
   if (req.method === 'GET' && p === '/strategies') return send(res, 200, { strategies: STRATEGIES });
   if (req.method === 'GET' && p === '/sequences') return send(res, 200, { sequences: SEQUENCES });
@@ -180,7 +182,7 @@ async function handleApi(req, res, url) {
   if (m) {
     const run = runs.get(Number(m[1]));
     if (!run) return send(res, 404, { error: `run ${m[1]} not found`, field: 'id' });
-    if (!m[2] && req.method === 'GET') return send(res, 200, summary(run));
+    if (!m[2] && req.method === 'GET') return send(res, 200, { ...summary(run), sequence: run.sequence });
     if (!m[2] && req.method === 'DELETE') {
       if (active?.id === run.id) return send(res, 409, { error: 'run is active' });
       runs.delete(run.id); return send(res, 200, { ok: true });
