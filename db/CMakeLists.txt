@@ -9,6 +9,7 @@ add_library(matbench_db STATIC
   migrations.cc
   run_store.cc
   recorder.cc
+  export.cc
 )
 target_compile_features(matbench_db PUBLIC cxx_std_20)
 # db/ needs only server/core/sample.h (header-only). It links matbench::core when that target
