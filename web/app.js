@@ -163,7 +163,7 @@ function renderParamForm() {
   const box = $('#param-fields');
   box.replaceChildren();
   if (!s) return;
-  $('#strategy-desc').textContent = s.description ?? s.title ?? '';
+  $('#strategy-desc').textContent = s.description ?? '';
   // The server tags each parameter with its group ("strategy" or "slip" for the slip-control
   // block shared by every strategy); show them under separate headings.
   const GROUP_TITLES = { strategy: `${s.id} parameters`, slip: 'slip controller (all strategies)' };
@@ -655,6 +655,8 @@ function renderLive() {
       u.setData(cols, false);
       u.setScale('x', { min: t0, max: Math.max(t0 + win, tEnd) });
     });
+    // While the pointer is not over the plot, the legend shows the newest values.
+    if (u.cursor.left < 0 && cols[0].length) u.setLegend({ idx: cols[0].length - 1 }, false);
   }
   if (live.ring.names.includes('v_slip') && live.ring.names.includes('mu_hat')) {
     const muTrue = live.ring.names.includes('mu_true') ? 'mu_true' : 'mu_hat';
