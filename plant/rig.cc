@@ -183,6 +183,12 @@ void RollerRig::step(const RigInputs& in, double dt) {
   const double s_target = in.spray_on ? 1.0 : 0.0;
   const double s_decay = in.spray_on ? wet_decay_ : dry_decay_;
   const double TmaxR = cfg_.T_rated_R;
+  // Per-step constants of the speed equations, so a sub-step costs one division.
+  const double inv_JW = 1.0 / cfg_.J_W, inv_JR = 1.0 / cfg_.J_R;
+  const double bW = cfg_.beta_W * inv_JW, bR = cfg_.beta_R * inv_JR;  // [1/s]
+  const double pW = F * kW * inv_JW, pR = F * kR * inv_JR;  // [rad/s^2] per unit mu
+  const double hbW = h * bW, hbR = h * bR;
+  const double hpWkW = h * pW * kW, hpWkR = h * pW * kR, hpRkW = h * pR * kW, hpRkR = h * pR * kR;
 
   for (int i = 0; i < n; ++i) {
     // Wheel torque loop: exact first-order lag of a held command. A disabled power stage
@@ -221,17 +227,16 @@ void RollerRig::step(const RigInputs& in, double dt) {
     //   (I - h A) dx = h f(x0),  A = df/dx at the sub-step start (mu linearised there).
     const double v = kW * omega_W_ - kR * omega_R_;
     const auto [mu, slope] = blended_mu(v);
-    const double f1 = (Tw_mean - cfg_.beta_W * omega_W_ - mu * F * kW) / cfg_.J_W;
-    const double f2 = (T_R - cfg_.beta_R * omega_R_ + mu * F * kR) / cfg_.J_R;
+    const double f1 = Tw_mean * inv_JW - bW * omega_W_ - mu * pW;
+    const double f2 = T_R * inv_JR - bR * omega_R_ + mu * pR;
     auto solve = [&](double m, double& dW, double& dR) {
-      const double a11 = (-cfg_.beta_W - m * F * kW * kW) / cfg_.J_W;
-      const double a12 = m * F * kW * kR / cfg_.J_W;
-      const double a21 = m * F * kR * kW / cfg_.J_R;
-      const double a22 = (-cfg_.beta_R + dTR_domega - m * F * kR * kR) / cfg_.J_R;
-      const double m11 = 1.0 - h * a11, m12 = -h * a12, m21 = -h * a21, m22 = 1.0 - h * a22;
+      // h A = h [[-bW - m pW kW, m pW kR], [m pR kW, -bR + dT_R/dw_R / J_R - m pR kR]]
+      const double m11 = 1.0 + hbW + m * hpWkW, m12 = -m * hpWkR;
+      const double m21 = -m * hpRkW, m22 = 1.0 + hbR - h * dTR_domega * inv_JR + m * hpRkR;
       const double det = m11 * m22 - m12 * m21;
-      dW = h * (m22 * f1 - m12 * f2) / det;
-      dR = h * (m11 * f2 - m21 * f1) / det;
+      const double k = h / det;
+      dW = k * (m22 * f1 - m12 * f2);
+      dR = k * (m11 * f2 - m21 * f1);
       return det;
     };
     double dW = 0.0, dR = 0.0;
