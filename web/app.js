@@ -395,7 +395,7 @@ class Ring {
 }
 
 const live = {
-  ws: null, hello: null, channels: [], ring: null, samples: 0, dropped: 0, backoff: 500,
+  ws: null, hello: null, channels: [], ring: null, samples: 0, dropped: 0, droppedBase: 0, backoff: 500,
   runId: null, plots: [], dirty: false, rateWin: [], lastT: -Infinity,
 
   expectRun(id) { if (id !== undefined && id !== this.runId) this.resetRun(id); },
@@ -440,20 +440,23 @@ const live = {
 
   onHello(msg) {
     this.hello = msg;
+    this.droppedBase = this.dropped;
     this.channels = listOf(msg.channels, 'channels').map((c) => (typeof c === 'string' ? { name: c, unit: '' } : c));
     const names = this.channels.map((c) => c.name);
     if (!names.includes('t')) names.unshift('t');
     this.ring = new Ring(names, CAPACITY);
     this.dirty = true;
     const run = msg.run ?? msg.active_run ?? null;
-    if (run && run.id !== undefined) this.expectRun(run.id);
+    if (run && typeof run === 'object' && run.id) this.expectRun(run.id);
+    else if (typeof run === 'number' && run > 0) this.expectRun(run);
     logEvent({ kind: 'link', text: `connected to server ${msg.version ?? ''} (session ${msg.session ?? msg.session_id ?? '?'})` });
   },
 
   noteDropped(msg) {
-    // Either a running total ("dropped") or an increment ("count" / "dropped_samples").
+    // A samples message carries what this session lost so far (cumulative, from 0 at each
+    // connection: droppedBase keeps the earlier sessions' losses); a "dropped" message an increment.
     const total = msg.dropped_total ?? msg.total ?? (msg.type === 'samples' ? msg.dropped : undefined);
-    if (typeof total === 'number') this.dropped = Math.max(this.dropped, total);
+    if (typeof total === 'number') this.dropped = this.droppedBase + total;
     else {
       const inc = msg.count ?? msg.dropped ?? msg.samples ?? msg.dropped_samples ?? 0;
       this.dropped += inc;
@@ -479,6 +482,25 @@ const live = {
       return rows;
     };
     const pick = (x) => (x == null ? [] : Array.isArray(x) ? x.map(asRow) : colsToRows(x));
+    // server/http/hub.h: {"t":[t_k], "columns":{"min":[[channel c over buckets k]…], "max":…}}
+    // with channels in hello order; t_k is the time of bucket k's first sample.
+    const cm = msg.columns;
+    if (cm && Array.isArray(cm.min) && Array.isArray(cm.min[0])) {
+      const mx = Array.isArray(cm.max) ? cm.max : cm.min;
+      const k = cm.min[0].length;
+      const per = msg.bucket_samples ?? this.hello?.decimation?.bucket_samples ?? 1;
+      const out = new Array(k);
+      for (let b = 0; b < k; b++) {
+        const mn = {}, mxr = {};
+        for (let c = 0; c < names.length; c++) {
+          mn[names[c]] = cm.min[c]?.[b] ?? null;
+          mxr[names[c]] = mx[c]?.[b] ?? null;
+        }
+        if (Array.isArray(msg.t) && msg.t[b] !== undefined && mn.t === null) mn.t = msg.t[b];
+        out[b] = { min: mn, max: mxr, n: per };
+      }
+      return out;
+    }
     const src = msg.data && !Array.isArray(msg.data) && (msg.data.min || msg.data.max) ? msg.data : msg;
     if (src.min || src.max) {
       const mins = pick(src.min), maxs = pick(src.max ?? src.min);

@@ -113,7 +113,12 @@ function startRun(body) {
     }
     active.t = t;
     run.sample_count = run.samples.length;
-    if (mins.length) broadcast({ type: 'samples', run: id, count: mins.length * bucket, min: mins, max: maxs, dropped: 0 });
+    // Layout of server/http/hub.h: columns.min[c][k], channel order of the hello.
+    if (mins.length) {
+      const col = (rs) => CHANNELS.map((_, c) => rs.map((r) => r[c]));
+      broadcast({ dropped: 0, type: 'samples', run: id, n: mins.length, bucket_samples: bucket, t0: mins[0][0],
+        t: mins.map((r) => r[0]), columns: { min: col(mins), max: col(maxs) } });
+    }
     if (t >= duration || active.stop) {
       const status = active.stop ?? 'completed';
       run.status = status; run.reason = active.stop ? 'abort_requested' : '';
@@ -231,7 +236,7 @@ server.on('upgrade', (req, sock) => {
   sock.write(`HTTP/1.1 101 Switching Protocols\r\nUpgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Accept: ${accept}\r\n\r\n`);
   clients.add(sock);
   wsSend(sock, JSON.stringify({ type: 'hello', version: 'mock-0', session: crypto.randomUUID(), channels: CHANNELS,
-    samples: { layout: 'minmax-rows' }, run: active ? { id: active.id } : null }));
+    decimation: { mode: 'minmax', bucket_samples: 10, max_messages_per_s: 50 }, run: active ? { id: active.id } : null }));
   sock.on('data', (buf) => {
     const op = buf[0] & 0x0f;
     if (op === 8) { sock.end(Buffer.from([0x88, 0])); clients.delete(sock); }
