@@ -106,7 +106,7 @@ function renderStatus(st) {
   const rig = st.rig ?? {};
   $('#st-rig').textContent = typeof rig === 'string' ? rig : (rig.kind ?? st.rig_kind ?? '–');
   const rstate = (typeof rig === 'object' && rig.state) || st.state || '–';
-  $('#st-state').textContent = rstate;
+  $('#st-state').textContent = st.run?.state && st.run.state !== rstate ? `${rstate} · ${st.run.state}` : rstate;
   $('#st-state').dataset.state = rstate;
   const run = st.run ?? null;
   state.activeRun = run;
@@ -284,8 +284,13 @@ $('#seq-validate').addEventListener('click', async () => {
   if (p.error) { out.textContent = p.error; out.dataset.kind = 'error'; return; }
   const r = await api('POST', '/sequences/validate', p.value);
   if (r.ok) {
-    const ph = listOf(r.body?.phases ?? r.body?.sequence?.phases ?? []);
-    out.textContent = 'Valid.' + (ph.length ? ` Phases: ${ph.map((x) => x.name ?? x).join(', ')}` : '');
+    const seq = r.body?.sequence ?? {};
+    let ph = listOf(r.body?.phases ?? seq.phases ?? []).map((x) => x.name ?? x);
+    if (!ph.length && Array.isArray(seq.steps)) {
+      ph = seq.steps.filter((st) => st.phase).map((st) => `${st.phase} from ${st.at_s} s`);
+    }
+    out.textContent = `Valid${seq.duration_s ? `: ${seq.duration_s} s` : ''}.` +
+      (ph.length ? ` Phases: ${ph.join(', ')}.` : ' No metrics phase.');
     out.dataset.kind = 'ok';
   } else {
     out.textContent = `${r.body?.error ?? 'invalid'}${r.body?.field ? ` (field ${r.body.field})` : ''}`;
