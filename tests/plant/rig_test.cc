@@ -338,11 +338,11 @@ struct Trajectory {
   std::vector<double> v_slip, mu;  // sampled every control period
 };
 
-// The paper's slip scenario without a controller: F_N = 450 N, dry curve, roller loop at 60 rpm,
-// wheel torque ramped at 5 N*m/s from 0 (the dry peak mu = 0.6 needs 9 N*m, crossed at 1.8 s,
-// after which the wheel runs away on the falling flank), cut to 0 at 2.1 s so the wheel
-// re-adheres (the stiff rising flank again) and rolls on to 3 s.
-Trajectory run_slip_scenario(double substep_s, const AdhesionSpec& curve) {
+// The paper's slip scenario without a controller: F_N = 450 N, roller loop at 60 rpm, wheel
+// torque ramped at 5 N*m/s from 0 until it crosses the curve's peak (dry: mu = 0.6 needs 9 N*m,
+// at 1.8 s; Polach dry: 0.491 needs 7.4 N*m, at 1.47 s), where the wheel runs away on the falling
+// flank; cut to 0 at t_cut so it re-adheres (the stiff rising flank again); rolls on to 3 s.
+Trajectory run_slip_scenario(double substep_s, const AdhesionSpec& curve, double t_cut) {
   RigConfig c;
   c.substep_s = substep_s;
   RollerRig rig(c);
@@ -356,7 +356,7 @@ Trajectory run_slip_scenario(double substep_s, const AdhesionSpec& curve) {
   Trajectory tr;
   for (int k = 0; k < 3000; ++k) {
     const double t = k * kDt;
-    in.wheel_torque_cmd_Nm = t < 2.1 ? 5.0 * t : 0.0;
+    in.wheel_torque_cmd_Nm = t < t_cut ? 5.0 * t : 0.0;
     rig.step(in, kDt);
     const RigTruth x = rig.truth();
     tr.v_slip.push_back(x.v_slip);
@@ -366,16 +366,19 @@ Trajectory run_slip_scenario(double substep_s, const AdhesionSpec& curve) {
 }
 
 struct Difference {
-  double max_dv = 0;       // [m/s] max |v_slip difference| over the run
-  double mean_dmu = 0;     // [-] |difference of the run means of mu|
-  double max_slip = 0;     // [m/s] of the first trajectory, to show the scenario slips
+  double max_dv = 0;           // [m/s] max |v_slip difference| over the run
+  double max_dv_adhering = 0;  // [m/s] the same before t_peak, while the wheel adheres
+  double mean_dmu = 0;         // [-] |difference of the run means of mu|
+  double max_slip = 0;         // [m/s] of the first trajectory, to show the scenario slips
 };
 
-Difference compare(const Trajectory& a, const Trajectory& b) {
+Difference compare(const Trajectory& a, const Trajectory& b, double t_peak) {
   Difference d;
   double sa = 0, sb = 0;
   for (std::size_t k = 0; k < a.v_slip.size(); ++k) {
-    d.max_dv = std::max(d.max_dv, std::abs(a.v_slip[k] - b.v_slip[k]));
+    const double dv = std::abs(a.v_slip[k] - b.v_slip[k]);
+    d.max_dv = std::max(d.max_dv, dv);
+    if (k * kDt < t_peak) d.max_dv_adhering = std::max(d.max_dv_adhering, dv);
     d.max_slip = std::max(d.max_slip, a.v_slip[k]);
     sa += a.mu[k];
     sb += b.mu[k];
@@ -384,14 +387,20 @@ Difference compare(const Trajectory& a, const Trajectory& b) {
   return d;
 }
 
+// Measured (Release, x86-64): at 50 us against 25 us, max |dv| = 6.4e-3 m/s (dry) and
+// 0.9e-3 m/s (Polach), both at the instant of re-adhesion, when the slip collapses from metres
+// per second to the rising flank within a few ms; while adhering the runs agree to 1e-5 m/s,
+// and mean mu to 1e-6. Halving keeps halving the difference: the scheme is first order.
 TEST(Convergence, HalvingTheDefaultSubstepChangesTheSlipRunByLessThanTheTolerance) {
   const double h = RigConfig{}.substep_s;
-  const Difference d = compare(run_slip_scenario(h, profiles::dry()),
-                               run_slip_scenario(h / 2, profiles::dry()));
+  const Difference d = compare(run_slip_scenario(h, profiles::dry(), 1.95),
+                               run_slip_scenario(h / 2, profiles::dry(), 1.95), 1.75);
   EXPECT_GT(d.max_slip, 1.0) << "the scenario must actually slip past the peak";
   // Tolerances: 0.01 m/s is 4 % of the dry peak slip, below what any strategy resolves; 0.002
-  // in mean mu is below the 2 % band of the peak-search metric.
+  // in mean mu is below the 2 % band of the peak-search metric; while adhering the integration
+  // must be far more precise than the slip any strategy aims at (1e-4 m/s).
   EXPECT_LT(d.max_dv, 0.01);
+  EXPECT_LT(d.max_dv_adhering, 1e-4);
   EXPECT_LT(d.mean_dmu, 0.002);
 }
 
@@ -399,10 +408,11 @@ TEST(Convergence, HalvingTheDefaultSubstepOnTheStiffPolachCurveChangesLittle) {
   // Polach's initial slope (2/pi)(kA + kS) Kv = 49 s/m makes the contact time constant ~35 us,
   // shorter than the sub-step: the linearly implicit step must still converge.
   const double h = RigConfig{}.substep_s;
-  const Difference d = compare(run_slip_scenario(h, profiles::polach_dry()),
-                               run_slip_scenario(h / 2, profiles::polach_dry()));
+  const Difference d = compare(run_slip_scenario(h, profiles::polach_dry(), 1.6),
+                               run_slip_scenario(h / 2, profiles::polach_dry(), 1.6), 1.4);
   EXPECT_GT(d.max_slip, 1.0);
   EXPECT_LT(d.max_dv, 0.01);
+  EXPECT_LT(d.max_dv_adhering, 1e-4);
   EXPECT_LT(d.mean_dmu, 0.002);
 }
 
