@@ -2,13 +2,17 @@
 #include <stdexcept>
 
 #include "control/strategies/constant.h"
+#include "control/strategies/flc.h"
+#include "control/strategies/po.h"
+#include "control/strategies/pso.h"
+#include "control/strategies/sg.h"
 #include "control/strategy.h"
 
 namespace matbench::control {
 namespace {
 
 template <class S>
-std::unique_ptr<Strategy> build(const ParamValues& values, std::string_view id) {
+typename S::Config config_of(const ParamValues& values, std::string_view id) {
   using Config = typename S::Config;
   const auto& table = Config::table();
   Config cfg = table.defaults();
@@ -18,7 +22,12 @@ std::unique_ptr<Strategy> build(const ParamValues& values, std::string_view id) 
     }
     table.set(cfg, name, v);
   }
-  return std::make_unique<S>(cfg);
+  return cfg;
+}
+
+template <class S>
+std::unique_ptr<Strategy> build(const ParamValues& values, std::string_view id) {
+  return std::make_unique<S>(config_of<S>(values, id));
 }
 
 struct Entry {
@@ -30,6 +39,20 @@ const std::vector<Entry>& entries() {
   static const std::vector<Entry> e = {
       {{"constant", "Constant slip velocity", ConstantSlip::Config::table().specs()},
        [](const ParamValues& v, std::uint64_t, const StrategyExtras&) { return build<ConstantSlip>(v, "constant"); }},
+      {{"po", "MAT: Perturb and Observe", PerturbObserve::Config::table().specs()},
+       [](const ParamValues& v, std::uint64_t, const StrategyExtras&) { return build<PerturbObserve>(v, "po"); }},
+      {{"sg", "MAT: Steepest Gradient", SteepestGradient::Config::table().specs()},
+       [](const ParamValues& v, std::uint64_t, const StrategyExtras&) { return build<SteepestGradient>(v, "sg"); }},
+      {{"flc", "MAT: Fuzzy Logic Control", FuzzyMat::Config::table().specs()},
+       [](const ParamValues& v, std::uint64_t, const StrategyExtras& x) -> std::unique_ptr<Strategy> {
+         const auto cfg = config_of<FuzzyMat>(v, "flc");
+         if (x.flc_rules) return std::make_unique<FuzzyMat>(cfg, *x.flc_rules);
+         return std::make_unique<FuzzyMat>(cfg);
+       }},
+      {{"pso", "MAT: Particle Swarm Optimisation", ParticleSwarm::Config::table().specs()},
+       [](const ParamValues& v, std::uint64_t seed, const StrategyExtras&) -> std::unique_ptr<Strategy> {
+         return std::make_unique<ParticleSwarm>(config_of<ParticleSwarm>(v, "pso"), seed);
+       }},
   };
   return e;
 }

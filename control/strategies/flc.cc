@@ -1,0 +1,219 @@
+#include "control/strategies/flc.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+namespace matbench::control {
+
+FlcRuleBase FlcRuleBase::paper_default() {
+  using enum FlcTerm;
+  FlcRuleBase rb;
+  rb.torque.breakpoints = {-15.0, -7.5, 0.0, 7.5, 15.0};  // x2 = 15 N*m, x1 = x2/2
+  rb.slip.breakpoints = {-1.0, -0.5, 0.0, 0.5, 1.0};      // x2 = 1.0 m/s, x1 = x2/2
+  rb.output.breakpoints = {-0.5, -0.25, 0.0, 0.25, 0.5};  // y2 = 0.5 m/s, y1 = y2/2
+  // rules[dT][dv]. Same signs (climbing the stable side, or slipping back down it) -> more slip;
+  // opposite signs (past the peak) -> less slip; a steep slope (|dT| big, |dv| small) asks for a
+  // big step, a shallow one (near the peak) for a small step; dT or dv in Z -> Z (no slope
+  // information, or at the peak).
+  rb.rules = {{
+      //  dv: NB  NS  Z  PS  PB
+      {{PS, PB, Z, NB, NS}},  // dT NB
+      {{PS, PS, Z, NS, NS}},  // dT NS
+      {{Z, Z, Z, Z, Z}},      // dT Z
+      {{NS, NS, Z, PS, PS}},  // dT PS
+      {{NS, NB, Z, PB, PS}},  // dT PB
+  }};
+  return rb;
+}
+
+namespace {
+void validate_universe(const FlcUniverse& u, const std::string& name) {
+  for (std::size_t i = 0; i < u.breakpoints.size(); ++i) {
+    const std::string field = name + ".breakpoints[" + std::to_string(i) + "]";
+    const double v = u.breakpoints[i];
+    if (!std::isfinite(v)) throw ParamError(field, field + " = " + format_number(v) + " is not a finite number");
+    if (i > 0 && !(v > u.breakpoints[i - 1])) {
+      throw ParamError(field, field + " = " + format_number(v) + " must be greater than " + name +
+                                  ".breakpoints[" + std::to_string(i - 1) +
+                                  "] = " + format_number(u.breakpoints[i - 1]) +
+                                  " (breakpoints must be strictly increasing)");
+    }
+  }
+}
+}  // namespace
+
+void FlcRuleBase::validate() const {
+  validate_universe(torque, "torque");
+  validate_universe(slip, "slip");
+  validate_universe(output, "output");
+  for (std::size_t i = 0; i < 5; ++i)
+    for (std::size_t j = 0; j < 5; ++j)
+      if (static_cast<unsigned>(rules[i][j]) > 4) {
+        const std::string field =
+            "rules." + std::string(kFlcTermNames[i]) + "." + std::string(kFlcTermNames[j]);
+        throw ParamError(field, field + " is not one of NB NS Z PS PB");
+      }
+}
+
+double flc_membership(const FlcUniverse& u, FlcTerm t, double x) {
+  const auto& b = u.breakpoints;
+  const int i = static_cast<int>(t);
+  if (!std::isfinite(x)) return 0.0;
+  if (i == 0 && x <= b[0]) return 1.0;  // NB shoulder
+  if (i == 4 && x >= b[4]) return 1.0;  // PB shoulder
+  if (x == b[i]) return 1.0;
+  if (x < b[i]) {
+    if (i == 0) return 1.0;
+    return x <= b[i - 1] ? 0.0 : (x - b[i - 1]) / (b[i] - b[i - 1]);
+  }
+  if (i == 4) return 1.0;
+  return x >= b[i + 1] ? 0.0 : (b[i + 1] - x) / (b[i + 1] - b[i]);
+}
+
+std::array<double, 5> flc_fire(const FlcRuleBase& rb, double e_torque, double e_slip) {
+  std::array<double, 5> mt{}, mv{}, alpha{};
+  for (int k = 0; k < 5; ++k) {
+    mt[k] = flc_membership(rb.torque, static_cast<FlcTerm>(k), e_torque);
+    mv[k] = flc_membership(rb.slip, static_cast<FlcTerm>(k), e_slip);
+  }
+  for (int i = 0; i < 5; ++i)
+    for (int j = 0; j < 5; ++j) {
+      const double w = std::min(mt[i], mv[j]);  // AND = min
+      auto& a = alpha[static_cast<int>(rb.rules[i][j])];
+      a = std::max(a, w);  // aggregation = max
+    }
+  return alpha;
+}
+
+double flc_centroid(const FlcUniverse& out, const std::array<double, 5>& alpha) {
+  // On segment [b_i, b_{i+1}] only term i (falling 1 -> 0) and term i+1 (rising 0 -> 1) are
+  // nonzero. With s in [0, 1]: f(s) = max(min(a_i, 1 - s), min(a_{i+1}, s)). f is linear between
+  // the kinks s = 1 - a_i, s = a_{i+1}, s = 1/2, s = a_i, s = 1 - a_{i+1}, so the integrals of f
+  // and y*f are exact sums of trapezoids.
+  const auto& b = out.breakpoints;
+  double area = 0, moment = 0;
+  for (int i = 0; i < 4; ++i) {
+    const double a0 = std::clamp(alpha[i], 0.0, 1.0), a1 = std::clamp(alpha[i + 1], 0.0, 1.0);
+    if (a0 <= 0 && a1 <= 0) continue;
+    std::array<double, 7> s = {0.0, 1.0, 1.0 - a0, a1, 0.5, a0, 1.0 - a1};
+    std::sort(s.begin(), s.end());
+    auto f = [&](double u) { return std::max(std::min(a0, 1.0 - u), std::min(a1, u)); };
+    const double y0 = b[i], w = b[i + 1] - b[i];
+    for (std::size_t k = 0; k + 1 < s.size(); ++k) {
+      const double sa = s[k], sb = s[k + 1];
+      if (sb <= sa) continue;
+      const double ya = y0 + w * sa, yb = y0 + w * sb, fa = f(sa), fb = f(sb), h = yb - ya;
+      area += h * (fa + fb) / 2;
+      moment += h / 6 * (ya * (2 * fa + fb) + yb * (fa + 2 * fb));
+    }
+  }
+  return area > 0 ? moment / area : 0.0;
+}
+
+double flc_infer(const FlcRuleBase& rb, double e_torque, double e_slip) {
+  return flc_centroid(rb.output, flc_fire(rb, e_torque, e_slip));
+}
+
+const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
+  using C = Config;
+  static const ParamTable<C> t({
+      {{"update_s", "s", 0.05, 0.002, 2.0,
+        "increment interval; 50 ms lets the slip loop (~15 ms) settle after each step (sweep)"},
+       &C::update_s},
+      {{"tau_s", "s", 0.01, 0.0, 1.0,
+        "low-pass on torque estimate and slip; 10 ms averages encoder quantisation and torque "
+        "noise, short against update_s"},
+       &C::tau_s},
+      {{"k_torque", "-", 30.0, 0.0, 1e4,
+        "torque-increment gain: a 0.25 N*m step (mu 0.017 at 450 N) reaches the paper's x1 = 7.5 "
+        "N*m (sweep)"},
+       &C::k_torque},
+      {{"k_slip", "-", 25.0, 0.0, 1e4,
+        "slip-increment gain: a 0.02 m/s step reaches the paper's x1 = 0.5 m/s; slopes below "
+        "15*k_slip/k_torque N*m/(m/s) count as shallow (sweep)"},
+       &C::k_slip},
+      {{"out_gain", "-", 0.1, 0.0, 10.0,
+        "output gain: PB (centroid 0.42 m/s) becomes 0.042 m/s per update, a full-scale search "
+        "of 1 m/s in ~1.2 s (sweep)"},
+       &C::out_gain},
+      {{"probe_mps", "m/s", 0.005, 0.0, 0.5,
+        "minimum step so the slope stays observable when the inputs fall in Z; 0 = pure FLC"},
+       &C::probe_mps},
+      {{"v_min", "m/s", 0.05, 0.0, 3.0, "lowest slip command; keeps the slip loop engaged"},
+       &C::v_min},
+      {{"v_max", "m/s", 1.5, 0.0, 3.0, "highest slip command; 1.5x the constant-slip set point"},
+       &C::v_max},
+      {{"v_start", "m/s", 0.15, 0.0, 3.0,
+        "slip command at engagement: just above the 0.1 m/s detection, on the stable side"},
+       &C::v_start},
+  });
+  return t;
+}
+
+FuzzyMat::FuzzyMat(const Config& cfg, const FlcRuleBase& rules) : cfg_(cfg), rules_(rules) {
+  Config::table().validate(cfg_);
+  rules_.validate();
+  if (cfg_.v_min >= cfg_.v_max) {
+    throw ParamError("v_min", "v_min = " + format_number(cfg_.v_min) +
+                                  " must be below v_max = " + format_number(cfg_.v_max) + " m/s");
+  }
+  if (cfg_.v_start < cfg_.v_min || cfg_.v_start > cfg_.v_max) {
+    throw ParamError("v_start", "v_start = " + format_number(cfg_.v_start) + " must lie in [v_min, v_max] = [" +
+                                    format_number(cfg_.v_min) + ", " + format_number(cfg_.v_max) + "] m/s");
+  }
+  torque_f_.set_tau(cfg_.tau_s);
+  slip_f_.set_tau(cfg_.tau_s);
+  reset();
+}
+
+void FuzzyMat::reset() {
+  st_ = Status{};
+  torque_f_.reset();
+  slip_f_.reset();
+  v_cmd_ = cfg_.v_start;
+  prev_t_ = prev_v_ = timer_ = 0;
+  engaged_ = false;
+}
+
+StrategyOutput FuzzyMat::step(const StrategyInput& in) {
+  const double dt = std::isfinite(in.dt) && in.dt > 0 ? in.dt : 0.0;
+  // Non-finite feedback is a fault the run's supervisor handles; here it must not become NaN.
+  const double v_r = std::isfinite(in.v_roller) ? in.v_roller : (std::isfinite(in.v_wheel) ? in.v_wheel : 0.0);
+  const double tq = torque_f_.step(std::isfinite(in.torque_est) ? in.torque_est : torque_f_.value(), dt);
+  const double vs = slip_f_.step(std::isfinite(in.v_slip) ? in.v_slip : slip_f_.value(), dt);
+
+  if (!in.active) {
+    engaged_ = false;
+    st_ = Status{};
+    v_cmd_ = cfg_.v_start;
+    return {v_cmd_, v_r + v_cmd_};
+  }
+  if (!engaged_) {
+    engaged_ = true;
+    timer_ = 0;
+    prev_t_ = tq;
+    prev_v_ = vs;
+    v_cmd_ = cfg_.v_start;
+  }
+
+  timer_ += dt;
+  if (timer_ >= cfg_.update_s) {
+    timer_ = 0;
+    st_.e_torque = cfg_.k_torque * (tq - prev_t_);
+    st_.e_slip = cfg_.k_slip * (vs - prev_v_);
+    double d = cfg_.out_gain * flc_infer(rules_, st_.e_torque, st_.e_slip);
+    if (!std::isfinite(d)) d = 0;
+    // Any fired non-Z rule sets the direction; a step weaker than the probe becomes the probe.
+    if (d > 0) st_.direction = 1;
+    if (d < 0) st_.direction = -1;
+    if (std::abs(d) < cfg_.probe_mps) d = cfg_.probe_mps * st_.direction;
+    st_.output = d;
+    v_cmd_ = std::clamp(v_cmd_ + d, cfg_.v_min, cfg_.v_max);
+    prev_t_ = tq;
+    prev_v_ = vs;
+  }
+  return {v_cmd_, v_r + v_cmd_};
+}
+
+}  // namespace matbench::control

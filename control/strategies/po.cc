@@ -1,0 +1,111 @@
+#include "control/strategies/po.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace matbench::control {
+
+const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
+  using C = Config;
+  static const ParamTable<C> t({
+      {{"delta_a", "m/s^2", 0.5, 0.01, 20.0,
+        "acceleration perturbation; 0.5 m/s^2 moves the PI error 0.05 m/s per 0.1 s period, "
+        "about 0.2 N*m of torque, well above the 0.02 N*m estimate noise (sweep)"},
+       &C::delta_a},
+      {{"period_s", "s", 0.1, 0.005, 5.0,
+        "perturbation period; 0.1 s spans several slip-loop time constants (~15 ms) so the "
+        "torque response is observed before the next decision (sweep)"},
+       &C::period_s},
+      {{"threshold_Nm", "N*m", 0.08, 0.0, 10.0,
+        "torque drop that means 'past the peak'; 4x the estimate noise std after the filter, "
+        "about 0.005 of mu at F_N = 450 N (sweep)"},
+       &C::threshold_Nm},
+      {{"tau_torque_s", "s", 0.005, 0.0, 1.0,
+        "low-pass on the torque estimate before the max search; 5 ms removes sample noise yet "
+        "is faster than the slip loop"},
+       &C::tau_torque_s},
+      {{"lead_max", "m/s", 0.1, 0.001, 2.0,
+        "safety bound on |v*_W - v_W| (P&O has no roller speed): limits the torque the PI "
+        "integrator can add after the peak is passed to ki*lead_max = 4 N*m/s"},
+       &C::lead_max},
+      {{"lead_idle", "m/s", 0.05, 0.0, 2.0,
+        "lead of v*_W over v_W before slip control engages, so the PI rests at its limit T*"},
+       &C::lead_idle},
+  });
+  return t;
+}
+
+PerturbObserve::PerturbObserve(const Config& cfg) : cfg_(cfg) {
+  Config::table().validate(cfg_);
+  if (cfg_.lead_idle > cfg_.lead_max) {
+    throw ParamError("lead_idle", "lead_idle = " + format_number(cfg_.lead_idle) +
+                                      " must not exceed lead_max = " + format_number(cfg_.lead_max) +
+                                      " m/s");
+  }
+}
+
+void PerturbObserve::reset() {
+  st_ = Status{};
+  v_ref_ = 0;
+  engaged_ = false;
+  primed_ = false;
+}
+
+void PerturbObserve::restart_period() {
+  st_.counter_s = 0;
+  st_.torque_max = st_.torque_now;
+}
+
+StrategyOutput PerturbObserve::step(const StrategyInput& in) {
+  const double dt = std::isfinite(in.dt) && in.dt > 0 ? in.dt : 0.0;
+  const double v_w = std::isfinite(in.v_wheel) ? in.v_wheel : 0.0;
+  const double a_w = std::isfinite(in.a_wheel) ? in.a_wheel : 0.0;
+  const double v_r = std::isfinite(in.v_roller) ? in.v_roller : v_w;  // plotting only
+  const double t_est = std::isfinite(in.torque_est) ? in.torque_est : st_.torque_now;
+
+  // Torque filter runs always, so it is settled at engagement.
+  if (!primed_ || cfg_.tau_torque_s <= 0) {
+    st_.torque_now = t_est;
+    primed_ = true;
+  } else {
+    st_.torque_now += (1.0 - std::exp(-dt / cfg_.tau_torque_s)) * (t_est - st_.torque_now);
+  }
+
+  if (!in.active) {
+    engaged_ = false;
+    st_.accelerating = true;
+    v_ref_ = v_w + cfg_.lead_idle;
+    restart_period();
+    return {v_ref_ - v_r, v_ref_};
+  }
+  if (!engaged_) {  // first engaged period: start the search from the idle lead
+    engaged_ = true;
+    st_.accelerating = true;
+    restart_period();
+  }
+
+  // Maximum Torque Search and Search Logic.
+  st_.counter_s += dt;
+  st_.torque_max = std::max(st_.torque_max, st_.torque_now);
+  const double d_te = st_.torque_max - st_.torque_now;
+  if (st_.accelerating) {
+    if (d_te > cfg_.threshold_Nm) {
+      st_.accelerating = false;
+      restart_period();
+    } else if (st_.counter_s >= cfg_.period_s) {
+      restart_period();
+    }
+  } else if (st_.counter_s >= cfg_.period_s) {
+    st_.accelerating = true;
+    restart_period();
+  }
+
+  // Signal adaptation: integrate a_0 or a_1, then the safety bound around the wheel speed.
+  const double a_cmd = a_w + (st_.accelerating ? cfg_.delta_a : -cfg_.delta_a);
+  v_ref_ += a_cmd * dt;
+  v_ref_ = std::clamp(v_ref_, v_w - cfg_.lead_max, v_w + cfg_.lead_max);
+  if (!std::isfinite(v_ref_)) v_ref_ = v_w;
+  return {v_ref_ - v_r, v_ref_};
+}
+
+}  // namespace matbench::control
