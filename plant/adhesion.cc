@@ -88,26 +88,34 @@ Peak golden_max(F&& f, double lo, double hi) {
   return {x, f(x)};
 }
 
-// Dense scan of f on [0, vmax] with n intervals, then golden-section refinement in the two
-// cells around the best sample. The scan guards against a golden search locking onto a
-// shoulder; the refinement gives the precision the scan alone would need 1e6 points for.
-template <class F>
-Peak scan_peak(F&& f, double vmax, int n) {
+// Dense scan of f on a grid g(0..n), then golden-section refinement in the two cells around the
+// best sample. The scan guards against a golden search locking onto a shoulder; the refinement
+// gives the precision the scan alone would need 1e6 points for.
+template <class F, class Grid>
+Peak scan_peak(F&& f, Grid&& g, int n) {
   int best = 0;
-  double best_mu = f(0.0);
-  const double dv = vmax / n;
+  double best_mu = f(g(0));
   for (int i = 1; i <= n; ++i) {
-    const double m = f(i * dv);
+    const double m = f(g(i));
     if (m > best_mu) {
       best_mu = m;
       best = i;
     }
   }
-  const double lo = std::max(0.0, (best - 1) * dv);
-  const double hi = std::min(vmax, (best + 1) * dv);
+  const double lo = g(std::max(0, best - 1));
+  const double hi = g(std::min(n, best + 1));
   Peak p = golden_max(f, lo, hi);
-  if (p.mu < best_mu) p = {best * dv, best_mu};  // refinement can only help
+  if (p.mu < best_mu) p = {g(best), best_mu};  // refinement can only help
   return p;
+}
+
+// Log-spaced scan over [vmin, vmax]: adhesion peaks lie anywhere from mm/s (steep dry Polach) to
+// m/s, and a geometric grid resolves both with a few hundred points (a sequence may build a
+// curve while the loop runs, so the construction must stay in the tens of microseconds).
+template <class F>
+Peak scan_peak_log(F&& f, double vmin, double vmax, int n) {
+  const double ratio = std::pow(vmax / vmin, 1.0 / n);
+  return scan_peak(f, [=](int i) { return vmin * std::pow(ratio, i); }, n);
 }
 
 }  // namespace
@@ -185,9 +193,9 @@ AdhesionCurve::AdhesionCurve(AdhesionSpec spec) : spec_(std::move(spec)) {
     const double v = std::log(de->b / de->a) / (de->b - de->a);
     peak_ = {v, mu(v)};
   } else if (std::holds_alternative<PolachParams>(spec_)) {
-    // Polach peaks well below 10 m/s for any physical set (eps grows as Kv w / mu0);
-    // 4000 cells of 2.5 mm keep the golden bracket on the right hump.
-    peak_ = scan_peak([this](double v) { return mu(v); }, 10.0, 4000);
+    // Polach peaks well below 10 m/s for any physical set (eps grows as Kv w / mu0); cells of
+    // 5 % (240 over 1e-4..10 m/s) keep the golden bracket on the right hump.
+    peak_ = scan_peak_log([this](double v) { return mu(v); }, 1e-4, 10.0, 240);
   } else {
     const auto& pts = std::get<TableParams>(spec_).points;
     // An implicit knot (0, 0) makes the curve pass through the origin, as odd symmetry demands.
@@ -280,11 +288,25 @@ Peak blended_peak(const AdhesionCurve& dry, const AdhesionCurve& wet, double wet
   const double s = std::clamp(std::isfinite(wetness) ? wetness : 0.0, 0.0, 1.0);
   if (s == 0.0) return dry.peak();
   if (s == 1.0) return wet.peak();
-  // Where both curves are unimodal the blend's peak lies between theirs (outside, both slopes
-  // share a sign); scanning to twice the larger one also covers a table with a second hump.
-  const double vmax = std::max({2.0 * dry.peak().v_slip, 2.0 * wet.peak().v_slip, 0.05});
   auto f = [&](double v) { return (1.0 - s) * dry.mu(v) + s * wet.mu(v); };
-  return scan_peak(f, vmax, 200);
+  const double vd = dry.peak().v_slip, vw = wet.peak().v_slip;
+  if (std::holds_alternative<DoubleExponentialParams>(dry.spec()) &&
+      std::holds_alternative<DoubleExponentialParams>(wet.spec())) {
+    // Both unimodal: below both peaks both slopes are > 0 and above both < 0, so the blend's
+    // peak lies between theirs. 16 cells there plus golden section: ~60 evaluations, cheap
+    // enough for truth() to refresh it as the contact wets.
+    const double lo = std::min(vd, vw), hi = std::max(vd, vw);
+    return scan_peak(f, [=](int i) { return lo + (hi - lo) * i / 16.0; }, 16);
+  }
+  // Polach sets and measured tables need not be unimodal: scan everything up to twice the
+  // larger peak (and past the last knot of a table, where it is held constant).
+  double vmax = std::max({2.0 * vd, 2.0 * vw, 0.05});
+  for (const AdhesionCurve* c : {&dry, &wet}) {
+    if (const auto* t = std::get_if<TableParams>(&c->spec())) {
+      vmax = std::max(vmax, t->points.back().first);
+    }
+  }
+  return scan_peak_log(f, 1e-4, vmax, 160);
 }
 
 namespace profiles {

@@ -212,20 +212,35 @@ TEST(BlendedPeak, EndsAreTheComponentPeaks) {
   EXPECT_DOUBLE_EQ(blended_peak(dry, wet, 1.0).v_slip, wet.peak().v_slip);
 }
 
-TEST(BlendedPeak, HalfWetIsTheMaximumOfTheAveragedCurve) {
-  const AdhesionCurve dry(profiles::dry()), wet(profiles::wet());
-  const Peak p = blended_peak(dry, wet, 0.5);
-  // Brute force on a 10 um grid: the golden-section result must be at least as high and
-  // within one grid cell of the grid's best.
+// Brute force on a 10 um grid: the blended_peak result must be at least as high as the grid's
+// best (to rounding) and within two grid cells of it.
+void expect_blended_peak_matches_brute_force(const AdhesionCurve& dry, const AdhesionCurve& wet,
+                                             double s) {
+  const Peak p = blended_peak(dry, wet, s);
   double best = 0, best_v = 0;
-  for (double v = 0; v < 2.0; v += 1e-5) {
-    const double m = 0.5 * dry.mu(v) + 0.5 * wet.mu(v);
+  for (double v = 0; v < 3.0; v += 1e-5) {
+    const double m = (1 - s) * dry.mu(v) + s * wet.mu(v);
     if (m > best) best = m, best_v = v;
   }
-  EXPECT_GE(p.mu, best - 1e-12);
-  EXPECT_NEAR(p.v_slip, best_v, 2e-5);
+  EXPECT_GE(p.mu, best - 1e-12) << "s=" << s;
+  EXPECT_NEAR(p.v_slip, best_v, 2e-5) << "s=" << s;
+}
+
+TEST(BlendedPeak, IsTheMaximumOfTheBlendedDoubleExponentialCurves) {
+  const AdhesionCurve dry(profiles::dry()), wet(profiles::wet());
+  for (double s : {0.01, 0.3, 0.5, 0.9}) expect_blended_peak_matches_brute_force(dry, wet, s);
+  const Peak p = blended_peak(dry, wet, 0.5);
   EXPECT_GT(p.v_slip, dry.peak().v_slip);  // between the two component peaks
   EXPECT_LT(p.v_slip, wet.peak().v_slip);
+}
+
+TEST(BlendedPeak, IsTheMaximumOfBlendedPolachAndTableCurves) {
+  const AdhesionCurve pd(profiles::polach_dry()), pw(profiles::polach_wet());
+  const AdhesionCurve table(measured_table());
+  for (double s : {0.2, 0.7}) {
+    expect_blended_peak_matches_brute_force(pd, pw, s);
+    expect_blended_peak_matches_brute_force(table, pw, s);
+  }
 }
 
 }  // namespace
