@@ -6,6 +6,7 @@
 
 #include <chrono>
 #include <csignal>
+#include <atomic>
 #include <thread>
 
 #include "db/recorder.h"
@@ -89,6 +90,32 @@ TEST(Recorder, ASampleBatchThatCannotBeStoredIsCountedAsDroppedWithTheError) {
   EXPECT_EQ(rec.dropped(), 10u);
   EXPECT_EQ(rec.committed(), 0u);
   EXPECT_NE(rec.last_error().find("not found"), std::string::npos) << rec.last_error();
+}
+
+TEST(Recorder, ReadersAndExportsRunWhileTheRecorderWrites) {
+  RunStore store(":memory:");
+  const auto id = store.create_run(make_run("constant", kStatusRunning));
+  Recorder rec(store, id, 1 << 12, 5);
+  std::atomic<bool> done{false};
+  std::thread reader([&] {
+    while (!done.load()) {
+      std::size_t i = 0;
+      store.for_each_sample(id, {}, [&](const core::Sample& s) {
+        EXPECT_TRUE(test::bit_equal(s, make_sample(i))) << i;
+        return ++i, true;
+      });
+      EXPECT_EQ(store.list_runs().size(), 1u);
+    }
+  });
+  for (std::size_t i = 0; i < 20000; ++i) {
+    while (!rec.push(make_sample(i))) std::this_thread::yield();  // test only: never drop
+    if (i % 500 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  rec.close();
+  done = true;
+  reader.join();
+  EXPECT_EQ(rec.committed(), 20000u);
+  EXPECT_EQ(expect_consecutive_samples(store, id), 20000u);
 }
 
 TEST(Recorder, RejectsAZeroCapacity) {
