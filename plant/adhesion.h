@@ -11,6 +11,8 @@
 //        mu(w)   = mu_f(w) * (2/pi) * (kA eps / (1 + (kA eps)^2) + atan(kS eps))
 //  - table: measured points (v, mu) for v >= 0, interpolated monotonically (PCHIP,
 //           Fritsch-Carlson), held constant beyond the last point, mirrored for v < 0.
+//           A first point with v > 0 gets an implicit knot (0, 0) before it; a point at v = 0
+//           must have mu = 0. The peak of a table is its highest knot (PCHIP cannot overshoot).
 //
 // A model is built once (allocation there) and evaluated in the loop without allocating.
 #include <string>

@@ -15,13 +15,24 @@
 //         omega_R_ref slewed at roller_accel_rpm_per_s toward the commanded roller rpm
 //   ds/dt = (target - s) / tau,  target = 1, tau = tau_wet while spraying; target 0, tau_dry after
 //   mu(v) = (1 - s) mu_dry(v) + s mu_wet(v)
-// Integration: fixed sub-steps of `substep_s` under the control period. The stiff adhesion
-// coupling is treated linearly implicitly (mu linearised about the sub-step start, 2x2 solve);
-// the torque lag is integrated exactly; wetness exactly.
+// Integration: n = ceil(dt / substep_s) equal sub-steps under the control period. The stiff
+// adhesion coupling (time constants down to ~35 us on a Polach curve) is treated linearly
+// implicitly: (I - h A) dx = h f(x0), A the Jacobian at the sub-step start (mu linearised with
+// its slope, roller P term included), a 2x2 solve. The torque lag and the wetness are integrated
+// exactly for a held input; the PI integrator by explicit Euler (its dynamics are ~10 ms).
+// Accuracy (tests/plant convergence test): at 50 us, halving the step moves the slip by < 1e-5
+// m/s while adhering and by < 0.01 m/s at the instant of re-adhesion; first order in h.
+//
+// Drive semantics: wheel_enabled = false gives T_W = 0 at once (power stage off, the wheel
+// coasts); roller_enabled = false gives T_R = 0, clears I_R and lets the reference follow the
+// shaft, so re-enabling ramps from the present speed. Non-finite commands are taken as 0; a
+// non-finite or non-positive dt is ignored. step() never throws, allocates or produces NaN.
 //
 // Sensors, sampled once per control period by sample():
-//   500-ppr quadrature encoders (4 * ppr counts/rev) on both motor shafts; speed estimate =
-//   count difference over a window of `speed_window` control periods;
+//   500-ppr quadrature encoders (4 * ppr counts/rev) on both motor shafts,
+//   counts = floor(theta * 4 ppr / 2 pi); speed estimate
+//   (counts_k - counts_{k-N}) / (N dt) in rad/s, N = speed_window periods (fewer until N periods
+//   of history exist since construction, reset() or set_rolling());
 //   wheel torque estimate T_hat = T_W + N(0, torque_noise_Nm) from a seeded generator.
 #include <array>
 #include <cstdint>
@@ -106,22 +117,27 @@ class RollerRig {
  public:
   explicit RollerRig(const RigConfig& config = {}, std::uint64_t seed = 1);
 
-  //! Back to rest (both shafts stopped, dry, torque zero), keeping curves and config.
+  //! Back to rest (both shafts stopped, dry, torque zero), keeping curves, config and normal
+  //! force; the noise generator restarts from the ctor seed, so a reset run repeats exactly.
   void reset();
   //! Advance the physics by dt [s] (any dt > 0; split into sub-steps of at most substep_s).
   void step(const RigInputs& in, double dt);
   //! Read the sensors as the drives would at the end of a control period of length dt [s].
   //! Call once per control period after step().
   RigSensors sample(double dt);
-  //! Ground truth now.
+  //! Ground truth now. mu_peak / v_peak are cached and refreshed when the wetness has moved by
+  //! more than 1e-3 or a curve or the force changed (blended_peak scans the curve).
   RigTruth truth() const;
 
   //! Replace the dry or wet curve instantly (a sequence's set_adhesion).
   void set_dry_curve(const AdhesionCurve& c);
   void set_wet_curve(const AdhesionCurve& c);
-  //! Change the spring load [N] (per test).
+  //! Change the spring load [N] (per test). Never throws: a non-finite value is ignored and the
+  //! rest is clamped to the schema's [0, 20000] N (0 lifts the wheel off the roller).
   void set_normal_force(double newtons);
-  //! Start the rig already rolling: roller at `roller_rpm`, wheel at the same surface speed.
+  //! Start the rig already rolling: roller at `roller_rpm`, wheel at the same surface speed
+  //! (zero slip), roller reference at roller_rpm and its PI integrator preloaded with the
+  //! viscous torque beta_R omega_R that holds it. The wheel torque state is left as it is.
   void set_rolling(double roller_rpm);
 
   const RigConfig& config() const { return cfg_; }

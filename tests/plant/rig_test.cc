@@ -136,6 +136,56 @@ TEST(RollerRig, NonFiniteTorqueCommandIsTreatedAsZero) {
   EXPECT_EQ(rig.truth().torque_W, 0.0);
 }
 
+TEST(RollerRig, DisabledRollerDriveProducesNoTorqueAndCoasts) {
+  RollerRig rig;
+  rig.set_normal_force(0.0);
+  rig.set_rolling(60.0);
+  RigInputs in;
+  in.roller_speed_rpm = 60.0;  // commanded but the drive is off
+  rig.step(in, kDt);
+  EXPECT_EQ(rig.truth().torque_R, 0.0);
+  EXPECT_LT(roller_rpm(rig.truth(), rig.config()), 60.0);
+}
+
+TEST(RollerRig, NormalForceSetterIgnoresNaNAndClampsToTheSchema) {
+  RollerRig rig;
+  rig.set_normal_force(450.0);
+  rig.set_normal_force(NAN);
+  rig.set_rolling(60.0);
+  RigInputs in;
+  in.wheel_enabled = true;
+  in.wheel_torque_cmd_Nm = 5.0;
+  in.roller_enabled = true;
+  in.roller_speed_rpm = 60.0;
+  for (int k = 0; k < 1000; ++k) rig.step(in, kDt);
+  // Still 450 N: mu = (T_W - beta_W w_W) Rg_W / (F_N r_W) = 0.33 in steady adhesion.
+  const RigTruth t = rig.truth();
+  EXPECT_NEAR(t.mu, (5.0 - 0.001 * t.omega_W) * 3.75 / (450.0 * 0.125), 2e-3);
+  rig.set_normal_force(-10.0);  // clamped to 0: no contact, no adhesion force on the shafts
+  const double wR = t.omega_R;
+  in.roller_enabled = false;
+  in.wheel_enabled = false;
+  rig.step(in, kDt);
+  // Implicit Euler: (1 + h beta/J)^-20 vs e^{-20 h beta/J} differs by 20 (h beta/J)^2 / 2 = 2e-9.
+  EXPECT_NEAR(rig.truth().omega_R, wR * std::exp(-0.002 / 0.007 * kDt), 1e-8 * wR);
+}
+
+TEST(RollerRig, TruthPeakFollowsTheWetnessWithinTheRefreshBand) {
+  RollerRig rig;
+  RigInputs in;
+  in.spray_on = true;
+  const AdhesionCurve dry(profiles::dry()), wet(profiles::wet());
+  for (int k = 0; k < 6000; ++k) {
+    rig.step(in, kDt);
+    const RigTruth t = rig.truth();
+    if (k % 97 == 0) {
+      // Refreshed after 1e-3 of wetness; the peak moves by at most |mu_dry - mu_wet| ~ 0.35
+      // per unit wetness, so the cached value is within 0.35e-3 of the exact blend's.
+      EXPECT_NEAR(t.mu_peak, blended_peak(dry, wet, t.wetness).mu, 0.4e-3) << "k=" << k;
+    }
+  }
+}
+
 TEST(RollerRig, EncoderCountsAreTheFlooredAngleAndTheSpeedIsWithinOneCountPerWindow) {
   // No friction and no contact: both shafts keep their speed exactly, so the angle is w t.
   RigConfig c;
