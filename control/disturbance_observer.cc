@@ -20,7 +20,7 @@ const ParamTable<DisturbanceObserverConfig>& DisturbanceObserverConfig::table() 
 
 DisturbanceObserver::DisturbanceObserver(const DisturbanceObserverConfig& cfg)
     : cfg_(cfg), omega_f_(cfg.tau_s) {
-  table().validate(cfg_);
+  DisturbanceObserverConfig::table().validate(cfg_);
   if (!(cfg_.r_W > 0) || !(cfg_.Rg_W > 0) || !(cfg_.normal_force_N > 0)) {
     throw std::invalid_argument("disturbance observer: r_W, Rg_W and normal_force_N must be > 0");
   }

@@ -9,10 +9,11 @@ namespace matbench::control {
 const ParamTable<SlipControlConfig>& SlipControlConfig::table() {
   using C = SlipControlConfig;
   static const ParamTable<C> t({
-      {{"kp", "N*m/(m/s)", 4.0, 0.0, 100.0,
-        "slip PI proportional gain; ~65 rad/s speed-loop bandwidth with J_W = 0.002 kg*m^2"},
+      {{"kp", "N*m/(m/s)", 8.0, 0.0, 100.0,
+        "slip PI proportional gain: ~130 rad/s loop bandwidth with J_W = 0.002 kg*m^2; sweep in docs/results.md"},
        &C::kp},
-      {{"ki", "N*m/m", 40.0, 0.0, 5000.0, "slip PI integral gain; integral corner ki/kp = 10 rad/s, well below the P bandwidth"},
+      {{"ki", "N*m/m", 200.0, 0.0, 5000.0,
+        "slip PI integral gain: corner ki/kp = 25 rad/s, a fifth of the P bandwidth"},
        &C::ki},
       {{"detect_mps", "m/s", 0.10, 0.01, 2.0,
         "slip detection threshold; below every built-in curve's peak slip so MAT can search"},

@@ -22,8 +22,8 @@
 namespace matbench::control {
 
 struct SlipControlConfig {
-  double kp = 4.0;            //!< [N*m/(m/s)] PI proportional gain on wheel surface speed error
-  double ki = 40.0;           //!< [N*m/m] PI integral gain
+  double kp = 8.0;            //!< [N*m/(m/s)] PI proportional gain on wheel surface speed error
+  double ki = 200.0;          //!< [N*m/m] PI integral gain
   double detect_mps = 0.10;   //!< [m/s] slip above this engages the slip controller
   double release_mps = 0.05;  //!< [m/s] engaged controller releases below this once T* ~ 0
   double torque_limit_Nm = 28.1;  //!< [N*m] wheel motor rated torque: |T''| never exceeds it

@@ -4,13 +4,29 @@ add_library(matbench_core STATIC
   core/metrics.cc
   core/run.cc
   core/sim_rig.cc
+  core/compare.cc
+  core/run_config.cc
 )
 target_link_libraries(matbench_core PUBLIC matbench::control matbench::plant nlohmann_json::nlohmann_json
                       PRIVATE matbench::warnings)
 add_library(matbench::core ALIAS matbench_core)
 
+find_package(Boost 1.81...<1.82 REQUIRED CONFIG COMPONENTS program_options)
+
+# runtime/ (real-time loop runner) and http/ (Beast HTTP/WebSocket, REST) build the console server.
+foreach(sub runtime http)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${sub}/CMakeLists.txt)
+    add_subdirectory(${sub})
+  endif()
+endforeach()
+
 add_executable(matbench
   main.cc
   cli/cli.cc
 )
-target_link_libraries(matbench PRIVATE matbench::core Threads::Threads matbench::warnings)
+target_compile_definitions(matbench PRIVATE MATBENCH_VERSION="${PROJECT_VERSION}")
+target_link_libraries(matbench PRIVATE matbench::core Boost::program_options Threads::Threads matbench::warnings)
+if(TARGET matbench_http)
+  target_compile_definitions(matbench PRIVATE MATBENCH_HAVE_HTTP=1)
+  target_link_libraries(matbench PRIVATE matbench::http)
+endif()

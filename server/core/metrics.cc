@@ -1,0 +1,169 @@
+#include "server/core/metrics.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace matbench::core {
+
+// Ripple relative to a mean torque below this [N*m] (e.g. a coasting phase) is meaningless.
+constexpr double kMinRippleTorque = 0.1;
+
+MetricsRecorder::MetricsRecorder(std::vector<Phase> phases, MetricsConfig cfg)
+    : phases_(std::move(phases)), cfg_(cfg) {}
+
+void MetricsRecorder::reserve(std::size_t n) {
+  for (auto* v : {&t_, &mu_hat_, &mu_true_, &mu_peak_, &v_peak_, &torque_, &slip_}) v->reserve(n);
+}
+
+void MetricsRecorder::push(const Sample& s) {
+  t_.push_back(s.t);
+  mu_hat_.push_back(s.mu_hat);
+  mu_true_.push_back(s.mu_true);
+  mu_peak_.push_back(s.mu_peak);
+  v_peak_.push_back(s.v_peak);
+  torque_.push_back(s.torque_est);
+  slip_.push_back(s.v_slip);
+}
+
+namespace {
+
+struct Stats {
+  double mean = kNaN, min = kNaN, max = kNaN, std = kNaN;
+};
+
+Stats stats(const std::vector<double>& x, std::size_t i0, std::size_t i1) {
+  Stats s;
+  double sum = 0, sum2 = 0, lo = INFINITY, hi = -INFINITY;
+  std::size_t n = 0;
+  for (std::size_t i = i0; i < i1; ++i) {
+    const double v = x[i];
+    if (!std::isfinite(v)) continue;
+    sum += v;
+    sum2 += v * v;
+    lo = std::min(lo, v);
+    hi = std::max(hi, v);
+    ++n;
+  }
+  if (n == 0) return s;
+  s.mean = sum / n;
+  s.min = lo;
+  s.max = hi;
+  s.std = std::sqrt(std::max(0.0, sum2 / n - s.mean * s.mean));
+  return s;
+}
+
+}  // namespace
+
+std::vector<PhaseMetrics> MetricsRecorder::compute(double activation_t) const {
+  std::vector<PhaseMetrics> out;
+  for (const auto& ph : phases_) {
+    PhaseMetrics m;
+    m.name = ph.name;
+    m.t_start = ph.start_s;
+    m.t_end = ph.end_s;
+    const auto lb = [&](double t) {
+      return static_cast<std::size_t>(std::lower_bound(t_.begin(), t_.end(), t) - t_.begin());
+    };
+    const std::size_t p0 = lb(ph.start_s), p1 = lb(ph.end_s);
+    if (p1 <= p0) {
+      out.push_back(m);
+      continue;
+    }
+    const double len = ph.end_s - ph.start_s;
+    const double window = std::min(cfg_.steady_window_s, 0.5 * len);
+    const std::size_t w0 = lb(ph.end_s - window);
+    const Stats mh = stats(mu_hat_, w0, p1), mt = stats(mu_true_, w0, p1), mp = stats(mu_peak_, w0, p1);
+    const Stats vp = stats(v_peak_, w0, p1), tq = stats(torque_, w0, p1), sl = stats(slip_, w0, p1);
+    m.mu_hat = mh.mean;
+    m.mu_true = mt.mean;
+    m.mu_peak = mp.mean;
+    m.utilisation = (std::isfinite(mt.mean) && mp.mean > 0) ? mt.mean / mp.mean : kNaN;
+    if (std::isfinite(tq.mean) && std::abs(tq.mean) > kMinRippleTorque) {
+      m.ripple_pp = (tq.max - tq.min) / std::abs(tq.mean);
+      m.ripple_std = tq.std / std::abs(tq.mean);
+    }
+    m.slip_mean = sl.mean;
+    m.slip_max = sl.max;
+    m.slip_peak = vp.mean;
+    m.slip_error = sl.mean - vp.mean;
+
+    // Peak-search time on the moving mean of mu_hat.
+    const double t_from = std::isfinite(activation_t) ? std::max(ph.start_s, activation_t) : ph.start_s;
+    const double steady = mh.mean;
+    if (std::isfinite(steady) && std::abs(steady) > 1e-9 && t_from < ph.end_s) {
+      const std::size_t s0 = lb(t_from);
+      const double band = cfg_.settle_band * std::abs(steady);
+      double sum = 0;
+      std::size_t head = s0, n = 0;
+      double inside_since = kNaN;
+      for (std::size_t i = s0; i < p1; ++i) {
+        // moving mean over (t_i - smooth_s, t_i]
+        if (std::isfinite(mu_hat_[i])) {
+          sum += mu_hat_[i];
+          ++n;
+        }
+        while (head < i && t_[head] <= t_[i] - cfg_.smooth_s) {
+          if (std::isfinite(mu_hat_[head])) {
+            sum -= mu_hat_[head];
+            --n;
+          }
+          ++head;
+        }
+        const bool in = n > 0 && std::abs(sum / n - steady) <= band;
+        if (in && !std::isfinite(inside_since)) inside_since = t_[i];
+        if (!in) inside_since = kNaN;
+        if (std::isfinite(inside_since) && t_[i] - inside_since >= cfg_.settle_hold_s) {
+          m.search_time_s = inside_since - t_from;
+          break;
+        }
+      }
+    }
+    out.push_back(m);
+  }
+  return out;
+}
+
+namespace {
+nlohmann::json num(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
+double from(const nlohmann::json& j, const char* k) {
+  return j.contains(k) && j[k].is_number() ? j[k].get<double>() : kNaN;
+}
+}  // namespace
+
+nlohmann::json to_json(const PhaseMetrics& m) {
+  return {{"name", m.name},
+          {"t_start", num(m.t_start)},
+          {"t_end", num(m.t_end)},
+          {"mu_hat", num(m.mu_hat)},
+          {"mu_true", num(m.mu_true)},
+          {"mu_peak", num(m.mu_peak)},
+          {"utilisation", num(m.utilisation)},
+          {"search_time_s", num(m.search_time_s)},
+          {"ripple_pp", num(m.ripple_pp)},
+          {"ripple_std", num(m.ripple_std)},
+          {"slip_mean", num(m.slip_mean)},
+          {"slip_max", num(m.slip_max)},
+          {"slip_peak", num(m.slip_peak)},
+          {"slip_error", num(m.slip_error)}};
+}
+
+PhaseMetrics phase_metrics_from_json(const nlohmann::json& j) {
+  PhaseMetrics m;
+  m.name = j.value("name", "");
+  m.t_start = from(j, "t_start");
+  m.t_end = from(j, "t_end");
+  m.mu_hat = from(j, "mu_hat");
+  m.mu_true = from(j, "mu_true");
+  m.mu_peak = from(j, "mu_peak");
+  m.utilisation = from(j, "utilisation");
+  m.search_time_s = from(j, "search_time_s");
+  m.ripple_pp = from(j, "ripple_pp");
+  m.ripple_std = from(j, "ripple_std");
+  m.slip_mean = from(j, "slip_mean");
+  m.slip_max = from(j, "slip_max");
+  m.slip_peak = from(j, "slip_peak");
+  m.slip_error = from(j, "slip_error");
+  return m;
+}
+
+}  // namespace matbench::core

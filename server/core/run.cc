@@ -1,0 +1,334 @@
+#include "server/core/run.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "control/filters.h"
+#include "server/core/sim_rig.h"
+
+namespace matbench::core {
+
+const char* run_state_name(RunState s) {
+  switch (s) {
+    case RunState::idle: return "idle";
+    case RunState::arming: return "arming";
+    case RunState::running: return "running";
+    case RunState::stopping: return "stopping";
+    case RunState::completed: return "completed";
+    case RunState::aborted: return "aborted";
+    case RunState::faulted: return "faulted";
+  }
+  return "unknown";
+}
+
+const char* alarm_name(Alarm a) {
+  switch (a) {
+    case Alarm::none: return "none";
+    case Alarm::abort_requested: return "abort_requested";
+    case Alarm::estop: return "estop";
+    case Alarm::stale_feedback: return "stale_feedback";
+    case Alarm::non_finite: return "non_finite";
+    case Alarm::overspeed: return "overspeed";
+    case Alarm::overslip: return "overslip";
+    case Alarm::overtorque: return "overtorque";
+    case Alarm::drive_fault: return "drive_fault";
+    case Alarm::arming_timeout: return "arming_timeout";
+  }
+  return "unknown";
+}
+
+const ParamTable<SafetyConfig>& SafetyConfig::table() {
+  using C = SafetyConfig;
+  static const ParamTable<C> t({
+      {{"max_wheel_speed_rad_s", "rad/s", 130, 1, 500,
+        "wheel motor overspeed trip, about 2x the rated 604.8 rpm (63 rad/s)"},
+       &C::max_wheel_speed_rad_s},
+      {{"max_slip_mps", "m/s", 3.0, 0.1, 10, "slip-velocity trip: 3x the largest set point in use"},
+       &C::max_slip_mps},
+      {{"max_torque_Nm", "N*m", 28.1, 0.1, 100, "torque command trip: wheel motor rated torque"},
+       &C::max_torque_Nm},
+      {{"max_feedback_age_s", "s", 0.005, 0.0005, 1, "feedback older than 5 periods is stale: fault"},
+       &C::max_feedback_age_s},
+      {{"stop_ramp_Nm_per_s", "N*m/s", 20, 0.1, 1000, "torque ramp-down on stop or abort: 0.5 s from 10 N*m"},
+       &C::stop_ramp_Nm_per_s},
+      {{"arming_timeout_s", "s", 15, 0.1, 600, "the roller must reach its speed within this"},
+       &C::arming_timeout_s},
+  });
+  return t;
+}
+
+struct Run::Impl {
+  explicit Impl(const RunConfig& cfg, Rig& r)
+      : rig(r),
+        slip(make_slip_config(cfg), control::make_strategy(cfg.strategy, strategy_values(cfg), cfg.seed,
+                                                            cfg.extras)),
+        phases(cfg.sequence.phases()),
+        metrics(phases) {
+    metrics.reserve(static_cast<std::size_t>((cfg.sequence.duration_s + 1.0) / cfg.period_s) + 16);
+  }
+
+  static control::SlipControlConfig make_slip_config(const RunConfig& cfg) {
+    control::SlipControlConfig c;
+    for (const auto& [name, v] : cfg.params) c.set(name, v);
+    // The controller's nominal copies of the rig geometry (from the configured rig, not the
+    // plant's state) and the test's spring load.
+    c.r_W = cfg.rig.r_W;
+    c.Rg_W = cfg.rig.Rg_W;
+    c.r_R = cfg.rig.r_R;
+    c.Rg_R = cfg.rig.Rg_R;
+    c.torque_limit_Nm = std::min(cfg.rig.T_rated_W, cfg.safety.max_torque_Nm);
+    c.dob.r_W = cfg.rig.r_W;
+    c.dob.Rg_W = cfg.rig.Rg_W;
+    c.dob.normal_force_N = cfg.sequence.normal_force_N;
+    c.validate();
+    return c;
+  }
+
+  static control::ParamValues strategy_values(const RunConfig& cfg) {
+    control::ParamValues out;
+    control::SlipControlConfig probe;
+    for (const auto& [name, v] : cfg.params)
+      if (!probe.set(name, v)) out.emplace_back(name, v);
+    return out;
+  }
+
+  Rig& rig;
+  control::SlipController slip;
+  std::vector<Phase> phases;
+  MetricsRecorder metrics;
+
+  std::size_t next_step = 0;  // index of the next sequence step to apply
+  int phase = -1;
+  control::RateLimiter torque_ref;
+  double torque_target = 0, torque_rate = 5;
+  bool spray = false;
+  double roller_rpm = 60;
+  double arming_elapsed = 0, arming_settled = 0;
+  double stale_time = 0;
+  double activation_t = kNaN;
+  bool abort_req = false, estop_req = false;
+  Command cmd;
+};
+
+Run::Run(const RunConfig& cfg, Rig& rig) : cfg_(cfg) {
+  if (!(cfg_.period_s >= 1e-4 && cfg_.period_s <= 0.1)) {
+    throw ParamError("period_s", "period_s = " + format_number(cfg_.period_s) + " must be in [0.0001, 0.1] s");
+  }
+  cfg_.rig.validate();
+  SafetyConfig::table().validate(cfg_.safety, "safety.");
+  if (!rig.supports_scenarios()) {
+    for (std::size_t i = 0; i < cfg_.sequence.steps.size(); ++i)
+      if (std::holds_alternative<SetAdhesion>(cfg_.sequence.steps[i].action))
+        throw ParamError("sequence.steps[" + std::to_string(i) + "].action",
+                         "set_adhesion needs the simulated rig; this rig is '" + rig.kind() + "'");
+  }
+  try {
+    impl_ = std::make_unique<Impl>(cfg_, rig);
+  } catch (const ParamError& e) {
+    if (e.field() == "strategy") throw;
+    throw ParamError("params." + e.field(), std::string("params.") + e.what());
+  }
+  impl_->roller_rpm = cfg_.sequence.roller_speed_rpm;
+}
+
+Run::~Run() = default;
+
+void Run::request_abort() { impl_->abort_req = true; }
+void Run::request_estop() { impl_->estop_req = true; }
+
+const std::string& Run::phase() const {
+  static const std::string none;
+  return impl_->phase >= 0 ? impl_->phases[static_cast<std::size_t>(impl_->phase)].name : none;
+}
+
+double Run::slip_activation_time() const { return impl_->activation_t; }
+
+std::vector<PhaseMetrics> Run::metrics() const { return impl_->metrics.compute(impl_->activation_t); }
+
+const Sample& Run::step(double dt, StepEvents* events) {
+  Impl& m = *impl_;
+  StepEvents ev;
+  const RunState before = state_;
+  const int phase_before = m.phase;
+  if (!(dt > 0) || !std::isfinite(dt)) dt = cfg_.period_s;
+
+  // 1. read feedback
+  const Feedback fb = m.rig.read();
+
+  if (state_ == RunState::idle) {
+    // Arm: test conditions onto the rig, roller speed loop on, wheel drive enabled at zero torque.
+    if (m.rig.supports_scenarios()) {
+      m.rig.set_normal_force(cfg_.sequence.normal_force_N);
+      m.rig.set_adhesion(false, cfg_.sequence.dry);
+      m.rig.set_adhesion(true, cfg_.sequence.wet);
+    }
+    m.slip.reset();
+    state_ = RunState::arming;
+  }
+
+  // 2. sequence
+  if (state_ == RunState::arming) {
+    m.arming_elapsed += dt;
+    const double target = m.roller_rpm * 2 * M_PI / 60 * cfg_.rig.Rg_R;  // motor rad/s
+    const bool at_speed = fb.fresh && std::abs(fb.roller_speed_rad_s - target) <= 0.02 * std::max(target, 1.0);
+    m.arming_settled = at_speed ? m.arming_settled + dt : 0;
+    if (m.arming_settled >= 0.5) {
+      state_ = RunState::running;
+      t_ = 0;
+    } else if (m.arming_elapsed > cfg_.safety.arming_timeout_s) {
+      state_ = RunState::faulted;
+      alarm_ = Alarm::arming_timeout;
+    }
+  }
+  if (state_ == RunState::running) {
+    const auto& steps = cfg_.sequence.steps;
+    while (m.next_step < steps.size() && steps[m.next_step].at_s <= t_ + 1e-9) {
+      const Step& st = steps[m.next_step];
+      std::visit(
+          [&](const auto& a) {
+            using T = std::decay_t<decltype(a)>;
+            if constexpr (std::is_same_v<T, TorqueRamp>) {
+              m.torque_target = a.target_Nm;
+              m.torque_rate = a.rate_Nm_per_s;
+            } else if constexpr (std::is_same_v<T, Spray>) {
+              m.spray = a.on;
+            } else if constexpr (std::is_same_v<T, SetAdhesion>) {
+              m.rig.set_adhesion(a.wet, a.model);
+            } else {
+              m.roller_rpm = a.rpm;
+            }
+          },
+          st.action);
+      if (!st.phase.empty()) ++m.phase;
+      ++m.next_step;
+    }
+    if (m.abort_req) {
+      state_ = RunState::stopping;
+      alarm_ = Alarm::abort_requested;
+    } else if (t_ >= cfg_.sequence.duration_s - 1e-9) {
+      state_ = RunState::stopping;
+    }
+  }
+  if (state_ == RunState::arming && m.abort_req) {
+    state_ = RunState::aborted;
+    alarm_ = Alarm::abort_requested;
+  }
+  if (state_ == RunState::stopping) {
+    m.torque_target = 0;
+    m.torque_rate = cfg_.safety.stop_ramp_Nm_per_s;
+  }
+  if (m.estop_req && !is_final(state_)) {
+    state_ = RunState::aborted;
+    alarm_ = Alarm::estop;
+  }
+  const double t_ref = m.torque_ref.step(state_ == RunState::running || state_ == RunState::stopping
+                                             ? m.torque_target
+                                             : 0.0,
+                                         m.torque_rate, dt);
+
+  // 3. slip control and strategy
+  control::SlipControlInput ci;
+  ci.dt = dt;
+  ci.torque_ref = t_ref;
+  ci.wheel_speed_rad_s = fb.wheel_speed_rad_s;
+  ci.roller_speed_rad_s = fb.roller_speed_rad_s;
+  ci.torque_est = fb.wheel_torque_est_Nm;
+  const control::SlipControlOutput co = m.slip.step(ci);
+  if (co.active && state_ == RunState::running && !std::isfinite(m.activation_t)) m.activation_t = t_;
+
+  // 4. safety supervisor
+  if (!is_final(state_)) {
+    m.stale_time = fb.fresh ? 0 : m.stale_time + dt;
+    Alarm a = Alarm::none;
+    if (fb.drive_fault)
+      a = Alarm::drive_fault;
+    else if (m.stale_time > cfg_.safety.max_feedback_age_s || fb.age_s > cfg_.safety.max_feedback_age_s)
+      a = Alarm::stale_feedback;
+    else if (!std::isfinite(fb.wheel_speed_rad_s) || !std::isfinite(fb.roller_speed_rad_s) ||
+             !std::isfinite(fb.wheel_torque_est_Nm) || !std::isfinite(co.torque_cmd))
+      a = Alarm::non_finite;
+    else if (std::abs(fb.wheel_speed_rad_s) > cfg_.safety.max_wheel_speed_rad_s)
+      a = Alarm::overspeed;
+    else if (state_ != RunState::arming && std::abs(co.v_slip) > cfg_.safety.max_slip_mps)
+      a = Alarm::overslip;
+    else if (std::abs(co.torque_cmd) > cfg_.safety.max_torque_Nm + 1e-9)
+      a = Alarm::overtorque;
+    if (a != Alarm::none) {
+      state_ = RunState::faulted;
+      alarm_ = a;
+    }
+  }
+
+  // 5. write command
+  Command& c = m.cmd;
+  const bool live = state_ == RunState::arming || state_ == RunState::running || state_ == RunState::stopping;
+  c.wheel_enable = live;
+  c.wheel_torque_Nm = live && std::isfinite(co.torque_cmd) ? co.torque_cmd : 0.0;
+  c.roller_enable = true;
+  c.roller_speed_rpm = live ? m.roller_rpm : 0.0;
+  c.spray_on = live && m.spray;
+  if (state_ == RunState::stopping && std::abs(t_ref) < 1e-9 && std::abs(c.wheel_torque_Nm) < 1e-9) {
+    // Torque is down: disable the wheel drive and finish.
+    state_ = alarm_ == Alarm::abort_requested ? RunState::aborted : RunState::completed;
+    c.wheel_enable = false;
+    c.roller_speed_rpm = 0;
+    c.spray_on = false;
+  }
+  if (is_final(state_)) {
+    m.rig.safe_stop();
+    c.wheel_enable = false;
+    c.wheel_torque_Nm = 0;
+  }
+  m.rig.write(c);
+
+  // 6. publish
+  Sample& s = last_;
+  s.t = t_;
+  s.state = static_cast<double>(state_);
+  s.phase = m.phase;
+  s.torque_ref = t_ref;
+  s.torque_cmd = c.wheel_torque_Nm;
+  s.torque_est = fb.wheel_torque_est_Nm;
+  s.v_wheel = co.v_wheel;
+  s.v_roller = co.v_roller;
+  s.v_slip_ref = co.v_slip_ref;
+  s.v_slip = co.v_slip;
+  s.mu_hat = co.mu_hat;
+  s.mu_true = fb.mu_true;
+  s.mu_peak = fb.mu_peak;
+  s.v_peak = fb.v_peak;
+  s.wetness = fb.wetness;
+  s.slip_active = co.active ? 1.0 : 0.0;
+  if (before == RunState::running || before == RunState::stopping) m.metrics.push(s);
+
+  // The period elapses on the rig (the simulation integrates; hardware gets its SYNC).
+  m.rig.sync(dt);
+  if (before == RunState::running || before == RunState::stopping || state_ == RunState::running) t_ += dt;
+
+  ev.state_changed = state_ != before;
+  ev.phase_changed = m.phase != phase_before;
+  ev.alarm = ev.state_changed && (state_ == RunState::faulted || state_ == RunState::aborted) ? alarm_ : Alarm::none;
+  if (events) *events = ev;
+  return s;
+}
+
+RunResult run_simulated(const RunConfig& cfg, const std::function<void(const Sample&)>& on_sample) {
+  SimRig rig(cfg.rig, cfg.seed);
+  Run run(cfg, rig);
+  RunResult r{};
+  // Bounded: the sequence plus arming and stopping can never take longer than this.
+  const double limit_s = cfg.sequence.duration_s + cfg.safety.arming_timeout_s + 60.0;
+  const auto max_steps = static_cast<std::size_t>(limit_s / cfg.period_s);
+  for (std::size_t k = 0; k < max_steps && !run.finished(); ++k) {
+    const Sample& s = run.step(cfg.period_s);
+    if (static_cast<RunState>(static_cast<int>(s.state)) == RunState::arming) continue;
+    ++r.samples;
+    if (on_sample) on_sample(s);
+  }
+  r.state = run.state();
+  r.alarm = run.alarm();
+  r.phases = run.metrics();
+  return r;
+}
+
+}  // namespace matbench::core

@@ -1,0 +1,254 @@
+#include "server/cli/cli.h"
+
+#include <boost/program_options.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <sstream>
+
+#include "server/core/compare.h"
+#include "server/core/run.h"
+
+namespace po = boost::program_options;
+using nlohmann::json;
+
+namespace matbench::cli {
+namespace {
+
+//! "name=value" -> (name, value); throws ParamError naming the option.
+std::pair<std::string, double> parse_set(const std::string& s) {
+  const auto eq = s.find('=');
+  if (eq == std::string::npos || eq == 0)
+    throw ParamError("--set", "--set '" + s + "': expected name=value");
+  const std::string name = s.substr(0, eq), val = s.substr(eq + 1);
+  std::size_t used = 0;
+  double v = 0;
+  try {
+    v = std::stod(val, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != val.size() || val.empty())
+    throw ParamError("params." + name, "--set " + name + ": '" + val + "' is not a number");
+  return {name, v};
+}
+
+json read_json_file(const std::string& path, const std::string& what) {
+  std::ifstream f(path);
+  if (!f) throw ParamError(what, what + ": cannot read '" + path + "'");
+  try {
+    return json::parse(f);
+  } catch (const json::parse_error& e) {
+    throw ParamError(what, what + " '" + path + "': " + e.what());
+  }
+}
+
+//! The options `run` and `compare` share.
+void add_common(po::options_description& d) {
+  d.add_options()("help,h", "show this help")(
+      "set", po::value<std::vector<std::string>>()->composing(),
+      "name=value: override a strategy or slip-block parameter (repeatable; see the schema)")(
+      "sequence", po::value<std::string>()->default_value("paper-dry-wet"),
+      "paper-dry-wet | paper-sim | FILE (sequence JSON)")(
+      "rig", po::value<std::string>(), "FILE: JSON object of simulated-rig overrides, e.g. {\"J_W\":0.0021}")(
+      "seed", po::value<long long>()->default_value(1), "random seed (sensor noise, PSO)")(
+      "json", po::bool_switch(), "print one JSON object instead of the table");
+}
+
+core::RunConfig build_config(const po::variables_map& vm, const std::string& strategy) {
+  json j = {{"strategy", strategy}, {"seed", vm["seed"].as<long long>()}};
+  if (vm["seed"].as<long long>() < 0) throw ParamError("--seed", "--seed must be >= 0");
+  json params = json::object();
+  if (vm.count("set"))
+    for (const auto& s : vm["set"].as<std::vector<std::string>>()) {
+      const auto [n, v] = parse_set(s);
+      params[n] = v;
+    }
+  j["params"] = params;
+  const std::string seq = vm["sequence"].as<std::string>();
+  bool builtin = false;
+  for (const auto& n : core::builtin_sequence_names()) builtin = builtin || n == seq;
+  if (builtin) {
+    j["sequence"] = seq;
+  } else {
+    // Validate a file's sequence with file-relative field names.
+    j["sequence"] = core::to_json(core::load_sequence(seq));
+  }
+  if (vm.count("rig")) j["rig"] = read_json_file(vm["rig"].as<std::string>(), "--rig");
+  return core::run_config_from_json(j);
+}
+
+std::string fmt(double v, const char* f = "%.3f") {
+  if (!std::isfinite(v)) return "-";
+  char b[32];
+  std::snprintf(b, sizeof b, f, v);
+  return b;
+}
+
+void print_table(std::ostream& os, const std::vector<core::PhaseMetrics>& phases) {
+  char line[256];
+  std::snprintf(line, sizeof line, "%-8s %7s %7s %7s %6s %8s %8s %8s %7s %7s %7s\n", "phase", "mu_hat",
+                "mu_true", "mu_peak", "util", "search_s", "ripplepp", "ripplesd", "slip", "slipmax",
+                "v_peak");
+  os << line;
+  for (const auto& m : phases) {
+    std::snprintf(line, sizeof line, "%-8s %7s %7s %7s %6s %8s %8s %8s %7s %7s %7s\n", m.name.c_str(),
+                  fmt(m.mu_hat).c_str(), fmt(m.mu_true).c_str(), fmt(m.mu_peak).c_str(),
+                  fmt(100 * m.utilisation, "%.1f%%").c_str(), fmt(m.search_time_s, "%.2f").c_str(),
+                  fmt(m.ripple_pp).c_str(), fmt(m.ripple_std, "%.4f").c_str(), fmt(m.slip_mean).c_str(),
+                  fmt(m.slip_max).c_str(), fmt(m.slip_peak).c_str());
+    os << line;
+  }
+}
+
+json phases_json(const std::vector<core::PhaseMetrics>& phases) {
+  json a = json::array();
+  for (const auto& m : phases) a.push_back(core::to_json(m));
+  return a;
+}
+
+int usage_error(const std::string& msg, const char* cmd) {
+  std::cerr << "matbench " << cmd << ": " << msg << "\n(see 'matbench " << cmd << " --help')\n";
+  return 2;
+}
+
+}  // namespace
+
+int run_main(int argc, char** argv) {
+  po::options_description d(
+      "Usage: matbench run --strategy ID [options]\n"
+      "Runs one test sequence on the simulated rig as fast as the CPU allows and prints its\n"
+      "metrics per phase.\n\nOptions");
+  d.add_options()("strategy", po::value<std::string>()->default_value("constant"),
+                  "slip-velocity mode: constant | po | sg | flc | pso")(
+      "csv", po::value<std::string>(), "FILE: write every control-period sample as CSV");
+  add_common(d);
+  po::variables_map vm;
+  try {
+    po::store(po::command_line_parser(argc, argv).options(d).run(), vm);
+    po::notify(vm);
+  } catch (const po::error& e) {
+    return usage_error(e.what(), "run");
+  }
+  if (vm.count("help")) {
+    std::cout << d << "\nParameters (--set name=value) of each strategy: GET /api/v1/strategies or "
+                      "docs/strategies.md.\n";
+    return 0;
+  }
+  try {
+    core::RunConfig cfg = build_config(vm, vm["strategy"].as<std::string>());
+    std::ofstream csv;
+    std::string buf;
+    if (vm.count("csv")) {
+      csv.open(vm["csv"].as<std::string>());
+      if (!csv) return usage_error("--csv: cannot write '" + vm["csv"].as<std::string>() + "'", "run");
+      csv << core::csv_header();
+    }
+    const auto result = core::run_simulated(cfg, [&](const core::Sample& s) {
+      if (!csv.is_open()) return;
+      core::append_csv_row(buf, s);
+      if (buf.size() > (1 << 16)) {
+        csv << buf;
+        buf.clear();
+      }
+    });
+    if (csv.is_open()) csv << buf;
+    if (vm["json"].as<bool>()) {
+      json out = {{"strategy", cfg.strategy},
+                  {"sequence", cfg.sequence.name},
+                  {"seed", cfg.seed},
+                  {"status", core::run_state_name(result.state)},
+                  {"alarm", core::alarm_name(result.alarm)},
+                  {"samples", result.samples},
+                  {"phases", phases_json(result.phases)}};
+      std::cout << out.dump(2) << "\n";
+    } else {
+      std::cout << "strategy " << cfg.strategy << ", sequence " << cfg.sequence.name << ", seed " << cfg.seed
+                << ": " << core::run_state_name(result.state);
+      if (result.alarm != core::Alarm::none) std::cout << " (" << core::alarm_name(result.alarm) << ")";
+      std::cout << ", " << result.samples << " samples\n";
+      print_table(std::cout, result.phases);
+    }
+    return result.state == core::RunState::completed ? 0 : 3;
+  } catch (const ParamError& e) {
+    return usage_error(e.what(), "run");
+  } catch (const std::exception& e) {
+    std::cerr << "matbench run: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+int compare_main(int argc, char** argv) {
+  po::options_description d(
+      "Usage: matbench compare [options]\n"
+      "Runs every strategy on the same sequence on the simulated rig, in parallel over the\n"
+      "cores, and prints the comparison per phase.\n\nOptions");
+  d.add_options()("strategies", po::value<std::string>(), "a,b,...: strategy ids (default: all)")(
+      "seeds", po::value<int>()->default_value(1), "K: repeat over seeds seed..seed+K-1, report mean and spread")(
+      "threads", po::value<int>()->default_value(0), "worker threads (0 = one per core)")(
+      "csv-dir", po::value<std::string>(), "DIR: write each strategy's samples (first seed) as DIR/<id>.csv");
+  add_common(d);
+  po::variables_map vm;
+  try {
+    po::store(po::command_line_parser(argc, argv).options(d).run(), vm);
+    po::notify(vm);
+  } catch (const po::error& e) {
+    return usage_error(e.what(), "compare");
+  }
+  if (vm.count("help")) {
+    std::cout << d;
+    return 0;
+  }
+  try {
+    core::CompareRequest req;
+    req.base = build_config(vm, "constant");
+    req.seeds = vm["seeds"].as<int>();
+    req.threads = vm["threads"].as<int>();
+    if (req.seeds < 1 || req.seeds > 1000) return usage_error("--seeds must be in [1, 1000]", "compare");
+    if (vm.count("strategies")) {
+      std::stringstream ss(vm["strategies"].as<std::string>());
+      for (std::string id; std::getline(ss, id, ',');) {
+        if (!control::find_strategy(id)) return usage_error("--strategies: unknown strategy '" + id + "'", "compare");
+        req.strategies.push_back(id);
+      }
+    }
+    const json out = core::compare(req);
+    if (vm.count("csv-dir")) {
+      const std::filesystem::path dir = vm["csv-dir"].as<std::string>();
+      std::filesystem::create_directories(dir);
+      for (const auto& r : out["results"]) {
+        core::RunConfig c = req.base;
+        c.strategy = r["strategy"].get<std::string>();
+        std::ofstream f(dir / (c.strategy + ".csv"));
+        if (!f) return usage_error("--csv-dir: cannot write in '" + dir.string() + "'", "compare");
+        f << core::csv_header();
+        std::string buf;
+        core::run_simulated(c, [&](const core::Sample& s) { core::append_csv_row(buf, s); });
+        f << buf;
+      }
+    }
+    if (vm["json"].as<bool>()) {
+      std::cout << out.dump(2) << "\n";
+      return 0;
+    }
+    std::cout << "sequence " << out["sequence"].get<std::string>() << ", " << req.seeds << " seed(s) from "
+              << req.base.seed << "\n";
+    for (const auto& r : out["results"]) {
+      std::cout << "\n" << r["strategy"].get<std::string>() << ":\n";
+      std::vector<core::PhaseMetrics> ph;
+      for (const auto& p : r["phases"]) ph.push_back(core::phase_metrics_from_json(p));
+      print_table(std::cout, ph);
+    }
+    return 0;
+  } catch (const ParamError& e) {
+    return usage_error(e.what(), "compare");
+  } catch (const std::exception& e) {
+    std::cerr << "matbench compare: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+}  // namespace matbench::cli

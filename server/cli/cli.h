@@ -1,0 +1,6 @@
+#pragma once
+// `matbench run` and `matbench compare`: the headless front-ends of the core.
+namespace matbench::cli {
+int run_main(int argc, char** argv);      //!< argv[0] is "run"
+int compare_main(int argc, char** argv);  //!< argv[0] is "compare"
+}  // namespace matbench::cli

@@ -1,0 +1,104 @@
+// REST/CLI JSON -> RunConfig, validated before anything moves.
+#include <limits>
+
+#include "server/core/run.h"
+
+namespace matbench::core {
+
+using nlohmann::json;
+
+void apply_rig_overrides(plant::RigConfig& cfg, const json& j) {
+  if (!j.is_object()) throw ParamError("rig", "rig: must be an object of {\"name\": value} overrides");
+  const auto& table = plant::RigConfig::table();
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    if (it.key() == "kind") {
+      if (!it->is_string() || it->get<std::string>() != "sim")
+        throw ParamError("rig.kind", "rig.kind: only \"sim\" can be configured here");
+      continue;
+    }
+    if (!it->is_number())
+      throw ParamError("rig." + it.key(), "rig." + it.key() + ": must be a number, got " + it->dump());
+    table.set(cfg, it.key(), it->get<double>(), "rig.");
+  }
+  cfg.validate();
+}
+
+RunConfig run_config_from_json(const json& j) {
+  if (!j.is_object()) throw ParamError("body", "body: must be a JSON object");
+  RunConfig c;
+  if (j.contains("strategy")) {
+    if (!j["strategy"].is_string()) throw ParamError("strategy", "strategy: must be a string");
+    c.strategy = j["strategy"].get<std::string>();
+  }
+  if (!control::find_strategy(c.strategy)) {
+    std::string known;
+    for (const auto& s : control::strategies()) known += (known.empty() ? "" : ", ") + s.id;
+    throw ParamError("strategy", "strategy: unknown strategy '" + c.strategy + "' (known: " + known + ")");
+  }
+  if (j.contains("params")) {
+    const json& p = j["params"];
+    if (!p.is_object()) throw ParamError("params", "params: must be an object of {\"name\": number}");
+    for (auto it = p.begin(); it != p.end(); ++it) {
+      if (!it->is_number())
+        throw ParamError("params." + it.key(), "params." + it.key() + ": must be a number, got " + it->dump());
+      c.params.emplace_back(it.key(), it->get<double>());
+    }
+  }
+  if (!j.contains("sequence")) {
+    c.sequence = builtin_sequence("paper-dry-wet");
+  } else if (j["sequence"].is_string()) {
+    c.sequence = builtin_sequence(j["sequence"].get<std::string>());
+  } else if (j["sequence"].is_object()) {
+    try {
+      c.sequence = parse_sequence(j["sequence"]);
+    } catch (const ParamError& e) {
+      throw ParamError("sequence." + e.field(), std::string("sequence.") + e.what());
+    }
+  } else {
+    throw ParamError("sequence", "sequence: must be a built-in name or a sequence object");
+  }
+  if (j.contains("rig") && !j["rig"].is_null()) apply_rig_overrides(c.rig, j["rig"]);
+  if (j.contains("seed")) {
+    const json& s = j["seed"];
+    if (!s.is_number_integer() || s.get<long long>() < 0)
+      throw ParamError("seed", "seed: must be a non-negative integer, got " + s.dump());
+    c.seed = s.get<std::uint64_t>();
+  }
+  if (j.contains("period_s")) {
+    if (!j["period_s"].is_number()) throw ParamError("period_s", "period_s: must be a number");
+    c.period_s = j["period_s"].get<double>();
+  }
+  // Build once to validate the strategy and slip-block parameters (names and ranges) now.
+  {
+    struct NullRig final : Rig {
+      std::string kind() const override { return "sim"; }
+      Feedback read() override { return {}; }
+      void write(const Command&) override {}
+      void sync(double) override {}
+      void safe_stop() override {}
+      bool set_adhesion(bool, const plant::AdhesionSpec&) override { return true; }
+      bool set_normal_force(double) override { return true; }
+      bool supports_scenarios() const override { return true; }
+    } null_rig;
+    Run probe(c, null_rig);
+  }
+  return c;
+}
+
+json to_json(const RunConfig& c) {
+  json params = json::object();
+  // Effective values: the block's and the strategy's schema defaults with overrides applied.
+  control::SlipControlConfig block;
+  for (const auto& [n, v] : control::SlipControlConfig::table().values(block)) params[n] = v;
+  for (const auto& [n, v] : control::DisturbanceObserverConfig::table().values(block.dob)) params[n] = v;
+  if (const auto* info = control::find_strategy(c.strategy))
+    for (const auto& p : info->params) params[std::string(p.name)] = p.default_value;
+  for (const auto& [n, v] : c.params) params[n] = v;
+  json rig = json::object();
+  rig["kind"] = "sim";
+  for (const auto& [n, v] : plant::RigConfig::table().values(c.rig)) rig[n] = v;
+  return {{"strategy", c.strategy}, {"params", params},  {"sequence", to_json(c.sequence)},
+          {"rig", rig},             {"seed", c.seed},    {"period_s", c.period_s}};
+}
+
+}  // namespace matbench::core

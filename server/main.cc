@@ -1,0 +1,44 @@
+// matbench: operator console and control server for the MAT roller rig.
+#include <cstring>
+#include <iostream>
+#include <string>
+
+#include "server/cli/cli.h"
+
+#ifdef MATBENCH_HAVE_HTTP
+#include "server/http/serve.h"
+#endif
+
+namespace {
+const char* kUsage =
+    "Usage: matbench <command> [options]\n"
+    "Commands:\n"
+    "  serve     host the control loop and the browser console (HTTP/WebSocket, REST)\n"
+    "  run       run one test sequence on the simulated rig, print its metrics\n"
+    "  compare   run every strategy on the same sequence, print the comparison\n"
+    "Run 'matbench <command> --help' for a command's options.\n";
+}
+
+int main(int argc, char** argv) {
+  if (argc < 2 || !std::strcmp(argv[1], "--help") || !std::strcmp(argv[1], "-h") || !std::strcmp(argv[1], "help")) {
+    std::cout << kUsage;
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  if (cmd == "--version") {
+    std::cout << "matbench " << MATBENCH_VERSION << "\n";
+    return 0;
+  }
+  if (cmd == "run") return matbench::cli::run_main(argc - 1, argv + 1);
+  if (cmd == "compare") return matbench::cli::compare_main(argc - 1, argv + 1);
+#ifdef MATBENCH_HAVE_HTTP
+  if (cmd == "serve") return matbench::serve_main(argc - 1, argv + 1);
+#else
+  if (cmd == "serve") {
+    std::cerr << "matbench serve: this build has no HTTP server\n";
+    return 1;
+  }
+#endif
+  std::cerr << "matbench: unknown command '" << cmd << "'\n" << kUsage;
+  return 2;
+}

@@ -1,0 +1,9 @@
+add_executable(core_tests
+  slip_controller_test.cc
+  sequence_test.cc
+  metrics_test.cc
+  run_test.cc
+  constant_slip_e2e_test.cc
+)
+target_link_libraries(core_tests PRIVATE matbench::core GTest::gtest_main matbench::warnings)
+gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,229 @@
+// The run's state machine and safety paths, against a scripted fake rig.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "server/core/run.h"
+
+using namespace matbench;
+using namespace matbench::core;
+using nlohmann::json;
+
+namespace {
+
+//! A rig whose feedback the test scripts: the roller at the commanded speed, the wheel rolling
+//! without slip, the torque estimate equal to the last command.
+class FakeRig final : public Rig {
+ public:
+  std::string kind() const override { return "fake"; }
+  Feedback read() override {
+    Feedback fb;
+    fb.fresh = fresh;
+    fb.wheel_enabled = cmd.wheel_enable;
+    fb.roller_enabled = cmd.roller_enable;
+    const double v_r = cmd.roller_speed_rpm * 2 * M_PI / 60 * 0.25;
+    fb.roller_speed_rad_s = v_r * (192.0 / 26.0) / 0.25;
+    fb.wheel_speed_rad_s = (v_r + extra_slip) * 3.75 / 0.125;
+    fb.wheel_torque_est_Nm = nan_torque ? NAN : cmd.wheel_torque_Nm;
+    fb.mu_true = fb.mu_peak = fb.v_peak = fb.wetness = NAN;
+    return fb;
+  }
+  void write(const Command& c) override { cmd = c; }
+  void sync(double) override {}
+  void safe_stop() override { safe_stops++; }
+  bool set_adhesion(bool, const plant::AdhesionSpec&) override { return false; }
+  bool set_normal_force(double) override { return false; }
+  bool supports_scenarios() const override { return false; }
+
+  Command cmd;
+  bool fresh = true, nan_torque = false;
+  double extra_slip = 0;
+  int safe_stops = 0;
+};
+
+RunConfig short_config() {
+  json seq = {{"name", "short"},
+              {"duration_s", 3.0},
+              {"normal_force_N", 450},
+              {"roller_speed_rpm", 60},
+              {"adhesion",
+               {{"dry", {{"model", "double_exponential"}, {"a", 0.264}, {"b", 16.901}, {"c", 0.6511}}},
+                {"wet", {{"model", "double_exponential"}, {"a", 1.083}, {"b", 5.951}, {"c", 0.4465}}}}},
+              {"steps",
+               {{{"at_s", 0.5}, {"action", "torque_ramp"}, {"target_Nm", 4}, {"rate_Nm_per_s", 10},
+                 {"phase", "load"}}}}};
+  RunConfig c;
+  c.sequence = parse_sequence(seq);
+  return c;
+}
+
+std::vector<RunState> states_of(core::Run& run, int steps, FakeRig&) {
+  std::vector<RunState> seen;
+  for (int k = 0; k < steps && !run.finished(); ++k) {
+    run.step(1e-3);
+    if (seen.empty() || seen.back() != run.state()) seen.push_back(run.state());
+  }
+  return seen;
+}
+
+}  // namespace
+
+TEST(Run, GoesFromArmingThroughRunningAndStoppingToCompleted) {
+  FakeRig rig;
+  core::Run run(short_config(), rig);
+  EXPECT_EQ(run.state(), RunState::idle);
+  const auto seen = states_of(run, 10000, rig);
+  const std::vector<RunState> expected = {RunState::arming, RunState::running, RunState::stopping,
+                                          RunState::completed};
+  EXPECT_EQ(seen, expected);
+  EXPECT_FALSE(rig.cmd.wheel_enable);
+  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+  EXPECT_EQ(run.alarm(), Alarm::none);
+}
+
+TEST(Run, TheTorqueReferenceFollowsTheSequenceRamp) {
+  FakeRig rig;
+  core::Run run(short_config(), rig);
+  while (run.state() != RunState::running) run.step(1e-3);
+  // ramp starts at 0.5 s at 10 N*m/s: at t = 0.8 s the reference is 3 N*m (+- one period)
+  while (run.t() < 0.8 - 1e-9) run.step(1e-3);
+  const Sample& s = run.step(1e-3);
+  EXPECT_NEAR(s.torque_ref, 3.0, 0.011);
+  EXPECT_EQ(s.phase, 0);
+}
+
+TEST(Run, AbortRampsTheTorqueToZeroThenDisablesTheWheelDrive) {
+  FakeRig rig;
+  RunConfig cfg = short_config();
+  core::Run run(cfg, rig);
+  while (run.t() < 1.0) run.step(1e-3);  // reference 4 N*m reached at 0.9 s
+  ASSERT_NEAR(rig.cmd.wheel_torque_Nm, 4.0, 1e-9);
+  run.request_abort();
+  run.step(1e-3);
+  EXPECT_EQ(run.state(), RunState::stopping);
+  EXPECT_TRUE(rig.cmd.wheel_enable);
+  EXPECT_LT(rig.cmd.wheel_torque_Nm, 4.0);
+  int k = 0;
+  while (!run.finished() && k++ < 1000) run.step(1e-3);
+  EXPECT_EQ(run.state(), RunState::aborted);
+  EXPECT_EQ(run.alarm(), Alarm::abort_requested);
+  EXPECT_FALSE(rig.cmd.wheel_enable);
+  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+  // 4 N*m at the 20 N*m/s stop ramp takes 0.2 s
+  EXPECT_NEAR(k * 1e-3, 0.2, 0.005);
+}
+
+TEST(Run, EmergencyStopCutsTorqueAtOnce) {
+  FakeRig rig;
+  core::Run run(short_config(), rig);
+  while (run.t() < 1.0) run.step(1e-3);
+  run.request_estop();
+  run.step(1e-3);
+  EXPECT_EQ(run.state(), RunState::aborted);
+  EXPECT_EQ(run.alarm(), Alarm::estop);
+  EXPECT_FALSE(rig.cmd.wheel_enable);
+  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+  EXPECT_GE(rig.safe_stops, 1);
+}
+
+TEST(Run, StaleFeedbackFaultsTheRunWithTorqueZero) {
+  FakeRig rig;
+  core::Run run(short_config(), rig);
+  while (run.t() < 1.0) run.step(1e-3);
+  rig.fresh = false;
+  int k = 0;
+  while (!run.finished() && k++ < 100) run.step(1e-3);
+  EXPECT_EQ(run.state(), RunState::faulted);
+  EXPECT_EQ(run.alarm(), Alarm::stale_feedback);
+  EXPECT_LE(k, 7) << "5 ms max_feedback_age_s at 1 ms periods";
+  EXPECT_FALSE(rig.cmd.wheel_enable);
+  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+}
+
+TEST(Run, NonFiniteFeedbackFaultsTheRunAndNoNanReachesTheDrive) {
+  FakeRig rig;
+  core::Run run(short_config(), rig);
+  while (run.t() < 1.0) run.step(1e-3);
+  rig.nan_torque = true;
+  run.step(1e-3);
+  EXPECT_EQ(run.state(), RunState::faulted);
+  EXPECT_EQ(run.alarm(), Alarm::non_finite);
+  EXPECT_TRUE(std::isfinite(rig.cmd.wheel_torque_Nm));
+  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+}
+
+TEST(Run, ExcessiveSlipFaultsTheRun) {
+  FakeRig rig;
+  RunConfig cfg = short_config();
+  cfg.safety.max_wheel_speed_rad_s = 400;  // so the slip trip, not overspeed, fires
+  core::Run run(cfg, rig);
+  while (run.t() < 1.0) run.step(1e-3);
+  rig.extra_slip = 3.5;  // above the 3 m/s trip
+  run.step(1e-3);
+  EXPECT_EQ(run.state(), RunState::faulted);
+  EXPECT_EQ(run.alarm(), Alarm::overslip);
+  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+}
+
+TEST(Run, ArmingTimesOutWhenTheRollerNeverReachesSpeed) {
+  class DeadRoller final : public Rig {
+   public:
+    std::string kind() const override { return "fake"; }
+    Feedback read() override {
+      Feedback f;
+      f.fresh = true;
+      f.mu_true = f.mu_peak = f.v_peak = f.wetness = NAN;
+      return f;
+    }
+    void write(const Command& c) override { cmd = c; }
+    void sync(double) override {}
+    void safe_stop() override {}
+    bool set_adhesion(bool, const plant::AdhesionSpec&) override { return false; }
+    bool set_normal_force(double) override { return false; }
+    bool supports_scenarios() const override { return false; }
+    Command cmd;
+  } rig;
+  RunConfig cfg = short_config();
+  cfg.safety.arming_timeout_s = 1.0;
+  core::Run run(cfg, rig);
+  int k = 0;
+  while (!run.finished() && k++ < 5000) run.step(1e-3);
+  EXPECT_EQ(run.state(), RunState::faulted);
+  EXPECT_EQ(run.alarm(), Alarm::arming_timeout);
+  EXPECT_NEAR(k * 1e-3, 1.0, 0.01);
+}
+
+TEST(Run, RejectsSetAdhesionOnARigWithoutScenarios) {
+  FakeRig rig;
+  RunConfig cfg;
+  cfg.sequence = builtin_sequence("paper-sim");
+  try {
+    core::Run run(cfg, rig);
+    FAIL();
+  } catch (const ParamError& e) {
+    EXPECT_EQ(e.field(), "sequence.steps[1].action");
+  }
+}
+
+TEST(RunConfig, ParsesARestBodyAndNamesTheFieldOfEveryBadValue) {
+  const auto field = [](const json& j) {
+    try {
+      run_config_from_json(j);
+    } catch (const ParamError& e) {
+      return e.field();
+    }
+    return std::string("accepted");
+  };
+  EXPECT_EQ(field({{"strategy", "constant"}, {"params", {{"v_slip_ref", 0.8}}}, {"seed", 3}}), "accepted");
+  EXPECT_EQ(field({{"strategy", "warp"}}), "strategy");
+  EXPECT_EQ(field({{"strategy", "constant"}, {"params", {{"v_slip_ref", 9.0}}}}), "params.v_slip_ref");
+  EXPECT_EQ(field({{"strategy", "constant"}, {"params", {{"bogus", 1.0}}}}), "params.bogus");
+  EXPECT_EQ(field({{"strategy", "constant"}, {"params", {{"kp", -1.0}}}}), "params.kp");
+  EXPECT_EQ(field({{"strategy", "constant"}, {"sequence", "nope"}}), "sequence");
+  EXPECT_EQ(field({{"strategy", "constant"}, {"rig", {{"J_W", -1.0}}}}), "rig.J_W");
+  EXPECT_EQ(field({{"strategy", "constant"}, {"rig", {{"warp", 1.0}}}}), "rig.warp");
+  EXPECT_EQ(field({{"strategy", "constant"}, {"seed", -2}}), "seed");
+  json seq = to_json(builtin_sequence("paper-dry-wet"));
+  seq["duration_s"] = 0;
+  EXPECT_EQ(field({{"strategy", "constant"}, {"sequence", seq}}), "sequence.duration_s");
+}
