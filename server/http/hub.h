@@ -1,0 +1,97 @@
+#pragma once
+// The live-stream hub: receives every published sample and event from the runner's publisher
+// thread, decimates samples into min/max buckets (peaks survive), and every 20 ms (so <= 50
+// messages/s per client) broadcasts one shared const payload to every client's OWN bounded
+// queue. Broadcast copies the weak pointers under the lock, unlocks, then sends.
+//
+// Samples message (JSON text), bucket k of channel c (channel order of the hello):
+//   {"dropped": N, "type":"samples", "run": id, "n": K, "bucket_samples": D,
+//    "t": [t_0 .. t_K-1], "t0": t_0, "pub_ns": [oldest, newest],
+//    "columns": {"min": [[c0 b0 .. bK-1], ...], "max": [[...], ...]}}
+//   t_k: time of the first sample of bucket k [s]; pub_ns: CLOCK_MONOTONIC [ns] at which the
+//   oldest/newest sample of the message left the control loop; "dropped": samples this client
+//   has lost so far (cumulative) because its queue was full. NaN is null.
+// Events: {"type":"event","event":"state"|"phase"|"alarm"|"run_end","run":id,"t":..,...}
+//   never dropped; a client whose event queue exceeds its bound is disconnected.
+#include <nlohmann/json.hpp>
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "server/core/sample.h"
+#include "server/runtime/runner.h"
+
+namespace matbench::http {
+
+//! One live client as the hub sees it (implemented by the WebSocket session).
+class LiveClient {
+ public:
+  virtual ~LiveClient() = default;
+  //! Thread-safe, non-blocking: queues the payload on the client's own bounded queue.
+  //! `samples` > 0 marks a droppable samples message carrying that many raw samples.
+  virtual void send(std::shared_ptr<const std::string> payload, std::uint32_t samples) = 0;
+  //! Thread-safe: starts a close.
+  virtual void close() = 0;
+};
+
+struct HubOptions {
+  int bucket_samples = 10;               //!< raw samples per min/max bucket
+  int flush_ms = 20;                     //!< one samples message per client at most this often
+  std::size_t max_queued_samples = 4;    //!< samples messages a client may have queued
+  std::size_t max_queued_events = 256;   //!< events a client may have queued, else disconnected
+};
+
+class LiveHub : public runtime::LiveListener {
+ public:
+  explicit LiveHub(HubOptions opts = {}, std::string version = "0.1.0");
+  const HubOptions& options() const { return opts_; }
+
+  void join(std::uint64_t id, const std::shared_ptr<LiveClient>& c);
+  void leave(std::uint64_t id);
+  std::uint64_t next_session_id() { return ++next_id_; }
+  //! The hello message of a new session.
+  std::string hello(std::uint64_t session, const nlohmann::json& run) const;
+  //! {"clients", "samples_dropped", "disconnected_slow", "messages_sent"}
+  nlohmann::json status() const;
+  void close_all();
+
+  // Counters the sessions update.
+  void count_dropped(std::uint64_t n) { samples_dropped_ += n; }
+  void count_slow_disconnect() { ++slow_disconnects_; }
+
+  // runtime::LiveListener (publisher thread)
+  void on_samples(std::span<const runtime::LiveSample> batch) override;
+  void on_event(const nlohmann::json& event) override;
+  void on_tick(std::int64_t now_ns) override;
+
+ private:
+  void close_bucket();
+  void flush(bool include_partial);
+  void broadcast(std::shared_ptr<const std::string> payload, std::uint32_t samples);
+
+  HubOptions opts_;
+  std::string version_;
+  mutable std::mutex m_;
+  std::unordered_map<std::uint64_t, std::weak_ptr<LiveClient>> clients_;  // guarded by m_
+  std::atomic<std::uint64_t> next_id_{0};
+  std::atomic<std::uint64_t> samples_dropped_{0}, slow_disconnects_{0}, messages_{0};
+
+  // Decimation state (publisher thread only).
+  static constexpr std::size_t kC = core::kChannelCount;
+  std::array<double, kC> cur_min_{}, cur_max_{};
+  int cur_n_ = 0;
+  double cur_t_ = 0;
+  std::int64_t run_id_ = 0;
+  std::vector<double> b_t_, b_min_, b_max_;  // closed buckets: t, then kC values each
+  std::uint32_t batch_samples_ = 0;
+  std::int64_t pub_first_ = 0, pub_last_ = 0, last_flush_ns_ = 0;
+  std::string scratch_;
+};
+
+}  // namespace matbench::http

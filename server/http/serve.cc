@@ -1,0 +1,213 @@
+#include "server/http/serve.h"
+
+#include <boost/asio/ip/address.hpp>
+#include <boost/asio/signal_set.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/thread_pool.hpp>
+
+#include <csignal>
+#include <filesystem>
+#include <iostream>
+#include <optional>
+#include <string>
+#include <thread>
+
+#include "db/run_store.h"
+#include "server/core/run.h"
+#include "server/core/sim_rig.h"
+#include "server/http/api.h"
+#include "server/http/http_server.h"
+#include "server/http/hub.h"
+#include "server/runtime/runner.h"
+
+#ifndef MATBENCH_DEFAULT_WEB_DIR
+#define MATBENCH_DEFAULT_WEB_DIR "web"
+#endif
+
+namespace matbench::http {
+
+extern const char* const kOpenApiJson;  // openapi_data.cc, generated from openapi.json
+
+namespace {
+
+constexpr const char* kVersion = "0.1.0";
+
+constexpr const char* kUsage =
+    "usage: matbench serve [--bind ADDR] [--port N] [--db FILE] [--rig sim] [--web DIR] [--help]\n"
+    "  --bind ADDR  address to listen on (default 127.0.0.1; 0.0.0.0 exposes the rig to the network)\n"
+    "  --port N     TCP port, 0 picks a free one (default 8080)\n"
+    "  --db FILE    SQLite run store, created with its directory (default var/matbench.db)\n"
+    "  --rig KIND   rig behind the control loop: sim (default; the only kind in this build)\n"
+    "  --web DIR    static files of the web UI (default: the source tree's web/)\n"
+    "Prints \"listening on http://ADDR:PORT\" when ready; SIGINT/SIGTERM stop it cleanly.\n";
+
+struct Options {
+  std::string bind = "127.0.0.1";
+  int port = 8080;
+  std::string db = "var/matbench.db";
+  std::string rig = "sim";
+  std::optional<std::string> web;
+};
+
+int bad_args(const std::string& msg) {
+  std::cerr << "matbench serve: " << msg << "\n" << kUsage;
+  return 2;
+}
+
+}  // namespace
+
+int serve(int argc, char** argv);
+int serve(int argc, char** argv) {
+  Options o;
+  int i = 1;
+  if (i < argc && std::string(argv[i]) == "serve") ++i;
+  for (; i < argc; ++i) {
+    std::string a = argv[i];
+    std::optional<std::string> inline_val;
+    if (a.rfind("--", 0) == 0) {
+      const std::size_t eq = a.find('=');
+      if (eq != std::string::npos) {
+        inline_val = a.substr(eq + 1);
+        a = a.substr(0, eq);
+      }
+    }
+    if (a == "--help" || a == "-h") {
+      std::cout << kUsage;
+      return 0;
+    }
+    const auto value = [&]() -> std::optional<std::string> {
+      if (inline_val) return inline_val;
+      if (i + 1 < argc) return std::string(argv[++i]);
+      return std::nullopt;
+    };
+    if (a == "--bind" || a == "--port" || a == "--db" || a == "--rig" || a == "--web") {
+      auto v = value();
+      if (!v || v->empty()) return bad_args(a + " needs a value");
+      if (a == "--bind") {
+        boost::system::error_code ec;
+        net::ip::make_address(*v, ec);
+        if (ec) return bad_args("--bind " + *v + " is not an IP address");
+        o.bind = *v;
+      } else if (a == "--port") {
+        try {
+          std::size_t n = 0;
+          const long p = std::stol(*v, &n);
+          if (n != v->size() || p < 0 || p > 65535) throw std::out_of_range("port");
+          o.port = static_cast<int>(p);
+        } catch (const std::exception&) {
+          return bad_args("--port " + *v + " is not a port number in [0, 65535]");
+        }
+      } else if (a == "--db") {
+        o.db = *v;
+      } else if (a == "--rig") {
+        if (*v != "sim") return bad_args("--rig " + *v + " is not supported (this build has: sim)");
+        o.rig = *v;
+      } else {
+        if (!std::filesystem::is_directory(*v)) return bad_args("--web " + *v + " is not a directory");
+        o.web = *v;
+      }
+    } else {
+      return bad_args("unknown option '" + std::string(argv[i]) + "'");
+    }
+  }
+
+  namespace fs = std::filesystem;
+  std::string web_root;
+  {
+    std::error_code ec;
+    const std::string w = o.web ? *o.web : std::string(MATBENCH_DEFAULT_WEB_DIR);
+    if (fs::is_directory(w, ec)) web_root = fs::canonical(w, ec).string();
+  }
+
+  if (o.db != ":memory:") {
+    std::error_code ec;
+    const fs::path parent = fs::path(o.db).parent_path();
+    if (!parent.empty()) fs::create_directories(parent, ec);
+    if (ec) {
+      std::cerr << "matbench serve: cannot create " << parent << ": " << ec.message() << "\n";
+      return 1;
+    }
+  }
+  std::unique_ptr<db::RunStore> store;
+  try {
+    store = std::make_unique<db::RunStore>(o.db);
+  } catch (const std::exception& e) {
+    std::cerr << "matbench serve: cannot open the run store " << o.db << ": " << e.what() << "\n";
+    return 1;
+  }
+  for (auto id : store->recovered())
+    std::cerr << "matbench serve: run " << id << " was interrupted (marked interrupted)\n";
+
+  runtime::RunnerOptions ropts;
+  ropts.rig_kind = o.rig;
+  runtime::Runner runner(
+      *store,
+      [](const plant::RigConfig& cfg, std::uint64_t seed) -> std::unique_ptr<core::Rig> {
+        return std::make_unique<core::SimRig>(cfg, seed);
+      },
+      ropts);
+  auto hub = std::make_shared<LiveHub>(HubOptions{}, kVersion);
+  runner.set_listener(hub.get());
+
+  ApiContext ctx;
+  ctx.store = store.get();
+  ctx.runner = &runner;
+  ctx.version = kVersion;
+  ctx.openapi = kOpenApiJson;
+  ctx.live_status = [hub] { return hub->status(); };
+  // Everything is validated before anything moves: a throwaway Run on a throwaway rig.
+  ctx.probe = [](const core::RunConfig& cfg) {
+    core::SimRig rig(cfg.rig, cfg.seed);
+    core::Run run(cfg, rig);
+  };
+  Api api(std::move(ctx));
+
+  net::thread_pool workers(2);
+  net::io_context ioc(2);
+  auto shared = std::make_shared<ServerShared>();
+  shared->api = &api;
+  shared->hub = hub;
+  shared->store = store.get();
+  shared->runner = &runner;
+  shared->workers = &workers;
+  shared->web_root = web_root;
+
+  std::shared_ptr<Listener> listener;
+  try {
+    const tcp::endpoint ep(net::ip::make_address(o.bind), static_cast<unsigned short>(o.port));
+    listener = std::make_shared<Listener>(ioc, ep, shared);
+  } catch (const std::exception& e) {
+    std::cerr << "matbench serve: cannot listen on " << o.bind << ":" << o.port << ": " << e.what() << "\n";
+    return 1;
+  }
+  runner.start();
+  listener->run();
+  const std::string host = o.bind.find(':') != std::string::npos ? "[" + o.bind + "]" : o.bind;
+  std::cout << "listening on http://" << host << ":" << listener->port() << std::endl;
+
+  net::signal_set signals(ioc, SIGINT, SIGTERM);
+  net::steady_timer grace(ioc);
+  signals.async_wait([&](const boost::system::error_code& ec, int) {
+    if (ec) return;
+    listener->stop();
+    hub->close_all();
+    // Let the WebSocket close frames and in-flight responses go out, then stop.
+    grace.expires_after(std::chrono::milliseconds(300));
+    grace.async_wait([&](const boost::system::error_code&) { ioc.stop(); });
+  });
+
+  std::thread second([&] { ioc.run(); });
+  ioc.run();
+  second.join();
+  runner.shutdown();
+  workers.stop();
+  workers.join();
+  std::cerr << "matbench serve: stopped\n";
+  return 0;
+}
+
+}  // namespace matbench::http
+
+namespace matbench {
+int serve_main(int argc, char** argv) { return http::serve(argc, argv); }
+}  // namespace matbench

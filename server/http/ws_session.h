@@ -1,0 +1,18 @@
+#pragma once
+// One WebSocket client of /api/v1/live (after the upgrade), on its own strand. Its outgoing
+// queue is bounded: samples messages beyond HubOptions::max_queued_samples replace the oldest
+// queued one (the lost samples are counted and reported in the next "dropped"); events are
+// never dropped, and a client whose queued events exceed max_queued_events is disconnected.
+#include <memory>
+
+#include "server/http/beast_fwd.h"
+#include "server/http/hub.h"
+
+namespace matbench::http {
+
+//! Takes over the socket, completes the handshake for `req`, sends the hello, joins the hub.
+//! `run` is the hello's "run" value (the active run or null).
+void start_ws_session(tcp::socket&& socket, Request req, std::shared_ptr<LiveHub> hub,
+                      nlohmann::json run);
+
+}  // namespace matbench::http
