@@ -9,6 +9,7 @@
 #include <iostream>
 #include <sstream>
 
+#include "db/run_store.h"
 #include "server/core/compare.h"
 #include "server/core/run.h"
 
@@ -49,6 +50,7 @@ json read_json_file(const std::string& path, const std::string& what) {
 //! The options `run` and `compare` share.
 void add_common(po::options_description& d) {
   d.add_options()("help,h", "show this help")(
+      "db", po::value<std::string>(), "FILE: also store the run(s) in this SQLite history (shared with 'serve')")(
       "set", po::value<std::vector<std::string>>()->composing(),
       "name=value: override a strategy or slip-block parameter (repeatable; see the schema)")(
       "sequence", po::value<std::string>()->default_value("paper-dry-wet"),
@@ -110,6 +112,29 @@ json phases_json(const std::vector<core::PhaseMetrics>& phases) {
   return a;
 }
 
+//! A history record of a headless run, as the server would store it.
+db::RunRecord record_of(const core::RunConfig& cfg, const std::string& source) {
+  db::RunRecord r;
+  const json j = core::to_json(cfg);
+  r.strategy = cfg.strategy;
+  r.params = j["params"];
+  r.sequence = j["sequence"];
+  r.rig = j["rig"];
+  r.pace = "fast";
+  r.seed = cfg.seed;
+  r.status = db::kStatusRunning;
+  r.source = source;
+  return r;
+}
+
+std::string final_status(core::RunState s) {
+  switch (s) {
+    case core::RunState::completed: return db::kStatusCompleted;
+    case core::RunState::aborted: return db::kStatusAborted;
+    default: return db::kStatusFaulted;
+  }
+}
+
 int usage_error(const std::string& msg, const char* cmd) {
   std::cerr << "matbench " << cmd << ": " << msg << "\n(see 'matbench " << cmd << " --help')\n";
   return 2;
@@ -147,7 +172,24 @@ int run_main(int argc, char** argv) {
       if (!csv) return usage_error("--csv: cannot write '" + vm["csv"].as<std::string>() + "'", "run");
       csv << core::csv_header();
     }
+    std::unique_ptr<db::RunStore> store;
+    std::int64_t run_id = 0;
+    std::vector<core::Sample> pending;
+    if (vm.count("db")) {
+      const std::filesystem::path p = vm["db"].as<std::string>();
+      if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path());
+      store = std::make_unique<db::RunStore>(p.string());
+      run_id = store->create_run(record_of(cfg, "cli"));
+      pending.reserve(4096);
+    }
     const auto result = core::run_simulated(cfg, [&](const core::Sample& s) {
+      if (store) {
+        pending.push_back(s);
+        if (pending.size() == pending.capacity()) {
+          store->append_samples(run_id, pending);
+          pending.clear();
+        }
+      }
       if (!csv.is_open()) return;
       core::append_csv_row(buf, s);
       if (buf.size() > (1 << 16)) {
@@ -156,6 +198,12 @@ int run_main(int argc, char** argv) {
       }
     });
     if (csv.is_open()) csv << buf;
+    if (store) {
+      store->append_samples(run_id, pending);
+      store->finish_run(run_id, final_status(result.state),
+                        result.alarm == core::Alarm::none ? "" : core::alarm_name(result.alarm),
+                        phases_json(result.phases));
+    }
     if (vm["json"].as<bool>()) {
       json out = {{"strategy", cfg.strategy},
                   {"sequence", cfg.sequence.name},
@@ -164,6 +212,7 @@ int run_main(int argc, char** argv) {
                   {"alarm", core::alarm_name(result.alarm)},
                   {"samples", result.samples},
                   {"phases", phases_json(result.phases)}};
+      if (store) out["run_id"] = run_id;
       std::cout << out.dump(2) << "\n";
     } else {
       std::cout << "strategy " << cfg.strategy << ", sequence " << cfg.sequence.name << ", seed " << cfg.seed
@@ -215,7 +264,26 @@ int compare_main(int argc, char** argv) {
         req.strategies.push_back(id);
       }
     }
-    const json out = core::compare(req);
+    std::unique_ptr<db::RunStore> store;
+    if (vm.count("db")) {
+      const std::filesystem::path p = vm["db"].as<std::string>();
+      if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path());
+      store = std::make_unique<db::RunStore>(p.string());
+    }
+    // With --db every run's metadata and metrics go into the history (samples are stored by
+    // 'run --db' and by the server; a comparison keeps only its table).
+    json out = core::compare(req, [&](const core::RunConfig& c, const core::RunResult& r) {
+      if (!store) return;
+      const auto id = store->create_run(record_of(c, "comparison"));
+      store->finish_run(id, final_status(r.state), r.alarm == core::Alarm::none ? "" : core::alarm_name(r.alarm),
+                        phases_json(r.phases));
+    });
+    if (store) {
+      json request = {{"strategies", json::array()}, {"sequence", req.base.sequence.name},
+                      {"seeds", req.seeds}, {"seed", req.base.seed}};
+      for (const auto& r : out["results"]) request["strategies"].push_back(r["strategy"]);
+      out["id"] = store->create_comparison(request, out);
+    }
     if (vm.count("csv-dir")) {
       const std::filesystem::path dir = vm["csv-dir"].as<std::string>();
       std::filesystem::create_directories(dir);
