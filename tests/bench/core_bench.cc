@@ -1,0 +1,74 @@
+// matbench performance figures. Run: build/tests/bench/core_bench
+//  - BM_PaperDryWet/<strategy>: one 75 s paper-dry-wet run at 1 ms on the simulated rig;
+//    counter x_realtime = simulated seconds per wall second (target >= 500 on one core).
+//  - BM_CompareAll: `matbench compare` over the five strategies on paper-dry-wet using every
+//    core (target < 1 s on the 2-core machine).
+//  - BM_RigOnly: the plant alone, to show the split between rig and controller.
+#include <benchmark/benchmark.h>
+
+#include "control/strategy.h"
+#include "server/core/compare.h"
+#include "server/core/run.h"
+#include "server/core/sim_rig.h"
+
+using namespace matbench;
+
+static void BM_PaperDryWet(benchmark::State& state, const char* strategy) {
+  core::RunConfig cfg;
+  cfg.strategy = strategy;
+  cfg.sequence = core::builtin_sequence("paper-dry-wet");
+  double simulated = 0;
+  for (auto _ : state) {
+    const auto r = core::run_simulated(cfg);
+    simulated += static_cast<double>(r.samples) * cfg.period_s;
+    benchmark::DoNotOptimize(r.phases.data());
+  }
+  state.counters["x_realtime"] = benchmark::Counter(simulated, benchmark::Counter::kIsRate);
+}
+
+static void BM_RigOnly(benchmark::State& state) {
+  plant::RollerRig rig;
+  rig.set_normal_force(450);
+  rig.set_rolling(60);
+  plant::RigInputs in;
+  in.wheel_enabled = in.roller_enabled = true;
+  in.roller_speed_rpm = 60;
+  in.wheel_torque_cmd_Nm = 5;
+  double simulated = 0;
+  for (auto _ : state) {
+    for (int k = 0; k < 1000; ++k) {
+      rig.step(in, 1e-3);
+      benchmark::DoNotOptimize(rig.sample(1e-3));
+      benchmark::DoNotOptimize(rig.truth());
+    }
+    simulated += 1.0;
+  }
+  state.counters["x_realtime"] = benchmark::Counter(simulated, benchmark::Counter::kIsRate);
+}
+
+static void BM_CompareAll(benchmark::State& state) {
+  core::CompareRequest req;
+  req.base.sequence = core::builtin_sequence("paper-dry-wet");
+  for (auto _ : state) benchmark::DoNotOptimize(core::compare(req));
+  state.counters["strategies"] = static_cast<double>(control::strategies().size());
+}
+
+BENCHMARK_CAPTURE(BM_PaperDryWet, constant, "constant")->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_RigOnly)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_CompareAll)->Unit(benchmark::kMillisecond)->UseRealTime();
+
+// The MAT strategies, when registered.
+static const int kRegisterMat = [] {
+  for (const auto& s : control::strategies()) {
+    if (s.id == "constant") continue;
+    static std::vector<std::string> ids;
+    ids.push_back(s.id);
+    benchmark::RegisterBenchmark(("BM_PaperDryWet/" + s.id).c_str(),
+                                 [id = s.id](benchmark::State& st) { BM_PaperDryWet(st, id.c_str()); })
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+  }
+  return 0;
+}();
+
+BENCHMARK_MAIN();
