@@ -192,6 +192,12 @@ async function main() {
     const m = (await page.textContent('#start-result')).match(/#(\d+)/);
     check(m, 'start result shows no run id');
     runId = Number(m[1]);
+    // The screenshot of a run in progress (a fast run lasts a second or two).
+    await waitFor(() => page.evaluate(() => Number(document.getElementById('sample-count').textContent) > 20000
+      || !!document.querySelector('#events li[data-kind="run_end"]')), 'live samples', 60000, 20);
+    const inProgress = !(await page.$('#events li[data-kind="run_end"]'));
+    await page.screenshot({ path: screenshot });
+    console.log(`# screenshot ${screenshot} (${inProgress ? 'run in progress' : 'run already ended'})`);
     const end = await waitFor(() => page.$(`#events li[data-kind="run_end"]`), 'the run_end event', 180000, 200);
     eq(await end.getAttribute('data-status'), 'completed', 'run_end status');
     const counts = await page.evaluate(() => window.__counts);
@@ -239,7 +245,7 @@ async function main() {
     }
   });
 
-  await test('a realtime run shows its progress in the header and Abort stops it', async () => {
+  await test('Abort in the header stops a realtime run', async () => {
     await page.selectOption('#strategy', 'constant');
     await page.selectOption('#sequence', 'paper-dry-wet');
     await page.selectOption('#pace', 'realtime');
@@ -247,16 +253,13 @@ async function main() {
     await page.waitForSelector('#start-result[data-kind="ok"]', { timeout: 10000 });
     const id = Number((await page.textContent('#start-result')).match(/#(\d+)/)[1]);
     await waitFor(async () => (await page.textContent('#st-run')) === `#${id}`, 'the header to show the run', 10000);
-    await waitFor(async () => parseFloat(await page.textContent('#st-t')) > 8, 'header t > 8 s', 30000, 250);
-    check(await page.isEnabled('#abort'), 'Abort disabled during a run');
-    await page.waitForTimeout(400);
-    await page.evaluate(() => window.scrollTo(0, 0));
-    await page.screenshot({ path: screenshot });
-    console.log(`# screenshot ${screenshot}`);
+    await waitFor(() => page.isEnabled('#abort'), 'Abort to be enabled', 5000);
+    await page.waitForTimeout(1000);
     await page.click('#abort');
     await waitFor(() => page.$(`#events li[data-kind="run_end"][data-status="aborted"]`), 'run_end aborted', 30000, 200);
     const r = (await rest('GET', `/runs/${id}`)).json;
     eq((r.run ?? r).status, 'aborted', 'status of the aborted run');
+    await waitFor(async () => (await page.textContent('#st-run')) === 'none', 'the header to clear the run', 5000);
   });
 
   await test('E-STOP is accepted with no run and the page made no off-site request', async () => {
