@@ -12,6 +12,13 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
         "acceleration perturbation; 0.5 m/s^2 moves the PI error 0.05 m/s per 0.1 s period, "
         "about 0.2 N*m of torque, well above the 0.02 N*m estimate noise (sweep)"},
        &C::delta_a},
+      {{"tau_accel_s", "s", 2.0, 0.0, 60.0,
+        "low-pass making in.a_wheel the vehicle's acceleration: 20x the perturbation period, "
+        "so the wheel's own +-da ramps average out"},
+       &C::tau_accel_s},
+      {{"accel_max", "m/s^2", 1.0, 0.0, 10.0,
+        "clamp of the current acceleration: about a train's traction acceleration limit"},
+       &C::accel_max},
       {{"period_s", "s", 0.1, 0.005, 5.0,
         "perturbation period; 0.1 s spans several slip-loop time constants (~15 ms) so the "
         "torque response is observed before the next decision (sweep)"},
@@ -24,12 +31,17 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
         "low-pass on the torque estimate before the max search; 5 ms removes sample noise yet "
         "is faster than the slip loop"},
        &C::tau_torque_s},
-      {{"lead_max", "m/s", 0.1, 0.001, 2.0,
-        "safety bound on |v*_W - v_W| (P&O has no roller speed): limits the torque the PI "
-        "integrator can add after the peak is passed to ki*lead_max = 4 N*m/s"},
+      {{"lead_max", "m/s", 0.2, 0.001, 2.0,
+        "bound on v*_W - v_W (P&O has no roller speed): keeps the PI integrator from winding up "
+        "while torque-limited; above lead_idle"},
        &C::lead_max},
-      {{"lead_idle", "m/s", 0.05, 0.0, 2.0,
-        "lead of v*_W over v_W before slip control engages, so the PI rests at its limit T*"},
+      {{"lag_max", "m/s", 0.5, 0.001, 5.0,
+        "bound on v_W - v*_W: wide, so the PI can pull back a wheel accelerating past the peak; "
+        "bounded so the integrator cannot wind far"},
+       &C::lag_max},
+      {{"lead_idle", "m/s", 0.15, 0.0, 2.0,
+        "lead of v*_W over v_W before engagement: ki*0.15 = 6 N*m/s > the 5 N*m/s torque ramp, so "
+        "the PI integrator keeps up with T* and engages without a torque dip"},
        &C::lead_idle},
   });
   return t;
@@ -37,6 +49,7 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
 
 PerturbObserve::PerturbObserve(const Config& cfg) : cfg_(cfg) {
   Config::table().validate(cfg_);
+  accel_f_.set_tau(cfg_.tau_accel_s);
   if (cfg_.lead_idle > cfg_.lead_max) {
     throw ParamError("lead_idle", "lead_idle = " + format_number(cfg_.lead_idle) +
                                       " must not exceed lead_max = " + format_number(cfg_.lead_max) +
@@ -49,6 +62,7 @@ void PerturbObserve::reset() {
   v_ref_ = 0;
   engaged_ = false;
   primed_ = false;
+  accel_f_.reset();
 }
 
 void PerturbObserve::restart_period() {
@@ -59,7 +73,8 @@ void PerturbObserve::restart_period() {
 StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   const double dt = std::isfinite(in.dt) && in.dt > 0 ? in.dt : 0.0;
   const double v_w = std::isfinite(in.v_wheel) ? in.v_wheel : 0.0;
-  const double a_w = std::isfinite(in.a_wheel) ? in.a_wheel : 0.0;
+  const double a_in = std::isfinite(in.a_wheel) ? in.a_wheel : accel_f_.value();
+  const double a_w = std::clamp(accel_f_.step(a_in, dt), -cfg_.accel_max, cfg_.accel_max);
   const double v_r = std::isfinite(in.v_roller) ? in.v_roller : v_w;  // plotting only
   const double t_est = std::isfinite(in.torque_est) ? in.torque_est : st_.torque_now;
 
@@ -88,22 +103,15 @@ StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   st_.counter_s += dt;
   st_.torque_max = std::max(st_.torque_max, st_.torque_now);
   const double d_te = st_.torque_max - st_.torque_now;
-  if (st_.accelerating) {
-    if (d_te > cfg_.threshold_Nm) {
-      st_.accelerating = false;
-      restart_period();
-    } else if (st_.counter_s >= cfg_.period_s) {
-      restart_period();
-    }
-  } else if (st_.counter_s >= cfg_.period_s) {
-    st_.accelerating = true;
+  if (st_.counter_s >= cfg_.period_s && d_te > cfg_.threshold_Nm) {
+    st_.accelerating = !st_.accelerating;
     restart_period();
   }
 
   // Signal adaptation: integrate a_0 or a_1, then the safety bound around the wheel speed.
   const double a_cmd = a_w + (st_.accelerating ? cfg_.delta_a : -cfg_.delta_a);
   v_ref_ += a_cmd * dt;
-  v_ref_ = std::clamp(v_ref_, v_w - cfg_.lead_max, v_w + cfg_.lead_max);
+  v_ref_ = std::clamp(v_ref_, v_w - cfg_.lag_max, v_w + cfg_.lead_max);
   if (!std::isfinite(v_ref_)) v_ref_ = v_w;
   return {v_ref_ - v_r, v_ref_};
 }

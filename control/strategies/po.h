@@ -3,26 +3,39 @@
 //
 //   a_0 = a_W - da,   a_1 = a_W + da,   v*_W(k) = v*_W(k-1) + a_{S_m} dt
 //
-// where a_W is the drive's filtered wheel acceleration (in.a_wheel). Integrating a_W alone
-// reproduces the (low-passed) wheel speed, so the PI error v*_W - v_W is the integral of +-da:
-// a_1 makes the PI push more torque (slip grows), a_0 less. P&O therefore needs no roller speed.
+// a_W, "the current acceleration", is in.a_wheel (the observer's 20 ms-filtered wheel
+// acceleration) low-passed again with tau_accel_s and clamped to +-accel_max: the acceleration
+// of the vehicle that the wheel shares when the slip is held. With the PI tracking v*_W, the slip
+// is then ramped up (a_1) or down (a_0) at da. P&O therefore needs no roller speed.
+// Why not the 20 ms signal itself: integrating it reproduces the wheel speed, so v*_W follows the
+// wheel and the PI error only grows at da while a wheel past the peak accelerates at ~10 m/s^2;
+// the remaining speed feedback (ki * tau_dob = 0.8 N*m/(m/s)) is weaker than the fall of the
+// dry curve's torque (~2 N*m/(m/s)) and the first sweep ran away to overspeed.
 //
 // Maximum Torque Search: T_max = max of the (lightly filtered) torque estimate T^_eW since the
 // last counter reset; dT_e = T_max - T_now.
-// Search Logic (S_m = 1 selects a_1, S_m = 0 selects a_0):
-//  - while S_m = 1: if dT_e > T_threshold the torque is falling although the command keeps
-//    increasing, i.e. the operating point has passed the peak -> S_m = 0, counter reset;
-//    at the end of each perturbation period without such a drop the counter and T_max are
-//    reset (so a slow adhesion change is compared over one period only) and S_m stays 1.
-//  - while S_m = 0: hold a_0 for one perturbation period (bring the point back over the peak),
-//    then reset the counter and T_max and return to S_m = 1.
-// The operating point thus alternates around the peak of the torque-slip curve.
+// Search Logic (S_m = 1 selects a_1, S_m = 0 selects a_0): once the current perturbation has
+// lasted at least one perturbation period, dT_e > T_threshold means the torque is falling, i.e.
+// the operating point is moving away from the peak -> S_m flips, and the reset signal restarts
+// the counter and T_max. Under a_1 on the stable side and under a_0 on the unstable side the
+// torque rises (T_now = T_max) and the perturbation continues; once the peak is crossed in either
+// direction the torque falls and the perturbation reverses, so the operating point alternates
+// around the peak. The period is the minimum dwell: the reversal transient itself (the PI error
+// swinging from +lead to -lead) is not read as a new decision.
 //
-// Safety bound (P&O must not need v_R): |v*_W - v_W| <= lead_max, so the PI error, and with it
-// the extra torque the integrator can build, stays bounded whatever the acceleration signal does.
+// Why both directions reverse on a drop: with a_W integrated into v*_W, the PI error is an
+// integral of +-da, so a_0 held for one fixed period only partly undoes what a_1 built; a
+// fixed-length a_0 let the slip ratchet up the flat side of the dry curve (run-away in the
+// first sweep).
+//
+// Safety bound (P&O must not need v_R): v_W - lag_max <= v*_W <= v_W + lead_max. It bounds the
+// PI error, so the integrator cannot wind up while the wheel cannot follow (torque-limited by
+// T*), and the lower bound is wider so that a wheel accelerating past the peak can be pulled
+// back hard (kp*lag_max at once, ki*lag_max per second).
 // Inactive (slip control not engaged): v*_W = v_W + lead_idle so the PI rests at its dynamic
 // limit T*, and the search restarts from S_m = 1 at engagement.
 // v_slip_ref = v*_W - v_R is reported for plotting only.
+#include "control/filters.h"
 #include "control/params.h"
 #include "control/strategy.h"
 
@@ -32,11 +45,14 @@ class PerturbObserve final : public Strategy {
  public:
   struct Config {
     double delta_a = 0.5;         //!< [m/s^2] acceleration perturbation da
-    double period_s = 0.1;        //!< [s] perturbation period (counter of the max-torque search)
-    double threshold_Nm = 0.08;   //!< [N*m] torque drop T_max - T_now that flips to a_0
+    double tau_accel_s = 2.0;     //!< [s] low-pass of in.a_wheel giving the current acceleration a_W
+    double accel_max = 1.0;       //!< [m/s^2] clamp of |a_W|
+    double period_s = 0.1;        //!< [s] perturbation period: minimum dwell of a_0 / a_1
+    double threshold_Nm = 0.08;   //!< [N*m] torque drop T_max - T_now that reverses S_m
     double tau_torque_s = 0.005;  //!< [s] low-pass on T^_eW before the max search
-    double lead_max = 0.1;        //!< [m/s] bound on |v*_W - v_W|
-    double lead_idle = 0.05;      //!< [m/s] v*_W - v_W while slip control is not engaged
+    double lead_max = 0.2;        //!< [m/s] bound on v*_W - v_W (how far the reference leads)
+    double lag_max = 0.5;         //!< [m/s] bound on v_W - v*_W (how far it may lag)
+    double lead_idle = 0.15;      //!< [m/s] v*_W - v_W while slip control is not engaged
     static const ParamTable<Config>& table();
   };
 
@@ -59,6 +75,7 @@ class PerturbObserve final : public Strategy {
   Config cfg_;
   Status st_;
   double v_ref_ = 0;
+  LowPass accel_f_;
   bool engaged_ = false;
   bool primed_ = false;  // torque filter started
 };

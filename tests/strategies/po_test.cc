@@ -1,5 +1,6 @@
 // Perturb & Observe: the search logic flips from a_1 to a_0 on a torque drop larger than the
-// threshold and back after one perturbation period; the reference integrates a_W +- da.
+// threshold and back on the next drop after the minimum dwell; the reference integrates
+// a_W +- da within its bounds around the wheel speed.
 #include <gtest/gtest.h>
 
 #include "control/strategies/po.h"
@@ -14,7 +15,9 @@ PerturbObserve::Config cfg() {
   c.threshold_Nm = 0.1;
   c.tau_torque_s = 0;  // compare the raw estimate
   c.lead_max = 0.1;
+  c.lag_max = 0.3;
   c.lead_idle = 0.05;
+  c.tau_accel_s = 0;  // a_W passes through
   return c;
 }
 
@@ -45,31 +48,61 @@ TEST(PerturbObserve, AcceleratesWhileTheTorqueDoesNotDrop) {
   EXPECT_NEAR(out.v_wheel_ref, 2.05 + 40 * 0.5e-3, 1e-9);
 }
 
-TEST(PerturbObserve, SwitchesToA0OnATorqueDropAboveTheThresholdAndBackAfterOnePeriod) {
+TEST(PerturbObserve, SwitchesToA0OnATorqueDropAboveTheThresholdAndBackOnTheNextDrop) {
   PerturbObserve po(cfg());
   po.step(in(5.0, false));
-  for (int k = 0; k < 20; ++k) po.step(in(5.0));
+  for (int k = 0; k < 200; ++k) po.step(in(5.0));  // longer than the 0.1 s dwell
   po.step(in(4.95));  // drop 0.05 < 0.1: still a_1
   EXPECT_TRUE(po.status().accelerating);
   const double before = po.step(in(4.95)).v_wheel_ref;
   const auto out = po.step(in(4.85));  // T_max - T_now = 0.15 > 0.1: a_0
   EXPECT_FALSE(po.status().accelerating);
   EXPECT_NEAR(out.v_wheel_ref, before - 0.5e-3, 1e-9);  // a_0 = a_W - da
-  // a_0 is held for one perturbation period (100 periods), even if the torque recovers.
-  for (int k = 0; k < 99; ++k) po.step(in(5.0));
+  // Within the dwell (one perturbation period) a further drop does not reverse again.
+  for (int k = 0; k < 50; ++k) po.step(in(4.5));
   EXPECT_FALSE(po.status().accelerating);
-  po.step(in(5.0));
+  // T_max restarted at 4.85 on the reversal; the torque rising under a_0 keeps a_0 ...
+  for (int k = 0; k < 100; ++k) po.step(in(4.5 + 0.01 * k));
+  EXPECT_FALSE(po.status().accelerating);
+  // ... and a drop of more than 0.1 below the new maximum (5.49) after the dwell flips to a_1.
+  po.step(in(5.45));
+  EXPECT_FALSE(po.status().accelerating);
+  po.step(in(5.35));
   EXPECT_TRUE(po.status().accelerating);
 }
 
-TEST(PerturbObserve, ASlowTorqueDeclineWithinOnePeriodBelowTheThresholdKeepsA1) {
+TEST(PerturbObserve, ARisingTorqueKeepsThePerturbationGoing) {
   PerturbObserve po(cfg());
   po.step(in(5.0, false));
-  // -0.05 N*m per 100 ms: T_max is re-armed each period, so the drop never exceeds 0.1.
   for (int k = 0; k < 1000; ++k) {
-    po.step(in(5.0 - 0.0005 * k));
+    po.step(in(5.0 + 0.001 * k));
     ASSERT_TRUE(po.status().accelerating) << k;
   }
+}
+
+TEST(PerturbObserve, ReferenceMayLagTheWheelByAtMostLagMax) {
+  PerturbObserve po(cfg());
+  po.step(in(5.0, false));
+  for (int k = 0; k < 200; ++k) po.step(in(5.0));
+  po.step(in(4.0));  // a_0 from now on
+  StrategyOutput out;
+  for (int k = 0; k < 3000; ++k) out = po.step(in(4.0));  // 1.5 m/s of a_0 unbounded
+  EXPECT_FALSE(po.status().accelerating);
+  EXPECT_NEAR(out.v_wheel_ref, 2.0 - 0.3, 1e-12);
+}
+
+TEST(PerturbObserve, CurrentAccelerationIsTheLowPassedClampedWheelAcceleration) {
+  auto c = cfg();
+  c.tau_accel_s = 0;
+  c.accel_max = 1.0;
+  c.lead_max = 2.0;
+  PerturbObserve po(c);
+  po.step(in(5.0, false));
+  auto s = in(5.0);
+  s.a_wheel = 8.0;  // a wheel running away: only 1 m/s^2 of it is followed
+  const double v0 = po.step(s).v_wheel_ref;
+  const double v1 = po.step(s).v_wheel_ref;
+  EXPECT_NEAR(v1 - v0, (1.0 + 0.5) * 1e-3, 1e-12);
 }
 
 TEST(PerturbObserve, ReferenceStaysWithinLeadMaxOfTheWheel) {
