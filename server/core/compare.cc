@@ -77,10 +77,6 @@ json compare(const CompareRequest& req_in,
     for (std::size_t i = next++; i < jobs.size(); i = next++) {
       try {
         jobs[i].result = run_simulated(jobs[i].cfg);
-        if (on_run) {
-          std::lock_guard lk(mu);
-          on_run(jobs[i].cfg, jobs[i].result);
-        }
       } catch (...) {
         std::lock_guard lk(mu);
         if (!error) error = std::current_exception();
@@ -92,6 +88,8 @@ json compare(const CompareRequest& req_in,
   worker();
   for (auto& t : pool) t.join();
   if (error) std::rethrow_exception(error);
+  if (on_run)  // in request order, so a stored history reads like the table
+    for (const auto& job : jobs) on_run(job.cfg, job.result);
 
   static const char* fields[] = {"mu_hat",    "mu_true",    "mu_peak",   "utilisation", "search_time_s",
                                  "ripple_pp", "ripple_std", "slip_mean", "slip_max",    "slip_peak",

@@ -21,7 +21,8 @@ struct CompareRequest {
 //! Validates (throws ParamError) and runs. Result:
 //! {"sequence": name, "seeds": K, "results":[{"strategy": id, "phases":[{...run fields...,
 //!   and with K > 1 "<field>_std" spread over seeds}]}]}
-//! on_run (optional) gets every finished run's config and result (e.g. to store it).
+//! on_run (optional) gets every run's config and result once all are done, in request order
+//! (e.g. to store them).
 nlohmann::json compare(const CompareRequest& req,
                        const std::function<void(const RunConfig&, const RunResult&)>& on_run = {});
 

@@ -126,7 +126,10 @@ Run::Run(const RunConfig& cfg, Rig& rig) : cfg_(cfg) {
     impl_ = std::make_unique<Impl>(cfg_, rig);
   } catch (const ParamError& e) {
     if (e.field() == "strategy") throw;
-    throw ParamError("params." + e.field(), std::string("params.") + e.what());
+    const std::string what = e.what();
+    throw ParamError("params." + e.field(), what.rfind(e.field(), 0) == 0
+                                                ? "params." + what
+                                                : "params." + e.field() + ": " + what);
   }
   impl_->roller_rpm = cfg_.sequence.roller_speed_rpm;
 }

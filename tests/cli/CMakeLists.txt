@@ -1,0 +1,7 @@
+# `matbench run` / `compare` as scripts see them (Python 3 stdlib).
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+foreach(t Run Compare Db)
+  add_test(NAME cli.${t} COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py
+           --matbench $<TARGET_FILE:matbench> ${t})
+  set_tests_properties(cli.${t} PROPERTIES TIMEOUT 300 LABELS cli)
+endforeach()

@@ -1,0 +1,169 @@
+#!/usr/bin/env python3
+"""`matbench run` / `matbench compare` as scripts use them: exit codes, messages, JSON, CSV, --db.
+
+Usage: test_cli.py --matbench PATH [unittest args]
+"""
+import csv
+import json
+import os
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import unittest
+
+MATBENCH = None
+RUN_FIELDS = ["name", "mu_hat", "mu_true", "mu_peak", "utilisation", "search_time_s",
+              "ripple_pp", "ripple_std", "slip_mean", "slip_max"]
+
+
+def mb(*args, check=None):
+    p = subprocess.run([MATBENCH, *args], capture_output=True, text=True, timeout=120)
+    if check is not None and p.returncode != check:
+        raise AssertionError(f"{args}: exit {p.returncode}\n{p.stdout}\n{p.stderr}")
+    return p
+
+
+class Run(unittest.TestCase):
+    def test_json_has_the_promised_fields_and_constant_slip_numbers(self):
+        out = json.loads(mb("run", "--strategy", "constant", "--json", check=0).stdout)
+        self.assertEqual(out["strategy"], "constant")
+        self.assertEqual(out["sequence"], "paper-dry-wet")
+        names = [p["name"] for p in out["phases"]]
+        self.assertEqual(names, ["dry", "wet", "coast"])
+        for p in out["phases"]:
+            for f in RUN_FIELDS:
+                self.assertIn(f, p)
+        dry = out["phases"][0]
+        self.assertAlmostEqual(dry["mu_true"], 0.50, delta=0.02)
+        self.assertAlmostEqual(dry["slip_mean"], 1.0, delta=0.05)
+
+    def test_table_is_printed_without_json(self):
+        p = mb("run", check=0)
+        self.assertIn("phase", p.stdout)
+        self.assertIn("dry", p.stdout)
+        self.assertIn("wet", p.stdout)
+
+    def test_csv_has_every_control_period_sample(self):
+        with tempfile.TemporaryDirectory() as d:
+            f = os.path.join(d, "s.csv")
+            mb("run", "--sequence", "paper-sim", "--csv", f, check=0)
+            with open(f, newline="") as fh:
+                rows = list(csv.DictReader(fh))
+        for col in ["t", "torque_ref", "torque_cmd", "torque_est", "v_wheel", "v_roller",
+                    "v_slip_ref", "v_slip", "mu_hat", "mu_true", "wetness", "state"]:
+            self.assertIn(col, rows[0])
+        # 22 s at 1 ms, plus the stopping period(s)
+        self.assertGreaterEqual(len(rows), 22000)
+        self.assertLess(len(rows), 22100)
+        dt = float(rows[1]["t"]) - float(rows[0]["t"])
+        self.assertAlmostEqual(dt, 0.001, places=9)
+
+    def test_set_and_seed_change_the_run(self):
+        a = json.loads(mb("run", "--json", "--set", "v_slip_ref=0.5", check=0).stdout)
+        self.assertAlmostEqual(a["phases"][0]["slip_mean"], 0.5, delta=0.05)
+
+    def test_sequence_file_is_validated_naming_the_field(self):
+        seq = json.loads(json.dumps({
+            "name": "x", "duration_s": 10, "normal_force_N": 450, "roller_speed_rpm": 60,
+            "adhesion": {"dry": {"model": "double_exponential", "a": 0.264, "b": 16.9, "c": 0.65},
+                         "wet": {"model": "double_exponential", "a": 1.08, "b": 5.95, "c": 0.45}},
+            "steps": [{"at_s": 1, "action": "torque_ramp", "target_Nm": 5, "rate_Nm_per_s": 0}]}))
+        with tempfile.TemporaryDirectory() as d:
+            f = os.path.join(d, "seq.json")
+            with open(f, "w") as fh:
+                json.dump(seq, fh)
+            p = mb("run", "--sequence", f)
+            self.assertEqual(p.returncode, 2)
+            self.assertIn("steps[0].rate_Nm_per_s", p.stderr)
+            self.assertIn("below the minimum 0.01", p.stderr)
+
+    def test_bad_options_and_values_fail_with_a_message(self):
+        cases = [
+            (["run", "--bogus"], "unrecognised option"),
+            (["run", "--set", "v_slip_ref=9"], "params.v_slip_ref = 9 is above the maximum 3"),
+            (["run", "--set", "v_slip_ref"], "expected name=value"),
+            (["run", "--set", "v_slip_ref=abc"], "is not a number"),
+            (["run", "--set", "nonsense=1"], "params.nonsense"),
+            (["run", "--strategy", "warp"], "unknown strategy 'warp'"),
+            (["run", "--seed", "-1"], "--seed"),
+            (["run", "--sequence", "/no/such/file"], "neither a built-in"),
+            (["compare", "--strategies", "constant,zz"], "unknown strategy 'zz'"),
+            (["compare", "--seeds", "0"], "--seeds"),
+            (["frobnicate"], "unknown command"),
+        ]
+        for args, msg in cases:
+            p = mb(*args)
+            self.assertNotEqual(p.returncode, 0, args)
+            self.assertIn(msg, p.stderr, args)
+
+    def test_every_command_has_help(self):
+        for cmd in (["--help"], ["run", "--help"], ["compare", "--help"], ["serve", "--help"]):
+            p = mb(*cmd, check=0)
+            self.assertIn("usage", (p.stdout + p.stderr).lower(), cmd)
+
+    def test_rig_overrides_from_a_file_are_validated(self):
+        with tempfile.TemporaryDirectory() as d:
+            f = os.path.join(d, "rig.json")
+            with open(f, "w") as fh:
+                json.dump({"J_W": -1}, fh)
+            p = mb("run", "--rig", f)
+            self.assertEqual(p.returncode, 2)
+            self.assertIn("rig.J_W", p.stderr)
+
+
+class Compare(unittest.TestCase):
+    def test_json_lists_each_strategy_with_phases(self):
+        out = json.loads(mb("compare", "--strategies", "constant,flc", "--sequence", "paper-sim",
+                            "--json", check=0).stdout)
+        self.assertEqual(out["sequence"], "paper-sim")
+        self.assertEqual([r["strategy"] for r in out["results"]], ["constant", "flc"])
+        for r in out["results"]:
+            self.assertEqual([p["name"] for p in r["phases"]], ["P1", "P2", "P3", "coast"])
+            for f in RUN_FIELDS:
+                self.assertIn(f, r["phases"][0])
+
+    def test_seeds_report_mean_and_spread(self):
+        out = json.loads(mb("compare", "--strategies", "pso", "--sequence", "paper-sim",
+                            "--seeds", "3", "--json", check=0).stdout)
+        p = out["results"][0]["phases"][0]
+        self.assertEqual(out["seeds"], 3)
+        self.assertIn("mu_true_std", p)
+
+    def test_compare_equals_run_for_the_same_seed(self):
+        c = json.loads(mb("compare", "--strategies", "sg", "--sequence", "paper-sim", "--seed", "4",
+                          "--json", check=0).stdout)
+        r = json.loads(mb("run", "--strategy", "sg", "--sequence", "paper-sim", "--seed", "4",
+                          "--json", check=0).stdout)
+        for pc, pr in zip(c["results"][0]["phases"], r["phases"]):
+            self.assertEqual(pc["mu_hat"], pr["mu_hat"])
+
+    def test_csv_dir_writes_one_file_per_strategy(self):
+        with tempfile.TemporaryDirectory() as d:
+            mb("compare", "--strategies", "constant,po", "--sequence", "paper-sim", "--csv-dir", d, check=0)
+            self.assertTrue(os.path.getsize(os.path.join(d, "constant.csv")) > 1000)
+            self.assertTrue(os.path.getsize(os.path.join(d, "po.csv")) > 1000)
+
+
+class Db(unittest.TestCase):
+    def test_run_and_compare_write_into_one_history(self):
+        with tempfile.TemporaryDirectory() as d:
+            f = os.path.join(d, "h.db")
+            r = json.loads(mb("run", "--sequence", "paper-sim", "--db", f, "--json", check=0).stdout)
+            mb("compare", "--strategies", "constant,sg", "--sequence", "paper-sim", "--db", f, check=0)
+            con = sqlite3.connect(f)
+            rows = con.execute("select id, strategy, status from runs order by id").fetchall()
+            self.assertEqual(rows[0], (r["run_id"], "constant", "completed"))
+            self.assertEqual([x[1] for x in rows[1:]], ["constant", "sg"])
+            self.assertEqual(con.execute("pragma integrity_check").fetchone()[0], "ok")
+
+
+if __name__ == "__main__":
+    args = sys.argv[1:]
+    if "--matbench" in args:
+        i = args.index("--matbench")
+        MATBENCH = args[i + 1]
+        del args[i:i + 2]
+    if not MATBENCH:
+        sys.exit("usage: test_cli.py --matbench PATH [tests]")
+    unittest.main(argv=[sys.argv[0], *args], verbosity=2)
