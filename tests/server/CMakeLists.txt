@@ -1,0 +1,32 @@
+# Integration tests of `matbench serve`: they start the real binary on a free port with a
+# temporary database and drive it over real HTTP and WebSocket (Python 3 stdlib client), and
+# re-read .mat exports with matio (mat_check). One CTest entry per test case, each bounded.
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(MATIO_CHECK REQUIRED IMPORTED_TARGET matio)
+
+add_executable(mat_check mat_check.cc)
+target_link_libraries(mat_check PRIVATE PkgConfig::MATIO_CHECK matbench::warnings)
+
+set(MATBENCH_SERVER_TESTS
+  ServeArgs.test_unknown_option_and_bad_values_exit_non_zero_with_a_message
+  Api.test_health_status_strategies_sequences_and_openapi_describe_every_path
+  Api.test_fast_paper_dry_wet_run_completes_with_the_metrics_of_matbench_run
+  Api.test_history_is_newest_first_with_filters_pagination_and_total
+  Api.test_exports_in_csv_json_and_mat_read_back
+  Api.test_every_4xx_names_the_field
+  Api.test_second_run_while_one_holds_the_rig_is_409_and_delete_rules
+  Api.test_websocket_client_gets_hello_samples_and_run_end_completed
+  Api.test_abort_ends_aborted_with_torque_zero
+  Api.test_estop_ends_aborted_with_torque_zero_and_is_idempotent_without_a_run
+  Api.test_comparison_is_stored_and_equals_matbench_compare
+  Api.test_origin_rejected_with_403_and_localhost_accepted
+  Api.test_path_escape_is_rejected_raw_and_encoded
+  Crash.test_kill9_during_realtime_run_then_restart_marks_it_interrupted_with_samples
+)
+foreach(t ${MATBENCH_SERVER_TESTS})
+  add_test(NAME server.${t}
+           COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_server.py
+                   --matbench $<TARGET_FILE:matbench> --mat-check $<TARGET_FILE:mat_check> ${t})
+  set_tests_properties(server.${t} PROPERTIES TIMEOUT 90 LABELS server)
+endforeach()

@@ -1,0 +1,494 @@
+#!/usr/bin/env python3
+"""Integration tests of `matbench serve`: the real binary on a free port with a temporary
+database, driven over real HTTP (urllib / http.client) and WebSocket (wsclient.py).
+
+Usage: test_server.py --matbench PATH --mat-check PATH [unittest args, e.g. Api.test_x]"""
+import argparse
+import csv
+import http.client
+import io
+import json
+import math
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import unittest
+import urllib.error
+import urllib.request
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from wsclient import HandshakeError, WsClient  # noqa: E402
+
+MATBENCH = None
+MAT_CHECK = None
+FINAL = {"completed", "aborted", "faulted", "interrupted"}
+# Realtime runs pass the MEASURED period to the simulated rig. plant::RollerRig::sample(dt)
+# divides an N-period encoder count window by N x (current dt), so with a jittery measured
+# period its speed estimate jitters and arming (2 % band held 0.5 s) may never settle. Until
+# the plant keeps the window's real duration, realtime test runs use a one-period window with
+# a finer encoder (exact for any dt, 0.2 % quantisation): documented rig overrides.
+RT_RIG = {"speed_window": 1, "encoder_ppr": 20000}
+
+
+class Server:
+    """One `matbench serve --port 0 --db DB` process; reads the port from its first line."""
+
+    def __init__(self, db):
+        self.db = db
+        self.proc = subprocess.Popen([MATBENCH, "serve", "--port", "0", "--db", db],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        line = self.proc.stdout.readline()
+        if not line.startswith("listening on http://"):
+            err = self.proc.stderr.read() if self.proc.poll() is not None else ""
+            raise RuntimeError(f"server did not start: {line!r} {err}")
+        self.base = line.strip()[len("listening on "):]
+        self.port = int(self.base.rsplit(":", 1)[1])
+
+    def request(self, method, path, body=None, raw=None, headers=None):
+        """(status, parsed JSON or bytes, headers)."""
+        data = raw if raw is not None else (json.dumps(body).encode() if body is not None else None)
+        req = urllib.request.Request(self.base + path, data=data, method=method, headers=headers or {})
+        if data is not None:
+            req.add_header("Content-Type", "application/json")
+        try:
+            with urllib.request.urlopen(req, timeout=60) as r:
+                content, status, hdrs = r.read(), r.status, r.headers
+        except urllib.error.HTTPError as e:
+            content, status, hdrs = e.read(), e.code, e.headers
+        if (hdrs.get("Content-Type") or "").startswith("application/json"):
+            return status, json.loads(content), hdrs
+        return status, content, hdrs
+
+    def get(self, path):
+        return self.request("GET", path)
+
+    def post(self, path, body=None, raw=None):
+        return self.request("POST", path, body=body, raw=raw)
+
+    def wait_final(self, run_id, timeout=40):
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            st, run, _ = self.get(f"/api/v1/runs/{run_id}")
+            if st == 200 and run["status"] in FINAL:
+                return run
+            time.sleep(0.05)
+        raise AssertionError(f"run {run_id} did not finish in {timeout} s")
+
+    def wait_running(self, run_id, min_t=0.0, timeout=30):
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            st, s, _ = self.get("/api/v1/status")
+            r = s.get("run")
+            if r and r["id"] == run_id and r["state"] == "running" and r["t"] >= min_t:
+                return s
+            time.sleep(0.02)
+        raise AssertionError(f"run {run_id} did not reach t >= {min_t} s")
+
+    def raw_get(self, target):
+        """GET with the target sent exactly as given (no client-side normalisation)."""
+        s = socket.create_connection(("127.0.0.1", self.port), timeout=10)
+        s.sendall(f"GET {target} HTTP/1.1\r\nHost: 127.0.0.1:{self.port}\r\nConnection: close\r\n\r\n".encode())
+        data = b""
+        while True:
+            c = s.recv(65536)
+            if not c:
+                break
+            data += c
+        s.close()
+        head, _, body = data.partition(b"\r\n\r\n")
+        return int(head.split()[1]), body
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        for f in (self.proc.stdout, self.proc.stderr):
+            f.close()
+
+
+def cli_json(*args):
+    out = subprocess.run([MATBENCH, *args, "--json"], check=True, capture_output=True, text=True, timeout=120)
+    return json.loads(out.stdout)
+
+
+def assert_numbers_close(tc, a, b, path="", tol=1e-9):
+    if isinstance(a, dict):
+        tc.assertEqual(set(a), set(b), path)
+        for k in a:
+            assert_numbers_close(tc, a[k], b[k], f"{path}.{k}", tol)
+    elif isinstance(a, list):
+        tc.assertEqual(len(a), len(b), path)
+        for i, (x, y) in enumerate(zip(a, b)):
+            assert_numbers_close(tc, x, y, f"{path}[{i}]", tol)
+    elif isinstance(a, float) or isinstance(b, float):
+        tc.assertIsNotNone(a, path)
+        tc.assertIsNotNone(b, path)
+        tc.assertLessEqual(abs(a - b), tol * max(1.0, abs(a), abs(b)), path)
+    else:
+        tc.assertEqual(a, b, path)
+
+
+class ServeArgs(unittest.TestCase):
+    def test_unknown_option_and_bad_values_exit_non_zero_with_a_message(self):
+        for args, needle in [(["--nope"], "unknown option"), (["--port", "70000"], "--port"),
+                             (["--port", "abc"], "--port"), (["--bind", "not-an-ip"], "--bind"),
+                             (["--rig", "can0"], "--rig"), (["--port"], "needs a value"),
+                             (["--web", "/nonexistent/dir"], "--web")]:
+            r = subprocess.run([MATBENCH, "serve", *args], capture_output=True, text=True, timeout=10)
+            self.assertNotEqual(r.returncode, 0, args)
+            self.assertIn(needle, r.stderr, args)
+        r = subprocess.run([MATBENCH, "serve", "--help"], capture_output=True, text=True, timeout=10)
+        self.assertEqual(r.returncode, 0)
+        self.assertIn("--port", r.stdout)
+
+
+class Api(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.mkdtemp(prefix="matbench-srv-")
+        cls.srv = Server(os.path.join(cls.tmp, "sub", "runs.db"))  # the db directory is created
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.srv.stop()
+        shutil.rmtree(cls.tmp, ignore_errors=True)
+
+    def fast_run(self, **body):
+        req = {"strategy": "constant", "sequence": "paper-dry-wet", "pace": "fast", "seed": 1}
+        req.update(body)
+        st, r, _ = self.srv.post("/api/v1/runs", req)
+        self.assertEqual(st, 201, r)
+        return self.srv.wait_final(r["id"])
+
+    def test_health_status_strategies_sequences_and_openapi_describe_every_path(self):
+        st, h, _ = self.srv.get("/api/v1/health")
+        self.assertEqual((st, h["ok"]), (200, True))
+        st, s, _ = self.srv.get("/api/v1/status")
+        self.assertEqual(st, 200)
+        self.assertEqual(s["rig"]["kind"], "sim")
+        for k in ("p50", "p99", "max"):
+            self.assertIn(k, s["loop"]["wake_latency_us"])
+        self.assertIn("overruns", s["loop"])
+        self.assertIn("recorder_dropped", s["queues"])
+        st, strat, _ = self.srv.get("/api/v1/strategies")
+        ids = [x["id"] for x in strat["strategies"]]
+        self.assertIn("constant", ids)
+        for x in strat["strategies"]:
+            names = [p["name"] for p in x["params"]]
+            self.assertIn("kp", names)  # slip-block parameters are listed with each strategy
+            for p in x["params"]:
+                self.assertEqual(set(p) - {"group"}, {"name", "unit", "default", "min", "max", "description"})
+        st, seqs, _ = self.srv.get("/api/v1/sequences")
+        names = [q["name"] for q in seqs["sequences"]]
+        self.assertIn("paper-dry-wet", names)
+        self.assertTrue(all("steps" in q for q in seqs["sequences"]))
+        st, ok, _ = self.srv.post("/api/v1/sequences/validate", seqs["sequences"][0])
+        self.assertEqual((st, ok["ok"]), (200, True))
+        st, doc, _ = self.srv.get("/api/v1/openapi.json")
+        self.assertEqual(st, 200)
+        for p in ["/health", "/status", "/strategies", "/sequences", "/sequences/validate", "/runs",
+                  "/runs/{id}", "/runs/{id}/abort", "/runs/{id}/samples", "/estop", "/comparisons",
+                  "/comparisons/{id}", "/live", "/openapi.json"]:
+            self.assertIn(p, doc["paths"], p)
+
+    def test_fast_paper_dry_wet_run_completes_with_the_metrics_of_matbench_run(self):
+        run = self.fast_run()
+        self.assertEqual(run["status"], "completed")
+        cli = cli_json("run", "--strategy", "constant", "--seed", "1")
+        assert_numbers_close(self, run["metrics"], cli["phases"])
+        self.assertGreater(run["sample_count"], 70000)
+
+    def test_history_is_newest_first_with_filters_pagination_and_total(self):
+        a = self.fast_run(seed=2)
+        b = self.fast_run(seed=3, strategy="sg") if self._has("sg") else self.fast_run(seed=3)
+        c = self.fast_run(seed=4)
+        st, page, _ = self.srv.get("/api/v1/runs?limit=2")
+        self.assertEqual(st, 200)
+        self.assertEqual(len(page["runs"]), 2)
+        self.assertGreaterEqual(page["total"], 3)
+        ids = [r["id"] for r in page["runs"]]
+        self.assertEqual(ids, sorted(ids, reverse=True))
+        self.assertEqual(ids[0], c["id"])
+        st, page2, _ = self.srv.get("/api/v1/runs?limit=2&offset=1")
+        self.assertEqual(page2["runs"][0]["id"], ids[1])
+        st, done, _ = self.srv.get("/api/v1/runs?status=completed&limit=1000")
+        self.assertTrue(all(r["status"] == "completed" for r in done["runs"]))
+        self.assertEqual(done["total"], len(done["runs"]))
+        st, cons, _ = self.srv.get("/api/v1/runs?strategy=constant&limit=1000")
+        self.assertTrue(all(r["strategy"] == "constant" for r in cons["runs"]))
+        self.assertIn(a["id"], [r["id"] for r in cons["runs"]])
+        st, none, _ = self.srv.get("/api/v1/runs?status=interrupted")
+        self.assertEqual((none["total"], none["runs"]), (0, []))
+        st, one, _ = self.srv.get(f"/api/v1/runs/{b['id']}")
+        for k in ("params", "sequence", "status", "metrics", "strategy", "seed", "created_at"):
+            self.assertIn(k, one)
+
+    def _has(self, sid):
+        return sid in [x["id"] for x in self.srv.get("/api/v1/strategies")[1]["strategies"]]
+
+    def test_exports_in_csv_json_and_mat_read_back(self):
+        run = self.fast_run(seed=5)
+        rid = run["id"]
+        st, hello_channels = 200, None
+        t0 = time.time()
+        st, body, hdrs = self.srv.get(f"/api/v1/runs/{rid}/samples?format=csv")
+        csv_s = time.time() - t0
+        self.assertEqual(st, 200)
+        self.assertEqual(hdrs.get("Transfer-Encoding"), "chunked")
+        rows = list(csv.reader(io.StringIO(body.decode())))
+        header = rows[0]
+        self.assertEqual(header[:3], ["t", "state", "phase"])
+        data = rows[1:]
+        self.assertEqual(len(data), run["sample_count"])
+        self.assertTrue(all(len(r) == len(header) for r in data))
+        for r in data[:100]:
+            for v in r:
+                if v != "":
+                    float(v)
+        ts = [float(r[0]) for r in data]
+        self.assertEqual(ts, sorted(ts))
+        print(f"\n  CSV export of {len(data)} samples: {csv_s * 1000:.0f} ms (incl. client)", file=sys.stderr)
+        # range and decimation
+        st, body, _ = self.srv.get(f"/api/v1/runs/{rid}/samples?format=csv&from=10&to=20&every=10")
+        sub = list(csv.reader(io.StringIO(body.decode())))[1:]
+        self.assertTrue(all(10 <= float(r[0]) <= 20 for r in sub))
+        self.assertAlmostEqual(len(sub), 10001 / 10, delta=2)  # 10 s at 1 kHz, every 10th
+        # JSON
+        st, j, hdrs = self.srv.get(f"/api/v1/runs/{rid}/samples?format=json&every=100")
+        self.assertEqual(st, 200)
+        self.assertEqual([c["name"] for c in j["channels"]], header)
+        self.assertAlmostEqual(len(j["samples"]), len(data) / 100, delta=2)
+        # MAT, re-read with matio
+        st, mat, hdrs = self.srv.get(f"/api/v1/runs/{rid}/samples?format=mat")
+        self.assertEqual(st, 200)
+        self.assertTrue(mat[:6] == b"MATLAB" or mat[:8] == b"\x89HDF\r\n\x1a\n" or len(mat) > 512)
+        path = os.path.join(self.tmp, "x.mat")
+        with open(path, "wb") as f:
+            f.write(mat)
+        out = subprocess.run([MAT_CHECK, path], check=True, capture_output=True, text=True).stdout
+        vars_ = {line.split()[0]: line.split() for line in out.splitlines()[1:]}
+        for name in header:
+            self.assertIn(name, vars_, out)
+            self.assertEqual(int(vars_[name][2]) * int(vars_[name][3]), len(data), name)
+        self.assertIn("meta", vars_)
+        self.assertAlmostEqual(float(vars_["t"][-1]), ts[-1], places=9)
+
+    def test_every_4xx_names_the_field(self):
+        S = self.srv
+        cases = [
+            ("POST", "/api/v1/runs", None, b"{not json", "body"),
+            ("POST", "/api/v1/runs", None, b"[1,2]", "body"),
+            ("POST", "/api/v1/runs", {"strategy": "nope", "pace": "fast"}, None, "strategy"),
+            ("POST", "/api/v1/runs", {"sequence": "nope", "pace": "fast"}, None, "sequence"),
+            ("POST", "/api/v1/runs", {"pace": "sometimes"}, None, "pace"),
+            ("POST", "/api/v1/runs", {"pace": "fast", "colour": "red"}, None, "colour"),
+            ("POST", "/api/v1/runs", {"pace": "fast", "params": {"no_such_param": 1}}, None, "params.no_such_param"),
+            ("POST", "/api/v1/runs", {"pace": "fast", "params": {"kp": -5}}, None, "params.kp"),
+            ("POST", "/api/v1/runs", {"pace": "fast", "rig": {"J_W": -1}}, None, "rig.J_W"),
+            ("POST", "/api/v1/runs", {"pace": "fast", "seed": -1}, None, "seed"),
+            ("POST", "/api/v1/sequences/validate", {"name": "x", "duration_s": -5, "steps": []}, None, None),
+            ("POST", "/api/v1/sequences/validate", None, b"nope", "body"),
+            ("GET", "/api/v1/runs?limit=0", None, None, "limit"),
+            ("GET", "/api/v1/runs?status=done", None, None, "status"),
+            ("GET", "/api/v1/runs?bogus=1", None, None, "bogus"),
+            ("GET", "/api/v1/runs/999999", None, None, "id"),
+            ("GET", "/api/v1/runs/abc", None, None, "id"),
+            ("DELETE", "/api/v1/runs/999999", None, None, "id"),
+            ("POST", "/api/v1/runs/999999/abort", None, b"", "id"),
+            ("GET", "/api/v1/runs/1/samples?format=xls", None, None, "format"),
+            ("GET", "/api/v1/runs/1/samples?every=0", None, None, "every"),
+            ("GET", "/api/v1/runs/1/samples?from=x", None, None, "from"),
+            ("GET", "/api/v1/comparisons/999999", None, None, "id"),
+            ("POST", "/api/v1/comparisons", {"strategies": ["nope"]}, None, "strategies[0]"),
+            ("POST", "/api/v1/comparisons", {"seeds": 0}, None, "seeds"),
+            ("GET", "/api/v1/nothing-here", None, None, "path"),
+            ("PUT", "/api/v1/health", None, b"", "method"),
+        ]
+        for method, path, body, raw, field in cases:
+            st, r, _ = S.request(method, path, body=body, raw=raw)
+            self.assertTrue(400 <= st < 500, (method, path, st, r))
+            self.assertIsInstance(r, dict, (method, path))
+            self.assertIn("error", r, (method, path))
+            self.assertIn("field", r, (method, path))
+            if field is not None:
+                self.assertEqual(r["field"], field, (method, path, r))
+            else:
+                self.assertTrue(r["field"], (method, path, r))
+        # body over the 1 MiB limit: refused from the Content-Length, before the body is read
+        sk = socket.create_connection(("127.0.0.1", S.port), timeout=10)
+        sk.sendall(f"POST /api/v1/runs HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                   f"Content-Length: {2 << 20}\r\n\r\n{{".encode())
+        data = b""
+        while b"}" not in data:
+            c = sk.recv(65536)
+            if not c:
+                break
+            data += c
+        sk.close()
+        head, _, body = data.partition(b"\r\n\r\n")
+        self.assertEqual(int(head.split()[1]), 413)
+        self.assertEqual(json.loads(body)["field"], "body")
+
+    def test_second_run_while_one_holds_the_rig_is_409_and_delete_rules(self):
+        st, r, _ = self.srv.post("/api/v1/runs", {"pace": "realtime", "sequence": "paper-dry-wet", "rig": RT_RIG})
+        self.assertEqual(st, 201, r)
+        rid = r["id"]
+        try:
+            st, r2, _ = self.srv.post("/api/v1/runs", {"pace": "fast"})
+            self.assertEqual((st, r2["field"]), (409, "rig"))
+            st, d, _ = self.srv.request("DELETE", f"/api/v1/runs/{rid}")
+            self.assertEqual((st, d["field"]), (409, "id"))
+        finally:
+            self.srv.post(f"/api/v1/runs/{rid}/abort", raw=b"")
+        self.srv.wait_final(rid)
+        st, d, _ = self.srv.request("DELETE", f"/api/v1/runs/{rid}")
+        self.assertEqual(st, 200)
+        st, d, _ = self.srv.get(f"/api/v1/runs/{rid}")
+        self.assertEqual(st, 404)
+
+    def test_websocket_client_gets_hello_samples_and_run_end_completed(self):
+        ws = WsClient("127.0.0.1", self.srv.port)
+        try:
+            hello = ws.recv_json()
+            self.assertEqual(hello["type"], "hello")
+            self.assertIn("session", hello)
+            self.assertIn("version", hello)
+            self.assertEqual(hello["channels"][0], {"name": "t", "unit": "s"})
+            self.assertIn("decimation", hello)
+            nch = len(hello["channels"])
+            st, r, _ = self.srv.post("/api/v1/runs", {"pace": "fast", "seed": 6})
+            self.assertEqual(st, 201)
+            rid = r["id"]
+            samples, events, end = 0, [], None
+            deadline = time.time() + 40
+            while time.time() < deadline:
+                m = ws.recv_json()
+                self.assertIsNotNone(m)
+                if m["type"] == "samples" and m["run"] == rid:
+                    samples += 1
+                    self.assertEqual(len(m["columns"]["min"]), nch)
+                    self.assertEqual(len(m["columns"]["max"]), nch)
+                    self.assertEqual(len(m["t"]), m["n"])
+                    self.assertIn("dropped", m)
+                    for c in range(nch):
+                        for lo, hi in zip(m["columns"]["min"][c], m["columns"]["max"][c]):
+                            if lo is not None and hi is not None:
+                                self.assertLessEqual(lo, hi)
+                elif m["type"] == "event" and m["run"] == rid:
+                    events.append(m)
+                    if m["event"] == "run_end":
+                        end = m
+                        break
+            self.assertIsNotNone(end, "no run_end event")
+            self.assertEqual(end["status"], "completed")
+            self.assertGreater(samples, 0)
+            kinds = {e["event"] for e in events}
+            self.assertIn("state", kinds)
+            self.assertIn("phase", kinds)
+        finally:
+            ws.close()
+
+    def _realtime_then(self, action):
+        st, r, _ = self.srv.post("/api/v1/runs", {"pace": "realtime", "seed": 7, "rig": RT_RIG})
+        self.assertEqual(st, 201, r)
+        rid = r["id"]
+        self.srv.wait_running(rid, min_t=7.0)  # torque is on from t = 5 s
+        st, ack, _ = action(rid)
+        self.assertIn(st, (200, 202), ack)
+        run = self.srv.wait_final(rid, timeout=30)
+        self.assertEqual(run["status"], "aborted")
+        st, j, _ = self.srv.get(f"/api/v1/runs/{rid}/samples?format=json")
+        cols = [c["name"] for c in j["channels"]]
+        last = j["samples"][-1]
+        self.assertEqual(last[cols.index("torque_cmd")], 0.0)
+        return run
+
+    def test_abort_ends_aborted_with_torque_zero(self):
+        run = self._realtime_then(lambda rid: self.srv.post(f"/api/v1/runs/{rid}/abort", raw=b""))
+        st, again, _ = self.srv.post(f"/api/v1/runs/{run['id']}/abort", raw=b"")
+        self.assertEqual((st, again["field"]), (409, "id"))
+
+    def test_estop_ends_aborted_with_torque_zero_and_is_idempotent_without_a_run(self):
+        run = self._realtime_then(lambda rid: self.srv.post("/api/v1/estop", raw=b""))
+        self.assertIn("estop", run["reason"])
+        for _ in range(2):
+            st, r, _ = self.srv.post("/api/v1/estop", raw=b"")
+            self.assertEqual((st, r["ok"], r["run"]), (200, True, None))
+        time.sleep(0.05)
+        st, s, _ = self.srv.get("/api/v1/status")
+        self.assertEqual(s["rig"]["state"], "safe_stopped")
+
+    def test_comparison_is_stored_and_equals_matbench_compare(self):
+        body = {"strategies": ["constant"], "sequence": "paper-dry-wet", "seeds": 1}
+        st, r, _ = self.srv.post("/api/v1/comparisons", body)
+        self.assertEqual(st, 201, r)
+        st, c, _ = self.srv.get(f"/api/v1/comparisons/{r['id']}")
+        self.assertEqual(st, 200)
+        cli = cli_json("compare", "--strategies", "constant", "--seeds", "1")
+        assert_numbers_close(self, c["results"], cli["results"])
+
+    def test_origin_rejected_with_403_and_localhost_accepted(self):
+        for origin in ("http://evil.example", "null", "http://127.0.0.2.evil.example:1"):
+            with self.assertRaises(HandshakeError) as e:
+                WsClient("127.0.0.1", self.srv.port, origin=origin)
+            self.assertEqual(e.exception.status, 403, origin)
+        for origin in (f"http://localhost:{self.srv.port}", f"http://127.0.0.1:{self.srv.port}", None):
+            ws = WsClient("127.0.0.1", self.srv.port, origin=origin)
+            self.assertEqual(ws.recv_json()["type"], "hello")
+            ws.close()
+
+    def test_path_escape_is_rejected_raw_and_encoded(self):
+        for target in ["/../../etc/passwd", "/%2e%2e/%2e%2e/etc/passwd", "/..%2f..%2fetc%2fpasswd",
+                       "/%2E%2E%2F%2E%2E%2Fetc%2Fpasswd", "/.%2e/.%2e/etc/passwd", "/%252e%252e/etc/passwd",
+                       "/..\\..\\etc\\passwd", "/static/../../../etc/passwd", "/api/v1/../../etc/passwd",
+                       "//etc/passwd", "/%00/etc/passwd"]:
+            st, body = self.srv.raw_get(target)
+            self.assertIn(st, (400, 404), target)
+            self.assertNotIn(b"root:", body, target)
+
+
+class Crash(unittest.TestCase):
+    def test_kill9_during_realtime_run_then_restart_marks_it_interrupted_with_samples(self):
+        tmp = tempfile.mkdtemp(prefix="matbench-crash-")
+        db = os.path.join(tmp, "runs.db")
+        srv = Server(db)
+        try:
+            st, r, _ = srv.post("/api/v1/runs", {"pace": "realtime", "seed": 8, "rig": RT_RIG})
+            self.assertEqual(st, 201)
+            rid = r["id"]
+            srv.wait_running(rid, min_t=1.5)
+            time.sleep(0.3)  # > one recorder batch
+            srv.proc.kill()
+            srv.proc.wait()
+        finally:
+            srv.stop()
+        srv2 = Server(db)
+        try:
+            st, run, _ = srv2.get(f"/api/v1/runs/{rid}")
+            self.assertEqual((st, run["status"]), (200, "interrupted"))
+            st, body, _ = srv2.get(f"/api/v1/runs/{rid}/samples?format=csv")
+            rows = list(csv.reader(io.StringIO(body.decode())))[1:]
+            self.assertGreater(len(rows), 1000)  # 1.5 s at 1 kHz were committed before the kill
+            st, lst, _ = srv2.get("/api/v1/runs?status=interrupted")
+            self.assertIn(rid, [x["id"] for x in lst["runs"]])
+        finally:
+            srv2.stop()
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--matbench", required=True)
+    ap.add_argument("--mat-check", required=True)
+    args, rest = ap.parse_known_args()
+    MATBENCH, MAT_CHECK = os.path.abspath(args.matbench), os.path.abspath(args.mat_check)
+    unittest.main(argv=[sys.argv[0], "-v", *rest])
