@@ -703,7 +703,7 @@ $('#freeze').addEventListener('change', () => { live.dirty = true; });
 
 // ---------------------------------------------------------------------------------------------
 // History and details.
-const hist = { offset: 0, total: null, rows: [] };
+const hist = { offset: 0, total: null, rows: [], ticket: 0 };
 
 // μ̂ of a phase from a run summary, whatever shape the metrics take ({dry:{mu_hat}} or
 // [{name:"dry", mu_hat}]).
@@ -725,7 +725,9 @@ async function loadHistory() {
   const q = new URLSearchParams({ limit, offset: hist.offset });
   if ($('#f-strategy').value) q.set('strategy', $('#f-strategy').value);
   if ($('#f-status').value) q.set('status', $('#f-status').value);
+  const ticket = ++hist.ticket;
   const r = await api('GET', `/runs?${q}`);
+  if (ticket !== hist.ticket) return;   // a newer request was sent meanwhile: it renders
   const rows = listOf(r.body, 'runs');
   hist.rows = rows;
   hist.total = r.body?.total ?? null;
@@ -782,7 +784,7 @@ async function showDetails(id) {
     ['pace', run.pace], ['seed', run.seed], ['created', fmtDate(run.created ?? run.created_at)],
     ['ended', fmtDate(run.ended ?? run.ended_at ?? run.finished_at)], ['reason', run.reason ?? run.alarm],
     ['samples', run.samples ?? run.sample_count]];
-  $('#det-meta').replaceChildren(...meta.filter(([, v]) => v !== undefined && v !== null && v !== '–')
+  $('#det-meta').replaceChildren(...meta.filter(([, v]) => v !== undefined && v !== null && v !== '' && v !== '–')
     .flatMap(([k, v]) => [el('dt', { text: k }), el('dd', { text: String(v), 'data-key': k })]));
   let phases = run.metrics ?? run.phases ?? [];
   if (!Array.isArray(phases)) phases = Object.entries(phases).map(([name, m]) => ({ name, ...m }));

@@ -193,8 +193,8 @@ async function main() {
     check(m, 'start result shows no run id');
     runId = Number(m[1]);
     // The screenshot of a run in progress (a fast run lasts a second or two).
-    await waitFor(() => page.evaluate(() => Number(document.getElementById('sample-count').textContent) > 20000
-      || !!document.querySelector('#events li[data-kind="run_end"]')), 'live samples', 60000, 20);
+    await waitFor(() => page.evaluate(() => Number(document.getElementById('sample-count').textContent) > 10000
+      || !!document.querySelector('#events li[data-kind="run_end"]')), 'live samples', 60000, 10);
     const inProgress = !(await page.$('#events li[data-kind="run_end"]'));
     await page.screenshot({ path: screenshot });
     console.log(`# screenshot ${screenshot} (${inProgress ? 'run in progress' : 'run already ended'})`);
@@ -215,15 +215,17 @@ async function main() {
 
   await test('the run is in the history table and its details show metrics per phase', async () => {
     check(runId !== null, 'no run from the previous test');
-    const row = await waitFor(async () => {
+    // Locators, not element handles: the table re-renders whenever a run ends or the status changes.
+    const row = page.locator(`#runs tbody tr[data-id="${runId}"][data-status="completed"]`);
+    await waitFor(async () => {
       await page.click('#hist-refresh');
-      return page.$(`#runs tbody tr[data-id="${runId}"][data-status="completed"]`);
+      return (await row.count()) === 1;
     }, `history row of run ${runId}`, 15000, 500);
-    const cells = await row.$$eval('td', (tds) => tds.map((t) => t.textContent));
+    const cells = await row.locator('td').allTextContents();
     eq(cells[2], 'constant', 'strategy column');
     eq(cells[3], 'paper-dry-wet', 'sequence column');
     check(/\d/.test(cells[6]) && /\d/.test(cells[7]), `dry/wet μ columns empty: ${cells[6]} / ${cells[7]}`);
-    await row.$('button:has-text("Details")').then((b) => b.click());
+    await row.locator('button:has-text("Details")').click();
     await page.waitForSelector('#details:not([hidden]) #metrics tbody tr[data-phase]');
     const phases = await page.$$eval('#metrics tbody tr[data-phase]', (rs) => rs.map((r) => r.dataset.phase));
     check(phases.includes('dry') && phases.includes('wet'), `phases shown: ${phases}`);
@@ -254,12 +256,30 @@ async function main() {
     const id = Number((await page.textContent('#start-result')).match(/#(\d+)/)[1]);
     await waitFor(async () => (await page.textContent('#st-run')) === `#${id}`, 'the header to show the run', 10000);
     await waitFor(() => page.isEnabled('#abort'), 'Abort to be enabled', 5000);
-    await page.waitForTimeout(1000);
+    await page.click('#start');   // a second start while the rig is held
+    await page.waitForSelector('#start-result[data-kind="error"]', { timeout: 10000 });
+    const busy = await page.textContent('#start-result');
+    check(/busy/.test(busy), `second start shows "${busy}", not that the rig is busy`);
+    await page.waitForTimeout(500);
     await page.click('#abort');
     await waitFor(() => page.$(`#events li[data-kind="run_end"][data-status="aborted"]`), 'run_end aborted', 30000, 200);
     const r = (await rest('GET', `/runs/${id}`)).json;
     eq((r.run ?? r).status, 'aborted', 'status of the aborted run');
     await waitFor(async () => (await page.textContent('#st-run')) === 'none', 'the header to clear the run', 5000);
+  });
+
+  await test('the history filters by status and deletes a run', async () => {
+    await page.selectOption('#f-status', 'aborted');
+    await waitFor(async () => {
+      const st = await page.$$eval('#runs tbody tr[data-id]', (rs) => rs.map((r) => r.dataset.status));
+      return st.length === 1 && st[0] === 'aborted';
+    }, 'only the aborted run listed', 5000);
+    const id = await page.$eval('#runs tbody tr[data-id]', (r) => r.dataset.id);
+    await page.click(`#runs tbody tr[data-id="${id}"] button:has-text("Delete")`);  // confirm() is accepted
+    await waitFor(async () => !(await page.$(`#runs tbody tr[data-id="${id}"]`)), 'the deleted row to go', 5000);
+    eq((await rest('GET', `/runs/${id}`)).status, 404, 'GET of the deleted run');
+    await page.selectOption('#f-status', '');
+    await waitFor(async () => (await page.$$('#runs tbody tr[data-id]')).length === 1, 'the completed run listed again', 5000);
   });
 
   await test('E-STOP is accepted with no run and the page made no off-site request', async () => {
