@@ -419,10 +419,12 @@ const live = {
     ws.binaryType = 'arraybuffer';
     this.ws = ws;
     setLink('connecting');
-    ws.onopen = () => { this.backoff = 500; setLink('up'); };
+    ws.onopen = () => { this.backoff = 500; this.wasOpen = true; setLink('up'); };
     ws.onmessage = (m) => this.onMessage(m.data);
     ws.onclose = () => {
       setLink('down');
+      if (this.wasOpen) logEvent({ kind: 'link', text: 'live stream lost, reconnecting…' });
+      this.wasOpen = false;
       const wait = this.backoff;
       this.backoff = Math.min(this.backoff * 2, 10000);
       setTimeout(() => this.connect(), wait);
@@ -549,7 +551,8 @@ const live = {
   // values then rows of the hello's channels (for min/max, all min rows then all max rows
   // unless `interleaved`).
   onBinary(buf) {
-    const lay = this.hello?.binary ?? this.hello?.frame ?? this.hello?.layout ?? {};
+    const lay = this.hello?.binary ?? this.hello?.frame;
+    if (!lay || typeof lay !== 'object') return;   // no layout announced: nothing to decode
     const f32 = /32/.test(lay.dtype ?? lay.type ?? '');
     const bytes = f32 ? 4 : 8;
     const hdrBytes = lay.header_bytes ?? (lay.header_doubles ?? 0) * bytes;

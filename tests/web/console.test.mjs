@@ -282,6 +282,22 @@ async function main() {
     await waitFor(async () => (await page.$$('#runs tbody tr[data-id]')).length === 1, 'the completed run listed again', 5000);
   });
 
+  await test('a samples message that reports drops shows "dropped N samples"', async () => {
+    // Fed through the page's own message handler in the layout of server/http/hub.h (the real
+    // server drops only for a client that cannot keep up, which a test cannot force reliably).
+    const shown = await page.evaluate(() => {
+      const live = window.matbench.live;
+      const nc = live.channels.length;
+      const col = (v) => Array.from({ length: nc }, (_, c) => [c === 0 ? 1000 + v : v]);
+      live.onMessage(JSON.stringify({ dropped: 123, type: 'samples', run: live.runId, n: 1, bucket_samples: 10,
+        t: [1000], columns: { min: col(0), max: col(0.01) } }));
+      live.onMessage(JSON.stringify({ type: 'no_such_type', x: 1 }));   // ignored
+      const d = document.getElementById('live-dropped');
+      return d.hidden ? '' : d.textContent;
+    });
+    check(shown.includes('dropped 123 samples'), `drop notice: "${shown}"`);
+  });
+
   await test('E-STOP is accepted with no run and the page made no off-site request', async () => {
     check(await page.isEnabled('#estop'), 'E-STOP disabled');
     await page.click('#estop');
