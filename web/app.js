@@ -126,8 +126,11 @@ function renderStatus(st) {
   state.lastRunSeen = run ? run.id : null;
 }
 
-async function pollStatus() {
+let statusTicket = 0;
+async function refreshStatus() {
+  const ticket = ++statusTicket;
   const r = await api('GET', '/status');
+  if (ticket !== statusTicket) return;   // a newer answer is on its way
   if (r.ok && r.body) {
     renderStatus(r.body);
     $('#st-link').dataset.rest = 'up';
@@ -135,6 +138,9 @@ async function pollStatus() {
     $('#st-rig').textContent = 'unreachable';
     $('#st-link').dataset.rest = 'down';
   }
+}
+async function pollStatus() {
+  await refreshStatus();
   setTimeout(pollStatus, 1000);
 }
 
@@ -589,6 +595,7 @@ const live = {
       default: text = `${kind} ${JSON.stringify(msg)}`;
     }
     logEvent({ kind, text, t: msg.t, status: msg.status });
+    refreshStatus();   // the header follows state changes at once, not at the next poll
   },
 };
 

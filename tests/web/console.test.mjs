@@ -260,7 +260,16 @@ async function main() {
     await page.waitForSelector('#start-result[data-kind="error"]', { timeout: 10000 });
     const busy = await page.textContent('#start-result');
     check(/busy/.test(busy), `second start shows "${busy}", not that the rig is busy`);
-    await page.waitForTimeout(500);
+    // Once a realtime run gets past arming, its progress makes the better screenshot.
+    const progressing = await waitFor(async () => parseFloat(await page.textContent('#st-t')) > 4, 'realtime t > 4 s', 12000, 250)
+      .then(() => true, () => false);
+    if (progressing) {
+      await page.evaluate(() => window.scrollTo(0, 0));
+      await page.screenshot({ path: screenshot });
+      console.log(`# screenshot ${screenshot} (realtime run in progress)`);
+    } else {
+      console.log(`# note: realtime run #${id} still at t = ${await page.textContent('#st-t')} after 12 s (arming)`);
+    }
     await page.click('#abort');
     await waitFor(() => page.$(`#events li[data-kind="run_end"][data-status="aborted"]`), 'run_end aborted', 30000, 200);
     const r = (await rest('GET', `/runs/${id}`)).json;
