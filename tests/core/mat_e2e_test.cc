@@ -101,7 +101,16 @@ TEST_P(MatStrategy, ProducesNoNanAndStaysBoundedOverTwentySeeds) {
 
 TEST_P(MatStrategy, RecoversFromASuddenDropToALowAdhesionCurveWithoutRunawaySlip) {
   // Dry until 20 s, then an instant drop to the wet curve (peak 0.25 @ 0.35 m/s) with no
-  // wetting transition: the worst case for a strategy tuned on the dry peak.
+  // wetting transition: the worst case for a strategy sitting on the dry peak. The torque the
+  // wheel carried (~9 N*m) is suddenly 5 N*m above what the contact can take, so a transient
+  // slip excursion is physics (J_W = 0.002 kg*m^2), not a fault. "Recovered without runaway"
+  // means: no trip, the excursion stays below kDropExcursionLimit, slip is back below
+  // kDropRecoveredSlip within kDropRecoveryTime, afterwards it never exceeds kSlipLimit (a
+  // strategy may search, not run away), and the new peak is tracked (utilisation >= 95 % over
+  // the phase's last 5 s).
+  constexpr double kDropExcursionLimit = 2.5;  // [m/s] below the 3 m/s safety trip
+  constexpr double kDropRecoveredSlip = 0.7;   // [m/s] twice the wet curve's peak slip
+  constexpr double kDropRecoveryTime = 1.0;    // [s]
   json j = to_json(builtin_sequence("paper-dry-wet"));
   j["name"] = "sudden-drop";
   j["duration_s"] = 45.0;
@@ -109,12 +118,26 @@ TEST_P(MatStrategy, RecoversFromASuddenDropToALowAdhesionCurveWithoutRunawaySlip
       {{{"at_s", 5.0}, {"action", "torque_ramp"}, {"target_Nm", 10.0}, {"rate_Nm_per_s", 5.0}, {"phase", "dry"}},
        {{"at_s", 20.0}, {"action", "set_adhesion"}, {"model", j["adhesion"]["wet"]}, {"phase", "low"}},
        {{"at_s", 40.0}, {"action", "torque_ramp"}, {"target_Nm", 0.0}, {"rate_Nm_per_s", 20.0}, {"phase", "coast"}}});
-  const Observed o = observe(config(GetParam(), parse_sequence(j)));
-  ASSERT_EQ(o.result.state, RunState::completed) << alarm_name(o.result.alarm);
-  EXPECT_LT(o.slip_max, kSlipLimit);
-  const auto& low = phase(o.result, "low");
-  std::printf("[ measured ] %-4s after the drop: mu_true %.3f of peak %.3f (%.1f %%), slip max %.3f\n",
-              GetParam().c_str(), low.mu_true, low.mu_peak, 100 * low.utilisation, low.slip_max);
+  double excursion = 0, recovered_at = NAN, after_recovery = 0;
+  const auto r = run_simulated(config(GetParam(), parse_sequence(j)), [&](const Sample& s) {
+    if (s.t < 20.0 || s.t > 40.0) return;
+    const double v = std::abs(s.v_slip);
+    if (std::isnan(recovered_at)) {
+      excursion = std::max(excursion, v);
+      if (s.t > 20.01 && v < kDropRecoveredSlip) recovered_at = s.t;
+    } else {
+      after_recovery = std::max(after_recovery, v);
+    }
+  });
+  ASSERT_EQ(r.state, RunState::completed) << alarm_name(r.alarm);
+  const auto& low = phase(r, "low");
+  std::printf("[ measured ] %-4s after the drop: excursion %.3f m/s, back below %.1f m/s after %.2f s, "
+              "then at most %.3f m/s; mu_true %.3f of peak %.3f (%.1f %%)\n",
+              GetParam().c_str(), excursion, kDropRecoveredSlip, recovered_at - 20.0, after_recovery,
+              low.mu_true, low.mu_peak, 100 * low.utilisation);
+  EXPECT_LT(excursion, kDropExcursionLimit);
+  EXPECT_LT(recovered_at - 20.0, kDropRecoveryTime);
+  EXPECT_LT(after_recovery, kSlipLimit);
   EXPECT_GE(low.utilisation, kMinUtilisation);
 }
 
