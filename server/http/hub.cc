@@ -20,6 +20,7 @@ void append_num(std::string& out, double v) {
 LiveHub::LiveHub(HubOptions opts, std::string version) : opts_(opts), version_(std::move(version)) {
   if (opts_.bucket_samples < 1) opts_.bucket_samples = 1;
   b_t_.reserve(4096);
+  b_pub_.reserve(4096);
   b_min_.reserve(4096 * kC);
   b_max_.reserve(4096 * kC);
 }
@@ -89,6 +90,7 @@ void LiveHub::broadcast(std::shared_ptr<const std::string> payload, std::uint32_
 void LiveHub::close_bucket() {
   if (cur_n_ == 0) return;
   b_t_.push_back(cur_t_);
+  b_pub_.push_back(cur_pub_);
   b_min_.insert(b_min_.end(), cur_min_.begin(), cur_min_.end());
   b_max_.insert(b_max_.end(), cur_max_.begin(), cur_max_.end());
   cur_n_ = 0;
@@ -100,7 +102,6 @@ void LiveHub::on_samples(std::span<const runtime::LiveSample> batch) {
       flush(true);
       run_id_ = ls.run_id;
     }
-    if (batch_samples_ == 0) pub_first_ = ls.pub_ns;
     pub_last_ = ls.pub_ns;
     ++batch_samples_;
     for (std::size_t c = 0; c < kC; ++c) {
@@ -114,7 +115,10 @@ void LiveHub::on_samples(std::span<const runtime::LiveSample> batch) {
         if (v > cur_max_[c]) cur_max_[c] = v;
       }
     }
-    if (cur_n_ == 0) cur_t_ = ls.s.t;
+    if (cur_n_ == 0) {
+      cur_t_ = ls.s.t;
+      cur_pub_ = ls.pub_ns;
+    }
     if (++cur_n_ >= opts_.bucket_samples) close_bucket();
   }
 }
@@ -135,7 +139,7 @@ void LiveHub::flush(bool include_partial) {
   s += ",\"t0\":";
   append_num(s, b_t_[0]);
   s += ",\"pub_ns\":[";
-  s += std::to_string(pub_first_);
+  s += std::to_string(b_pub_[0]);
   s += ',';
   s += std::to_string(pub_last_);
   s += "],\"t\":[";
@@ -162,6 +166,7 @@ void LiveHub::flush(bool include_partial) {
   const std::uint32_t n = batch_samples_ > static_cast<std::uint32_t>(cur_n_) ? batch_samples_ - static_cast<std::uint32_t>(cur_n_) : 1;
   broadcast(std::make_shared<const std::string>(s), n == 0 ? 1 : n);
   b_t_.clear();
+  b_pub_.clear();
   b_min_.clear();
   b_max_.clear();
   batch_samples_ = static_cast<std::uint32_t>(cur_n_);  // samples of the open bucket carry over

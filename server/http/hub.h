@@ -89,8 +89,10 @@ class LiveHub : public runtime::LiveListener {
   double cur_t_ = 0;
   std::int64_t run_id_ = 0;
   std::vector<double> b_t_, b_min_, b_max_;  // closed buckets: t, then kC values each
+  std::vector<std::int64_t> b_pub_;          // closed buckets: pub_ns of their first sample
+  std::int64_t cur_pub_ = 0;                 // pub_ns of the open bucket's first sample
   std::uint32_t batch_samples_ = 0;
-  std::int64_t pub_first_ = 0, pub_last_ = 0, last_flush_ns_ = 0;
+  std::int64_t pub_last_ = 0, last_flush_ns_ = 0;
   std::string scratch_;
 };
 

@@ -329,7 +329,11 @@ void Runner::run_job(Job& job) {
                       {"wake_latency_us", {{"p50", ls.p50_us}, {"p99", ls.p99_us}, {"max", ls.max_us},
                                            {"count", ls.count}}},
                       {"overruns", overruns_.load()}, {"missed_periods", missed_periods_.load()},
-                      {"recorder_dropped", rec_drops}, {"live_dropped", live_drops}});
+                      {"recorder_dropped", rec_drops}, {"live_dropped", live_drops},
+                      {"max_cycle_us", static_cast<double>(max_cycle_ns_.load()) / 1000.0},
+                      {"sched_fifo", realtime && rt_report_.sched_fifo},
+                      {"memory_locked", realtime && rt_report_.memory_locked},
+                      {"timer_slack_1ns", realtime && rt_report_.timer_slack_1ns}});
   } catch (const std::exception&) {
   }
   rec.reset();

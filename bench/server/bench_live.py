@@ -1,0 +1,165 @@
+#!/usr/bin/env python3
+"""Benchmark of `matbench serve` (not a test):
+  1. a realtime run with no WebSocket client, then the same run with N clients (default 20):
+     loop wake-up latency p50/p99/max and overruns (from the run's "timing" event), and the
+     sample-to-client latency (client CLOCK_MONOTONIC at receipt minus the pub_ns at which the
+     newest / oldest sample of the message left the control loop; same host, same clock);
+  2. CSV export of a full 75 s paper-dry-wet run (fast pace), time to the last byte.
+Usage: bench_live.py --matbench build/server/matbench [--clients 20] [--seconds 20]"""
+import argparse
+import http.client
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.request
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests", "server"))
+from wsclient import WsClient  # noqa: E402
+
+# See tests/server/test_server.py: until the plant's speed estimate uses the window's real
+# duration, realtime runs on the simulated rig use a one-period window with a finer encoder.
+RT_RIG = {"speed_window": 1, "encoder_ppr": 20000}
+
+
+def pct(v, p):
+    if not v:
+        return float("nan")
+    v = sorted(v)
+    return v[min(len(v) - 1, int(round(p / 100 * (len(v) - 1))))]
+
+
+class Srv:
+    def __init__(self, exe, db):
+        self.p = subprocess.Popen([exe, "serve", "--port", "0", "--db", db], stdout=subprocess.PIPE,
+                                  stderr=subprocess.DEVNULL, text=True)
+        self.base = self.p.stdout.readline().strip().split()[-1]
+        self.port = int(self.base.rsplit(":", 1)[1])
+
+    def call(self, method, path, body=None):
+        data = json.dumps(body).encode() if body is not None else (b"" if method == "POST" else None)
+        req = urllib.request.Request(self.base + path, data=data, method=method)
+        with urllib.request.urlopen(req, timeout=120) as r:
+            return json.loads(r.read())
+
+    def wait(self, rid, pred, timeout=200):
+        t0 = time.time()
+        while time.time() - t0 < timeout:
+            r = self.call("GET", f"/api/v1/runs/{rid}")
+            if pred(r):
+                return r
+            time.sleep(0.1)
+        raise RuntimeError("timeout")
+
+    def stop(self):
+        self.p.terminate()
+        self.p.wait(timeout=20)
+
+
+def realtime_run(srv, seconds):
+    rid = srv.call("POST", "/api/v1/runs", {"pace": "realtime", "seed": 1, "rig": RT_RIG})["id"]
+    t0 = time.time()
+    while time.time() - t0 < seconds + 30:
+        s = srv.call("GET", "/api/v1/status")
+        if s["run"] and s["run"]["id"] == rid and s["run"]["state"] == "running" and s["run"]["t"] >= seconds:
+            break
+        if srv.call("GET", f"/api/v1/runs/{rid}")["status"] not in ("queued", "running"):
+            break
+        time.sleep(0.2)
+    srv.call("POST", f"/api/v1/runs/{rid}/abort")
+    run = srv.wait(rid, lambda r: r["status"] not in ("queued", "running"))
+    timing = [e for e in run["events"] if e["type"] == "timing"][-1]["data"]
+    return run, timing
+
+
+def client_thread(port, stop, lat_new, lat_old, counts, idx):
+    ws = WsClient("127.0.0.1", port, timeout=30)
+    ws.recv_json()
+    n = 0
+    dropped = 0
+    try:
+        while not stop.is_set():
+            m = ws.recv_json()
+            if m is None:
+                break
+            now = time.monotonic_ns()
+            if m.get("type") == "samples":
+                n += 1
+                lat_new.append((now - m["pub_ns"][1]) / 1e6)
+                lat_old.append((now - m["pub_ns"][0]) / 1e6)
+                dropped = m["dropped"]
+    except OSError:
+        pass
+    counts[idx] = (n, dropped)
+    ws.close()
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--matbench", required=True)
+    ap.add_argument("--clients", type=int, default=20)
+    ap.add_argument("--seconds", type=float, default=20.0, help="run time of each realtime run [s]")
+    a = ap.parse_args()
+    tmp = tempfile.mkdtemp(prefix="matbench-bench-")
+    srv = Srv(os.path.abspath(a.matbench), os.path.join(tmp, "b.db"))
+    try:
+        _, t0 = realtime_run(srv, a.seconds)
+        print("realtime setup:", {k: t0[k] for k in ("sched_fifo", "memory_locked", "timer_slack_1ns")})
+        print(f"no clients : wake latency p50 {t0['wake_latency_us']['p50']:.0f} us, p99 "
+              f"{t0['wake_latency_us']['p99']:.0f} us, max {t0['wake_latency_us']['max']:.0f} us; "
+              f"overruns {t0['overruns']} (missed periods {t0['missed_periods']}) over {t0['cycles']} cycles")
+
+        stop = threading.Event()
+        lat_new, lat_old = [], []
+        counts = [None] * a.clients
+        th = [threading.Thread(target=client_thread, args=(srv.port, stop, lat_new, lat_old, counts, i), daemon=True)
+              for i in range(a.clients)]
+        for t in th:
+            t.start()
+        time.sleep(0.5)
+        _, t1 = realtime_run(srv, a.seconds)
+        stop.set()
+        for t in th:
+            t.join(timeout=5)
+        msgs = sum(c[0] for c in counts if c)
+        drops = sum(c[1] for c in counts if c)
+        print(f"{a.clients} clients: wake latency p50 {t1['wake_latency_us']['p50']:.0f} us, p99 "
+              f"{t1['wake_latency_us']['p99']:.0f} us, max {t1['wake_latency_us']['max']:.0f} us; "
+              f"overruns {t1['overruns']} (missed periods {t1['missed_periods']}) over {t1['cycles']} cycles")
+        print(f"  sample-to-client latency, newest sample of each message: p50 {pct(lat_new, 50):.1f} ms, "
+              f"p99 {pct(lat_new, 99):.1f} ms, max {max(lat_new):.1f} ms")
+        print(f"  oldest sample of each message (includes the 20 ms batching): p50 {pct(lat_old, 50):.1f} ms, "
+              f"p99 {pct(lat_old, 99):.1f} ms")
+        print(f"  {msgs} samples messages received ({msgs / a.clients / a.seconds:.1f} /s per client), "
+              f"samples dropped for slow clients: {drops}")
+
+        rid = srv.call("POST", "/api/v1/runs", {"pace": "fast", "seed": 1})["id"]
+        run = srv.wait(rid, lambda r: r["status"] == "completed", timeout=60)
+        times = []
+        for _ in range(5):
+            c = http.client.HTTPConnection("127.0.0.1", srv.port, timeout=60)
+            t = time.perf_counter()
+            c.request("GET", f"/api/v1/runs/{rid}/samples?format=csv")
+            r = c.getresponse()
+            size = 0
+            while True:
+                b = r.read(1 << 16)
+                if not b:
+                    break
+                size += len(b)
+            times.append(time.perf_counter() - t)
+            c.close()
+        print(f"CSV export of a 75 s run ({run['sample_count']} samples, {size / 1e6:.1f} MB): median "
+              f"{statistics.median(times) * 1000:.0f} ms, min {min(times) * 1000:.0f} ms over 5")
+    finally:
+        srv.stop()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
