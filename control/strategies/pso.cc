@@ -48,6 +48,10 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "extra cost of a negative slope: breaks ties against flat unstable regions, biasing "
         "towards the stable side"},
        &C::k_unstable},
+      {{"w_torque", "1/(m/s)", 5.0, 0.0, 1000.0,
+        "weight of the window's mean torque: 1 N*m more counts like 5 N*m/(m/s) less slope, so the "
+        "flat far side (1.3 N*m below the dry peak) loses to the peak (sweep)"},
+       &C::w_torque},
       {{"tau_monitor_s", "s", 0.1, 0.0, 5.0,
         "low-pass of torque and slip while holding: ignores noise, passes a wetting in ~0.3 s"},
        &C::tau_monitor_s},
@@ -104,10 +108,21 @@ ParticleSwarm::Move ParticleSwarm::move(const Config& c, double x, double u, dou
   return {x1, x1 - x};
 }
 
-double ParticleSwarm::fitness(const Config& c, double slope) {
-  if (!std::isfinite(slope)) return kInf;
-  return std::abs(slope) + c.k_unstable * std::max(0.0, -slope);
+double ParticleSwarm::fitness(const Config& c, double slope, double torque) {
+  if (!std::isfinite(slope) || !std::isfinite(torque)) return kInf;
+  return std::abs(slope) + c.k_unstable * std::max(0.0, -slope) - c.w_torque * torque;
 }
+
+namespace {
+// Indices sorted by position, ascending on even sweeps and descending on odd ones.
+void serpentine(const std::array<double, ParticleSwarm::kParticles>& x, int sweep,
+                std::array<int, ParticleSwarm::kParticles>& order) {
+  for (int i = 0; i < ParticleSwarm::kParticles; ++i) order[i] = i;
+  for (int i = 1; i < ParticleSwarm::kParticles; ++i)  // insertion sort: 4 elements, no allocation
+    for (int k = i; k > 0 && x[order[k]] < x[order[k - 1]]; --k) std::swap(order[k], order[k - 1]);
+  if (sweep % 2 == 1) std::reverse(order.begin(), order.end());
+}
+}  // namespace
 
 void ParticleSwarm::start_search() {
   st_.phase = Phase::searching;
@@ -123,16 +138,18 @@ void ParticleSwarm::start_search() {
   }
   st_.g_fit = kInf;
   st_.g_best = st_.x[0];
+  serpentine(st_.x, 0, st_.order);
   sub_ = 0;
   sub_t_ = sum_t_ = sum_v_ = 0;
   n_ = 0;
 }
 
 void ParticleSwarm::finish_particle() {
-  const int i = st_.particle;
+  const int i = st_.order[st_.particle];
   const double dv = mv_[1] - 0.5 * (mv_[0] + mv_[2]);
   const double dT = mt_[1] - 0.5 * (mt_[0] + mt_[2]);
-  const double f = std::abs(dv) < 0.25 * cfg_.delta_mps ? kInf : fitness(cfg_, dT / dv);
+  const double t_mean = (mt_[0] + mt_[1] + mt_[2]) / 3.0;
+  const double f = std::abs(dv) < 0.25 * cfg_.delta_mps ? kInf : fitness(cfg_, dT / dv, t_mean);
   if (f < st_.p_fit[i]) {
     st_.p_fit[i] = f;
     st_.p_best[i] = st_.x[i];
@@ -140,6 +157,7 @@ void ParticleSwarm::finish_particle() {
   if (f < st_.g_fit) {
     st_.g_fit = f;
     st_.g_best = st_.x[i];
+    st_.g_torque = t_mean;
   }
   if (++st_.particle < kParticles) return;
 
@@ -165,6 +183,7 @@ void ParticleSwarm::finish_particle() {
     st_.x[k] = m.x;
     st_.u[k] = m.u;
   }
+  serpentine(st_.x, st_.iteration, st_.order);
 }
 
 StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
@@ -186,16 +205,17 @@ StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
 
   double cmd = st_.g_best;
   if (st_.phase == Phase::searching) {
-    const double x = st_.x[st_.particle];
+    const double x = st_.x[st_.order[st_.particle]];
     const double half = 0.5 * cfg_.delta_mps * (sub_ == 1 ? 1.0 : -1.0);
     cmd = std::clamp(x + half, cfg_.v_min, cfg_.v_max);
+    const double settle = sub_ == 0 ? 2.0 * cfg_.settle_s : cfg_.settle_s;
     sub_t_ += dt;
-    if (sub_t_ > cfg_.settle_s) {
+    if (sub_t_ > settle) {
       sum_t_ += tq;
       sum_v_ += vs;
       ++n_;
     }
-    if (sub_t_ >= cfg_.settle_s + cfg_.measure_s) {
+    if (sub_t_ >= settle + cfg_.measure_s) {
       mt_[sub_] = n_ > 0 ? sum_t_ / n_ : tq;
       mv_[sub_] = n_ > 0 ? sum_v_ / n_ : vs;
       sub_t_ = sum_t_ = sum_v_ = 0;
@@ -211,6 +231,10 @@ StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
       ref_t_ = tf;
       ref_v_ = vf;
       ref_set_ = true;
+      if (std::abs(ref_t_ - st_.g_torque) > cfg_.reset_torque_Nm) {  // changed while searching
+        start_search();
+        return {st_.g_best, v_r + st_.g_best};
+      }
     }
     if (ref_set_ && (std::abs(tf - ref_t_) > cfg_.reset_torque_Nm ||
                      std::abs(vf - ref_v_) > cfg_.reset_slip_mps)) {

@@ -13,11 +13,17 @@
 // is the paper's dT^_e/dv_slip at x_i; the symmetric pattern cancels a linear drift of the
 // adhesion during the window (wetting), which a two-point difference would read as slope.
 // Fitness (minimised, as the paper: the slope is ~0 only at the peak):
-//   f_i = |s_i| + k_unstable * max(0, -s_i)
-// The extra cost on negative slopes is the tie-break against a flat region far on the unstable
-// side (a plateau also has |s| ~ 0): of two equally flat points the one on the stable side wins,
-// and the optimum moves slightly towards smaller, safer slip. A window whose slip did not follow
-// the command (|v2 - (v1+v3)/2| < delta/4, e.g. torque-limited by T*) is invalid: fitness = inf.
+//   f_i = |s_i| + k_unstable * max(0, -s_i) - w_torque * T_i,   T_i = (T1 + T2 + T3)/3
+// |s| alone is ambiguous: a flat region far on the unstable side also has |s| ~ 0, and the dry
+// curve's whole far side has an almost uniform slope (-1.5 .. -2.5 N*m/(m/s) at 450 N) while
+// |s| is below that only within ~0.05 m/s of the peak, so with noise the swarm held 1.0 m/s on
+// 7 of 20 seeds. Two documented tie-breaks: negative slopes cost more (the stable side wins
+// ties), and the window's mean torque - the quantity MAT maximises - separates the flat far side
+// (low torque) from the peak. A window whose slip did not follow the command
+// (|v2 - (v1+v3)/2| < delta/4, e.g. torque-limited by T*) is invalid: fitness = inf.
+// Particles are evaluated in position order, alternately ascending and descending (serpentine),
+// so the rig steps between neighbours; the first sub-window of each particle settles twice as
+// long, since the step into it is the largest.
 //
 // After each sweep of the four particles p_best and g_best are updated and eqs. 18-19 move the
 // swarm; the search has converged when the spread max(x) - min(x) < eps_spread or after
@@ -25,7 +31,10 @@
 // holding, T^_f and v_slip,f (low-passed, tau_monitor_s) are compared with their values one
 // window after convergence; |dT| > reset_torque_Nm OR |dv| > reset_slip_mps re-initialises
 // the swarm (OR, because the slip loop holds the slip, so a change of adhesion shows mostly in
-// the torque). Initial positions are stratified: x_i = v_min + (i + r_i)/4 (v_max - v_min).
+// the torque). The same test is applied once against the torque measured at g_best during the
+// search: if the held torque differs from it by more than reset_torque_Nm, the adhesion changed
+// while the swarm was searching (e.g. during wetting, when the torque tie-break favours whichever
+// particle was evaluated first) and the search is repeated. Initial positions are stratified: x_i = v_min + (i + r_i)/4 (v_max - v_min).
 // Random numbers come from a std::mt19937_64 seeded by the run seed, so runs reproduce.
 #include <array>
 #include <cstdint>
@@ -54,6 +63,7 @@ class ParticleSwarm final : public Strategy {
     double eps_spread = 0.03;      //!< [m/s] convergence: swarm spread below this
     double max_iter = 6;           //!< [-] convergence: at most this many sweeps
     double k_unstable = 1.0;       //!< [-] extra cost of a negative slope (tie-break)
+    double w_torque = 5.0;         //!< [1/(m/s)] weight of the window's mean torque (tie-break)
     double tau_monitor_s = 0.1;    //!< [s] low-pass of torque and slip while holding
     double reset_torque_Nm = 0.5;  //!< [N*m] torque change that re-initialises the swarm
     double reset_slip_mps = 0.1;   //!< [m/s] slip change that re-initialises the swarm
@@ -65,10 +75,12 @@ class ParticleSwarm final : public Strategy {
   struct Status {
     Phase phase = Phase::idle;
     int iteration = 0;   //!< completed sweeps of the current search
-    int particle = 0;    //!< particle under evaluation
+    int particle = 0;    //!< position in this sweep's evaluation order
+    std::array<int, kParticles> order{};  //!< evaluation order (serpentine by position)
     int searches = 0;    //!< searches started since reset() (1 + number of re-initialisations)
     double g_best = 0;   //!< [m/s]
     double g_fit = 0;    //!< [N*m/(m/s)]
+    double g_torque = 0; //!< [N*m] mean torque measured at g_best
     std::array<double, kParticles> x{}, u{}, p_best{}, p_fit{};
   };
 
@@ -85,8 +97,9 @@ class ParticleSwarm final : public Strategy {
   };
   static Move move(const Config& c, double x, double u, double p_best, double g_best, double r1,
                    double r2);
-  //! Fitness of a measured local slope s [N*m/(m/s)]: |s| + k_unstable max(0, -s).
-  static double fitness(const Config& c, double slope);
+  //! Fitness of a window with local slope s [N*m/(m/s)] and mean torque T [N*m]:
+  //! |s| + k_unstable max(0, -s) - w_torque T.
+  static double fitness(const Config& c, double slope, double torque);
 
  private:
   double uniform();  // [0, 1) from rng_

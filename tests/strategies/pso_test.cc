@@ -35,12 +35,17 @@ TEST(Pso, VelocityIsClampedAndAPositionAtTheBoundKeepsOnlyTheMoveTaken) {
   EXPECT_NEAR(m.u, 0.1, 1e-12);
 }
 
-TEST(Pso, FitnessIsTheAbsoluteSlopeWithAnExtraCostOnTheUnstableSide) {
+TEST(Pso, FitnessIsTheAbsoluteSlopeWithAnExtraCostOnTheUnstableSideLessTheTorqueTieBreak) {
   auto c = defaults();
   c.k_unstable = 1.0;
-  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, 2.0), 2.0);
-  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, -2.0), 4.0);
-  EXPECT_TRUE(std::isinf(ParticleSwarm::fitness(c, NAN)));
+  c.w_torque = 0.0;
+  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, 2.0, 9.0), 2.0);
+  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, -2.0, 9.0), 4.0);
+  c.w_torque = 5.0;
+  // |s| = 2 and 1 N*m more torque (5 units) beats a flat point with 1 N*m less torque.
+  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, 2.0, 9.0), 2.0 - 45.0);
+  EXPECT_LT(ParticleSwarm::fitness(c, -2.0, 9.0), ParticleSwarm::fitness(c, 0.0, 7.6));
+  EXPECT_TRUE(std::isinf(ParticleSwarm::fitness(c, NAN, 9.0)));
 }
 
 // A quasi-static rig: the slip follows the command at once and the torque is 15 * mu(v) on a
@@ -56,14 +61,14 @@ TEST(Pso, ConvergesNearThePeakOfAQuasiStaticCurveAndReinitialisesWhenItChanges) 
   double cmd = 0.15;
   bool wet = false;
   double t = 0;
-  for (; t < 20.0; t += 1e-3) {
-    if (t > 10.0) wet = true;
+  for (; t < 30.0; t += 1e-3) {  // 6 sweeps of ~1.7 s each per search
+    if (t > 12.0) wet = true;
     in.v_slip = cmd;
     in.v_wheel = in.v_roller + cmd;
     in.torque_est = 15.0 * (wet ? mu_wet(cmd) : mu_dry(cmd));
     cmd = pso.step(in).v_slip_ref;
     ASSERT_TRUE(std::isfinite(cmd));
-    if (t > 9.9 && t < 9.901) {
+    if (t > 11.9 && t < 11.901) {
       EXPECT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
       EXPECT_NEAR(mu_dry(cmd), 0.6, 0.6 * 0.02) << "dry g_best " << cmd;
     }
