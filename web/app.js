@@ -405,6 +405,33 @@ class Ring {
   }
 }
 
+// Reduces columns (cols[0] = t) to about `maxPoints` points, keeping each group's min (at its
+// first t) and max (at its last t), so peaks survive and the drawing cost no longer grows with
+// the window length: about two points per pixel column is all a plot can show.
+function decimate(cols, maxPoints) {
+  const n = cols[0].length;
+  if (n <= maxPoints) return cols;
+  const groups = Math.max(1, Math.floor(maxPoints / 2));
+  const g = Math.ceil(n / groups);
+  const out = cols.map(() => []);
+  for (let s = 0; s < n; s += g) {
+    const e = Math.min(n, s + g);
+    out[0].push(cols[0][s], cols[0][e - 1]);
+    for (let j = 1; j < cols.length; j++) {
+      const c = cols[j];
+      let lo = null, hi = null;
+      for (let i = s; i < e; i++) {
+        const v = c[i];
+        if (v === null) continue;
+        if (lo === null || v < lo) lo = v;
+        if (hi === null || v > hi) hi = v;
+      }
+      out[j].push(lo, hi);
+    }
+  }
+  return out;
+}
+
 const live = {
   ws: null, hello: null, channels: [], ring: null, samples: 0, dropped: 0, droppedBase: 0, backoff: 500,
   runId: null, plots: [], dirty: false, rateWin: [], lastT: -Infinity,
@@ -624,9 +651,9 @@ function makePlots() {
       scales: { x: { time: false } },
       legend: { live: true },
       cursor: { drag: { x: false, y: false } },
-      axes: [{ label: 't [s]', size: 36 }, { size: 50 }],
+      axes: [{ label: 't [s]', size: 36 }, { size: 60 }],
       series: [{ label: 't' }, ...p.series.map((name, i) => ({
-        label: name, stroke: p.colors[i], width: name.endsWith('_ref') ? 1 : 1.5,
+        label: name, stroke: p.colors[i], width: 1,
         dash: name.endsWith('_ref') ? [6, 3] : undefined, spanGaps: false,
         value: (u, v) => fmt(v, 4),
       }))],
@@ -679,14 +706,16 @@ function renderLive() {
   requestAnimationFrame(renderLive);
   if (!live.dirty || !live.ring || $('#freeze').checked) return;
   const now = performance.now();
-  if (now - (live.lastDraw ?? 0) < 100) return;   // ≤ 10 redraws/s is plenty for a person
+  // ≤ 10 redraws/s is plenty for a person; on a slow machine draw less often still, so that
+  // drawing never starves the socket (messages would queue in the browser and the plots lag).
+  if (now - (live.lastDraw ?? 0) < Math.max(100, 4 * (live.drawCost ?? 0))) return;
   live.lastDraw = now; live.dirty = false;
   const win = Number($('#window').value);
   const tEnd = live.ring.len ? live.lastT : win;
   const t0 = Math.max(0, tEnd - win);
   for (const { def, u } of live.plots) {
     const names = ['t', ...def.series].map((n) => (live.ring.names.includes(n) ? n : null));
-    const cols = live.ring.window(names.map((n) => n ?? 't'), t0);
+    const cols = decimate(live.ring.window(names.map((n) => n ?? 't'), t0), 2 * Math.max(100, u.width));
     for (let j = 1; j < names.length; j++) if (!names[j]) cols[j] = cols[j].map(() => null);
     u.batch(() => {
       u.setData(cols, false);
@@ -700,6 +729,8 @@ function renderLive() {
     const [s, mh, mt] = live.ring.window(['v_slip', 'mu_hat', muTrue], t0);
     drawScatter(s, mh, mt);
   }
+  // uPlot draws in a microtask after setData: measure up to the next task.
+  setTimeout(() => { live.drawCost = 0.7 * (live.drawCost ?? 0) + 0.3 * (performance.now() - now); }, 0);
   // Stream rate in simulated seconds per wall second (fast pace runs far above 1).
   const rw = live.rateWin.filter(([w]) => now - w < 2000);
   live.rateWin = rw;
