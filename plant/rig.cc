@@ -275,6 +275,7 @@ std::int64_t RollerRig::roller_counts_now() const {
 void RollerRig::restart_encoder_history() {
   hist_W_[0] = wheel_counts_now();
   hist_R_[0] = roller_counts_now();
+  hist_T_[0] = sample_time_;
   hist_next_ = 1;
   hist_count_ = 1;
 }
@@ -285,17 +286,21 @@ RigSensors RollerRig::sample(double dt) {
   out.roller_counts = roller_counts_now();
   if (dt > 0.0 && std::isfinite(dt)) {
     constexpr int kCap = kMaxSpeedWindow + 1;
+    // Window length = the sum of the actual periods (the real-time runner passes measured,
+    // uneven periods), not N times the current one.
+    sample_time_ += dt;
     hist_W_[hist_next_] = out.wheel_counts;
     hist_R_[hist_next_] = out.roller_counts;
+    hist_T_[hist_next_] = sample_time_;
     hist_next_ = (hist_next_ + 1) % kCap;
     hist_count_ = std::min(hist_count_ + 1, kCap);
     const int N = std::clamp(static_cast<int>(std::lround(cfg_.speed_window)), 1, kMaxSpeedWindow);
     const int m = std::min(N, hist_count_ - 1);  // periods actually available
     const int old = (hist_next_ - 1 - m + 2 * kCap) % kCap;
     const double rad_per_count = kTwoPi / (4.0 * cfg_.encoder_ppr);
-    last_speed_W_ = static_cast<double>(out.wheel_counts - hist_W_[old]) * rad_per_count / (m * dt);
-    last_speed_R_ =
-        static_cast<double>(out.roller_counts - hist_R_[old]) * rad_per_count / (m * dt);
+    const double window = m > 0 ? sample_time_ - hist_T_[old] : dt;
+    last_speed_W_ = static_cast<double>(out.wheel_counts - hist_W_[old]) * rad_per_count / window;
+    last_speed_R_ = static_cast<double>(out.roller_counts - hist_R_[old]) * rad_per_count / window;
   }
   out.wheel_speed_rad_s = last_speed_W_;
   out.roller_speed_rad_s = last_speed_R_;

@@ -31,7 +31,8 @@
 // Sensors, sampled once per control period by sample():
 //   500-ppr quadrature encoders (4 * ppr counts/rev) on both motor shafts,
 //   counts = floor(theta * 4 ppr / 2 pi); speed estimate
-//   (counts_k - counts_{k-N}) / (N dt) in rad/s, N = speed_window periods (fewer until N periods
+//   (counts_k - counts_{k-N}) / (t_k - t_{k-N}) in rad/s, t summing the actual (possibly uneven)
+//   periods, N = speed_window periods (fewer until N periods
 //   of history exist since construction, reset() or set_rolling());
 //   wheel torque estimate T_hat = T_W + N(0, torque_noise_Nm) from a seeded generator.
 #include <array>
@@ -181,6 +182,8 @@ class RollerRig {
   std::normal_distribution<double> unit_normal_{0.0, 1.0};
   std::array<std::int64_t, kMaxSpeedWindow + 1> hist_W_{};  // ring buffers of past counts
   std::array<std::int64_t, kMaxSpeedWindow + 1> hist_R_{};
+  std::array<double, kMaxSpeedWindow + 1> hist_T_{};  // sample times [s] of those counts
+  double sample_time_ = 0;                             // [s] sum of the periods given to sample()
   int hist_next_ = 0;   // slot the next sample goes to
   int hist_count_ = 0;  // valid entries
   double last_speed_W_ = 0, last_speed_R_ = 0;  // [rad/s] estimates, kept over a bad dt

@@ -211,6 +211,31 @@ TEST(RollerRig, EncoderCountsAreTheFlooredAngleAndTheSpeedIsWithinOneCountPerWin
   }
 }
 
+TEST(RollerRig, SpeedEstimateUsesTheActualPeriodsWhenTheyAreUneven) {
+  // The real-time runner passes measured periods (1 ms +- jitter). With the window divided by
+  // the sum of the periods, a constant speed is estimated within one count per window whatever
+  // the jitter; dividing by N times the latest period would be off by up to the jitter ratio.
+  RigConfig c;
+  c.beta_W = 0;
+  c.beta_R = 0;
+  RollerRig rig(c);
+  rig.set_normal_force(0.0);
+  rig.set_rolling(60.0);
+  const double wR = rig.truth().omega_R;
+  const double counts_per_rad = 4 * 500 / (2 * kPi);
+  double window_min = 1e9;
+  for (int k = 1; k <= 400; ++k) {
+    const double dt = kDt * (k % 3 == 0 ? 1.30 : k % 3 == 1 ? 0.80 : 0.95);  // +30 % / -20 %
+    rig.step(RigInputs{}, dt);
+    const RigSensors s = rig.sample(dt);
+    if (k < 10) continue;
+    // 10 periods of this pattern span at least 9.45 ms
+    window_min = std::min(window_min, 9.45e-3);
+    const double one_count = 1.0 / counts_per_rad / window_min * (1 + 1e-9);
+    EXPECT_NEAR(s.roller_speed_rad_s, wR, one_count) << "k=" << k;
+  }
+}
+
 TEST(RollerRig, RollerSpeedLoopHolds60RpmUnderAnAdhesionLoad) {
   RollerRig rig;
   rig.set_normal_force(450.0);
