@@ -20,8 +20,9 @@
 //
 // Minimum step: with inputs in Z the FLC outputs ~0, so any still operating point would be an
 // equilibrium (the paper's FLC ends ~12 % below P3's peak). When |d| < probe_mps the command moves
-// by probe_mps in the direction of the last clear FLC decision, so the slope stays observable.
-// probe_mps = 0 gives the pure FLC.
+// by probe_mps in the direction of the sign of the FLC output (kept from the last update when
+// the output is exactly 0), so the slope stays observable. probe_mps = 0 gives the pure FLC
+// (the sweep: it stalls at 0.94 of the wet peak).
 #include <array>
 #include <cstdint>
 #include <string_view>
