@@ -668,6 +668,7 @@ function makePlots() {
     }
     const sc = $('#scatter'); const w = Math.max(240, sc.parentElement.clientWidth - 8);
     sc.width = w; sc.height = Math.round(Math.min(220, Math.max(150, w * 0.45)));
+    if (live.lastScatter) drawScatter(...live.lastScatter);   // resizing cleared the canvas
     live.dirty = true;
   };
   new ResizeObserver(resize).observe($('.plots'));
@@ -675,6 +676,7 @@ function makePlots() {
 }
 
 function drawScatter(slip, muHat, muTrue) {
+  live.lastScatter = [slip, muHat, muTrue];
   const c = $('#scatter'); const g = c.getContext('2d');
   const W = c.width, H = c.height, L = 40, B = 24, R = 8, T = 8;
   g.clearRect(0, 0, W, H);
@@ -839,6 +841,16 @@ async function showDetails(id) {
   const base = `${API}/runs/${encodeURIComponent(id)}/samples?format=`;
   $('#exports').replaceChildren('Export: ', ...['csv', 'json', 'mat'].map((f) =>
     el('a', { href: base + f, download: `run-${id}.${f}`, class: 'export', 'data-format': f }, f.toUpperCase())));
+  const evs = listOf(run.events ?? [], 'events');
+  $('#det-events').replaceChildren(...evs.map((e) => {
+    const d = e.data ?? {};
+    const what = d.state ?? d.phase ?? d.alarm ?? d.status ?? '';
+    const extra = d.reason ? ` (${d.reason})` : e.type === 'timing' && d.wake_latency_us
+      ? ` p99 ${fmt(d.wake_latency_us.p99)} µs, overruns ${d.overruns ?? 0}` : '';
+    return el('li', { class: `ev ev-${e.type}`, 'data-kind': e.type, 'data-status': d.status ?? '' },
+      el('span', { class: 'ev-t', text: `t=${fmt(e.t, 4)} s ` }), `${e.type} ${what}${extra}`);
+  }));
+  $('#det-events-box').hidden = !evs.length;
   $('#det-config').textContent = JSON.stringify({ params: run.params ?? run.parameters, sequence: run.sequence, rig: run.rig, config: run.config }, null, 2);
   box.focus();
 }
