@@ -195,9 +195,10 @@ async function main() {
     // The screenshot of a run in progress (a fast run lasts a second or two).
     await waitFor(() => page.evaluate(() => Number(document.getElementById('sample-count').textContent) > 10000
       || !!document.querySelector('#events li[data-kind="run_end"]')), 'live samples', 60000, 10);
-    const inProgress = !(await page.$('#events li[data-kind="run_end"]'));
     await page.screenshot({ path: screenshot });
-    console.log(`# screenshot ${screenshot} (${inProgress ? 'run in progress' : 'run already ended'})`);
+    // A fast run may end while the capture is being taken: say what the picture shows.
+    const ended = !!(await page.$('#events li[data-kind="run_end"]'));
+    console.log(`# screenshot ${screenshot} (${ended ? 'the fast run ended during the capture' : 'run in progress'})`);
     const end = await waitFor(() => page.$(`#events li[data-kind="run_end"]`), 'the run_end event', 180000, 200);
     eq(await end.getAttribute('data-status'), 'completed', 'run_end status');
     const counts = await page.evaluate(() => window.__counts);
