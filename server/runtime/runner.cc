@@ -4,7 +4,9 @@
 
 #include <algorithm>
 #include <cstring>
+#include <chrono>
 #include <exception>
+#include <thread>
 
 #include "db/recorder.h"
 
@@ -246,8 +248,21 @@ void Runner::run_job(Job& job) {
     // exactly like `matbench run`: the sequence time t starts with the running state.
     const bool arming = static_cast<core::RunState>(static_cast<int>(s.state)) == core::RunState::arming;
     if (!arming && !rec->push(s)) {
-      ++rec_drops;
-      recorder_dropped_run_.store(rec_drops, std::memory_order_relaxed);
+      if (realtime) {
+        ++rec_drops;
+        recorder_dropped_run_.store(rec_drops, std::memory_order_relaxed);
+      } else {
+        // Fast pace has no deadline to keep: wait for the recorder rather than lose samples,
+        // so a fast run's history is complete (bounded: the writer drains the ring or fails).
+        for (int tries = 0; !rec->push(s); ++tries) {
+          if (tries > 20000) {  // ~4 s without progress: the store is stuck; count and go on
+            ++rec_drops;
+            recorder_dropped_run_.store(rec_drops, std::memory_order_relaxed);
+            break;
+          }
+          std::this_thread::sleep_for(std::chrono::microseconds(200));
+        }
+      }
     }
     if (!arming && !live_.push(LiveSample{s, id, now})) {
       ++live_drops;

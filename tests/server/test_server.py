@@ -27,12 +27,8 @@ from wsclient import HandshakeError, WsClient  # noqa: E402
 MATBENCH = None
 MAT_CHECK = None
 FINAL = {"completed", "aborted", "faulted", "interrupted"}
-# Realtime runs pass the MEASURED period to the simulated rig. plant::RollerRig::sample(dt)
-# divides an N-period encoder count window by N x (current dt), so with a jittery measured
-# period its speed estimate jitters and arming (2 % band held 0.5 s) may never settle. Until
-# the plant keeps the window's real duration, realtime test runs use a one-period window with
-# a finer encoder (exact for any dt, 0.2 % quantisation): documented rig overrides.
-RT_RIG = {"speed_window": 1, "encoder_ppr": 20000}
+# Realtime runs use the default simulated rig (its encoder window spans the measured periods).
+RT_RIG = {}
 
 
 class Server:

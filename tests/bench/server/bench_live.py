@@ -24,7 +24,7 @@ from wsclient import WsClient  # noqa: E402
 
 # See tests/server/test_server.py: until the plant's speed estimate uses the window's real
 # duration, realtime runs on the simulated rig use a one-period window with a finer encoder.
-RT_RIG = {"speed_window": 1, "encoder_ppr": 20000}
+RT_RIG = {}  # default simulated rig
 
 
 def pct(v, p):
