@@ -35,8 +35,9 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
         "bound on v*_W - v_W (P&O has no roller speed): keeps the PI integrator from winding up "
         "while torque-limited; above lead_idle"},
        &C::lead_max},
-      {{"lag_max", "m/s", 0.5, 0.001, 5.0,
-        "bound on v_W - v*_W: wide, so the PI can pull back a wheel accelerating past the peak; "
+      {{"lag_max", "m/s", 1.0, 0.001, 5.0,
+        "bound on v_W - v*_W: wide, so the PI can pull back a wheel accelerating past the peak "
+        "(1.0 keeps a dry->wet drop's excursion at ~2 m/s; no effect on normal tracking); "
         "bounded so the integrator cannot wind far"},
        &C::lag_max},
       {{"lead_idle", "m/s", 0.15, 0.0, 2.0,
@@ -73,7 +74,11 @@ void PerturbObserve::restart_period() {
 StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   const double dt = std::isfinite(in.dt) && in.dt > 0 ? in.dt : 0.0;
   const double v_w = std::isfinite(in.v_wheel) ? in.v_wheel : 0.0;
-  const double a_in = std::isfinite(in.a_wheel) ? in.a_wheel : accel_f_.value();
+  // A wheel acceleration beyond what the vehicle can do (|a| > accel_max) is a slip transient,
+  // not the train: hold the estimate instead of letting it pull a_W for seconds (a dry->wet drop
+  // otherwise left a_W clamped at +accel_max and a_0 still accelerating: overspeed).
+  const double a_in = std::isfinite(in.a_wheel) && std::abs(in.a_wheel) <= cfg_.accel_max ? in.a_wheel
+                                                                                          : accel_f_.value();
   const double a_w = std::clamp(accel_f_.step(a_in, dt), -cfg_.accel_max, cfg_.accel_max);
   const double v_r = std::isfinite(in.v_roller) ? in.v_roller : v_w;  // plotting only
   const double t_est = std::isfinite(in.torque_est) ? in.torque_est : st_.torque_now;

@@ -51,7 +51,7 @@ class PerturbObserve final : public Strategy {
     double threshold_Nm = 0.08;   //!< [N*m] torque drop T_max - T_now that reverses S_m
     double tau_torque_s = 0.005;  //!< [s] low-pass on T^_eW before the max search
     double lead_max = 0.2;        //!< [m/s] bound on v*_W - v_W (how far the reference leads)
-    double lag_max = 0.5;         //!< [m/s] bound on v_W - v*_W (how far it may lag)
+    double lag_max = 1.0;         //!< [m/s] bound on v_W - v*_W (how far it may lag)
     double lead_idle = 0.15;      //!< [m/s] v*_W - v_W while slip control is not engaged
     static const ParamTable<Config>& table();
   };

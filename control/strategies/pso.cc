@@ -15,8 +15,9 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
   static const ParamTable<C> t({
       {{"v_min", "m/s", 0.05, 0.0, 3.0, "search range low end: above zero so the slip loop stays engaged"},
        &C::v_min},
-      {{"v_max", "m/s", 1.0, 0.0, 3.0,
-        "search range high end: the constant-slip set point, a slip the rig is known to hold"},
+      {{"v_max", "m/s", 0.8, 0.0, 3.0,
+        "search range high end: 2x the largest built-in peak slip (0.45 m/s) and below the 1.0 m/s "
+        "constant-slip set point, so a particle plus the PI's overshoot stays under 1.2 m/s"},
        &C::v_max},
       {{"delta_mps", "m/s", 0.04, 0.001, 0.5,
         "slip perturbation per window: 0.04 m/s moves mu by ~0.01 on the flat side (0.1 N*m at "

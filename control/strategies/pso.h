@@ -52,7 +52,7 @@ class ParticleSwarm final : public Strategy {
 
   struct Config {
     double v_min = 0.05;           //!< [m/s] search range, low end
-    double v_max = 1.0;            //!< [m/s] search range, high end
+    double v_max = 0.8;            //!< [m/s] search range, high end
     double delta_mps = 0.04;       //!< [m/s] slip perturbation of one evaluation window
     double settle_s = 0.06;        //!< [s] unmeasured start of each sub-window
     double measure_s = 0.06;       //!< [s] averaged end of each sub-window

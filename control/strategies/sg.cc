@@ -41,6 +41,10 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip command at engagement: just above the 0.1 m/s detection, on the stable side"},
        &C::v_start},
+      {{"track_band", "m/s", 0.1, 0.0, 3.0,
+        "eq. (11) uses the measured slip within this of the last command (10x the PI's tracking "
+        "error), so a transient excursion after an adhesion drop is not adopted as the command"},
+       &C::track_band},
   });
   return t;
 }
@@ -109,7 +113,8 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
     }
     if (!std::isfinite(step)) step = 0;
     st_.step = step;
-    v_cmd_ = std::clamp(vs + step, cfg_.v_min, cfg_.v_max);  // (11)
+    const double base = std::clamp(vs, v_cmd_ - cfg_.track_band, v_cmd_ + cfg_.track_band);
+    v_cmd_ = std::clamp(base + step, cfg_.v_min, cfg_.v_max);  // (11)
     prev_v_ = vs;
     prev_mu_ = mu;
   }

@@ -5,12 +5,18 @@
 //   dmu^(k)     = mu^_f(k) - mu^_f(k-1)                          (12)
 //   dv_slip(k)  = v_slip,f(k) - v_slip,f(k-1)                    (13)
 //   K(k)        = dmu^(k) / dv_slip(k)                           (14)
-//   v*_slip(k)  = v_slip,f(k) + clamp(alpha K(k), +-step_max)    (11)
+//   v*_slip(k)  = base(k) + clamp(alpha K(k), +-step_max)        (11)
+//   base(k)     = clamp(v_slip,f(k), v*_slip(k-1) +- track_band)
 //   v*_slip     clamped to [v_min, v_max];   v*_W = v_R + v*_slip
 //
 // mu^_f and v_slip,f are the two low-pass filters of the paper (control/filters.h LowPass) ahead
 // of the discrete differences. Eq. (11) adds the step to the *measured* previous slip (as the
-// paper writes it), so the command cannot wind up when the PI is torque-limited.
+// paper writes it), so the command cannot wind up when the PI is torque-limited. But a sudden
+// loss of adhesion throws the measured slip far above the command for a few tens of ms while the
+// PI pulls it back; adopting that excursion as the new command would park the wheel on the far,
+// flat side of the curve where the gradient is too small to climb back (measured: 35 % of the
+// wet peak after a dry->wet drop). So the measured slip is used within track_band of the last
+// command, which is all of normal tracking, and the command is the base outside it.
 //
 // Guard (|dv_slip| < eps_dv, the slope 0/0 is undefined): the slope is not evaluated; instead a
 // probing step of probe_mps is taken in the direction of the last valid step (initially +1,
@@ -36,6 +42,7 @@ class SteepestGradient final : public Strategy {
     double v_min = 0.05;        //!< [m/s] lowest slip command
     double v_max = 1.5;         //!< [m/s] highest slip command
     double v_start = 0.15;      //!< [m/s] slip command before/at engagement
+    double track_band = 0.1;    //!< [m/s] measured slip is eq. (11)'s base within this of the command
     static const ParamTable<Config>& table();
   };
 

@@ -253,7 +253,12 @@ int compare_main(int argc, char** argv) {
   }
   try {
     core::CompareRequest req;
-    req.base = build_config(vm, "constant");
+    // --set may name any compared strategy's parameters: validated per strategy by compare().
+    po::variables_map base_vm = vm;
+    base_vm.erase("set");
+    req.base = build_config(base_vm, "constant");
+    if (vm.count("set"))
+      for (const auto& s : vm["set"].as<std::vector<std::string>>()) req.base.params.push_back(parse_set(s));
     req.seeds = vm["seeds"].as<int>();
     req.threads = vm["threads"].as<int>();
     if (req.seeds < 1 || req.seeds > 1000) return usage_error("--seeds must be in [1, 1000]", "compare");

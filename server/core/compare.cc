@@ -16,8 +16,20 @@ CompareRequest compare_request_from_json(const json& j) {
   base.erase("strategies");
   base.erase("seeds");
   base.erase("threads");
+  // Parameters may belong to any of the compared strategies: compare() checks each name
+  // against them, so the base config is validated without them.
+  base.erase("params");
   if (!base.contains("strategy")) base["strategy"] = "constant";
   r.base = run_config_from_json(base);
+  if (j.contains("params")) {
+    const json& p = j["params"];
+    if (!p.is_object()) throw ParamError("params", "params: must be an object of {\"name\": number}");
+    for (auto it = p.begin(); it != p.end(); ++it) {
+      if (!it->is_number())
+        throw ParamError("params." + it.key(), "params." + it.key() + ": must be a number, got " + it->dump());
+      r.base.params.emplace_back(it.key(), it->get<double>());
+    }
+  }
   if (j.contains("strategies")) {
     const json& s = j["strategies"];
     if (!s.is_array() || s.empty()) throw ParamError("strategies", "strategies: must be a non-empty array of ids");
@@ -42,6 +54,18 @@ json compare(const CompareRequest& req_in,
   if (req.strategies.empty())
     for (const auto& s : control::strategies()) req.strategies.push_back(s.id);
   if (req.seeds < 1) throw ParamError("seeds", "seeds: must be >= 1");
+
+  // Every parameter must be known to the slip block or one of the compared strategies.
+  for (const auto& [n, v] : req.base.params) {
+    control::SlipControlConfig probe;
+    bool known = probe.set(n, v);  // also range-checks block parameters
+    for (const auto& id : req.strategies) {
+      if (const auto* info = control::find_strategy(id))
+        for (const auto& p : info->params) known = known || p.name == n;
+    }
+    if (!known)
+      throw ParamError("params." + n, "params." + n + ": not a parameter of the slip controller or of any of the compared strategies");
+  }
 
   // One job per (strategy, seed). Parameters in base.params apply to a strategy only if it (or
   // the slip block) knows them, so one request can tune several strategies.

@@ -91,18 +91,22 @@ TEST(PerturbObserve, ReferenceMayLagTheWheelByAtMostLagMax) {
   EXPECT_NEAR(out.v_wheel_ref, 2.0 - 0.3, 1e-12);
 }
 
-TEST(PerturbObserve, CurrentAccelerationIsTheLowPassedClampedWheelAcceleration) {
+TEST(PerturbObserve, CurrentAccelerationFollowsTheWheelButHoldsThroughSlipTransients) {
   auto c = cfg();
-  c.tau_accel_s = 0;
+  c.tau_accel_s = 0;  // no low-pass: a_W is the last accepted wheel acceleration
   c.accel_max = 1.0;
   c.lead_max = 2.0;
   PerturbObserve po(c);
   po.step(in(5.0, false));
   auto s = in(5.0);
-  s.a_wheel = 8.0;  // a wheel running away: only 1 m/s^2 of it is followed
-  const double v0 = po.step(s).v_wheel_ref;
-  const double v1 = po.step(s).v_wheel_ref;
-  EXPECT_NEAR(v1 - v0, (1.0 + 0.5) * 1e-3, 1e-12);
+  s.a_wheel = 0.8;  // a vehicle acceleration: followed, a_1 = 0.8 + 0.5 m/s^2
+  double v0 = po.step(s).v_wheel_ref;
+  double v1 = po.step(s).v_wheel_ref;
+  EXPECT_NEAR(v1 - v0, (0.8 + 0.5) * 1e-3, 1e-12);
+  s.a_wheel = 8.0;  // a wheel running away (> accel_max): a_W holds 0.8, not 8 nor the clamp 1
+  v0 = po.step(s).v_wheel_ref;
+  v1 = po.step(s).v_wheel_ref;
+  EXPECT_NEAR(v1 - v0, (0.8 + 0.5) * 1e-3, 1e-12);
 }
 
 TEST(PerturbObserve, ReferenceStaysWithinLeadMaxOfTheWheel) {
