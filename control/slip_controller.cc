@@ -10,7 +10,7 @@ const ParamTable<SlipControlConfig>& SlipControlConfig::table() {
   using C = SlipControlConfig;
   static const ParamTable<C> t({
       {{"kp", "N*m/(m/s)", 8.0, 0.0, 100.0,
-        "slip PI proportional gain: ~130 rad/s loop bandwidth with J_W = 0.002 kg*m^2; sweep in docs/results.md"},
+        "slip PI proportional gain: ~130 rad/s loop bandwidth with J_W = 0.002 kg*m^2; chosen on paper-sim profile changes (README)"},
        &C::kp},
       {{"ki", "N*m/m", 200.0, 0.0, 5000.0,
         "slip PI integral gain: corner ki/kp = 25 rad/s, a fifth of the P bandwidth"},
