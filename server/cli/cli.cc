@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <sstream>
 
 #include "db/run_store.h"
@@ -140,6 +141,23 @@ int usage_error(const std::string& msg, const char* cmd) {
   return 2;
 }
 
+//! Parses argv into vm; returns an exit code when the command is done (bad options: 2,
+//! --help printed: 0), nothing when it should run.
+std::optional<int> parse_args(int argc, char** argv, const po::options_description& d,
+                              po::variables_map& vm, const char* cmd, const char* help_tail = "") {
+  try {
+    po::store(po::command_line_parser(argc, argv).options(d).run(), vm);
+    po::notify(vm);
+  } catch (const po::error& e) {
+    return usage_error(e.what(), cmd);
+  }
+  if (vm.count("help")) {
+    std::cout << d << help_tail;
+    return 0;
+  }
+  return std::nullopt;
+}
+
 }  // namespace
 
 int run_main(int argc, char** argv) {
@@ -152,17 +170,10 @@ int run_main(int argc, char** argv) {
       "csv", po::value<std::string>(), "FILE: write every control-period sample as CSV");
   add_common(d);
   po::variables_map vm;
-  try {
-    po::store(po::command_line_parser(argc, argv).options(d).run(), vm);
-    po::notify(vm);
-  } catch (const po::error& e) {
-    return usage_error(e.what(), "run");
-  }
-  if (vm.count("help")) {
-    std::cout << d << "\nParameters (--set name=value) of each strategy: GET /api/v1/strategies or "
-                      "docs/strategies.md.\n";
-    return 0;
-  }
+  if (const auto rc = parse_args(argc, argv, d, vm, "run",
+                                 "\nParameters (--set name=value) of each strategy: GET /api/v1/strategies or "
+                                 "docs/strategies.md.\n"))
+    return *rc;
   try {
     core::RunConfig cfg = build_config(vm, vm["strategy"].as<std::string>());
     std::ofstream csv;
@@ -241,16 +252,7 @@ int compare_main(int argc, char** argv) {
       "csv-dir", po::value<std::string>(), "DIR: write each strategy's samples (first seed) as DIR/<id>.csv");
   add_common(d);
   po::variables_map vm;
-  try {
-    po::store(po::command_line_parser(argc, argv).options(d).run(), vm);
-    po::notify(vm);
-  } catch (const po::error& e) {
-    return usage_error(e.what(), "compare");
-  }
-  if (vm.count("help")) {
-    std::cout << d;
-    return 0;
-  }
+  if (const auto rc = parse_args(argc, argv, d, vm, "compare")) return *rc;
   try {
     core::CompareRequest req;
     // --set may name any compared strategy's parameters: validated per strategy by compare().

@@ -21,15 +21,7 @@ CompareRequest compare_request_from_json(const json& j) {
   base.erase("params");
   if (!base.contains("strategy")) base["strategy"] = "constant";
   r.base = run_config_from_json(base);
-  if (j.contains("params")) {
-    const json& p = j["params"];
-    if (!p.is_object()) throw ParamError("params", "params: must be an object of {\"name\": number}");
-    for (auto it = p.begin(); it != p.end(); ++it) {
-      if (!it->is_number())
-        throw ParamError("params." + it.key(), "params." + it.key() + ": must be a number, got " + it->dump());
-      r.base.params.emplace_back(it.key(), it->get<double>());
-    }
-  }
+  if (j.contains("params")) r.base.params = parse_param_values(j["params"]);
   if (j.contains("strategies")) {
     const json& s = j["strategies"];
     if (!s.is_array() || s.empty()) throw ParamError("strategies", "strategies: must be a non-empty array of ids");
@@ -115,9 +107,6 @@ json compare(const CompareRequest& req_in,
   if (on_run)  // in request order, so a stored history reads like the table
     for (const auto& job : jobs) on_run(job.cfg, job.result);
 
-  static const char* fields[] = {"mu_hat",    "mu_true",    "mu_peak",   "utilisation", "search_time_s",
-                                 "ripple_pp", "ripple_std", "slip_mean", "slip_max",    "slip_peak",
-                                 "slip_error"};
   json results = json::array();
   std::size_t j0 = 0;
   for (const auto& id : req.strategies) {
@@ -128,13 +117,13 @@ json compare(const CompareRequest& req_in,
     json phases = json::array();
     for (std::size_t p = 0; p < first.size(); ++p) {
       json ph = to_json(first[p]);
-      for (const char* f : fields) {
+      for (const auto& field : kMetricFields) {
+        const char* f = field.name;
         double sum = 0, sum2 = 0;
         int n = 0, missing = 0;
         for (int k = 0; k < req.seeds; ++k) {
-          const json v = to_json(jobs[j0 + static_cast<std::size_t>(k)].result.phases[p])[f];
-          if (v.is_number()) {
-            const double x = v.get<double>();
+          const double x = jobs[j0 + static_cast<std::size_t>(k)].result.phases[p].*(field.member);
+          if (std::isfinite(x)) {
             sum += x;
             sum2 += x * x;
             ++n;

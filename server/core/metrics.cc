@@ -131,38 +131,15 @@ double from(const nlohmann::json& j, const char* k) {
 }  // namespace
 
 nlohmann::json to_json(const PhaseMetrics& m) {
-  return {{"name", m.name},
-          {"t_start", num(m.t_start)},
-          {"t_end", num(m.t_end)},
-          {"mu_hat", num(m.mu_hat)},
-          {"mu_true", num(m.mu_true)},
-          {"mu_peak", num(m.mu_peak)},
-          {"utilisation", num(m.utilisation)},
-          {"search_time_s", num(m.search_time_s)},
-          {"ripple_pp", num(m.ripple_pp)},
-          {"ripple_std", num(m.ripple_std)},
-          {"slip_mean", num(m.slip_mean)},
-          {"slip_max", num(m.slip_max)},
-          {"slip_peak", num(m.slip_peak)},
-          {"slip_error", num(m.slip_error)}};
+  nlohmann::json j = {{"name", m.name}};
+  for (const auto& f : kMetricFields) j[f.name] = num(m.*(f.member));
+  return j;
 }
 
 PhaseMetrics phase_metrics_from_json(const nlohmann::json& j) {
   PhaseMetrics m;
   m.name = j.value("name", "");
-  m.t_start = from(j, "t_start");
-  m.t_end = from(j, "t_end");
-  m.mu_hat = from(j, "mu_hat");
-  m.mu_true = from(j, "mu_true");
-  m.mu_peak = from(j, "mu_peak");
-  m.utilisation = from(j, "utilisation");
-  m.search_time_s = from(j, "search_time_s");
-  m.ripple_pp = from(j, "ripple_pp");
-  m.ripple_std = from(j, "ripple_std");
-  m.slip_mean = from(j, "slip_mean");
-  m.slip_max = from(j, "slip_max");
-  m.slip_peak = from(j, "slip_peak");
-  m.slip_error = from(j, "slip_error");
+  for (const auto& f : kMetricFields) m.*(f.member) = from(j, f.name);
   return m;
 }
 

@@ -51,6 +51,22 @@ class MetricsRecorder {
   std::vector<double> t_, mu_hat_, mu_true_, mu_peak_, v_peak_, torque_, slip_;
 };
 
+//! The numeric fields of PhaseMetrics by JSON name, in output order: the one list that
+//! to_json, phase_metrics_from_json and compare's mean/spread use.
+struct MetricField {
+  const char* name;
+  double PhaseMetrics::*member;
+};
+inline constexpr MetricField kMetricFields[] = {
+    {"t_start", &PhaseMetrics::t_start},       {"t_end", &PhaseMetrics::t_end},
+    {"mu_hat", &PhaseMetrics::mu_hat},         {"mu_true", &PhaseMetrics::mu_true},
+    {"mu_peak", &PhaseMetrics::mu_peak},       {"utilisation", &PhaseMetrics::utilisation},
+    {"search_time_s", &PhaseMetrics::search_time_s}, {"ripple_pp", &PhaseMetrics::ripple_pp},
+    {"ripple_std", &PhaseMetrics::ripple_std}, {"slip_mean", &PhaseMetrics::slip_mean},
+    {"slip_max", &PhaseMetrics::slip_max},     {"slip_peak", &PhaseMetrics::slip_peak},
+    {"slip_error", &PhaseMetrics::slip_error},
+};
+
 //! JSON object with the fields of `matbench run --json` (NaN becomes null).
 nlohmann::json to_json(const PhaseMetrics& m);
 PhaseMetrics phase_metrics_from_json(const nlohmann::json& j);

@@ -61,6 +61,9 @@ struct RunConfig {
 //! throws ParamError whose field() names the offending field ("params.v_slip_ref",
 //! "sequence.steps[1].rate_Nm_per_s", "rig.J_W", "strategy", "seed").
 RunConfig run_config_from_json(const nlohmann::json& j);
+//! {"name": number, ...} -> values, unchecked names (throws ParamError "params.<name>" for a
+//! non-number).
+control::ParamValues parse_param_values(const nlohmann::json& j);
 //! The effective configuration (all parameter values, full sequence, rig overrides) as JSON.
 nlohmann::json to_json(const RunConfig& c);
 //! Applies {"name": value} rig overrides onto cfg (throws ParamError "rig.<name>").

@@ -23,6 +23,17 @@ void apply_rig_overrides(plant::RigConfig& cfg, const json& j) {
   cfg.validate();
 }
 
+control::ParamValues parse_param_values(const json& p) {
+  if (!p.is_object()) throw ParamError("params", "params: must be an object of {\"name\": number}");
+  control::ParamValues out;
+  for (auto it = p.begin(); it != p.end(); ++it) {
+    if (!it->is_number())
+      throw ParamError("params." + it.key(), "params." + it.key() + ": must be a number, got " + it->dump());
+    out.emplace_back(it.key(), it->get<double>());
+  }
+  return out;
+}
+
 RunConfig run_config_from_json(const json& j) {
   if (!j.is_object()) throw ParamError("body", "body: must be a JSON object");
   RunConfig c;
@@ -35,15 +46,7 @@ RunConfig run_config_from_json(const json& j) {
     for (const auto& s : control::strategies()) known += (known.empty() ? "" : ", ") + s.id;
     throw ParamError("strategy", "strategy: unknown strategy '" + c.strategy + "' (known: " + known + ")");
   }
-  if (j.contains("params")) {
-    const json& p = j["params"];
-    if (!p.is_object()) throw ParamError("params", "params: must be an object of {\"name\": number}");
-    for (auto it = p.begin(); it != p.end(); ++it) {
-      if (!it->is_number())
-        throw ParamError("params." + it.key(), "params." + it.key() + ": must be a number, got " + it->dump());
-      c.params.emplace_back(it.key(), it->get<double>());
-    }
-  }
+  if (j.contains("params")) c.params = parse_param_values(j["params"]);
   if (!j.contains("sequence")) {
     c.sequence = builtin_sequence("paper-dry-wet");
   } else if (j["sequence"].is_string()) {
