@@ -11,6 +11,8 @@ namespace websocket = boost::beast::websocket;
 
 namespace {
 
+constexpr int kSendBufferBytes = 32 * 1024;  // ~0.5 s of live messages at 50 msg/s
+
 class WsSession : public LiveClient, public std::enable_shared_from_this<WsSession> {
  public:
   WsSession(tcp::socket&& s, std::shared_ptr<LiveHub> hub)
@@ -23,6 +25,12 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
       res.set(bhttp::field::server, "matbench");
     }));
     ws_.read_message_max(64 * 1024);
+    // A small kernel send buffer: a stalled client's backlog then sits in its bounded queue,
+    // where samples are dropped and counted, instead of seconds of stale plot data piling up
+    // in an auto-tuned multi-megabyte socket buffer.
+    boost::system::error_code ignored;
+    beast::get_lowest_layer(ws_).socket().set_option(net::socket_base::send_buffer_size(kSendBufferBytes),
+                                                     ignored);
     hello_ = hub_->hello(id_, run);
     ws_.async_accept(req, beast::bind_front_handler(&WsSession::on_accept, shared_from_this()));
   }

@@ -351,6 +351,44 @@ class Api(unittest.TestCase):
         st, d, _ = self.srv.get(f"/api/v1/runs/{rid}")
         self.assertEqual(st, 404)
 
+    def test_a_slow_websocket_client_loses_samples_and_is_told_but_gets_every_event(self):
+        # A client that stops reading: its socket buffers fill, its bounded samples queue
+        # overflows, and the server drops samples for it (counted in "dropped"), but never an
+        # event: after it reads again it still gets the state/phase events and run_end.
+        ws = WsClient("127.0.0.1", self.srv.port)
+        ws.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 2048)
+        try:
+            self.assertEqual(ws.recv_json()["type"], "hello")
+            seq = self.srv.get("/api/v1/sequences")[1]["sequences"][0]
+            seq = dict(seq, name="slow-client", duration_s=6.0,
+                       steps=[x for x in seq["steps"] if x["at_s"] <= 6.0])
+            st, r, _ = self.srv.post("/api/v1/runs", {"pace": "realtime", "sequence": seq, "rig": RT_RIG})
+            self.assertEqual(st, 201, r)
+            rid = r["id"]
+            time.sleep(9.0)  # arming (~1.2 s) + 6 s of run, not reading
+            dropped, events, end = 0, [], None
+            deadline = time.time() + 30
+            while time.time() < deadline and end is None:
+                m = ws.recv_json()
+                self.assertIsNotNone(m)
+                if m["type"] == "samples":
+                    dropped = max(dropped, m["dropped"])
+                elif m["type"] == "event" and m["run"] == rid:
+                    events.append(m)
+                    if m["event"] == "run_end":
+                        end = m
+            self.assertIsNotNone(end, "no run_end event")
+            self.assertEqual(end["status"], "completed")
+            self.assertGreater(dropped, 0, "the stalled client should have lost samples")
+            states = [e.get("state") or e.get("name") for e in events if e["event"] == "state"]
+            phases = [e for e in events if e["event"] == "phase"]
+            self.assertGreaterEqual(len(states), 3, events)  # running, stopping, completed
+            self.assertEqual(len(phases), 1, events)  # dry at 5 s
+            st, status, _ = self.srv.get("/api/v1/status")
+            self.assertGreater(status["live"]["samples_dropped"], 0, status)
+        finally:
+            ws.close()
+
     def test_websocket_client_gets_hello_samples_and_run_end_completed(self):
         ws = WsClient("127.0.0.1", self.srv.port)
         try:
