@@ -7,7 +7,7 @@ add_library(matbench_core STATIC
   core/compare.cc
   core/run_config.cc
 )
-target_link_libraries(matbench_core PUBLIC matbench::control matbench::plant nlohmann_json::nlohmann_json
+target_link_libraries(matbench_core PUBLIC matbench::control matbench::control_json matbench::plant nlohmann_json::nlohmann_json
                       PRIVATE matbench::warnings)
 add_library(matbench::core ALIAS matbench_core)
 

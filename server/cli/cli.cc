@@ -58,6 +58,8 @@ void add_common(po::options_description& d) {
       "paper-dry-wet | paper-sim | FILE (sequence JSON)")(
       "rig", po::value<std::string>(), "FILE: JSON object of simulated-rig overrides, e.g. {\"J_W\":0.0021}")(
       "seed", po::value<long long>()->default_value(1), "random seed (sensor noise, PSO)")(
+      "flc-rules", po::value<std::string>(),
+      "FILE: FLC rule base and membership breakpoints (JSON; default control/strategies/flc_default.json)")(
       "json", po::bool_switch(), "print one JSON object instead of the table");
 }
 
@@ -81,6 +83,7 @@ core::RunConfig build_config(const po::variables_map& vm, const std::string& str
     j["sequence"] = core::to_json(core::load_sequence(seq));
   }
   if (vm.count("rig")) j["rig"] = read_json_file(vm["rig"].as<std::string>(), "--rig");
+  if (vm.count("flc-rules")) j["flc_rules"] = read_json_file(vm["flc-rules"].as<std::string>(), "--flc-rules");
   return core::run_config_from_json(j);
 }
 

@@ -56,7 +56,8 @@ struct RunConfig {
 
 //! Builds a RunConfig from a REST body / CLI pieces:
 //! {"strategy":"constant", "params":{"v_slip_ref":1.0}, "sequence":"paper-dry-wet" | {...},
-//!  "rig":{"J_W":0.002,...}, "seed":1, "flc_rules":{...optional...}} (other keys ignored here,
+//!  "rig":{"J_W":0.002,...}, "seed":1, "flc_rules":{...optional, the FLC rule base JSON of
+//!  control/strategies/flc_json.h...}} (other keys ignored here,
 //! e.g. "pace"). Validates everything (strategy id, parameter names and ranges, sequence, rig);
 //! throws ParamError whose field() names the offending field ("params.v_slip_ref",
 //! "sequence.steps[1].rate_Nm_per_s", "rig.J_W", "strategy", "seed").

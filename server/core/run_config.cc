@@ -1,6 +1,7 @@
 // REST/CLI JSON -> RunConfig, validated before anything moves.
 #include <limits>
 
+#include "control/strategies/flc_json.h"
 #include "server/core/run.h"
 
 namespace matbench::core {
@@ -67,6 +68,17 @@ RunConfig run_config_from_json(const json& j) {
       throw ParamError("seed", "seed: must be a non-negative integer, got " + s.dump());
     c.seed = s.get<std::uint64_t>();
   }
+  if (j.contains("flc_rules") && !j["flc_rules"].is_null()) {
+    // An engineer's FLC rule base and membership breakpoints (control/strategies/flc_default.json
+    // is the built-in one), validated now.
+    try {
+      c.extras.flc_rules = std::make_shared<const control::FlcRuleBase>(control::parse_flc_rules(j["flc_rules"]));
+    } catch (const ParamError& e) {
+      const std::string what = e.what();
+      throw ParamError("flc_rules." + e.field(),
+                       what.rfind(e.field(), 0) == 0 ? "flc_rules." + what : "flc_rules." + e.field() + ": " + what);
+    }
+  }
   if (j.contains("period_s")) {
     if (!j["period_s"].is_number()) throw ParamError("period_s", "period_s: must be a number");
     c.period_s = j["period_s"].get<double>();
@@ -100,8 +112,10 @@ json to_json(const RunConfig& c) {
   json rig = json::object();
   rig["kind"] = "sim";
   for (const auto& [n, v] : plant::RigConfig::table().values(c.rig)) rig[n] = v;
-  return {{"strategy", c.strategy}, {"params", params},  {"sequence", to_json(c.sequence)},
-          {"rig", rig},             {"seed", c.seed},    {"period_s", c.period_s}};
+  json out = {{"strategy", c.strategy}, {"params", params},  {"sequence", to_json(c.sequence)},
+              {"rig", rig},             {"seed", c.seed},    {"period_s", c.period_s}};
+  if (c.extras.flc_rules) out["flc_rules"] = control::to_json(*c.extras.flc_rules);
+  return out;
 }
 
 }  // namespace matbench::core

@@ -102,6 +102,34 @@ class Run(unittest.TestCase):
             p = mb(*cmd, check=0)
             self.assertIn("usage", (p.stdout + p.stderr).lower(), cmd)
 
+    def test_flc_rules_file_is_used_and_validated_naming_the_rule(self):
+        here = os.path.dirname(os.path.abspath(__file__))
+        with open(os.path.join(here, "..", "..", "control", "strategies", "flc_default.json")) as fh:
+            rules = json.load(fh)
+        base = json.loads(mb("run", "--strategy", "flc", "--sequence", "paper-sim", "--json", check=0).stdout)
+        with tempfile.TemporaryDirectory() as d:
+            same, slower, bad = (os.path.join(d, n) for n in ("same.json", "slower.json", "bad.json"))
+            with open(same, "w") as fh:
+                json.dump(rules, fh)
+            # Half the output universe: smaller slip steps, a different (slower) search.
+            slow = json.loads(json.dumps(rules))
+            slow["output"]["breakpoints"] = [x / 2.5 for x in rules["output"]["breakpoints"]]
+            with open(slower, "w") as fh:
+                json.dump(slow, fh)
+            broken = json.loads(json.dumps(rules))
+            del broken["rules"]["NB"]["PS"]
+            with open(bad, "w") as fh:
+                json.dump(broken, fh)
+            a = json.loads(mb("run", "--strategy", "flc", "--sequence", "paper-sim", "--json",
+                              "--flc-rules", same, check=0).stdout)
+            b = json.loads(mb("run", "--strategy", "flc", "--sequence", "paper-sim", "--json",
+                              "--flc-rules", slower, check=0).stdout)
+            self.assertEqual(a["phases"], base["phases"])  # the default file is the built-in base
+            self.assertNotEqual(b["phases"][0]["search_time_s"], base["phases"][0]["search_time_s"])
+            p = mb("run", "--strategy", "flc", "--flc-rules", bad)
+            self.assertEqual(p.returncode, 2)
+            self.assertIn("flc_rules.rules.NB.PS", p.stderr)
+
     def test_rig_overrides_from_a_file_are_validated(self):
         with tempfile.TemporaryDirectory() as d:
             f = os.path.join(d, "rig.json")
