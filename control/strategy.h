@@ -6,6 +6,7 @@
 //
 // A strategy is a plain class: validated Config, step(), reset(). No I/O, clock, thread or heap
 // allocation inside step(). It never sees the plant's true mu or curve.
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -29,6 +30,17 @@ struct StrategyInput {
   double torque_cmd = 0;     //!< [N*m] last torque command sent T''_eW (previous period)
   double mu_hat = 0;         //!< [-] adhesion estimate from the disturbance observer (eq. 15)
 };
+
+// Non-finite feedback is a fault the run's supervisor acts on; until it does, a strategy must not
+// turn it into NaN. These are the fallbacks every strategy uses.
+//! x if finite, else fallback.
+inline double finite_or(double x, double fallback) { return std::isfinite(x) ? x : fallback; }
+//! The period if usable, else 0 (no time passes).
+inline double usable_dt(const StrategyInput& in) { return std::isfinite(in.dt) && in.dt > 0 ? in.dt : 0.0; }
+//! The roller speed, else the wheel's, else 0: the base of v*_W = v_R + v*_slip.
+inline double roller_or_wheel(const StrategyInput& in) {
+  return finite_or(in.v_roller, finite_or(in.v_wheel, 0.0));
+}
 
 //! What a strategy asks of the slip controller.
 struct StrategyOutput {

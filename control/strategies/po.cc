@@ -72,16 +72,16 @@ void PerturbObserve::restart_period() {
 }
 
 StrategyOutput PerturbObserve::step(const StrategyInput& in) {
-  const double dt = std::isfinite(in.dt) && in.dt > 0 ? in.dt : 0.0;
-  const double v_w = std::isfinite(in.v_wheel) ? in.v_wheel : 0.0;
+  const double dt = usable_dt(in);
+  const double v_w = finite_or(in.v_wheel, 0.0);
   // A wheel acceleration beyond what the vehicle can do (|a| > accel_max) is a slip transient,
   // not the train: hold the estimate instead of letting it pull a_W for seconds (a dry->wet drop
   // otherwise left a_W clamped at +accel_max and a_0 still accelerating: overspeed).
   const double a_in = std::isfinite(in.a_wheel) && std::abs(in.a_wheel) <= cfg_.accel_max ? in.a_wheel
                                                                                           : accel_f_.value();
   const double a_w = std::clamp(accel_f_.step(a_in, dt), -cfg_.accel_max, cfg_.accel_max);
-  const double v_r = std::isfinite(in.v_roller) ? in.v_roller : v_w;  // plotting only
-  const double t_est = std::isfinite(in.torque_est) ? in.torque_est : st_.torque_now;
+  const double v_r = finite_or(in.v_roller, v_w);  // plotting only
+  const double t_est = finite_or(in.torque_est, st_.torque_now);
 
   // Torque filter runs always, so it is settled at engagement.
   if (!primed_ || cfg_.tau_torque_s <= 0) {

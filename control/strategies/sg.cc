@@ -75,11 +75,10 @@ void SteepestGradient::reset() {
 }
 
 StrategyOutput SteepestGradient::step(const StrategyInput& in) {
-  const double dt = std::isfinite(in.dt) && in.dt > 0 ? in.dt : 0.0;
-  // Non-finite feedback is a fault the run's supervisor handles; here it must not become NaN.
-  const double v_r = std::isfinite(in.v_roller) ? in.v_roller : (std::isfinite(in.v_wheel) ? in.v_wheel : 0.0);
-  const double vs = slip_f_.step(std::isfinite(in.v_slip) ? in.v_slip : slip_f_.value(), dt);
-  const double mu = mu_f_.step(std::isfinite(in.mu_hat) ? in.mu_hat : mu_f_.value(), dt);
+  const double dt = usable_dt(in);
+  const double v_r = roller_or_wheel(in);
+  const double vs = slip_f_.step(finite_or(in.v_slip, slip_f_.value()), dt);
+  const double mu = mu_f_.step(finite_or(in.mu_hat, mu_f_.value()), dt);
 
   if (!in.active) {
     engaged_ = false;
