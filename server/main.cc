@@ -16,6 +16,7 @@ const char* kUsage =
     "  serve     host the control loop and the browser console (HTTP/WebSocket, REST)\n"
     "  run       run one test sequence on the simulated rig, print its metrics\n"
     "  compare   run every strategy on the same sequence, print the comparison\n"
+    "  sequences list the built-in test sequences or print one as JSON\n"
     "Run 'matbench <command> --help' for a command's options.\n";
 }
 
@@ -31,6 +32,7 @@ int main(int argc, char** argv) {
   }
   if (cmd == "run") return matbench::cli::run_main(argc - 1, argv + 1);
   if (cmd == "compare") return matbench::cli::compare_main(argc - 1, argv + 1);
+  if (cmd == "sequences") return matbench::cli::sequences_main(argc - 1, argv + 1);
 #ifdef MATBENCH_HAVE_HTTP
   if (cmd == "serve") return matbench::serve_main(argc - 1, argv + 1);
 #else

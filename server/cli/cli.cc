@@ -329,4 +329,40 @@ int compare_main(int argc, char** argv) {
   }
 }
 
+int sequences_main(int argc, char** argv) {
+  po::options_description d(
+      "Usage: matbench sequences [NAME|FILE]\n"
+      "Lists the built-in sequences, or prints one (or a validated FILE) as JSON, the format\n"
+      "--sequence FILE takes: copy it, edit it, run it.\n\nOptions");
+  d.add_options()("help,h", "show this help")("name", po::value<std::string>(), "built-in name or FILE");
+  po::positional_options_description pos;
+  pos.add("name", 1);
+  po::variables_map vm;
+  try {
+    po::store(po::command_line_parser(argc, argv).options(d).positional(pos).run(), vm);
+    po::notify(vm);
+  } catch (const po::error& e) {
+    return usage_error(e.what(), "sequences");
+  }
+  if (vm.count("help")) {
+    std::cout << d;
+    return 0;
+  }
+  try {
+    if (!vm.count("name")) {
+      for (const auto& n : core::builtin_sequence_names()) {
+        const auto s = core::builtin_sequence(n);
+        std::cout << n << "\t" << s.duration_s << " s, phases";
+        for (const auto& p : s.phases()) std::cout << " " << p.name << "@" << p.start_s;
+        std::cout << "\n";
+      }
+      return 0;
+    }
+    std::cout << core::to_json(core::load_sequence(vm["name"].as<std::string>())).dump(2) << "\n";
+    return 0;
+  } catch (const ParamError& e) {
+    return usage_error(e.what(), "sequences");
+  }
+}
+
 }  // namespace matbench::cli

@@ -97,8 +97,27 @@ class Run(unittest.TestCase):
             self.assertNotEqual(p.returncode, 0, args)
             self.assertIn(msg, p.stderr, args)
 
+    def test_sequences_lists_built_ins_and_prints_one_that_runs_as_a_file(self):
+        listing = mb("sequences", check=0).stdout
+        self.assertIn("paper-dry-wet", listing)
+        self.assertIn("paper-sim", listing)
+        seq = json.loads(mb("sequences", "paper-sim", check=0).stdout)
+        self.assertEqual(seq["name"], "paper-sim")
+        with tempfile.TemporaryDirectory() as d:
+            f = os.path.join(d, "mine.json")
+            seq["name"] = "mine"
+            with open(f, "w") as fh:
+                json.dump(seq, fh)
+            a = json.loads(mb("run", "--sequence", f, "--json", check=0).stdout)
+            b = json.loads(mb("run", "--sequence", "paper-sim", "--json", check=0).stdout)
+            self.assertEqual(a["sequence"], "mine")
+            self.assertEqual(a["phases"], b["phases"])
+        p = mb("sequences", "nope")
+        self.assertEqual(p.returncode, 2)
+
     def test_every_command_has_help(self):
-        for cmd in (["--help"], ["run", "--help"], ["compare", "--help"], ["serve", "--help"]):
+        for cmd in (["--help"], ["run", "--help"], ["compare", "--help"], ["serve", "--help"],
+                    ["sequences", "--help"]):
             p = mb(*cmd, check=0)
             self.assertIn("usage", (p.stdout + p.stderr).lower(), cmd)
 
