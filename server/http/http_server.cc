@@ -94,6 +94,24 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     }
 
     if (Api::is_api_path(path)) {
+      // Cross-site request forgery: a page on another site must not start, abort or delete runs
+      // (the rig has a motor). Browsers send Origin on cross-origin POST/DELETE, so unsafe
+      // methods need an allowed Origin (or none: scripts, curl), and a body must be declared
+      // application/json, which a plain HTML form or a "simple" fetch cannot send.
+      const bool unsafe = req.method() != bhttp::verb::get && req.method() != bhttp::verb::head &&
+                          req.method() != bhttp::verb::options;
+      if (unsafe) {
+        const auto origin = req[bhttp::field::origin];
+        const auto host = req[bhttp::field::host];
+        if (!origin_allowed(std::string_view(origin.data(), origin.size()),
+                            std::string_view(host.data(), host.size())))
+          return send_json(403, error_body("origin not allowed", "Origin"), version, keep_alive);
+        const auto ct = req[bhttp::field::content_type];
+        const std::string_view ctv(ct.data(), ct.size());
+        if (!req.body().empty() && ctv.substr(0, 16) != "application/json")
+          return send_json(415, error_body("a request body must be sent as Content-Type: application/json", "Content-Type"),
+                           version, keep_alive);
+      }
       ApiRequest ar;
       const auto m = req.method_string();
       ar.method = std::string_view(m.data(), m.size());

@@ -22,6 +22,7 @@ set(MATBENCH_SERVER_TESTS
   Api.test_estop_ends_aborted_with_torque_zero_and_is_idempotent_without_a_run
   Api.test_comparison_is_stored_and_equals_matbench_compare
   Api.test_origin_rejected_with_403_and_localhost_accepted
+  Api.test_cross_site_requests_cannot_start_abort_or_delete_runs
   Api.test_path_escape_is_rejected_raw_and_encoded
   Crash.test_kill9_during_realtime_run_then_restart_marks_it_interrupted_with_samples
 )

@@ -480,6 +480,36 @@ class Api(unittest.TestCase):
             self.assertEqual(ws.recv_json()["type"], "hello")
             ws.close()
 
+    def test_cross_site_requests_cannot_start_abort_or_delete_runs(self):
+        def send(method, path, body, headers):
+            c = http.client.HTTPConnection("127.0.0.1", self.srv.port, timeout=30)
+            c.request(method, path, body=body, headers=headers)
+            r = c.getresponse()
+            data = r.read()
+            c.close()
+            return r.status, (json.loads(data) if data else None)
+        body = json.dumps({"strategy": "constant", "sequence": "paper-sim", "pace": "fast"})
+        # A page on another site: refused whatever the content type.
+        for ct in ("application/json", "text/plain"):
+            st, r = send("POST", "/api/v1/runs", body, {"Origin": "http://evil.example", "Content-Type": ct})
+            self.assertEqual(st, 403, ct)
+            self.assertEqual(r["field"], "Origin")
+        for method, path in (("POST", "/api/v1/estop"), ("DELETE", "/api/v1/runs/1"), ("POST", "/api/v1/runs/1/abort")):
+            st, r = send(method, path, None, {"Origin": "http://evil.example"})
+            self.assertEqual(st, 403, path)
+        # A "simple" cross-origin-capable body type without Origin (e.g. a proxy stripped it): 415.
+        st, r = send("POST", "/api/v1/runs", body, {"Content-Type": "text/plain"})
+        self.assertEqual(st, 415)
+        self.assertEqual(r["field"], "Content-Type")
+        # Reading stays open to any origin.
+        st, _ = send("GET", "/api/v1/health", None, {"Origin": "http://evil.example"})
+        self.assertEqual(st, 200)
+        # The console's own origin with JSON works.
+        st, r = send("POST", "/api/v1/runs", body,
+                     {"Origin": f"http://127.0.0.1:{self.srv.port}", "Content-Type": "application/json"})
+        self.assertEqual(st, 201, r)
+        self.srv.wait_final(r["id"])
+
     def test_path_escape_is_rejected_raw_and_encoded(self):
         for target in ["/../../etc/passwd", "/%2e%2e/%2e%2e/etc/passwd", "/..%2f..%2fetc%2fpasswd",
                        "/%2E%2E%2F%2E%2E%2Fetc%2Fpasswd", "/.%2e/.%2e/etc/passwd", "/%252e%252e/etc/passwd",
