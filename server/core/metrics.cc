@@ -64,14 +64,24 @@ std::vector<PhaseMetrics> MetricsRecorder::compute(double activation_t) const {
     const auto lb = [&](double t) {
       return static_cast<std::size_t>(std::lower_bound(t_.begin(), t_.end(), t) - t_.begin());
     };
-    const std::size_t p0 = lb(ph.start_s), p1 = lb(ph.end_s);
+    // A run that ended early (faulted, aborted) has phases that were cut short or never began:
+    // metrics cover what was recorded, t_end is where the data ends, and a phase that never
+    // began has no t_end.
+    if (t_.empty() || ph.start_s > t_.back()) {
+      m.t_end = kNaN;
+      out.push_back(m);
+      continue;
+    }
+    const double end = std::min(ph.end_s, t_.back() + 1e-9);
+    m.t_end = std::min(ph.end_s, t_.back());
+    const std::size_t p0 = lb(ph.start_s), p1 = lb(end);
     if (p1 <= p0) {
       out.push_back(m);
       continue;
     }
-    const double len = ph.end_s - ph.start_s;
+    const double len = end - ph.start_s;
     const double window = std::min(cfg_.steady_window_s, 0.5 * len);
-    const std::size_t w0 = lb(ph.end_s - window);
+    const std::size_t w0 = lb(end - window);
     const Stats mh = stats(mu_hat_, w0, p1), mt = stats(mu_true_, w0, p1), mp = stats(mu_peak_, w0, p1);
     const Stats vp = stats(v_peak_, w0, p1), tq = stats(torque_, w0, p1), sl = stats(slip_, w0, p1);
     m.mu_hat = mh.mean;
@@ -90,7 +100,7 @@ std::vector<PhaseMetrics> MetricsRecorder::compute(double activation_t) const {
     // Peak-search time on the moving mean of mu_hat.
     const double t_from = std::isfinite(activation_t) ? std::max(ph.start_s, activation_t) : ph.start_s;
     const double steady = mh.mean;
-    if (std::isfinite(steady) && std::abs(steady) > 1e-9 && t_from < ph.end_s) {
+    if (std::isfinite(steady) && std::abs(steady) > 1e-9 && t_from < end) {
       const std::size_t s0 = lb(t_from);
       const double band = cfg_.settle_band * std::abs(steady);
       double sum = 0;

@@ -106,6 +106,7 @@ struct Run::Impl {
   double arming_elapsed = 0, arming_settled = 0;
   double stale_time = 0;
   double activation_t = kNaN;
+  std::int64_t t_ns = 0;  // sequence time [ns]
   bool abort_req = false, estop_req = false;
   Command cmd;
 };
@@ -178,6 +179,7 @@ const Sample& Run::step(double dt, StepEvents* events) {
     if (m.arming_settled >= 0.5) {
       state_ = RunState::running;
       t_ = 0;
+      m.t_ns = 0;
     } else if (m.arming_elapsed > cfg_.safety.arming_timeout_s) {
       state_ = RunState::faulted;
       alarm_ = Alarm::arming_timeout;
@@ -306,7 +308,12 @@ const Sample& Run::step(double dt, StepEvents* events) {
 
   // The period elapses on the rig (the simulation integrates; hardware gets its SYNC).
   m.rig.sync(dt);
-  if (before == RunState::running || before == RunState::stopping || state_ == RunState::running) t_ += dt;
+  if (before == RunState::running || before == RunState::stopping || state_ == RunState::running) {
+    // Sequence time in whole nanoseconds: summing doubles drifted (10 s read 9.9999999999999)
+    // and exact-time queries (?from=10&to=10, phase starts) missed their sample.
+    m.t_ns += std::llround(dt * 1e9);
+    t_ = static_cast<double>(m.t_ns) * 1e-9;
+  }
 
   ev.state_changed = state_ != before;
   ev.phase_changed = m.phase != phase_before;

@@ -64,3 +64,17 @@ TEST(Metrics, SearchTimeIsMissingWhenMuHatNeverSettles) {
   EXPECT_TRUE(std::isnan(r.compute(NAN).at(0).search_time_s));
   EXPECT_TRUE(to_json(r.compute(NAN).at(0))["search_time_s"].is_null());
 }
+
+TEST(Metrics, AShortenedRunReportsWhatWasRecordedAndNoEndForPhasesThatNeverBegan) {
+  // Phases dry 0..20 s and wet 20..40 s, but the run faulted at 10 s: dry covers 0..10 s with
+  // its steady window the last 5 s (min(5 s, half of 10 s)); wet never began.
+  MetricsRecorder r({{"dry", 0, 20}, {"wet", 20, 40}});
+  r.reserve(10001);
+  for (int k = 0; k <= 10000; ++k) r.push(at(k * 1e-3, 0.4, 10, k < 5000 ? 0.1 : 0.2));
+  const auto m = r.compute(NAN);
+  EXPECT_NEAR(m[0].t_end, 10.0, 1e-9);
+  EXPECT_NEAR(m[0].slip_mean, 0.2, 1e-12);
+  EXPECT_NEAR(m[0].mu_hat, 0.4, 1e-12);
+  EXPECT_TRUE(std::isnan(m[1].t_end));
+  EXPECT_TRUE(std::isnan(m[1].mu_hat));
+}
