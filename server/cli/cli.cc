@@ -2,6 +2,8 @@
 
 #include <boost/program_options.hpp>
 
+#include <algorithm>
+
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -94,19 +96,25 @@ std::string fmt(double v, const char* f = "%.3f") {
   return b;
 }
 
-void print_table(std::ostream& os, const std::vector<core::PhaseMetrics>& phases) {
+//! One row per phase; with `spread` (same length) a "+-" row under each.
+void print_table(std::ostream& os, const std::vector<core::PhaseMetrics>& phases,
+                 const std::vector<core::PhaseMetrics>& spread = {}) {
   char line[256];
   std::snprintf(line, sizeof line, "%-8s %7s %7s %7s %6s %8s %8s %8s %7s %7s %7s\n", "phase", "mu_hat",
                 "mu_true", "mu_peak", "util", "search_s", "ripplepp", "ripplesd", "slip", "slipmax",
                 "v_peak");
   os << line;
-  for (const auto& m : phases) {
+  const auto row = [&](const core::PhaseMetrics& m) {
     std::snprintf(line, sizeof line, "%-8s %7s %7s %7s %6s %8s %8s %8s %7s %7s %7s\n", m.name.c_str(),
                   fmt(m.mu_hat).c_str(), fmt(m.mu_true).c_str(), fmt(m.mu_peak).c_str(),
                   fmt(100 * m.utilisation, "%.1f%%").c_str(), fmt(m.search_time_s, "%.2f").c_str(),
                   fmt(m.ripple_pp).c_str(), fmt(m.ripple_std, "%.4f").c_str(), fmt(m.slip_mean).c_str(),
                   fmt(m.slip_max).c_str(), fmt(m.slip_peak).c_str());
     os << line;
+  };
+  for (std::size_t i = 0; i < phases.size(); ++i) {
+    row(phases[i]);
+    if (i < spread.size()) row(spread[i]);
   }
 }
 
@@ -149,7 +157,8 @@ int usage_error(const std::string& msg, const char* cmd) {
 std::optional<int> parse_args(int argc, char** argv, const po::options_description& d,
                               po::variables_map& vm, const char* cmd, const char* help_tail = "") {
   try {
-    po::store(po::command_line_parser(argc, argv).options(d).run(), vm);
+    const po::positional_options_description none;  // no bare words: "run po" is a mistake
+    po::store(po::command_line_parser(argc, argv).options(d).positional(none).run(), vm);
     po::notify(vm);
   } catch (const po::error& e) {
     return usage_error(e.what(), cmd);
@@ -261,19 +270,23 @@ int compare_main(int argc, char** argv) {
     // --set may name any compared strategy's parameters: validated per strategy by compare().
     po::variables_map base_vm = vm;
     base_vm.erase("set");
-    req.base = build_config(base_vm, "constant");
+    req.base = build_config(base_vm, vm.count("flc-rules") ? "flc" : "constant");
     if (vm.count("set"))
       for (const auto& s : vm["set"].as<std::vector<std::string>>()) req.base.params.push_back(parse_set(s));
     req.seeds = vm["seeds"].as<int>();
     req.threads = vm["threads"].as<int>();
     if (req.seeds < 1 || req.seeds > 1000) return usage_error("--seeds must be in [1, 1000]", "compare");
     if (vm.count("strategies")) {
+      if (vm["strategies"].as<std::string>().empty()) return usage_error("--strategies: empty list", "compare");
       std::stringstream ss(vm["strategies"].as<std::string>());
       for (std::string id; std::getline(ss, id, ',');) {
         if (!control::find_strategy(id)) return usage_error("--strategies: unknown strategy '" + id + "'", "compare");
         req.strategies.push_back(id);
       }
     }
+    if (vm.count("flc-rules") && !req.strategies.empty() &&
+        std::find(req.strategies.begin(), req.strategies.end(), "flc") == req.strategies.end())
+      return usage_error("--flc-rules: given, but flc is not among --strategies", "compare");
     std::unique_ptr<db::RunStore> store;
     if (vm.count("db")) {
       const std::filesystem::path p = vm["db"].as<std::string>();
@@ -298,8 +311,7 @@ int compare_main(int argc, char** argv) {
       const std::filesystem::path dir = vm["csv-dir"].as<std::string>();
       std::filesystem::create_directories(dir);
       for (const auto& r : out["results"]) {
-        core::RunConfig c = req.base;
-        c.strategy = r["strategy"].get<std::string>();
+        const core::RunConfig c = core::config_for(req, r["strategy"].get<std::string>(), req.base.seed);
         std::ofstream f(dir / (c.strategy + ".csv"));
         if (!f) return usage_error("--csv-dir: cannot write in '" + dir.string() + "'", "compare");
         f << core::csv_header();
@@ -308,19 +320,37 @@ int compare_main(int argc, char** argv) {
         f << buf;
       }
     }
+    bool all_completed = true;
+    for (const auto& r : out["results"]) all_completed = all_completed && r["status"] == "completed";
     if (vm["json"].as<bool>()) {
       std::cout << out.dump(2) << "\n";
-      return 0;
+      return all_completed ? 0 : 3;
     }
     std::cout << "sequence " << out["sequence"].get<std::string>() << ", " << req.seeds << " seed(s) from "
-              << req.base.seed << "\n";
+              << req.base.seed << (req.seeds > 1 ? "; each phase: mean over seeds, then +- its std" : "") << "\n";
     for (const auto& r : out["results"]) {
-      std::cout << "\n" << r["strategy"].get<std::string>() << ":\n";
-      std::vector<core::PhaseMetrics> ph;
-      for (const auto& p : r["phases"]) ph.push_back(core::phase_metrics_from_json(p));
-      print_table(std::cout, ph);
+      std::cout << "\n" << r["strategy"].get<std::string>() << ": " << r["status"].get<std::string>();
+      for (std::size_t k = 0; k < r["statuses"].size(); ++k)
+        if (r["statuses"][k] != "completed")
+          std::cout << " (seed " << req.base.seed + k << ": " << r["statuses"][k].get<std::string>() << ", "
+                    << r["alarms"][k].get<std::string>() << ")";
+      std::cout << "\n";
+      std::vector<core::PhaseMetrics> ph, spread;
+      for (const auto& p : r["phases"]) {
+        ph.push_back(core::phase_metrics_from_json(p));
+        if (req.seeds > 1) {
+          core::PhaseMetrics sd;
+          sd.name = "  +-";
+          for (const auto& f : core::kMetricFields) {
+            const auto key = std::string(f.name) + "_std";
+            sd.*(f.member) = p.contains(key) && p[key].is_number() ? p[key].get<double>() : core::kNaN;
+          }
+          spread.push_back(sd);
+        }
+      }
+      print_table(std::cout, ph, spread);
     }
-    return 0;
+    return all_completed ? 0 : 3;
   } catch (const ParamError& e) {
     return usage_error(e.what(), "compare");
   } catch (const std::exception& e) {

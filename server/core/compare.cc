@@ -1,5 +1,6 @@
 #include "server/core/compare.h"
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <mutex>
@@ -8,6 +9,22 @@
 namespace matbench::core {
 
 using nlohmann::json;
+
+RunConfig config_for(const CompareRequest& req, const std::string& id, std::uint64_t seed) {
+  const auto* info = control::find_strategy(id);
+  if (!info) throw ParamError("strategies", "strategies: unknown strategy '" + id + "'");
+  RunConfig c = req.base;
+  c.strategy = id;
+  c.seed = seed;
+  c.params.clear();
+  for (const auto& [n, v] : req.base.params) {
+    control::SlipControlConfig probe;
+    bool own = false;
+    for (const auto& p : info->params) own = own || p.name == n;
+    if (own || probe.set(n, v)) c.params.emplace_back(n, v);
+  }
+  return c;
+}
 
 CompareRequest compare_request_from_json(const json& j) {
   if (!j.is_object()) throw ParamError("body", "body: must be a JSON object");
@@ -19,7 +36,9 @@ CompareRequest compare_request_from_json(const json& j) {
   // Parameters may belong to any of the compared strategies: compare() checks each name
   // against them, so the base config is validated without them.
   base.erase("params");
-  if (!base.contains("strategy")) base["strategy"] = "constant";
+  // The rule base is parsed by the FLC's run config and applies to the FLC runs only.
+  const bool has_rules = base.contains("flc_rules") && !base["flc_rules"].is_null();
+  base["strategy"] = has_rules ? "flc" : "constant";
   r.base = run_config_from_json(base);
   if (j.contains("params")) r.base.params = parse_param_values(j["params"]);
   if (j.contains("strategies")) {
@@ -32,6 +51,9 @@ CompareRequest compare_request_from_json(const json& j) {
       r.strategies.push_back(s[i].get<std::string>());
     }
   }
+  if (has_rules && !r.strategies.empty() &&
+      std::find(r.strategies.begin(), r.strategies.end(), "flc") == r.strategies.end())
+    throw ParamError("flc_rules", "flc_rules: given, but 'flc' is not among the compared strategies");
   if (j.contains("seeds")) {
     if (!j["seeds"].is_number_integer() || j["seeds"].get<long long>() < 1 || j["seeds"].get<long long>() > 1000)
       throw ParamError("seeds", "seeds: must be an integer in [1, 1000], got " + j["seeds"].dump());
@@ -46,6 +68,12 @@ json compare(const CompareRequest& req_in,
   if (req.strategies.empty())
     for (const auto& s : control::strategies()) req.strategies.push_back(s.id);
   if (req.seeds < 1) throw ParamError("seeds", "seeds: must be >= 1");
+  if (req.threads < 0) throw ParamError("threads", "threads: must be >= 0 (0 = one per core)");
+  for (std::size_t i = 0; i < req.strategies.size(); ++i)
+    for (std::size_t k = 0; k < i; ++k)
+      if (req.strategies[i] == req.strategies[k])
+        throw ParamError("strategies[" + std::to_string(i) + "]",
+                         "strategies[" + std::to_string(i) + "]: '" + req.strategies[i] + "' is listed twice");
 
   // Every parameter must be known to the slip block or one of the compared strategies.
   for (const auto& [n, v] : req.base.params) {
@@ -67,20 +95,9 @@ json compare(const CompareRequest& req_in,
   };
   std::vector<Job> jobs;
   for (const auto& id : req.strategies) {
-    const auto* info = control::find_strategy(id);
-    if (!info) throw ParamError("strategies", "strategies: unknown strategy '" + id + "'");
     for (int k = 0; k < req.seeds; ++k) {
       Job job;
-      job.cfg = req.base;
-      job.cfg.strategy = id;
-      job.cfg.seed = req.base.seed + static_cast<std::uint64_t>(k);
-      job.cfg.params.clear();
-      control::SlipControlConfig probe;
-      for (const auto& [n, v] : req.base.params) {
-        bool own = false;
-        for (const auto& p : info->params) own = own || p.name == n;
-        if (own || probe.set(n, v)) job.cfg.params.emplace_back(n, v);
-      }
+      job.cfg = config_for(req, id, req.base.seed + static_cast<std::uint64_t>(k));
       jobs.push_back(std::move(job));
     }
   }
@@ -140,10 +157,18 @@ json compare(const CompareRequest& req_in,
       }
       phases.push_back(ph);
     }
-    for (int k = 0; k < req.seeds; ++k)
-      statuses.push_back(run_state_name(jobs[j0 + static_cast<std::size_t>(k)].result.state));
+    json alarms = json::array();
+    std::string status = "completed";
+    for (int k = 0; k < req.seeds; ++k) {
+      const auto& res = jobs[j0 + static_cast<std::size_t>(k)].result;
+      statuses.push_back(run_state_name(res.state));
+      alarms.push_back(alarm_name(res.alarm));
+      if (status == "completed" && res.state != RunState::completed) status = run_state_name(res.state);
+    }
     r["phases"] = phases;
-    r["status"] = req.seeds == 1 ? json(statuses[0]) : statuses;
+    r["status"] = status;
+    r["statuses"] = statuses;
+    r["alarms"] = alarms;
     results.push_back(r);
     j0 += static_cast<std::size_t>(req.seeds);
   }

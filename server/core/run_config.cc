@@ -69,6 +69,8 @@ RunConfig run_config_from_json(const json& j) {
     c.seed = s.get<std::uint64_t>();
   }
   if (j.contains("flc_rules") && !j["flc_rules"].is_null()) {
+    if (c.strategy != "flc")
+      throw ParamError("flc_rules", "flc_rules: only strategy 'flc' uses a rule base, this run is '" + c.strategy + "'");
     // An engineer's FLC rule base and membership breakpoints (control/strategies/flc_default.json
     // is the built-in one), validated now.
     try {

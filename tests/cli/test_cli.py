@@ -91,6 +91,11 @@ class Run(unittest.TestCase):
             (["compare", "--strategies", "constant,zz"], "unknown strategy 'zz'"),
             (["compare", "--seeds", "0"], "--seeds"),
             (["frobnicate"], "unknown command"),
+            (["run", "po"], "positional"),
+            (["compare", "--strategies", "sg,sg"], "listed twice"),
+            (["compare", "--strategies", ""], "empty list"),
+            (["compare", "--threads", "-1"], "threads"),
+            (["run", "--flc-rules", "/dev/null"], "--flc-rules"),
         ]
         for args, msg in cases:
             p = mb(*args)
@@ -184,6 +189,24 @@ class Compare(unittest.TestCase):
                           "--json", check=0).stdout)
         for pc, pr in zip(c["results"][0]["phases"], r["phases"]):
             self.assertEqual(pc["mu_hat"], pr["mu_hat"])
+
+    def test_a_faulted_strategy_is_named_in_the_table_and_the_exit_code(self):
+        p = mb("compare", "--strategies", "constant,sg", "--sequence", "paper-sim", "--set", "kp=0")
+        self.assertEqual(p.returncode, 3)
+        self.assertIn("faulted", p.stdout)
+        self.assertIn("overspeed", p.stdout)
+
+    def test_seeds_print_a_spread_row_under_each_phase(self):
+        p = mb("compare", "--strategies", "sg", "--sequence", "paper-sim", "--seeds", "2", check=0)
+        self.assertIn("+-", p.stdout)
+
+    def test_csv_dir_with_one_strategys_parameter_writes_every_file(self):
+        with tempfile.TemporaryDirectory() as d:
+            mb("compare", "--strategies", "constant,sg", "--sequence", "paper-sim", "--set", "alpha=0.05",
+               "--csv-dir", d, check=0)
+            for n in ("constant", "sg"):
+                with open(os.path.join(d, n + ".csv")) as fh:
+                    self.assertGreater(sum(1 for _ in fh), 22000, n)
 
     def test_csv_dir_writes_one_file_per_strategy(self):
         with tempfile.TemporaryDirectory() as d:
