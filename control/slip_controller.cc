@@ -25,6 +25,12 @@ const ParamTable<SlipControlConfig>& SlipControlConfig::table() {
   return t;
 }
 
+std::vector<ParamSpec> SlipControlConfig::all_specs() {
+  std::vector<ParamSpec> v = table().specs();
+  for (const auto& s : DisturbanceObserverConfig::table().specs()) v.push_back(s);
+  return v;
+}
+
 bool SlipControlConfig::set(std::string_view name, double value) {
   if (table().find(name)) {
     table().set(*this, name, value);

@@ -35,6 +35,8 @@ struct SlipControlConfig {
 
   //! The block's own tunables (kp, ki, detect_mps, release_mps) plus the observer's.
   static const ParamTable<SlipControlConfig>& table();
+  //! Every parameter `set` accepts: the block's and the observer's, for schema listings.
+  static std::vector<ParamSpec> all_specs();
   //! Applies one named value if it belongs to this block (or the observer); returns false if
   //! the name is not one of its parameters. Throws ParamError when out of range.
   bool set(std::string_view name, double value);

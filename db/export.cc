@@ -144,7 +144,14 @@ void export_json(const RunStore& store, std::int64_t id, const SampleRange& rang
   require_run(store, id);
   Chunker out(sink);
   std::string& b = out.buf();
-  b += "{\"run_id\":" + std::to_string(id) + ",\"channels\":[";
+  b += "{\"run_id\":" + std::to_string(id) + ",\"states\":[";
+  for (std::size_t i = 0; i < core::kRunStateNames.size(); ++i) {
+    if (i) b += ',';
+    b += '"';
+    b += core::kRunStateNames[i];
+    b += '"';
+  }
+  b += "],\"channels\":[";
   for (std::size_t i = 0; i < core::kChannelCount; ++i) {
     if (i) b += ',';
     b += nlohmann::json{{"name", core::kChannels[i].name}, {"unit", core::kChannels[i].unit}}

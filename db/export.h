@@ -1,7 +1,7 @@
 #pragma once
 // Export of a run's samples: CSV (MATLAB readtable / pandas read_csv as is: one header row of
-// channel names, '.' decimal, empty field for NaN), JSON ({"channels":[{name,unit}],
-// "samples":[[...],...]}), and MATLAB .mat via matio (one double column variable per channel
+// channel names, '.' decimal, empty field for NaN), JSON ({"run_id", "states":[names of the
+// state codes], "channels":[{name,unit}], "samples":[[...],...]}), and MATLAB .mat via matio (one double column variable per channel
 // plus a `meta` struct: run id, strategy, sequence name, status, units). Streamed: CSV and JSON
 // are produced chunk by chunk through `sink`; .mat is written to a file then streamed.
 #include <functional>

@@ -9,16 +9,8 @@
 namespace matbench::core {
 
 const char* run_state_name(RunState s) {
-  switch (s) {
-    case RunState::idle: return "idle";
-    case RunState::arming: return "arming";
-    case RunState::running: return "running";
-    case RunState::stopping: return "stopping";
-    case RunState::completed: return "completed";
-    case RunState::aborted: return "aborted";
-    case RunState::faulted: return "faulted";
-  }
-  return "unknown";
+  const auto i = static_cast<std::size_t>(s);
+  return i < kRunStateNames.size() ? kRunStateNames[i] : "unknown";
 }
 
 const char* alarm_name(Alarm a) {
@@ -116,6 +108,10 @@ Run::Run(const RunConfig& cfg, Rig& rig) : cfg_(cfg) {
     throw ParamError("period_s", "period_s = " + format_number(cfg_.period_s) + " must be in [0.0001, 0.1] s");
   }
   cfg_.rig.validate();
+  if (cfg_.rig.substep_s > cfg_.period_s) {
+    throw ParamError("rig.substep_s", "rig.substep_s = " + format_number(cfg_.rig.substep_s) +
+                                          " s must not exceed the control period " + format_number(cfg_.period_s) + " s");
+  }
   SafetyConfig::table().validate(cfg_.safety, "safety.");
   if (!rig.supports_scenarios()) {
     for (std::size_t i = 0; i < cfg_.sequence.steps.size(); ++i)

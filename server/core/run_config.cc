@@ -1,4 +1,5 @@
 // REST/CLI JSON -> RunConfig, validated before anything moves.
+#include <cmath>
 #include <limits>
 
 #include "control/strategies/flc_json.h"
@@ -19,7 +20,13 @@ void apply_rig_overrides(plant::RigConfig& cfg, const json& j) {
     }
     if (!it->is_number())
       throw ParamError("rig." + it.key(), "rig." + it.key() + ": must be a number, got " + it->dump());
-    table.set(cfg, it.key(), it->get<double>(), "rig.");
+    if (it.key() == "normal_force_N")
+      throw ParamError("rig.normal_force_N",
+                       "rig.normal_force_N: the spring load is set per test by the sequence's normal_force_N");
+    const double v = it->get<double>();
+    if ((it.key() == "encoder_ppr" || it.key() == "speed_window") && v != std::floor(v))
+      throw ParamError("rig." + it.key(), "rig." + it.key() + " = " + format_number(v) + " must be a whole number");
+    table.set(cfg, it.key(), v, "rig.");
   }
   cfg.validate();
 }

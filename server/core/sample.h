@@ -32,6 +32,10 @@ struct Sample {
   double slip_active = 0;  //!< [-] 1 while the slip controller is engaged
 };
 
+//! Names of the `state` channel's codes (index = code), as REST reports run states.
+inline constexpr std::array<const char*, 7> kRunStateNames{"idle",      "arming",  "running", "stopping",
+                                                           "completed", "aborted", "faulted"};
+
 struct Channel {
   std::string_view name;
   std::string_view unit;
@@ -41,8 +45,8 @@ struct Channel {
 
 inline constexpr std::array<Channel, 16> kChannels{{
     {"t", "s", &Sample::t, "time since the sequence started"},
-    {"state", "-", &Sample::state, "run state code"},
-    {"phase", "-", &Sample::phase, "metrics phase index, -1 none"},
+    {"state", "-", &Sample::state, "run state code: index into kRunStateNames (2 running, 4 completed)"},
+    {"phase", "-", &Sample::phase, "index of the sequence's metrics phase in force, -1 none"},
     {"torque_ref", "N*m", &Sample::torque_ref, "operator torque reference T*_eW"},
     {"torque_cmd", "N*m", &Sample::torque_cmd, "torque command to the wheel drive T''_eW"},
     {"torque_est", "N*m", &Sample::torque_est, "drive torque estimate T^_eW"},

@@ -191,7 +191,7 @@ ApiResponse Api::status() {
 
 ApiResponse Api::strategies() {
   json slip = json::array();
-  for (const auto& s : control::SlipControlConfig::table().specs()) {
+  for (const auto& s : control::SlipControlConfig::all_specs()) {
     json p = param_spec_json(s);
     p["group"] = "slip";
     slip.push_back(std::move(p));

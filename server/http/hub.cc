@@ -43,6 +43,7 @@ std::string LiveHub::hello(std::uint64_t session, const nlohmann::json& run) con
       {"version", version_},
       {"session", std::to_string(session)},
       {"channels", std::move(ch)},
+      {"states", core::kRunStateNames},  // names of the `state` channel's codes
       {"decimation",
        {{"mode", "minmax"},
         {"bucket_samples", opts_.bucket_samples},

@@ -222,6 +222,11 @@ TEST(RunConfig, ParsesARestBodyAndNamesTheFieldOfEveryBadValue) {
   EXPECT_EQ(field({{"strategy", "constant"}, {"sequence", "nope"}}), "sequence");
   EXPECT_EQ(field({{"strategy", "constant"}, {"rig", {{"J_W", -1.0}}}}), "rig.J_W");
   EXPECT_EQ(field({{"strategy", "constant"}, {"rig", {{"warp", 1.0}}}}), "rig.warp");
+  EXPECT_EQ(field({{"strategy", "constant"}, {"rig", {{"normal_force_N", 843.0}}}}), "rig.normal_force_N")
+      << "the sequence sets the load";
+  EXPECT_EQ(field({{"strategy", "constant"}, {"rig", {{"encoder_ppr", 2.5}}}}), "rig.encoder_ppr");
+  EXPECT_EQ(field({{"strategy", "constant"}, {"rig", {{"substep_s", 0.002}}}}), "rig.substep_s");
+  EXPECT_EQ(field({{"strategy", "constant"}, {"rig", {{"substep_s", 2.5e-5}, {"encoder_ppr", 1000}}}}), "accepted");
   EXPECT_EQ(field({{"strategy", "constant"}, {"seed", -2}}), "seed");
   json seq = to_json(builtin_sequence("paper-dry-wet"));
   seq["duration_s"] = 0;

@@ -181,6 +181,7 @@ class Api(unittest.TestCase):
         for x in strat["strategies"]:
             names = [p["name"] for p in x["params"]]
             self.assertIn("kp", names)  # slip-block parameters are listed with each strategy
+            self.assertIn("dob_tau_s", names)  # and the observer's: every name --set accepts
             for p in x["params"]:
                 self.assertEqual(set(p) - {"group"}, {"name", "unit", "default", "min", "max", "description"})
         st, seqs, _ = self.srv.get("/api/v1/sequences")
