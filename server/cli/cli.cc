@@ -235,6 +235,10 @@ int run_main(int argc, char** argv) {
                   {"alarm", core::alarm_name(result.alarm)},
                   {"samples", result.samples},
                   {"phases", phases_json(result.phases)}};
+      // The names GET /runs/{id} uses for the same things, so one script can read both.
+      out["reason"] = result.alarm == core::Alarm::none ? "" : core::alarm_name(result.alarm);
+      out["sample_count"] = result.samples;
+      out["metrics"] = out["phases"];
       if (store) out["run_id"] = run_id;
       std::cout << out.dump(2) << "\n";
     } else {

@@ -101,7 +101,8 @@ json run_to_json(const db::RunRecord& r, bool full) {
             {"source", r.source},
             {"sequence_name", r.sequence.is_object() ? r.sequence.value("name", "") : std::string()},
             {"params", r.params},
-            {"metrics", r.metrics}};
+            {"metrics", r.metrics},
+            {"phases", r.metrics}};  // the name `matbench run --json` uses
   if (full) {
     j["sequence"] = r.sequence;
     j["rig"] = r.rig;
