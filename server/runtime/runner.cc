@@ -117,7 +117,9 @@ std::int64_t Runner::estop() {
 }
 
 void Runner::push_event(const LoopEvent& e) {
-  if (!events_.push(e)) events_lost_.fetch_add(1, std::memory_order_relaxed);
+  LoopEvent ordered = e;
+  ordered.after_samples = live_pushed_;
+  if (!events_.push(ordered)) events_lost_.fetch_add(1, std::memory_order_relaxed);
 }
 
 void Runner::loop_main() {
@@ -264,9 +266,13 @@ void Runner::run_job(Job& job) {
         }
       }
     }
-    if (!arming && !live_.push(LiveSample{s, id, now})) {
-      ++live_drops;
-      live_dropped_.fetch_add(1, std::memory_order_relaxed);
+    if (!arming) {
+      if (live_.push(LiveSample{s, id, now})) {
+        ++live_pushed_;
+      } else {
+        ++live_drops;
+        live_dropped_.fetch_add(1, std::memory_order_relaxed);
+      }
     }
     if (ev.state_changed) {
       LoopEvent e;
@@ -388,30 +394,37 @@ nlohmann::json Runner::event_json(const LoopEvent& e) const {
 void Runner::publisher_main() {
   std::vector<LiveSample> buf(4096);
   LoopEvent evs[64];
+  std::vector<LoopEvent> pending;  // events waiting for the samples pushed before them
+  std::uint64_t consumed = 0;      // live samples drained so far
+  const auto deliver = [&](const LoopEvent& ev) {
+    nlohmann::json j = event_json(ev);
+    try {
+      nlohmann::json data = j;
+      data.erase("type");
+      data.erase("event");
+      data.erase("run");
+      data.erase("t");
+      store_.add_event(ev.run_id, ev.t, event_kind_name(ev.kind), data);
+    } catch (const std::exception&) {
+    }
+    if (listener_) listener_->on_event(j);
+  };
   for (;;) {
     const bool stop = publisher_stop_.load();
     std::size_t n;
-    // Samples first, then events: a run_end event follows the last samples of its run.
+    // Events after the samples the loop pushed before them: the events ring is drained second,
+    // so an event can arrive here before the last samples of its period; it waits in `pending`
+    // until those are delivered (a run_end then always follows its run's last samples).
+    while ((n = events_.pop(evs, 64)) > 0) pending.insert(pending.end(), evs, evs + n);
     while ((n = live_.pop(buf.data(), buf.size())) > 0) {
       if (listener_) listener_->on_samples(std::span<const LiveSample>(buf.data(), n));
+      consumed += n;
     }
-    while ((n = events_.pop(evs, 64)) > 0) {
-      for (std::size_t i = 0; i < n; ++i) {
-        nlohmann::json j = event_json(evs[i]);
-        try {
-          nlohmann::json data = j;
-          data.erase("type");
-          data.erase("event");
-          data.erase("run");
-          data.erase("t");
-          store_.add_event(evs[i].run_id, evs[i].t, event_kind_name(evs[i].kind), data);
-        } catch (const std::exception&) {
-        }
-        if (listener_) listener_->on_event(j);
-      }
-    }
+    std::size_t done = 0;
+    while (done < pending.size() && (pending[done].after_samples <= consumed || stop)) deliver(pending[done++]);
+    pending.erase(pending.begin(), pending.begin() + static_cast<std::ptrdiff_t>(done));
     if (listener_) listener_->on_tick(mono_ns());
-    if (stop && live_.size() == 0 && events_.size() == 0) break;
+    if (stop && live_.size() == 0 && events_.size() == 0 && pending.empty()) break;
     std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
 }

@@ -63,6 +63,8 @@ struct LoopEvent {
   const char* reason = "";     //!< run_end: reason ("" when completed)
   int phase_index = -1;        //!< phase: metrics phase index
   char phase[48] = {};         //!< phase: name (truncated)
+  std::uint64_t after_samples = 0;  //!< live samples pushed before it: the publisher sends it
+                                    //!< only after those, so run_end follows its run's samples
 };
 
 //! Receives what the publisher thread drains. All calls come from that one thread.
@@ -177,6 +179,7 @@ class Runner {
   std::atomic<std::uint64_t> cycles_{0};
   std::atomic<std::uint64_t> live_dropped_{0};
   std::atomic<std::uint64_t> events_lost_{0};
+  std::uint64_t live_pushed_ = 0;  // loop thread only: live samples pushed so far
   std::atomic<std::uint64_t> recorder_dropped_{0};
   std::atomic<std::uint64_t> recorder_dropped_run_{0};
   std::atomic<std::int64_t> max_cycle_ns_{0};

@@ -426,6 +426,16 @@ class Api(unittest.TestCase):
             self.assertIsNotNone(end, "no run_end event")
             self.assertEqual(end["status"], "completed")
             self.assertGreater(samples, 0)
+            # run_end follows the run's last samples: nothing of this run may come after it.
+            ws.sock.settimeout(0.5)
+            try:
+                while True:
+                    m = ws.recv_json()
+                    if m is None:
+                        break
+                    self.assertFalse(m["type"] == "samples" and m["run"] == rid, "samples after run_end")
+            except (socket.timeout, TimeoutError):
+                pass
             kinds = {e["event"] for e in events}
             self.assertIn("state", kinds)
             self.assertIn("phase", kinds)
