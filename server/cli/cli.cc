@@ -100,12 +100,14 @@ std::string fmt(double v, const char* f = "%.3f") {
 void print_table(std::ostream& os, const std::vector<core::PhaseMetrics>& phases,
                  const std::vector<core::PhaseMetrics>& spread = {}) {
   char line[256];
-  std::snprintf(line, sizeof line, "%-8s %7s %7s %7s %6s %8s %8s %8s %7s %7s %7s\n", "phase", "mu_hat",
+  int w = 8;  // the phase column fits the longest name
+  for (const auto& m : phases) w = std::max(w, static_cast<int>(std::min<std::size_t>(m.name.size(), 40)));
+  std::snprintf(line, sizeof line, "%-*s %7s %7s %7s %6s %8s %8s %8s %7s %7s %7s\n", w, "phase", "mu_hat",
                 "mu_true", "mu_peak", "util", "search_s", "ripplepp", "ripplesd", "slip", "slipmax",
                 "v_peak");
   os << line;
   const auto row = [&](const core::PhaseMetrics& m) {
-    std::snprintf(line, sizeof line, "%-8s %7s %7s %7s %6s %8s %8s %8s %7s %7s %7s\n", m.name.c_str(),
+    std::snprintf(line, sizeof line, "%-*s %7s %7s %7s %6s %8s %8s %8s %7s %7s %7s\n", w, m.name.c_str(),
                   fmt(m.mu_hat).c_str(), fmt(m.mu_true).c_str(), fmt(m.mu_peak).c_str(),
                   fmt(100 * m.utilisation, "%.1f%%").c_str(), fmt(m.search_time_s, "%.2f").c_str(),
                   fmt(m.ripple_pp).c_str(), fmt(m.ripple_std, "%.4f").c_str(), fmt(m.slip_mean).c_str(),
