@@ -142,4 +142,4 @@ TEST_P(MatStrategy, RecoversFromASuddenDropToALowAdhesionCurveWithoutRunawaySlip
 }
 
 INSTANTIATE_TEST_SUITE_P(PaperDryWet, MatStrategy, ::testing::ValuesIn(mat_ids()),
-                         [](const auto& info) { return info.param; });
+                         [](const auto& param_info) { return param_info.param; });
