@@ -84,7 +84,10 @@ const ParamTable<RigConfig>& RigConfig::table() {
 }
 
 RollerRig::RollerRig(const RigConfig& config, std::uint64_t seed)
-    : cfg_(config), wet_(AdhesionSpec{profiles::wet()}), seed_(seed) {
+    : cfg_(config),
+      dry_(std::make_shared<const AdhesionCurve>()),
+      wet_(std::make_shared<const AdhesionCurve>(AdhesionSpec{profiles::wet()})),
+      seed_(seed) {
   cfg_.validate();
   normal_force_ = cfg_.normal_force_N;
   reset();
@@ -103,13 +106,18 @@ void RollerRig::reset() {
   peak_valid_ = false;
 }
 
-void RollerRig::set_dry_curve(const AdhesionCurve& c) {
-  dry_ = c;
+void RollerRig::set_dry_curve(const AdhesionCurve& c) { set_dry_curve(std::make_shared<const AdhesionCurve>(c)); }
+void RollerRig::set_wet_curve(const AdhesionCurve& c) { set_wet_curve(std::make_shared<const AdhesionCurve>(c)); }
+
+void RollerRig::set_dry_curve(std::shared_ptr<const AdhesionCurve> c) {
+  if (!c) return;
+  dry_ = std::move(c);
   peak_valid_ = false;
 }
 
-void RollerRig::set_wet_curve(const AdhesionCurve& c) {
-  wet_ = c;
+void RollerRig::set_wet_curve(std::shared_ptr<const AdhesionCurve> c) {
+  if (!c) return;
+  wet_ = std::move(c);
   peak_valid_ = false;
 }
 
@@ -156,10 +164,10 @@ void RollerRig::update_substep_constants(double h) {
 
 std::pair<double, double> RollerRig::blended_mu(double v_slip) const {
   // Exactly dry or exactly wet skips the other curve's exponentials (half the cost).
-  if (s_ <= 0.0) return dry_.mu_and_slope(v_slip);
-  if (s_ >= 1.0) return wet_.mu_and_slope(v_slip);
-  const auto [md, sd] = dry_.mu_and_slope(v_slip);
-  const auto [mw, sw] = wet_.mu_and_slope(v_slip);
+  if (s_ <= 0.0) return dry_->mu_and_slope(v_slip);
+  if (s_ >= 1.0) return wet_->mu_and_slope(v_slip);
+  const auto [md, sd] = dry_->mu_and_slope(v_slip);
+  const auto [mw, sw] = wet_->mu_and_slope(v_slip);
   return {(1.0 - s_) * md + s_ * mw, (1.0 - s_) * sd + s_ * sw};
 }
 
@@ -321,7 +329,7 @@ RigTruth RollerRig::truth() const {
   t.mu = blended_mu(t.v_slip).first;
   t.wetness = s_;
   if (!peak_valid_ || std::abs(s_ - peak_s_) > kPeakRefreshWetness) {
-    peak_cache_ = blended_peak(dry_, wet_, s_);
+    peak_cache_ = blended_peak(*dry_, *wet_, s_);
     peak_s_ = s_;
     peak_valid_ = true;
   }

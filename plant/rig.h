@@ -37,6 +37,7 @@
 //   wheel torque estimate T_hat = T_W + N(0, torque_noise_Nm) from a seeded generator.
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <random>
 #include <utility>
 
@@ -133,6 +134,9 @@ class RollerRig {
   //! Replace the dry or wet curve instantly (a sequence's set_adhesion).
   void set_dry_curve(const AdhesionCurve& c);
   void set_wet_curve(const AdhesionCurve& c);
+  //! The same with a curve built beforehand: no allocation, so a control loop may call it.
+  void set_dry_curve(std::shared_ptr<const AdhesionCurve> c);
+  void set_wet_curve(std::shared_ptr<const AdhesionCurve> c);
   //! Change the spring load [N] (per test). Never throws: a non-finite value is ignored and the
   //! rest is clamped to the schema's [0, 20000] N (0 lifts the wheel off the roller).
   void set_normal_force(double newtons);
@@ -157,8 +161,8 @@ class RollerRig {
   std::int64_t wheel_counts_now() const;
   std::int64_t roller_counts_now() const;
 
-  AdhesionCurve dry_;
-  AdhesionCurve wet_;
+  std::shared_ptr<const AdhesionCurve> dry_;  // never null
+  std::shared_ptr<const AdhesionCurve> wet_;  // never null
   double normal_force_ = 0;  // [N]
   // State.
   double omega_W_ = 0;  // [rad/s] wheel motor speed

@@ -16,6 +16,11 @@ void MetricsRecorder::reserve(std::size_t n) {
 }
 
 void MetricsRecorder::push(const Sample& s) {
+  // Never grow inside the loop: past the reserved capacity samples are counted, not kept.
+  if (t_.size() == t_.capacity()) {
+    ++dropped_;
+    return;
+  }
   t_.push_back(s.t);
   mu_hat_.push_back(s.mu_hat);
   mu_true_.push_back(s.mu_true);

@@ -41,7 +41,9 @@ class MetricsRecorder {
  public:
   MetricsRecorder(std::vector<Phase> phases, MetricsConfig cfg = {});
   void reserve(std::size_t samples);
+  //! Keeps the sample if there is reserved room, else counts it in dropped(); never allocates.
   void push(const Sample& s);
+  std::size_t dropped() const { return dropped_; }
   //! activation_t: first slip-control activation time [s] or NaN.
   std::vector<PhaseMetrics> compute(double activation_t) const;
 
@@ -49,6 +51,7 @@ class MetricsRecorder {
   std::vector<Phase> phases_;
   MetricsConfig cfg_;
   std::vector<double> t_, mu_hat_, mu_true_, mu_peak_, v_peak_, torque_, slip_;
+  std::size_t dropped_ = 0;
 };
 
 //! The numeric fields of PhaseMetrics by JSON name, in output order: the one list that

@@ -3,6 +3,7 @@
 // simulated rig (sim_rig.h) implements it now; CAN drive links implement it later. The loop
 // never knows which.
 #include <cstdint>
+#include <memory>
 #include <optional>
 #include <string>
 
@@ -48,7 +49,9 @@ class Rig {
   //! Safe state now: torque zero, wheel drive disabled. Must always succeed locally.
   virtual void safe_stop() = 0;
   //! Scenario hooks of the simulated rig (false = not supported by this rig).
-  virtual bool set_adhesion(bool wet_curve, const plant::AdhesionSpec& spec) = 0;
+  //! The curve is built beforehand (the Run builds every curve of its sequence when it is
+  //! constructed), so this neither allocates nor throws inside the period.
+  virtual bool set_adhesion(bool wet_curve, std::shared_ptr<const plant::AdhesionCurve> curve) = 0;
   virtual bool set_normal_force(double newtons) = 0;
   virtual bool supports_scenarios() const = 0;
 };

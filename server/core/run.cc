@@ -55,8 +55,19 @@ struct Run::Impl {
         slip(make_slip_config(cfg), control::make_strategy(cfg.strategy, strategy_values(cfg), cfg.seed,
                                                             cfg.extras)),
         phases(cfg.sequence.phases()),
-        metrics(phases) {
-    metrics.reserve(static_cast<std::size_t>((cfg.sequence.duration_s + 1.0) / cfg.period_s) + 16);
+        metrics(phases),
+        dry(std::make_shared<const plant::AdhesionCurve>(cfg.sequence.dry)),
+        wet(std::make_shared<const plant::AdhesionCurve>(cfg.sequence.wet)) {
+    // Every curve the sequence will switch to, built now (validation, table knots, peak search)
+    // so that the period only hands a pointer to the rig.
+    step_curves.resize(cfg.sequence.steps.size());
+    for (std::size_t i = 0; i < cfg.sequence.steps.size(); ++i)
+      if (const auto* a = std::get_if<SetAdhesion>(&cfg.sequence.steps[i].action))
+        step_curves[i] = std::make_shared<const plant::AdhesionCurve>(a->model);
+    // Room for every recorded period: the sequence plus the longest stop ramp, at the shortest
+    // period the real-time runner passes (0.5 x nominal).
+    const double stop_s = cfg.rig.T_rated_W / cfg.safety.stop_ramp_Nm_per_s + 1.0;
+    metrics.reserve(static_cast<std::size_t>((cfg.sequence.duration_s + stop_s) / (0.5 * cfg.period_s)) + 16);
   }
 
   static control::SlipControlConfig make_slip_config(const RunConfig& cfg) {
@@ -88,6 +99,8 @@ struct Run::Impl {
   control::SlipController slip;
   std::vector<Phase> phases;
   MetricsRecorder metrics;
+  std::shared_ptr<const plant::AdhesionCurve> dry, wet;                // the sequence's curves
+  std::vector<std::shared_ptr<const plant::AdhesionCurve>> step_curves;  // per set_adhesion step
 
   std::size_t next_step = 0;  // index of the next sequence step to apply
   int phase = -1;
@@ -159,8 +172,8 @@ const Sample& Run::step(double dt, StepEvents* events) {
     // Arm: test conditions onto the rig, roller speed loop on, wheel drive enabled at zero torque.
     if (m.rig.supports_scenarios()) {
       m.rig.set_normal_force(cfg_.sequence.normal_force_N);
-      m.rig.set_adhesion(false, cfg_.sequence.dry);
-      m.rig.set_adhesion(true, cfg_.sequence.wet);
+      m.rig.set_adhesion(false, m.dry);
+      m.rig.set_adhesion(true, m.wet);
     }
     m.slip.reset();
     state_ = RunState::arming;
@@ -194,7 +207,7 @@ const Sample& Run::step(double dt, StepEvents* events) {
             } else if constexpr (std::is_same_v<T, Spray>) {
               m.spray = a.on;
             } else if constexpr (std::is_same_v<T, SetAdhesion>) {
-              m.rig.set_adhesion(a.wet, a.model);
+              m.rig.set_adhesion(a.wet, m.step_curves[m.next_step]);
             } else {
               m.roller_rpm = a.rpm;
             }

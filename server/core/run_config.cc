@@ -100,7 +100,7 @@ RunConfig run_config_from_json(const json& j) {
       void write(const Command&) override {}
       void sync(double) override {}
       void safe_stop() override {}
-      bool set_adhesion(bool, const plant::AdhesionSpec&) override { return true; }
+      bool set_adhesion(bool, std::shared_ptr<const plant::AdhesionCurve>) override { return true; }
       bool set_normal_force(double) override { return true; }
       bool supports_scenarios() const override { return true; }
     } null_rig;

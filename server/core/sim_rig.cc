@@ -44,12 +44,11 @@ void SimRig::safe_stop() {
   in_.wheel_torque_cmd_Nm = 0;
 }
 
-bool SimRig::set_adhesion(bool wet_curve, const plant::AdhesionSpec& spec) {
-  const plant::AdhesionCurve c(spec);
+bool SimRig::set_adhesion(bool wet_curve, std::shared_ptr<const plant::AdhesionCurve> curve) {
   if (wet_curve)
-    rig_.set_wet_curve(c);
+    rig_.set_wet_curve(std::move(curve));
   else
-    rig_.set_dry_curve(c);
+    rig_.set_dry_curve(std::move(curve));
   return true;
 }
 

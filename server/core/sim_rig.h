@@ -16,7 +16,7 @@ class SimRig final : public Rig {
   void write(const Command& cmd) override;
   void sync(double dt) override;
   void safe_stop() override;
-  bool set_adhesion(bool wet_curve, const plant::AdhesionSpec& spec) override;
+  bool set_adhesion(bool wet_curve, std::shared_ptr<const plant::AdhesionCurve> curve) override;
   bool set_normal_force(double newtons) override;
   bool supports_scenarios() const override { return true; }
 

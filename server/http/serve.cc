@@ -180,21 +180,22 @@ int serve(int argc, char** argv) {
     std::cerr << "matbench serve: cannot listen on " << o.bind << ":" << o.port << ": " << e.what() << "\n";
     return 1;
   }
-  runner.start();
-  listener->run();
-  const std::string host = o.bind.find(':') != std::string::npos ? "[" + o.bind + "]" : o.bind;
-  std::cout << "listening on http://" << host << ":" << listener->port() << std::endl;
-
+  // Signals first, so that none can end the process between the runner's start and here.
   net::signal_set signals(ioc, SIGINT, SIGTERM);
   net::steady_timer grace(ioc);
   signals.async_wait([&](const boost::system::error_code& ec, int) {
     if (ec) return;
+    runner.begin_shutdown();  // the rig goes safe now, not after the 300 ms grace for the clients
     listener->stop();
     hub->close_all();
     // Let the WebSocket close frames and in-flight responses go out, then stop.
     grace.expires_after(std::chrono::milliseconds(300));
     grace.async_wait([&](const boost::system::error_code&) { ioc.stop(); });
   });
+  runner.start();
+  listener->run();
+  const std::string host = o.bind.find(':') != std::string::npos ? "[" + o.bind + "]" : o.bind;
+  std::cout << "listening on http://" << host << ":" << listener->port() << std::endl;
 
   std::thread second([&] { ioc.run(); });
   ioc.run();

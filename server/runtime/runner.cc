@@ -3,9 +3,11 @@
 #include <time.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <cstring>
 #include <chrono>
 #include <exception>
+#include <iostream>
 #include <thread>
 
 #include "db/recorder.h"
@@ -89,7 +91,8 @@ bool Runner::try_claim() {
   if (stopping_) return false;
   bool expected = false;
   if (!claimed_.compare_exchange_strong(expected, true)) return false;
-  abort_req_ = false;  // a fresh claim: no abort carried over from an earlier run
+  abort_req_ = false;  // a fresh claim: no abort or e-stop carried over from before it
+  estop_req_ = false;
   return true;
 }
 
@@ -108,6 +111,12 @@ bool Runner::abort(std::int64_t id) {
   if (id == 0 || (active_id_.load() != id && queued_id_.load() != id)) return false;
   abort_req_ = true;
   return true;
+}
+
+void Runner::begin_shutdown() {
+  stopping_ = true;
+  estop_req_ = true;
+  cv_.notify_all();
 }
 
 std::int64_t Runner::estop() {
@@ -183,7 +192,7 @@ void Runner::run_job(Job& job) {
     e.kind = EventKind::run_end;
     e.run_id = id;
     e.name = db::kStatusFaulted;
-    e.reason = "start failed";
+    std::snprintf(e.reason, sizeof e.reason, "%s", "start failed");
     push_event(e);
     return;
   }
@@ -224,7 +233,10 @@ void Runner::run_job(Job& job) {
   const auto max_steps = static_cast<std::uint64_t>(limit_s / period);
   std::uint64_t steps = 0;
 
+  bool loop_exception = false;
   // --- the loop: no allocation, lock, I/O, log or throw below this line until it ends ---
+  // (fast pace alone may sleep below, waiting for the recorder: it has no deadline to keep)
+  try {
   while (!run->finished() && steps++ < max_steps) {
     double dt = period;
     if (realtime) {
@@ -323,22 +335,41 @@ void Runner::run_job(Job& job) {
       }
     }
   }
+  } catch (...) {
+    // Nothing in the period should throw; if something does, the rig goes safe first.
+    rig_->safe_stop();
+    loop_exception = true;
+  }
   // --- end of the real-time part ---
 
-  recorder_dropped_.fetch_add(rec_drops);
   recorder_dropped_run_ = 0;
   const core::RunState st = run->state();
   const core::Alarm alarm = run->alarm();
-  const char* status = run->finished() ? final_status(st, alarm) : db::kStatusFaulted;
-  const char* reason = "";
-  if (shutdown_stop) reason = "server shutdown";
+  const char* status = run->finished() && !loop_exception ? final_status(st, alarm) : db::kStatusFaulted;
+  std::string reason;
+  if (loop_exception) reason = "exception in the control loop";
+  else if (shutdown_stop) reason = "server shutdown";
   else if (!run->finished()) reason = "step limit";
   else if (alarm != core::Alarm::none) reason = core::alarm_name(alarm);
   if (std::strcmp(status, db::kStatusCompleted) != 0) rig_->safe_stop();
 
   nlohmann::json metrics = nlohmann::json::array();
+  std::string record_error;
   try {
     rec->close();
+  } catch (const std::exception& e) {
+    record_error = e.what();
+  }
+  // Samples the store refused (a failed batch) are lost too: say so in the run's reason.
+  const std::uint64_t rec_lost = std::max<std::uint64_t>(rec->dropped(), rec_drops);
+  if (record_error.empty()) record_error = rec->last_error();
+  if (rec_lost > rec_drops || !record_error.empty()) {
+    reason += std::string(reason.empty() ? "" : "; ") + "recording incomplete: " + std::to_string(rec_lost) +
+              " samples not stored" + (record_error.empty() ? "" : " (" + record_error + ")");
+    std::cerr << "matbench serve: run " << id << ": " << reason << "\n";
+  }
+  rec_drops = rec_lost;
+  try {
     for (const auto& m : run->metrics()) metrics.push_back(core::to_json(m));
   } catch (const std::exception&) {
   }
@@ -355,8 +386,10 @@ void Runner::run_job(Job& job) {
                       {"sched_fifo", realtime && rt_report_.sched_fifo},
                       {"memory_locked", realtime && rt_report_.memory_locked},
                       {"timer_slack_1ns", realtime && rt_report_.timer_slack_1ns}});
-  } catch (const std::exception&) {
+  } catch (const std::exception& e) {
+    std::cerr << "matbench serve: run " << id << ": could not store its end: " << e.what() << "\n";
   }
+  recorder_dropped_.fetch_add(rec_drops);
   rec.reset();
   const double t_end = run->t();
   run.reset();
@@ -369,7 +402,7 @@ void Runner::run_job(Job& job) {
   e.run_id = id;
   e.t = t_end;
   e.name = status;
-  e.reason = reason;
+  std::snprintf(e.reason, sizeof e.reason, "%s", reason.c_str());
   push_event(e);
 }
 
@@ -407,7 +440,10 @@ void Runner::publisher_main() {
       store_.add_event(ev.run_id, ev.t, event_kind_name(ev.kind), data);
     } catch (const std::exception&) {
     }
-    if (listener_) listener_->on_event(j);
+    try {
+      if (listener_) listener_->on_event(j);
+    } catch (const std::exception&) {  // a live-stream failure must not take the publisher down
+    }
   };
   for (;;) {
     const bool stop = publisher_stop_.load();
@@ -417,7 +453,10 @@ void Runner::publisher_main() {
     // until those are delivered (a run_end then always follows its run's last samples).
     while ((n = events_.pop(evs, 64)) > 0) pending.insert(pending.end(), evs, evs + n);
     while ((n = live_.pop(buf.data(), buf.size())) > 0) {
-      if (listener_) listener_->on_samples(std::span<const LiveSample>(buf.data(), n));
+      try {
+        if (listener_) listener_->on_samples(std::span<const LiveSample>(buf.data(), n));
+      } catch (const std::exception&) {
+      }
       consumed += n;
     }
     std::size_t done = 0;

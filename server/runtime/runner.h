@@ -60,7 +60,7 @@ struct LoopEvent {
   std::int64_t run_id = 0;
   double t = 0;                //!< [s] run time
   const char* name = "";       //!< state / alarm name or final status (static strings)
-  const char* reason = "";     //!< run_end: reason ("" when completed)
+  char reason[160] = {};       //!< run_end: reason ("" when completed), truncated
   int phase_index = -1;        //!< phase: metrics phase index
   char phase[48] = {};         //!< phase: name (truncated)
   std::uint64_t after_samples = 0;  //!< live samples pushed before it: the publisher sends it
@@ -104,6 +104,9 @@ class Runner {
   void start();
   //! E-stops an active run (reason "server shutdown"), waits for it to be recorded, joins.
   void shutdown();
+  //! First step of a shutdown, callable from a signal handler's context: no new runs, and the
+  //! active run is e-stopped at once (reason "server shutdown"). shutdown() then joins.
+  void begin_shutdown();
 
   //! Claims the rig for a new run; false while another run holds it (REST 409).
   bool try_claim();

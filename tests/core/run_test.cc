@@ -31,7 +31,7 @@ class FakeRig final : public Rig {
   void write(const Command& c) override { cmd = c; }
   void sync(double) override {}
   void safe_stop() override { safe_stops++; }
-  bool set_adhesion(bool, const plant::AdhesionSpec&) override { return false; }
+  bool set_adhesion(bool, std::shared_ptr<const plant::AdhesionCurve>) override { return false; }
   bool set_normal_force(double) override { return false; }
   bool supports_scenarios() const override { return false; }
 
@@ -178,7 +178,7 @@ TEST(Run, ArmingTimesOutWhenTheRollerNeverReachesSpeed) {
     void write(const Command& c) override { cmd = c; }
     void sync(double) override {}
     void safe_stop() override {}
-    bool set_adhesion(bool, const plant::AdhesionSpec&) override { return false; }
+    bool set_adhesion(bool, std::shared_ptr<const plant::AdhesionCurve>) override { return false; }
     bool set_normal_force(double) override { return false; }
     bool supports_scenarios() const override { return false; }
     Command cmd;
