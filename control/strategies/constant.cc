@@ -14,7 +14,7 @@ const ParamTable<ConstantSlip::Config>& ConstantSlip::Config::table() {
 ConstantSlip::ConstantSlip(const Config& cfg) : cfg_(cfg) { Config::table().validate(cfg_); }
 
 StrategyOutput ConstantSlip::step(const StrategyInput& in) {
-  return {cfg_.v_slip_ref, in.v_roller + cfg_.v_slip_ref};
+  return {cfg_.v_slip_ref, roller_or_wheel(in) + cfg_.v_slip_ref};
 }
 
 }  // namespace matbench::control

@@ -14,7 +14,8 @@ import unittest
 
 MATBENCH = None
 RUN_FIELDS = ["name", "mu_hat", "mu_true", "mu_peak", "utilisation", "search_time_s",
-              "ripple_pp", "ripple_std", "slip_mean", "slip_max"]
+              "ripple_pp", "ripple_std", "slip_mean", "slip_max", "slip_peak", "slip_error",
+              "t_start", "t_end"]
 
 
 def mb(*args, check=None):
@@ -62,6 +63,12 @@ class Run(unittest.TestCase):
     def test_set_and_seed_change_the_run(self):
         a = json.loads(mb("run", "--json", "--set", "v_slip_ref=0.5", check=0).stdout)
         self.assertAlmostEqual(a["phases"][0]["slip_mean"], 0.5, delta=0.05)
+        # The seed drives the sensor noise: same seed, same numbers; another seed, others.
+        s1 = json.loads(mb("run", "--json", "--sequence", "paper-sim", "--seed", "1", check=0).stdout)
+        s1b = json.loads(mb("run", "--json", "--sequence", "paper-sim", "--seed", "1", check=0).stdout)
+        s2 = json.loads(mb("run", "--json", "--sequence", "paper-sim", "--seed", "2", check=0).stdout)
+        self.assertEqual(s1["phases"], s1b["phases"])
+        self.assertNotEqual(s1["phases"][0]["ripple_pp"], s2["phases"][0]["ripple_pp"])
 
     def test_sequence_file_is_validated_naming_the_field(self):
         seq = json.loads(json.dumps({

@@ -34,7 +34,7 @@ TEST(ConstantSlipEndToEnd, HoldsOneMetrePerSecondAndGivesTheCurvesMuAtThatSlip) 
   EXPECT_NEAR(w.slip_mean, 1.0, 0.05);
   // true mu = mu(1.0 m/s) of each curve: 0.50 dry, 0.15 wet (domain.md), within 0.02
   EXPECT_NEAR(d.mu_true, dry.mu(1.0), 0.02);
-  EXPECT_NEAR(w.mu_true, 0.0 * 0 + wet.mu(1.0), 0.02);
+  EXPECT_NEAR(w.mu_true, wet.mu(1.0), 0.02);
   EXPECT_NEAR(d.mu_true, 0.50, 0.02);
   EXPECT_NEAR(w.mu_true, 0.15, 0.02);
   // the estimate agrees with the truth

@@ -15,8 +15,8 @@ using nlohmann::json;
 
 namespace {
 
-// Slip never above this [m/s] anywhere in a MAT run: 3x the wet curve's peak slip (0.35 m/s),
-// well below the constant-slip set point's 1.0 m/s excursions.
+// Slip never above this [m/s] anywhere in a MAT run: 20 % above the constant-slip set point
+// (1.0 m/s); MAT strategies search around peaks at 0.25-0.45 m/s and have no business there.
 constexpr double kSlipLimit = 1.2;
 // "ends each phase within 5 % of the curve's peak mu"
 constexpr double kMinUtilisation = 0.95;
@@ -108,9 +108,9 @@ TEST_P(MatStrategy, RecoversFromASuddenDropToALowAdhesionCurveWithoutRunawaySlip
   // kDropRecoveredSlip within kDropRecoveryTime, afterwards it never exceeds kSlipLimit (a
   // strategy may search, not run away), and the new peak is tracked (utilisation >= 95 % over
   // the phase's last 5 s).
-  constexpr double kDropExcursionLimit = 2.5;  // [m/s] below the 3 m/s safety trip
+  constexpr double kDropExcursionLimit = 1.8;  // [m/s] measured 1.35-1.43; the trip is 3 m/s
   constexpr double kDropRecoveredSlip = 0.7;   // [m/s] twice the wet curve's peak slip
-  constexpr double kDropRecoveryTime = 1.0;    // [s]
+  constexpr double kDropRecoveryTime = 0.2;    // [s] measured 0.04-0.05 s
   json j = to_json(builtin_sequence("paper-dry-wet"));
   j["name"] = "sudden-drop";
   j["duration_s"] = 45.0;

@@ -25,6 +25,7 @@ class FakeRig final : public Rig {
     fb.roller_speed_rad_s = v_r * (192.0 / 26.0) / 0.25;
     fb.wheel_speed_rad_s = (v_r + extra_slip) * 3.75 / 0.125;
     fb.wheel_torque_est_Nm = nan_torque ? NAN : cmd.wheel_torque_Nm;
+    fb.drive_fault = fault;
     fb.mu_true = fb.mu_peak = fb.v_peak = fb.wetness = NAN;
     return fb;
   }
@@ -36,7 +37,7 @@ class FakeRig final : public Rig {
   bool supports_scenarios() const override { return false; }
 
   Command cmd;
-  bool fresh = true, nan_torque = false;
+  bool fresh = true, nan_torque = false, fault = false;
   double extra_slip = 0;
   int safe_stops = 0;
 };
@@ -162,6 +163,32 @@ TEST(Run, ExcessiveSlipFaultsTheRun) {
   run.step(1e-3);
   EXPECT_EQ(run.state(), RunState::faulted);
   EXPECT_EQ(run.alarm(), Alarm::overslip);
+  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+}
+
+TEST(Run, WheelOverspeedFaultsTheRun) {
+  FakeRig rig;
+  RunConfig cfg = short_config();
+  cfg.safety.max_slip_mps = 10;  // so the overspeed trip, not the slip trip, fires
+  core::Run run(cfg, rig);
+  while (run.t() < 1.0) run.step(1e-3);
+  rig.extra_slip = 3.0;  // v_W = 4.57 m/s -> 137 rad/s at the motor, above 130
+  run.step(1e-3);
+  EXPECT_EQ(run.state(), RunState::faulted);
+  EXPECT_EQ(run.alarm(), Alarm::overspeed);
+  EXPECT_FALSE(rig.cmd.wheel_enable);
+  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+}
+
+TEST(Run, ADriveFaultFaultsTheRunWithTorqueZero) {
+  FakeRig rig;
+  core::Run run(short_config(), rig);
+  while (run.t() < 1.0) run.step(1e-3);
+  rig.fault = true;
+  run.step(1e-3);
+  EXPECT_EQ(run.state(), RunState::faulted);
+  EXPECT_EQ(run.alarm(), Alarm::drive_fault);
+  EXPECT_FALSE(rig.cmd.wheel_enable);
   EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
 }
 

@@ -37,7 +37,7 @@ TEST(SlipController, PassesTheOperatorTorqueThroughWhileNoSlipIsDetected) {
 }
 
 TEST(SlipController, IntegratorDoesNotWindUpWhileInactiveSoTheTorqueDropsAtOnceWhenSlipExceedsTheReference) {
-  SlipControlConfig cfg;  // kp = 4 N*m/(m/s), ki = 40 N*m/m
+  SlipControlConfig cfg;  // kp = 8 N*m/(m/s), ki = 200 N*m/m
   SlipController sc(cfg, constant(1.0));
   SlipControlInput in;
   in.torque_ref = 10.0;
@@ -45,7 +45,7 @@ TEST(SlipController, IntegratorDoesNotWindUpWhileInactiveSoTheTorqueDropsAtOnceW
   in.wheel_speed_rad_s = wheel_omega(1.571 + 0.02);
   for (int k = 0; k < 5000; ++k) sc.step(in);  // 5 s below the reference: a plain PI would wind up
   // Now the wheel slips 1.5 m/s: error e = 1.0 - 1.5 = -0.5 m/s. The integrator rests at the limit
-  // minus the last proportional part, so the output falls at once by about kp*0.5 = 2 N*m or more.
+  // minus the last proportional part, so the output falls at once by about kp*0.5 = 4 N*m or more.
   in.wheel_speed_rad_s = wheel_omega(1.571 + 1.5);
   const auto out = sc.step(in);
   EXPECT_TRUE(out.active);

@@ -453,18 +453,35 @@ class Api(unittest.TestCase):
         self.assertEqual(run["status"], "aborted")
         st, j, _ = self.srv.get(f"/api/v1/runs/{rid}/samples?format=json")
         cols = [c["name"] for c in j["channels"]]
-        last = j["samples"][-1]
-        self.assertEqual(last[cols.index("torque_cmd")], 0.0)
-        return run
+        rows = [dict(zip(cols, x)) for x in j["samples"]]
+        self.assertEqual(rows[-1]["torque_cmd"], 0.0)
+        return run, rows
 
-    def test_abort_ends_aborted_with_torque_zero(self):
-        run = self._realtime_then(lambda rid: self.srv.post(f"/api/v1/runs/{rid}/abort", raw=b""))
+    def test_abort_ramps_the_torque_down_then_ends_aborted(self):
+        run, rows = self._realtime_then(lambda rid: self.srv.post(f"/api/v1/runs/{rid}/abort", raw=b""))
+        stopping = [r for r in rows if r["state"] == 3]  # 3 = stopping
+        self.assertGreater(len(stopping), 10, "abort goes through the stopping ramp")
+        tq = [r["torque_ref"] for r in stopping]
+        self.assertTrue(all(b <= a + 1e-9 for a, b in zip(tq, tq[1:])), "the reference only falls")
+        # 20 N*m/s stop ramp: from T0 to zero in T0/20 s (+- a few periods)
+        duration = stopping[-1]["t"] - stopping[0]["t"]
+        self.assertAlmostEqual(duration, tq[0] / 20.0, delta=0.02)
         st, again, _ = self.srv.post(f"/api/v1/runs/{run['id']}/abort", raw=b"")
         self.assertEqual((st, again["field"]), (409, "id"))
 
-    def test_estop_ends_aborted_with_torque_zero_and_is_idempotent_without_a_run(self):
-        run = self._realtime_then(lambda rid: self.srv.post("/api/v1/estop", raw=b""))
+    def test_estop_cuts_torque_within_one_period_and_is_idempotent_without_a_run(self):
+        run, rows = self._realtime_then(lambda rid: self.srv.post("/api/v1/estop", raw=b""))
         self.assertIn("estop", run["reason"])
+        self.assertFalse(any(r["state"] == 3 for r in rows), "e-stop does not ramp")
+        last_live = max(i for i, r in enumerate(rows) if r["state"] == 2)
+        self.assertGreater(rows[last_live]["torque_cmd"], 1.0, "torque was on")
+        self.assertEqual(rows[last_live + 1]["state"], 5)  # aborted in the next period
+        self.assertEqual(rows[last_live + 1]["torque_cmd"], 0.0)
+        # After a completed run the rig is idle; an e-stop then still takes it to its safe state.
+        st, r, _ = self.srv.post("/api/v1/runs", {"pace": "fast", "sequence": "paper-sim"})
+        self.srv.wait_final(r["id"])
+        time.sleep(0.05)
+        self.assertEqual(self.srv.get("/api/v1/status")[1]["rig"]["state"], "idle")
         for _ in range(2):
             st, r, _ = self.srv.post("/api/v1/estop", raw=b"")
             self.assertEqual((st, r["ok"], r["run"]), (200, True, None))

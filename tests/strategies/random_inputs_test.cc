@@ -12,7 +12,6 @@ namespace {
 
 TEST(RandomInputs, NoStrategyEverOutputsNaNOrInfinity) {
   for (const auto& info : strategies()) {
-    const bool mine = info.id != "constant";  // constant slip passes v_R through as given
     for (std::uint64_t seed = 1; seed <= 20; ++seed) {
       auto s = make_strategy(info.id, {}, seed);
       std::mt19937_64 rng(seed);
@@ -29,7 +28,7 @@ TEST(RandomInputs, NoStrategyEverOutputsNaNOrInfinity) {
         in.torque_ref = 10.0;
         in.torque_cmd = in.torque_est;
         in.mu_hat = u(rng) * 0.8 - 0.05;
-        if (mine && u(rng) < 0.002) {
+        if (u(rng) < 0.002) {
           const double bad = u(rng) < 0.5 ? std::numeric_limits<double>::quiet_NaN()
                                            : std::numeric_limits<double>::infinity();
           switch (static_cast<int>(u(rng) * 6)) {
