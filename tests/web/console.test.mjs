@@ -225,7 +225,11 @@ async function main() {
     const cells = await row.locator('td').allTextContents();
     eq(cells[2], 'constant', 'strategy column');
     eq(cells[3], 'paper-dry-wet', 'sequence column');
-    check(/\d/.test(cells[6]) && /\d/.test(cells[7]), `dry/wet μ columns empty: ${cells[6]} / ${cells[7]}`);
+    // The dry/wet μ columns show the stored metrics of this run (the UI's 3 decimals).
+    const rec = (await rest('GET', `/runs/${runId}`)).json;
+    const mu = (name) => rec.metrics.find((m) => m.name === name).mu_hat;
+    check(Math.abs(parseFloat(cells[6]) - mu('dry')) < 0.0015, `dry μ cell ${cells[6]} vs stored ${mu('dry')}`);
+    check(Math.abs(parseFloat(cells[7]) - mu('wet')) < 0.0015, `wet μ cell ${cells[7]} vs stored ${mu('wet')}`);
     await row.locator('button:has-text("Details")').click();
     await page.waitForSelector('#details:not([hidden]) #metrics tbody tr[data-phase]');
     const phases = await page.$$eval('#metrics tbody tr[data-phase]', (rs) => rs.map((r) => r.dataset.phase));
@@ -314,6 +318,9 @@ async function main() {
     await page.waitForSelector('#banner:not([hidden])');
     const b = await page.textContent('#banner');
     check(/E-STOP sent/.test(b), `banner after E-STOP: ${b}`);
+    // and the server took it: the rig is in its safe state
+    const st = (await rest('GET', '/status')).json;
+    eq(st.rig.state, 'safe_stopped', 'rig state after the E-STOP button');
     eq(offsite.length, 0, `off-site requests ${offsite.join(' ')}`);
     eq(pageErrors.length, 0, `page errors ${pageErrors.join(' | ')}`);
   });
