@@ -5,7 +5,7 @@
 
 namespace matbench::core {
 
-// Ripple relative to a mean torque below this [N*m] (e.g. a coasting phase) is meaningless.
+// Ripple and utilisation with a mean torque below this [N*m] (a coasting phase) are meaningless.
 constexpr double kMinRippleTorque = 0.1;
 
 MetricsRecorder::MetricsRecorder(std::vector<Phase> phases, MetricsConfig cfg)
@@ -92,8 +92,10 @@ std::vector<PhaseMetrics> MetricsRecorder::compute(double activation_t) const {
     m.mu_hat = mh.mean;
     m.mu_true = mt.mean;
     m.mu_peak = mp.mean;
-    m.utilisation = (std::isfinite(mt.mean) && mp.mean > 0) ? mt.mean / mp.mean : kNaN;
-    if (std::isfinite(tq.mean) && std::abs(tq.mean) > kMinRippleTorque) {
+    const bool loaded = std::isfinite(tq.mean) && std::abs(tq.mean) > kMinRippleTorque;
+    // Utilisation and ripple describe a wheel under traction; while coasting they are noise.
+    m.utilisation = (loaded && std::isfinite(mt.mean) && mp.mean > 0) ? mt.mean / mp.mean : kNaN;
+    if (loaded) {
       m.ripple_pp = (tq.max - tq.min) / std::abs(tq.mean);
       m.ripple_std = tq.std / std::abs(tq.mean);
     }

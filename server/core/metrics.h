@@ -6,7 +6,8 @@
 //    100-ms moving mean of mu_hat enters and stays within 2 % of its steady value for 1 s
 //    (NaN / JSON null when it never settles)
 //  - ripple_pp = (max - min) / mean of the torque estimate over the steady window,
-//    ripple_std = std / mean
+//    ripple_std = std / mean; ripple and utilisation are NaN (null) when the mean torque is
+//    below 0.1 N*m (coasting)
 //  - slip_mean, slip_max over the steady window; slip_peak = mean curve peak slip;
 //    slip_error = slip_mean - slip_peak
 #include <nlohmann/json.hpp>

@@ -78,3 +78,13 @@ TEST(Metrics, AShortenedRunReportsWhatWasRecordedAndNoEndForPhasesThatNeverBegan
   EXPECT_TRUE(std::isnan(m[1].t_end));
   EXPECT_TRUE(std::isnan(m[1].mu_hat));
 }
+
+TEST(Metrics, ACoastingPhaseHasNoUtilisationOrRipple) {
+  MetricsRecorder r({{"coast", 0, 10}});
+  r.reserve(10000);
+  for (int k = 0; k < 10000; ++k) r.push(at(k * 1e-3, -0.003, k % 2 ? 0.02 : -0.02, 0.0));
+  const auto m = r.compute(NAN).at(0);
+  EXPECT_TRUE(std::isnan(m.utilisation));
+  EXPECT_TRUE(std::isnan(m.ripple_pp));
+  EXPECT_NEAR(m.mu_hat, -0.003, 1e-12);  // the estimate itself is still reported
+}
