@@ -172,8 +172,8 @@ void FuzzyMat::reset() {
   torque_f_.reset();
   slip_f_.reset();
   v_cmd_ = cfg_.v_start;
-  prev_t_ = prev_v_ = timer_ = 0;
-  engaged_ = false;
+  prev_t_ = prev_v_ = 0;
+  cadence_.reset();
 }
 
 StrategyOutput FuzzyMat::step(const StrategyInput& in) {
@@ -182,23 +182,19 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
   const double tq = torque_f_.step(finite_or(in.torque_est, torque_f_.value()), dt);
   const double vs = slip_f_.step(finite_or(in.v_slip, slip_f_.value()), dt);
 
-  if (!in.active) {
-    engaged_ = false;
+  const SearchCadence::Tick tick = cadence_.step(in.active, dt, cfg_.update_s);
+  if (tick.idle) {
     st_ = Status{};
     v_cmd_ = cfg_.v_start;
     return {v_cmd_, v_r + v_cmd_};
   }
-  if (!engaged_) {
-    engaged_ = true;
-    timer_ = 0;
+  if (tick.first) {
     prev_t_ = tq;
     prev_v_ = vs;
     v_cmd_ = cfg_.v_start;
   }
 
-  timer_ += dt;
-  if (timer_ >= cfg_.update_s) {
-    timer_ = 0;
+  if (tick.update) {
     st_.e_torque = cfg_.k_torque * (tq - prev_t_);
     st_.e_slip = cfg_.k_slip * (vs - prev_v_);
     double d = cfg_.out_gain * flc_infer(rules_, st_.e_torque, st_.e_slip);

@@ -29,6 +29,7 @@
 
 #include "control/filters.h"
 #include "control/params.h"
+#include "control/strategies/search_cadence.h"
 #include "control/strategy.h"
 
 namespace matbench::control {
@@ -102,8 +103,8 @@ class FuzzyMat final : public Strategy {
   FlcRuleBase rules_;
   Status st_;
   LowPass torque_f_, slip_f_;
-  double v_cmd_ = 0, prev_t_ = 0, prev_v_ = 0, timer_ = 0;
-  bool engaged_ = false;
+  double v_cmd_ = 0, prev_t_ = 0, prev_v_ = 0;
+  SearchCadence cadence_;
 };
 
 }  // namespace matbench::control

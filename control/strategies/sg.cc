@@ -70,8 +70,7 @@ void SteepestGradient::reset() {
   mu_f_.reset();
   v_cmd_ = cfg_.v_start;
   prev_v_ = prev_mu_ = 0;
-  timer_ = 0;
-  engaged_ = false;
+  cadence_.reset();
 }
 
 StrategyOutput SteepestGradient::step(const StrategyInput& in) {
@@ -80,23 +79,19 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
   const double vs = slip_f_.step(finite_or(in.v_slip, slip_f_.value()), dt);
   const double mu = mu_f_.step(finite_or(in.mu_hat, mu_f_.value()), dt);
 
-  if (!in.active) {
-    engaged_ = false;
+  const SearchCadence::Tick tick = cadence_.step(in.active, dt, cfg_.update_s);
+  if (tick.idle) {
     st_ = Status{};
     v_cmd_ = cfg_.v_start;
     return {v_cmd_, v_r + v_cmd_};
   }
-  if (!engaged_) {
-    engaged_ = true;
-    timer_ = 0;
+  if (tick.first) {
     prev_v_ = vs;
     prev_mu_ = mu;
     v_cmd_ = std::clamp(cfg_.v_start, cfg_.v_min, cfg_.v_max);
   }
 
-  timer_ += dt;
-  if (timer_ >= cfg_.update_s) {
-    timer_ = 0;
+  if (tick.update) {
     const double dv = vs - prev_v_;   // (13)
     const double dmu = mu - prev_mu_; // (12)
     double step = 0;

@@ -25,6 +25,7 @@
 // observable and costs a dither of about probe_mps around the peak.
 #include "control/filters.h"
 #include "control/params.h"
+#include "control/strategies/search_cadence.h"
 #include "control/strategy.h"
 
 namespace matbench::control {
@@ -65,8 +66,7 @@ class SteepestGradient final : public Strategy {
   LowPass slip_f_, mu_f_;
   double v_cmd_ = 0;
   double prev_v_ = 0, prev_mu_ = 0;
-  double timer_ = 0;
-  bool engaged_ = false;
+  SearchCadence cadence_;
 };
 
 }  // namespace matbench::control
