@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 
 #include "server/core/run.h"
 
@@ -21,7 +22,7 @@ class FakeRig final : public Rig {
     fb.fresh = fresh;
     fb.wheel_enabled = cmd.wheel_enable;
     fb.roller_enabled = cmd.roller_enable;
-    const double v_r = cmd.roller_speed_rpm * 2 * M_PI / 60 * 0.25;
+    const double v_r = roller_dead ? 0.0 : cmd.roller_speed_rpm * 2 * M_PI / 60 * 0.25;
     fb.roller_speed_rad_s = v_r * (192.0 / 26.0) / 0.25;
     fb.wheel_speed_rad_s = (v_r + extra_slip) * 3.75 / 0.125;
     fb.wheel_torque_est_Nm = nan_torque ? NAN : cmd.wheel_torque_Nm;
@@ -37,7 +38,7 @@ class FakeRig final : public Rig {
   bool supports_scenarios() const override { return false; }
 
   Command cmd;
-  bool fresh = true, nan_torque = false, fault = false;
+  bool fresh = true, nan_torque = false, fault = false, roller_dead = false;
   double extra_slip = 0;
   int safe_stops = 0;
 };
@@ -127,89 +128,58 @@ TEST(Run, EmergencyStopCutsTorqueAtOnce) {
   EXPECT_GE(rig.safe_stops, 1);
 }
 
-TEST(Run, StaleFeedbackFaultsTheRunWithTorqueZero) {
+//! Runs to t = 1 s (the torque is on from 0.9 s), applies `fault` to the rig, steps until the
+//! run ends (at most 100 periods) and checks the trip: faulted with `alarm`, wheel drive
+//! disabled, torque exactly zero. Returns the periods the trip took.
+int periods_to_trip(RunConfig cfg, const std::function<void(FakeRig&)>& fault, Alarm alarm) {
   FakeRig rig;
-  core::Run run(short_config(), rig);
+  core::Run run(cfg, rig);
   while (run.t() < 1.0) run.step(1e-3);
-  rig.fresh = false;
+  EXPECT_NEAR(rig.cmd.wheel_torque_Nm, 4.0, 1e-9);
+  fault(rig);
   int k = 0;
-  while (!run.finished() && k++ < 100) run.step(1e-3);
+  while (!run.finished() && k < 100) {
+    run.step(1e-3);
+    ++k;
+  }
   EXPECT_EQ(run.state(), RunState::faulted);
-  EXPECT_EQ(run.alarm(), Alarm::stale_feedback);
-  EXPECT_LE(k, 7) << "5 ms max_feedback_age_s at 1 ms periods";
+  EXPECT_EQ(run.alarm(), alarm) << alarm_name(run.alarm());
   EXPECT_FALSE(rig.cmd.wheel_enable);
+  EXPECT_TRUE(std::isfinite(rig.cmd.wheel_torque_Nm)) << "no NaN reaches the drive";
   EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+  return k;
+}
+
+TEST(Run, StaleFeedbackFaultsTheRunWithTorqueZero) {
+  const int k = periods_to_trip(short_config(), [](FakeRig& r) { r.fresh = false; }, Alarm::stale_feedback);
+  EXPECT_LE(k, 7) << "5 ms max_feedback_age_s at 1 ms periods";
 }
 
 TEST(Run, NonFiniteFeedbackFaultsTheRunAndNoNanReachesTheDrive) {
-  FakeRig rig;
-  core::Run run(short_config(), rig);
-  while (run.t() < 1.0) run.step(1e-3);
-  rig.nan_torque = true;
-  run.step(1e-3);
-  EXPECT_EQ(run.state(), RunState::faulted);
-  EXPECT_EQ(run.alarm(), Alarm::non_finite);
-  EXPECT_TRUE(std::isfinite(rig.cmd.wheel_torque_Nm));
-  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+  EXPECT_EQ(periods_to_trip(short_config(), [](FakeRig& r) { r.nan_torque = true; }, Alarm::non_finite), 1);
 }
 
 TEST(Run, ExcessiveSlipFaultsTheRun) {
-  FakeRig rig;
   RunConfig cfg = short_config();
   cfg.safety.max_wheel_speed_rad_s = 400;  // so the slip trip, not overspeed, fires
-  core::Run run(cfg, rig);
-  while (run.t() < 1.0) run.step(1e-3);
-  rig.extra_slip = 3.5;  // above the 3 m/s trip
-  run.step(1e-3);
-  EXPECT_EQ(run.state(), RunState::faulted);
-  EXPECT_EQ(run.alarm(), Alarm::overslip);
-  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+  // above the 3 m/s trip
+  EXPECT_EQ(periods_to_trip(cfg, [](FakeRig& r) { r.extra_slip = 3.5; }, Alarm::overslip), 1);
 }
 
 TEST(Run, WheelOverspeedFaultsTheRun) {
-  FakeRig rig;
   RunConfig cfg = short_config();
   cfg.safety.max_slip_mps = 10;  // so the overspeed trip, not the slip trip, fires
-  core::Run run(cfg, rig);
-  while (run.t() < 1.0) run.step(1e-3);
-  rig.extra_slip = 3.0;  // v_W = 4.57 m/s -> 137 rad/s at the motor, above 130
-  run.step(1e-3);
-  EXPECT_EQ(run.state(), RunState::faulted);
-  EXPECT_EQ(run.alarm(), Alarm::overspeed);
-  EXPECT_FALSE(rig.cmd.wheel_enable);
-  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+  // v_W = 4.57 m/s -> 137 rad/s at the motor, above 130
+  EXPECT_EQ(periods_to_trip(cfg, [](FakeRig& r) { r.extra_slip = 3.0; }, Alarm::overspeed), 1);
 }
 
 TEST(Run, ADriveFaultFaultsTheRunWithTorqueZero) {
-  FakeRig rig;
-  core::Run run(short_config(), rig);
-  while (run.t() < 1.0) run.step(1e-3);
-  rig.fault = true;
-  run.step(1e-3);
-  EXPECT_EQ(run.state(), RunState::faulted);
-  EXPECT_EQ(run.alarm(), Alarm::drive_fault);
-  EXPECT_FALSE(rig.cmd.wheel_enable);
-  EXPECT_EQ(rig.cmd.wheel_torque_Nm, 0.0);
+  EXPECT_EQ(periods_to_trip(short_config(), [](FakeRig& r) { r.fault = true; }, Alarm::drive_fault), 1);
 }
 
 TEST(Run, ArmingTimesOutWhenTheRollerNeverReachesSpeed) {
-  class DeadRoller final : public Rig {
-   public:
-    std::string kind() const override { return "fake"; }
-    Feedback read() override {
-      Feedback f;
-      f.fresh = true;
-      f.mu_true = f.mu_peak = f.v_peak = f.wetness = NAN;
-      return f;
-    }
-    void write(const Command& c) override { cmd = c; }
-    void sync(double) override {}
-    void safe_stop() override {}
-    bool set_adhesion(bool, std::shared_ptr<const plant::AdhesionCurve>) override { return false; }
-    bool set_normal_force(double) override { return false; }
-    bool supports_scenarios() const override { return false; }
-    Command cmd;
-  } rig;
+  FakeRig rig;
+  rig.roller_dead = true;
   RunConfig cfg = short_config();
   cfg.safety.arming_timeout_s = 1.0;
   core::Run run(cfg, rig);
