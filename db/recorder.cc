@@ -61,6 +61,7 @@ struct Recorder::Impl {
       } catch (const std::exception& e) {
         dropped_n.fetch_add(scratch.size(), std::memory_order_relaxed);
         set_error(e.what());
+        failed_flag.store(true, std::memory_order_release);
       }
     }
     std::vector<PendingEvent> evs;
@@ -98,6 +99,7 @@ struct Recorder::Impl {
   std::atomic<std::uint64_t> committed_n{0};
   std::atomic<bool> wake{false};
   std::atomic<bool> closed{false};
+  std::atomic<bool> failed_flag{false};
   std::vector<core::Sample> scratch;  //!< writer-thread copy of one batch
 
   std::mutex ev_mu;
@@ -124,17 +126,19 @@ Recorder::~Recorder() {
 }
 
 bool Recorder::push(const core::Sample& s) {
+  if (try_push(s)) return true;
+  impl_->dropped_n.fetch_add(1, std::memory_order_relaxed);
+  return false;
+}
+
+bool Recorder::failed() const { return impl_->failed_flag.load(std::memory_order_acquire); }
+
+bool Recorder::try_push(const core::Sample& s) {
   Impl& m = *impl_;
-  if (m.closed.load(std::memory_order_relaxed)) {
-    m.dropped_n.fetch_add(1, std::memory_order_relaxed);
-    return false;
-  }
+  if (m.closed.load(std::memory_order_relaxed)) return false;
   const std::size_t t = m.tail.load(std::memory_order_relaxed);
   const std::size_t used = t - m.head.load(std::memory_order_acquire);
-  if (used >= m.capacity) {
-    m.dropped_n.fetch_add(1, std::memory_order_relaxed);
-    return false;
-  }
+  if (used >= m.capacity) return false;
   m.ring[t % m.capacity] = s;
   m.tail.store(t + 1, std::memory_order_release);
   if (used + 1 == m.capacity / 2 + 1 && !m.wake.exchange(true, std::memory_order_relaxed))

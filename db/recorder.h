@@ -20,6 +20,12 @@ class Recorder {
   ~Recorder();  //!< flushes and joins
   //! Non-blocking; false (and counted) when the queue is full. Safe from one producer thread.
   bool push(const core::Sample& s);
+  //! As push(), but a full queue is not counted as a drop (the caller retries; a caller that
+  //! gives up calls push() once more so that the sample is counted exactly once).
+  bool try_push(const core::Sample& s);
+  //! True from the moment a batch could not be committed (disk full, I/O error): the run's
+  //! recording is incomplete. Cheap (one atomic load): the loop polls it every period.
+  bool failed() const;
   //! Blocks until every pushed sample is committed; then stops the thread. Stop pushing first:
   //! a push after close() returns false and counts as dropped. Throws std::runtime_error if
   //! queued events could not be stored (the destructor swallows it; last_error() keeps it).

@@ -1,3 +1,4 @@
+#include "server/core/json_brief.h"
 #include "server/core/compare.h"
 
 #include <algorithm>
@@ -47,7 +48,7 @@ CompareRequest compare_request_from_json(const json& j) {
     for (std::size_t i = 0; i < s.size(); ++i) {
       if (!s[i].is_string() || !control::find_strategy(s[i].get<std::string>()))
         throw ParamError("strategies[" + std::to_string(i) + "]",
-                         "strategies[" + std::to_string(i) + "]: unknown strategy " + s[i].dump());
+                         "strategies[" + std::to_string(i) + "]: unknown strategy " + brief_json(s[i]));
       r.strategies.push_back(s[i].get<std::string>());
     }
   }
@@ -56,7 +57,7 @@ CompareRequest compare_request_from_json(const json& j) {
     throw ParamError("flc_rules", "flc_rules: given, but 'flc' is not among the compared strategies");
   if (j.contains("seeds")) {
     if (!j["seeds"].is_number_integer() || j["seeds"].get<long long>() < 1 || j["seeds"].get<long long>() > 1000)
-      throw ParamError("seeds", "seeds: must be an integer in [1, 1000], got " + j["seeds"].dump());
+      throw ParamError("seeds", "seeds: must be an integer in [1, 1000], got " + brief_json(j["seeds"]));
     r.seeds = j["seeds"].get<int>();
   }
   return r;

@@ -25,6 +25,7 @@ const char* alarm_name(Alarm a) {
     case Alarm::overtorque: return "overtorque";
     case Alarm::drive_fault: return "drive_fault";
     case Alarm::arming_timeout: return "arming_timeout";
+    case Alarm::recording_failed: return "recording_failed";
   }
   return "unknown";
 }
@@ -45,12 +46,16 @@ const ParamTable<SafetyConfig>& SafetyConfig::table() {
        &C::stop_ramp_Nm_per_s},
       {{"arming_timeout_s", "s", 15, 0.1, 600, "the roller must reach its speed within this"},
        &C::arming_timeout_s},
+      {{"tail_record_s", "s", 0.5, 0, 5,
+        "after an e-stop, abort or fault, recording goes on this long at zero torque, so the "
+        "torque decay and the wheel's re-adhesion are in the record"},
+       &C::tail_record_s},
   });
   return t;
 }
 
 struct Run::Impl {
-  explicit Impl(const RunConfig& cfg, Rig& r)
+  Impl(const RunConfig& cfg, Rig& r, bool validate_only)
       : rig(r),
         slip(make_slip_config(cfg), control::make_strategy(cfg.strategy, strategy_values(cfg), cfg.seed,
                                                             cfg.extras)),
@@ -67,7 +72,7 @@ struct Run::Impl {
     // Room for every recorded period: the sequence plus the longest stop ramp, at the shortest
     // period the real-time runner passes (0.5 x nominal).
     const double stop_s = cfg.rig.T_rated_W / cfg.safety.stop_ramp_Nm_per_s + 1.0;
-    metrics.reserve(static_cast<std::size_t>((cfg.sequence.duration_s + stop_s) / (0.5 * cfg.period_s)) + 16);
+    if (!validate_only) metrics.reserve(static_cast<std::size_t>((cfg.sequence.duration_s + stop_s) / (0.5 * cfg.period_s)) + 16);
   }
 
   static control::SlipControlConfig make_slip_config(const RunConfig& cfg) {
@@ -113,10 +118,12 @@ struct Run::Impl {
   double activation_t = kNaN;
   std::int64_t t_ns = 0;  // sequence time [ns]
   bool abort_req = false, estop_req = false;
+  Alarm fault_req = Alarm::none;  // request_fault(): ramp down, end faulted
+  bool started = false;           // the sequence clock has run (the post-stop tail keeps it going)
   Command cmd;
 };
 
-Run::Run(const RunConfig& cfg, Rig& rig) : cfg_(cfg) {
+Run::Run(const RunConfig& cfg, Rig& rig, bool validate_only) : cfg_(cfg) {
   if (!(cfg_.period_s >= 1e-4 && cfg_.period_s <= 0.1)) {
     throw ParamError("period_s", "period_s = " + format_number(cfg_.period_s) + " must be in [0.0001, 0.1] s");
   }
@@ -133,7 +140,7 @@ Run::Run(const RunConfig& cfg, Rig& rig) : cfg_(cfg) {
                          "set_adhesion needs the simulated rig; this rig is '" + rig.kind() + "'");
   }
   try {
-    impl_ = std::make_unique<Impl>(cfg_, rig);
+    impl_ = std::make_unique<Impl>(cfg_, rig, validate_only);
   } catch (const ParamError& e) {
     if (e.field() == "strategy") throw;
     const std::string what = e.what();
@@ -148,6 +155,9 @@ Run::~Run() = default;
 
 void Run::request_abort() { impl_->abort_req = true; }
 void Run::request_estop() { impl_->estop_req = true; }
+void Run::request_fault(Alarm why) {
+  if (impl_->fault_req == Alarm::none) impl_->fault_req = why;
+}
 
 const std::string& Run::phase() const {
   static const std::string none;
@@ -216,16 +226,24 @@ const Sample& Run::step(double dt, StepEvents* events) {
       if (!st.phase.empty()) ++m.phase;
       ++m.next_step;
     }
-    if (m.abort_req) {
+    if (m.fault_req != Alarm::none) {
+      state_ = RunState::stopping;
+      alarm_ = m.fault_req;
+    } else if (m.abort_req) {
       state_ = RunState::stopping;
       alarm_ = Alarm::abort_requested;
     } else if (t_ >= cfg_.sequence.duration_s - 1e-9) {
       state_ = RunState::stopping;
     }
   }
-  if (state_ == RunState::arming && m.abort_req) {
+  if (state_ == RunState::arming && m.fault_req != Alarm::none) {
+    state_ = RunState::faulted;
+    alarm_ = m.fault_req;
+  } else if (state_ == RunState::arming && m.abort_req) {
     state_ = RunState::aborted;
     alarm_ = Alarm::abort_requested;
+  } else if (state_ == RunState::stopping && m.fault_req != Alarm::none && alarm_ == Alarm::none) {
+    alarm_ = m.fault_req;  // a fault while already stopping at the end of the sequence
   }
   if (state_ == RunState::stopping) {
     m.torque_target = 0;
@@ -283,7 +301,9 @@ const Sample& Run::step(double dt, StepEvents* events) {
   c.spray_on = live && m.spray;
   if (state_ == RunState::stopping && std::abs(t_ref) < 1e-9 && std::abs(c.wheel_torque_Nm) < 1e-9) {
     // Torque is down: disable the wheel drive and finish.
-    state_ = alarm_ == Alarm::abort_requested ? RunState::aborted : RunState::completed;
+    state_ = alarm_ == Alarm::none              ? RunState::completed
+             : alarm_ == Alarm::abort_requested ? RunState::aborted
+                                                : RunState::faulted;
     c.wheel_enable = false;
     c.roller_speed_rpm = 0;
     c.spray_on = false;
@@ -317,7 +337,11 @@ const Sample& Run::step(double dt, StepEvents* events) {
 
   // The period elapses on the rig (the simulation integrates; hardware gets its SYNC).
   m.rig.sync(dt);
-  if (before == RunState::running || before == RunState::stopping || state_ == RunState::running) {
+  if (state_ == RunState::running) m.started = true;
+  // After the end (the post-stop tail a runner may record: the torque decay after an e-stop
+  // or fault) the clock keeps going too, so those samples have their own times.
+  if (before == RunState::running || before == RunState::stopping || state_ == RunState::running ||
+      (m.started && is_final(state_))) {
     // Sequence time in whole nanoseconds: summing doubles drifted (10 s read 9.9999999999999)
     // and exact-time queries (?from=10&to=10, phase starts) missed their sample.
     m.t_ns += std::llround(dt * 1e9);
@@ -347,6 +371,16 @@ RunResult run_simulated(const RunConfig& cfg, const std::function<void(const Sam
   r.state = run.state();
   r.alarm = run.alarm();
   r.phases = run.metrics();
+  // The post-stop tail: what the rig did after a run that did not complete (drive disabled).
+  if (run.finished() && r.state != RunState::completed &&
+      run.t() > 0) {
+    const auto tail = static_cast<std::size_t>(cfg.safety.tail_record_s / cfg.period_s + 0.5);
+    for (std::size_t k = 0; k < tail; ++k) {
+      const Sample& s = run.step(cfg.period_s);
+      ++r.samples;
+      if (on_sample) on_sample(s);
+    }
+  }
   return r;
 }
 

@@ -39,6 +39,7 @@ struct SafetyConfig {
   double max_feedback_age_s = 0.005;   //!< [s] older feedback is stale -> fault
   double stop_ramp_Nm_per_s = 20;      //!< [N*m/s] torque ramp-down on abort/stop
   double arming_timeout_s = 15;        //!< [s] roller must reach speed within this
+  double tail_record_s = 0.5;          //!< [s] recorded after an e-stop/abort/fault (torque decay)
   static const ParamTable<SafetyConfig>& table();
 };
 
@@ -72,7 +73,8 @@ void apply_rig_overrides(plant::RigConfig& cfg, const nlohmann::json& j);
 
 //! Why a run left the running state abnormally.
 enum class Alarm : int { none = 0, abort_requested, estop, stale_feedback, non_finite,
-                         overspeed, overslip, overtorque, drive_fault, arming_timeout };
+                         overspeed, overslip, overtorque, drive_fault, arming_timeout,
+                         recording_failed };
 const char* alarm_name(Alarm a);
 
 //! What happened in one step, for the runner to turn into events.
@@ -85,8 +87,9 @@ struct StepEvents {
 class Run {
  public:
   //! Validates cfg (throws ParamError naming the field) and builds strategy, slip block and
-  //! sequence runner. The rig is borrowed and must outlive the Run.
-  Run(const RunConfig& cfg, Rig& rig);
+  //! sequence runner. The rig is borrowed and must outlive the Run. `validate_only` skips the
+  //! metrics storage (sized for the whole sequence): for a probe that never steps.
+  Run(const RunConfig& cfg, Rig& rig, bool validate_only = false);
   ~Run();
 
   //! One control period of measured length dt [s]. Returns the published sample.
@@ -97,6 +100,9 @@ class Run {
   void request_abort();
   //! Emergency stop: torque zero, wheel drive disabled at the next step, no ramp.
   void request_estop();
+  //! A fault found outside the loop's own checks (e.g. the recording failed): the torque is
+  //! ramped down like an abort, then the run ends `faulted` with `why` as its alarm.
+  void request_fault(Alarm why);
 
   RunState state() const { return state_; }
   Alarm alarm() const { return alarm_; }

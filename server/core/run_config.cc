@@ -2,6 +2,7 @@
 #include <cmath>
 #include <limits>
 
+#include "server/core/json_brief.h"
 #include "control/strategies/flc_json.h"
 #include "server/core/run.h"
 
@@ -19,7 +20,7 @@ void apply_rig_overrides(plant::RigConfig& cfg, const json& j) {
       continue;
     }
     if (!it->is_number())
-      throw ParamError("rig." + it.key(), "rig." + it.key() + ": must be a number, got " + it->dump());
+      throw ParamError("rig." + it.key(), "rig." + it.key() + ": must be a number, got " + brief_json(*it));
     if (it.key() == "normal_force_N")
       throw ParamError("rig.normal_force_N",
                        "rig.normal_force_N: the spring load is set per test by the sequence's normal_force_N");
@@ -36,7 +37,7 @@ control::ParamValues parse_param_values(const json& p) {
   control::ParamValues out;
   for (auto it = p.begin(); it != p.end(); ++it) {
     if (!it->is_number())
-      throw ParamError("params." + it.key(), "params." + it.key() + ": must be a number, got " + it->dump());
+      throw ParamError("params." + it.key(), "params." + it.key() + ": must be a number, got " + brief_json(*it));
     out.emplace_back(it.key(), it->get<double>());
   }
   return out;
@@ -72,7 +73,7 @@ RunConfig run_config_from_json(const json& j) {
   if (j.contains("seed")) {
     const json& s = j["seed"];
     if (!s.is_number_integer() || s.get<long long>() < 0)
-      throw ParamError("seed", "seed: must be a non-negative integer, got " + s.dump());
+      throw ParamError("seed", "seed: must be a non-negative integer, got " + brief_json(s));
     c.seed = s.get<std::uint64_t>();
   }
   if (j.contains("flc_rules") && !j["flc_rules"].is_null()) {

@@ -1,3 +1,4 @@
+#include "server/core/json_brief.h"
 #include "server/core/sequence.h"
 
 #include <algorithm>
@@ -36,7 +37,7 @@ double number(const json& j, const std::string& key, const std::string& path, do
     fail(field, "is required");
   }
   const json& v = j.at(key);
-  if (!v.is_number()) fail(field, "must be a number, got " + v.dump());
+  if (!v.is_number()) fail(field, "must be a number, got " + brief_json(v));
   const double x = v.get<double>();
   check_param(ParamSpec{field, unit, 0, min, max, ""}, x);
   return x;

@@ -1,8 +1,15 @@
+#include "server/core/json_brief.h"
 #include "server/http/api.h"
 
 #include <charconv>
 #include <ctime>
 #include <set>
+#include <cstdio>
+
+#include <sqlite3.h>
+#include <sys/statvfs.h>
+
+#include <filesystem>
 
 #include "control/slip_controller.h"
 #include "control/strategy.h"
@@ -10,6 +17,7 @@
 #include "server/core/metrics.h"
 #include "server/core/sequence.h"
 #include "server/http/util.h"
+#include "db/sqlite.h"
 
 namespace matbench::http {
 
@@ -60,9 +68,25 @@ std::optional<double> parse_double(std::string_view s) {
   }
 }
 
-//! Parses a JSON request body that must be an object.
+constexpr int kMaxJsonDepth = 32;  // deepest nesting a request body may have
+struct TooDeep {};
+
+//! Parses a JSON request body that must be an object, at most kMaxJsonDepth levels deep (deeper
+//! bodies are refused while parsing, before anything could recurse over them).
 std::optional<json> parse_object(std::string_view body, ApiResponse& err) {
-  json j = json::parse(body.begin(), body.end(), nullptr, false);
+  json j;
+  try {
+    j = json::parse(
+        body.begin(), body.end(),
+        [](int depth, json::parse_event_t, json&) {
+          if (depth > kMaxJsonDepth) throw TooDeep{};
+          return true;
+        },
+        false);
+  } catch (const TooDeep&) {
+    err = error(400, "the JSON body is nested deeper than " + std::to_string(kMaxJsonDepth) + " levels", "body");
+    return std::nullopt;
+  }
   if (j.is_discarded()) {
     err = error(400, "malformed JSON body", "body");
     return std::nullopt;
@@ -72,6 +96,16 @@ std::optional<json> parse_object(std::string_view body, ApiResponse& err) {
     return std::nullopt;
   }
   return j;
+}
+
+//! A store failure as a response: 507 when the disk or database is full, else 500; never the
+//! SQL text (it stays in the server's log).
+ApiResponse store_error(const db::sqlite::SqliteError& e) {
+  std::fprintf(stderr, "matbench serve: run store: %s\n", e.what());
+  const int primary = e.code() & 0xff;
+  if (primary == SQLITE_FULL || primary == SQLITE_IOERR)
+    return error(507, "the run store cannot write: the disk or the database is full", "store");
+  return error(500, "the run store failed (sqlite code " + std::to_string(e.code()) + ")", "store");
 }
 
 const std::set<std::string>& run_statuses() {
@@ -137,6 +171,7 @@ ApiResponse Api::handle(const ApiRequest& req) {
     if (p == "/sequences") return m == "GET" ? sequences() : method_not_allowed();
     if (p == "/sequences/validate") return m == "POST" ? validate_sequence(req.body) : method_not_allowed();
     if (p == "/estop") return m == "POST" ? estop() : method_not_allowed();
+    if (p == "/reset") return m == "POST" ? reset() : method_not_allowed();
     if (p == "/runs") {
       if (m == "GET") return list_runs(query);
       if (m == "POST") return create_run(req.body);
@@ -175,9 +210,13 @@ ApiResponse Api::handle(const ApiRequest& req) {
     return error(400, e.what(), e.field());
   } catch (const json::exception& e) {
     return error(400, std::string("invalid JSON value: ") + e.what(), "body");
+  } catch (const db::sqlite::SqliteError& e) {
+    return store_error(e);
   } catch (const std::exception& e) {
-    ApiResponse r = error(500, e.what(), "server");
-    return r;
+    // No internals in a response: the log has them.
+    std::fprintf(stderr, "matbench serve: %.*s %.*s: %s\n", static_cast<int>(m.size()), m.data(),
+                 static_cast<int>(path.size()), path.data(), e.what());
+    return error(500, "internal server error", "server");
   }
 }
 
@@ -266,17 +305,49 @@ ApiResponse Api::create_run(std::string_view body) {
   core::RunConfig cfg;
   try {
     cfg = core::run_config_from_json(*j);
-    if (ctx_.probe) ctx_.probe(cfg);
   } catch (const ParamError& e) {
     return error(400, e.what(), e.field());
   } catch (const json::exception& e) {
     return error(400, std::string("invalid value: ") + e.what(), "body");
   }
+  if (cfg.sequence.duration_s > ctx_.quotas.max_run_s)
+    return error(400, "sequence.duration_s = " + format_number(cfg.sequence.duration_s) +
+                          " s is above this server's limit of " + format_number(ctx_.quotas.max_run_s) +
+                          " s per run (matbench serve --max-run-s)",
+                 "sequence.duration_s");
+  // The end of an earlier run that the store refused (disk full) is stored first, or nothing
+  // new starts: a run must never be lost from the record silently.
+  if (const std::int64_t unstored = ctx_.runner->retry_unstored())
+    return error(507, "the end of run " + std::to_string(unstored) +
+                          " is not stored yet (the disk or database is full): free space, then retry",
+                 "store");
+  if (auto full = check_storage(cfg.sequence.duration_s, cfg.period_s)) return *full;
 
-  if (!ctx_.runner->try_claim()) {
-    const std::int64_t active = ctx_.runner->active_id();
-    return error(409, active ? "run " + std::to_string(active) + " holds the rig" : "the rig is busy",
-                 "rig");
+  switch (ctx_.runner->claim()) {
+    case runtime::ClaimResult::ok: break;
+    case runtime::ClaimResult::interlocked: {
+      const runtime::Interlock il = ctx_.runner->interlock();
+      return error(409, "the rig is interlocked after " + (il.reason == "estop" ? std::string("an E-STOP") : "a fault (" + il.reason + ")") +
+                            (il.run ? " in run " + std::to_string(il.run) : std::string()) +
+                            ": POST /api/v1/reset clears it once the rig is safe",
+                   "interlock");
+    }
+    case runtime::ClaimResult::shutting_down: return error(503, "the server is shutting down", "rig");
+    case runtime::ClaimResult::busy: {
+      const std::int64_t active = ctx_.runner->active_id();
+      return error(409, active ? "run " + std::to_string(active) + " holds the rig" : "the rig is busy", "rig");
+    }
+  }
+  // Validated in full (strategy, rig, sequence on this rig) only once the claim is ours, on a
+  // throwaway Run that reserves nothing: a refused request builds nothing.
+  try {
+    if (ctx_.probe) ctx_.probe(cfg);
+  } catch (const ParamError& e) {
+    ctx_.runner->release_claim();
+    return error(400, e.what(), e.field());
+  } catch (...) {
+    ctx_.runner->release_claim();
+    throw;
   }
   std::int64_t id = 0;
   try {
@@ -397,7 +468,45 @@ ApiResponse Api::samples(std::int64_t id, std::string_view query) {
 
 ApiResponse Api::estop() {
   const std::int64_t id = ctx_.runner->estop();
-  return json_response(200, {{"ok", true}, {"run", id ? json(id) : json(nullptr)}});
+  return json_response(200, {{"ok", true}, {"run", id ? json(id) : json(nullptr)},
+                             {"interlock", ctx_.runner->interlock_json()}});
+}
+
+ApiResponse Api::reset() {
+  const std::string why = ctx_.runner->reset();
+  if (!why.empty()) return error(409, "the interlock stays latched: " + why, "interlock");
+  return json_response(200, {{"ok", true}, {"interlock", ctx_.runner->interlock_json()}});
+}
+
+std::optional<ApiResponse> Api::check_storage(double duration_s, double period_s) {
+  if (ctx_.db_path.empty() || ctx_.db_path == ":memory:") return std::nullopt;
+  namespace fs = std::filesystem;
+  const double need = duration_s / std::max(period_s, 1e-4) * ctx_.quotas.bytes_per_sample;
+  std::error_code ec;
+  double db_bytes = 0;
+  for (const char* suffix : {"", "-wal"}) {
+    const auto n = fs::file_size(ctx_.db_path + suffix, ec);
+    if (!ec) db_bytes += static_cast<double>(n);
+  }
+  const double mb = 1024.0 * 1024.0;
+  if (db_bytes + need > ctx_.quotas.max_db_mb * mb)
+    return error(507, "the run store would grow to " + format_number(std::round((db_bytes + need) / mb)) +
+                          " MB, above this server's limit of " + format_number(ctx_.quotas.max_db_mb) +
+                          " MB (matbench serve --max-db-mb; delete or prune runs)",
+                 "store");
+  struct statvfs vfs {};
+  fs::path dir = fs::path(ctx_.db_path).parent_path();
+  if (dir.empty()) dir = ".";
+  if (::statvfs(dir.c_str(), &vfs) == 0) {
+    const double free_b = static_cast<double>(vfs.f_bavail) * static_cast<double>(vfs.f_frsize);
+    if (free_b < need + ctx_.quotas.free_margin_mb * mb)
+      return error(507, "not enough disk space for this run: it needs about " +
+                            format_number(std::ceil(need / mb)) + " MB plus a " +
+                            format_number(ctx_.quotas.free_margin_mb) + " MB margin, " +
+                            format_number(std::floor(free_b / mb)) + " MB are free",
+                   "store");
+  }
+  return std::nullopt;
 }
 
 ApiResponse Api::create_comparison(std::string_view body) {
@@ -418,7 +527,7 @@ ApiResponse Api::create_comparison(std::string_view body) {
     if (!s.is_array() || s.empty()) return error(400, "strategies must be a non-empty array of ids", "strategies");
     for (std::size_t i = 0; i < s.size(); ++i) {
       if (!s[i].is_string() || !control::find_strategy(s[i].get<std::string>()))
-        return error(400, "unknown strategy " + s[i].dump(), "strategies[" + std::to_string(i) + "]");
+        return error(400, "unknown strategy " + core::brief_json(s[i]), "strategies[" + std::to_string(i) + "]");
     }
   }
   core::CompareRequest req;
@@ -429,11 +538,31 @@ ApiResponse Api::create_comparison(std::string_view body) {
   }
   // Keep one core for the control loop and the server.
   if (req.threads <= 0 || req.threads > 2) req.threads = 2;
+  const std::size_t n_strategies = req.strategies.empty() ? control::strategies().size() : req.strategies.size();
+  const double sim_s = static_cast<double>(n_strategies) * static_cast<double>(req.seeds) *
+                       req.base.sequence.duration_s;
+  if (sim_s > ctx_.quotas.max_compare_s)
+    return error(400, "this comparison simulates " + format_number(sim_s) +
+                          " s (strategies x seeds x sequence duration), above this server's limit of " +
+                          format_number(ctx_.quotas.max_compare_s) + " s (matbench serve --max-compare-s)",
+                 "seeds");
+  // Bounded: at most max_comparisons queued or running; the rest are refused, not queued.
+  if (comparisons_->fetch_add(1) >= ctx_.quotas.max_comparisons) {
+    comparisons_->fetch_sub(1);
+    return error(503, "the server is already running " + std::to_string(ctx_.quotas.max_comparisons) +
+                          " comparisons: retry when one has finished",
+                 "comparisons");
+  }
   ApiResponse r;
   r.status = 201;
   db::RunStore* store = ctx_.store;
   json request = *j;
-  r.deferred = [store, req, request]() {
+  auto slots = comparisons_;
+  r.deferred = [store, req, request, slots]() {
+    struct Slot {
+      std::shared_ptr<std::atomic<int>> n;
+      ~Slot() { n->fetch_sub(1); }
+    } slot{slots};
     try {
       json result = core::compare(req);
       const std::int64_t id = store->create_comparison(request, result);
@@ -442,8 +571,11 @@ ApiResponse Api::create_comparison(std::string_view body) {
       return ok;
     } catch (const ParamError& e) {
       return error(400, e.what(), e.field());
+    } catch (const db::sqlite::SqliteError& e) {
+      return store_error(e);
     } catch (const std::exception& e) {
-      return error(500, e.what(), "server");
+      std::fprintf(stderr, "matbench serve: comparison: %s\n", e.what());
+      return error(500, "the comparison failed", "server");
     }
   };
   return r;

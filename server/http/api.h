@@ -8,6 +8,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
@@ -42,6 +43,16 @@ struct ApiResponse {
   std::function<ApiResponse()> deferred;   //!< run on a worker thread; send its result
 };
 
+//! Limits on what one request may ask of the server (`matbench serve --max-...`).
+struct Quotas {
+  double max_run_s = 3600;              //!< [s] longest sequence a REST run may have
+  double max_compare_s = 20000;         //!< [s] strategies x seeds x sequence duration of a comparison
+  int max_comparisons = 2;              //!< comparisons queued or running at once
+  double max_db_mb = 20000;             //!< [MB] the run store may not grow past this
+  double bytes_per_sample = 140;        //!< [B] stored size of one 1 ms sample (measured ~130)
+  double free_margin_mb = 64;           //!< [MB] left free on the disk after a run's estimate
+};
+
 struct ApiContext {
   db::RunStore* store = nullptr;
   runtime::Runner* runner = nullptr;
@@ -51,6 +62,8 @@ struct ApiContext {
   std::function<nlohmann::json()> live_status;
   std::string version = "0.1.0";
   std::string openapi;  //!< the OpenAPI document served at /api/v1/openapi.json
+  std::string db_path;  //!< the run store's file (":memory:" or "" skips the disk checks)
+  Quotas quotas;
 };
 
 class Api {
@@ -72,11 +85,15 @@ class Api {
   ApiResponse abort_run(std::int64_t id);
   ApiResponse samples(std::int64_t id, std::string_view query);
   ApiResponse estop();
+  ApiResponse reset();
+  //! 507 when a run of `duration_s` at `period_s` would not fit on the disk or in the quota.
+  std::optional<ApiResponse> check_storage(double duration_s, double period_s);
   ApiResponse create_comparison(std::string_view body);
   ApiResponse get_comparison(std::int64_t id);
 
   ApiContext ctx_;
   std::int64_t started_ns_;
+  std::shared_ptr<std::atomic<int>> comparisons_ = std::make_shared<std::atomic<int>>(0);
 };
 
 //! A RunRecord as REST returns it (full: with params, sequence, rig, metrics).

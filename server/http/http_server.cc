@@ -2,7 +2,13 @@
 
 #include <boost/beast/websocket/rfc6455.hpp>
 
+#include <poll.h>
+#include <sys/socket.h>
 #include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <sstream>
 
 #include <chrono>
 #include <cstdlib>
@@ -41,7 +47,10 @@ void fail(beast::error_code ec, const char* what) {
 class HttpSession : public std::enable_shared_from_this<HttpSession> {
  public:
   HttpSession(tcp::socket&& socket, std::shared_ptr<const ServerShared> sh)
-      : stream_(std::move(socket)), sh_(std::move(sh)) {}
+      : stream_(std::move(socket)), sh_(std::move(sh)) {
+    over_cap_ = sh_->connections->fetch_add(1) >= sh_->max_connections;
+  }
+  ~HttpSession() { sh_->connections->fetch_sub(1); }
 
   void run() {
     net::dispatch(stream_.get_executor(), beast::bind_front_handler(&HttpSession::do_read, shared_from_this()));
@@ -52,7 +61,9 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     parser_.emplace();
     parser_->body_limit(sh_->body_limit);
     parser_->header_limit(static_cast<std::uint32_t>(sh_->header_limit));
-    stream_.expires_after(std::chrono::seconds(sh_->read_timeout_s));
+    // Past the cap a connection gets 2 s to send its request (an E-STOP does it at once), so
+    // idle connections cannot hold the slots kept for the stop.
+    stream_.expires_after(std::chrono::seconds(over_cap_ ? 2 : sh_->read_timeout_s));
     bhttp::async_read(stream_, buffer_, *parser_,
                       beast::bind_front_handler(&HttpSession::on_read, shared_from_this()));
   }
@@ -78,7 +89,24 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     std::string_view path, query;
     split_target(target, path, query);
     const unsigned version = req.version();
-    const bool keep_alive = req.keep_alive();
+    const bool keep_alive = req.keep_alive() && !over_cap_;
+
+    // DNS rebinding: a page of attacker.example resolving to 127.0.0.1 sends Host
+    // attacker.example; only the names this console is reached by are answered.
+    {
+      const auto host = req[bhttp::field::host];
+      if (!host_allowed(std::string_view(host.data(), host.size()), sh_->allowed_hosts))
+        return send_json(421, error_body("host not allowed (matbench serve --allowed-host)", "Host"), version, false);
+    }
+    if (over_cap_) {
+      // At the connection cap, the stop and the health check stay reachable; nothing else.
+      const bool estop = req.method() == bhttp::verb::post && path == "/api/v1/estop";
+      const bool health = req.method() == bhttp::verb::get && path == "/api/v1/health";
+      if (!estop && !health)
+        return send_json(503, error_body("too many connections: only POST /api/v1/estop and GET /api/v1/health are served",
+                                         "connections"),
+                         version, false);
+    }
 
     if (boost::beast::websocket::is_upgrade(req)) {
       if (path != "/api/v1/live")
@@ -87,6 +115,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       const auto host = req[bhttp::field::host];
       if (!origin_allowed(std::string_view(origin.data(), origin.size()), std::string_view(host.data(), host.size())))
         return send_json(403, error_body("origin not allowed", "Origin"), version, false);
+      const auto key = req[bhttp::field::sec_websocket_key];
+      if (!valid_ws_key(std::string_view(key.data(), key.size())))
+        return send_json(400, error_body("Sec-WebSocket-Key must be 16 bytes in base64", "Sec-WebSocket-Key"), version,
+                         false);
       stream_.expires_never();
       const nlohmann::json st = sh_->runner->status_json();
       start_ws_session(stream_.release_socket(), std::move(req), sh_->hub, st["run"]);
@@ -108,7 +140,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
           return send_json(403, error_body("origin not allowed", "Origin"), version, keep_alive);
         const auto ct = req[bhttp::field::content_type];
         const std::string_view ctv(ct.data(), ct.size());
-        if (!req.body().empty() && ctv.substr(0, 16) != "application/json")
+        if (!req.body().empty() && !is_json_content_type(ctv))
           return send_json(415, error_body("a request body must be sent as Content-Type: application/json", "Content-Type"),
                            version, keep_alive);
       }
@@ -130,7 +162,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       }
       if (r.export_job) {
         stream_.expires_never();
-        net::post(*sh_->workers, [self = shared_from_this(), job = *r.export_job, version, keep_alive] {
+        net::post(*sh_->exports, [self = shared_from_this(), job = *r.export_job, version, keep_alive] {
           self->run_export(job, version, keep_alive);
         });
         return;
@@ -197,36 +229,50 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     send(std::move(res));
   }
 
-  //! Worker thread: the session has no operation pending, so the socket is ours to write
-  //! synchronously. CSV and JSON go out in chunks as the store streams the rows; .mat is
-  //! written to a temporary file and sent with a file body.
+  //! Export thread: the session has no operation pending, so the socket is ours to write.
+  //! Every write waits at most export_stall_s for the client to take data (poll, not a
+  //! blocking send: a client that stops reading ends its own export, nobody else's).
+  //! CSV and JSON go out in chunks as the store streams the rows; .mat is written to a
+  //! temporary file first and sent with its length.
   void run_export(const ExportJob& job, unsigned version, bool keep_alive) {
-    auto& sock = stream_.socket();
+    const int fd = stream_.socket().native_handle();
+    const int stall_ms = sh_->export_stall_s * 1000;
     beast::error_code ec;
+    const auto put = [&](std::string_view data) {
+      if (!ec && !send_all(fd, data, stall_ms)) ec = net::error::timed_out;
+      return !ec;
+    };
     const std::string base = "run-" + std::to_string(job.id);
     if (job.format == "mat") {
       std::string tmpl = (std::filesystem::temp_directory_path() / "matbench-export-XXXXXX").string();
-      const int fd = mkstemp(tmpl.data());
-      if (fd < 0) return finish_export_error("cannot create a temporary file", version, keep_alive);
-      ::close(fd);
+      const int tfd = mkstemp(tmpl.data());
+      if (tfd < 0) return finish_export_error("cannot create a temporary file", version, keep_alive);
+      ::close(tfd);
       try {
         db::export_mat(*sh_->store, job.id, job.range, tmpl);
       } catch (const std::exception& e) {
         ::unlink(tmpl.c_str());
         return finish_export_error(std::string("export failed: ") + e.what(), version, keep_alive);
       }
-      bhttp::file_body::value_type body;
-      body.open(tmpl.c_str(), beast::file_mode::scan, ec);
-      ::unlink(tmpl.c_str());  // the open descriptor keeps the data until sent
-      if (ec) return finish_export_error("cannot read the exported file", version, keep_alive);
-      bhttp::response<bhttp::file_body> res{std::piecewise_construct, std::make_tuple(std::move(body)),
-                                            std::make_tuple(bhttp::status::ok, version)};
+      FILE* f = std::fopen(tmpl.c_str(), "rb");
+      ::unlink(tmpl.c_str());  // the open file keeps the data until sent
+      if (!f) return finish_export_error("cannot read the exported file", version, keep_alive);
+      std::fseek(f, 0, SEEK_END);
+      const long size = std::ftell(f);
+      std::fseek(f, 0, SEEK_SET);
+      bhttp::response<bhttp::empty_body> res{bhttp::status::ok, version};
       res.set(bhttp::field::server, "matbench");
       res.set(bhttp::field::content_type, "application/x-matlab-data");
       res.set(bhttp::field::content_disposition, "attachment; filename=\"" + base + ".mat\"");
+      res.content_length(static_cast<std::uint64_t>(size));
       res.keep_alive(keep_alive);
-      res.prepare_payload();
-      bhttp::write(sock, res, ec);
+      std::ostringstream head;
+      head << res.base();
+      put(head.str());
+      std::vector<char> chunk(1 << 16);
+      std::size_t n;
+      while (!ec && (n = std::fread(chunk.data(), 1, chunk.size(), f)) > 0) put(std::string_view(chunk.data(), n));
+      std::fclose(f);
     } else {
       const bool csv = job.format == "csv";
       bhttp::response<bhttp::empty_body> res{bhttp::status::ok, version};
@@ -235,14 +281,21 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       res.set(bhttp::field::content_disposition,
               "attachment; filename=\"" + base + (csv ? ".csv\"" : ".json\""));
       res.set(bhttp::field::cache_control, "no-store");
+      res.set(bhttp::field::transfer_encoding, "chunked");
       res.keep_alive(keep_alive);
-      res.chunked(true);
-      bhttp::response_serializer<bhttp::empty_body> sr{res};
-      bhttp::write_header(sock, sr, ec);
+      std::ostringstream head;
+      head << res.base();
+      put(head.str());
       std::string buf;
       buf.reserve(1 << 16);
       const auto flush = [&] {
-        if (!buf.empty() && !ec) net::write(sock, bhttp::make_chunk(net::buffer(buf)), ec);
+        if (!buf.empty()) {
+          char size_line[24];
+          std::snprintf(size_line, sizeof size_line, "%zx\r\n", buf.size());
+          buf.insert(0, size_line);
+          buf += "\r\n";
+          put(buf);
+        }
         buf.clear();
         return !ec;
       };
@@ -259,13 +312,41 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
           ok = false;  // headers are out: the truncated chunked body tells the client
         }
       }
-      if (ok && flush()) net::write(sock, bhttp::make_chunk_last(), ec);
+      if (ok && flush()) put("0\r\n\r\n");
       if (!ok) ec = net::error::connection_aborted;
     }
     net::post(stream_.get_executor(), [self = shared_from_this(), ec, keep_alive] {
-      if (ec || !keep_alive) return self->do_close();
+      if (ec) {
+        beast::error_code ignored;
+        self->stream_.socket().shutdown(tcp::socket::shutdown_both, ignored);
+        self->stream_.socket().close(ignored);
+        return;
+      }
+      if (!keep_alive) return self->do_close();
       self->do_read();
     });
+  }
+
+  //! Writes all of `data` to a non-blocking socket, waiting at most `stall_ms` each time the
+  //! client takes nothing. False on an error or a stall.
+  static bool send_all(int fd, std::string_view data, int stall_ms) {
+    while (!data.empty()) {
+      const ssize_t n = ::send(fd, data.data(), data.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
+      if (n > 0) {
+        data.remove_prefix(static_cast<std::size_t>(n));
+        continue;
+      }
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK)) {
+        pollfd p{fd, POLLOUT, 0};
+        const int r = ::poll(&p, 1, stall_ms);
+        if (r > 0 && !(p.revents & (POLLERR | POLLHUP | POLLNVAL))) continue;
+        if (r < 0 && errno == EINTR) continue;
+        return false;  // stalled or broken
+      }
+      return false;
+    }
+    return true;
   }
 
   void finish_export_error(std::string msg, unsigned version, bool keep_alive) {
@@ -299,25 +380,67 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   std::optional<bhttp::request_parser<bhttp::string_body>> parser_;
   std::shared_ptr<const ServerShared> sh_;
   std::shared_ptr<void> res_;
+  bool over_cap_ = false;
 };
 
 }  // namespace
 
 bool origin_allowed(std::string_view origin, std::string_view host_header) {
-  if (origin.empty()) return true;  // not a browser, or a same-origin request that omits it
+  if (origin.empty()) return true;  // not a browser (curl, scripts): no ambient credentials
   const std::size_t sep = origin.find("://");
   if (sep == std::string_view::npos) return false;  // includes "null"
-  const std::string scheme(origin.substr(0, sep));
+  const std::string_view scheme = origin.substr(0, sep);
   if (scheme != "http" && scheme != "https") return false;
   std::string_view hp = origin.substr(sep + 3);
-  hp = hp.substr(0, hp.find('/'));
-  const std::string h = host_of(hp);
-  if (h == "localhost" || h == "127.0.0.1" || h == "::1") return true;
-  return !host_header.empty() && h == host_of(host_header);
+  if (hp.find('/') != std::string_view::npos) return false;  // an Origin has no path
+  // Exactly the console's own origin: host and port as the request's Host names them.
+  const auto lower = [](std::string_view v) {
+    std::string o(v);
+    for (auto& c : o) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    return o;
+  };
+  const auto with_port = [&](std::string_view h) {
+    std::string o = lower(h);
+    const bool v6 = !o.empty() && o[0] == '[';
+    const std::size_t colon = o.rfind(':');
+    const bool has_port = colon != std::string::npos && (!v6 || colon > o.find(']'));
+    if (!has_port) o += scheme == "https" ? ":443" : ":80";
+    return o;
+  };
+  return !host_header.empty() && with_port(hp) == with_port(host_header);
+}
+
+bool host_allowed(std::string_view host_header, const std::vector<std::string>& allowed) {
+  if (host_header.empty()) return true;  // HTTP/1.0 clients send none; nothing to rebind
+  const std::string h = host_of(host_header);
+  for (const auto& a : allowed)
+    if (a == "*" || a == h) return true;
+  return false;
+}
+
+bool is_json_content_type(std::string_view ct) {
+  ct = ct.substr(0, ct.find(';'));
+  while (!ct.empty() && (ct.back() == ' ' || ct.back() == '\t')) ct.remove_suffix(1);
+  while (!ct.empty() && (ct.front() == ' ' || ct.front() == '\t')) ct.remove_prefix(1);
+  if (ct.size() != 16) return false;
+  for (std::size_t i = 0; i < ct.size(); ++i)
+    if (std::tolower(static_cast<unsigned char>(ct[i])) != "application/json"[i]) return false;
+  return true;
+}
+
+bool valid_ws_key(std::string_view key) {
+  if (key.size() != 24 || key.substr(22) != "==") return false;
+  for (std::size_t i = 0; i < 22; ++i) {
+    const char c = key[i];
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '+' && c != '/') return false;
+  }
+  // The 22nd character carries only 2 bits of the 16th byte: the rest must be zero.
+  const char last = key[21];
+  return std::string_view("AQgw").find(last) != std::string_view::npos;
 }
 
 Listener::Listener(net::io_context& ioc, const tcp::endpoint& ep, std::shared_ptr<const ServerShared> shared)
-    : ioc_(ioc), acceptor_(net::make_strand(ioc)), shared_(std::move(shared)) {
+    : ioc_(ioc), acceptor_(net::make_strand(ioc)), backoff_(acceptor_.get_executor()), shared_(std::move(shared)) {
   acceptor_.open(ep.protocol());
   acceptor_.set_option(net::socket_base::reuse_address(true));
   acceptor_.bind(ep);
@@ -342,7 +465,20 @@ void Listener::do_accept() {
 
 void Listener::on_accept(beast::error_code ec, tcp::socket socket) {
   if (ec == net::error::operation_aborted) return;  // stopped
-  if (!ec) {
+  if (ec) {
+    // Out of descriptors or memory (EMFILE, ENFILE, ENOBUFS, ENOMEM): the pending connection
+    // stays in the backlog, so accepting again at once would spin. Back off, then retry.
+    if (!acceptor_.is_open()) return;
+    backoff_.expires_after(std::chrono::milliseconds(50));
+    backoff_.async_wait([self = shared_from_this()](beast::error_code wec) {
+      if (!wec && self->acceptor_.is_open()) self->do_accept();
+    });
+    return;
+  }
+  if (shared_->connections->load() >= shared_->max_connections + shared_->max_over_cap) {
+    beast::error_code ignored;  // far past the cap: no descriptor is kept for it
+    socket.close(ignored);
+  } else {
     beast::error_code ignored;
     socket.set_option(tcp::no_delay(true), ignored);
     std::make_shared<HttpSession>(std::move(socket), shared_)->run();

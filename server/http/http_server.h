@@ -6,8 +6,12 @@
 // in chunks, comparisons) on a worker pool instead of the I/O threads.
 #include <boost/asio/thread_pool.hpp>
 
+#include <boost/asio/steady_timer.hpp>
+
+#include <atomic>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "server/http/api.h"
 #include "server/http/beast_fwd.h"
@@ -20,14 +24,30 @@ struct ServerShared {
   std::shared_ptr<LiveHub> hub;
   db::RunStore* store = nullptr;
   runtime::Runner* runner = nullptr;
-  net::thread_pool* workers = nullptr;
+  net::thread_pool* workers = nullptr;   //!< comparisons
+  net::thread_pool* exports = nullptr;   //!< sample exports (their own pool: a stalled client
+                                         //!< cannot hold up comparisons, nor for long another export)
   std::string web_root;                  //!< canonical absolute path ("" = no static files)
   std::size_t body_limit = 1 << 20;      //!< [bytes] request body limit
   std::size_t header_limit = 16 * 1024;  //!< [bytes] request header limit
   int read_timeout_s = 30;               //!< [s] per request read
+  int export_stall_s = 10;               //!< [s] an export whose client takes nothing this long ends
+  int max_connections = 256;             //!< past it, a connection is served E-STOP and /health only
+  int max_over_cap = 32;                 //!< connections beyond the cap kept for that; more are closed
+  //! Host header names (lower case, without port) the server answers to: DNS rebinding defence.
+  std::vector<std::string> allowed_hosts{"localhost", "127.0.0.1", "::1"};
+  std::shared_ptr<std::atomic<int>> connections = std::make_shared<std::atomic<int>>(0);
 };
 
-//! Origin check of the WebSocket upgrade: absent, or a localhost / same-host origin.
+//! The Host header's name (without port, lower case) is in `allowed`.
+bool host_allowed(std::string_view host_header, const std::vector<std::string>& allowed);
+//! Content-Type is exactly application/json (parameters such as charset allowed).
+bool is_json_content_type(std::string_view content_type);
+//! A Sec-WebSocket-Key is 16 bytes in base64 (RFC 6455 4.1): 24 characters ending "==".
+bool valid_ws_key(std::string_view key);
+
+//! Origin check of writes and of the WebSocket upgrade: absent (not a browser), or exactly the
+//! console's own origin: scheme://host:port equal to the request's Host (same origin).
 bool origin_allowed(std::string_view origin, std::string_view host_header);
 
 class Listener : public std::enable_shared_from_this<Listener> {
@@ -43,6 +63,7 @@ class Listener : public std::enable_shared_from_this<Listener> {
   void on_accept(beast::error_code ec, tcp::socket socket);
   net::io_context& ioc_;
   tcp::acceptor acceptor_;
+  net::steady_timer backoff_;
   std::shared_ptr<const ServerShared> shared_;
 };
 

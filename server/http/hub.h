@@ -45,6 +45,8 @@ struct HubOptions {
   int flush_ms = 20;                     //!< one samples message per client at most this often
   std::size_t max_queued_samples = 4;    //!< samples messages a client may have queued
   std::size_t max_queued_events = 256;   //!< events a client may have queued, else disconnected
+  int stall_timeout_s = 10;              //!< [s] a client whose write makes no progress this long
+                                         //!< (it never reads) is disconnected
 };
 
 class LiveHub : public runtime::LiveListener {

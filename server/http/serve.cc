@@ -1,5 +1,9 @@
 #include "server/http/serve.h"
 
+#include <sys/resource.h>
+
+#include <algorithm>
+#include <cmath>
 #include <boost/asio/ip/address.hpp>
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -39,6 +43,16 @@ constexpr const char* kUsage =
     "  --db FILE    SQLite run store, created with its directory (default var/matbench.db)\n"
     "  --rig KIND   rig behind the control loop: sim (default; the only kind in this build)\n"
     "  --web DIR    static files of the web UI (default: the source tree's web/)\n"
+    "Limits (quotas; a request over one is refused naming the limit):\n"
+    "  --max-run-s S        longest sequence a REST run may have [s] (default 3600)\n"
+    "  --max-compare-s S    strategies x seeds x duration of one comparison [s] (default 20000)\n"
+    "  --max-comparisons N  comparisons queued or running at once (default 2)\n"
+    "  --max-db-mb MB       the run store may not grow past this [MB] (default 20000)\n"
+    "  --max-connections N  HTTP/WebSocket connections; past it only E-STOP and /health are served (default 256)\n"
+    "  --min-free-mb MB     disk space a run must leave free beyond its estimated size [MB] (default 64)\n"
+    "  --ws-stall-s S       a live client that takes nothing this long is disconnected [s] (default 10)\n"
+    "  --allowed-host NAME  a Host name the console is reached by, besides localhost, 127.0.0.1, ::1 and\n"
+    "                       the --bind address (repeatable; DNS-rebinding defence)\n"
     "Prints \"listening on http://ADDR:PORT\" when ready; SIGINT/SIGTERM stop it cleanly.\n";
 
 struct Options {
@@ -47,7 +61,24 @@ struct Options {
   std::string db = "var/matbench.db";
   std::string rig = "sim";
   std::optional<std::string> web;
+  Quotas quotas;
+  int max_connections = 256;
+  int ws_stall_s = 10;
+  std::vector<std::string> allowed_hosts;
 };
+
+//! A number option within [lo, hi], or an error naming it.
+std::optional<double> number_arg(const std::string& name, const std::string& v, double lo, double hi,
+                                 std::string& err) {
+  try {
+    std::size_t n = 0;
+    const double x = std::stod(v, &n);
+    if (n == v.size() && std::isfinite(x) && x >= lo && x <= hi) return x;
+  } catch (const std::exception&) {
+  }
+  err = name + " " + v + " is not a number in [" + format_number(lo) + ", " + format_number(hi) + "]";
+  return std::nullopt;
+}
 
 int bad_args(const std::string& msg) {
   std::cerr << "matbench serve: " << msg << "\n" << kUsage;
@@ -106,6 +137,26 @@ int serve(int argc, char** argv) {
         if (!std::filesystem::is_directory(*v)) return bad_args("--web " + *v + " is not a directory");
         o.web = *v;
       }
+    } else if (a == "--allowed-host") {
+      auto v = value();
+      if (!v || v->empty()) return bad_args(a + " needs a value");
+      std::string h = *v;
+      for (auto& c : h) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+      o.allowed_hosts.push_back(h);
+    } else if (a == "--max-run-s" || a == "--max-compare-s" || a == "--max-comparisons" || a == "--max-db-mb" ||
+               a == "--max-connections" || a == "--min-free-mb" || a == "--ws-stall-s") {
+      auto v = value();
+      if (!v || v->empty()) return bad_args(a + " needs a value");
+      std::string err;
+      std::optional<double> x;
+      if (a == "--max-run-s") x = number_arg(a, *v, 1, 1e6, err), o.quotas.max_run_s = x.value_or(0);
+      else if (a == "--max-compare-s") x = number_arg(a, *v, 1, 1e8, err), o.quotas.max_compare_s = x.value_or(0);
+      else if (a == "--max-comparisons") x = number_arg(a, *v, 1, 64, err), o.quotas.max_comparisons = static_cast<int>(x.value_or(0));
+      else if (a == "--max-db-mb") x = number_arg(a, *v, 1, 1e9, err), o.quotas.max_db_mb = x.value_or(0);
+      else if (a == "--min-free-mb") x = number_arg(a, *v, 0, 1e6, err), o.quotas.free_margin_mb = x.value_or(0);
+      else if (a == "--ws-stall-s") x = number_arg(a, *v, 1, 3600, err), o.ws_stall_s = static_cast<int>(x.value_or(0));
+      else x = number_arg(a, *v, 8, 100000, err), o.max_connections = static_cast<int>(x.value_or(0));
+      if (!x) return bad_args(err);
     } else {
       return bad_args("unknown option '" + std::string(argv[i]) + "'");
     }
@@ -146,7 +197,9 @@ int serve(int argc, char** argv) {
         return std::make_unique<core::SimRig>(cfg, seed);
       },
       ropts);
-  auto hub = std::make_shared<LiveHub>(HubOptions{}, kVersion);
+  HubOptions hub_opts;
+  hub_opts.stall_timeout_s = o.ws_stall_s;
+  auto hub = std::make_shared<LiveHub>(hub_opts, kVersion);
   runner.set_listener(hub.get());
 
   ApiContext ctx;
@@ -156,13 +209,16 @@ int serve(int argc, char** argv) {
   ctx.openapi = kOpenApiJson;
   ctx.live_status = [hub] { return hub->status(); };
   // Everything is validated before anything moves: a throwaway Run on a throwaway rig.
+  ctx.db_path = o.db;
+  ctx.quotas = o.quotas;
   ctx.probe = [](const core::RunConfig& cfg) {
     core::SimRig rig(cfg.rig, cfg.seed);
-    core::Run run(cfg, rig);
+    core::Run run(cfg, rig, /*validate_only=*/true);
   };
   Api api(std::move(ctx));
 
-  net::thread_pool workers(2);
+  net::thread_pool workers(2);  // comparisons
+  net::thread_pool exports(4);  // sample exports: each bounded by its stall timeout
   net::io_context ioc(2);
   auto shared = std::make_shared<ServerShared>();
   shared->api = &api;
@@ -170,6 +226,21 @@ int serve(int argc, char** argv) {
   shared->store = store.get();
   shared->runner = &runner;
   shared->workers = &workers;
+  shared->exports = &exports;
+  {
+    // The cap stays well inside the descriptor limit, so that the server never runs out of
+    // descriptors (the store, the log, the E-STOP connections) however many clients come.
+    rlimit rl{};
+    int cap = o.max_connections;
+    if (getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur != RLIM_INFINITY) {
+      const int room = static_cast<int>(rl.rlim_cur) - 48;
+      cap = std::max(4, std::min(cap, room * 3 / 4));
+      shared->max_over_cap = std::max(2, std::min(32, room / 4));
+    }
+    shared->max_connections = cap;
+  }
+  for (const auto& h : o.allowed_hosts) shared->allowed_hosts.push_back(h);
+  if (o.bind != "0.0.0.0" && o.bind != "::") shared->allowed_hosts.push_back(o.bind);
   shared->web_root = web_root;
 
   std::shared_ptr<Listener> listener;
@@ -202,7 +273,9 @@ int serve(int argc, char** argv) {
   second.join();
   runner.shutdown();
   workers.stop();
+  exports.stop();
   workers.join();
+  exports.join();
   std::cerr << "matbench serve: stopped\n";
   return 0;
 }

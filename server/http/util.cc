@@ -79,7 +79,13 @@ std::optional<std::string> static_relative_path(std::string_view raw_path) {
 }
 
 std::string error_body(std::string_view message, std::string_view field) {
-  return nlohmann::json{{"error", message}, {"field", field}}.dump();
+  // A message may quote what the client sent (a name, a value): a short prefix at most.
+  constexpr std::size_t kMaxMessage = 400, kMaxField = 120;
+  const auto cut = [](std::string_view s, std::size_t n) {
+    return s.size() <= n ? std::string(s) : std::string(s.substr(0, n)) + "...";
+  };
+  return nlohmann::json{{"error", cut(message, kMaxMessage)}, {"field", cut(field, kMaxField)}}.dump(
+      -1, ' ', false, nlohmann::json::error_handler_t::replace);
 }
 
 std::string_view mime_type(std::string_view path) {

@@ -1,5 +1,6 @@
 #include "server/http/ws_session.h"
 
+#include <chrono>
 #include <boost/beast/websocket.hpp>
 
 #include <array>
@@ -82,8 +83,23 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
     do_read();
   }
 
+  void disconnect_slow() {
+    // It cannot take what it is sent: events are never dropped, so the client goes.
+    hub_->count_slow_disconnect();
+    closed_ = true;
+    hub_->leave(id_);
+    beast::error_code ignored;
+    beast::get_lowest_layer(ws_).socket().shutdown(tcp::socket::shutdown_both, ignored);
+    beast::get_lowest_layer(ws_).socket().close(ignored);
+    q_.clear();
+  }
+
   void enqueue(std::shared_ptr<const std::string> p, std::uint32_t samples) {
     if (closed_ || !accepted_) return;
+    // A client that never reads: its write has made no progress for stall_timeout_s.
+    if (writing_ && std::chrono::steady_clock::now() - write_started_ >
+                        std::chrono::seconds(hub_->options().stall_timeout_s))
+      return disconnect_slow();
     if (samples > 0) {
       if (queued_samples_ >= hub_->options().max_queued_samples) {
         // Drop the oldest queued samples message that is not being written.
@@ -104,17 +120,7 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
       }
       ++queued_samples_;
     } else {
-      if (queued_events_ >= hub_->options().max_queued_events) {
-        // It cannot take events: events are never dropped, so the client goes.
-        hub_->count_slow_disconnect();
-        closed_ = true;
-        hub_->leave(id_);
-        beast::error_code ignored;
-        beast::get_lowest_layer(ws_).socket().shutdown(tcp::socket::shutdown_both, ignored);
-        beast::get_lowest_layer(ws_).socket().close(ignored);
-        q_.clear();
-        return;
-      }
+      if (queued_events_ >= hub_->options().max_queued_events) return disconnect_slow();
       ++queued_events_;
     }
     q_.push_back(Item{std::move(p), samples});
@@ -123,6 +129,7 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
 
   void do_write() {
     writing_ = true;
+    write_started_ = std::chrono::steady_clock::now();
     const Item& it = q_.front();
     ws_.text(true);
     if (it.samples > 0) {
@@ -163,6 +170,7 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
   std::uint64_t dropped_ = 0;
   std::string prefix_, hello_;
   bool writing_ = false, closed_ = false, accepted_ = false, close_after_write_ = false;
+  std::chrono::steady_clock::time_point write_started_{};
 };
 
 }  // namespace

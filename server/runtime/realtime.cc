@@ -13,7 +13,9 @@ namespace matbench::runtime {
 RealtimeReport enter_realtime(int priority) {
   RealtimeReport r;
   // Memory first, so that the page faults of a later first touch cannot stall a period.
-  static int lock_result = [] { return mlockall(MCL_CURRENT | MCL_FUTURE) == 0 ? 0 : errno; }();
+  // MCL_CURRENT only: MCL_FUTURE would pin everything the server allocates afterwards too
+  // (350 MB after one run, measured), and leave_realtime() gives it all back.
+  const int lock_result = mlockall(MCL_CURRENT) == 0 ? 0 : errno;
   r.memory_locked = lock_result == 0;
   if (!r.memory_locked) r.note += std::string("mlockall: ") + std::strerror(lock_result) + "; ";
 
@@ -31,6 +33,7 @@ RealtimeReport enter_realtime(int priority) {
 }
 
 void leave_realtime() {
+  munlockall();
   sched_param sp{};
   sp.sched_priority = 0;
   pthread_setschedparam(pthread_self(), SCHED_OTHER, &sp);

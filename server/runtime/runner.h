@@ -51,6 +51,19 @@ struct LiveSample {
 };
 
 enum class EventKind : int { state, phase, alarm, run_end };
+
+//! The rig's interlock: latched by every E-STOP and by every run that ends `faulted`; while it
+//! is latched no run may start. Only Runner::reset() (POST /api/v1/reset) clears it, and only
+//! once the rig is in its safe state.
+struct Interlock {
+  bool latched = false;
+  std::string reason;       //!< "estop" or the alarm of the faulted run ("" when clear)
+  std::int64_t run = 0;     //!< the run it stopped (0: none)
+  std::string since;        //!< ISO-8601 UTC time it latched ("" when clear)
+};
+
+//! Why a claim was refused.
+enum class ClaimResult { ok, busy, interlocked, shutting_down };
 const char* event_kind_name(EventKind k);
 
 //! Plain event record written by the loop (no allocation): names are static strings or copied
@@ -108,8 +121,20 @@ class Runner {
   //! active run is e-stopped at once (reason "server shutdown"). shutdown() then joins.
   void begin_shutdown();
 
-  //! Claims the rig for a new run; false while another run holds it (REST 409).
-  bool try_claim();
+  //! Claims the rig for a new run: refused while another run holds it, while the interlock is
+  //! latched (REST 409 for both) and during shutdown.
+  ClaimResult claim();
+  bool try_claim() { return claim() == ClaimResult::ok; }
+  //! The interlock now, and as JSON for /status and the live stream.
+  Interlock interlock() const;
+  nlohmann::json interlock_json() const;
+  //! Clears the interlock. Returns "" when cleared (or already clear), else why not: a run is
+  //! still active or being started, the e-stop is still being applied, the rig is not safe.
+  std::string reset();
+  //! Store writes that failed (disk full): the end of a run, its events. Retried about every
+  //! second by the publisher; retry_unstored() tries now. Returns the id of the oldest run
+  //! whose end is still not stored (0: nothing pending).
+  std::int64_t retry_unstored();
   //! Gives a claim back without starting (e.g. the run could not be created).
   void release_claim();
   //! Starts a claimed run (already created in the store as `queued`).
@@ -117,8 +142,9 @@ class Runner {
 
   //! Forwards an operator abort to the active run; false if `id` is not the active run.
   bool abort(std::int64_t id);
-  //! Emergency stop: forwarded to the active run, or Rig::safe_stop() when idle. Returns the
-  //! active run id (0 when none). Idempotent, always accepted.
+  //! Emergency stop: latches the interlock, then forwards to the active run (or the run being
+  //! started), or Rig::safe_stop() when idle. Returns the run it stopped (0 when none).
+  //! Idempotent, always accepted; only the loop's transition to the safe state consumes it.
   std::int64_t estop();
 
   std::int64_t active_id() const { return active_id_.load(); }
@@ -135,11 +161,35 @@ class Runner {
     core::RunConfig cfg;
     Pace pace = Pace::realtime;
   };
+  //! What the end of a run stores, handed from the loop thread to the publisher, which stores
+  //! it after the run's last events and before its run_end (so the record is in order).
+  struct Finish {
+    std::int64_t id = 0;
+    std::string status, reason;
+    nlohmann::json metrics, timing;
+    double t = 0;
+  };
+  //! A store write the publisher could not do (disk full), kept to retry in order.
+  struct StoreOp {
+    std::int64_t run = 0;
+    double t = 0;
+    std::string type;      //!< event type; "" = a Finish
+    nlohmann::json data;
+    Finish fin;
+  };
+  struct Active;  // one run being stepped (runner.cc)
   void loop_main();
   void run_job(Job& job);
+  std::unique_ptr<Active> claim_job(Job& job);
+  void step_loop(Active& a);
+  void finish_job(Active& a);
   void publisher_main();
   void push_event(const LoopEvent& e);
+  void push_simple(EventKind k, std::int64_t run, double t, const char* name);
   nlohmann::json event_json(const LoopEvent& e) const;
+  void latch(const std::string& reason, std::int64_t run);
+  bool store_op(StoreOp& op);       // publisher: true when stored
+  void store_or_keep(StoreOp op);   // publisher: store now, or keep for a retry
 
   db::RunStore& store_;
   RigFactory factory_;
@@ -186,6 +236,16 @@ class Runner {
   std::atomic<std::uint64_t> recorder_dropped_{0};
   std::atomic<std::uint64_t> recorder_dropped_run_{0};
   std::atomic<std::int64_t> max_cycle_ns_{0};
+
+  mutable std::mutex il_m_;
+  Interlock interlock_;                  // guarded by il_m_
+  std::atomic<std::uint64_t> interlock_seq_{0};  // bumped on every change (publisher tells clients)
+
+  std::mutex fin_m_;
+  std::vector<Finish> finishes_;         // guarded by fin_m_: ends waiting for their run_end
+  mutable std::mutex unstored_m_;
+  std::vector<StoreOp> unstored_;        // guarded by unstored_m_ (bounded: kMaxUnstored)
+  std::atomic<std::uint64_t> store_failures_{0};
 
   std::thread loop_thread_, publisher_thread_;
 };

@@ -115,6 +115,54 @@ TEST(Run, AbortRampsTheTorqueToZeroThenDisablesTheWheelDrive) {
   EXPECT_NEAR(k * 1e-3, 0.2, 0.005);
 }
 
+TEST(Run, ARequestedFaultRampsTheTorqueDownLikeAnAbortThenEndsFaulted) {
+  FakeRig rig;
+  core::Run run(short_config(), rig);
+  while (run.t() < 1.0) run.step(1e-3);
+  ASSERT_NEAR(rig.cmd.wheel_torque_Nm, 4.0, 1e-9);
+  run.request_fault(Alarm::recording_failed);
+  run.step(1e-3);
+  EXPECT_EQ(run.state(), RunState::stopping);
+  int k = 0;
+  while (!run.finished() && k++ < 1000) run.step(1e-3);
+  EXPECT_EQ(run.state(), RunState::faulted);
+  EXPECT_EQ(run.alarm(), Alarm::recording_failed);
+  EXPECT_STREQ(alarm_name(run.alarm()), "recording_failed");
+  EXPECT_FALSE(rig.cmd.wheel_enable);
+  EXPECT_NEAR(k * 1e-3, 0.2, 0.005);  // 4 N*m at 20 N*m/s
+}
+
+TEST(Run, AfterTheEndTheClockGoesOnWithTheDriveDisabledForThePostStopTail) {
+  FakeRig rig;
+  core::Run run(short_config(), rig);
+  while (run.t() < 1.0) run.step(1e-3);
+  run.request_estop();
+  run.step(1e-3);
+  ASSERT_EQ(run.state(), RunState::aborted);
+  const double t0 = run.t();
+  for (int k = 0; k < 500; ++k) {
+    const Sample& s = run.step(1e-3);
+    EXPECT_EQ(s.torque_cmd, 0.0);
+    EXPECT_EQ(s.state, static_cast<double>(RunState::aborted));
+  }
+  EXPECT_NEAR(run.t() - t0, 0.5, 1e-9);
+  EXPECT_FALSE(rig.cmd.wheel_enable);
+}
+
+TEST(Run, RunSimulatedRecordsTheTailOfARunThatDidNotComplete) {
+  RunConfig faulting;
+  faulting.sequence = builtin_sequence("paper-sim");
+  faulting.params.push_back({"v_slip_ref", 3.0});  // 3 m/s of slip at 60 rpm: wheel overspeed
+  faulting.safety.tail_record_s = 0.25;
+  std::size_t n_final = 0;
+  const RunResult r = run_simulated(faulting, [&](const Sample& s) {
+    if (s.state == static_cast<double>(RunState::faulted)) ++n_final;
+  });
+  EXPECT_EQ(r.state, RunState::faulted);
+  EXPECT_EQ(r.alarm, Alarm::overspeed);
+  EXPECT_EQ(n_final, 1u + 250u);  // the faulting sample and 0.25 s of tail
+}
+
 TEST(Run, EmergencyStopCutsTorqueAtOnce) {
   FakeRig rig;
   core::Run run(short_config(), rig);

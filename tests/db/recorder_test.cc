@@ -92,6 +92,38 @@ TEST(Recorder, ASampleBatchThatCannotBeStoredIsCountedAsDroppedWithTheError) {
   EXPECT_NE(rec.last_error().find("not found"), std::string::npos) << rec.last_error();
 }
 
+TEST(Recorder, ARetriedPushIsNotCountedAsADropUntilTheCallerGivesUp) {
+  // The audit's "120 samples not stored" of a complete fast run: retries of a full queue were
+  // counted as drops. try_push() refuses without counting; push() counts once.
+  RunStore store(":memory:");
+  const auto id = store.create_run(make_run("constant", kStatusRunning));
+  Recorder rec(store, id, 4, 1000);  // batch interval 1 s: the queue stays full meanwhile
+  std::size_t i = 0;
+  while (rec.try_push(make_sample(i))) ++i;
+  EXPECT_EQ(i, 4u);
+  for (int k = 0; k < 100; ++k) EXPECT_FALSE(rec.try_push(make_sample(i)));
+  EXPECT_EQ(rec.dropped(), 0u);
+  EXPECT_FALSE(rec.push(make_sample(i)));  // gives up: counted exactly once
+  EXPECT_EQ(rec.dropped(), 1u);
+  rec.close();
+  EXPECT_EQ(rec.committed(), 4u);
+  EXPECT_FALSE(rec.failed());
+}
+
+TEST(Recorder, AFailedBatchIsVisibleAtOnceNotOnlyWhenTheRecorderCloses) {
+  RunStore store(":memory:");
+  const auto id = store.create_run(make_run("constant", kStatusRunning));
+  Recorder rec(store, id + 100, 64, 5);  // no such run: every batch is refused
+  EXPECT_FALSE(rec.failed());
+  for (std::size_t i = 0; i < 10; ++i) rec.push(make_sample(i));
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+  while (!rec.failed() && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  EXPECT_TRUE(rec.failed());
+  EXPECT_EQ(rec.dropped(), 10u);  // counted when the batch failed, while still open
+  rec.close();
+}
+
 TEST(Recorder, ReadersAndExportsRunWhileTheRecorderWrites) {
   RunStore store(":memory:");
   const auto id = store.create_run(make_run("constant", kStatusRunning));

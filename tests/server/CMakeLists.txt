@@ -21,7 +21,7 @@ set(MATBENCH_SERVER_TESTS
   Api.test_abort_ramps_the_torque_down_then_ends_aborted
   Api.test_estop_cuts_torque_within_one_period_and_is_idempotent_without_a_run
   Api.test_comparison_is_stored_and_equals_matbench_compare
-  Api.test_origin_rejected_with_403_and_localhost_accepted
+  Api.test_origin_rejected_with_403_unless_it_is_the_consoles_own
   Api.test_cross_site_requests_cannot_start_abort_or_delete_runs
   Api.test_path_escape_is_rejected_raw_and_encoded
   Crash.test_kill9_during_realtime_run_then_restart_marks_it_interrupted_with_samples
@@ -31,4 +31,25 @@ foreach(t ${MATBENCH_SERVER_TESTS})
            COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_server.py
                    --matbench $<TARGET_FILE:matbench> --mat-check $<TARGET_FILE:mat_check> ${t})
   set_tests_properties(server.${t} PROPERTIES TIMEOUT 90 LABELS server)
+endforeach()
+
+# Regressions of the reliability/security audit (issue 9): one CTest entry per finding.
+set(MATBENCH_SAFETY_TESTS
+  test_deeply_nested_bodies_are_refused_and_a_running_run_keeps_its_controller
+  test_estop_latches_an_interlock_that_only_reset_clears
+  test_estop_racing_a_start_never_lets_the_run_drive
+  test_full_disk_faults_the_run_and_its_end_is_stored_when_space_returns
+  test_a_complete_fast_run_reports_no_lost_samples
+  test_stalled_export_clients_block_nobody_and_are_dropped
+  test_at_the_connection_cap_estop_and_health_answer_and_the_accept_loop_does_not_spin
+  test_rebinding_foreign_ports_and_look_alike_content_types_are_refused
+  test_quotas_refuse_oversized_requests_and_nothing_stays_locked
+  test_websocket_bad_keys_are_refused_and_non_reading_clients_are_disconnected
+  test_record_of_an_estopped_run_is_in_order_with_the_torque_decay_after_it
+)
+foreach(t ${MATBENCH_SAFETY_TESTS})
+  add_test(NAME server.Safety.${t}
+           COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_safety.py
+                   --matbench $<TARGET_FILE:matbench> Safety.${t})
+  set_tests_properties(server.Safety.${t} PROPERTIES TIMEOUT 120 LABELS server)
 endforeach()

@@ -477,6 +477,10 @@ class Api(unittest.TestCase):
         self.assertGreater(rows[last_live]["torque_cmd"], 1.0, "torque was on")
         self.assertEqual(rows[last_live + 1]["state"], 5)  # aborted in the next period
         self.assertEqual(rows[last_live + 1]["torque_cmd"], 0.0)
+        # The e-stop latched the interlock: nothing starts until a reset.
+        st, r, _ = self.srv.post("/api/v1/runs", {"pace": "fast", "sequence": "paper-sim"})
+        self.assertEqual((st, r["field"]), (409, "interlock"))
+        self.assertEqual(self.srv.post("/api/v1/reset", {})[0], 200)
         # After a completed run the rig is idle; an e-stop then still takes it to its safe state.
         st, r, _ = self.srv.post("/api/v1/runs", {"pace": "fast", "sequence": "paper-sim"})
         self.srv.wait_final(r["id"])
@@ -498,12 +502,18 @@ class Api(unittest.TestCase):
         cli = cli_json("compare", "--strategies", "constant", "--seeds", "1")
         assert_numbers_close(self, c["results"], cli["results"])
 
-    def test_origin_rejected_with_403_and_localhost_accepted(self):
+    def test_origin_rejected_with_403_unless_it_is_the_consoles_own(self):
         for origin in ("http://evil.example", "null", "http://127.0.0.2.evil.example:1"):
             with self.assertRaises(HandshakeError) as e:
                 WsClient("127.0.0.1", self.srv.port, origin=origin)
             self.assertEqual(e.exception.status, 403, origin)
-        for origin in (f"http://localhost:{self.srv.port}", f"http://127.0.0.1:{self.srv.port}", None):
+        # Exactly the console's own origin (the Host the client used): another localhost port
+        # or name is another site.
+        for origin in (f"http://localhost:{self.srv.port}", f"http://127.0.0.1:{self.srv.port + 1}"):
+            with self.assertRaises(HandshakeError) as e:
+                WsClient("127.0.0.1", self.srv.port, origin=origin)
+            self.assertEqual(e.exception.status, 403, origin)
+        for origin in (f"http://127.0.0.1:{self.srv.port}", None):
             ws = WsClient("127.0.0.1", self.srv.port, origin=origin)
             self.assertEqual(ws.recv_json()["type"], "hello")
             ws.close()

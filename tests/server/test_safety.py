@@ -1,0 +1,460 @@
+#!/usr/bin/env python3
+"""Regression tests of the reliability/security audit (issue 9, findings 1-7) against the real
+`matbench serve`: each test reproduces a finding as the auditors described it and fails on the
+code before the fix.
+
+Usage: test_safety.py --matbench PATH [unittest args, e.g. Safety.test_x]"""
+import argparse
+import base64
+import http.client
+import json
+import os
+import resource
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import test_server  # noqa: E402
+from test_server import FINAL, Server  # noqa: E402
+from wsclient import HandshakeError, WsClient  # noqa: E402
+
+
+class ServerWith(Server):
+    """`matbench serve` with extra options (and optional resource limits)."""
+
+    def __init__(self, db, *extra, nofile=None):
+        self.db = db
+        preexec = None
+        if nofile is not None:
+            def preexec():
+                resource.setrlimit(resource.RLIMIT_NOFILE, (nofile, nofile))
+        self.proc = subprocess.Popen([test_server.MATBENCH, "serve", "--port", "0", "--db", db, *extra],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     preexec_fn=preexec)
+        line = self.proc.stdout.readline()
+        if not line.startswith("listening on http://"):
+            err = self.proc.stderr.read() if self.proc.poll() is not None else ""
+            raise RuntimeError(f"server did not start: {line!r} {err}")
+        self.base = line.strip()[len("listening on "):]
+        self.port = int(self.base.rsplit(":", 1)[1])
+        # stderr must be drained, or a chatty server blocks on a full pipe
+        self.stderr_lines = []
+        threading.Thread(target=self._drain, daemon=True).start()
+
+    def _drain(self):
+        for line in self.proc.stderr:
+            self.stderr_lines.append(line)
+
+    def stop(self):
+        if self.proc.poll() is None:
+            self.proc.send_signal(15)
+            try:
+                self.proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self.proc.stdout.close()
+
+    def cpu_s(self):
+        with open(f"/proc/{self.proc.pid}/stat") as f:
+            parts = f.read().rsplit(")", 1)[1].split()
+        return (int(parts[11]) + int(parts[12])) / os.sysconf("SC_CLK_TCK")
+
+    def status_field(self, name):
+        with open(f"/proc/{self.proc.pid}/status") as f:
+            for line in f:
+                if line.startswith(name + ":"):
+                    return int(line.split()[1])
+        return 0
+
+
+def send(port, method, path, body=None, headers=None, timeout=30):
+    c = http.client.HTTPConnection("127.0.0.1", port, timeout=timeout)
+    hdrs = {"Content-Type": "application/json"} if body is not None else {}
+    hdrs.update(headers or {})
+    c.request(method, path, body=body, headers=hdrs)
+    r = c.getresponse()
+    data = r.read()
+    c.close()
+    try:
+        return r.status, json.loads(data) if data else None
+    except ValueError:
+        return r.status, data
+
+
+def nested(depth):
+    return "[" * depth + "]" * depth
+
+
+class Safety(unittest.TestCase):
+    def setUp(self):
+        self.tmp = tempfile.mkdtemp(prefix="matbench-safety-")
+        self.servers = []
+
+    def tearDown(self):
+        for s in self.servers:
+            s.stop()
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+    def start(self, *extra, db=None, nofile=None):
+        s = ServerWith(db or os.path.join(self.tmp, "runs.db"), *extra, nofile=nofile)
+        self.servers.append(s)
+        return s
+
+    def realtime_run(self, srv, sequence="paper-sim"):
+        st, r, _ = srv.post("/api/v1/runs", {"strategy": "constant", "sequence": sequence, "seed": 1})
+        self.assertEqual(st, 201, r)
+        return r["id"]
+
+    # Finding 1: 100,000 nested brackets in a field that fails validation crashed the server.
+    def test_deeply_nested_bodies_are_refused_and_a_running_run_keeps_its_controller(self):
+        srv = self.start()
+        rid = self.realtime_run(srv)
+        srv.wait_running(rid, min_t=0.2)
+        deep = nested(100000)
+        bodies = [("/api/v1/runs", '{"strategy":"constant","params":{"v_slip_ref":%s}}' % deep),
+                  ("/api/v1/runs", '{"seed":%s}' % deep),
+                  ("/api/v1/sequences/validate", '{"duration_s":%s}' % deep),
+                  ("/api/v1/comparisons", '{"strategies":[%s]}' % deep)]
+        for path, body in bodies:
+            st, r = send(srv.port, "POST", path, body)
+            self.assertEqual(st, 400, (path, r))
+            self.assertEqual(r["field"], "body", r)
+            self.assertIn("nested deeper than 32", r["error"])
+        # Within the limit but invalid: the echo of the value is a short description.
+        st, r = send(srv.port, "POST", "/api/v1/sequences/validate", '{"duration_s":%s}' % nested(20))
+        self.assertEqual(st, 400, r)
+        self.assertLess(len(r["error"]), 400, r)
+        self.assertNotIn("[[[[", r["error"])
+        st, r = send(srv.port, "POST", "/api/v1/runs", json.dumps({"strategy": "x" * 100000}))
+        self.assertEqual(st, 400)
+        self.assertLess(len(r["error"]), 450)
+        self.assertIsNone(srv.proc.poll(), "the server is alive")
+        st, s, _ = srv.get("/api/v1/status")
+        self.assertEqual((s["run"]["id"], s["run"]["state"]), (rid, "running"), "the run kept its controller")
+        srv.post(f"/api/v1/runs/{rid}/abort", raw=b"")
+        self.assertEqual(srv.wait_final(rid)["status"], "aborted")
+
+    # Finding 2a: after an E-STOP a new run was accepted at once.
+    def test_estop_latches_an_interlock_that_only_reset_clears(self):
+        srv = self.start()
+        rid = self.realtime_run(srv)
+        srv.wait_running(rid, min_t=0.1)
+        st, r, _ = srv.post("/api/v1/estop", raw=b"")
+        self.assertEqual((st, r["run"]), (200, rid))
+        run = srv.wait_final(rid)
+        self.assertEqual(run["status"], "aborted")
+        st, s, _ = srv.get("/api/v1/status")
+        self.assertEqual(s["interlock"]["latched"], True)
+        self.assertEqual((s["interlock"]["reason"], s["interlock"]["run"]), ("estop", rid))
+        st, r, _ = srv.post("/api/v1/runs", {"pace": "fast", "sequence": "paper-sim"})
+        self.assertEqual((st, r["field"]), (409, "interlock"), r)
+        self.assertIn("reset", r["error"])
+        st, r, _ = srv.post("/api/v1/reset", {})
+        self.assertEqual((st, r["ok"], r["interlock"]["latched"]), (200, True, False), r)
+        st, r, _ = srv.post("/api/v1/runs", {"pace": "fast", "sequence": "paper-sim"})
+        self.assertEqual(st, 201, r)
+        self.assertEqual(srv.wait_final(r["id"])["status"], "completed")
+        # A faulted run latches it too; reset during a run is refused.
+        st, r, _ = srv.post("/api/v1/runs", {"pace": "fast", "sequence": "paper-sim",
+                                              "params": {"v_slip_ref": 3.0}})
+        self.assertEqual(st, 201, r)
+        faulted = srv.wait_final(r["id"])
+        self.assertEqual(faulted["status"], "faulted")  # 3 m/s of slip at 60 rpm: overspeed
+        st, s, _ = srv.get("/api/v1/status")
+        self.assertEqual((s["interlock"]["latched"], s["interlock"]["reason"], s["interlock"]["run"]),
+                         (True, faulted["reason"], faulted["id"]))
+        st, r, _ = srv.post("/api/v1/runs", {"pace": "fast"})
+        self.assertEqual((st, r["field"]), (409, "interlock"))
+        self.assertEqual(srv.post("/api/v1/reset", {})[0], 200)
+
+    # Finding 2b: an E-STOP racing a start was consumed by the idle branch; the run drove.
+    def test_estop_racing_a_start_never_lets_the_run_drive(self):
+        srv = self.start()
+        pairs, created = 40, 0
+        for i in range(pairs):
+            out = {}
+            go = threading.Barrier(2)
+
+            def start():
+                go.wait()
+                out["start"] = srv.post("/api/v1/runs", {"strategy": "constant", "sequence": "paper-sim"})[:2]
+
+            def stop():
+                go.wait()
+                if i % 2:
+                    time.sleep(0.0005 * (i % 7))
+                out["estop"] = srv.post("/api/v1/estop", raw=b"")[:2]
+
+            ts = [threading.Thread(target=start), threading.Thread(target=stop)]
+            for t in ts:
+                t.start()
+            for t in ts:
+                t.join()
+            st, r = out["start"]
+            est, er = out["estop"]
+            self.assertEqual(est, 200)
+            if st == 201:
+                created += 1
+                run = srv.wait_final(r["id"])
+                # Stopped while arming at the latest (arming takes >= 0.5 s): it never drove.
+                self.assertEqual(run["status"], "aborted", (i, run))
+                self.assertEqual(run["sample_count"], 0, (i, run))
+                self.assertIn(er["run"], (None, r["id"]))
+            else:
+                self.assertEqual((st, r["field"]), (409, "interlock"), (i, r))
+            deadline = time.time() + 5
+            while srv.post("/api/v1/reset", {})[0] != 200:
+                self.assertLess(time.time(), deadline, "reset refused for 5 s")
+                time.sleep(0.02)
+        print(f"{created} of {pairs} starts were accepted before their e-stop; none drove")
+
+    # Finding 3: a full disk was silent; the run row stayed `running`; the next start gave a 500 with SQL.
+    def test_full_disk_faults_the_run_and_its_end_is_stored_when_space_returns(self):
+        mnt = os.path.join(self.tmp, "disk")
+        os.makedirs(mnt)
+        rc = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=24m", "tmpfs", mnt], capture_output=True, text=True)
+        if rc.returncode != 0:
+            self.skipTest(f"cannot mount a small tmpfs here ({rc.stderr.strip()}): needs root")
+        try:
+            self._full_disk(mnt)
+        finally:
+            for s in self.servers:
+                s.stop()
+            self.servers.clear()
+            subprocess.run(["umount", "-l", mnt])
+
+    def _full_disk(self, mnt):
+        srv = self.start("--min-free-mb", "1", db=os.path.join(mnt, "runs.db"))
+        ws = WsClient("127.0.0.1", srv.port)
+        rid = self.realtime_run(srv, "paper-dry-wet")
+        srv.wait_running(rid, min_t=0.5)
+        filler = os.path.join(mnt, "filler")
+        with open(filler, "wb") as f:  # fill the disk to the last block
+            try:
+                while True:
+                    f.write(b"\0" * 65536)
+                    f.flush()
+            except OSError:
+                pass
+        # The alarm goes live at once and the run ends faulted (ramped down), not `running` forever.
+        alarm = None
+        deadline = time.time() + 15
+        while time.time() < deadline and alarm is None:
+            m = ws.recv_json()
+            if m.get("type") == "event" and m.get("event") == "alarm":
+                alarm = m
+        self.assertIsNotNone(alarm, "no live alarm")
+        self.assertEqual(alarm["alarm"], "recording_failed")
+        st, s, _ = srv.get("/api/v1/status")
+        deadline = time.time() + 15
+        while s["run"] is not None and time.time() < deadline:
+            time.sleep(0.05)
+            st, s, _ = srv.get("/api/v1/status")
+        self.assertIsNone(s["run"], "the run ended")
+        self.assertGreater(s["queues"]["recorder_dropped"], 0)
+        self.assertEqual(s["interlock"]["reason"], "recording_failed")
+        # The next start: a clean 507 naming the store, no SQL text.
+        srv.post("/api/v1/reset", {})
+        st, r, _ = srv.post("/api/v1/runs", {"pace": "fast", "sequence": "paper-sim"})
+        self.assertEqual((st, r["field"]), (507, "store"), r)
+        for word in ("INSERT", "UPDATE", "SELECT", "sqlite"):
+            self.assertNotIn(word, r["error"])
+        # Space returns: the end of the run is stored by the retry, in order.
+        os.remove(filler)
+        deadline = time.time() + 10
+        run = None
+        while time.time() < deadline:
+            st, run, _ = srv.get(f"/api/v1/runs/{rid}")
+            if st == 200 and run["status"] in FINAL:
+                break
+            time.sleep(0.1)
+        self.assertEqual(run["status"], "faulted", run)
+        self.assertIn("recording_failed", run["reason"])
+        self.assertIn("recording incomplete", run["reason"])
+        kinds = [e["type"] for e in run["events"]]
+        self.assertIn("alarm", kinds)
+        self.assertLess(kinds.index("alarm"), kinds.index("timing"))
+        self.assertLess(kinds.index("timing"), kinds.index("run_end"))
+        ws.close()
+
+    # Finding 3b: a fast run whose ring was briefly full reported samples "not stored".
+    def test_a_complete_fast_run_reports_no_lost_samples(self):
+        srv = self.start()
+        st, r, _ = srv.post("/api/v1/runs", {"pace": "fast", "sequence": "paper-dry-wet", "strategy": "flc"})
+        run = srv.wait_final(r["id"], timeout=60)
+        self.assertEqual(run["status"], "completed")
+        self.assertEqual(run["reason"], "")
+        self.assertEqual(run["sample_count"], 75001)
+        timing = [e for e in run["events"] if e["type"] == "timing"][0]
+        self.assertEqual(timing["data"]["recorder_dropped"], 0)
+
+    # Finding 4: two stalled export clients blocked every export and comparison.
+    def test_stalled_export_clients_block_nobody_and_are_dropped(self):
+        srv = self.start()
+        st, r, _ = srv.post("/api/v1/runs", {"pace": "fast", "sequence": "paper-dry-wet"})
+        rid = srv.wait_final(r["id"], timeout=60)["id"]
+        stalled = []
+        for _ in range(6):  # more than the export pool
+            s = socket.socket()
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+            s.connect(("127.0.0.1", srv.port))
+            s.sendall(f"GET /api/v1/runs/{rid}/samples?format=csv HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\n\r\n"
+                      .encode())
+            stalled.append(s)  # never read
+        time.sleep(0.5)
+        t0 = time.time()
+        st, c, _ = srv.post("/api/v1/comparisons", {"strategies": ["constant"], "sequence": "paper-sim"})
+        self.assertEqual(st, 201, c)
+        self.assertLess(time.time() - t0, 8, "a comparison is not held up by stalled exports")
+        st, r = send(srv.port, "POST", "/api/v1/estop", None)
+        self.assertEqual(st, 200)
+        # Each stalled export ends after its stall timeout (10 s); then exports flow again.
+        t0 = time.time()
+        st, data, _ = srv.get(f"/api/v1/runs/{rid}/samples?format=csv&every=100")
+        self.assertEqual(st, 200)
+        self.assertEqual(len(data.decode().strip().splitlines()), 1 + 751)
+        self.assertLess(time.time() - t0, 25)
+        for s in stalled:
+            s.close()
+
+    # Finding 4b: at the descriptor limit the accept loop spun and /estop timed out.
+    def test_at_the_connection_cap_estop_and_health_answer_and_the_accept_loop_does_not_spin(self):
+        srv = self.start(nofile=96)
+        idle = []
+        for _ in range(120):  # more than the descriptors the process has
+            try:
+                idle.append(socket.create_connection(("127.0.0.1", srv.port), timeout=5))
+            except OSError:
+                break
+        time.sleep(0.5)
+        cpu0 = srv.cpu_s()
+        time.sleep(3)
+        self.assertLess(srv.cpu_s() - cpu0, 0.6, "the server idles at the cap")
+        # Past the cap the stop and the health check are still served; the rest is 503.
+        for path, method in (("/api/v1/estop", "POST"), ("/api/v1/health", "GET")):
+            t0 = time.time()
+            st, r = send(srv.port, method, path, None, timeout=10)
+            self.assertEqual(st, 200, (path, r))
+            self.assertLess(time.time() - t0, 3)
+        st, r = send(srv.port, "GET", "/api/v1/status", None, timeout=10)
+        self.assertEqual((st, r["field"]), (503, "connections"))
+        for s in idle:
+            s.close()
+        time.sleep(0.5)
+        self.assertEqual(send(srv.port, "GET", "/api/v1/status", None)[0], 200)
+
+    # Finding 5 (transport): DNS rebinding, other localhost ports, look-alike content types.
+    def test_rebinding_foreign_ports_and_look_alike_content_types_are_refused(self):
+        srv = self.start()
+        body = json.dumps({"pace": "fast", "sequence": "paper-sim"})
+        st, r = send(srv.port, "POST", "/api/v1/runs", body,
+                     {"Host": f"attacker.example:{srv.port}", "Origin": f"http://attacker.example:{srv.port}"})
+        self.assertEqual((st, r["field"]), (421, "Host"))
+        st, r = send(srv.port, "GET", "/api/v1/status", None, {"Host": "attacker.example"})
+        self.assertEqual(st, 421)
+        st, r = send(srv.port, "POST", "/api/v1/runs", body, {"Origin": f"http://127.0.0.1:{srv.port + 1}"})
+        self.assertEqual((st, r["field"]), (403, "Origin"))
+        st, r = send(srv.port, "POST", "/api/v1/runs", body, {"Origin": f"http://localhost:{srv.port}"})
+        self.assertEqual((st, r["field"]), (403, "Origin"), "localhost is another origin than 127.0.0.1")
+        st, r = send(srv.port, "POST", "/api/v1/runs", body, {"Content-Type": "application/jsonx"})
+        self.assertEqual((st, r["field"]), (415, "Content-Type"))
+        st, r = send(srv.port, "POST", "/api/v1/runs", body, {"Content-Type": "application/json; charset=utf-8",
+                                                              "Origin": f"http://127.0.0.1:{srv.port}"})
+        self.assertEqual(st, 201, r)
+        srv.wait_final(r["id"])
+        with self.assertRaises(HandshakeError) as e:
+            WsClient("127.0.0.1", srv.port, origin=f"http://127.0.0.1:{srv.port + 1}")
+        self.assertEqual(e.exception.status, 403)
+
+    # Finding 6: no quotas; refused requests built probe runs (488 MB RSS); mlockall never undone.
+    def test_quotas_refuse_oversized_requests_and_nothing_stays_locked(self):
+        srv = self.start("--max-run-s", "100", "--max-compare-s", "5000")
+        seqs = srv.get("/api/v1/sequences")[1]["sequences"]
+        long_seq = dict(next(q for q in seqs if q["name"] == "paper-sim"), duration_s=200)
+        st, r, _ = srv.post("/api/v1/runs", {"sequence": long_seq})
+        self.assertEqual((st, r["field"]), (400, "sequence.duration_s"), r)
+        self.assertIn("100", r["error"])
+        st, r, _ = srv.post("/api/v1/comparisons", {"seeds": 20, "sequence": {**long_seq, "duration_s": 90}})
+        self.assertEqual((st, r["field"]), (400, "seeds"), r)
+        # Refused while another run holds the rig: nothing is built for it.
+        rid = self.realtime_run(srv)
+        srv.wait_running(rid, min_t=0.2)
+        rss0 = srv.status_field("VmRSS")
+        for _ in range(20):
+            st, r, _ = srv.post("/api/v1/runs", {"sequence": {**long_seq, "duration_s": 99}})
+            self.assertEqual(st, 409)
+        self.assertLess(srv.status_field("VmRSS") - rss0, 20000, "kB grown by 20 refused starts")
+        srv.post(f"/api/v1/runs/{rid}/abort", raw=b"")
+        srv.wait_final(rid)
+        time.sleep(0.2)
+        self.assertEqual(srv.status_field("VmLck"), 0, "memory unlocked after the realtime run")
+
+    # Finding 7: non-reading WebSocket clients were never dropped; bad keys were accepted.
+    def test_websocket_bad_keys_are_refused_and_non_reading_clients_are_disconnected(self):
+        srv = self.start("--ws-stall-s", "2")
+        s = socket.create_connection(("127.0.0.1", srv.port))
+        s.sendall((f"GET /api/v1/live HTTP/1.1\r\nHost: 127.0.0.1:{srv.port}\r\nUpgrade: websocket\r\n"
+                   "Connection: Upgrade\r\nSec-WebSocket-Key: x\r\nSec-WebSocket-Version: 13\r\n\r\n").encode())
+        self.assertIn(b" 400 ", s.recv(4096).split(b"\r\n")[0] + b" ")
+        s.close()
+        sleepers = []
+        for _ in range(3):
+            w = WsClient("127.0.0.1", srv.port)
+            w.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 2048)
+            sleepers.append(w)
+        reader = WsClient("127.0.0.1", srv.port)
+        rid = self.realtime_run(srv, "paper-dry-wet")
+        deadline = time.time() + 20
+        disconnected = 0
+        while time.time() < deadline:
+            reader.recv_json()
+            st, s, _ = srv.get("/api/v1/status")
+            disconnected = s["live"].get("disconnected_slow", 0)
+            if disconnected >= 3:
+                break
+        self.assertEqual(disconnected, 3, s["live"])
+        self.assertEqual(srv.get("/api/v1/status")[1]["live"]["clients"], 1, "the reading client stays")
+        srv.post(f"/api/v1/runs/{rid}/abort", raw=b"")
+        srv.wait_final(rid)
+        for w in sleepers:
+            w.sock.close()
+
+    # Finding 7: timing stored before the final events; nothing recorded after the E-STOP sample.
+    def test_record_of_an_estopped_run_is_in_order_with_the_torque_decay_after_it(self):
+        srv = self.start()
+        rid = self.realtime_run(srv)
+        srv.wait_running(rid, min_t=3.0)
+        srv.post("/api/v1/estop", raw=b"")
+        run = srv.wait_final(rid)
+        kinds = [e["type"] for e in run["events"]]
+        self.assertEqual(kinds[-2:], ["timing", "run_end"], kinds)
+        self.assertLess(kinds.index("alarm"), kinds.index("timing"))
+        st, data, _ = srv.get(f"/api/v1/runs/{rid}/samples?format=json")
+        cols = [c["name"] for c in data["channels"]]
+        rows = [dict(zip(cols, x)) for x in data["samples"]]
+        first_stop = next(i for i, r in enumerate(rows) if r["state"] == 5)
+        tail = rows[first_stop:]
+        # 0.5 s of tail (tail_record_s) at 1 ms, the drive disabled throughout
+        self.assertGreaterEqual(len(tail), 450)
+        self.assertTrue(all(r["torque_cmd"] == 0.0 for r in tail))
+        self.assertAlmostEqual(tail[-1]["t"] - tail[0]["t"], 0.5, delta=0.05)
+        self.assertLess(abs(tail[-1]["torque_est"]), abs(tail[0]["torque_est"]) + 0.5)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--matbench", required=True)
+    args, rest = ap.parse_known_args()
+    test_server.MATBENCH = os.path.abspath(args.matbench)
+    unittest.main(argv=[sys.argv[0], "-v", *rest])
+
+
+if __name__ == "__main__":
+    main()
