@@ -8,12 +8,13 @@ endif()
 
 option(MATBENCH_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(MATBENCH_BUILD_BENCHMARKS "Build the Google Benchmark targets" ON)
+option(MATBENCH_BUILD_FUZZERS "Build the libFuzzer harnesses (clang only; see scripts/fuzz)" OFF)
 
 # Warnings and language level, applied through one interface target.
 add_library(matbench_warnings INTERFACE)
 target_compile_features(matbench_warnings INTERFACE cxx_std_20)
-target_compile_options(matbench_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow=local
-                       -Wno-missing-field-initializers)
+target_compile_options(matbench_warnings INTERFACE -Wall -Wextra -Wpedantic
+                       $<$<CXX_COMPILER_ID:GNU>:-Wshadow=local> -Wno-missing-field-initializers)
 add_library(matbench::warnings ALIAS matbench_warnings)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -36,4 +37,7 @@ if(MATBENCH_BUILD_TESTS)
 endif()
 if(MATBENCH_BUILD_BENCHMARKS)
   add_subdirectory(tests/bench)
+endif()
+if(MATBENCH_BUILD_FUZZERS)
+  add_subdirectory(tests/fuzz)
 endif()

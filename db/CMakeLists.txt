@@ -3,6 +3,7 @@
 find_package(SQLite3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET GLOBAL matio)
+pkg_check_modules(ARGON2 REQUIRED IMPORTED_TARGET GLOBAL libargon2)
 
 add_library(matbench_db STATIC
   sqlite.cc
@@ -10,6 +11,7 @@ add_library(matbench_db STATIC
   run_store.cc
   recorder.cc
   export.cc
+  auth_store.cc
 )
 target_compile_features(matbench_db PUBLIC cxx_std_20)
 # db/ needs only server/core/sample.h (header-only). It links matbench::core when that target
@@ -22,5 +24,5 @@ else()
 endif()
 target_link_libraries(matbench_db
   PUBLIC SQLite::SQLite3 Threads::Threads
-  PRIVATE PkgConfig::MATIO matbench::warnings)
+  PRIVATE PkgConfig::MATIO PkgConfig::ARGON2 matbench::warnings)
 add_library(matbench::db ALIAS matbench_db)

@@ -65,8 +65,39 @@ CREATE TABLE comparisons (
 );
 )sql";
 
+// v2: access control (issue 9): users and script tokens (argon2id hashes, never the secret),
+// the audit log of every state-changing request.
+constexpr const char* kV2 = R"sql(
+CREATE TABLE users (
+  name       TEXT PRIMARY KEY,
+  role       TEXT NOT NULL CHECK (role IN ('viewer', 'operator', 'admin')),
+  hash       TEXT NOT NULL,
+  created_at TEXT NOT NULL
+);
+CREATE TABLE tokens (
+  name       TEXT PRIMARY KEY,
+  role       TEXT NOT NULL CHECK (role IN ('viewer', 'operator', 'admin')),
+  hash       TEXT NOT NULL,
+  created_at TEXT NOT NULL
+);
+CREATE TABLE audit (
+  id         INTEGER PRIMARY KEY AUTOINCREMENT,
+  at         TEXT NOT NULL,
+  principal  TEXT NOT NULL,
+  role       TEXT NOT NULL,
+  source     TEXT NOT NULL,
+  method     TEXT NOT NULL,
+  path       TEXT NOT NULL,
+  summary    TEXT NOT NULL,
+  status     INTEGER NOT NULL,
+  run_id     INTEGER
+);
+CREATE INDEX audit_principal_id ON audit (principal, id);
+)sql";
+
 constexpr Migration kMigrations[] = {
     {1, kV1},
+    {2, kV2},
 };
 
 int user_version(sqlite::Connection& c) {

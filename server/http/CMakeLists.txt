@@ -9,6 +9,7 @@ file(READ ${CMAKE_CURRENT_SOURCE_DIR}/openapi.json MATBENCH_OPENAPI_JSON)
 configure_file(openapi_data.cc.in ${CMAKE_CURRENT_BINARY_DIR}/openapi_data.cc @ONLY)
 
 add_library(matbench_http STATIC
+  access.cc
   api.cc
   hub.cc
   http_server.cc

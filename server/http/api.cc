@@ -144,7 +144,9 @@ json run_to_json(const db::RunRecord& r, bool full) {
   return j;
 }
 
-Api::Api(ApiContext ctx) : ctx_(std::move(ctx)), started_ns_(runtime::mono_ns()) {}
+Api::Api(ApiContext ctx)
+    : ctx_(std::move(ctx)), access_(AccessOptions{ctx_.auth, ctx_.session_idle_s, false}),
+      started_ns_(runtime::mono_ns()) {}
 
 ApiResponse Api::handle(const ApiRequest& req) {
   std::string_view path, query;
@@ -154,6 +156,150 @@ ApiResponse Api::handle(const ApiRequest& req) {
   std::string_view p = path.substr(kPrefix.size());
   if (p.size() > 1 && p.back() == '/') p.remove_suffix(1);
   const std::string_view m = req.method;
+  const Principal who = access_.identify(req.authorization, req.cookie);
+  std::int64_t run_id = 0;
+  ApiResponse r;
+  if (auto refused = check_access(p, m, req, who)) r = std::move(*refused);
+  else r = route(req, p, query, who, run_id);
+  // The audit log: every state-changing request, allowed or not (a password never: the body
+  // of /login is not summarised).
+  if (m != "GET" && m != "HEAD" && m != "OPTIONS" && ctx_.auth) {
+    db::AuditRecord a;
+    a.principal = who.name;
+    a.role = who.role.empty() ? "-" : who.role;
+    a.source = req.source;
+    a.method = std::string(m);
+    a.path = std::string(path.substr(0, 200));
+    a.summary = p == "/login" ? "(credentials)" : std::string(req.body.substr(0, 200));
+    a.status = r.status;
+    a.run_id = run_id;
+    if (!a.run_id && r.status == 201 && p == "/runs") {
+      const json j = json::parse(r.body, nullptr, false);
+      if (j.is_object() && j.contains("id") && j["id"].is_number_integer()) a.run_id = j["id"].get<std::int64_t>();
+    }
+    try {
+      ctx_.auth->audit(a);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "matbench serve: audit log: %s\n", e.what());
+    }
+  }
+  return r;
+}
+
+std::optional<ApiResponse> Api::check_access(std::string_view p, std::string_view m, const ApiRequest& req,
+                                             const Principal& who) {
+  // Public: liveness, the API description, logging in.
+  if (p == "/health" || p == "/openapi.json" || p == "/login" || p == "/logout" || p == "/whoami") return std::nullopt;
+  // E-STOP: every authenticated user, and always from loopback without credentials.
+  if (p == "/estop") {
+    if (who.authenticated() || req.loopback) return std::nullopt;
+    return error(401, "E-STOP needs a login or a loopback connection", "Authorization");
+  }
+  if (!who.authenticated())
+    return error(401, "authentication required: log in (POST /api/v1/login) or send Authorization: Bearer TOKEN",
+                 "Authorization");
+  const bool read = m == "GET" || m == "HEAD" || p == "/sequences/validate";
+  const char* need = "viewer";
+  if (p == "/audit") need = "admin";
+  else if (!read && m == "DELETE") need = "admin";
+  else if (!read) need = "operator";
+  if (db::role_rank(who.role) < db::role_rank(need))
+    return error(403, std::string("this needs the ") + need + " role; " + who.name + " is " + who.role, "role");
+  // Command authority: only the holder starts, aborts and resets the rig.
+  const bool commands_rig = m == "POST" && (p == "/runs" || p == "/reset" ||
+                                            (p.rfind("/runs/", 0) == 0 && p.size() > 6 &&
+                                             p.substr(p.size() - 6) == "/abort"));
+  if (commands_rig) {
+    std::string why;
+    bool took = false;
+    if (!access_.may_command(who, why, took)) return error(409, why, "control");
+    if (took && ctx_.publish) {
+      json ev = access_.control_json();
+      ev["type"] = "event";
+      ev["event"] = "control";
+      ev["previous"] = nullptr;
+      ctx_.publish(ev);
+    }
+  }
+  return std::nullopt;
+}
+
+void Api::note_command(std::int64_t run, const char* action, const Principal& who) {
+  if (run <= 0) return;
+  try {
+    ctx_.store->add_event(run, 0, "command", {{"action", action}, {"by", who.name}, {"role", who.role}, {"via", who.kind}});
+  } catch (const std::exception&) {  // the run may be gone; the audit log has it anyway
+  }
+}
+
+ApiResponse Api::login(std::string_view body) {
+  ApiResponse err;
+  auto j = parse_object(body, err);
+  if (!j) return err;
+  if (!access_.enabled()) return error(400, "authentication is off on this server (matbench serve --auth on)", "auth");
+  if (!j->contains("user") || !(*j)["user"].is_string()) return error(400, "user must be a string", "user");
+  if (!j->contains("password") || !(*j)["password"].is_string()) return error(400, "password must be a string", "password");
+  auto s = access_.login((*j)["user"].get<std::string>(), (*j)["password"].get<std::string>());
+  if (!s) return error(401, "wrong user name or password", "password");
+  ApiResponse r = json_response(200, {{"ok", true}, {"user", s->second.name}, {"role", s->second.role}});
+  r.headers.emplace_back("Set-Cookie", access_.session_cookie(s->first));
+  return r;
+}
+
+ApiResponse Api::control(std::string_view m, std::string_view body, const Principal& who) {
+  if (m == "GET") return json_response(200, access_.control_json());
+  if (m != "POST") return error(405, "method not allowed on this path", "method");
+  ApiResponse err;
+  auto j = parse_object(body, err);
+  if (!j) return err;
+  const std::string action = j->contains("action") && (*j)["action"].is_string() ? (*j)["action"].get<std::string>() : "";
+  std::optional<Access::Holder> prev;
+  if (action == "take") {
+    prev = access_.take(who);
+  } else if (action == "release") {
+    prev = access_.holder();
+    if (!access_.release(who)) return error(409, "control is held by " + prev->name + ", not by " + who.name, "control");
+  } else {
+    return error(400, "action must be \"take\" or \"release\"", "action");
+  }
+  json ev = access_.control_json();
+  if (ctx_.publish) {
+    json live = ev;
+    live["type"] = "event";
+    live["event"] = "control";
+    live["previous"] = prev ? json(prev->name) : json(nullptr);
+    ctx_.publish(live);  // the holder taken over from is told at once
+  }
+  return json_response(200, ev);
+}
+
+ApiResponse Api::audit(std::string_view query) {
+  auto q = parse_query(query);
+  if (!q) return error(400, "malformed query string", "query");
+  if (!ctx_.auth) return error(404, "no audit log: authentication is off on this server", "auth");
+  db::AuditFilter f;
+  for (const auto& [k, v] : *q) {
+    if (k == "user") {
+      f.principal = v;
+    } else if (k == "after") {
+      auto n = parse_int(v);
+      if (!n || *n < 0) return error(400, "after must be a non-negative audit id", "after");
+      f.after_id = *n;
+    } else if (k == "limit") {
+      auto n = parse_int(v);
+      if (!n || *n < 1 || *n > 1000) return error(400, "limit must be an integer in [1, 1000]", "limit");
+      f.limit = static_cast<int>(*n);
+    } else {
+      return error(400, "unknown query parameter '" + k + "' (known: user, after, limit)", k);
+    }
+  }
+  return json_response(200, {{"audit", ctx_.auth->audit_log(f)}});
+}
+
+ApiResponse Api::route(const ApiRequest& req, std::string_view p, std::string_view query, const Principal& who,
+                       std::int64_t& run_id) {
+  const std::string_view m = req.method;
+  const std::string_view path = req.target.substr(0, req.target.find('?'));
   const auto method_not_allowed = [&] { return error(405, "method not allowed on this path", "method"); };
   try {
     if (p == "/health") {
@@ -170,11 +316,47 @@ ApiResponse Api::handle(const ApiRequest& req) {
     if (p == "/strategies") return m == "GET" ? strategies() : method_not_allowed();
     if (p == "/sequences") return m == "GET" ? sequences() : method_not_allowed();
     if (p == "/sequences/validate") return m == "POST" ? validate_sequence(req.body) : method_not_allowed();
-    if (p == "/estop") return m == "POST" ? estop() : method_not_allowed();
+    if (p == "/estop") {
+      if (m != "POST") return method_not_allowed();
+      ApiResponse r = estop();
+      const json j = json::parse(r.body, nullptr, false);
+      if (j.is_object() && j.value("run", json()).is_number_integer()) {
+        run_id = j["run"].get<std::int64_t>();
+        note_command(run_id, "estop", who);
+      }
+      return r;
+    }
     if (p == "/reset") return m == "POST" ? reset() : method_not_allowed();
+    if (p == "/login") return m == "POST" ? login(req.body) : method_not_allowed();
+    if (p == "/logout") {
+      if (m != "POST") return method_not_allowed();
+      access_.logout(req.cookie);
+      ApiResponse r = json_response(200, {{"ok", true}});
+      r.headers.emplace_back("Set-Cookie", access_.expired_cookie());
+      return r;
+    }
+    if (p == "/whoami") {
+      if (m != "GET") return method_not_allowed();
+      return json_response(200, {{"auth", access_.enabled()},
+                                 {"user", who.authenticated() ? json(who.name) : json(nullptr)},
+                                 {"role", who.authenticated() ? json(who.role) : json(nullptr)},
+                                 {"via", who.kind}});
+    }
+    if (p == "/control") return control(m, req.body, who);
+    if (p == "/audit") return m == "GET" ? audit(query) : method_not_allowed();
     if (p == "/runs") {
       if (m == "GET") return list_runs(query);
-      if (m == "POST") return create_run(req.body);
+      if (m == "POST") {
+        ApiResponse r = create_run(req.body);
+        if (r.status == 201) {
+          const json j = json::parse(r.body, nullptr, false);
+          if (j.is_object() && j.value("id", json()).is_number_integer()) {
+            run_id = j["id"].get<std::int64_t>();
+            note_command(run_id, "start", who);
+          }
+        }
+        return r;
+      }
       return method_not_allowed();
     }
     if (p == "/comparisons") return m == "POST" ? create_comparison(req.body) : method_not_allowed();
@@ -191,12 +373,18 @@ ApiResponse Api::handle(const ApiRequest& req) {
     std::string_view rest;
     if (auto id = id_route("/runs/", rest)) {
       if (*id < 0) return error(400, "run id must be a positive integer", "id");
+      run_id = *id;
       if (rest.empty()) {
         if (m == "GET") return get_run(*id);
         if (m == "DELETE") return delete_run(*id);
         return method_not_allowed();
       }
-      if (rest == "/abort") return m == "POST" ? abort_run(*id) : method_not_allowed();
+      if (rest == "/abort") {
+        if (m != "POST") return method_not_allowed();
+        ApiResponse r = abort_run(*id);
+        if (r.status == 202) note_command(*id, "abort", who);
+        return r;
+      }
       if (rest == "/samples") return m == "GET" ? samples(*id, query) : method_not_allowed();
       return error(404, "unknown API path", "path");
     }

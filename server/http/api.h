@@ -15,7 +15,9 @@
 #include <utility>
 #include <vector>
 
+#include "db/auth_store.h"
 #include "db/run_store.h"
+#include "server/http/access.h"
 #include "server/core/run.h"
 #include "server/runtime/runner.h"
 
@@ -25,6 +27,10 @@ struct ApiRequest {
   std::string_view method;  //!< "GET", "POST", ...
   std::string_view target;  //!< path and query as received
   std::string_view body;
+  std::string_view authorization;  //!< Authorization header ("" when none)
+  std::string_view cookie;         //!< Cookie header
+  std::string source = "-";        //!< client address, for the audit log
+  bool loopback = true;            //!< the client connected over loopback (E-STOP without login)
 };
 
 //! GET /runs/{id}/samples: what to stream.
@@ -64,13 +70,23 @@ struct ApiContext {
   std::string openapi;  //!< the OpenAPI document served at /api/v1/openapi.json
   std::string db_path;  //!< the run store's file (":memory:" or "" skips the disk checks)
   Quotas quotas;
+  db::AuthStore* auth = nullptr;  //!< users, tokens, audit; nullptr = authentication off
+  int session_idle_s = 1800;      //!< [s] browser session idle timeout
+  //! Sends an event to every live client (e.g. who holds control); may be empty.
+  std::function<void(const nlohmann::json&)> publish;
 };
 
 class Api {
  public:
   explicit Api(ApiContext ctx);
-  //! Any path under /api/v1; unknown paths are 404 with field "path".
+  //! Any path under /api/v1; unknown paths are 404 with field "path". Checks who asks and
+  //! what their role allows, and writes every state-changing request to the audit log.
   ApiResponse handle(const ApiRequest& req);
+  //! Who sends these credentials (the WebSocket upgrade asks before it accepts).
+  Principal identify(std::string_view authorization, std::string_view cookie) {
+    return access_.identify(authorization, cookie);
+  }
+  bool auth_enabled() const { return access_.enabled(); }
   static bool is_api_path(std::string_view path) { return path.rfind("/api/", 0) == 0 || path == "/api"; }
 
  private:
@@ -86,12 +102,21 @@ class Api {
   ApiResponse samples(std::int64_t id, std::string_view query);
   ApiResponse estop();
   ApiResponse reset();
+  ApiResponse route(const ApiRequest& req, std::string_view p, std::string_view query, const Principal& who,
+                    std::int64_t& run_id);
+  std::optional<ApiResponse> check_access(std::string_view p, std::string_view m, const ApiRequest& req,
+                                          const Principal& who);
+  ApiResponse login(std::string_view body);
+  ApiResponse control(std::string_view m, std::string_view body, const Principal& who);
+  ApiResponse audit(std::string_view query);
+  void note_command(std::int64_t run, const char* action, const Principal& who);
   //! 507 when a run of `duration_s` at `period_s` would not fit on the disk or in the quota.
   std::optional<ApiResponse> check_storage(double duration_s, double period_s);
   ApiResponse create_comparison(std::string_view body);
   ApiResponse get_comparison(std::int64_t id);
 
   ApiContext ctx_;
+  Access access_;
   std::int64_t started_ns_;
   std::shared_ptr<std::atomic<int>> comparisons_ = std::make_shared<std::atomic<int>>(0);
 };

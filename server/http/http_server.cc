@@ -115,6 +115,13 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       const auto host = req[bhttp::field::host];
       if (!origin_allowed(std::string_view(origin.data(), origin.size()), std::string_view(host.data(), host.size())))
         return send_json(403, error_body("origin not allowed", "Origin"), version, false);
+      if (sh_->api->auth_enabled()) {
+        const auto authz = req[bhttp::field::authorization];
+        const auto cookie = req[bhttp::field::cookie];
+        if (!sh_->api->identify(std::string_view(authz.data(), authz.size()), std::string_view(cookie.data(), cookie.size()))
+                 .authenticated())
+          return send_json(401, error_body("the live stream needs a login or a token", "Authorization"), version, false);
+      }
       const auto key = req[bhttp::field::sec_websocket_key];
       if (!valid_ws_key(std::string_view(key.data(), key.size())))
         return send_json(400, error_body("Sec-WebSocket-Key must be 16 bytes in base64", "Sec-WebSocket-Key"), version,
@@ -149,6 +156,22 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       ar.method = std::string_view(m.data(), m.size());
       ar.target = target;
       ar.body = req.body();
+      const auto authz = req[bhttp::field::authorization];
+      const auto cookie = req[bhttp::field::cookie];
+      ar.authorization = std::string_view(authz.data(), authz.size());
+      ar.cookie = std::string_view(cookie.data(), cookie.size());
+      {
+        beast::error_code rec;
+        const auto ep = stream_.socket().remote_endpoint(rec);
+        if (!rec) {
+          ar.source = ep.address().to_string();
+          ar.loopback = ep.address().is_loopback() ||
+                        (ep.address().is_v6() && ep.address().to_v6().is_v4_mapped() &&
+                         net::ip::make_address_v4(net::ip::v4_mapped, ep.address().to_v6()).is_loopback());
+        } else {
+          ar.loopback = false;
+        }
+      }
       ApiResponse r = sh_->api->handle(ar);
       if (r.deferred) {
         stream_.expires_never();

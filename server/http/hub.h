@@ -62,6 +62,9 @@ class LiveHub : public runtime::LiveListener {
   //! {"clients", "samples_dropped", "disconnected_slow", "messages_sent"}
   nlohmann::json status() const;
   void close_all();
+  //! Sends an event to every client now, from any thread (control changes, not run events:
+  //! those go through on_event, after the run's samples).
+  void publish_event(const nlohmann::json& event) { broadcast(std::make_shared<const std::string>(event.dump()), 0); }
 
   // Counters the sessions update.
   void count_dropped(std::uint64_t n) { samples_dropped_ += n; }

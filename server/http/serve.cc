@@ -2,6 +2,8 @@
 
 #include <sys/resource.h>
 
+#include "db/auth_store.h"
+
 #include <algorithm>
 #include <cmath>
 #include <boost/asio/ip/address.hpp>
@@ -43,6 +45,9 @@ constexpr const char* kUsage =
     "  --db FILE    SQLite run store, created with its directory (default var/matbench.db)\n"
     "  --rig KIND   rig behind the control loop: sim (default; the only kind in this build)\n"
     "  --web DIR    static files of the web UI (default: the source tree's web/)\n"
+    "  --auth on|off  users, roles and tokens (matbench user|token ...); default: off when bound to\n"
+    "               loopback, on otherwise. off is refused on any other address; on needs a user.\n"
+    "  --session-idle-min M  a browser session ends after M minutes unused (default 30)\n"
     "Limits (quotas; a request over one is refused naming the limit):\n"
     "  --max-run-s S        longest sequence a REST run may have [s] (default 3600)\n"
     "  --max-compare-s S    strategies x seeds x duration of one comparison [s] (default 20000)\n"
@@ -65,6 +70,8 @@ struct Options {
   int max_connections = 256;
   int ws_stall_s = 10;
   std::vector<std::string> allowed_hosts;
+  std::optional<bool> auth;
+  int session_idle_min = 30;
 };
 
 //! A number option within [lo, hi], or an error naming it.
@@ -137,6 +144,16 @@ int serve(int argc, char** argv) {
         if (!std::filesystem::is_directory(*v)) return bad_args("--web " + *v + " is not a directory");
         o.web = *v;
       }
+    } else if (a == "--auth") {
+      auto v = value();
+      if (!v || (*v != "on" && *v != "off")) return bad_args("--auth must be on or off");
+      o.auth = *v == "on";
+    } else if (a == "--session-idle-min") {
+      auto v = value();
+      std::string err;
+      auto x = v ? number_arg(a, *v, 1, 10080, err) : std::nullopt;
+      if (!x) return bad_args(v ? err : a + " needs a value");
+      o.session_idle_min = static_cast<int>(*x);
     } else if (a == "--allowed-host") {
       auto v = value();
       if (!v || v->empty()) return bad_args(a + " needs a value");
@@ -186,6 +203,29 @@ int serve(int argc, char** argv) {
     std::cerr << "matbench serve: cannot open the run store " << o.db << ": " << e.what() << "\n";
     return 1;
   }
+  // Authentication: off only where nobody but this machine can connect.
+  const bool loopback_bind = net::ip::make_address(o.bind).is_loopback();
+  const bool auth_on = o.auth.value_or(!loopback_bind);
+  if (!auth_on && !loopback_bind) {
+    std::cerr << "matbench serve: --auth off is allowed only when bound to loopback (--bind " << o.bind
+              << " exposes the rig to the network)\n";
+    return 2;
+  }
+  std::unique_ptr<db::AuthStore> auth;
+  if (auth_on) {
+    try {
+      auth = std::make_unique<db::AuthStore>(o.db);
+    } catch (const std::exception& e) {
+      std::cerr << "matbench serve: cannot open the user store " << o.db << ": " << e.what() << "\n";
+      return 1;
+    }
+    if (auth->user_count() == 0 && auth->tokens().empty()) {
+      std::cerr << "matbench serve: authentication is on but there is no user: add one with\n"
+                   "  matbench user add NAME --role admin --db "
+                << o.db << "\n";
+      return 2;
+    }
+  }
   for (auto id : store->recovered())
     std::cerr << "matbench serve: run " << id << " was interrupted (marked interrupted)\n";
 
@@ -210,6 +250,9 @@ int serve(int argc, char** argv) {
   ctx.live_status = [hub] { return hub->status(); };
   // Everything is validated before anything moves: a throwaway Run on a throwaway rig.
   ctx.db_path = o.db;
+  ctx.auth = auth.get();
+  ctx.session_idle_s = o.session_idle_min * 60;
+  ctx.publish = [hub](const nlohmann::json& ev) { hub->publish_event(ev); };
   ctx.quotas = o.quotas;
   ctx.probe = [](const core::RunConfig& cfg) {
     core::SimRig rig(cfg.rig, cfg.seed);

@@ -94,19 +94,26 @@ TEST(Recorder, ASampleBatchThatCannotBeStoredIsCountedAsDroppedWithTheError) {
 
 TEST(Recorder, ARetriedPushIsNotCountedAsADropUntilTheCallerGivesUp) {
   // The audit's "120 samples not stored" of a complete fast run: retries of a full queue were
-  // counted as drops. try_push() refuses without counting; push() counts once.
+  // counted as drops. try_push() refuses without counting; push() counts once. (The writer may
+  // drain meanwhile, so the counts are compared, not assumed.)
   RunStore store(":memory:");
   const auto id = store.create_run(make_run("constant", kStatusRunning));
-  Recorder rec(store, id, 4, 1000);  // batch interval 1 s: the queue stays full meanwhile
-  std::size_t i = 0;
-  while (rec.try_push(make_sample(i))) ++i;
-  EXPECT_EQ(i, 4u);
-  for (int k = 0; k < 100; ++k) EXPECT_FALSE(rec.try_push(make_sample(i)));
+  Recorder rec(store, id, 4, 1000);
+  std::size_t i = 0, stored = 0, refused = 0;
+  for (int k = 0; k < 20000; ++k) {
+    if (rec.try_push(make_sample(i))) ++i, ++stored;
+    else ++refused;
+  }
+  ASSERT_GT(refused, 0u) << "a 4-sample queue was never full";
   EXPECT_EQ(rec.dropped(), 0u);
-  EXPECT_FALSE(rec.push(make_sample(i)));  // gives up: counted exactly once
-  EXPECT_EQ(rec.dropped(), 1u);
+  std::size_t counted = 0;
+  for (int k = 0; k < 1000000 && counted == 0; ++k) {
+    if (rec.push(make_sample(i))) ++i, ++stored;
+    else ++counted;  // gives up on this sample: counted exactly once
+  }
+  EXPECT_EQ(rec.dropped(), counted);
   rec.close();
-  EXPECT_EQ(rec.committed(), 4u);
+  EXPECT_EQ(rec.committed(), stored);
   EXPECT_FALSE(rec.failed());
 }
 

@@ -53,3 +53,12 @@ foreach(t ${MATBENCH_SAFETY_TESTS})
                    --matbench $<TARGET_FILE:matbench> Safety.${t})
   set_tests_properties(server.Safety.${t} PROPERTIES TIMEOUT 120 LABELS server)
 endforeach()
+
+# Access control (issue 9 items 2-4): users, roles, tokens, command authority, audit log.
+foreach(t Auth.test_serve_refuses_auth_off_off_loopback_and_auth_on_without_users
+          Auth.test_roles_sessions_tokens_command_authority_and_the_audit_log)
+  add_test(NAME server.${t}
+           COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_safety.py
+                   --matbench $<TARGET_FILE:matbench> ${t})
+  set_tests_properties(server.${t} PROPERTIES TIMEOUT 120 LABELS server)
+endforeach()

@@ -448,6 +448,139 @@ class Safety(unittest.TestCase):
         self.assertLess(abs(tail[-1]["torque_est"]), abs(tail[0]["torque_est"]) + 0.5)
 
 
+class Auth(unittest.TestCase):
+    """Users, roles, tokens, command authority and the audit log (`serve --auth on`)."""
+
+    def setUp(self):
+        self.tmp = tempfile.mkdtemp(prefix="matbench-auth-")
+        self.db = os.path.join(self.tmp, "runs.db")
+        self.srv = None
+
+    def tearDown(self):
+        if self.srv:
+            self.srv.stop()
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+    def cli(self, *args, stdin=""):
+        return subprocess.run([test_server.MATBENCH, *args, "--db", self.db], input=stdin, capture_output=True,
+                              text=True, timeout=60)
+
+    def login(self, user, password):
+        c = http.client.HTTPConnection("127.0.0.1", self.srv.port, timeout=30)
+        c.request("POST", "/api/v1/login", body=json.dumps({"user": user, "password": password}),
+                  headers={"Content-Type": "application/json"})
+        r = c.getresponse()
+        body = json.loads(r.read())
+        cookie = r.getheader("Set-Cookie")
+        c.close()
+        return r.status, body, cookie
+
+    def as_(self, cookie, method, path, body=None):
+        return send(self.srv.port, method, path, json.dumps(body) if body is not None else None,
+                    {"Cookie": cookie.split(";")[0]} if cookie else {})
+
+    def test_serve_refuses_auth_off_off_loopback_and_auth_on_without_users(self):
+        for args, needle in ((["--bind", "0.0.0.0", "--auth", "off"], "only when bound to loopback"),
+                             (["--auth", "on"], "no user"), (["--bind", "0.0.0.0"], "no user")):
+            r = subprocess.run([test_server.MATBENCH, "serve", "--port", "0", "--db", self.db, *args],
+                               capture_output=True, text=True, timeout=30)
+            self.assertEqual(r.returncode, 2, (args, r.stderr))
+            self.assertIn(needle, r.stderr)
+
+    def test_roles_sessions_tokens_command_authority_and_the_audit_log(self):
+        for name, role in (("ada", "admin"), ("otto", "operator"), ("olga", "operator"), ("vic", "viewer")):
+            r = self.cli("user", "add", name, "--role", role, stdin=f"pw-of-{name}\n")
+            self.assertEqual(r.returncode, 0, r.stderr)
+        r = self.cli("user", "add", "x", "--role", "boss", stdin="longenough\n")
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("boss", r.stderr)
+        self.assertIn("ada\tadmin", self.cli("user", "list").stdout)
+        tok = self.cli("token", "add", "ci", "--role", "operator").stdout.strip()
+        self.assertTrue(tok.startswith("mbt_ci_"), tok)
+        with open(self.db, "rb") as f:
+            self.assertNotIn(tok.encode(), f.read(), "only a hash of the token is stored")
+        self.srv = ServerWith(self.db, "--auth", "on")
+        port = self.srv.port
+
+        # Nobody: health, and E-STOP from loopback; nothing else.
+        self.assertEqual(send(port, "GET", "/api/v1/health")[0], 200)
+        st, r = send(port, "GET", "/api/v1/status")
+        self.assertEqual((st, r["field"]), (401, "Authorization"))
+        self.assertEqual(send(port, "POST", "/api/v1/estop")[0], 200, "E-STOP from loopback needs no login")
+        with self.assertRaises(HandshakeError) as e:
+            WsClient("127.0.0.1", port)
+        self.assertEqual(e.exception.status, 401)
+        self.assertEqual(self.login("otto", "wrong-password")[0], 401)
+
+        st, who, vic = self.login("vic", "pw-of-vic")
+        self.assertEqual((st, who["role"]), (200, "viewer"))
+        self.assertIn("HttpOnly", vic)
+        self.assertIn("SameSite=Strict", vic)
+        self.assertEqual(self.as_(vic, "GET", "/api/v1/status")[0], 200)
+        st, r = self.as_(vic, "POST", "/api/v1/runs", {"pace": "fast"})
+        self.assertEqual((st, r["field"]), (403, "role"))
+        _, _, otto = self.login("otto", "pw-of-otto")
+        _, _, olga = self.login("olga", "pw-of-olga")
+        _, _, ada = self.login("ada", "pw-of-ada")
+        self.assertEqual(self.as_(otto, "POST", "/api/v1/reset", {})[0], 200)  # the e-stop above latched it
+
+        # otto holds control now (his reset took it); olga must take it over explicitly.
+        st, c = self.as_(vic, "GET", "/api/v1/control")
+        self.assertEqual((st, c["holder"], c["enforced"]), (200, "otto", True))
+        st, r = self.as_(olga, "POST", "/api/v1/runs", {"pace": "fast", "sequence": "paper-sim"})
+        self.assertEqual((st, r["field"]), (409, "control"))
+        self.assertIn("otto", r["error"])
+        ws = WsClient("127.0.0.1", port, headers={"Cookie": otto.split(";")[0]})
+        self.assertEqual(ws.recv_json()["type"], "hello")
+        st, r = self.as_(otto, "POST", "/api/v1/runs", {"sequence": "paper-sim"})
+        self.assertEqual(st, 201, r)
+        rid = r["id"]
+        st, c = self.as_(olga, "POST", "/api/v1/control", {"action": "take"})
+        self.assertEqual((st, c["holder"]), (200, "olga"))
+        deadline = time.time() + 10
+        told = None
+        while time.time() < deadline and told is None:  # the holder taken over from is told live
+            m = ws.recv_json()
+            if m.get("event") == "control":
+                told = m
+        self.assertEqual((told["holder"], told["previous"]), ("olga", "otto"))
+        ws.close()
+        st, r = self.as_(otto, "POST", f"/api/v1/runs/{rid}/abort", {})
+        self.assertEqual((st, r["field"]), (409, "control"))
+        st, r = self.as_(olga, "POST", f"/api/v1/runs/{rid}/abort", {})
+        self.assertEqual(st, 202, r)
+        # The token acts for scripts; runs record who did what.
+        hdr = {"Authorization": "Bearer " + tok}
+        deadline = time.time() + 10
+        while send(port, "GET", f"/api/v1/runs/{rid}", headers=hdr)[1]["status"] not in FINAL:
+            self.assertLess(time.time(), deadline)
+            time.sleep(0.05)
+        st, run = send(port, "GET", f"/api/v1/runs/{rid}", headers=hdr)
+        cmds = [(e["data"]["action"], e["data"]["by"]) for e in run["events"] if e["type"] == "command"]
+        self.assertEqual(cmds, [("start", "otto"), ("abort", "olga")])
+        st, r = send(port, "POST", "/api/v1/runs", json.dumps({"pace": "fast"}), hdr)
+        self.assertEqual((st, r["field"]), (409, "control"), "the token is another operator")
+        st, r = send(port, "GET", "/api/v1/status", headers={"Authorization": "Bearer " + tok[:-1] + "0"})
+        self.assertEqual(st, 401)
+        # Deleting runs and reading the audit log are the admin's.
+        self.assertEqual(self.as_(olga, "DELETE", f"/api/v1/runs/{rid}")[0], 403)
+        self.assertEqual(self.as_(ada, "DELETE", f"/api/v1/runs/{rid}")[0], 200)
+        self.assertEqual(self.as_(olga, "GET", "/api/v1/audit")[0], 403)
+        st, a = self.as_(ada, "GET", "/api/v1/audit?limit=100")
+        self.assertEqual(st, 200)
+        rows = [(x["user"], x["method"], x["path"], x["status"]) for x in reversed(a["audit"])]
+        self.assertIn(("-", "POST", "/api/v1/estop", 200), rows)
+        self.assertIn(("vic", "POST", "/api/v1/runs", 403), rows)
+        self.assertIn(("otto", "POST", "/api/v1/runs", 201), rows)
+        self.assertIn(("olga", "POST", f"/api/v1/runs/{rid}/abort", 202), rows)
+        self.assertIn(("ada", "DELETE", f"/api/v1/runs/{rid}", 200), rows)
+        self.assertTrue(all(x["source"] == "127.0.0.1" for x in a["audit"]))
+        logins = [x for x in a["audit"] if x["path"] == "/api/v1/login"]
+        self.assertTrue(logins and all(x["summary"] == "(credentials)" for x in logins), "no password in the log")
+        st, r = self.as_(otto, "POST", "/api/v1/logout", {})
+        self.assertEqual(self.as_(otto, "GET", "/api/v1/status")[0], 401)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--matbench", required=True)

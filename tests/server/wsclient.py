@@ -15,7 +15,7 @@ class HandshakeError(Exception):
 
 
 class WsClient:
-    def __init__(self, host, port, path="/api/v1/live", origin=None, timeout=10.0):
+    def __init__(self, host, port, path="/api/v1/live", origin=None, timeout=10.0, headers=None):
         self.sock = socket.create_connection((host, port), timeout=timeout)
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         key = base64.b64encode(os.urandom(16)).decode()
@@ -23,6 +23,8 @@ class WsClient:
                  "Connection: Upgrade", f"Sec-WebSocket-Key: {key}", "Sec-WebSocket-Version: 13"]
         if origin is not None:
             lines.append(f"Origin: {origin}")
+        for k, v in (headers or {}).items():
+            lines.append(f"{k}: {v}")
         self.sock.sendall(("\r\n".join(lines) + "\r\n\r\n").encode())
         self.buf = b""
         while b"\r\n\r\n" not in self.buf:
