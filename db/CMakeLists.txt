@@ -10,6 +10,7 @@ add_library(matbench_db STATIC
   run_store.cc
   recorder.cc
   export.cc
+  buckets.cc
 )
 target_compile_features(matbench_db PUBLIC cxx_std_20)
 # db/ needs only server/core/sample.h (header-only). It links matbench::core when that target

@@ -10,6 +10,7 @@
 #include "server/core/metrics.h"
 #include "server/core/sequence.h"
 #include "server/http/util.h"
+#include "db/buckets.h"
 
 namespace matbench::http {
 
@@ -79,6 +80,29 @@ const std::set<std::string>& run_statuses() {
                                        db::kStatusCompleted, db::kStatusAborted,
                                        db::kStatusFaulted, db::kStatusInterrupted};
   return s;
+}
+
+//! GET /runs/{id}/samples?points=N[&from=&to=]: min/max buckets for the console's plots,
+//! computed on a worker thread (a 75 s run is read twice, a few ms each).
+ApiResponse sample_buckets_response(db::RunStore* store, std::int64_t id, const db::SampleRange& range,
+                                    int points) {
+  db::BucketQuery q;
+  q.points = points;
+  if (range.from > -1e299) q.from = range.from;
+  if (range.to < 1e299) q.to = range.to;
+  ApiResponse r;
+  r.deferred = [store, id, q] {
+    try {
+      return json_response(200, db::sample_buckets(*store, id, q));
+    } catch (const db::RunNotFound&) {
+      return error(404, "no run " + std::to_string(id), "id");
+    } catch (const std::invalid_argument& e) {
+      return error(400, e.what(), "points");
+    } catch (const std::exception& e) {
+      return error(500, e.what(), "server");
+    }
+  };
+  return r;
 }
 
 }  // namespace
@@ -368,6 +392,7 @@ ApiResponse Api::samples(std::int64_t id, std::string_view query) {
   ExportJob job;
   job.id = id;
   job.format = "csv";
+  std::optional<int> points;  // ?points=N: min/max buckets for plotting (db/buckets.h)
   for (const auto& [k, v] : *q) {
     if (k == "format") {
       if (v != "csv" && v != "json" && v != "mat") return error(400, "format must be csv, json or mat", "format");
@@ -384,12 +409,19 @@ ApiResponse Api::samples(std::int64_t id, std::string_view query) {
       auto n = parse_int(v);
       if (!n || *n < 1 || *n > 1000000) return error(400, "every must be an integer in [1, 1000000]", "every");
       job.range.every = static_cast<int>(*n);
+    } else if (k == "points") {
+      auto n = parse_int(v);
+      if (!n || *n < 1 || *n > db::kMaxBucketPoints)
+        return error(400, "points must be an integer in [1, " + std::to_string(db::kMaxBucketPoints) +
+                              "] (got " + std::string(v) + ")", "points");
+      points = static_cast<int>(*n);
     } else {
       return error(400, "unknown query parameter '" + k + "'", k);
     }
   }
   if (job.range.to < job.range.from) return error(400, "to must not be below from", "to");
   if (!ctx_.store->get_run(id)) return error(404, "no run " + std::to_string(id), "id");
+  if (points) return sample_buckets_response(ctx_.store, id, job.range, *points);
   ApiResponse r;
   r.export_job = job;
   return r;
