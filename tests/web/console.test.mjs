@@ -44,9 +44,9 @@ async function test(name, fn) {
   }
 }
 
-function startServer() {
+function startServer(port = 0) {
   return new Promise((resolve, reject) => {
-    const args = ['serve', '--port', '0', '--db', path.join(tmp, 't.db'), '--web', path.join(repo, 'web')];
+    const args = ['serve', '--port', String(port), '--db', path.join(tmp, 't.db'), '--web', path.join(repo, 'web')];
     const p = spawn(bin, args, { stdio: ['ignore', 'pipe', 'pipe'] });
     server = p;
     let buf = '';
@@ -54,6 +54,7 @@ function startServer() {
     p.on('error', (e) => { clearTimeout(timer); reject(new Error(`cannot start ${bin}: ${e.message}`)); });
     p.on('exit', (code, sig) => {
       serverLog.push(`[server exited code=${code} signal=${sig}]`);
+      if (p.killedOnPurpose) return;
       clearTimeout(timer);
       reject(new Error(`server exited early (code ${code}, signal ${sig})`));
     });
@@ -63,7 +64,7 @@ function startServer() {
       serverLog.push(s);
       buf += s;
       const m = buf.match(/listening on (http:\/\/127\.0\.0\.1:\d+)/);
-      if (m && !base) { clearTimeout(timer); resolve(m[1]); }
+      if (m) { clearTimeout(timer); resolve(m[1]); }
     });
   });
 }
@@ -100,6 +101,24 @@ async function waitFor(fn, what, timeoutMs = 30000, everyMs = 100) {
     await new Promise((r) => setTimeout(r, everyMs));
   }
 }
+
+// Screenshots for the operator's eye (not compared): build/web-screens/<view>-<width>.png.
+const shotsDir = path.join(repo, 'build', 'web-screens');
+async function shoot(page, name) {
+  fs.mkdirSync(shotsDir, { recursive: true });
+  for (const [w, h] of [[1920, 1080], [1366, 768]]) {
+    await page.setViewportSize({ width: w, height: h });
+    await page.waitForTimeout(400);   // the plots refit to the new size in the next frames
+    const file = path.join(shotsDir, `${name}-${w}.png`);
+    await page.screenshot({ path: file });
+    console.log(`# screenshot ${file}`);
+  }
+}
+// Is the element's box entirely inside the viewport?
+const inViewport = (page, sel) => page.$eval(sel, (e) => {
+  const r = e.getBoundingClientRect();
+  return r.width > 0 && r.height > 0 && r.top >= 0 && r.left >= 0 && r.bottom <= innerHeight && r.right <= innerWidth;
+});
 
 async function main() {
   base = await startServer();
@@ -156,6 +175,7 @@ async function main() {
     const spec = specsOf(strategies.find((s) => s.id === 'constant'))[0];
     check(spec, 'constant has no parameter');
     const bad = spec.max + Math.max(1, Math.abs(spec.max));
+    await page.$eval('#params-drawer', (d) => { d.open = true; });   // parameters live in a drawer
     await page.fill(`[id="param-${spec.name}"]`, String(bad));
     await page.selectOption('#sequence', 'paper-dry-wet');
     await page.selectOption('#pace', 'fast');
@@ -272,6 +292,12 @@ async function main() {
       await page.evaluate(() => window.scrollTo(0, 0));
       await page.screenshot({ path: screenshot });
       console.log(`# screenshot ${screenshot} (realtime run in progress)`);
+      await shoot(page, 'live');
+      await page.evaluate(() => window.scrollTo(0, 0));
+      // At 1366×768, Start and the four plots are in the viewport together (no scrolling).
+      for (const sel of ['#start', '#plot-torque', '#plot-speed', '#plot-slip', '#plot-mu', '#plot-scatter']) {
+        check(await inViewport(page, sel), `${sel} is not inside the 1366×768 viewport`);
+      }
     } else {
       console.log(`# note: realtime run #${id} still at t = ${await page.textContent('#st-t')} after 12 s (arming)`);
     }
@@ -299,17 +325,156 @@ async function main() {
   await test('a samples message that reports drops shows "dropped N samples"', async () => {
     // Fed through the page's own message handler in the layout of server/http/hub.h (the real
     // server drops only for a client that cannot keep up, which a test cannot force reliably).
-    const shown = await page.evaluate(() => {
+    const shown = await page.evaluate(async () => {
       const live = window.matbench.live;
       const nc = live.channels.length;
       const col = (v) => Array.from({ length: nc }, (_, c) => [c === 0 ? 1000 + v : v]);
       live.onMessage(JSON.stringify({ dropped: 123, type: 'samples', run: live.runId, n: 1, bucket_samples: 10,
         t: [1000], columns: { min: col(0), max: col(0.01) } }));
       live.onMessage(JSON.stringify({ type: 'no_such_type', x: 1 }));   // ignored
+      // DOM updates are batched per animation frame: the notice is there one frame later.
+      await new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)));
       const d = document.getElementById('live-dropped');
       return d.hidden ? '' : d.textContent;
     });
     check(shown.includes('dropped 123 samples'), `drop notice: "${shown}"`);
+  });
+
+  await test('a stored run opens from the history with 5 plots drawn from the store, and zooms to full resolution', async () => {
+    check(runId !== null, 'no completed run from the earlier tests');
+    await page.setViewportSize({ width: 1366, height: 768 });
+    await page.selectOption('#f-status', '');
+    await page.click(`#runs tbody tr[data-id="${runId}"] button:has-text("Details")`);
+    await page.waitForSelector('#view-stored:not([hidden]) #stored-plots[data-samples]', { timeout: 10000 });
+    const st = await page.evaluate(() => {
+      const s = window.matbench.stored();
+      return { sum: s.plots.summary(), b: s.buckets, scatter: s.scatter.drawn, torque: s.plots.panels[0].u.data[1] };
+    });
+    eq(st.sum.length, 4, 'time panels');
+    check(st.sum.every((p) => p.points > 100), `a panel has too few points: ${JSON.stringify(st.sum.map((p) => p.points))}`);
+    check(st.scatter.points > 100, `μ–slip view drew ${st.scatter.points} points`);
+    eq(st.b.full, false, 'a whole 75 s run is decimated');
+    eq(st.b.samples, 75001, 'samples in the whole run (75 s at 1 ms, both ends)');
+    // The plot shows what the store holds: the envelope's extremes equal the server's buckets.
+    const direct = (await rest('GET', `/runs/${runId}/samples?points=${st.b.points}`)).json;
+    const ci = direct.channels.findIndex((c) => c.name === 'torque_ref');
+    const maxOf = (a) => Math.max(...a.filter((v) => v !== null));
+    eq(maxOf(st.torque), maxOf(direct.max[ci]), 'max torque reference in the plot vs GET samples?points');
+    const t0 = await page.evaluate(() => window.matbench.stored().plots.panels[0].u.scales.x);
+    check(Math.abs(t0.min - 0) < 1e-9 && Math.abs(t0.max - 75) < 1e-6, `x range ${t0.min}…${t0.max}, expected 0…75`);
+    await shoot(page, 'stored');
+    // Zoom by dragging across 40 %…50 % of the torque panel: the view and a new fetch follow.
+    const over = await page.$('#stored-plots #plot-torque .u-over');
+    const box = await over.boundingBox();
+    await page.mouse.move(box.x + box.width * 0.4, box.y + box.height / 2);
+    await page.mouse.down();
+    await page.mouse.move(box.x + box.width * 0.5, box.y + box.height / 2, { steps: 5 });
+    await page.mouse.up();
+    await waitFor(() => page.evaluate(() => window.matbench.stored().buckets?.from > 1), 'the zoomed fetch', 10000);
+    const z = await page.evaluate(() => ({ x: window.matbench.stored().plots.panels[0].u.scales.x, b: window.matbench.stored().buckets }));
+    check(Math.abs(z.x.min - 30) < 0.5 && Math.abs(z.x.max - 37.5) < 0.5, `zoomed x range ${z.x.min}…${z.x.max}, expected about 30…37.5`);
+    check(Math.abs(z.b.from - z.x.min) < 1e-6 && Math.abs(z.b.to - z.x.max) < 1e-6, 'the fetch is for the visible range');
+    // Zoomed in to 0.2 s the server sends every sample: as many as the CSV export of that range.
+    await page.evaluate(() => window.matbench.stored().plots.setZoom([10, 10.2]));
+    await waitFor(() => page.evaluate(() => window.matbench.stored().buckets?.full === true), 'full resolution', 10000);
+    const csv = await (await fetch(`${base}/api/v1/runs/${runId}/samples?format=csv&from=10&to=10.2`)).text();
+    const rows = csv.trim().split('\n').length - 1;
+    eq(await page.evaluate(() => window.matbench.stored().buckets.samples), rows, 'samples drawn at full resolution vs CSV rows');
+    check(rows >= 199 && rows <= 201, `CSV rows in 0.2 s: ${rows}`);
+    await page.dblclick('#stored-plots #plot-slip .u-over');   // reset
+    await waitFor(() => page.evaluate(() => window.matbench.stored().buckets?.full === false), 'the whole run again', 10000);
+  });
+
+  await test('the μ–slip view draws the sequence\'s dry and wet curves, the curve in force and its peak', async () => {
+    const d = await page.evaluate(() => window.matbench.stored().scatter.drawn);
+    const names = d.curves.map((c) => c.name);
+    check(names.includes('dry') && names.includes('wet'), `curves drawn: ${names}`);
+    check(names.some((n) => n.startsWith('in force')), `no curve in force among ${names}`);
+    // domain.md §2: the dry curve peaks at μ 0.600 at 0.25 m/s, the wet at 0.250 at 0.35 m/s.
+    const dry = d.curves.find((c) => c.name === 'dry'), wet = d.curves.find((c) => c.name === 'wet');
+    check(Math.abs(dry.peak.mu - 0.6) < 0.002 && Math.abs(dry.peak.v - 0.25) < 0.02, `dry peak ${JSON.stringify(dry.peak)}`);
+    check(Math.abs(wet.peak.mu - 0.25) < 0.002 && Math.abs(wet.peak.v - 0.35) < 0.03, `wet peak ${JSON.stringify(wet.peak)}`);
+    check(d.peak && Number.isFinite(d.peak.mu), 'no peak marked');
+  });
+
+  await test('a comparison of three strategies shows bar charts whose values equal GET /comparisons/{id}', async () => {
+    await page.click('#nav-compare');
+    await page.waitForSelector('#view-compare:not([hidden])');
+    for (const s of strategies.map((x) => x.id)) {
+      const box = page.locator(`#cmp-strategies input[value="${s}"]`);
+      if (['po', 'sg', 'flc'].includes(s)) await box.check(); else await box.uncheck();
+    }
+    await page.selectOption('#cmp-sequence', 'paper-sim');
+    await page.click('#cmp-run');
+    await page.waitForSelector('#cmp-result[data-kind="ok"]', { timeout: 60000 });
+    const id = Number((await page.evaluate(() => location.hash)).match(/c=(\d+)/)?.[1]);
+    check(id > 0, 'the URL does not name the comparison');
+    await page.waitForSelector('#cmp-bars rect[data-value]');
+    const doc = (await rest('GET', `/comparisons/${id}`)).json;
+    eq(doc.results.map((r) => r.strategy).join(','), 'po,sg,flc', 'strategies compared');
+    const bars = await page.$$eval('#cmp-bars rect[data-value]', (rs) => rs.map((r) => ({ ...r.dataset })));
+    let expected = 0;
+    for (const metric of ['search_time_s', 'ripple_pp', 'mu_hat', 'utilisation']) {
+      for (const r of doc.results) {
+        for (const ph of r.phases) {
+          const v = ph[metric];
+          const bar = bars.find((b) => b.metric === metric && b.strategy === r.strategy && b.phase === ph.name);
+          if (v === null) { check(!bar, `a bar for null ${metric} of ${r.strategy}/${ph.name}`); continue; }
+          expected++;
+          check(bar, `no bar for ${metric} of ${r.strategy}/${ph.name}`);
+          eq(Number(bar.value), v, `${metric} of ${r.strategy}/${ph.name}`);
+        }
+      }
+    }
+    eq(bars.length, expected, 'number of bars');
+    eq(await page.locator('#cmp-table tbody tr').count(), doc.results.reduce((n, r) => n + r.phases.length, 0), 'table rows');
+    const csv = await page.evaluate(() => window.matbench.cmp && window.matbench.cmpCsv());
+    const lines = csv.trim().split('\n');
+    check(lines[0].startsWith('strategy,status,phase,mu_hat'), `CSV header ${lines[0]}`);
+    const po1 = lines.find((l) => l.startsWith('po,') && l.split(',')[2] === 'P1').split(',');
+    eq(Number(po1[3]), doc.results[0].phases.find((p) => p.name === 'P1').mu_hat, 'CSV μ̂ of po/P1');
+    // The shareable URL opens the same page in a fresh tab.
+    const p2 = await context.newPage();
+    await p2.goto(`${base}/#compare?c=${id}`);
+    await p2.waitForSelector('#view-compare:not([hidden]) #cmp-bars rect[data-value]', { timeout: 15000 });
+    eq(await p2.locator('#cmp-bars rect[data-value]').count(), bars.length, 'bars on the shared URL');
+    await p2.close();
+    await shoot(page, 'compare');
+    await page.click('#cmp-back');
+  });
+
+  await test('a second page follows a run started by the first (header, read-only form, live history row)', async () => {
+    const p2 = await context.newPage();
+    p2.on('pageerror', (e) => pageErrors.push(`page 2: ${e}`));
+    await p2.setViewportSize({ width: 1366, height: 768 });
+    await p2.goto(base + '/');
+    await p2.waitForSelector('body[data-ready="true"]');
+    await p2.waitForSelector('#st-link[data-link="up"]');
+    await page.selectOption('#strategy', 'po');
+    await page.selectOption('#sequence', 'paper-dry-wet');
+    await page.selectOption('#pace', 'realtime');
+    await page.fill('#seed', '5');
+    await page.click('#start');
+    await page.waitForSelector('#start-result[data-kind="ok"]', { timeout: 10000 });
+    const id = Number((await page.textContent('#start-result')).match(/#(\d+)/)[1]);
+    await waitFor(async () => (await p2.textContent('#st-run')) === `#${id}`, 'page 2 header to show the run', 5000);
+    await waitFor(async () => (await p2.textContent('#st-strategy')) === 'po', 'page 2 header strategy', 5000);
+    await waitFor(async () => (await p2.textContent('#st-sequence')) === 'paper-dry-wet', 'page 2 header sequence', 5000);
+    await waitFor(() => p2.$eval('#run-fields', (f) => f.disabled), 'page 2 form read-only', 5000);
+    eq(await p2.inputValue('#strategy'), 'po', 'page 2 strategy field');
+    eq(await p2.inputValue('#seed'), '5', 'page 2 seed field');
+    const row = p2.locator(`#runs tbody tr[data-id="${id}"]`);
+    await waitFor(async () => (await row.count()) === 1, 'page 2 history row', 5000);
+    await waitFor(async () => /arming|running/.test(await row.locator('td.st .badge').first().textContent()), 'page 2 row state', 5000);
+    check(await row.locator('button:has-text("Delete")').isDisabled(), 'Delete enabled on the active run');
+    // the starting page's own row is live too (not "queued" for the whole run)
+    const own = page.locator(`#runs tbody tr[data-id="${id}"] td.st .badge`).first();
+    await waitFor(async () => /arming|running/.test(await own.textContent()), 'page 1 row state', 5000);
+    await p2.waitForFunction((rid) => window.matbench.live.runId === rid, id, { timeout: 15000 });
+    await page.click('#abort');
+    await waitFor(async () => (await p2.textContent('#st-run')) === 'none', 'page 2 header to clear', 15000);
+    await waitFor(() => p2.$eval('#run-fields', (f) => !f.disabled), 'page 2 form editable again', 5000);
+    await p2.close();
   });
 
   await test('E-STOP is accepted with no run and the page made no off-site request', async () => {
@@ -324,7 +489,78 @@ async function main() {
     eq(offsite.length, 0, `off-site requests ${offsite.join(' ')}`);
     eq(pageErrors.length, 0, `page errors ${pageErrors.join(' | ')}`);
   });
+  await test('an E-STOP (Esc) raises a banner that stays until acknowledged; Start is refused until Reset', async () => {
+    await page.setViewportSize({ width: 1366, height: 768 });
+    await page.evaluate(() => window.scrollTo(0, 0));
+    // The E-STOP of the previous test may have latched the interlock: Reset clears it.
+    if (await page.isVisible('#interlock')) {
+      await page.click('#reset');
+      await page.waitForSelector('#interlock', { state: 'hidden', timeout: 5000 });
+    }
+    await page.selectOption('#strategy', 'constant');
+    await page.selectOption('#sequence', 'paper-dry-wet');
+    await page.selectOption('#pace', 'realtime');
+    await waitFor(() => page.isEnabled('#start'), 'Start enabled', 5000);
+    await page.click('#start');
+    await page.waitForSelector('#start-result[data-kind="ok"]', { timeout: 10000 });
+    const id = Number((await page.textContent('#start-result')).match(/#(\d+)/)[1]);
+    await waitFor(async () => (await page.textContent('#st-run')) === `#${id}`, 'the header to show the run', 10000);
+    await page.locator('body').press('Escape');   // the global shortcut
+    await page.waitForSelector('.alarm[data-kind="estop"]', { timeout: 5000 });
+    await waitFor(async () => (await rest('GET', `/runs/${id}`)).json?.status === 'aborted', 'the run to end aborted', 10000);
+    const st = (await rest('GET', '/status')).json;
+    eq(st.interlock?.latched, true, 'server interlock after the E-STOP');
+    await page.waitForSelector('#interlock:not([hidden])', { timeout: 5000 });
+    check(await page.isDisabled('#start'), 'Start enabled while interlocked');
+    check(/interlocked/i.test(await page.textContent('#start')), `Start does not say why: ${await page.textContent('#start')}`);
+    const direct = await rest('POST', '/runs', { strategy: 'constant', sequence: 'paper-dry-wet', pace: 'fast' });
+    eq(direct.status, 409, 'POST /runs while interlocked');
+    eq(direct.json?.field, 'interlock', 'field of the refusal');
+    await shoot(page, 'alarm');
+    await page.click('#reset');
+    await page.waitForSelector('#interlock', { state: 'hidden', timeout: 5000 });
+    await waitFor(() => page.isEnabled('#start'), 'Start enabled after Reset', 5000);
+    eq((await rest('GET', '/status')).json.interlock?.latched, false, 'server interlock after Reset');
+    // the banner stays until acknowledged, Reset or not
+    const n = await page.locator('.alarm').count();
+    check(n >= 1, 'the E-STOP banner went away without an acknowledgement');
+    while (await page.locator('.alarm button.ack').count()) await page.locator('.alarm button.ack').first().click();
+    eq(await page.locator('.alarm').count(), 0, 'banners after acknowledging');
+  });
+
+  await test('killing the server turns the state to unknown within 1 s, and the page recovers after restart', async () => {
+    await page.setViewportSize({ width: 1366, height: 768 });
+    await page.selectOption('#pace', 'realtime');
+    await page.click('#start');
+    await page.waitForSelector('#start-result[data-kind="ok"]', { timeout: 10000 });
+    const id = Number((await page.textContent('#start-result')).match(/#(\d+)/)[1]);
+    await waitFor(async () => (await page.textContent('#st-run')) === `#${id}`, 'the header to show the run', 10000);
+    const port = new URL(base).port;
+    const gone = new Promise((r) => server.once('exit', r));
+    server.killedOnPurpose = true;
+    const t0 = Date.now();
+    server.kill('SIGKILL');
+    await gone;
+    await page.waitForSelector('#st-state[data-state="unknown"]', { timeout: 3000 });
+    const ms = Date.now() - t0;
+    console.log(`# state unknown ${ms} ms after the kill`);
+    check(ms <= 1000, `state turned unknown only after ${ms} ms`);
+    eq(await page.textContent('#st-state'), 'unknown — connection lost', 'state text');
+    check(await page.isDisabled('#abort'), 'Abort enabled with the link lost');
+    check(await page.isDisabled('#start'), 'Start enabled with the link lost');
+    await page.click('#estop');   // still sends, and says it could not
+    await page.waitForSelector('.alarm[data-kind="estop"]:has-text("could NOT be delivered")', { timeout: 5000 });
+    base = await startServer(Number(port));
+    await page.waitForSelector('#st-link[data-link="up"]', { timeout: 10000 });
+    await waitFor(async () => (await page.getAttribute('#st-state', 'data-state')) !== 'unknown', 'the state to come back', 5000);
+    eq(await page.textContent('#st-run'), 'none', 'active run after the restart');
+    await waitFor(async () => (await page.textContent('#live-run')) === 'no run', 'the live panel to drop the dead run', 5000);
+    eq(await page.evaluate(() => window.matbench.live.ring.len), 0, 'live points of the dead run kept');
+    const r = (await rest('GET', `/runs/${id}`)).json;
+    eq(r.status, 'interrupted', 'status of the run the kill cut short');
+  });
 }
+
 
 let crashed = null;
 try {

@@ -1,0 +1,182 @@
+// Live stream client: the WebSocket /api/v1/live (server/http/hub.h). Keeps a bounded ring of
+// points per channel for the current run, says at once when the link drops (onclose), and
+// reconnects within a second. No DOM here: the app subscribes to its events
+// ('live:hello', 'live:samples', 'live:event', 'live:link', 'live:dropped', 'live:run').
+import { API, emit, listOf } from './util.js';
+import { Ring } from './ring.js';
+
+const CAPACITY = 24000; // points kept (2 per bucket); at 50 msg/s of ~20 buckets that is > 80 s
+
+export const live = {
+  ws: null, hello: null, channels: [], ring: null, samples: 0, dropped: 0, droppedBase: 0,
+  runId: null, plots: [], rateWin: [], lastT: -Infinity, link: 'connecting', retryMs: 500,
+
+  expectRun(id) { if (id !== undefined && id !== null && id !== this.runId) this.resetRun(id); },
+  resetRun(id) {
+    this.runId = id ?? null;
+    this.ring?.clear();
+    this.samples = 0; this.lastT = -Infinity; this.rateWin = [];
+    emit('live:run', this.runId);
+  },
+
+  connect() {
+    const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}${API}/live`;
+    let ws;
+    try { ws = new WebSocket(url); } catch { setTimeout(() => this.connect(), this.retryMs); return; }
+    ws.binaryType = 'arraybuffer';
+    this.ws = ws;
+    ws.onopen = () => { this.wasOpen = true; this.setLink('up'); };
+    ws.onmessage = (m) => this.onMessage(m.data);
+    ws.onclose = () => {
+      if (this.ws !== ws) return;
+      this.setLink('down');
+      this.wasOpen = false;
+      // Retry quickly: an operator needs the console back as soon as the server is.
+      setTimeout(() => this.connect(), this.retryMs);
+    };
+    ws.onerror = () => { /* onclose follows and reconnects */ };
+  },
+  setLink(s) {
+    if (this.link === s) return;
+    this.link = s;
+    emit('live:link', s);
+  },
+
+  onMessage(data) {
+    if (data instanceof ArrayBuffer) { this.onBinary(data); return; }
+    let msg;
+    try { msg = JSON.parse(data); } catch { return; }
+    switch (msg.type) {
+      case 'hello': this.onHello(msg); break;
+      case 'samples': this.onSamples(msg); break;
+      case 'event': this.onEvent(msg); break;
+      case 'dropped': this.noteDropped(msg); break;
+      default: break; // unknown types are ignored on purpose (forward compatible)
+    }
+  },
+
+  onHello(msg) {
+    this.hello = msg;
+    this.droppedBase = this.dropped;
+    this.channels = listOf(msg.channels, 'channels').map((c) => (typeof c === 'string' ? { name: c, unit: '' } : c));
+    const names = this.channels.map((c) => c.name);
+    if (!names.includes('t')) names.unshift('t');
+    this.ring = new Ring(names, CAPACITY);
+    // What the server says now replaces whatever this page showed before the link dropped.
+    const run = msg.run ?? msg.active_run ?? null;
+    const id = run && typeof run === 'object' ? run.id : typeof run === 'number' && run > 0 ? run : null;
+    this.resetRun(id);
+    emit('live:hello', msg);
+  },
+
+  noteDropped(msg) {
+    // A samples message carries what this session lost so far (cumulative, from 0 at each
+    // connection: droppedBase keeps the earlier sessions' losses); a "dropped" message an increment.
+    const total = msg.dropped_total ?? msg.total ?? (msg.type === 'samples' ? msg.dropped : undefined);
+    if (typeof total === 'number') this.dropped = this.droppedBase + total;
+    else this.dropped += msg.count ?? msg.dropped ?? msg.samples ?? msg.dropped_samples ?? 0;
+    emit('live:dropped', this.dropped);
+  },
+
+  // Turns a JSON samples message into bucket rows. Accepted layouts (the hello may name one):
+  //  {min:[[…per channel…],…], max:[[…]]}     row-major, channel order of the hello
+  //  {min:{ch:[…]}, max:{ch:[…]}}              column-major
+  //  {buckets:[{min:[…]|{}, max:[…]|{}}…]}
+  //  {rows:[[…]]} / {data:[[…]]} / {columns:{ch:[…]}}   undecimated
+  bucketsOf(msg) {
+    const names = this.channels.map((c) => c.name);
+    const asRow = (r) => (Array.isArray(r) ? Object.fromEntries(names.map((n, i) => [n, r[i]])) : r);
+    const colsToRows = (c) => {
+      const keys = Object.keys(c);
+      const n = keys.length ? c[keys[0]].length : 0;
+      const rows = [];
+      for (let i = 0; i < n; i++) rows.push(Object.fromEntries(keys.map((k) => [k, c[k][i]])));
+      return rows;
+    };
+    const pick = (x) => (x == null ? [] : Array.isArray(x) ? x.map(asRow) : colsToRows(x));
+    // server/http/hub.h: {"t":[t_k], "columns":{"min":[[channel c over buckets k]…], "max":…}}
+    // with channels in hello order; t_k is the time of bucket k's first sample.
+    const cm = msg.columns;
+    if (cm && Array.isArray(cm.min) && Array.isArray(cm.min[0])) {
+      const mx = Array.isArray(cm.max) ? cm.max : cm.min;
+      const k = cm.min[0].length;
+      const per = msg.bucket_samples ?? this.hello?.decimation?.bucket_samples ?? 1;
+      const out = new Array(k);
+      for (let b = 0; b < k; b++) {
+        const mn = {}, mxr = {};
+        for (let c = 0; c < names.length; c++) {
+          mn[names[c]] = cm.min[c]?.[b] ?? null;
+          mxr[names[c]] = mx[c]?.[b] ?? null;
+        }
+        if (Array.isArray(msg.t) && msg.t[b] !== undefined && mn.t === null) mn.t = msg.t[b];
+        out[b] = { min: mn, max: mxr, n: per };
+      }
+      return out;
+    }
+    const src = msg.data && !Array.isArray(msg.data) && (msg.data.min || msg.data.max) ? msg.data : msg;
+    if (src.min || src.max) {
+      const mins = pick(src.min), maxs = pick(src.max ?? src.min);
+      return mins.map((mn, i) => ({ min: mn, max: maxs[i] ?? mn, n: src.n?.[i] ?? src.count?.[i] }));
+    }
+    if (Array.isArray(src.buckets)) {
+      return src.buckets.map((b) => ({ min: asRow(b.min ?? b), max: asRow(b.max ?? b.min ?? b), n: b.n }));
+    }
+    const rows = src.rows ?? (Array.isArray(src.data) ? src.data : null);
+    if (rows) return rows.map((r) => { const o = asRow(r); return { min: o, max: o, n: 1 }; });
+    if (src.columns) return colsToRows(src.columns).map((o) => ({ min: o, max: o, n: 1 }));
+    return [];
+  },
+
+
+  // Binary frame: little-endian float64, layout described in the hello
+  // ({binary:{dtype:"f64", header:"…", fields:["min","max"]}}): header of `header_doubles`
+  // values then rows of the hello's channels (for min/max, all min rows then all max rows
+  // unless `interleaved`).
+  onBinary(buf) {
+    const lay = this.hello?.binary ?? this.hello?.frame;
+    if (!lay || typeof lay !== 'object') return;   // no layout announced: nothing to decode
+    const f32 = /32/.test(lay.dtype ?? lay.type ?? '');
+    const bytes = f32 ? 4 : 8;
+    const hdrBytes = lay.header_bytes ?? (lay.header_doubles ?? 0) * bytes;
+    const dv = new DataView(buf, hdrBytes);
+    const nv = Math.floor(dv.byteLength / bytes);
+    const vals = new Array(nv);
+    for (let i = 0; i < nv; i++) vals[i] = f32 ? dv.getFloat32(i * bytes, true) : dv.getFloat64(i * bytes, true);
+    const nc = this.channels.length;
+    const mm = (lay.fields ?? ['min', 'max']).length === 2 && !lay.plain;
+    const rows = [];
+    for (let i = 0; i + nc <= nv; i += nc) rows.push(vals.slice(i, i + nc));
+    let msg;
+    if (!mm) msg = { rows };
+    else if (lay.interleaved) msg = { min: rows.filter((_, i) => i % 2 === 0), max: rows.filter((_, i) => i % 2 === 1) };
+    else msg = { min: rows.slice(0, rows.length / 2), max: rows.slice(rows.length / 2) };
+    this.onSamples(msg);
+  },
+  onSamples(msg) {
+    if (!this.ring) return;
+    if (msg.run !== undefined && msg.run !== null) this.expectRun(typeof msg.run === 'object' ? msg.run.id : msg.run);
+    if (msg.dropped || msg.dropped_total) this.noteDropped(msg);
+    const buckets = this.bucketsOf(msg);
+    const count = msg.samples_in_batch ?? msg.count ?? null;
+    let sum = 0;
+    for (const b of buckets) {
+      const t0 = b.min.t ?? b.max.t, t1 = b.max.t ?? t0;
+      if (t0 < this.lastT - 1.0) this.resetRun(this.runId);        // time went back: new run
+      this.ring.push({ ...b.min, t: t0 });
+      if (b.max !== b.min) this.ring.push({ ...b.max, t: Math.max(t1, t0) });
+      this.lastT = Math.max(this.lastT, t1);
+      sum += b.n ?? 1;
+    }
+    this.samples += typeof count === 'number' ? count : sum;
+    this.rateWin.push([performance.now(), this.lastT]);
+    if (this.rateWin.length > 200) this.rateWin.splice(0, 100);
+    emit('live:samples');
+  },
+
+  onEvent(msg) {
+    const kind = msg.event ?? msg.kind ?? msg.name ?? 'event';
+    const runId = msg.run ?? msg.run_id ?? msg.id;
+    if (kind === 'run_start' || kind === 'run_started') this.expectRun(runId);
+    emit('live:event', { ...msg, kind, run: runId });
+  },
+};

@@ -1,0 +1,134 @@
+// The live view: the plot component fed from the live ring (window of the last N s, min/max
+// decimated to the pixel width), the μ–slip view, the stream meta line and the events list.
+// Drawing runs in requestAnimationFrame at most 10 times a second (less on a slow machine).
+import { $, el, emit, on, onFrame, setText } from './util.js';
+import { live } from './live.js';
+import { state } from './state.js';
+import { decimate } from './ring.js';
+import { TimePlots, phasesOf } from './plot.js';
+import { MuSlipPlot } from './scatter.js';
+import { PLOT_CHANNELS } from './channels.js';
+import { fitPlots } from './layout.js';
+import { selectedSequence } from './sequences.js';
+
+let plots, scatter;
+let dirty = true, lastDraw = 0, drawCost = 0;
+const markers = [];
+
+export function logEvent({ kind, text, t, status }) {
+  const list = $('#events');
+  const li = el('li', { class: `ev ev-${kind}`, 'data-kind': kind, 'data-status': status ?? '' },
+    el('time', { text: new Date().toLocaleTimeString() }), ' ',
+    typeof t === 'number' ? el('span', { class: 'ev-t', text: `t=${t.toFixed(2)} s ` }) : null, text);
+  list.prepend(li);
+  while (list.children.length > 200) list.lastChild.remove();
+}
+
+function runSequence() {
+  const info = live.runId ? state.runInfo.get(live.runId) : null;
+  return info?.sequence ?? selectedSequence();
+}
+
+function draw() {
+  requestAnimationFrame(draw);
+  if (!dirty || !live.ring || $('#freeze').checked) return;
+  const now = performance.now();
+  if (now - lastDraw < Math.max(100, 4 * drawCost)) return;
+  lastDraw = now; dirty = false;
+  const win = Number($('#window').value);
+  const tEnd = live.ring.len ? live.lastT : win;
+  const view = [Math.max(0, tEnd - win), Math.max(win, tEnd)];
+  const [a, b] = plots.zoom ?? view;
+  const w = plots.panels[0].u.width;
+  const cols = decimate(live.ring.window(PLOT_CHANNELS, a, b), 2 * Math.max(100, w));
+  plots.setData(cols, view);
+  const c = Object.fromEntries(PLOT_CHANNELS.map((n, i) => [n, cols[i]]));
+  scatter.draw(c);
+  setTimeout(() => { drawCost = 0.7 * drawCost + 0.3 * (performance.now() - now); }, 0);
+}
+
+function meta() {
+  const rw = live.rateWin.filter(([w]) => performance.now() - w < 2000);
+  setText($('#sample-count'), String(live.samples));
+  if (rw.length > 1) {
+    const dt = (rw[rw.length - 1][0] - rw[0][0]) / 1000, ds = rw[rw.length - 1][1] - rw[0][1];
+    setText($('#live-rate'), dt > 0 ? `×${(ds / dt).toFixed(1)} real time · t=${live.lastT.toFixed(1)} s` : '–');
+  }
+}
+
+function setBands() {
+  const seq = runSequence();
+  scatter.setSequence(seq);
+  plots.setPhases(phasesOf(seq));
+  dirty = true;
+}
+
+export function startLivePanel() {
+  const root = $('#live-plots');
+  const scat = $('#plot-scatter');
+  plots = new TimePlots(root, { syncKey: 'live', onRange: (r) => { $('#live-unzoom').hidden = !r; dirty = true; } });
+  root.insertBefore(scat, $('#plot-readout', root));
+  scatter = new MuSlipPlot($('#scatter'));
+  live.plots = plots.panels;
+  live.view = plots;
+  live.scatter = scatter;
+  fitPlots(root, plots, scatter, () => { dirty = true; });
+  requestAnimationFrame(draw);
+  $('#live-unzoom').addEventListener('click', () => plots.resetZoom());
+  $('#window').addEventListener('change', () => { dirty = true; });
+  $('#freeze').addEventListener('change', () => { dirty = true; });
+
+  on('live:samples', () => { dirty = true; onFrame('live-meta', meta); });
+  on('live:dropped', (n) => onFrame('live-dropped', () => {
+    const d = $('#live-dropped');
+    d.hidden = !(n > 0);
+    setText(d, `dropped ${n} samples`);
+  }));
+  on('live:run', (id) => {
+    markers.length = 0;
+    plots.setMarkers(markers);
+    plots.resetZoom();
+    setBands();
+    onFrame('live-meta', () => {
+      setText($('#live-run'), id ? `run #${id}` : 'no run');
+      $('#live-run').dataset.status = '';
+      meta();
+    });
+  });
+  on('runinfo', (id) => { if (id === live.runId) setBands(); });
+  on('sequence:selected', () => { if (!live.runId || !state.runInfo.get(live.runId)) setBands(); });
+  on('live:hello', (msg) => logEvent({ kind: 'link', text: `connected to server ${msg.version ?? ''} (session ${msg.session ?? '?'})` }));
+  on('link', (s) => { if (s === 'lost') logEvent({ kind: 'link', text: 'connection lost, reconnecting…' }); });
+  // Which run the stream carries: samples messages do not say, so the run's own events and
+  // the status do. Samples since the hello belong to the first run seen; a later one starts afresh.
+  const adopt = (id) => {
+    if (!id || id === live.runId) return;
+    if (live.runId === null) { live.runId = id; emit('live:run', id); } else live.resetRun(id);
+  };
+  on('status', () => { if (state.activeRun) adopt(state.activeRun.id); });
+  on('run:started', (id) => adopt(id));
+  on('live:event', (m) => {
+    if (m.kind === 'state' && m.state === 'arming') adopt(m.run);
+    else if (live.runId === null && m.run) adopt(m.run);
+    let text;
+    switch (m.kind) {
+      case 'state': text = `state ${m.state ?? ''}`; break;
+      case 'phase': text = `phase ${m.phase ?? ''}`; break;
+      case 'alarm': text = `ALARM ${m.alarm ?? ''} ${m.message ?? ''}`; break;
+      case 'run_end':
+        text = `run #${m.run ?? '?'} ended: ${m.status ?? '?'}${m.reason ? ` (${m.reason})` : ''}`;
+        onFrame('live-run-end', () => {
+          setText($('#live-run'), `run #${m.run ?? live.runId} ${m.status ?? 'ended'}`);
+          $('#live-run').dataset.status = m.status ?? '';
+        });
+        break;
+      case 'interlock': text = `interlock ${m.latched ? 'latched' : 'released'}${m.reason ? ` (${m.reason})` : ''}`; break;
+      default: text = `${m.kind} ${JSON.stringify(m)}`;
+    }
+    if (typeof m.t === 'number' && ['phase', 'alarm', 'run_end'].includes(m.kind) && m.run === live.runId) {
+      markers.push({ t: m.t, kind: m.kind, label: m.phase ?? m.alarm ?? m.status });
+      plots.setMarkers(markers);
+    }
+    logEvent({ kind: m.kind, text, t: m.t, status: m.status });
+  });
+}

@@ -1,0 +1,220 @@
+// The plot component for live and stored data: the four time panels (channels.js) drawn by
+// uPlot with one cursor synchronised across them, zoom (drag a span, mouse wheel) and pan
+// (shift-drag), reset (double-click or the Reset button), phase bands and event markers on the
+// time axis, red/yellow limit lines, and a read-out table of every channel at the cursor.
+//
+// Data in: setData(cols, [t0, t1]) with cols in PLOT_CHANNELS order (arrays, null = gap).
+// When the operator zooms, `onRange([t0, t1] | null)` is called (null: back to the full view).
+import uPlot from '/node_modules/uplot/dist/uPlot.esm.js';
+import { PANELS, PLOT_CHANNELS, LIMIT_COLORS } from './channels.js';
+import { el, fmt, onFrame, setText } from './util.js';
+
+const BAND_COLORS = ['rgba(28,100,200,0.07)', 'rgba(43,138,62,0.08)', 'rgba(240,140,0,0.08)', 'rgba(134,142,150,0.10)'];
+
+export class TimePlots {
+  constructor(root, { onRange = () => {}, syncKey = 'mb' } = {}) {
+    this.root = root;
+    this.onRange = onRange;
+    this.panels = [];
+    this.phases = [];     // [{name, t0, t1}]
+    this.markers = [];    // [{t, label, kind}]
+    this.zoom = null;     // [t0, t1] chosen by the operator, or null
+    this.view = [0, 20];  // x range shown when not zoomed
+    this.cols = PLOT_CHANNELS.map(() => []);
+    const sync = uPlot.sync(syncKey);
+    for (const def of PANELS) {
+      const fig = el('figure', { class: 'plot', id: `plot-${def.id}`, 'data-panel': def.id });
+      const legend = el('figcaption', {}, el('b', { text: def.title }), ' ',
+        ...def.series.map((s) => el('span', { class: 'lg' },
+          el('i', { class: 'sw', style: `border-color:${s.color};border-style:${s.dash ? 'dashed' : 'solid'}` }), s.label)));
+      fig.append(legend);
+      root.append(fig);
+      const idx = def.series.map((s) => PLOT_CHANNELS.indexOf(s.ch));
+      const self = this;
+      const opts = {
+        width: 400, height: 180,
+        scales: { x: { time: false, auto: false, range: () => self.xRange() } },
+        legend: { show: false },
+        cursor: { sync: { key: sync.key, setSeries: false }, drag: { x: true, y: false, setScale: false } },
+        select: { show: true },
+        axes: [
+          { label: 't [s]', size: 30, labelSize: 14, font: '11px system-ui', labelFont: '11px system-ui' },
+          { label: `${def.title} [${def.unit}]`, size: 46, labelSize: 14, font: '11px system-ui', labelFont: '11px system-ui' },
+        ],
+        series: [{ label: 't' }, ...def.series.map((s) => ({
+          label: s.label, stroke: s.color, width: 1.25, dash: s.dash, spanGaps: false, points: { show: false },
+        }))],
+        hooks: {
+          drawClear: [(u) => self.drawBands(u)],
+          draw: [(u) => self.drawOverlay(u, def)],
+          setSelect: [(u) => self.onSelect(u)],
+          setCursor: [(u) => self.onCursor(u)],
+        },
+      };
+      const u = new uPlot(opts, [[], ...def.series.map(() => [])], fig);
+      this.panels.push({ def, u, fig, idx });
+      this.attachGestures(u);
+    }
+    this.readout = el('table', { class: 'readout', 'aria-label': 'Values at the cursor' });
+    root.append(el('section', { class: 'plot readout-box', id: 'plot-readout' },
+      el('h3', { text: 'At the cursor' }), this.readout,
+      el('p', { class: 'hint', text: 'Drag: zoom · wheel: zoom · shift-drag: pan · double-click: reset' })));
+    this.renderReadout(null);
+  }
+
+  // The x range drawn: the operator's zoom, else the view the data source set.
+  xRange() { return this.zoom ?? this.view; }
+
+  setPhases(p) { this.phases = p ?? []; this.redraw(); }
+  setMarkers(m) { this.markers = m ?? []; this.redraw(); }
+  setData(cols, view) {
+    this.cols = cols;
+    if (view) this.view = view;
+    for (const { u, idx } of this.panels) {
+      u.setData([cols[0], ...idx.map((i) => cols[i] ?? [])], false);
+      u.setScale('x', { min: this.xRange()[0], max: this.xRange()[1] });
+    }
+    if (this.cursorIdx === null || this.cursorIdx === undefined) this.renderReadout(cols[0].length - 1);
+  }
+  redraw() { for (const { u } of this.panels) u.redraw(false); }
+  resize(width, height) {
+    for (const { u } of this.panels) u.setSize({ width, height });
+  }
+  setZoom(range) {
+    this.zoom = range;
+    for (const { u } of this.panels) u.setScale('x', { min: this.xRange()[0], max: this.xRange()[1] });
+    this.onRange(range);
+    this.root.dataset.zoomed = range ? 'true' : 'false';
+  }
+  resetZoom() { this.setZoom(null); }
+
+  onSelect(u) {
+    if (u.select.width < 4) return;
+    const t0 = u.posToVal(u.select.left, 'x'), t1 = u.posToVal(u.select.left + u.select.width, 'x');
+    u.setSelect({ left: 0, width: 0, top: 0, height: 0 }, false);
+    if (t1 - t0 > 1e-4) this.setZoom([t0, t1]);
+  }
+
+  attachGestures(u) {
+    const over = u.over;
+    over.addEventListener('wheel', (e) => {
+      e.preventDefault();
+      const [a, b] = this.xRange();
+      const rect = over.getBoundingClientRect();
+      const frac = Math.min(1, Math.max(0, (e.clientX - rect.left) / rect.width));
+      const at = a + frac * (b - a);
+      const k = e.deltaY > 0 ? 1.25 : 0.8;
+      const span = Math.max(1e-3, (b - a) * k);
+      this.setZoom([at - frac * span, at + (1 - frac) * span]);
+    }, { passive: false });
+    over.addEventListener('dblclick', () => this.resetZoom());
+    // shift-drag pans: uPlot's own drag selects (zooms), so the shift gesture is taken first.
+    let pan = null;
+    over.addEventListener('mousedown', (e) => {
+      if (!e.shiftKey) return;
+      e.stopPropagation(); e.preventDefault();
+      pan = { x: e.clientX, range: this.xRange(), w: over.getBoundingClientRect().width };
+    }, true);
+    window.addEventListener('mousemove', (e) => {
+      if (!pan) return;
+      const dt = ((e.clientX - pan.x) / pan.w) * (pan.range[1] - pan.range[0]);
+      this.setZoom([pan.range[0] - dt, pan.range[1] - dt]);
+    });
+    window.addEventListener('mouseup', () => { pan = null; });
+  }
+
+  onCursor(u) {
+    this.cursorIdx = u.cursor.idx;
+    onFrame('plot-readout', () => this.renderReadout(this.cursorIdx ?? this.cols[0].length - 1));
+  }
+
+  renderReadout(i) {
+    const c = this.cols;
+    const has = i !== null && i !== undefined && i >= 0 && i < (c[0]?.length ?? 0);
+    const rows = [el('tr', {}, el('th', { scope: 'row', text: 't' }), el('td', { class: 'num', text: has ? `${fmt(c[0][i], 5)} s` : '–' }))];
+    for (const { def, idx } of this.panels) {
+      def.series.forEach((s, k) => {
+        const v = has ? c[idx[k]]?.[i] : null;
+        rows.push(el('tr', {}, el('th', { scope: 'row' }, el('i', { class: 'sw', style: `border-color:${s.color}` }), s.label),
+          el('td', { class: 'num', text: v === null || v === undefined ? '–' : `${fmt(v, 4)}${def.unit !== '–' ? ' ' + def.unit : ''}` })));
+      });
+    }
+    const ph = has ? this.phaseAt(c[0][i]) : null;
+    rows.push(el('tr', {}, el('th', { scope: 'row', text: 'phase' }), el('td', { class: 'num', text: ph ?? '–' })));
+    this.readout.replaceChildren(...rows);
+  }
+
+  phaseAt(t) {
+    for (const p of this.phases) if (t >= p.t0 && t < p.t1) return p.name;
+    return null;
+  }
+
+  // Phase bands behind the traces, with the phase name at the top.
+  drawBands(u) {
+    if (!this.phases.length) return;
+    const { ctx, bbox } = u;
+    ctx.save();
+    ctx.font = `${Math.round(10 * devicePixelRatio)}px system-ui`;
+    ctx.textBaseline = 'top';
+    this.phases.forEach((p, k) => {
+      const x0 = Math.max(bbox.left, u.valToPos(p.t0, 'x', true));
+      const x1 = Math.min(bbox.left + bbox.width, u.valToPos(p.t1, 'x', true));
+      if (!(x1 > x0)) return;
+      ctx.fillStyle = BAND_COLORS[k % BAND_COLORS.length];
+      ctx.fillRect(x0, bbox.top, x1 - x0, bbox.height);
+      ctx.fillStyle = '#5c6370';
+      ctx.fillText(p.name, x0 + 3 * devicePixelRatio, bbox.top + 2 * devicePixelRatio);
+    });
+    ctx.restore();
+  }
+
+  // Event markers (phase changes, alarms, run end) and the limit lines over the traces.
+  drawOverlay(u, def) {
+    const { ctx, bbox } = u;
+    const dpr = devicePixelRatio;
+    ctx.save();
+    ctx.beginPath(); ctx.rect(bbox.left, bbox.top, bbox.width, bbox.height); ctx.clip();
+    ctx.font = `${Math.round(10 * dpr)}px system-ui`;
+    const ymin = u.scales.y.min, ymax = u.scales.y.max;
+    for (const L of def.limits) {
+      const inRange = L.v >= ymin && L.v <= ymax;
+      ctx.strokeStyle = LIMIT_COLORS[L.level];
+      ctx.fillStyle = LIMIT_COLORS[L.level];
+      ctx.lineWidth = 1.5 * dpr;
+      ctx.setLineDash([4 * dpr, 3 * dpr]);
+      if (inRange) {
+        const y = u.valToPos(L.v, 'y', true);
+        ctx.beginPath(); ctx.moveTo(bbox.left, y); ctx.lineTo(bbox.left + bbox.width, y); ctx.stroke();
+        if (L.label) ctx.fillText(L.label, bbox.left + bbox.width - ctx.measureText(L.label).width - 4 * dpr, y - 3 * dpr);
+      } else if (L.label && L.v > ymax) {
+        // off scale: say where it is rather than squash the traces
+        const txt = `${L.label} ↑`;
+        ctx.fillText(txt, bbox.left + bbox.width - ctx.measureText(txt).width - 4 * dpr, bbox.top + 12 * dpr);
+      }
+    }
+    ctx.setLineDash([]);
+    for (const m of this.markers) {
+      const x = u.valToPos(m.t, 'x', true);
+      if (x < bbox.left || x > bbox.left + bbox.width) continue;
+      ctx.strokeStyle = m.kind === 'alarm' ? LIMIT_COLORS.red : '#343a40';
+      ctx.lineWidth = (m.kind === 'alarm' ? 2 : 1) * dpr;
+      ctx.beginPath(); ctx.moveTo(x, bbox.top); ctx.lineTo(x, bbox.top + bbox.height); ctx.stroke();
+    }
+    ctx.restore();
+  }
+
+  // For the tests and devtools: what is drawn, per panel.
+  summary() {
+    return this.panels.map(({ def, u }) => ({ id: def.id, points: u.data[0].length, x: [u.scales.x.min, u.scales.x.max],
+      series: u.series.slice(1).map((s) => s.label) }));
+  }
+}
+
+// Phase bands of a sequence: each step that names a metrics phase starts it; it lasts until the
+// next one or the end of the sequence.
+export function phasesOf(sequence) {
+  const steps = (sequence?.steps ?? []).filter((s) => s.phase).sort((a, b) => a.at_s - b.at_s);
+  const end = sequence?.duration_s ?? (steps.length ? steps[steps.length - 1].at_s + 10 : 0);
+  return steps.map((s, i) => ({ name: s.phase, t0: s.at_s, t1: i + 1 < steps.length ? steps[i + 1].at_s : end }));
+}
+export { setText };

@@ -1,0 +1,14 @@
+// Which view fills the main area: live, stored run, compare or health (one at a time; the run
+// panel, history and alarms stay). The URL hash says it, so a view can be shared.
+import { $, emit } from './util.js';
+
+const VIEWS = ['live', 'stored', 'compare', 'health'];
+export let current = 'live';
+
+export function showView(name, hash) {
+  current = name;
+  for (const v of VIEWS) $(`#view-${v}`).hidden = v !== name;
+  document.body.dataset.view = name;
+  if (hash !== undefined && location.hash !== hash) history.replaceState(null, '', hash || location.pathname);
+  emit('view', name);
+}
