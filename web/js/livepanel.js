@@ -11,7 +11,7 @@ import { PLOT_CHANNELS } from './channels.js';
 import { fitPlots } from './layout.js';
 import { selectedSequence } from './sequences.js';
 
-let plots, scatter;
+let plots, scatter, viewLive;
 let dirty = true, lastDraw = 0, drawCost = 0;
 const markers = [];
 
@@ -31,7 +31,7 @@ function runSequence() {
 
 function draw() {
   requestAnimationFrame(draw);
-  if (!dirty || !live.ring || $('#freeze').checked) return;
+  if (!dirty || !live.ring || $('#freeze').checked || viewLive.hidden) return;
   const now = performance.now();
   if (now - lastDraw < Math.max(100, 4 * drawCost)) return;
   lastDraw = now; dirty = false;
@@ -65,6 +65,8 @@ function setBands() {
 
 export function startLivePanel() {
   const root = $('#live-plots');
+  viewLive = $('#view-live');
+  on('view', (v) => { if (v === 'live') dirty = true; });
   const scat = $('#plot-scatter');
   plots = new TimePlots(root, { syncKey: 'live', onRange: (r) => { $('#live-unzoom').hidden = !r; dirty = true; } });
   root.insertBefore(scat, $('#plot-readout', root));
@@ -78,7 +80,14 @@ export function startLivePanel() {
   $('#window').addEventListener('change', () => { dirty = true; });
   $('#freeze').addEventListener('change', () => { dirty = true; });
 
-  on('live:samples', () => { dirty = true; onFrame('live-meta', meta); });
+  // The counter and rate line change at most 4 times a second: text written on every message
+  // cost one page layout per message (issue 10: 999 layouts in 20 s).
+  let metaAt = 0;
+  on('live:samples', () => {
+    dirty = true;
+    const now = performance.now();
+    if (now - metaAt >= 250) { metaAt = now; onFrame('live-meta', meta); }
+  });
   on('live:dropped', (n) => onFrame('live-dropped', () => {
     const d = $('#live-dropped');
     d.hidden = !(n > 0);

@@ -128,20 +128,30 @@ export class TimePlots {
     onFrame('plot-readout', () => this.renderReadout(this.cursorIdx ?? this.cols[0].length - 1));
   }
 
+  // The table is built once; each update rewrites only the cells whose text changed.
   renderReadout(i) {
     const c = this.cols;
+    if (!this.cells) {
+      this.cells = [];
+      const row = (label, swatch) => {
+        const td = el('td', { class: 'num', text: '–' });
+        this.readout.append(el('tr', {}, el('th', { scope: 'row' }, swatch, label), td));
+        this.cells.push(td);
+      };
+      row('t');
+      for (const { def } of this.panels) for (const s of def.series) row(s.label, el('i', { class: 'sw', style: `border-color:${s.color}` }));
+      row('phase');
+    }
     const has = i !== null && i !== undefined && i >= 0 && i < (c[0]?.length ?? 0);
-    const rows = [el('tr', {}, el('th', { scope: 'row', text: 't' }), el('td', { class: 'num', text: has ? `${fmt(c[0][i], 5)} s` : '–' }))];
+    const texts = [has ? `${fmt(c[0][i], 5)} s` : '–'];
     for (const { def, idx } of this.panels) {
       def.series.forEach((s, k) => {
         const v = has ? c[idx[k]]?.[i] : null;
-        rows.push(el('tr', {}, el('th', { scope: 'row' }, el('i', { class: 'sw', style: `border-color:${s.color}` }), s.label),
-          el('td', { class: 'num', text: v === null || v === undefined ? '–' : `${fmt(v, 4)}${def.unit !== '–' ? ' ' + def.unit : ''}` })));
+        texts.push(v === null || v === undefined ? '–' : `${fmt(v, 4)}${def.unit !== '–' ? ' ' + def.unit : ''}`);
       });
     }
-    const ph = has ? this.phaseAt(c[0][i]) : null;
-    rows.push(el('tr', {}, el('th', { scope: 'row', text: 'phase' }), el('td', { class: 'num', text: ph ?? '–' })));
-    this.readout.replaceChildren(...rows);
+    texts.push((has ? this.phaseAt(c[0][i]) : null) ?? '–');
+    texts.forEach((t, k) => setText(this.cells[k], t));
   }
 
   phaseAt(t) {

@@ -66,14 +66,21 @@ export class MuSlipPlot {
         count++;
       }
     };
+    // One path per style (old / recent), stroked or filled once: a canvas call per point
+    // was most of this view's cost.
+    const paths = { told: new Path2D(), tnew: new Path2D(), hold: new Path2D(), hnew: new Path2D() };
     pts(cols.mu_true, (x, y, r) => {
-      g.strokeStyle = r ? 'rgba(43,138,62,1)' : 'rgba(43,138,62,0.35)'; g.lineWidth = 1;
-      g.beginPath(); g.arc(x, y, r ? 3.5 : 2.5, 0, 2 * Math.PI); g.stroke();
+      const p = r ? paths.tnew : paths.told, rad = r ? 3.5 : 2.5;
+      p.moveTo(x + rad, y); p.arc(x, y, rad, 0, 2 * Math.PI);
     });
     pts(cols.mu_hat, (x, y, r) => {
-      g.fillStyle = r ? 'rgba(217,72,15,1)' : 'rgba(217,72,15,0.35)';
-      const s = r ? 3 : 1.6; g.fillRect(x - s / 2, y - s / 2, s, s);
+      const s = r ? 3 : 1.6; (r ? paths.hnew : paths.hold).rect(x - s / 2, y - s / 2, s, s);
     });
+    g.lineWidth = 1;
+    g.strokeStyle = 'rgba(43,138,62,0.35)'; g.stroke(paths.told);
+    g.fillStyle = 'rgba(217,72,15,0.35)'; g.fill(paths.hold);
+    g.strokeStyle = 'rgba(43,138,62,1)'; g.stroke(paths.tnew);
+    g.fillStyle = 'rgba(217,72,15,1)'; g.fill(paths.hnew);
 
     // peak: the rig's truth when it reports it, else the drawn curve's
     const vp = lastFinite(cols.v_peak), mp = lastFinite(cols.mu_peak);

@@ -7,20 +7,24 @@ import { live } from './live.js';
 
 let ticket = 0;
 let restUp = true;
+let restFailures = 0;
 
 export async function refreshStatus() {
   const t = ++ticket;
-  const r = await api('GET', '/status', undefined, { timeoutMs: 900 });
+  const r = await api('GET', '/status', undefined, { timeoutMs: 2500 });
   if (t !== ticket) return;   // a newer answer is on its way
   if (r.ok && r.body) {
     restUp = true;
+    restFailures = 0;
     state.status = r.body;
     const prev = state.activeRun;
     state.activeRun = r.body.run ?? null;
     if (r.body.interlock !== undefined) state.interlock = r.body.interlock;
     if (state.activeRun && !state.runInfo.has(state.activeRun.id)) loadRunInfo(state.activeRun.id);
     emit('status', state.status, prev);
-  } else {
+  } else if (r.status === 0 && ++restFailures >= 2) {
+    // Two unanswered polls in a row: the server is gone even if the socket has not noticed.
+    // (The WebSocket's close is what normally reports a lost server, within milliseconds.)
     restUp = false;
   }
   updateLink();
