@@ -188,6 +188,10 @@ async function main() {
     check(text.includes(direct.json.error), `page shows "${text}", server said "${direct.json.error}"`);
     check(text.includes(spec.name), `page error "${text}" does not name ${spec.name}`);
     eq(await page.getAttribute(`[id="param-${spec.name}"]`, 'aria-invalid'), 'true', 'highlighted field');
+    // ...and the message is at the field, which is scrolled into view
+    const atField = await page.$eval(`[id="param-${spec.name}"]`, (i) => i.closest('.param')?.querySelector('.field-error')?.textContent ?? '');
+    check(atField.includes(direct.json.error), `message at the field "${atField}"`);
+    check(await inViewport(page, `[id="param-${spec.name}"]`), 'the field with the error is not in view');
     const runs = listOf((await rest('GET', '/runs')).json, 'runs');
     eq(runs.length, 0, 'runs recorded after a refused start');
     eq((await rest('GET', '/status')).json?.run ?? null, null, 'active run after a refused start');
@@ -320,6 +324,31 @@ async function main() {
     eq((await rest('GET', `/runs/${id}`)).status, 404, 'GET of the deleted run');
     await page.selectOption('#f-status', '');
     await waitFor(async () => (await page.$$('#runs tbody tr[data-id]')).length === 1, 'the completed run listed again', 5000);
+  });
+
+  await test('a custom sequence uploads as a file, shows its steps as a table, and a bad step is flagged at its row', async () => {
+    const seq = (await rest('GET', '/sequences')).json.sequences.find((x) => x.name === 'paper-dry-wet');
+    await page.selectOption('#sequence', '__custom__');
+    await page.waitForSelector('#seq-custom:not([hidden])');
+    await page.setInputFiles('#seq-file', { name: 'mine.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify({ ...seq, name: 'mine' })) });
+    await page.waitForSelector('#seq-result[data-kind="ok"]', { timeout: 5000 });
+    check(/Phases: dry from 5 s, wet from 35 s, coast from 65 s/.test(await page.textContent('#seq-result')), `validation text: ${await page.textContent('#seq-result')}`);
+    const rows = await page.$$eval('#seq-table tbody tr[data-row]', (rs) => rs.map((r) => [...r.cells].map((c) => c.textContent)));
+    eq(rows.length, seq.steps.length, 'table rows');
+    eq(rows[1][1], '35', 'time of step 1');
+    eq(rows[1][2], 'spray', 'action of step 1');
+    eq(rows[1][4], 'wet', 'phase of step 1');
+    const bad = structuredClone(seq);
+    bad.steps[1].rate_Nm_per_s = 5;   // a spray step has no rate: the server names steps[1]
+    await page.fill('#seq-json', JSON.stringify(bad, null, 2));
+    await page.click('#seq-validate');
+    await page.waitForSelector('#seq-table tbody tr.bad[data-row="1"]', { timeout: 5000 });
+    const msg = await page.textContent('#seq-table tbody tr.bad[data-row="1"] td.bad');
+    const direct = (await rest('POST', '/sequences/validate', bad)).json;
+    check(msg.includes(direct.error), `row message "${msg}" vs server "${direct.error}"`);
+    eq(await page.locator('#seq-table tbody tr.bad').count(), 1, 'rows flagged');
+    await page.selectOption('#sequence', 'paper-dry-wet');
+    await page.waitForSelector('#seq-custom', { state: 'hidden' });
   });
 
   await test('a samples message that reports drops shows "dropped N samples"', async () => {
