@@ -367,6 +367,13 @@ async function main() {
       return d.hidden ? '' : d.textContent;
     });
     check(shown.includes('dropped 123 samples'), `drop notice: "${shown}"`);
+    // The health page lists this client's loss beside the server's cumulative counters.
+    await page.click('#nav-health');
+    await page.waitForSelector('#view-health:not([hidden]) #health-list dt');
+    const health = await page.$$eval('#health-list dt', (dts) => Object.fromEntries(dts.map((d) => [d.textContent, d.nextElementSibling.textContent])));
+    eq(health['live samples dropped for this client'], '123', 'health: this client\'s drops');
+    check('recorder samples dropped (all runs)' in health, `health rows: ${Object.keys(health)}`);
+    await page.click('#health-back');
   });
 
   await test('a stored run opens from the history with 5 plots drawn from the store, and zooms to full resolution', async () => {

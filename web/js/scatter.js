@@ -11,10 +11,17 @@ export class MuSlipPlot {
     this.drawn = { curves: [], points: 0, peak: null };
   }
   setSequence(seq) { this.sequence = seq ?? null; }
-  resize(w, h) { this.canvas.width = w; this.canvas.height = h; }
+  // Setting a canvas's size clears it, even to the same size: only on a real change, and
+  // redrawn at once from the last data (no blank frame while the layout settles).
+  resize(w, h) {
+    if (this.canvas.width === w && this.canvas.height === h) return;
+    this.canvas.width = w; this.canvas.height = h;
+    if (this.lastCols) this.draw(this.lastCols);
+  }
 
   // cols: {t, v_slip, mu_hat, mu_true, wetness, mu_peak, v_peak} arrays (null = missing).
   draw(cols) {
+    this.lastCols = cols;
     const c = this.canvas, g = c.getContext('2d');
     const W = c.width, H = c.height, L = 46, B = 34, R = 10, T = 10;
     g.clearRect(0, 0, W, H);

@@ -75,7 +75,7 @@ function render() {
   setText($('#st-strategy'), run ? (run.strategy ?? info?.strategy ?? '–') : '–');
   const seq = info?.sequence_name || info?.sequence?.name;
   setText($('#st-sequence'), run ? (seq ?? '…') : '–');
-  setText($('#st-phase'), run ? (run.phase ?? (run.state === 'arming' ? 'arming' : '–')) : '–');
+  setText($('#st-phase'), run?.phase ?? '–');
   setText($('#st-t'), run && typeof run.t === 'number' ? `${run.t.toFixed(1)} s` : '–');
   $('#abort').disabled = !run;
   const loop = st.loop ?? {};
