@@ -479,6 +479,35 @@ async function main() {
     await page.click('#cmp-back');
   });
 
+  await test('runs selected in the history compare in the browser: bars equal their stored metrics, traces overlaid', async () => {
+    const made = await rest('POST', '/runs', { strategy: 'sg', sequence: 'paper-dry-wet', pace: 'fast', seed: 2 });
+    eq(made.status, 201, 'POST /runs (fast sg)');
+    const other = made.json.id;
+    await waitFor(async () => (await rest('GET', `/runs/${other}`)).json?.status === 'completed', 'the sg run to complete', 60000, 250);
+    await page.click('#hist-refresh');
+    for (const id of [runId, other]) {
+      const box = page.locator(`#runs tbody tr[data-id="${id}"] input.sel`);
+      await waitFor(async () => (await box.count()) === 1, `history row ${id}`, 5000);
+      await box.check();
+    }
+    await page.click('#hist-compare');
+    await page.waitForSelector('#view-compare:not([hidden]) #cmp-bars rect[data-value]');
+    check(new RegExp(`runs=${Math.min(runId, other)},${Math.max(runId, other)}`).test(await page.evaluate(() => location.hash)), 'shareable URL of the selection');
+    const bars = await page.$$eval('#cmp-bars rect[data-value]', (rs) => rs.map((r) => ({ ...r.dataset })));
+    for (const id of [runId, other]) {
+      const run = (await rest('GET', `/runs/${id}`)).json;
+      for (const ph of run.metrics) {
+        const bar = bars.find((b) => b.metric === 'mu_hat' && b.strategy === `${run.strategy} #${id}` && b.phase === ph.name);
+        check(bar, `no μ̂ bar for run ${id} phase ${ph.name}`);
+        eq(Number(bar.value), ph.mu_hat, `μ̂ bar of run ${id} phase ${ph.name}`);
+      }
+    }
+    await page.waitForSelector('#cmp-trace .uplot', { timeout: 10000 });
+    eq(await page.evaluate(() => window.matbench.cmp.trace.series.length), 3, 'trace series (t + two runs)');
+    for (const id of [runId, other]) await page.locator(`#runs tbody tr[data-id="${id}"] input.sel`).uncheck();
+    await page.click('#cmp-back');
+  });
+
   await test('a second page follows a run started by the first (header, read-only form, live history row)', async () => {
     const p2 = await context.newPage();
     p2.on('pageerror', (e) => pageErrors.push(`page 2: ${e}`));
