@@ -20,12 +20,17 @@ import { startCompare, fillCompareForm, openComparison, openRunComparison, cmp, 
 import { startHealth } from './js/health.js';
 import { showView } from './js/views.js';
 
+// Replies to the operator's commands (not alarms: those stay in js/alarms.js until
+// acknowledged). A confirmation fades after 15 s; an error stays until the next message.
+let messageTimer = null;
 function message(text, kind = 'error') {
   const b = $('#banner');
+  clearTimeout(messageTimer);
   if (!text) { b.hidden = true; return; }
   b.textContent = text;
   b.dataset.kind = kind;
   b.hidden = false;
+  if (kind !== 'error') messageTimer = setTimeout(() => { b.hidden = true; }, 15000);
 }
 on('message', message);
 

@@ -10,6 +10,7 @@ const CAPACITY = 24000; // points kept (2 per bucket); at 50 msg/s of ~20 bucket
 export const live = {
   ws: null, hello: null, channels: [], ring: null, samples: 0, dropped: 0, droppedBase: 0,
   runId: null, plots: [], rateWin: [], lastT: -Infinity, link: 'connecting', retryMs: 500,
+  drawHz: 10,   // live plot redraws per second at most (livepanel.js)
 
   expectRun(id) { if (id !== undefined && id !== null && id !== this.runId) this.resetRun(id); },
   resetRun(id) {

@@ -33,7 +33,9 @@ function draw() {
   requestAnimationFrame(draw);
   if (!dirty || !live.ring || $('#freeze').checked || viewLive.hidden) return;
   const now = performance.now();
-  if (now - lastDraw < Math.max(100, 4 * drawCost)) return;
+  // At most live.drawHz redraws a second (a person reads no faster; 20 s over ~330 px moves
+  // 16 px/s), and never more than a quarter of the time, so drawing cannot starve the socket.
+  if (now - lastDraw < Math.max(1000 / live.drawHz, 4 * drawCost)) return;
   lastDraw = now; dirty = false;
   const win = Number($('#window').value);
   const tEnd = live.ring.len ? live.lastT : win;
