@@ -7,7 +7,7 @@ export function fitPlots(root, plots, scatter, onResized) {
     const w = Math.max(200, Math.floor(fig.clientWidth - 8));
     const top = Math.max(0, root.getBoundingClientRect().top + window.scrollY);
     const avail = window.innerHeight - Math.min(top, 160) - 16;
-    const h = Math.round(Math.min(320, Math.max(130, avail / 2 - 30)));
+    const h = Math.round(Math.min(440, Math.max(130, avail / 2 - 30)));
     plots.resize(w, h);
     if (scatter) scatter.resize(w, h);
     onResized?.();

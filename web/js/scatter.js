@@ -35,10 +35,9 @@ export class MuSlipPlot {
     // axes, ticks, labels with units
     g.strokeStyle = '#adb5bd'; g.lineWidth = 1; g.fillStyle = '#495057'; g.font = '11px system-ui';
     g.beginPath(); g.moveTo(L, T); g.lineTo(L, H - B); g.lineTo(W - R, H - B); g.stroke();
-    for (let k = 0; k <= 4; k++) {
-      const m = (ymax * k) / 4; g.fillText(m.toFixed(1), L - 24, Y(m) + 4);
-      const v = (xmax * k) / 4; g.fillText(v.toFixed(2), X(v) - 10, H - B + 14);
-    }
+    for (let k = 0; k <= 4; k++) { const m = (ymax * k) / 4; g.fillText(m.toFixed(1), L - 24, Y(m) + 4); }
+    const step = [0.05, 0.1, 0.2, 0.25, 0.5, 1].find((s) => xmax / s <= 6) ?? 1;
+    for (let v = 0; v <= xmax + 1e-9; v += step) g.fillText(v.toFixed(step < 0.1 ? 2 : step < 1 ? (step === 0.25 ? 2 : 1) : 0), X(v) - 10, H - B + 14);
     g.fillText('slip velocity v_slip [m/s]', (W - L) / 2, H - 4);
     g.save(); g.translate(12, (H - B) / 2 + 30); g.rotate(-Math.PI / 2); g.fillText('adhesion μ [–]', 0, 0); g.restore();
 
