@@ -58,7 +58,7 @@ export class TimePlots {
     this.readout = el('table', { class: 'readout', 'aria-label': 'Values at the cursor' });
     root.append(el('section', { class: 'plot readout-box', id: 'plot-readout' },
       el('h3', { text: 'At the cursor' }), this.readout,
-      el('p', { class: 'hint', text: 'Drag: zoom · wheel: zoom · shift-drag: pan · double-click: reset' })));
+      el('p', { class: 'hint', text: 'Drag or wheel: zoom · shift-drag: pan · double-click: reset · on a focused plot: + − ← → 0' })));
     this.renderReadout(null);
   }
 
@@ -121,6 +121,21 @@ export class TimePlots {
       this.setZoom([pan.range[0] - dt, pan.range[1] - dt]);
     });
     window.addEventListener('mouseup', () => { pan = null; });
+    // Keyboard, on a focused panel: + / − zoom around the middle, ← / → pan, 0 resets.
+    const fig = over.closest('figure');
+    fig.tabIndex = 0;
+    fig.setAttribute('aria-label', `${fig.querySelector('b')?.textContent ?? 'plot'}: + and − zoom, arrows pan, 0 resets`);
+    fig.addEventListener('keydown', (e) => {
+      const [a, b] = this.xRange(), span = b - a, mid = (a + b) / 2;
+      const k = { '+': 0.8, '=': 0.8, '-': 1.25 }[e.key];
+      if (k) this.setZoom([mid - (span * k) / 2, mid + (span * k) / 2]);
+      else if (e.key === 'ArrowLeft' || e.key === 'ArrowRight') {
+        const d = (e.key === 'ArrowLeft' ? -0.2 : 0.2) * span;
+        this.setZoom([a + d, b + d]);
+      } else if (e.key === '0') this.resetZoom();
+      else return;
+      e.preventDefault();
+    });
   }
 
   onCursor(u) {
