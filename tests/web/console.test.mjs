@@ -419,6 +419,14 @@ async function main() {
     check(rows >= 199 && rows <= 201, `CSV rows in 0.2 s: ${rows}`);
     await page.dblclick('#stored-plots #plot-slip .u-over');   // reset
     await waitFor(() => page.evaluate(() => window.matbench.stored().buckets?.full === false), 'the whole run again', 10000);
+    // From the keyboard: "+" on a focused panel zooms to 80 % around the middle, "0" resets.
+    await page.focus('#stored-plots #plot-mu');
+    await page.keyboard.press('+');
+    const k = await page.evaluate(() => window.matbench.stored().plots.panels[3].u.scales.x);
+    check(Math.abs(k.min - 7.5) < 1e-6 && Math.abs(k.max - 67.5) < 1e-6, `after "+": ${k.min}…${k.max}, expected 7.5…67.5`);
+    await page.keyboard.press('0');
+    const r = await page.evaluate(() => window.matbench.stored().plots.panels[3].u.scales.x);
+    check(Math.abs(r.min) < 1e-9 && Math.abs(r.max - 75) < 1e-6, `after "0": ${r.min}…${r.max}`);
   });
 
   await test('the μ–slip view draws the sequence\'s dry and wet curves, the curve in force and its peak', async () => {
