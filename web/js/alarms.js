@@ -12,15 +12,33 @@ export function raise(key, kind, text, level = 'red') {
   banners.set(key, { key, kind, level, text, at: new Date() });
   onFrame('alarms', render);
 }
+// One banner per incident: what arrives within 3 s of an E-STOP or fault banner (the
+// server's own report of it, the interlock it latched) is added to that banner.
+function raiseIncident(key, kind, text, level = 'red') {
+  if (banners.has(key)) return;
+  const now = Date.now();
+  const recent = [...banners.values()].reverse().find((b) => ['estop', 'fault', 'interlock'].includes(b.kind) && now - b.at.getTime() < 3000);
+  if (recent) {
+    recent.parts ??= [recent.text];
+    if (!recent.parts.includes(text)) recent.parts.push(text);
+    recent.text = recent.parts.join(' · ');
+    recent.keys = [...(recent.keys ?? []), key];
+    banners.set(key, recent);   // a later event with the same key finds it, and is not repeated
+    onFrame('alarms', render);
+    return;
+  }
+  raise(key, kind, text, level);
+}
 export function acknowledge(key) {
-  banners.delete(key);
+  const b = banners.get(key);
+  for (const k of [key, ...(b?.keys ?? []), b?.key]) banners.delete(k);
   onFrame('alarms', render);
 }
-export const activeAlarms = () => [...banners.values()];
+export const activeAlarms = () => [...new Set(banners.values())];
 
 function render() {
   const box = $('#alarms');
-  box.replaceChildren(...[...banners.values()].map((b) => el('div', {
+  box.replaceChildren(...[...new Set(banners.values())].map((b) => el('div', {
     class: 'alarm', role: 'alert', 'data-kind': b.kind, 'data-level': b.level, 'data-key': b.key,
   }, el('time', { datetime: b.at.toISOString(), text: b.at.toLocaleTimeString() }),
   el('span', { class: 'what', text: b.text }),
@@ -47,8 +65,6 @@ async function reset() {
   if (r.ok) {
     out.textContent = '';
     if (r.body?.interlock) state.interlock = r.body.interlock;
-    for (const b of [...banners.values()]) if (b.kind === 'interlock') banners.delete(b.key);
-    onFrame('alarms', render);
   } else {
     out.textContent = `Reset refused: ${r.body?.error ?? `HTTP ${r.status}`}`;
     out.dataset.kind = 'error';
@@ -64,22 +80,22 @@ export function startAlarms() {
     if (m.kind === 'alarm' && m.alarm === 'abort_requested') {
       // an operator's Abort: not a fault, no banner (the events list and history say it)
     } else if (m.kind === 'alarm' && m.alarm === 'estop') {
-      raise(`estop:${m.run}`, 'estop', `E-STOP — ${run}${at}: torque zeroed at once, wheel drive disabled`);
+      raiseIncident(`estop:${m.run}`, 'estop', `E-STOP — ${run}${at}: torque zeroed at once, wheel drive disabled`);
     } else if (m.kind === 'alarm') {
-      raise(`alarm:${m.run}:${m.alarm}`, 'fault', `FAULT ${m.alarm ?? ''} — ${run}${at}: torque zeroed, wheel drive disabled`);
+      raiseIncident(`alarm:${m.run}:${m.alarm}`, 'fault', `FAULT ${m.alarm ?? ''} — ${run}${at}: torque zeroed, wheel drive disabled`);
     } else if (m.kind === 'run_end' && m.status === 'faulted') {
       if (![...banners.keys()].some((k) => k.startsWith(`alarm:${m.run}:`)))
-        raise(`alarm:${m.run}:end`, 'fault', `FAULT — ${run} ended faulted${m.reason ? `: ${m.reason}` : ''}${at}`);
+        raiseIncident(`alarm:${m.run}:end`, 'fault', `FAULT — ${run} ended faulted${m.reason ? `: ${m.reason}` : ''}${at}`);
     } else if (m.kind === 'run_end' && /e-?stop/i.test(m.reason ?? '')) {
-      raise(`estop:${m.run}`, 'estop', `E-STOP — ${run} stopped${at}`);
+      raiseIncident(`estop:${m.run}`, 'estop', `E-STOP — ${run} stopped${at}`);
     } else if (m.kind === 'interlock') {
       state.interlock = { latched: !!m.latched, reason: m.reason ?? null, run: m.run ?? null, since: m.since ?? null };
-      if (m.latched) raise(`interlock:${m.reason}:${m.run}`, 'interlock', `INTERLOCK latched: ${m.reason ?? '?'}${m.run ? ` (run #${m.run})` : ''} — Reset to start again`);
+      if (m.latched) raiseIncident(`interlock:${m.reason}:${m.run}`, 'interlock', `INTERLOCK latched: ${m.reason ?? '?'}${m.run ? ` (run #${m.run})` : ''} — Reset to start again`);
       onFrame('interlock', renderInterlock);
     }
   });
   on('estop:sent', (ok, err) => {
-    if (ok) raise(`estop:local:${Date.now()}`, 'estop', 'E-STOP sent from this console: torque to zero at once, wheel drive disabled');
+    if (ok) raiseIncident(`estop:local:${Date.now()}`, 'estop', 'E-STOP sent from this console: torque to zero at once, wheel drive disabled');
     else raise(`estop:fail:${Date.now()}`, 'estop', `E-STOP could NOT be delivered: ${err} — use the hardware E-STOP`);
   });
   on('link', (s) => {

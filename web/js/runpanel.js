@@ -159,10 +159,10 @@ function updateStart() {
   const btn = $('#start');
   let why = '';
   if (state.link !== 'up') why = 'connection to the server lost';
-  else if (state.interlock?.latched) why = `interlocked: ${state.interlock.reason ?? '?'} — Reset first`;
+  else if (state.interlock?.latched) why = `interlocked (${state.interlock.reason ?? '?'})`;
   btn.disabled = !!why;
   btn.title = why ? `Start refused: ${why}` : 'Start the run';
-  btn.textContent = why ? `Start (refused: ${why})` : 'Start';
+  btn.textContent = why ? `Start refused: ${why}` : 'Start';
 }
 
 // Another client's run (or ours): show its settings, read-only, until it ends.
