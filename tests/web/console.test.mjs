@@ -601,6 +601,30 @@ async function main() {
     eq(await page.locator('.alarm').count(), 0, 'banners after acknowledging');
   });
 
+  await test('a fault (overspeed) raises a banner with its reason, interlocks the rig with the alarm name, and Reset clears it', async () => {
+    // 100 N of normal force and 20 N·m: the wheel spins up past 130 rad/s before slip control
+    // engages at 2 m/s, and the supervisor trips on overspeed.
+    const seq = (await rest('GET', '/sequences')).json.sequences.find((x) => x.name === 'paper-dry-wet');
+    const bad = structuredClone(seq);
+    bad.name = 'overspeed'; bad.normal_force_N = 100;
+    Object.assign(bad.steps[0], { target_Nm: 20, rate_Nm_per_s: 50 });
+    const made = await rest('POST', '/runs', { strategy: 'constant', sequence: bad, pace: 'fast', params: { v_slip_ref: 3.0, detect_mps: 2.0 } });
+    eq(made.status, 201, `POST /runs: ${made.text}`);
+    const banner = page.locator('.alarm[data-kind="fault"]', { hasText: 'overspeed' });
+    await banner.waitFor({ timeout: 15000 });
+    check((await banner.textContent()).includes(`run #${made.json.id}`), `banner does not name the run: ${await banner.textContent()}`);
+    eq((await rest('GET', `/runs/${made.json.id}`)).json.status, 'faulted', 'status of the run');
+    await page.waitForSelector('#interlock:not([hidden])', { timeout: 5000 });
+    check(/overspeed/.test(await page.textContent('#interlock-text')), `interlock reason: ${await page.textContent('#interlock-text')}`);
+    check(await page.isDisabled('#start'), 'Start enabled after a fault');
+    await page.click('#reset');
+    await page.waitForSelector('#interlock', { state: 'hidden', timeout: 5000 });
+    check(await banner.isVisible(), 'the fault banner went without an acknowledgement');
+    await banner.locator('button.ack').click();
+    eq(await banner.count(), 0, 'fault banner after acknowledging');
+    while (await page.locator('.alarm button.ack').count()) await page.locator('.alarm button.ack').first().click();
+  });
+
   await test('killing the server turns the state to unknown within 1 s, and the page recovers after restart', async () => {
     await page.setViewportSize({ width: 1366, height: 768 });
     await page.selectOption('#pace', 'realtime');

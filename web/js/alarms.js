@@ -23,6 +23,9 @@ function raiseIncident(key, kind, text, level = 'red') {
     if (!recent.parts.includes(text)) recent.parts.push(text);
     recent.text = recent.parts.join(' · ');
     recent.keys = [...(recent.keys ?? []), key];
+    // the banner is named after the most serious part: an E-STOP, then a fault, then the latch
+    const rank = { estop: 3, fault: 2, interlock: 1 };
+    if ((rank[kind] ?? 0) > (rank[recent.kind] ?? 0)) recent.kind = kind;
     banners.set(key, recent);   // a later event with the same key finds it, and is not repeated
     onFrame('alarms', render);
     return;
