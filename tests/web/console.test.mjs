@@ -114,6 +114,15 @@ async function shoot(page, name) {
     console.log(`# screenshot ${file}`);
   }
 }
+// Acknowledges every alarm banner, one at a time (the list re-renders in the next frame).
+async function acknowledgeAll(page) {
+  for (;;) {
+    const n = await page.locator('.alarm button.ack').count();
+    if (!n) return;
+    await page.locator('.alarm button.ack').first().click();
+    await waitFor(async () => (await page.locator('.alarm button.ack').count()) < n, 'a banner to go once acknowledged', 3000);
+  }
+}
 // Is the element's box entirely inside the viewport?
 const inViewport = (page, sel) => page.$eval(sel, (e) => {
   const r = e.getBoundingClientRect();
@@ -597,7 +606,7 @@ async function main() {
     // the banner stays until acknowledged, Reset or not
     const n = await page.locator('.alarm').count();
     check(n >= 1, 'the E-STOP banner went away without an acknowledgement');
-    while (await page.locator('.alarm button.ack').count()) await page.locator('.alarm button.ack').first().click();
+    await acknowledgeAll(page);
     eq(await page.locator('.alarm').count(), 0, 'banners after acknowledging');
   });
 
@@ -621,8 +630,8 @@ async function main() {
     await page.waitForSelector('#interlock', { state: 'hidden', timeout: 5000 });
     check(await banner.isVisible(), 'the fault banner went without an acknowledgement');
     await banner.locator('button.ack').click();
-    eq(await banner.count(), 0, 'fault banner after acknowledging');
-    while (await page.locator('.alarm button.ack').count()) await page.locator('.alarm button.ack').first().click();
+    await waitFor(async () => (await banner.count()) === 0, 'the fault banner to go once acknowledged', 3000);
+    await acknowledgeAll(page);
   });
 
   await test('killing the server turns the state to unknown within 1 s, and the page recovers after restart', async () => {
