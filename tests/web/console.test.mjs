@@ -367,7 +367,10 @@ async function main() {
       const live = window.matbench.live;
       const nc = live.channels.length;
       const col = (v) => Array.from({ length: nc }, (_, c) => [c === 0 ? 1000 + v : v]);
-      live.onMessage(JSON.stringify({ dropped: 123, type: 'samples', run: live.runId, n: 1, bucket_samples: 10,
+      // "dropped" is what this connection lost so far; the page shows what it lost in this run
+      // (a run id it has not seen: the count starts from here), 123.
+      const sessionSoFar = live.dropped - live.droppedBase;
+      live.onMessage(JSON.stringify({ dropped: sessionSoFar + 123, type: 'samples', run: 9999, n: 1, bucket_samples: 10,
         t: [1000], columns: { min: col(0), max: col(0.01) } }));
       live.onMessage(JSON.stringify({ type: 'no_such_type', x: 1 }));   // ignored
       // DOM updates are batched per animation frame: the notice is there one frame later.
@@ -380,7 +383,7 @@ async function main() {
     await page.click('#nav-health');
     await page.waitForSelector('#view-health:not([hidden]) #health-list dt');
     const health = await page.$$eval('#health-list dt', (dts) => Object.fromEntries(dts.map((d) => [d.textContent, d.nextElementSibling.textContent])));
-    eq(health['live samples dropped for this client'], '123', 'health: this client\'s drops');
+    eq(health['live samples dropped for this client'], String(await page.evaluate(() => window.matbench.live.dropped)), 'health: this client\'s drops');
     check('recorder samples dropped (all runs)' in health, `health rows: ${Object.keys(health)}`);
     await page.click('#health-back');
   });

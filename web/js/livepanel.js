@@ -12,7 +12,7 @@ import { fitPlots } from './layout.js';
 import { selectedSequence } from './sequences.js';
 
 let plots, scatter, viewLive;
-let dirty = true, lastDraw = 0, drawCost = 0;
+let dirty = true, lastDraw = 0, drawCost = 0, dropRunBase = 0;
 const markers = [];
 
 export function logEvent({ kind, text, t, status }) {
@@ -90,12 +90,19 @@ export function startLivePanel() {
     const now = performance.now();
     if (now - metaAt >= 250) { metaAt = now; onFrame('live-meta', meta); }
   });
-  on('live:dropped', (n) => onFrame('live-dropped', () => {
+  // Samples this client lost in this run (the server's count is per connection and
+  // cumulative). A fast run is streamed decimated by design: said so, not flagged as a loss.
+  on('live:dropped', () => onFrame('live-dropped', () => {
+    const n = Math.max(0, live.dropped - dropRunBase);
+    const pace = state.runInfo.get(live.runId)?.pace ?? state.activeRun?.pace;
     const d = $('#live-dropped');
     d.hidden = !(n > 0);
-    setText(d, `dropped ${n} samples`);
+    d.classList.toggle('warn', pace !== 'fast');
+    setText(d, pace === 'fast' ? `fast pace: ${n} samples not streamed (all recorded)` : `dropped ${n} samples`);
   }));
   on('live:run', (id) => {
+    dropRunBase = live.dropped;
+    onFrame('live-dropped', () => { $('#live-dropped').hidden = true; });
     markers.length = 0;
     plots.setMarkers(markers);
     plots.resetZoom();
