@@ -12,6 +12,7 @@ add_library(matbench_db STATIC
   recorder.cc
   export.cc
   auth_store.cc
+  buckets.cc
 )
 target_compile_features(matbench_db PUBLIC cxx_std_20)
 # db/ needs only server/core/sample.h (header-only). It links matbench::core when that target
