@@ -19,6 +19,7 @@ import { startStored, openRun, storedState } from './js/stored.js';
 import { startCompare, fillCompareForm, openComparison, openRunComparison, cmp, tableCsv } from './js/compare.js';
 import { startHealth } from './js/health.js';
 import { showView } from './js/views.js';
+import { startAccess } from './js/access.js';
 
 // Replies to the operator's commands (not alarms: those stay in js/alarms.js until
 // acknowledged). A confirmation fades after 15 s; an error stays until the next message.
@@ -74,6 +75,7 @@ async function main() {
   startCompare();
   startHealth();
   live.connect();
+  startAccess();
   await Promise.all([loadStrategies(), loadSequences()]);
   startSequences();
   fillCompareForm();

@@ -21,6 +21,12 @@ export async function api(method, path, body, { timeoutMs = 0 } = {}) {
     clearTimeout(timer);
     return { status: 0, ok: false, body: { error: `server unreachable (${e.name === 'AbortError' ? 'timed out' : e.message})` } };
   }
+  // Authentication on and no (or an expired) session: the login form, except for the E-STOP,
+  // whose failure the page must report where it is.
+  if (res.status === 401 && path !== '/estop' && path !== '/login' && path !== '/whoami' &&
+      location.pathname !== '/login.html') {
+    location.href = '/login.html';
+  }
   const text = await res.text().catch(() => '');
   clearTimeout(timer);
   let parsed = null;
