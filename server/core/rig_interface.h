@@ -11,9 +11,23 @@
 
 namespace matbench::core {
 
+//! Injected faults of the simulated rig (fault campaigns, sequence action `fault`).
+enum class FaultKind : int {
+  speed_freeze,         //!< the drive's feedback frame stops updating (same values, same counter)
+  encoder_glitch,       //!< the wheel speed reading jumps by kGlitchRadS
+  torque_estimate_nan,  //!< the drive's torque estimate is NaN
+  torque_saturation,    //!< the wheel drive delivers at most kSaturationNm whatever is commanded
+  drive_fault,          //!< the wheel drive reports a fault
+  feedback_delay,       //!< reports stop arriving (they are late by the whole duration)
+};
+const char* fault_kind_name(FaultKind k);
+inline constexpr double kGlitchRadS = 60;      //!< [rad/s] encoder_glitch jump of the wheel reading
+inline constexpr double kSaturationNm = 2.0;   //!< [N*m] torque_saturation limit
+
 //! Feedback of one period. `fresh` false means the drives did not report this period.
 struct Feedback {
   bool fresh = false;              //!< a new report arrived since the last read
+  std::uint32_t frame = 0;         //!< the drive's report counter; a repeated one is not fresh
   double age_s = 0;                //!< [s] age of the newest report
   bool wheel_enabled = false;      //!< wheel drive in operation-enabled
   bool roller_enabled = false;     //!< roller drive running
@@ -54,6 +68,8 @@ class Rig {
   virtual bool set_adhesion(bool wet_curve, std::shared_ptr<const plant::AdhesionCurve> curve) = 0;
   virtual bool set_normal_force(double newtons) = 0;
   virtual bool supports_scenarios() const = 0;
+  //! Fault campaigns (simulated rig): the fault holds for duration_s [s] of rig time.
+  virtual bool inject_fault(FaultKind /*kind*/, double /*duration_s*/) { return false; }
 };
 
 }  // namespace matbench::core

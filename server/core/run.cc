@@ -26,6 +26,8 @@ const char* alarm_name(Alarm a) {
     case Alarm::drive_fault: return "drive_fault";
     case Alarm::arming_timeout: return "arming_timeout";
     case Alarm::recording_failed: return "recording_failed";
+    case Alarm::torque_tracking: return "torque_tracking";
+    case Alarm::encoder_implausible: return "encoder_implausible";
   }
   return "unknown";
 }
@@ -50,6 +52,18 @@ const ParamTable<SafetyConfig>& SafetyConfig::table() {
         "after an e-stop, abort or fault, recording goes on this long at zero torque, so the "
         "torque decay and the wheel's re-adhesion are in the record"},
        &C::tail_record_s},
+      {{"max_speed_step_rad_s", "rad/s", 30, 1, 1000,
+        "a speed reading may change by at most this in one period: the wheel cannot accelerate faster than "
+        "(rated torque + the largest adhesion torque) / J_W, about 25 rad/s per ms"},
+       &C::max_speed_step_rad_s},
+      {{"torque_tracking_Nm", "N*m", 1.0, 0.05, 30,
+        "drive torque estimate off the command by more than this (plus torque_tracking_frac of it)..."},
+       &C::torque_tracking_Nm},
+      {{"torque_tracking_frac", "1", 0.2, 0, 1, "...plus this fraction of the command..."}, &C::torque_tracking_frac},
+      {{"torque_tracking_s", "s", 0.02, 0.002, 1,
+        "...for this long: the drive does not follow its command (saturated, lost phase); 13 torque-loop time "
+        "constants"},
+       &C::torque_tracking_s},
   });
   return t;
 }
@@ -115,6 +129,10 @@ struct Run::Impl {
   double roller_rpm = 60;
   double arming_elapsed = 0, arming_settled = 0;
   double stale_time = 0;
+  double tracking_time = 0;        // how long the drive's torque has been off its command
+  double last_cmd_Nm = 0;          // the command written last period (the estimate lags it)
+  double last_wheel = kNaN, last_roller = kNaN;  // last speed readings
+  std::uint32_t last_frame = 0;
   double activation_t = kNaN;
   std::int64_t t_ns = 0;  // sequence time [ns]
   bool abort_req = false, estop_req = false;
@@ -135,9 +153,13 @@ Run::Run(const RunConfig& cfg, Rig& rig, bool validate_only) : cfg_(cfg) {
   SafetyConfig::table().validate(cfg_.safety, "safety.");
   if (!rig.supports_scenarios()) {
     for (std::size_t i = 0; i < cfg_.sequence.steps.size(); ++i)
-      if (std::holds_alternative<SetAdhesion>(cfg_.sequence.steps[i].action))
+      if (std::holds_alternative<SetAdhesion>(cfg_.sequence.steps[i].action) ||
+          std::holds_alternative<InjectFault>(cfg_.sequence.steps[i].action))
         throw ParamError("sequence.steps[" + std::to_string(i) + "].action",
-                         "set_adhesion needs the simulated rig; this rig is '" + rig.kind() + "'");
+                         std::string(std::holds_alternative<SetAdhesion>(cfg_.sequence.steps[i].action)
+                                         ? "set_adhesion"
+                                         : "fault") +
+                             " needs the simulated rig; this rig is '" + rig.kind() + "'");
   }
   try {
     impl_ = std::make_unique<Impl>(cfg_, rig, validate_only);
@@ -218,8 +240,10 @@ const Sample& Run::step(double dt, StepEvents* events) {
               m.spray = a.on;
             } else if constexpr (std::is_same_v<T, SetAdhesion>) {
               m.rig.set_adhesion(a.wet, m.step_curves[m.next_step]);
-            } else {
+            } else if constexpr (std::is_same_v<T, RollerSpeed>) {
               m.roller_rpm = a.rpm;
+            } else {
+              m.rig.inject_fault(a.kind, a.duration_s);
             }
           },
           st.action);
@@ -270,7 +294,27 @@ const Sample& Run::step(double dt, StepEvents* events) {
 
   // 4. safety supervisor
   if (!is_final(state_)) {
-    m.stale_time = fb.fresh ? 0 : m.stale_time + dt;
+    // A report whose counter did not advance is the old one again (a frozen drive frame).
+    const bool repeated = fb.frame != 0 && fb.frame == m.last_frame;
+    m.last_frame = fb.frame;
+    m.stale_time = fb.fresh && !repeated ? 0 : m.stale_time + dt;
+    // The drive follows its torque command within its loop's lag; persistently off it is a
+    // fault (saturated or failing drive). Checked against last period's command (the estimate
+    // lags) while the drive is commanded.
+    const bool driven = state_ == RunState::running || state_ == RunState::stopping;
+    const double off = std::abs(fb.wheel_torque_est_Nm - m.last_cmd_Nm);
+    m.tracking_time = driven && std::isfinite(off) &&
+                              off > cfg_.safety.torque_tracking_Nm + cfg_.safety.torque_tracking_frac * std::abs(m.last_cmd_Nm)
+                          ? m.tracking_time + dt
+                          : 0;
+    const bool jump = (std::isfinite(m.last_wheel) &&
+                       std::abs(fb.wheel_speed_rad_s - m.last_wheel) > cfg_.safety.max_speed_step_rad_s) ||
+                      (std::isfinite(m.last_roller) &&
+                       std::abs(fb.roller_speed_rad_s - m.last_roller) > cfg_.safety.max_speed_step_rad_s);
+    if (fb.fresh && !repeated) {
+      m.last_wheel = fb.wheel_speed_rad_s;
+      m.last_roller = fb.roller_speed_rad_s;
+    }
     Alarm a = Alarm::none;
     if (fb.drive_fault)
       a = Alarm::drive_fault;
@@ -285,6 +329,10 @@ const Sample& Run::step(double dt, StepEvents* events) {
       a = Alarm::overslip;
     else if (std::abs(co.torque_cmd) > cfg_.safety.max_torque_Nm + 1e-9)
       a = Alarm::overtorque;
+    else if (jump && fb.fresh && !repeated)
+      a = Alarm::encoder_implausible;
+    else if (m.tracking_time > cfg_.safety.torque_tracking_s)
+      a = Alarm::torque_tracking;
     if (a != Alarm::none) {
       state_ = RunState::faulted;
       alarm_ = a;
@@ -314,6 +362,7 @@ const Sample& Run::step(double dt, StepEvents* events) {
     c.wheel_torque_Nm = 0;
   }
   m.rig.write(c);
+  m.last_cmd_Nm = c.wheel_torque_Nm;
 
   // 6. publish
   Sample& s = last_;

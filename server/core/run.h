@@ -40,6 +40,11 @@ struct SafetyConfig {
   double stop_ramp_Nm_per_s = 20;      //!< [N*m/s] torque ramp-down on abort/stop
   double arming_timeout_s = 15;        //!< [s] roller must reach speed within this
   double tail_record_s = 0.5;          //!< [s] recorded after an e-stop/abort/fault (torque decay)
+  double max_speed_step_rad_s = 30;    //!< [rad/s] larger jumps of a speed reading in one period
+                                       //!< are physically impossible: encoder fault
+  double torque_tracking_Nm = 1.0;     //!< [N*m] drive torque off its command by more than this
+  double torque_tracking_frac = 0.2;   //!< [-] ... plus this fraction of the command
+  double torque_tracking_s = 0.02;     //!< [s] ... for this long: the drive does not follow
   static const ParamTable<SafetyConfig>& table();
 };
 
@@ -74,7 +79,7 @@ void apply_rig_overrides(plant::RigConfig& cfg, const nlohmann::json& j);
 //! Why a run left the running state abnormally.
 enum class Alarm : int { none = 0, abort_requested, estop, stale_feedback, non_finite,
                          overspeed, overslip, overtorque, drive_fault, arming_timeout,
-                         recording_failed };
+                         recording_failed, torque_tracking, encoder_implausible };
 const char* alarm_name(Alarm a);
 
 //! What happened in one step, for the runner to turn into events.

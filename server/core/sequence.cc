@@ -187,8 +187,23 @@ Sequence parse_sequence(const json& j) {
     } else if (a == "roller_speed") {
       reject_unknown(st, path, {"at_s", "action", "phase", "rpm"});
       step.action = RollerSpeed{number(st, "rpm", path, 0, 200, "rpm")};
+    } else if (a == "fault") {
+      reject_unknown(st, path, {"at_s", "action", "phase", "kind", "duration_s"});
+      const json& k = need(st, "kind", path);
+      static const FaultKind kinds[] = {FaultKind::speed_freeze, FaultKind::encoder_glitch,
+                                        FaultKind::torque_estimate_nan, FaultKind::torque_saturation,
+                                        FaultKind::drive_fault, FaultKind::feedback_delay};
+      InjectFault f;
+      bool found = false;
+      for (FaultKind fk : kinds)
+        if (k.is_string() && k.get<std::string>() == fault_kind_name(fk)) f.kind = fk, found = true;
+      if (!found)
+        fail(path + ".kind", "must be one of speed_freeze, encoder_glitch, torque_estimate_nan, torque_saturation, "
+                             "drive_fault, feedback_delay; got " + brief_json(k));
+      f.duration_s = number(st, "duration_s", path, 0.001, 60, "s");
+      step.action = f;
     } else {
-      fail(path + ".action", "unknown action '" + a + "' (known: torque_ramp, spray, set_adhesion, roller_speed)");
+      fail(path + ".action", "unknown action '" + a + "' (known: torque_ramp, spray, set_adhesion, roller_speed, fault)");
     }
     s.steps.push_back(std::move(step));
   }
@@ -224,9 +239,13 @@ json to_json(const Sequence& s) {
             o["action"] = "set_adhesion";
             o["model"] = adhesion_to_json(a.model);
             o["target"] = a.wet ? "wet" : "dry";
-          } else {
+          } else if constexpr (std::is_same_v<T, RollerSpeed>) {
             o["action"] = "roller_speed";
             o["rpm"] = a.rpm;
+          } else {
+            o["action"] = "fault";
+            o["kind"] = fault_kind_name(a.kind);
+            o["duration_s"] = a.duration_s;
           }
         },
         st.action);

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "plant/adhesion.h"
+#include "server/core/rig_interface.h"
 
 namespace matbench::core {
 
@@ -36,7 +37,12 @@ struct SetAdhesion {
 struct RollerSpeed {
   double rpm = 60;  //!< [rpm] roller (not motor) speed
 };
-using Action = std::variant<TorqueRamp, Spray, SetAdhesion, RollerSpeed>;
+//! Fault campaign stimulus (simulated rig only): the fault holds for duration_s.
+struct InjectFault {
+  FaultKind kind = FaultKind::drive_fault;
+  double duration_s = 0.1;  //!< [s]
+};
+using Action = std::variant<TorqueRamp, Spray, SetAdhesion, RollerSpeed, InjectFault>;
 
 struct Step {
   double at_s = 0;     //!< [s] sequence time of the step

@@ -19,6 +19,7 @@ class SimRig final : public Rig {
   bool set_adhesion(bool wet_curve, std::shared_ptr<const plant::AdhesionCurve> curve) override;
   bool set_normal_force(double newtons) override;
   bool supports_scenarios() const override { return true; }
+  bool inject_fault(FaultKind kind, double duration_s) override;
 
   plant::RollerRig& plant() { return rig_; }
 
@@ -27,6 +28,12 @@ class SimRig final : public Rig {
   plant::RigInputs in_;
   plant::RigSensors sensors_;
   bool fresh_ = false;
+  std::uint32_t frame_ = 0;
+  // The injected fault in force (remaining_s > 0) and what a frozen frame keeps.
+  FaultKind fault_ = FaultKind::drive_fault;
+  double fault_remaining_s_ = 0, fault_elapsed_s_ = 0;
+  Feedback frozen_{};
+  bool frozen_valid_ = false;
 };
 
 }  // namespace matbench::core

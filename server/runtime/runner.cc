@@ -138,8 +138,9 @@ nlohmann::json Runner::interlock_json() const {
 }
 
 std::string Runner::reset() {
-  // The e-stop is applied by the loop thread within a period or two; give it that long.
-  for (int i = 0; i < 100 && estop_req_.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  // The e-stop is applied by the loop thread within a period or two; give it up to 1 s (a
+  // loaded machine).
+  for (int i = 0; i < 1000 && estop_req_.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   {
     std::lock_guard lk(il_m_);
     if (!interlock_.latched) return "";
