@@ -810,6 +810,7 @@ const METRIC_COLS = [
   ['mu_peak', 'μ peak', ''], ['utilisation', 'utilisation', ''], ['search_time_s', 'search time', 's'],
   ['ripple_pp', 'ripple p-p', ''], ['ripple_std', 'ripple std', ''], ['slip_mean', 'slip mean', 'm/s'],
   ['slip_max', 'slip max', 'm/s'], ['slip_peak', 'slip at peak', 'm/s'], ['slip_error', 'slip error', 'm/s'],
+  ['tracking', 'tracking', ''], ['recovery_s', 'recovery', 's'],
 ];
 
 async function showDetails(id) {

@@ -94,15 +94,60 @@ std::vector<PhaseMetrics> MetricsRecorder::compute(double activation_t) const {
     m.mu_peak = mp.mean;
     const bool loaded = std::isfinite(tq.mean) && std::abs(tq.mean) > kMinRippleTorque;
     // Utilisation and ripple describe a wheel under traction; while coasting they are noise.
-    m.utilisation = (loaded && std::isfinite(mt.mean) && mp.mean > 0) ? mt.mean / mp.mean : kNaN;
+    m.utilisation = (loaded && std::isfinite(mt.mean) && mp.mean > 0) ? std::abs(mt.mean) / mp.mean : kNaN;
     if (loaded) {
       m.ripple_pp = (tq.max - tq.min) / std::abs(tq.mean);
       m.ripple_std = tq.std / std::abs(tq.mean);
     }
     m.slip_mean = sl.mean;
     m.slip_max = sl.max;
-    m.slip_peak = vp.mean;
-    m.slip_error = sl.mean - vp.mean;
+    m.slip_peak = std::isfinite(tq.mean) && tq.mean < 0 ? -vp.mean : vp.mean;
+    m.slip_error = sl.mean - m.slip_peak;
+
+    // Tracking: the whole phase, transients included.
+    if (loaded) {
+      double num = 0, den = 0;
+      for (std::size_t i = p0; i < p1; ++i) {
+        if (!std::isfinite(mu_true_[i]) || !std::isfinite(mu_peak_[i])) continue;
+        const double h = i + 1 < t_.size() ? t_[i + 1] - t_[i] : (i > 0 ? t_[i] - t_[i - 1] : 0.0);
+        num += std::abs(mu_true_[i]) * h;
+        den += mu_peak_[i] * h;
+      }
+      if (den > 0) m.tracking = num / den;
+    }
+
+    // Recovery after an instant change: the curve's peak jumps across the phase start (the
+    // sample at the start still carries the old curve: the step applies after the read).
+    const std::size_t before = p0 > 0 ? p0 - 1 : p0, after = std::min(p0 + 3, p1 - 1);
+    const double jump = std::abs(mu_peak_[after] - mu_peak_[before]);
+    if (std::isfinite(jump) && jump > cfg_.settle_band * std::max(mu_peak_[after], mu_peak_[before])) {
+      // Last sample whose moving mean of |mu_true| is outside the band; recovered just after it.
+      double sum = 0;
+      std::size_t head = p0, n = 0;
+      double last_out = kNaN;
+      bool out_at_end = true;
+      for (std::size_t i = p0; i < p1; ++i) {
+        if (std::isfinite(mu_true_[i])) {
+          sum += std::abs(mu_true_[i]);
+          ++n;
+        }
+        while (head < i && t_[head] <= t_[i] - cfg_.smooth_s) {
+          if (std::isfinite(mu_true_[head])) {
+            sum -= std::abs(mu_true_[head]);
+            --n;
+          }
+          ++head;
+        }
+        const bool in = n > 0 && std::isfinite(mu_peak_[i]) &&
+                        std::abs(sum / n - mu_peak_[i]) <= cfg_.settle_band * mu_peak_[i];
+        if (!in) last_out = t_[i];
+        out_at_end = !in;
+      }
+      if (!std::isfinite(last_out))
+        m.recovery_s = 0;
+      else if (!out_at_end)
+        m.recovery_s = last_out + (t_[p0 + 1 < p1 ? p0 + 1 : p0] - t_[p0]) - ph.start_s;
+    }
 
     // Peak-search time on the moving mean of mu_hat.
     const double t_from = std::isfinite(activation_t) ? std::max(ph.start_s, activation_t) : ph.start_s;

@@ -8,8 +8,16 @@
 //  - ripple_pp = (max - min) / mean of the torque estimate over the steady window,
 //    ripple_std = std / mean; ripple and utilisation are NaN (null) when the mean torque is
 //    below 0.1 N*m (coasting)
-//  - slip_mean, slip_max over the steady window; slip_peak = mean curve peak slip;
-//    slip_error = slip_mean - slip_peak
+//  - slip_mean, slip_max over the steady window; slip_peak = mean curve peak slip, on the side
+//    the wheel works (negative while braking: mean torque < 0); slip_error = slip_mean - slip_peak
+//  - utilisation = |mu_true| / mu_peak (mu_peak is the curve's peak magnitude, so braking, with
+//    mu_true < 0, reads like traction)
+//  - tracking = integral |mu_true| dt / integral mu_peak dt over the whole phase, transients
+//    included (NaN when coasting, like utilisation)
+//  - recovery_s, for a phase that starts with an instant adhesion change (mu_peak jumps by more
+//    than 2 % across the phase start; a wetting transient never does): time from the phase start
+//    until the 100-ms moving mean of |mu_true| is within settle_band of mu_peak and stays there
+//    to the end of the phase (NaN when it never does, or the phase has no instant change)
 #include <nlohmann/json.hpp>
 
 #include <string>
@@ -34,6 +42,8 @@ struct PhaseMetrics {
   double search_time_s = kNaN;
   double ripple_pp = kNaN, ripple_std = kNaN;
   double slip_mean = kNaN, slip_max = kNaN, slip_peak = kNaN, slip_error = kNaN;
+  double tracking = kNaN;    //!< [-] integral |mu_true| / integral mu_peak over the phase
+  double recovery_s = kNaN;  //!< [s] after an instant adhesion change at the phase start
 };
 
 //! Accumulates the few channels the metrics need (reserve() first: push() must not allocate
@@ -68,7 +78,8 @@ inline constexpr MetricField kMetricFields[] = {
     {"search_time_s", &PhaseMetrics::search_time_s}, {"ripple_pp", &PhaseMetrics::ripple_pp},
     {"ripple_std", &PhaseMetrics::ripple_std}, {"slip_mean", &PhaseMetrics::slip_mean},
     {"slip_max", &PhaseMetrics::slip_max},     {"slip_peak", &PhaseMetrics::slip_peak},
-    {"slip_error", &PhaseMetrics::slip_error},
+    {"slip_error", &PhaseMetrics::slip_error}, {"tracking", &PhaseMetrics::tracking},
+    {"recovery_s", &PhaseMetrics::recovery_s},
 };
 
 //! JSON object with the fields of `matbench run --json` (NaN becomes null).

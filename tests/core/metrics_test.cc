@@ -88,3 +88,69 @@ TEST(Metrics, ACoastingPhaseHasNoUtilisationOrRipple) {
   EXPECT_TRUE(std::isnan(m.ripple_pp));
   EXPECT_NEAR(m.mu_hat, -0.003, 1e-12);  // the estimate itself is still reported
 }
+
+TEST(Metrics, TrackingIsTheIntegralOfMuTrueOverTheIntegralOfThePeakTransientsIncluded) {
+  // 0..10 s, peak 0.6; mu_true 0.3 for the first 2 s, then 0.6:
+  // (0.3 * 2 + 0.6 * 8) / (0.6 * 10) = 5.4 / 6 = 0.9. Utilisation (last 5 s) is 1.
+  MetricsRecorder r({{"dry", 0, 10}});
+  r.reserve(10000);
+  for (int k = 0; k < 10000; ++k) {
+    const double t = k * 1e-3;
+    r.push(at(t, t < 2 ? 0.3 : 0.6, 10, 0.25));
+  }
+  const auto m = r.compute(0.0).at(0);
+  EXPECT_NEAR(m.tracking, 0.9, 1e-3);
+  EXPECT_NEAR(m.utilisation, 1.0, 1e-12);
+  EXPECT_TRUE(std::isnan(m.recovery_s)) << "no instant change, no recovery time";
+  EXPECT_TRUE(to_json(m)["recovery_s"].is_null());
+  EXPECT_NEAR(to_json(m)["tracking"].get<double>(), 0.9, 1e-3);
+}
+
+namespace {
+// Phase a 0..5 s on a 0.6 peak, then an instant change to a 0.3 peak for phase b 5..10 s (the
+// sample at 5 s still carries the old curve, as in a run). mu_true after the change: 0.2 until
+// `recover_at`, then `final_mu`.
+MetricsRecorder change_run(double recover_at, double final_mu, double sign = 1) {
+  MetricsRecorder r({{"a", 0, 5}, {"b", 5, 10}});
+  r.reserve(10000);
+  for (int k = 0; k < 10000; ++k) {
+    const double t = k * 1e-3;
+    Sample s = at(t, 0.6, 10 * sign, 0.25 * sign);
+    if (k > 5000) {
+      s.mu_peak = 0.3;
+      s.mu_true = t < recover_at ? 0.2 : final_mu;
+    }
+    s.mu_true *= sign;
+    s.mu_hat = s.mu_true;
+    r.push(s);
+  }
+  return r;
+}
+}  // namespace
+
+TEST(Metrics, RecoveryIsTheTimeUntilTheMovingMeanOfMuTrueStaysWithinTwoPercentOfTheNewPeak) {
+  // After 6 s mu_true = 0.3: the 100-ms mean 0.2 + 0.1 f (f = share of samples at 0.3) enters
+  // 0.3 - 2 % = 0.294 at f = 0.94, i.e. 94 ms later: recovered at 6.094 s, 1.094 s after the change.
+  const auto m = change_run(6.0, 0.3).compute(0.0);
+  EXPECT_TRUE(std::isnan(m[0].recovery_s));
+  EXPECT_NEAR(m[1].recovery_s, 1.094, 0.003);
+  EXPECT_NEAR(m[1].tracking, (0.2 * 1.0 + 0.3 * 4.0) / (0.3 * 5.0), 2e-3);
+}
+
+TEST(Metrics, RecoveryIsMissingWhenMuTrueEndsOutsideTheBand) {
+  // Ends at 0.29 = 96.7 % of the new peak: never within 2 %.
+  const auto m = change_run(6.0, 0.29).compute(0.0);
+  EXPECT_TRUE(std::isnan(m[1].recovery_s));
+  EXPECT_NEAR(m[1].utilisation, 0.29 / 0.3, 1e-9);
+}
+
+TEST(Metrics, BrakingReadsLikeTractionPeakSlipOnTheNegativeSide) {
+  // The same run mirrored (torque, slip and mu negative): utilisation, tracking and recovery
+  // are those of traction; slip_peak is -0.25 m/s, so a slip of -0.25 has no slip error.
+  const auto m = change_run(6.0, 0.3, -1).compute(0.0);
+  EXPECT_NEAR(m[1].utilisation, 1.0, 1e-9);
+  EXPECT_NEAR(m[1].recovery_s, 1.094, 0.003);
+  EXPECT_NEAR(m[0].slip_peak, -0.25, 1e-12);
+  EXPECT_NEAR(m[0].slip_error, 0.0, 1e-12);
+  EXPECT_GT(m[1].tracking, 0.85);
+}
