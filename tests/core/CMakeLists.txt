@@ -8,3 +8,7 @@ add_executable(core_tests
 )
 target_link_libraries(core_tests PRIVATE matbench::core GTest::gtest_main matbench::warnings)
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)
+
+# The seeded random battery (issue 8): the tool that prints the distribution (scripts/battery).
+add_executable(battery battery_main.cc)
+target_link_libraries(battery PRIVATE matbench::core Threads::Threads matbench::warnings)

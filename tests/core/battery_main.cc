@@ -1,0 +1,109 @@
+// `battery`: every strategy over the seeded random battery (server/core/battery.h), printing the
+// distribution per strategy and kind of phase as a Markdown table (or JSON lines with --json).
+//   battery [--count N] [--seed S] [--strategies a,b,...] [--threads K] [--worst K] [--json]
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "control/strategy.h"
+#include "server/core/battery.h"
+
+using namespace matbench;
+using namespace matbench::core;
+
+namespace {
+std::string fmt(double v, const char* f = "%.3f") {
+  if (std::isinf(v)) return "never";
+  if (!std::isfinite(v)) return "-";
+  char b[32];
+  std::snprintf(b, sizeof b, f, v);
+  return b;
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  int count = 200, threads = 0, worst = 0;
+  std::uint64_t seed = 1;
+  bool json = false;
+  std::vector<std::string> strategies;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) {
+        std::fprintf(stderr, "battery: %s needs a value\n", a.c_str());
+        std::exit(2);
+      }
+      return argv[++i];
+    };
+    if (a == "--count") count = std::stoi(next());
+    else if (a == "--seed") seed = std::stoull(next());
+    else if (a == "--threads") threads = std::stoi(next());
+    else if (a == "--worst") worst = std::stoi(next());
+    else if (a == "--json") json = true;
+    else if (a == "--strategies") {
+      std::string s = next();
+      for (std::size_t p = 0; p <= s.size();) {
+        const std::size_t q = std::min(s.find(',', p), s.size());
+        if (q > p) strategies.push_back(s.substr(p, q - p));
+        p = q + 1;
+      }
+    } else {
+      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--strategies a,b] [--threads K] [--worst K] [--json]\n");
+      return a == "--help" ? 0 : 2;
+    }
+  }
+  if (strategies.empty())
+    for (const auto& s : control::strategies()) strategies.push_back(s.id);
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto cases = make_battery(count, seed);
+  const auto results = run_battery(cases, strategies, threads);
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const auto rows = summarize(cases, results);
+  if (json) {
+    for (const auto& r : rows)
+      std::printf("{\"seed\":%llu,\"strategy\":\"%s\",\"kind\":\"%s\",\"n\":%d,\"util_min\":%.4f,\"util_p10\":%.4f,"
+                  "\"util_median\":%.4f,\"tracking_median\":%.4f,\"recovery_median\":%s,\"recovery_p90\":%s,"
+                  "\"unrecovered\":%d,\"below_target\":%d,\"faulted\":%d,\"slip_violations\":%d}\n",
+                  static_cast<unsigned long long>(seed), r.strategy.c_str(), r.kind.c_str(), r.n, r.util_min,
+                  r.util_p10, r.util_median, r.tracking_median,
+                  std::isfinite(r.recovery_median) ? fmt(r.recovery_median).c_str() : "null",
+                  std::isfinite(r.recovery_p90) ? fmt(r.recovery_p90).c_str() : "null", r.unrecovered,
+                  r.below_target, r.faulted, r.slip_violations);
+    return 0;
+  }
+  std::printf("battery: %d sequences, seed %llu, %zu runs in %.1f s wall\n\n", count,
+              static_cast<unsigned long long>(seed), results.size(), wall);
+  std::printf("| strategy | phase | n | util min | p10 | median | tracking median | recovery median | p90 | <0.97 | faulted | slip > limit | max slip/limit |\n");
+  std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+  for (const auto& r : rows) {
+    const bool change = r.kind.find("before") == std::string::npos;
+    std::printf("| %s | %s | %d | %s | %s | %s | %s | %s | %s | %d | %s | %s | %s |\n", r.strategy.c_str(),
+                r.kind.c_str(), r.n, fmt(r.util_min).c_str(), fmt(r.util_p10).c_str(), fmt(r.util_median).c_str(),
+                fmt(r.tracking_median).c_str(), change ? fmt(r.recovery_median, "%.2f").c_str() : "",
+                change ? fmt(r.recovery_p90, "%.2f").c_str() : "", r.below_target,
+                change ? "" : std::to_string(r.faulted).c_str(), change ? std::to_string(r.slip_violations).c_str() : "",
+                change ? fmt(r.slip_ratio_max, "%.2f").c_str() : "");
+  }
+  if (worst > 0) {
+    std::vector<std::pair<double, std::size_t>> w;  // (utilisation, result index) per phase
+    for (std::size_t k = 0; k < results.size(); ++k)
+      for (std::size_t p = 0; p < results[k].phases.size(); ++p)
+        w.emplace_back(std::isfinite(results[k].phases[p].utilisation) ? results[k].phases[p].utilisation : 0.0,
+                       k * 2 + p);
+    std::sort(w.begin(), w.end());
+    std::printf("\nworst phases:\n");
+    for (int i = 0; i < worst && i < static_cast<int>(w.size()); ++i) {
+      const auto& r = results[w[i].second / 2];
+      const auto& c = cases[r.case_index];
+      const auto& m = r.phases[w[i].second % 2];
+      std::printf("  %-8s case %3zu %-6s %s util %.3f mu_peak %.3f slip %.3f (peak %.3f) F_N %.0f rpm %.0f %s %s\n",
+                  r.strategy.c_str(), r.case_index, m.name.c_str(), c.sequence.name.c_str(), w[i].first, m.mu_peak,
+                  m.slip_mean, m.slip_peak, c.sequence.normal_force_N, c.sequence.roller_speed_rpm,
+                  run_state_name(r.state), alarm_name(r.alarm));
+    }
+  }
+  return 0;
+}
