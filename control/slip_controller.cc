@@ -56,7 +56,7 @@ void SlipControlConfig::validate() const {
 }
 
 SlipController::SlipController(const SlipControlConfig& cfg, std::unique_ptr<Strategy> strategy)
-    : cfg_(cfg), strategy_(std::move(strategy)), dob_((cfg.validate(), cfg.dob)) {
+    : cfg_(cfg), strategy_(std::move(strategy)), dob_((cfg.validate(), cfg.dob)), roller_f_(cfg.dob.tau_s) {
   if (!strategy_) throw std::invalid_argument("SlipController needs a strategy");
 }
 
@@ -66,6 +66,8 @@ void SlipController::reset() {
   integ_ = 0;
   active_ = false;
   last_cmd_ = 0;
+  sigma_ = 1;
+  roller_f_.reset();
 }
 
 SlipControlOutput SlipController::step(const SlipControlInput& in) {
@@ -78,27 +80,43 @@ SlipControlOutput SlipController::step(const SlipControlInput& in) {
   const auto obs = dob_.step(in.wheel_speed_rad_s, in.torque_est, in.dt);
   out.mu_hat = obs.mu_hat;
 
+  // Working direction: the sign of T*, held while it is zero. A flip means the search state
+  // belongs to the other side of the curve: reset it and re-arm slip detection.
+  const double t_ref = std::clamp(in.torque_ref, -cfg_.torque_limit_Nm, cfg_.torque_limit_Nm);
+  const int sigma = t_ref > 0 ? 1 : t_ref < 0 ? -1 : sigma_;
+  if (sigma != sigma_) {
+    sigma_ = sigma;
+    strategy_->reset();
+    active_ = false;
+  }
+  const double sg = sigma_;
+  out.direction = sigma_;
+
   // Slip detection with a latch: engage on slip; release only when the operator has taken the
   // torque away and the wheel has re-adhered.
-  const double t_ref = std::clamp(in.torque_ref, -cfg_.torque_limit_Nm, cfg_.torque_limit_Nm);
   if (!active_ && std::abs(out.v_slip) > cfg_.detect_mps) active_ = true;
   if (active_ && std::abs(t_ref) < 1e-6 && std::abs(out.v_slip) < cfg_.release_mps) active_ = false;
   out.active = active_;
 
+  // The strategy's traction frame (header): mirror about the roller speed when braking.
+  const double vf = roller_f_.step(out.v_roller, in.dt);
+  const double a_r = cfg_.dob.tau_s > 0 ? (out.v_roller - vf) / cfg_.dob.tau_s : 0.0;
+  const double a_w = obs.accel_rad_s2 * kw;
   StrategyInput si;
   si.dt = in.dt;
   si.active = active_;
-  si.v_wheel = out.v_wheel;
+  si.v_wheel = sigma_ > 0 ? out.v_wheel : 2 * out.v_roller - out.v_wheel;
   si.v_roller = out.v_roller;
-  si.v_slip = out.v_slip;
-  si.a_wheel = obs.accel_rad_s2 * kw;
-  si.torque_est = in.torque_est;
-  si.torque_ref = t_ref;
-  si.torque_cmd = last_cmd_;
-  si.mu_hat = obs.mu_hat;
+  si.v_slip = sg * out.v_slip;
+  si.a_wheel = sigma_ > 0 ? a_w : 2 * a_r - a_w;  // traction: exactly a_W
+  si.torque_est = sg * in.torque_est;
+  si.torque_ref = sg * t_ref;
+  si.torque_cmd = sg * last_cmd_;
+  si.mu_hat = sg * obs.mu_hat;
   const StrategyOutput so = strategy_->step(si);
-  out.v_slip_ref = so.v_slip_ref;
-  out.v_wheel_ref = so.v_wheel_ref;
+  out.v_slip_ref = sg * so.v_slip_ref;
+  out.v_wheel_ref = sigma_ > 0 ? so.v_wheel_ref : 2 * out.v_roller - so.v_wheel_ref;
+  if (sigma_ < 0 && out.v_wheel_ref < 0) out.v_wheel_ref = 0;
 
   // PI with the dynamic limiter: output confined to [min(0,T*), max(0,T*)]; the integrator is
   // clamped so that kp*e + I stays inside, hence it tracks T* while the PI is not selected.

@@ -9,6 +9,15 @@
 //   below release_mps. While not engaged T''_eW = T*_eW and the PI integrator tracks T*_eW so
 //   that it cannot wind up (the dynamic limiter); when engaged, T''_eW = min(T*_eW, T*'_eW).
 //
+// Braking (T* < 0, a skid: v_slip < 0) is traction mirrored about the roller speed. The block
+// works in the direction sigma = sign(T*) (held while T* = 0) and hands the strategy its signals
+// in the traction frame: v_slip' = sigma v_slip, v_W' = v_R + sigma (v_W - v_R), a_W' = a_R +
+// sigma (a_W - a_R), torques and mu^ times sigma; it maps the strategy's v*_W' back the same way.
+// So every strategy, written for traction, works for both signs without knowing it. When sigma
+// flips (a ramp through zero from traction to braking or back), the strategy is reset and slip
+// detection re-armed: its search state belongs to the other side of the curve. While braking,
+// v*_W is kept >= 0 (the wheel at best locks; a reversing wheel does not brake).
+//
 // The wheel speed reference is v*_W = v_R + v*_slip for the slip-reference strategies, or the
 // integrated acceleration command of P&O; either way the strategy returns it. The block also
 // runs the disturbance observer (eq. 17) and mu^ (eq. 15) that strategies and metrics use.
@@ -59,6 +68,7 @@ struct SlipControlOutput {
   double v_wheel_ref = 0;   //!< [m/s] v*_W
   double mu_hat = 0;        //!< [-]
   bool active = false;      //!< engaged
+  int direction = 1;        //!< sigma: +1 traction, -1 braking (sign of T*, held at T* = 0)
 };
 
 class SlipController {
@@ -77,6 +87,8 @@ class SlipController {
   double integ_ = 0;      // PI integrator [N*m]
   bool active_ = false;
   double last_cmd_ = 0;
+  int sigma_ = 1;         // working direction: +1 traction, -1 braking
+  LowPass roller_f_;      // roller speed low-pass for its acceleration a_R
 };
 
 }  // namespace matbench::control

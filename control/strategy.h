@@ -17,7 +17,10 @@
 
 namespace matbench::control {
 
-//! Signals available to a strategy each control period.
+//! Signals available to a strategy each control period, in the traction frame: while braking
+//! the slip block mirrors them about the roller speed (slip, torques, mu^ and a_wheel change
+//! sign, v_wheel = 2 v_R - v_W) and mirrors the returned v_wheel_ref back, so a strategy is
+//! written once, for traction (control/slip_controller.h).
 struct StrategyInput {
   double dt = 1e-3;          //!< [s] measured control period
   bool active = false;       //!< slip control engaged (slip detected; Min selector may pick PI)

@@ -290,18 +290,87 @@ json paper_sim() {
              {"phase", "coast"}}}}};
 }
 
+// Wheel-slide protection on the rig, after EN 15595's test conditions (braking on low and very
+// low adhesion, and sudden changes during one brake application). The curves are flat double
+// exponentials (b/a = 6, as a soaped rail): peak mu at slip v_p.
+plant::DoubleExponentialParams de_peak(double mu_p, double v_p, double ratio = 6.0) {
+  plant::DoubleExponentialParams p;
+  p.a = std::log(ratio) / ((ratio - 1.0) * v_p);
+  p.b = ratio * p.a;
+  p.c = mu_p / (std::exp(-p.a * v_p) - std::exp(-p.b * v_p));
+  return p;
+}
+plant::DoubleExponentialParams wsp_low() { return de_peak(0.08, 0.4); }       // mu peak 0.08 @ 0.4 m/s
+plant::DoubleExponentialParams wsp_very_low() { return de_peak(0.04, 0.5); }  // mu peak 0.04 @ 0.5 m/s
+
+// Traction on low adhesion, then the torque ramps through zero into braking (a 2.5 N*m brake
+// demands mu 0.167 at 450 N, twice the peak), then released.
+json wsp_low_seq() {
+  return {{"name", "wsp-low"},
+          {"description", "WSP (EN 15595): drive, then brake through zero on low adhesion (mu peak 0.08)"},
+          {"duration_s", 19.0},
+          {"normal_force_N", 450.0},
+          {"roller_speed_rpm", 60.0},
+          {"adhesion", {{"dry", de(wsp_low())}, {"wet", de(wsp_very_low())}}},
+          {"steps",
+           {{{"at_s", 1.0}, {"action", "torque_ramp"}, {"target_Nm", 2.5}, {"rate_Nm_per_s", 10.0},
+             {"phase", "drive"}},
+            {{"at_s", 5.0}, {"action", "torque_ramp"}, {"target_Nm", -2.5}, {"rate_Nm_per_s", 5.0},
+             {"phase", "brake"}},
+            {{"at_s", 17.0}, {"action", "torque_ramp"}, {"target_Nm", 0.0}, {"rate_Nm_per_s", 10.0},
+             {"phase", "release"}}}}};
+}
+
+// Braking on very low adhesion: 1.5 N*m demands mu 0.1, 2.5x the peak.
+json wsp_very_low_seq() {
+  return {{"name", "wsp-very-low"},
+          {"description", "WSP (EN 15595): braking on very low adhesion (mu peak 0.04)"},
+          {"duration_s", 15.0},
+          {"normal_force_N", 450.0},
+          {"roller_speed_rpm", 60.0},
+          {"adhesion", {{"dry", de(wsp_very_low())}, {"wet", de(wsp_low())}}},
+          {"steps",
+           {{{"at_s", 1.0}, {"action", "torque_ramp"}, {"target_Nm", -1.5}, {"rate_Nm_per_s", 5.0},
+             {"phase", "brake"}},
+            {{"at_s", 13.0}, {"action", "torque_ramp"}, {"target_Nm", 0.0}, {"rate_Nm_per_s", 10.0},
+             {"phase", "release"}}}}};
+}
+
+// One brake application (10 N*m demands mu 0.667, above the dry peak) across sudden changes:
+// low -> very low -> dry -> low.
+json wsp_change_seq() {
+  return {{"name", "wsp-change"},
+          {"description", "WSP (EN 15595): sudden changes low -> very low -> dry -> low during one brake application"},
+          {"duration_s", 23.0},
+          {"normal_force_N", 450.0},
+          {"roller_speed_rpm", 60.0},
+          {"adhesion", {{"dry", de(wsp_low())}, {"wet", de(wsp_very_low())}}},
+          {"steps",
+           {{{"at_s", 1.0}, {"action", "torque_ramp"}, {"target_Nm", -10.0}, {"rate_Nm_per_s", 20.0},
+             {"phase", "low"}},
+            {{"at_s", 6.0}, {"action", "set_adhesion"}, {"model", de(wsp_very_low())}, {"phase", "very_low"}},
+            {{"at_s", 11.0}, {"action", "set_adhesion"}, {"model", de(plant::profiles::dry())}, {"phase", "dry"}},
+            {{"at_s", 16.0}, {"action", "set_adhesion"}, {"model", de(wsp_low())}, {"phase", "low_again"}},
+            {{"at_s", 21.0}, {"action", "torque_ramp"}, {"target_Nm", 0.0}, {"rate_Nm_per_s", 20.0},
+             {"phase", "release"}}}}};
+}
+
 }  // namespace
 
 const std::vector<std::string>& builtin_sequence_names() {
-  static const std::vector<std::string> n = {"paper-dry-wet", "paper-sim"};
+  static const std::vector<std::string> n = {"paper-dry-wet", "paper-sim", "wsp-low", "wsp-very-low",
+                                              "wsp-change"};
   return n;
 }
 
 Sequence builtin_sequence(std::string_view name) {
   if (name == "paper-dry-wet") return parse_sequence(paper_dry_wet());
   if (name == "paper-sim") return parse_sequence(paper_sim());
+  if (name == "wsp-low") return parse_sequence(wsp_low_seq());
+  if (name == "wsp-very-low") return parse_sequence(wsp_very_low_seq());
+  if (name == "wsp-change") return parse_sequence(wsp_change_seq());
   throw ParamError("sequence", "sequence: unknown built-in '" + std::string(name) +
-                                   "' (known: paper-dry-wet, paper-sim, or a JSON file)");
+                                   "' (known: paper-dry-wet, paper-sim, wsp-low, wsp-very-low, wsp-change, or a JSON file)");
 }
 
 Sequence load_sequence(std::string_view name_or_path) {
@@ -310,7 +379,7 @@ Sequence load_sequence(std::string_view name_or_path) {
   std::ifstream f{std::string(name_or_path)};
   if (!f) {
     throw ParamError("sequence", "sequence: '" + std::string(name_or_path) +
-                                     "' is neither a built-in (paper-dry-wet, paper-sim) nor a readable file");
+                                     "' is neither a built-in (paper-dry-wet, paper-sim, wsp-low, wsp-very-low, wsp-change) nor a readable file");
   }
   json j;
   try {

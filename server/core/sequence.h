@@ -69,7 +69,8 @@ nlohmann::json to_json(const Sequence& s);
 nlohmann::json adhesion_to_json(const plant::AdhesionSpec& spec);
 plant::AdhesionSpec parse_adhesion(const nlohmann::json& j, const std::string& path);
 
-//! Built-in sequences: "paper-dry-wet" (domain.md section 3) and "paper-sim".
+//! Built-in sequences: "paper-dry-wet" (domain.md section 3), "paper-sim", and the braking
+//! (wheel-slide protection) ones "wsp-low", "wsp-very-low", "wsp-change".
 const std::vector<std::string>& builtin_sequence_names();
 //! Throws ParamError(field "sequence") for an unknown name.
 Sequence builtin_sequence(std::string_view name);
