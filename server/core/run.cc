@@ -25,6 +25,7 @@ const char* alarm_name(Alarm a) {
     case Alarm::overtorque: return "overtorque";
     case Alarm::drive_fault: return "drive_fault";
     case Alarm::arming_timeout: return "arming_timeout";
+    case Alarm::slip_watchdog: return "slip_watchdog";
   }
   return "unknown";
 }
@@ -45,6 +46,14 @@ const ParamTable<SafetyConfig>& SafetyConfig::table() {
        &C::stop_ramp_Nm_per_s},
       {{"arming_timeout_s", "s", 15, 0.1, 600, "the roller must reach its speed within this"},
        &C::arming_timeout_s},
+      {{"slip_watchdog_mps", "m/s", 1.5, 0.05, 10,
+        "slip watchdog (WSP safety timer) limit: 1.5x the constant-slip set point, 2x the highest "
+        "peak slip the rig shows (0.8 m/s), so tracking never stays above it"},
+       &C::slip_watchdog_mps},
+      {{"slip_watchdog_s", "s", 2.0, 0.01, 600,
+        "slip watchdog time: |slip| above the limit for longer than this cuts the torque (run "
+        "faulted, slip_watchdog); 2 s is twice the longest recovery a MAT strategy may take"},
+       &C::slip_watchdog_s},
   });
   return t;
 }
@@ -110,6 +119,7 @@ struct Run::Impl {
   double roller_rpm = 60;
   double arming_elapsed = 0, arming_settled = 0;
   double stale_time = 0;
+  double slip_over_s = 0;  // [s] time |slip| has been above the slip watchdog limit
   double activation_t = kNaN;
   std::int64_t t_ns = 0;  // sequence time [ns]
   bool abort_req = false, estop_req = false;
@@ -267,6 +277,11 @@ const Sample& Run::step(double dt, StepEvents* events) {
       a = Alarm::overslip;
     else if (std::abs(co.torque_cmd) > cfg_.safety.max_torque_Nm + 1e-9)
       a = Alarm::overtorque;
+    // Slip watchdog (WSP safety timer): a slip held above the limit is not a transient.
+    m.slip_over_s = state_ != RunState::arming && std::abs(co.v_slip) > cfg_.safety.slip_watchdog_mps
+                        ? m.slip_over_s + dt
+                        : 0.0;
+    if (a == Alarm::none && m.slip_over_s > cfg_.safety.slip_watchdog_s) a = Alarm::slip_watchdog;
     if (a != Alarm::none) {
       state_ = RunState::faulted;
       alarm_ = a;

@@ -39,6 +39,8 @@ struct SafetyConfig {
   double max_feedback_age_s = 0.005;   //!< [s] older feedback is stale -> fault
   double stop_ramp_Nm_per_s = 20;      //!< [N*m/s] torque ramp-down on abort/stop
   double arming_timeout_s = 15;        //!< [s] roller must reach speed within this
+  double slip_watchdog_mps = 1.5;      //!< [m/s] WSP safety timer: |slip| above this ...
+  double slip_watchdog_s = 2.0;        //!< [s] ... for longer than this cuts the torque: fault
   static const ParamTable<SafetyConfig>& table();
 };
 
@@ -72,7 +74,8 @@ void apply_rig_overrides(plant::RigConfig& cfg, const nlohmann::json& j);
 
 //! Why a run left the running state abnormally.
 enum class Alarm : int { none = 0, abort_requested, estop, stale_feedback, non_finite,
-                         overspeed, overslip, overtorque, drive_fault, arming_timeout };
+                         overspeed, overslip, overtorque, drive_fault, arming_timeout,
+                         slip_watchdog };
 const char* alarm_name(Alarm a);
 
 //! What happened in one step, for the runner to turn into events.
