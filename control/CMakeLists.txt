@@ -12,6 +12,7 @@ add_library(matbench_control STATIC
   strategies/sg.cc
   strategies/flc.cc
   strategies/pso.cc
+  strategies/es.cc
 )
 target_link_libraries(matbench_control PUBLIC matbench::params Eigen3::Eigen PRIVATE matbench::warnings)
 add_library(matbench::control ALIAS matbench_control)

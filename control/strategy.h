@@ -53,7 +53,7 @@ struct StrategyOutput {
 
 //! Identity and schema of a strategy, as REST `GET /strategies` lists it.
 struct StrategyInfo {
-  std::string id;                //!< "constant", "po", "sg", "flc", "pso"
+  std::string id;                //!< "constant", "po", "sg", "flc", "pso", "es"
   std::string title;             //!< human name
   std::vector<ParamSpec> params; //!< the strategy's own parameters
 };

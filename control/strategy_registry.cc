@@ -2,6 +2,7 @@
 #include <stdexcept>
 
 #include "control/strategies/constant.h"
+#include "control/strategies/es.h"
 #include "control/strategies/flc.h"
 #include "control/strategies/po.h"
 #include "control/strategies/pso.h"
@@ -53,6 +54,8 @@ const std::vector<Entry>& entries() {
        [](const ParamValues& v, std::uint64_t seed, const StrategyExtras&) -> std::unique_ptr<Strategy> {
          return std::make_unique<ParticleSwarm>(config_of<ParticleSwarm>(v, "pso"), seed);
        }},
+      {{"es", "MAT: Extremum Seeking", ExtremumSeeking::Config::table().specs()},
+       [](const ParamValues& v, std::uint64_t, const StrategyExtras&) { return build<ExtremumSeeking>(v, "es"); }},
   };
   return e;
 }

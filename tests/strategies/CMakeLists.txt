@@ -4,6 +4,7 @@ add_executable(strategies_tests
   pso_test.cc
   sg_test.cc
   po_test.cc
+  es_test.cc
   config_test.cc
   random_inputs_test.cc
 )

@@ -16,11 +16,11 @@ namespace {
 TEST(Registry, ListsTheStrategiesInThePapersOrder) {
   std::vector<std::string> ids;
   for (const auto& s : strategies()) ids.push_back(s.id);
-  EXPECT_EQ(ids, (std::vector<std::string>{"constant", "po", "sg", "flc", "pso"}));
+  EXPECT_EQ(ids, (std::vector<std::string>{"constant", "po", "sg", "flc", "pso", "es"}));
 }
 
 TEST(Registry, BuildsEveryMatStrategyWithItsDefaults) {
-  for (const char* id : {"po", "sg", "flc", "pso"}) {
+  for (const char* id : {"po", "sg", "flc", "pso", "es"}) {
     auto s = make_strategy(id, {}, 1);
     ASSERT_TRUE(s) << id;
     EXPECT_EQ(s->id(), id);
@@ -41,7 +41,7 @@ TEST(Registry, EveryParameterHasAUnitADescriptionAndADefaultInsideItsLimits) {
 // For every parameter of every MAT strategy: a value above max and one below min are rejected
 // by make_strategy with a ParamError naming the field, the value and the limit.
 TEST(Registry, EveryMatParameterRejectsValuesOutsideItsLimitsNamingFieldValueAndLimit) {
-  for (const char* id : {"po", "sg", "flc", "pso"}) {
+  for (const char* id : {"po", "sg", "flc", "pso", "es"}) {
     const auto* info = find_strategy(id);
     ASSERT_NE(info, nullptr);
     for (const auto& p : info->params) {

@@ -1,0 +1,70 @@
+#pragma once
+// Extremum-seeking maximum adhesion tracking (issue 8's sixth strategy; none of the paper's).
+// A small sinusoidal slip dither, demodulation of mu^ to estimate the slope dmu/dv_slip, and an
+// integrator that drives the slope to zero, i.e. the slip command to the curve's peak:
+//
+//   v*_slip(t) = v^(t) + A(t) sin(w t),              A = clamp(a_rel v^, a_min, a_max)
+//   mu_h       = HP(mu^)            high-pass, corner tau_hp_s: removes the level of mu^
+//   g          = LP(mu_h sin(w t - phi))             ~ (A/2) dmu/dv cos(phase error)
+//   s          = 2 g / (A max(LP(mu^), mu_floor))    relative slope [1/(m/s)]
+//   dv^/dt     = clamp(k v^^2 s, +-rate_max)          v^ in [v_min, v_max]
+//
+// Why relative: the same curve shape at mu 0.05 and 0.7, or with its peak at 0.05 and 0.8 m/s,
+// gives the same dynamics. The slope divided by mu (s) removes the adhesion level and v^^2 s
+// removes the slip scale (near a peak v_p, dmu/dv / mu ~ -(v - v_p) / v_p^2), so the defaults are
+// derived from what the strategy measures rather than tuned on one curve. The dither amplitude is
+// relative to the slip for the same reason (and bounded below by what the encoder resolves).
+// phi compensates the lag of the slip loop and the observer at the dither frequency.
+//
+// Change detection: none is needed as a separate mechanism. The slope is estimated continuously
+// from the dither response, so a change of the curve up or down shows as a non-zero slope within
+// one LP time constant and the integrator walks to the new peak from where it is (schema:
+// "continuous gradient re-estimation"). Engagement starts v^ at v_start; no outside reset.
+#include "control/filters.h"
+#include "control/params.h"
+#include "control/strategy.h"
+
+namespace matbench::control {
+
+class ExtremumSeeking final : public Strategy {
+ public:
+  struct Config {
+    double freq_hz = 4.0;      //!< [Hz] dither frequency
+    double a_rel = 0.1;        //!< [-] dither amplitude relative to v^
+    double a_min = 0.012;      //!< [m/s] smallest dither amplitude
+    double a_max = 0.08;       //!< [m/s] largest dither amplitude
+    double phase_rad = 0.0;    //!< [rad] demodulation phase phi (loop + observer lag)
+    double tau_hp_s = 0.15;    //!< [s] high-pass time constant on mu^
+    double tau_lp_s = 0.25;    //!< [s] low-pass time constant on the demodulated product
+    double gain = 4.0;         //!< [1/s] integrator gain k on v^^2 s
+    double rate_max = 1.5;     //!< [m/s^2] bound on |dv^/dt|
+    double mu_floor = 0.02;    //!< [-] smallest mu level the slope is divided by
+    double v_min = 0.03;       //!< [m/s] lowest slip command centre
+    double v_max = 1.5;        //!< [m/s] highest slip command centre
+    double v_start = 0.15;     //!< [m/s] centre at engagement
+    static const ParamTable<Config>& table();
+  };
+
+  struct Status {
+    double v_centre = 0;   //!< [m/s] v^
+    double amplitude = 0;  //!< [m/s] A
+    double gradient = 0;   //!< [-] g, the demodulated, low-passed product
+    double slope = 0;      //!< [1/(m/s)] s, the relative slope estimate
+    double phase = 0;      //!< [rad] w t modulo 2 pi
+  };
+
+  explicit ExtremumSeeking(const Config& cfg);
+  StrategyOutput step(const StrategyInput& in) override;
+  void reset() override;
+  std::string_view id() const override { return "es"; }
+  const Status& status() const { return st_; }
+
+ private:
+  Config cfg_;
+  Status st_;
+  LowPass hp_base_;  // high-pass as x - LP(x)
+  LowPass grad_f_, level_f_;
+  bool engaged_ = false;
+};
+
+}  // namespace matbench::control
