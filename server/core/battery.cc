@@ -129,7 +129,7 @@ std::vector<BatteryCase> make_battery(int count, std::uint64_t seed) {
 
 std::vector<BatteryResult> run_battery(const std::vector<BatteryCase>& cases,
                                        const std::vector<std::string>& strategies, int threads,
-                                       std::uint64_t run_seed) {
+                                       std::uint64_t run_seed, const control::ParamValues& params) {
   std::vector<BatteryResult> results;
   for (const auto& s : strategies)
     for (std::size_t i = 0; i < cases.size(); ++i) {
@@ -152,6 +152,10 @@ std::vector<BatteryResult> run_battery(const std::vector<BatteryCase>& cases,
         cfg.strategy = r.strategy;
         cfg.sequence = c.sequence;
         cfg.seed = run_seed + r.case_index;
+        if (const auto* info = control::find_strategy(r.strategy))
+          for (const auto& [name, v] : params)
+            for (const auto& spec : info->params)
+              if (spec.name == name) cfg.params.emplace_back(name, v);
         double v_peak_after = 0, slip_max = 0;
         const double from = c.t_change + 1.0, to = c.sequence.duration_s;
         const RunResult rr = run_simulated(cfg, [&](const Sample& s) {

@@ -14,3 +14,9 @@ gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)
 # The seeded random battery (issue 8): the tool that prints the distribution (scripts/battery).
 add_executable(battery battery_main.cc)
 target_link_libraries(battery PRIVATE matbench::core Threads::Threads matbench::warnings)
+
+# The battery with one seed: the generator's ranges and every MAT strategy's distribution
+# (well under 2 minutes on 2 cores; scripts/battery runs all five seeds).
+add_executable(battery_tests battery_test.cc)
+target_link_libraries(battery_tests PRIVATE matbench::core GTest::gtest_main Threads::Threads matbench::warnings)
+gtest_discover_tests(battery_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

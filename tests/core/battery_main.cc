@@ -1,6 +1,6 @@
 // `battery`: every strategy over the seeded random battery (server/core/battery.h), printing the
 // distribution per strategy and kind of phase as a Markdown table (or JSON lines with --json).
-//   battery [--count N] [--seed S] [--strategies a,b,...] [--threads K] [--worst K] [--json]
+//   battery [--count N] [--seed S] [--seeds K (S..S+K-1, one distribution)] [--strategies a,b,...] [--threads K] [--worst K] [--json]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -25,10 +25,11 @@ std::string fmt(double v, const char* f = "%.3f") {
 }  // namespace
 
 int main(int argc, char** argv) {
-  int count = 200, threads = 0, worst = 0;
+  int count = 200, threads = 0, worst = 0, seeds = 1;
   std::uint64_t seed = 1;
   bool json = false;
   std::vector<std::string> strategies;
+  control::ParamValues params;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -41,8 +42,18 @@ int main(int argc, char** argv) {
     if (a == "--count") count = std::stoi(next());
     else if (a == "--seed") seed = std::stoull(next());
     else if (a == "--threads") threads = std::stoi(next());
+    else if (a == "--seeds") seeds = std::stoi(next());
     else if (a == "--worst") worst = std::stoi(next());
     else if (a == "--json") json = true;
+    else if (a == "--set") {
+      const std::string kv = next();
+      const auto eq = kv.find('=');
+      if (eq == std::string::npos) {
+        std::fprintf(stderr, "battery: --set needs name=value\n");
+        return 2;
+      }
+      params.emplace_back(kv.substr(0, eq), std::stod(kv.substr(eq + 1)));
+    }
     else if (a == "--strategies") {
       std::string s = next();
       for (std::size_t p = 0; p <= s.size();) {
@@ -51,15 +62,17 @@ int main(int argc, char** argv) {
         p = q + 1;
       }
     } else {
-      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--strategies a,b] [--threads K] [--worst K] [--json]\n");
+      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--json]\n");
       return a == "--help" ? 0 : 2;
     }
   }
   if (strategies.empty())
     for (const auto& s : control::strategies()) strategies.push_back(s.id);
   const auto t0 = std::chrono::steady_clock::now();
-  const auto cases = make_battery(count, seed);
-  const auto results = run_battery(cases, strategies, threads);
+  std::vector<BatteryCase> cases;
+  for (int k = 0; k < seeds; ++k)
+    for (auto& c : make_battery(count, seed + static_cast<std::uint64_t>(k))) cases.push_back(std::move(c));
+  const auto results = run_battery(cases, strategies, threads, 1, params);
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const auto rows = summarize(cases, results);
   if (json) {
@@ -74,7 +87,7 @@ int main(int argc, char** argv) {
                   r.below_target, r.faulted, r.slip_violations);
     return 0;
   }
-  std::printf("battery: %d sequences, seed %llu, %zu runs in %.1f s wall\n\n", count,
+  std::printf("battery: %d sequences x %d seed(s) from %llu, %zu runs in %.1f s wall\n\n", count, seeds,
               static_cast<unsigned long long>(seed), results.size(), wall);
   std::printf("| strategy | phase | n | util min | p10 | median | tracking median | recovery median | p90 | <0.97 | faulted | slip > limit | max slip/limit |\n");
   std::printf("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
