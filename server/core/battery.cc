@@ -17,13 +17,23 @@ using Rng = std::mt19937_64;
 double uniform(Rng& g, double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(g); }
 double log_uniform(Rng& g, double lo, double hi) { return std::exp(uniform(g, std::log(lo), std::log(hi))); }
 
-// Double exponential with its peak mu_p at v_p and a sharpness b/a = r:
-// v_p = ln r / (a (r - 1)), c from mu(v_p) = mu_p.
+// Double exponential with its peak mu_p at v_p. The falling side keeps q = mu(v_p + 1 m/s) / mu_p
+// in [0.35, 0.9] (a ~ -ln q s/m; the dry curve keeps 0.83, wet 0.6): a curve whose adhesion
+// vanishes at large slip (q ~ 0) is no rail, and on it nothing but the bearing friction acts on
+// a skidding wheel, which then locks at zero torque (the first battery had such curves). Then
+// b/a = r solves v_p = ln r / (a (r - 1)) (bisection; ln r / (r - 1) falls from 1 to 0), and c
+// gives mu(v_p) = mu_p.
 plant::DoubleExponentialParams double_exponential(Rng& g, double mu_p, double v_p) {
-  const double r = log_uniform(g, 4.0, 80.0);
+  const double q = uniform(g, 0.35, 0.9);
   plant::DoubleExponentialParams p;
-  p.a = std::log(r) / ((r - 1.0) * v_p);
-  p.b = r * p.a;
+  p.a = -std::log(q);
+  const double target = p.a * v_p;  // < 1.05 * 0.8 < 1
+  double lo = 1.0 + 1e-9, hi = 1e5;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = std::sqrt(lo * hi);
+    (std::log(mid) / (mid - 1.0) > target ? lo : hi) = mid;
+  }
+  p.b = lo * p.a;
   p.c = mu_p / (std::exp(-p.a * v_p) - std::exp(-p.b * v_p));
   return p;
 }

@@ -2,7 +2,8 @@
 // The seeded random battery of issue 8: sequences over the range of curves the rig may show, to
 // check that every MAT strategy tracks the peak on curves nobody tuned it on.
 //
-// Each case: one curve (double exponential, Polach or PCHIP table, chosen at random) with peak
+// Each case: one curve (double exponential, Polach or PCHIP table, chosen at random; each keeps
+// at least ~1/3 of its peak 1 m/s past it, as a rail does) with peak
 // mu 0.05..0.7 at a peak slip of 0.05..0.8 m/s (braking: at most 0.4 v_R, the wheel cannot slip
 // more than it rolls), F_N 300..900 N, roller 30..120 rpm; a torque ramp at 20 N*m/s to 1.5x the
 // larger peak torque of the two curves (traction, or the same negative: braking) from 0.5 s

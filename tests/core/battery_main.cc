@@ -28,6 +28,7 @@ int main(int argc, char** argv) {
   int count = 200, threads = 0, worst = 0, seeds = 1;
   std::uint64_t seed = 1;
   bool json = false;
+  int dump = -1;  // print case N's sequence as JSON and exit
   std::vector<std::string> strategies;
   control::ParamValues params;
   for (int i = 1; i < argc; ++i) {
@@ -45,6 +46,7 @@ int main(int argc, char** argv) {
     else if (a == "--seeds") seeds = std::stoi(next());
     else if (a == "--worst") worst = std::stoi(next());
     else if (a == "--json") json = true;
+    else if (a == "--dump") dump = std::stoi(next());
     else if (a == "--set") {
       const std::string kv = next();
       const auto eq = kv.find('=');
@@ -62,7 +64,7 @@ int main(int argc, char** argv) {
         p = q + 1;
       }
     } else {
-      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--json]\n");
+      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--dump CASE] [--json]\n");
       return a == "--help" ? 0 : 2;
     }
   }
@@ -72,6 +74,10 @@ int main(int argc, char** argv) {
   std::vector<BatteryCase> cases;
   for (int k = 0; k < seeds; ++k)
     for (auto& c : make_battery(count, seed + static_cast<std::uint64_t>(k))) cases.push_back(std::move(c));
+  if (dump >= 0) {
+    std::printf("%s\n", to_json(cases.at(static_cast<std::size_t>(dump)).sequence).dump(1).c_str());
+    return 0;
+  }
   const auto results = run_battery(cases, strategies, threads, 1, params);
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const auto rows = summarize(cases, results);

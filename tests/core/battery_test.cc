@@ -66,3 +66,14 @@ TEST(Battery, QuantilesInterpolateAndCountNeverAsLast) {
   EXPECT_TRUE(std::isinf(quantile({1, INFINITY, INFINITY}, 0.9)));
   EXPECT_TRUE(std::isnan(quantile({}, 0.5)));
 }
+
+TEST(Battery, EveryCurveKeepsAShareOfItsPeakAtLargeSlipAsARailDoes) {
+  // mu(v_p + 1 m/s) >= 0.3 mu_p: the double exponentials are drawn with 0.35..0.9 there
+  // (a little less, 0.3, once the rising exponential's tail is counted); tables keep >= 0.58,
+  // Polach's limit ratio A >= 0.2.
+  for (const auto& c : make_battery(200, 2)) {
+    const plant::AdhesionCurve a(c.sequence.dry);
+    const plant::Peak p = a.peak();
+    EXPECT_GE(a.mu(p.v_slip + 1.0), 0.3 * p.mu) << to_json(c.sequence).dump();
+  }
+}
