@@ -44,6 +44,10 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
         "lead of v*_W over v_W before engagement: ki*0.15 = 6 N*m/s > the 5 N*m/s torque ramp, so "
         "the PI integrator keeps up with T* and engages without a torque dip"},
        &C::lead_idle},
+      {{"stall_slip_mps", "m/s", 0.03, 0.0, 1.0,
+        "change detection (stall): a_0 that has brought the slip below this reverses to a_1, since "
+        "no peak lies there; 3x the encoder resolution, below every peak the rig shows (0.05 m/s)"},
+       &C::stall_slip_mps},
   });
   return t;
 }
@@ -108,13 +112,21 @@ StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   st_.counter_s += dt;
   st_.torque_max = std::max(st_.torque_max, st_.torque_now);
   const double d_te = st_.torque_max - st_.torque_now;
-  if (st_.counter_s >= cfg_.period_s && d_te > cfg_.threshold_Nm) {
+  const bool stalled = finite_or(in.v_slip, 1.0) < cfg_.stall_slip_mps;
+  if (st_.counter_s >= cfg_.period_s && d_te > cfg_.threshold_Nm && !(stalled && st_.accelerating)) {
+    // (A stalled wheel's torque is noise around zero: it says nothing about the peak.)
     st_.accelerating = !st_.accelerating;
+    restart_period();
+  } else if (!st_.accelerating && st_.counter_s >= cfg_.period_s && stalled) {
+    st_.accelerating = true;  // stall: no peak at less slip than this
     restart_period();
   }
 
   // Signal adaptation: integrate a_0 or a_1, then the safety bound around the wheel speed.
-  const double a_cmd = a_w + (st_.accelerating ? cfg_.delta_a : -cfg_.delta_a);
+  double a_cmd = a_w + (st_.accelerating ? cfg_.delta_a : -cfg_.delta_a);
+  // Stalled (no slip): climb at da whatever a_W reads, or a negative a_W estimate (e.g. a
+  // braking transient) would hold the wheel at zero slip and zero torque.
+  if (st_.accelerating && stalled) a_cmd = std::max(a_cmd, cfg_.delta_a);
   v_ref_ += a_cmd * dt;
   v_ref_ = std::clamp(v_ref_, v_w - cfg_.lag_max, v_w + cfg_.lead_max);
   if (!std::isfinite(v_ref_)) v_ref_ = v_w;

@@ -32,6 +32,12 @@
 // PI error, so the integrator cannot wind up while the wheel cannot follow (torque-limited by
 // T*), and the lower bound is wider so that a wheel accelerating past the peak can be pulled
 // back hard (kp*lag_max at once, ki*lag_max per second).
+// Change detection ("stall"): under a_0 the slip can reach ~0 while the torque neither rises nor
+// falls (the PI output at its limit 0: no slip, no adhesion torque, nothing to compare), which
+// the torque test never reverses; this happened after a change to a curve whose peak is at less
+// slip, and in braking. Slip below stall_slip_mps under a_0 means there is no peak on that side:
+// S_m flips to a_1 and the search climbs again from where it is, at no less than da while the
+// slip stays below that (a negative a_W estimate would otherwise hold it there).
 // Inactive (slip control not engaged): v*_W = v_W + lead_idle so the PI rests at its dynamic
 // limit T*, and the search restarts from S_m = 1 at engagement.
 // v_slip_ref = v*_W - v_R is reported for plotting only.
@@ -53,6 +59,7 @@ class PerturbObserve final : public Strategy {
     double lead_max = 0.2;        //!< [m/s] bound on v*_W - v_W (how far the reference leads)
     double lag_max = 1.0;         //!< [m/s] bound on v_W - v*_W (how far it may lag)
     double lead_idle = 0.15;      //!< [m/s] v*_W - v_W while slip control is not engaged
+    double stall_slip_mps = 0.03; //!< [m/s] a_0 that has brought the slip below this reverses
     static const ParamTable<Config>& table();
   };
 

@@ -59,6 +59,13 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
       {{"reset_torque_Nm", "N*m", 0.5, 0.0, 30.0,
         "torque change that re-initialises: mu 0.033 at 450 N, 10x the held torque's noise"},
        &C::reset_torque_Nm},
+      {{"reset_torque_rel", "-", 0.05, 0.0, 1.0,
+        "change detection: a held torque that moves by this share re-initialises (if below "
+        "reset_torque_Nm); 5 % is the 0.5 N*m of the paper's 9-10 N*m and scales to mu 0.05"},
+       &C::reset_torque_rel},
+      {{"reset_torque_min_Nm", "N*m", 0.03, 0.0, 30.0,
+        "floor of the relative torque threshold: 20x the 100-ms filtered estimate's noise"},
+       &C::reset_torque_min_Nm},
       {{"reset_slip_mps", "m/s", 0.1, 0.0, 3.0,
         "slip change that re-initialises: the slip loop holds +-0.02 m/s, so 0.1 means it lost control"},
        &C::reset_slip_mps},
@@ -67,6 +74,11 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
        &C::v_start},
   });
   return t;
+}
+
+double ParticleSwarm::reset_threshold() const {
+  const double held = ref_set_ ? std::abs(ref_t_) : std::abs(st_.g_torque);
+  return std::min(cfg_.reset_torque_Nm, std::max(cfg_.reset_torque_rel * held, cfg_.reset_torque_min_Nm));
 }
 
 ParticleSwarm::ParticleSwarm(const Config& cfg, std::uint64_t seed)
@@ -231,12 +243,12 @@ StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
       ref_t_ = tf;
       ref_v_ = vf;
       ref_set_ = true;
-      if (std::abs(ref_t_ - st_.g_torque) > cfg_.reset_torque_Nm) {  // changed while searching
+      if (std::abs(ref_t_ - st_.g_torque) > reset_threshold()) {  // changed while searching
         start_search();
         return {st_.g_best, v_r + st_.g_best};
       }
     }
-    if (ref_set_ && (std::abs(tf - ref_t_) > cfg_.reset_torque_Nm ||
+    if (ref_set_ && (std::abs(tf - ref_t_) > reset_threshold() ||
                      std::abs(vf - ref_v_) > cfg_.reset_slip_mps)) {
       start_search();
     }

@@ -31,7 +31,10 @@
 // holding, T^_f and v_slip,f (low-passed, tau_monitor_s) are compared with their values one
 // window after convergence; |dT| > reset_torque_Nm OR |dv| > reset_slip_mps re-initialises
 // the swarm (OR, because the slip loop holds the slip, so a change of adhesion shows mostly in
-// the torque). The same test is applied once against the torque measured at g_best during the
+// the torque). The torque threshold is relative: min(reset_torque_Nm, max(reset_torque_rel |T_held|,
+// reset_torque_min_Nm)) - a fixed 0.5 N*m is mu 0.033 at 450 N, more than a whole low-adhesion
+// peak (mu 0.05 at 300 N is 0.5 N*m), so on such curves a change up or down never re-initialised
+// the swarm (issue 8: 53 % of the peak). The same test is applied once against the torque measured at g_best during the
 // search: if the held torque differs from it by more than reset_torque_Nm, the adhesion changed
 // while the swarm was searching (e.g. during wetting, when the torque tie-break favours whichever
 // particle was evaluated first) and the search is repeated. Initial positions are stratified: x_i = v_min + (i + r_i)/4 (v_max - v_min).
@@ -65,7 +68,9 @@ class ParticleSwarm final : public Strategy {
     double k_unstable = 1.0;       //!< [-] extra cost of a negative slope (tie-break)
     double w_torque = 5.0;         //!< [1/(m/s)] weight of the window's mean torque (tie-break)
     double tau_monitor_s = 0.1;    //!< [s] low-pass of torque and slip while holding
-    double reset_torque_Nm = 0.5;  //!< [N*m] torque change that re-initialises the swarm
+    double reset_torque_Nm = 0.5;  //!< [N*m] torque change that re-initialises the swarm (upper bound)
+    double reset_torque_rel = 0.05;   //!< [-] ... or this share of the held torque, if smaller
+    double reset_torque_min_Nm = 0.03;//!< [N*m] ... but never below this (noise)
     double reset_slip_mps = 0.1;   //!< [m/s] slip change that re-initialises the swarm
     double v_start = 0.15;         //!< [m/s] slip command before engagement
     static const ParamTable<Config>& table();
@@ -104,6 +109,7 @@ class ParticleSwarm final : public Strategy {
  private:
   double uniform();  // [0, 1) from rng_
   void start_search();
+  double reset_threshold() const;  // [N*m] relative torque change threshold (header)
   void finish_particle();
   Config cfg_;
   std::uint64_t seed_;

@@ -26,6 +26,7 @@ StrategyInput in(double torque, bool active = true) {
   s.active = active;
   s.v_wheel = 2.0;
   s.v_roller = 1.6;
+  s.v_slip = s.v_wheel - s.v_roller;  // 0.4 m/s: well above the stall detection
   s.a_wheel = 0;
   s.torque_est = torque;
   return s;
@@ -118,4 +119,32 @@ TEST(PerturbObserve, ReferenceStaysWithinLeadMaxOfTheWheel) {
 }
 
 }  // namespace
+TEST(PerturbObserve, AStalledA0ReversesToA1AndClimbsAtDeltaAWhateverTheAccelerationReads) {
+  // Under a_0 the slip has reached 0.01 m/s (< stall_slip_mps 0.03) and the torque is flat: no
+  // torque drop would ever reverse it. After the 0.1 s dwell the stall detection flips to a_1;
+  // with a_W = -0.8 m/s^2 the command still climbs at +da = 0.5 m/s^2, and a torque "drop" of
+  // noise (0.2 N*m) does not flip it back while stalled.
+  PerturbObserve po(cfg());
+  po.step(in(5.0));
+  for (int k = 0; k < 110; ++k) po.step(in(k < 100 ? 5.0 + 0.01 * k : 4.0));  // rise, then a drop: a_0
+  ASSERT_FALSE(po.status().accelerating);
+  StrategyInput s = in(0.2);
+  s.v_wheel = 1.61;
+  s.v_slip = 0.01;
+  s.a_wheel = -0.8;
+  int k = 0;
+  while (!po.status().accelerating && k < 200) {
+    po.step(s);
+    ++k;
+  }
+  EXPECT_TRUE(po.status().accelerating);
+  EXPECT_LE(k, 101) << "within one perturbation period";
+  const double before = po.step(s).v_wheel_ref;
+  s.torque_est = 0.0;  // a 0.2 N*m drop: noise of a stalled wheel
+  double ref = before;
+  for (int i = 0; i < 150; ++i) ref = po.step(s).v_wheel_ref;
+  EXPECT_TRUE(po.status().accelerating);
+  EXPECT_NEAR(ref, std::min(before + 150 * 0.5e-3, s.v_wheel + 0.1), 1e-9) << "+da, bounded by lead_max";
+}
+
 }  // namespace matbench::control
