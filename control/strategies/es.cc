@@ -30,7 +30,8 @@ const ParamTable<ExtremumSeeking::Config>& ExtremumSeeking::Config::table() {
         "high-pass on mu^: corner ~1 Hz, a quarter of the dither, removes the adhesion level"},
        &C::tau_hp_s},
       {{"tau_lp_s", "s", 0.25, 0.001, 10.0,
-        "low-pass of the demodulated product: one dither period, attenuates its 2w ripple 12x"},
+        "change detection (continuous gradient re-estimation): low-pass of the demodulated "
+        "product; one dither period, attenuates its 2w ripple 12x, a new slope shows within it"},
        &C::tau_lp_s},
       {{"gain", "1/s", 4.0, 0.0, 100.0,
         "integrator gain on v^^2 s: about 0.25 s to the peak of a double exponential, whose "

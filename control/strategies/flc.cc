@@ -138,7 +138,8 @@ const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
         "of 1 m/s in ~1.2 s (sweep)"},
        &C::out_gain},
       {{"probe_mps", "m/s", 0.005, 0.0, 0.5,
-        "minimum step so the slope stays observable when the inputs fall in Z; 0 = pure FLC"},
+        "change detection: minimum step so the slope stays observable when the inputs fall in Z "
+        "(turned round at v_min/v_max: bound detection); 0 = pure FLC"},
        &C::probe_mps},
       {{"v_min", "m/s", 0.05, 0.0, 3.0, "lowest slip command; keeps the slip loop engaged"},
        &C::v_min},
@@ -205,6 +206,9 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
     if (std::abs(d) < cfg_.probe_mps) d = cfg_.probe_mps * st_.direction;
     st_.output = d;
     v_cmd_ = std::clamp(v_cmd_ + d, cfg_.v_min, cfg_.v_max);
+    // Bound detection (as SG): a command resting on a limit turns the probe round.
+    if (v_cmd_ <= cfg_.v_min && d < 0) st_.direction = 1;
+    if (v_cmd_ >= cfg_.v_max && d > 0) st_.direction = -1;
     prev_t_ = tq;
     prev_v_ = vs;
   }

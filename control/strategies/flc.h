@@ -23,6 +23,10 @@
 // by probe_mps in the direction of the sign of the FLC output (kept from the last update when
 // the output is exactly 0), so the slope stays observable. probe_mps = 0 gives the pure FLC
 // (the sweep: it stalls at 0.94 of the wet peak).
+//
+// Change detection (issue 8): the probe keeps the torque/slip increments observable, so a change
+// of the curve shows as a fired non-Z rule; bound detection turns the probe round when the
+// command rests on v_min or v_max (the peak lies inside).
 #include <array>
 #include <cstdint>
 #include <string_view>

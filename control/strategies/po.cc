@@ -24,7 +24,8 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
         "torque response is observed before the next decision (sweep)"},
        &C::period_s},
       {{"threshold_Nm", "N*m", 0.08, 0.0, 10.0,
-        "torque drop that means 'past the peak'; 4x the estimate noise std after the filter, "
+        "change detection: torque drop that means 'past the peak' (either side, so a curve that "
+        "moved is found again); 4x the estimate noise std after the filter, "
         "about 0.005 of mu at F_N = 450 N (sweep)"},
        &C::threshold_Nm},
       {{"tau_torque_s", "s", 0.005, 0.0, 1.0,

@@ -67,7 +67,8 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "floor of the relative torque threshold: 20x the 100-ms filtered estimate's noise"},
        &C::reset_torque_min_Nm},
       {{"reset_slip_mps", "m/s", 0.1, 0.0, 3.0,
-        "slip change that re-initialises: the slip loop holds +-0.02 m/s, so 0.1 means it lost control"},
+        "change detection: slip change that re-initialises: the slip loop holds +-0.02 m/s, so 0.1 "
+        "means it lost control"},
        &C::reset_slip_mps},
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip command before engagement: just above the 0.1 m/s detection"},

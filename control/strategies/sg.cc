@@ -27,8 +27,9 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "slip differences below this are noise (filtered quantisation ~0.002 m/s): guard path"},
        &C::eps_dv},
       {{"probe_mps", "m/s", 0.01, 0.0, 0.5,
-        "guard-path probing step; larger than eps_dv so the next difference is measurable, small "
-        "enough to dither within 1 % of the peak mu"},
+        "change detection: guard-path probing step (turned round at v_min/v_max: bound detection); "
+        "larger than eps_dv so the next difference is measurable, small enough to dither within "
+        "1 % of the peak mu"},
        &C::probe_mps},
       {{"step_max", "m/s", 0.05, 1e-4, 1.0,
         "clamp of one update's step; bounds the paper's large corrections on steep curves"},
@@ -109,6 +110,10 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
     st_.step = step;
     const double base = std::clamp(vs, v_cmd_ - cfg_.track_band, v_cmd_ + cfg_.track_band);
     v_cmd_ = std::clamp(base + step, cfg_.v_min, cfg_.v_max);  // (11)
+    // Bound detection: a command resting on a limit means the peak is inside the range (e.g. the
+    // curve rose after an ice patch while SG sat at v_min): the probe turns round.
+    if (v_cmd_ <= cfg_.v_min && step < 0) st_.direction = 1;
+    if (v_cmd_ >= cfg_.v_max && step > 0) st_.direction = -1;
     prev_v_ = vs;
     prev_mu_ = mu;
   }

@@ -23,6 +23,11 @@
 // i.e. towards more slip). Holding instead would freeze the command at any point where the slip
 // happens to be still (e.g. after an adhesion change), while the probe keeps the gradient
 // observable and costs a dither of about probe_mps around the peak.
+//
+// Change detection (issue 8): the guard-path probe (a still slip after a change is probed, so the
+// new slope is measured), the track band (an excursion after a drop is not adopted), and bound
+// detection: a step that ends on v_min (v_max) turns the probe up (down), since the peak lies
+// inside; before it SG stayed at v_min 0.05 m/s when adhesion rose again (issue 8: 60 %).
 #include "control/filters.h"
 #include "control/params.h"
 #include "control/strategies/search_cadence.h"
