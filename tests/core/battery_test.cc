@@ -77,3 +77,49 @@ TEST(Battery, EveryCurveKeepsAShareOfItsPeakAtLargeSlipAsARailDoes) {
     EXPECT_GE(a.mu(p.v_slip + 1.0), 0.3 * p.mu) << to_json(c.sequence).dump();
   }
 }
+
+namespace {
+struct Floor {
+  const char* strategy;
+  double p10;     //!< lowest p10 of steady utilisation over the six kinds of phase
+  double median;  //!< lowest median
+  int faulted;    //!< most runs that may end faulted (of 200)
+};
+// Measured on seed 1 at this commit (README "Random battery"), minus a margin of ~0.03 on p10,
+// ~0.01 on the median and a few runs on faults: a regression guard, below the 0.97.
+constexpr Floor kFloors[] = {
+    {"po", 0.76, 0.98, 12}, {"sg", 0.83, 0.98, 8},  {"flc", 0.83, 0.98, 7},
+    {"pso", 0.72, 0.92, 9}, {"es", 0.84, 0.98, 7},
+};
+}  // namespace
+
+TEST(Battery, EveryMatStrategyKeepsItsMeasuredDistributionOnSeedOne) {
+  const auto cases = make_battery(200, 1);
+  std::vector<std::string> ids;
+  for (const auto& f : kFloors) ids.push_back(f.strategy);
+  const auto results = run_battery(cases, ids);  // all cores
+  const auto rows = summarize(cases, results);
+  std::printf("| strategy | phase | n | util min | p10 | median | recovery median | p90 | faulted |\n");
+  for (const auto& r : rows)
+    std::printf("| %s | %s | %d | %.3f | %.3f | %.3f | %.2f | %.2f | %d |\n", r.strategy.c_str(), r.kind.c_str(),
+                r.n, r.util_min, r.util_p10, r.util_median, r.recovery_median, r.recovery_p90, r.faulted);
+  for (const auto& f : kFloors) {
+    int faulted = 0;
+    for (const auto& r : rows) {
+      if (r.strategy != f.strategy) continue;
+      ASSERT_GT(r.n, 40) << r.kind;
+      EXPECT_GE(r.util_p10, f.p10) << f.strategy << " " << r.kind;
+      EXPECT_GE(r.util_median, f.median) << f.strategy << " " << r.kind;
+      faulted += r.faulted;
+    }
+    EXPECT_LE(faulted, f.faulted) << f.strategy;
+  }
+  // A completed run has every steady metric of both phases (a NaN would hide a failure).
+  for (const auto& r : results) {
+    if (r.state != RunState::completed) continue;
+    for (const auto& p : r.phases) {
+      EXPECT_TRUE(std::isfinite(p.utilisation)) << r.strategy << " case " << r.case_index << " " << p.name;
+      EXPECT_TRUE(std::isfinite(p.tracking)) << r.strategy << " case " << r.case_index << " " << p.name;
+    }
+  }
+}
