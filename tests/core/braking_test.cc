@@ -114,3 +114,28 @@ TEST(Braking, TheWspSequencesAreBuiltInWithTheirPhases) {
   EXPECT_NEAR(plant::AdhesionCurve(s.dry).peak().v_slip, 0.5, 1e-4);
   EXPECT_NEAR(plant::AdhesionCurve(builtin_sequence("wsp-low").dry).peak().mu, 0.08, 1e-6);
 }
+
+TEST(Braking, OnWspLowEveryMatStrategyDrivesThenBrakesThroughZeroWithinFivePercentOfEachPeak) {
+  // wsp-low: traction 1-5 s, then the torque ramps through zero to -2.5 N*m (mu 0.167 demanded,
+  // peak 0.08). Measured at the defaults: drive 94.9-99.4 %, brake 96.6-99.9 % (docs/results.md).
+  for (const auto& info : control::strategies()) {
+    if (info.id == "constant") continue;
+    core::RunConfig cfg;
+    cfg.strategy = info.id;
+    cfg.sequence = core::builtin_sequence("wsp-low");
+    double slip_min = 0;
+    const core::RunResult r = core::run_simulated(cfg, [&](const core::Sample& s) {
+      if (s.t > 10 && s.t < 17) slip_min = std::min(slip_min, s.v_slip);
+    });
+    ASSERT_EQ(r.state, core::RunState::completed) << info.id << " " << core::alarm_name(r.alarm);
+    const auto& drive = r.phases.at(0);
+    const auto& brake = r.phases.at(1);
+    EXPECT_GT(drive.mu_true, 0) << info.id;
+    EXPECT_LT(brake.mu_true, 0) << info.id << ": braking pulls the other way";
+    EXPECT_GE(drive.utilisation, 0.93) << info.id;
+    EXPECT_GE(brake.utilisation, 0.95) << info.id;
+    EXPECT_LT(brake.slip_mean, 0) << info.id;
+    EXPECT_NEAR(brake.slip_peak, -0.4, 1e-3) << info.id << ": the negative-side peak";
+    EXPECT_GT(slip_min, -1.5) << info.id << ": no skid towards a locked wheel (v_R = 1.57 m/s)";
+  }
+}
