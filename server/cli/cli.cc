@@ -57,7 +57,7 @@ void add_common(po::options_description& d) {
       "set", po::value<std::vector<std::string>>()->composing(),
       "name=value: override a strategy or slip-block parameter (repeatable; see the schema)")(
       "sequence", po::value<std::string>()->default_value("paper-dry-wet"),
-      "paper-dry-wet | paper-sim | FILE (sequence JSON)")(
+      "paper-dry-wet | paper-sim | wsp-low | wsp-very-low | wsp-change | FILE (sequence JSON)")(
       "rig", po::value<std::string>(), "FILE: JSON object of simulated-rig overrides, e.g. {\"J_W\":0.0021}")(
       "seed", po::value<long long>()->default_value(1), "random seed (sensor noise, PSO)")(
       "flc-rules", po::value<std::string>(),
