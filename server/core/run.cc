@@ -28,6 +28,7 @@ const char* alarm_name(Alarm a) {
     case Alarm::recording_failed: return "recording_failed";
     case Alarm::torque_tracking: return "torque_tracking";
     case Alarm::encoder_implausible: return "encoder_implausible";
+    case Alarm::slip_watchdog: return "slip_watchdog";
   }
   return "unknown";
 }
@@ -64,6 +65,14 @@ const ParamTable<SafetyConfig>& SafetyConfig::table() {
         "...for this long: the drive does not follow its command (saturated, lost phase); 13 torque-loop time "
         "constants"},
        &C::torque_tracking_s},
+      {{"slip_watchdog_mps", "m/s", 1.5, 0.05, 10,
+        "slip watchdog (WSP safety timer) limit: 1.5x the constant-slip set point, 2x the highest "
+        "peak slip the rig shows (0.8 m/s), so tracking never stays above it"},
+       &C::slip_watchdog_mps},
+      {{"slip_watchdog_s", "s", 2.0, 0.01, 600,
+        "slip watchdog time: |slip| above the limit for longer than this cuts the torque (run "
+        "faulted, slip_watchdog); 2 s is twice the longest recovery a MAT strategy may take"},
+       &C::slip_watchdog_s},
   });
   return t;
 }
@@ -133,6 +142,7 @@ struct Run::Impl {
   double last_cmd_Nm = 0;          // the command written last period (the estimate lags it)
   double last_wheel = kNaN, last_roller = kNaN;  // last speed readings
   std::uint32_t last_frame = 0;
+  double slip_over_s = 0;  // [s] time |slip| has been above the slip watchdog limit
   double activation_t = kNaN;
   std::int64_t t_ns = 0;  // sequence time [ns]
   bool abort_req = false, estop_req = false;
@@ -333,6 +343,11 @@ const Sample& Run::step(double dt, StepEvents* events) {
       a = Alarm::encoder_implausible;
     else if (m.tracking_time > cfg_.safety.torque_tracking_s)
       a = Alarm::torque_tracking;
+    // Slip watchdog (WSP safety timer): a slip held above the limit is not a transient.
+    m.slip_over_s = state_ != RunState::arming && std::abs(co.v_slip) > cfg_.safety.slip_watchdog_mps
+                        ? m.slip_over_s + dt
+                        : 0.0;
+    if (a == Alarm::none && m.slip_over_s > cfg_.safety.slip_watchdog_s) a = Alarm::slip_watchdog;
     if (a != Alarm::none) {
       state_ = RunState::faulted;
       alarm_ = a;

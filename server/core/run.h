@@ -45,6 +45,8 @@ struct SafetyConfig {
   double torque_tracking_Nm = 1.0;     //!< [N*m] drive torque off its command by more than this
   double torque_tracking_frac = 0.2;   //!< [-] ... plus this fraction of the command
   double torque_tracking_s = 0.02;     //!< [s] ... for this long: the drive does not follow
+  double slip_watchdog_mps = 1.5;      //!< [m/s] WSP safety timer: |slip| above this ...
+  double slip_watchdog_s = 2.0;        //!< [s] ... for longer than this cuts the torque: fault
   static const ParamTable<SafetyConfig>& table();
 };
 
@@ -79,7 +81,8 @@ void apply_rig_overrides(plant::RigConfig& cfg, const nlohmann::json& j);
 //! Why a run left the running state abnormally.
 enum class Alarm : int { none = 0, abort_requested, estop, stale_feedback, non_finite,
                          overspeed, overslip, overtorque, drive_fault, arming_timeout,
-                         recording_failed, torque_tracking, encoder_implausible };
+                         recording_failed, torque_tracking, encoder_implausible,
+                         slip_watchdog };
 const char* alarm_name(Alarm a);
 
 //! What happened in one step, for the runner to turn into events.

@@ -1,0 +1,125 @@
+// The seeded random battery of issue 8: the generator covers the ranges it promises, and every
+// MAT strategy over one seed (200 sequences) keeps the distribution this branch measured
+// (README "Random battery"). The floors are regression guards at the measured values, not the
+// issue's 0.97 target, which is not met everywhere (README says where and by how much).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+#include <set>
+
+#include "plant/adhesion.h"
+#include "server/core/battery.h"
+
+using namespace matbench;
+using namespace matbench::core;
+
+TEST(Battery, CoversTheIssuesRangesWithInstantChangesUpAndDownInTractionAndBraking) {
+  const auto cases = make_battery(200, 1);
+  ASSERT_EQ(cases.size(), 200u);
+  std::set<std::string> families;
+  int braking = 0, up = 0;
+  for (const auto& c : cases) {
+    const Sequence& s = c.sequence;
+    EXPECT_GE(s.normal_force_N, 300);
+    EXPECT_LE(s.normal_force_N, 900);
+    EXPECT_GE(s.roller_speed_rpm, 30);
+    EXPECT_LE(s.roller_speed_rpm, 120);
+    ASSERT_EQ(s.phases().size(), 2u);
+    EXPECT_EQ(s.phases()[1].start_s, c.t_change);
+    const auto* change = std::get_if<SetAdhesion>(&s.steps.at(1).action);
+    ASSERT_NE(change, nullptr);
+    const plant::Peak a = plant::AdhesionCurve(s.dry).peak(), b = plant::AdhesionCurve(change->model).peak();
+    for (const plant::Peak& p : {a, b}) {
+      EXPECT_GE(p.mu, 0.05 * 0.99);
+      EXPECT_LE(p.mu, 0.7 * 1.01);
+      EXPECT_GE(p.v_slip, 0.05 * 0.99);
+      EXPECT_LE(p.v_slip, 0.8 * 1.01);
+    }
+    EXPECT_EQ(b.mu > a.mu, c.change_up);
+    const double torque = std::get<TorqueRamp>(s.steps.at(0).action).target_Nm;
+    EXPECT_EQ(torque < 0, c.braking);
+    // The demand exceeds both peaks, so the wheel slips on both curves.
+    EXPECT_GT(std::abs(torque), std::max(a.mu, b.mu) * s.normal_force_N * 0.125 / 3.75);
+    braking += c.braking;
+    up += c.change_up;
+    families.insert(c.family_before);
+    families.insert(c.family_after);
+    // Round trip through JSON: what `matbench run --sequence FILE` would read.
+    EXPECT_EQ(to_json(parse_sequence(to_json(s))), to_json(s));
+  }
+  EXPECT_EQ(braking, 100);
+  EXPECT_GT(up, 60);
+  EXPECT_LT(up, 140);
+  EXPECT_EQ(families, (std::set<std::string>{"double_exponential", "polach", "table"}));
+}
+
+TEST(Battery, TheSameSeedGivesTheSameBatteryAndAnotherSeedAnother) {
+  const auto a = make_battery(20, 3), b = make_battery(20, 3), c = make_battery(20, 4);
+  for (std::size_t i = 0; i < a.size(); ++i) EXPECT_EQ(to_json(a[i].sequence), to_json(b[i].sequence));
+  EXPECT_NE(to_json(a[0].sequence)["normal_force_N"], to_json(c[0].sequence)["normal_force_N"]);
+}
+
+TEST(Battery, QuantilesInterpolateAndCountNeverAsLast) {
+  EXPECT_DOUBLE_EQ(quantile({4, 1, 3, 2}, 0.5), 2.5);
+  EXPECT_DOUBLE_EQ(quantile({1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11}, 0.1), 2.0);
+  EXPECT_TRUE(std::isinf(quantile({1, INFINITY, INFINITY}, 0.9)));
+  EXPECT_TRUE(std::isnan(quantile({}, 0.5)));
+}
+
+TEST(Battery, EveryCurveKeepsAShareOfItsPeakAtLargeSlipAsARailDoes) {
+  // mu(v_p + 1 m/s) >= 0.3 mu_p: the double exponentials are drawn with 0.35..0.9 there
+  // (a little less, 0.3, once the rising exponential's tail is counted); tables keep >= 0.58,
+  // Polach's limit ratio A >= 0.2.
+  for (const auto& c : make_battery(200, 2)) {
+    const plant::AdhesionCurve a(c.sequence.dry);
+    const plant::Peak p = a.peak();
+    EXPECT_GE(a.mu(p.v_slip + 1.0), 0.3 * p.mu) << to_json(c.sequence).dump();
+  }
+}
+
+namespace {
+struct Floor {
+  const char* strategy;
+  double p10;     //!< lowest p10 of steady utilisation over the six kinds of phase
+  double median;  //!< lowest median
+  int faulted;    //!< most runs that may end faulted (of 200)
+};
+// Measured on seed 1 at this commit (README "Random battery"), minus a margin of ~0.03 on p10,
+// ~0.01 on the median and a few runs on faults: a regression guard, below the issue's 0.97.
+constexpr Floor kFloors[] = {
+    {"po", 0.76, 0.98, 12}, {"sg", 0.83, 0.98, 8},  {"flc", 0.83, 0.98, 7},
+    {"pso", 0.72, 0.92, 9}, {"es", 0.84, 0.98, 7},
+};
+}  // namespace
+
+TEST(Battery, EveryMatStrategyKeepsItsMeasuredDistributionOnSeedOne) {
+  const auto cases = make_battery(200, 1);
+  std::vector<std::string> ids;
+  for (const auto& f : kFloors) ids.push_back(f.strategy);
+  const auto results = run_battery(cases, ids);  // all cores
+  const auto rows = summarize(cases, results);
+  std::printf("| strategy | phase | n | util min | p10 | median | recovery median | p90 | faulted |\n");
+  for (const auto& r : rows)
+    std::printf("| %s | %s | %d | %.3f | %.3f | %.3f | %.2f | %.2f | %d |\n", r.strategy.c_str(), r.kind.c_str(),
+                r.n, r.util_min, r.util_p10, r.util_median, r.recovery_median, r.recovery_p90, r.faulted);
+  for (const auto& f : kFloors) {
+    int faulted = 0;
+    for (const auto& r : rows) {
+      if (r.strategy != f.strategy) continue;
+      ASSERT_GT(r.n, 40) << r.kind;
+      EXPECT_GE(r.util_p10, f.p10) << f.strategy << " " << r.kind;
+      EXPECT_GE(r.util_median, f.median) << f.strategy << " " << r.kind;
+      faulted += r.faulted;
+    }
+    EXPECT_LE(faulted, f.faulted) << f.strategy;
+  }
+  // A completed run has every steady metric of both phases (a NaN would hide a failure).
+  for (const auto& r : results) {
+    if (r.state != RunState::completed) continue;
+    for (const auto& p : r.phases) {
+      EXPECT_TRUE(std::isfinite(p.utilisation)) << r.strategy << " case " << r.case_index << " " << p.name;
+      EXPECT_TRUE(std::isfinite(p.tracking)) << r.strategy << " case " << r.case_index << " " << p.name;
+    }
+  }
+}
