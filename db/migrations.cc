@@ -65,8 +65,30 @@ CREATE TABLE comparisons (
 );
 )sql";
 
+// v2 (issue 12). The test record (specimen, operator, notes, tags as a JSON array), the overall
+// verdict of the sequence's criteria ('' when the sequence has none or the run has not ended),
+// and the adhesion curves identified from a run, one per phase (the latest fit replaces the last).
+constexpr const char* kV2 = R"sql(
+ALTER TABLE runs ADD COLUMN verdict  TEXT NOT NULL DEFAULT ''
+  CHECK (verdict IN ('', 'pass', 'fail', 'not_measured'));
+ALTER TABLE runs ADD COLUMN specimen TEXT NOT NULL DEFAULT '';
+ALTER TABLE runs ADD COLUMN operator TEXT NOT NULL DEFAULT '';
+ALTER TABLE runs ADD COLUMN notes    TEXT NOT NULL DEFAULT '';
+ALTER TABLE runs ADD COLUMN tags     TEXT NOT NULL DEFAULT '[]';
+CREATE INDEX runs_verdict_id ON runs (verdict, id);
+
+CREATE TABLE identifications (
+  run_id     INTEGER NOT NULL REFERENCES runs (id) ON DELETE CASCADE,
+  phase      TEXT    NOT NULL,
+  result     TEXT    NOT NULL,
+  created_at TEXT    NOT NULL,
+  PRIMARY KEY (run_id, phase)
+);
+)sql";
+
 constexpr Migration kMigrations[] = {
     {1, kV1},
+    {2, kV2},
 };
 
 int user_version(sqlite::Connection& c) {

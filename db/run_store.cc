@@ -34,7 +34,7 @@ constexpr std::size_t kChunkSamples = 1000;
 constexpr const char* kInterruptedReason = "server stopped during the run";
 constexpr const char* kRunColumns =
     "id, strategy, params, sequence, rig, pace, seed, status, reason, created_at, ended_at, "
-    "metrics, sample_count, source";
+    "metrics, sample_count, source, verdict, specimen, operator, notes, tags";
 
 std::string now_iso8601() {
   using namespace std::chrono;
@@ -91,6 +91,11 @@ RunRecord read_run(const sqlite::Statement& st) {
   r.metrics = parse_json(st.get_text(11), "metrics", r.id);
   r.sample_count = st.get_int(12);
   r.source = st.get_text(13);
+  r.verdict = st.get_text(14);
+  r.specimen = st.get_text(15);
+  r.operator_name = st.get_text(16);
+  r.notes = st.get_text(17);
+  r.tags = parse_json(st.get_text(18), "tags", r.id);
   return r;
 }
 
@@ -110,6 +115,17 @@ Where where_of(const RunFilter& f) {
   if (!f.status.empty()) {
     w.sql += w.sql.empty() ? " WHERE status = ?" : " AND status = ?";
     w.args.push_back(f.status);
+  }
+  if (!f.verdict.empty()) {
+    w.sql += w.sql.empty() ? " WHERE verdict = ?" : " AND verdict = ?";
+    w.args.push_back(f.verdict);
+  }
+  if (!f.text.empty()) {
+    // instr() rather than LIKE: no wildcard characters to escape in what the user typed.
+    w.sql += w.sql.empty() ? " WHERE " : " AND ";
+    w.sql += "(instr(lower(specimen), lower(?)) OR instr(lower(operator), lower(?)) OR "
+             "instr(lower(notes), lower(?)) OR instr(lower(tags), lower(?)))";
+    for (int k = 0; k < 4; ++k) w.args.push_back(f.text);
   }
   return w;
 }
@@ -187,8 +203,9 @@ std::int64_t RunStore::create_run(const RunRecord& r) {
   auto& c = impl_->conn;
   sqlite::Statement st(c,
                        "INSERT INTO runs (strategy, params, sequence, rig, pace, seed, status, "
-                       "reason, created_at, ended_at, metrics, sample_count, source) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 0, ?)");
+                       "reason, created_at, ended_at, metrics, sample_count, source, verdict, "
+                       "specimen, operator, notes, tags) "
+                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, 0, ?, ?, ?, ?, ?, ?)");
   st.bind(1, r.strategy)
       .bind(2, r.params.dump())
       .bind(3, r.sequence.dump())
@@ -201,6 +218,11 @@ std::int64_t RunStore::create_run(const RunRecord& r) {
       .bind(10, r.ended_at)
       .bind(11, r.metrics.dump())
       .bind(12, r.source)
+      .bind(13, r.verdict)
+      .bind(14, r.specimen)
+      .bind(15, r.operator_name)
+      .bind(16, r.notes)
+      .bind(17, r.tags.is_array() ? r.tags.dump() : std::string("[]"))
       .run();
   return c.last_insert_rowid();
 }
@@ -314,6 +336,61 @@ std::optional<RunRecord> RunStore::get_run(std::int64_t id) const {
   st.bind(1, id);
   if (!st.step()) return std::nullopt;
   return read_run(st);
+}
+
+void RunStore::set_verdict(std::int64_t id, const std::string& verdict) {
+  if (!verdict.empty() && verdict != kVerdictPass && verdict != kVerdictFail && verdict != kVerdictNotMeasured)
+    throw std::invalid_argument("run store: unknown verdict \"" + verdict + "\" (pass, fail, not_measured)");
+  std::lock_guard lk(impl_->mu);
+  sqlite::Statement st(impl_->conn, "UPDATE runs SET verdict = ? WHERE id = ?");
+  st.bind(1, verdict).bind(2, id).run();
+  if (impl_->conn.changes() == 0) throw RunNotFound(id);
+}
+
+void RunStore::update_notes(std::int64_t id, const std::string& notes) {
+  std::lock_guard lk(impl_->mu);
+  auto& c = impl_->conn;
+  sqlite::Transaction tx(c);
+  std::string old;
+  {
+    sqlite::Statement st(c, "SELECT notes FROM runs WHERE id = ?");
+    st.bind(1, id);
+    if (!st.step()) throw RunNotFound(id);
+    old = st.get_text(0);
+  }
+  sqlite::Statement up(c, "UPDATE runs SET notes = ? WHERE id = ?");
+  up.bind(1, notes).bind(2, id).run();
+  // The event's t is the end of the recording: the edit comes after the run.
+  double t_end = 0;
+  {
+    sqlite::Statement st(c, "SELECT max(t_last) FROM samples WHERE run_id = ?");
+    st.bind(1, id);
+    if (st.step() && !st.is_null(0)) t_end = st.get_double(0);
+  }
+  impl_->insert_event(id, t_end, "notes_edited", {{"old", old}, {"new", notes}}, now_iso8601());
+  tx.commit();
+}
+
+void RunStore::put_identification(std::int64_t id, const std::string& phase, const nlohmann::json& result) {
+  std::lock_guard lk(impl_->mu);
+  auto& c = impl_->conn;
+  sqlite::Transaction tx(c);
+  if (!impl_->exists(id)) throw RunNotFound(id);
+  sqlite::Statement st(c,
+                       "INSERT INTO identifications (run_id, phase, result, created_at) VALUES (?, ?, ?, ?) "
+                       "ON CONFLICT (run_id, phase) DO UPDATE SET result = excluded.result, "
+                       "created_at = excluded.created_at");
+  st.bind(1, id).bind(2, phase).bind(3, result.dump()).bind(4, now_iso8601()).run();
+  tx.commit();
+}
+
+nlohmann::json RunStore::identifications(std::int64_t id) const {
+  std::lock_guard lk(impl_->mu);
+  sqlite::Statement st(impl_->conn, "SELECT phase, result FROM identifications WHERE run_id = ? ORDER BY rowid");
+  st.bind(1, id);
+  nlohmann::json out = nlohmann::json::object();
+  while (st.step()) out[st.get_text(0)] = parse_json(st.get_text(1), "identifications.result", id);
+  return out;
 }
 
 std::vector<RunRecord> RunStore::list_runs(const RunFilter& f) const {

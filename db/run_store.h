@@ -56,13 +56,26 @@ struct RunRecord {
   nlohmann::json metrics = nlohmann::json::array();  //!< [PhaseMetrics json ...]
   std::int64_t sample_count = 0;
   std::string source = "server";  //!< "server" | "cli" | "comparison"
+  // Test record and verdict (schema v2).
+  std::string verdict;   //!< "" (no criteria / not ended) | "pass" | "fail" | "not_measured"
+  std::string specimen;  //!< wheel/roller pair id
+  std::string operator_name;  //!< who ran the test (JSON/REST field "operator")
+  std::string notes;
+  nlohmann::json tags = nlohmann::json::array();  //!< [string, ...]
 };
+
+//! Verdict values, exactly as REST reports them.
+inline constexpr const char* kVerdictPass = "pass";
+inline constexpr const char* kVerdictFail = "fail";
+inline constexpr const char* kVerdictNotMeasured = "not_measured";
 
 struct RunFilter {
   int limit = 50;
   int offset = 0;
   std::string strategy;  //!< "" = any
   std::string status;    //!< "" = any
+  std::string verdict;   //!< "" = any; else pass | fail | not_measured
+  std::string text;      //!< "" = any; else a substring of specimen, operator, notes or a tag
 };
 
 struct SampleRange {
@@ -98,6 +111,15 @@ class RunStore {
                   const nlohmann::json& metrics);
 
   std::optional<RunRecord> get_run(std::int64_t id) const;
+
+  //! Sets the overall verdict ("", pass, fail, not_measured; anything else throws).
+  void set_verdict(std::int64_t id, const std::string& verdict);
+  //! Replaces the notes and records the edit as a "notes_edited" event {"old", "new"}.
+  void update_notes(std::int64_t id, const std::string& notes);
+  //! Stores (replacing) the identification of one phase of a run.
+  void put_identification(std::int64_t id, const std::string& phase, const nlohmann::json& result);
+  //! {"phase": result, ...} of a run (empty object when none).
+  nlohmann::json identifications(std::int64_t id) const;
   //! Newest first.
   std::vector<RunRecord> list_runs(const RunFilter& f = {}) const;
   std::int64_t count_runs(const RunFilter& f = {}) const;

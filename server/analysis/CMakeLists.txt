@@ -4,7 +4,8 @@ find_package(Ceres REQUIRED)
 
 add_library(matbench_analysis STATIC
   identify.cc
+  run_identify.cc
 )
-target_link_libraries(matbench_analysis PUBLIC matbench::plant matbench::include
+target_link_libraries(matbench_analysis PUBLIC matbench::plant matbench::core matbench::db matbench::include
                       PRIVATE Ceres::ceres Eigen3::Eigen matbench::warnings)
 add_library(matbench::analysis ALIAS matbench_analysis)

@@ -85,8 +85,20 @@ struct Fit {
   bool usable = false;
 };
 
+// Weak Gaussian prior pulling each parameter towards the start, relative to its size: used only
+// when the data alone leave directions flat (see identify()).
+struct PriorResidual {
+  std::vector<double> p0;
+  double weight;
+  template <class T>
+  bool operator()(const T* p, T* r) const {
+    for (std::size_t i = 0; i < p0.size(); ++i) r[i] = weight * (p[i] - p0[i]) / std::max(std::abs(p0[i]), 0.1);
+    return true;
+  }
+};
+
 Fit solve(ModelFamily f, const std::vector<Obs>& obs, std::vector<double> start, const IdentifyConfig& cfg,
-          const Bounds& bd) {
+          const Bounds& bd, double prior_weight = 0) {
   ceres::Problem::Options popt;
   popt.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem problem(popt);
@@ -100,6 +112,14 @@ Fit solve(ModelFamily f, const std::vector<Obs>& obs, std::vector<double> start,
     else
       cf = new ceres::AutoDiffCostFunction<PolachResidual, 1, 5>(new PolachResidual{o.w, o.mu, cfg.polach_Kv});
     problem.AddResidualBlock(cf, &loss, p);
+  }
+  if (prior_weight > 0) {
+    if (f == ModelFamily::double_exponential)
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PriorResidual, 3, 3>(new PriorResidual{start, prior_weight}),
+                               nullptr, p);
+    else
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PriorResidual, 5, 5>(new PriorResidual{start, prior_weight}),
+                               nullptr, p);
   }
   for (std::size_t i = 0; i < start.size(); ++i) {
     problem.SetParameterLowerBound(p, static_cast<int>(i), bd.lo[i]);
@@ -311,6 +331,8 @@ void IdentifyConfig::validate() const {
   range("falling_margin", falling_margin, 0.0, 10.0, "m/s");
   range("falling_fraction", falling_fraction, 0.0, 1.0, "");
   range("max_points", static_cast<double>(max_points), 100, 1e7, "points");
+  range("prior_weight", prior_weight, 0.0, 1.0, "");
+  range("max_condition", max_condition, 1e-20, 1e-2, "");
 }
 
 IdentifyResult identify(std::span<const SlipPoint> points, const IdentifyConfig& cfg) {
@@ -358,6 +380,31 @@ IdentifyResult identify(std::span<const SlipPoint> points, const IdentifyConfig&
       Fit f = solve(cfg.model, used, s, cfg, bd);
       if (f.usable && f.cost < best.cost) best = f;
     }
+    // Data that cover only the top of a curve (a MAT strategy holding the peak) fix its level,
+    // slope and curvature there, not all of Polach's five parameters: the Jacobian is then
+    // (nearly) singular and the unregularised fit wanders along the flat directions, often to
+    // a peak far outside the data. Refit with a weak prior towards each start (each parameter
+    // pulled by prior_weight * relative change), so those directions stay at a physical shape
+    // and the data decide the rest.
+    bool regularised = false;
+    if (best.usable && cfg.prior_weight > 0) {
+      const Eigen::MatrixXd J0 = jacobian(cfg.model, used, best.p, cfg.polach_Kv);
+      Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es0(J0.transpose() * J0);
+      const double e0max = es0.eigenvalues().maxCoeff(), e0min = es0.eigenvalues().minCoeff();
+      const plant::AdhesionCurve c0(spec_of(cfg.model, best.p, cfg.polach_Kv));
+      const bool peak_outside = c0.peak().v_slip < lo || c0.peak().v_slip > 2.0 * hi;
+      if (!(e0min > e0max * cfg.max_condition) || peak_outside) {
+        Fit reg;
+        for (const auto& s : starts) {
+          Fit f = solve(cfg.model, used, s, cfg, bd, cfg.prior_weight * std::sqrt(static_cast<double>(used.size())));
+          if (f.usable && f.cost < reg.cost) reg = f;
+        }
+        if (reg.usable) {
+          best = reg;
+          regularised = true;
+        }
+      }
+    }
     if (!best.usable) {
       throw IdentifyError(std::string("identify (") + model_family_name(cfg.model) + "): the fit did not converge to a "
                           "valid curve from any of " + std::to_string(starts.size()) + " starts");
@@ -385,6 +432,9 @@ IdentifyResult identify(std::span<const SlipPoint> points, const IdentifyConfig&
     for (Eigen::Index i = 0; i < k; ++i)
       res.params.push_back(estimate(names[static_cast<std::size_t>(i)], best.p[static_cast<std::size_t>(i)],
                                     std::sqrt(cov(i, i))));
+    if (regularised)
+      res.warnings.push_back("the data leave some parameters undetermined (they cover " + format_number(lo) + " to " +
+                             format_number(hi) + " m/s only): those were held near a published shape by a weak prior");
     if (!std::isfinite(cov(0, 0))) res.warnings.push_back("the Jacobian is rank deficient: no confidence intervals");
 
     // Delta method for the peak: gradient of (mu*, v*) by central differences.

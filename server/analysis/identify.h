@@ -58,6 +58,8 @@ struct IdentifyConfig {
   double falling_margin = 0.02;  //!< [m/s] data must reach this far past the peak slip ...
   double falling_fraction = 0.02;  //!< [-] ... with at least this fraction of the points, else a warning
   std::size_t max_points = 6000;  //!< [-] above this, points are thinned evenly before the fit
+  double max_condition = 1e-10;  //!< [-] smallest/largest eigenvalue of J^T J below this: ill-posed ...
+  double prior_weight = 1e-3;    //!< [-] ... then refit with this weak prior (times sqrt(n)); 0 = never
 
   //! Throws ParamError naming the field, value and limit.
   void validate() const;
