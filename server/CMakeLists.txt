@@ -23,9 +23,10 @@ endforeach()
 add_executable(matbench
   main.cc
   cli/cli.cc
+  cli/analysis_cli.cc
 )
 target_compile_definitions(matbench PRIVATE MATBENCH_VERSION="${PROJECT_VERSION}")
-target_link_libraries(matbench PRIVATE matbench::core matbench::db Boost::program_options Threads::Threads matbench::warnings)
+target_link_libraries(matbench PRIVATE matbench::core matbench::db matbench::analysis Boost::program_options Threads::Threads matbench::warnings)
 if(TARGET matbench_http)
   target_compile_definitions(matbench PRIVATE MATBENCH_HAVE_HTTP=1)
   target_link_libraries(matbench PRIVATE matbench::http)

@@ -10,6 +10,7 @@ configure_file(openapi_data.cc.in ${CMAKE_CURRENT_BINARY_DIR}/openapi_data.cc @O
 
 add_library(matbench_http STATIC
   api.cc
+  api_analysis.cc
   hub.cc
   http_server.cc
   serve.cc
@@ -21,7 +22,7 @@ target_compile_definitions(matbench_http PRIVATE
   MATBENCH_DEFAULT_WEB_DIR="${PROJECT_SOURCE_DIR}/web"
   BOOST_ASIO_NO_DEPRECATED)
 target_link_libraries(matbench_http
-  PUBLIC matbench::runtime matbench::core matbench::db matbench::include Boost::headers
+  PUBLIC matbench::runtime matbench::core matbench::db matbench::analysis matbench::include Boost::headers
          nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE matbench::warnings)
 add_library(matbench::http ALIAS matbench_http)

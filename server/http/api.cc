@@ -163,6 +163,7 @@ ApiResponse Api::handle(const ApiRequest& req) {
       }
       if (rest == "/abort") return m == "POST" ? abort_run(*id) : method_not_allowed();
       if (rest == "/samples") return m == "GET" ? samples(*id, query) : method_not_allowed();
+      if (rest == "/identify") return m == "POST" ? identify_run(*id, req.body) : method_not_allowed();
       return error(404, "unknown API path", "path");
     }
     if (auto id = id_route("/comparisons/", rest)) {
@@ -338,6 +339,7 @@ ApiResponse Api::get_run(std::int64_t id) {
   if (!r) return error(404, "no run " + std::to_string(id), "id");
   json j = run_to_json(*r, true);
   j["events"] = ctx_.store->events(id);
+  j["identifications"] = ctx_.store->identifications(id);
   if (ctx_.runner->active_id() == id) {
     const json st = ctx_.runner->status_json();
     j["live"] = st["run"];

@@ -74,6 +74,8 @@ class Api {
   ApiResponse estop();
   ApiResponse create_comparison(std::string_view body);
   ApiResponse get_comparison(std::int64_t id);
+  // Issue 12 (api_analysis.cc): identification, test record.
+  ApiResponse identify_run(std::int64_t id, std::string_view body);
 
   ApiContext ctx_;
   std::int64_t started_ns_;

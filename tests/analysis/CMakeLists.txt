@@ -4,3 +4,20 @@ add_executable(analysis_tests
 )
 target_link_libraries(analysis_tests PRIVATE matbench::analysis GTest::gtest_main matbench::warnings)
 gtest_discover_tests(analysis_tests DISCOVERY_TIMEOUT 60)
+
+# `matbench identify` and the REST endpoints of issue 12, through the real binary.
+find_package(Python3 REQUIRED COMPONENTS Interpreter)
+set(MATBENCH_ANALYSIS_E2E
+  Identify.test_flc_dry_wet_run_identified_within_0_01_mu_and_0_03_m_per_s_and_stored
+  Identify.test_one_phase_as_one_object_and_the_text_form
+  Identify.test_a_csv_is_identified_by_phase_index
+  Identify.test_bad_input_gives_a_message_and_a_non_zero_exit
+  Api.test_identify_endpoint_fits_stores_and_get_run_returns_it
+  Api.test_identify_errors_name_the_field
+)
+foreach(t ${MATBENCH_ANALYSIS_E2E})
+  add_test(NAME analysis.${t}
+           COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_analysis.py
+                   --matbench $<TARGET_FILE:matbench> ${t})
+  set_tests_properties(analysis.${t} PROPERTIES TIMEOUT 300 LABELS analysis)
+endforeach()

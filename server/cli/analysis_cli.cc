@@ -1,0 +1,162 @@
+#include "server/cli/analysis_cli.h"
+
+#include <boost/program_options.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+
+#include "db/run_store.h"
+#include "server/analysis/run_identify.h"
+
+namespace po = boost::program_options;
+using nlohmann::json;
+
+namespace matbench::cli {
+namespace {
+
+int usage_error(const std::string& msg, const char* cmd) {
+  std::cerr << "matbench " << cmd << ": " << msg << "\n(see 'matbench " << cmd << " --help')\n";
+  return 2;
+}
+
+bool is_run_id(const std::string& s) {
+  return !s.empty() && s.size() < 19 && s.find_first_not_of("0123456789") == std::string::npos;
+}
+
+//! Opens an existing store (a missing file is an error: nothing to analyse in it).
+std::unique_ptr<db::RunStore> open_store(const std::string& path) {
+  if (!std::filesystem::exists(path))
+    throw ParamError("--db", "--db: no run store at '" + path + "'");
+  return std::make_unique<db::RunStore>(path);
+}
+
+std::string num(double v, const char* f = "%.4f") {
+  if (!std::isfinite(v)) return "-";
+  char b[32];
+  std::snprintf(b, sizeof b, f, v);
+  return b;
+}
+
+void print_identification(std::ostream& os, const json& j) {
+  os << "phase " << j["phase"].get<std::string>() << ": ";
+  if (j.contains("error")) {
+    os << j["error"].get<std::string>() << "\n";
+    return;
+  }
+  const json& m = j["model"];
+  os << m["model"].get<std::string>();
+  for (const auto& [k, v] : m.items())
+    if (k != "model" && v.is_number()) os << " " << k << "=" << num(v.get<double>(), "%.5g");
+  if (m.contains("points")) os << " (" << m["points"].size() << " knots)";
+  os << "\n  peak mu " << num(j["mu_peak"].is_number() ? j["mu_peak"].get<double>() : NAN) << " at "
+     << num(j["v_peak"].is_number() ? j["v_peak"].get<double>() : NAN, "%.3f") << " m/s";
+  const json& c = j["confidence"];
+  if (c["mu_peak"]["lo"].is_number())
+    os << " (95 %: mu " << num(c["mu_peak"]["lo"].get<double>()) << ".." << num(c["mu_peak"]["hi"].get<double>())
+       << ", v " << num(c["v_peak"]["lo"].get<double>(), "%.3f") << ".." << num(c["v_peak"]["hi"].get<double>(), "%.3f")
+       << ")";
+  os << "\n  rms " << num(j["rms"].get<double>()) << ", " << j["points"].get<std::size_t>() << " points over "
+     << num(j["slip_range"][0].get<double>(), "%.3f") << ".." << num(j["slip_range"][1].get<double>(), "%.3f")
+     << " m/s";
+  if (j["t_from"].is_number()) os << ", from t = " << num(j["t_from"].get<double>(), "%.2f") << " s";
+  os << "\n";
+  for (const auto& w : j["warnings"]) os << "  warning: " << w.get<std::string>() << "\n";
+}
+
+}  // namespace
+
+int identify_main(int argc, char** argv) {
+  po::options_description d(
+      "Usage: matbench identify RUN_ID|CSV [options]\n"
+      "Fits an adhesion curve to the (v_slip, mu_hat) points of a recorded run's phases (the\n"
+      "running samples with the slip controller engaged), prints it as a sequence's `model`\n"
+      "object with its peak, residual RMS, covered slip range and 95 % intervals, and stores it\n"
+      "with the run. RUN_ID reads the run store (--db); CSV reads a file written by `run --csv`\n"
+      "or GET /runs/{id}/samples?format=csv, whose phases are named by index (0, 1, ...).\n"
+      "Exit: 0 identified, 1 not identifiable (the message says why), 2 bad options.\n\nOptions");
+  d.add_options()("help,h", "show this help")("target", po::value<std::string>(), "RUN_ID or CSV file")(
+      "db", po::value<std::string>()->default_value("var/matbench.db"), "FILE: the run store (with RUN_ID)")(
+      "phase", po::value<std::string>(), "NAME: only this phase (name or index); default: every phase")(
+      "model", po::value<std::string>()->default_value("double_exponential"),
+      "double_exponential | polach | table")(
+      "from", po::value<double>(), "S: leave out samples before S s of sequence time (CSV; a run's wetting phase "
+                                   "starts when mu_hat is stationary)")(
+      "json", po::bool_switch(), "print JSON: one object with --phase, else an array over the phases");
+  po::positional_options_description pos;
+  pos.add("target", 1);
+  po::variables_map vm;
+  try {
+    po::store(po::command_line_parser(argc, argv).options(d).positional(pos).run(), vm);
+    po::notify(vm);
+  } catch (const po::error& e) {
+    return usage_error(e.what(), "identify");
+  }
+  if (vm.count("help")) {
+    std::cout << d;
+    return 0;
+  }
+  if (!vm.count("target")) return usage_error("give a RUN_ID or a CSV file", "identify");
+  try {
+    analysis::IdentifyConfig cfg;
+    cfg.model = analysis::parse_model_family(vm["model"].as<std::string>(), "--model");
+    const std::string only = vm.count("phase") ? vm["phase"].as<std::string>() : "";
+    const std::string target = vm["target"].as<std::string>();
+    json out;
+    bool all_ok = true;
+    if (is_run_id(target) && !std::filesystem::exists(target)) {
+      if (vm.count("from")) return usage_error("--from applies to a CSV; a run's windows come from its sequence", "identify");
+      auto store = open_store(vm["db"].as<std::string>());
+      const std::int64_t id = std::stoll(target);
+      try {
+        out = analysis::identify_stored_run(*store, id, only, cfg, &all_ok);
+      } catch (const db::RunNotFound&) {
+        std::cerr << "matbench identify: no run " << id << " in '" << vm["db"].as<std::string>() << "'\n";
+        return 1;
+      }
+    } else {
+      std::ifstream f(target);
+      if (!f) return usage_error("cannot read '" + target + "' (neither a run id nor a readable CSV file)", "identify");
+      const auto samples = analysis::read_csv_samples(f);
+      const double from = vm.count("from") ? vm["from"].as<double>() : -1e300;
+      if (!std::isfinite(from)) return usage_error("--from must be a finite number of seconds", "identify");
+      const auto res = analysis::identify_phases(samples, analysis::csv_phases(samples, from), only, cfg);
+      out = json::array();
+      for (const auto& p : res) {
+        out.push_back(p.to_json());
+        all_ok = all_ok && p.result.has_value();
+      }
+      if (!only.empty()) out = out.at(0);
+    }
+    const json list = out.is_array() ? out : json::array({out});
+    bool any_ok = false;
+    for (const auto& j : list) any_ok = any_ok || !j.contains("error");
+    if (vm["json"].as<bool>()) {
+      std::cout << out.dump(2) << "\n";
+    } else {
+      for (const auto& j : list) print_identification(std::cout, j);
+    }
+    if (list.empty()) {
+      std::cerr << "matbench identify: the run has no metrics phases\n";
+      return 1;
+    }
+    // With --phase that phase must be identified; over all phases at least one (a coasting
+    // phase never is).
+    if (!only.empty() ? !all_ok : !any_ok) {
+      if (!vm["json"].as<bool>()) return 1;
+      for (const auto& j : list)
+        if (j.contains("error")) std::cerr << "matbench identify: " << j["error"].get<std::string>() << "\n";
+      return 1;
+    }
+    return 0;
+  } catch (const ParamError& e) {
+    return usage_error(e.what(), "identify");
+  } catch (const std::exception& e) {
+    std::cerr << "matbench identify: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+}  // namespace matbench::cli

@@ -1,0 +1,5 @@
+#pragma once
+// `matbench identify`, `replay` and `report`: what is done with a recorded run after it ended.
+namespace matbench::cli {
+int identify_main(int argc, char** argv);  //!< argv[0] is "identify"
+}  // namespace matbench::cli

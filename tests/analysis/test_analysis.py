@@ -1,0 +1,172 @@
+#!/usr/bin/env python3
+"""End-to-end tests of issue 12 through the real binary: `matbench identify` (CLI) and
+POST /api/v1/runs/{id}/identify (the server, reusing tests/server's Server helper).
+
+Usage: test_analysis.py --matbench PATH [unittest args, e.g. Identify.test_x]"""
+import argparse
+import json
+import math
+import os
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import unittest
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, "..", "server"))
+import test_server  # noqa: E402
+
+MATBENCH = None
+
+# domain.md section 2: the built-in dry/wet double-exponential curves, peaks by hand:
+# v* = ln(b/a) / (b - a), mu* = c (e^{-a v*} - e^{-b v*}).
+CURVES = {"dry": (0.2640, 16.901, 0.6511), "wet": (1.0830, 5.951, 0.4465)}
+
+
+def peak(a, b, c):
+    v = math.log(b / a) / (b - a)
+    return c * (math.exp(-a * v) - math.exp(-b * v)), v
+
+
+def mb(*args, check=True):
+    return subprocess.run([MATBENCH, *args], capture_output=True, text=True, timeout=300, check=check)
+
+
+class Identify(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.TemporaryDirectory()
+        cls.db = os.path.join(cls.tmp.name, "h.db")
+        cls.csv = os.path.join(cls.tmp.name, "flc.csv")
+        out = mb("run", "--strategy", "flc", "--db", cls.db, "--csv", cls.csv, "--json")
+        cls.run_id = json.loads(out.stdout)["run_id"]
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    def test_flc_dry_wet_run_identified_within_0_01_mu_and_0_03_m_per_s_and_stored(self):
+        out = mb("identify", str(self.run_id), "--db", self.db, "--json")
+        res = {r["phase"]: r for r in json.loads(out.stdout)}
+        self.assertEqual(list(res), ["dry", "wet", "coast"])
+        for ph in ("dry", "wet"):
+            r = res[ph]
+            self.assertEqual(set(r) - {"t_from", "note"},
+                             {"phase", "model", "mu_peak", "v_peak", "rms", "slip_range", "points", "confidence",
+                              "warnings"})
+            mu, v = peak(*CURVES[ph])
+            self.assertAlmostEqual(r["mu_peak"], mu, delta=0.01, msg=ph)
+            self.assertAlmostEqual(r["v_peak"], v, delta=0.03, msg=ph)
+            self.assertEqual(r["model"]["model"], "double_exponential")
+            self.assertEqual(r["warnings"], [], ph)  # FLC visits both sides of the peak
+            lo, hi = r["slip_range"]
+            self.assertLess(lo, v)
+            self.assertGreater(hi, v)
+            self.assertLess(r["confidence"]["mu_peak"]["lo"], r["mu_peak"])
+        self.assertGreater(res["wet"]["t_from"], 40)  # the wetting transient is left out
+        self.assertIsNone(res["dry"]["t_from"])
+        # The model object is what a sequence takes: a sequence with the identified curves validates.
+        seq = json.loads(mb("sequences", "paper-dry-wet").stdout)
+        seq["adhesion"] = {"dry": res["dry"]["model"], "wet": res["wet"]["model"]}
+        path = os.path.join(self.tmp.name, "identified.json")
+        with open(path, "w") as f:
+            json.dump(seq, f)
+        self.assertEqual(mb("sequences", path, check=False).returncode, 0)
+        # Stored with the run.
+        con = sqlite3.connect(self.db)
+        rows = dict(con.execute("SELECT phase, result FROM identifications WHERE run_id = ?", (self.run_id,)))
+        con.close()
+        self.assertAlmostEqual(json.loads(rows["dry"])["mu_peak"], res["dry"]["mu_peak"], places=12)
+
+    def test_one_phase_as_one_object_and_the_text_form(self):
+        r = json.loads(mb("identify", str(self.run_id), "--db", self.db, "--phase", "dry", "--json").stdout)
+        self.assertEqual(r["phase"], "dry")
+        txt = mb("identify", str(self.run_id), "--db", self.db, "--phase", "wet", "--model", "table").stdout
+        self.assertIn("phase wet: table", txt)
+        self.assertIn("peak mu 0.25", txt)
+
+    def test_a_csv_is_identified_by_phase_index(self):
+        r = json.loads(mb("identify", self.csv, "--phase", "0", "--model", "polach", "--json").stdout)
+        self.assertEqual((r["phase"], r["model"]["model"]), ("0", "polach"))
+        self.assertAlmostEqual(r["mu_peak"], 0.600, delta=0.01)  # polach family fitted to the dry curve
+
+    def test_bad_input_gives_a_message_and_a_non_zero_exit(self):
+        p = mb("identify", str(self.run_id), "--db", self.db, "--phase", "nope", check=False)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("phase = 'nope' is not a phase of this run (dry, wet, coast)", p.stderr)
+        p = mb("identify", str(self.run_id), "--db", self.db, "--model", "spline", check=False)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("--model = 'spline' is not one of double_exponential, polach, table", p.stderr)
+        p = mb("identify", "999", "--db", self.db, check=False)
+        self.assertEqual(p.returncode, 1)
+        self.assertIn("no run 999", p.stderr)
+        p = mb("identify", "1", "--db", os.path.join(self.tmp.name, "none.db"), check=False)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("no run store", p.stderr)
+
+
+def no_slip_sequence():
+    """2 N*m on the dry curve: the wheel never slips, so nothing to identify."""
+    return {"name": "no-slip", "duration_s": 6, "normal_force_N": 450, "roller_speed_rpm": 60,
+            "adhesion": {"dry": {"model": "double_exponential", "a": 0.264, "b": 16.901, "c": 0.6511},
+                         "wet": {"model": "double_exponential", "a": 1.083, "b": 5.951, "c": 0.4465}},
+            "steps": [{"at_s": 0.5, "action": "torque_ramp", "target_Nm": 2, "rate_Nm_per_s": 5, "phase": "hold"}]}
+
+
+class Api(unittest.TestCase):
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.srv = test_server.Server(os.path.join(self.tmp.name, "s.db"))
+
+    def tearDown(self):
+        self.srv.stop()
+        self.tmp.cleanup()
+
+    def fast_run(self, **body):
+        req = {"strategy": "flc", "sequence": "paper-dry-wet", "pace": "fast", "seed": 1}
+        req.update(body)
+        st, r, _ = self.srv.post("/api/v1/runs", req)
+        self.assertEqual(st, 201, r)
+        return self.srv.wait_final(r["id"], timeout=120)
+
+    def test_identify_endpoint_fits_stores_and_get_run_returns_it(self):
+        run = self.fast_run()
+        st, r, _ = self.srv.post(f"/api/v1/runs/{run['id']}/identify", {"phase": "dry"})
+        self.assertEqual(st, 200, r)
+        mu, v = peak(*CURVES["dry"])
+        self.assertAlmostEqual(r["mu_peak"], mu, delta=0.01)
+        self.assertAlmostEqual(r["v_peak"], v, delta=0.03)
+        st, got, _ = self.srv.get(f"/api/v1/runs/{run['id']}")
+        self.assertEqual(got["identifications"]["dry"], r)
+        # Without a body: every phase, as an array; the CLI on the same store agrees.
+        st, all_, _ = self.srv.post(f"/api/v1/runs/{run['id']}/identify", raw=b"")
+        self.assertEqual(st, 200, all_)
+        self.assertEqual([x["phase"] for x in all_], ["dry", "wet", "coast"])
+        self.assertAlmostEqual(all_[0]["mu_peak"], r["mu_peak"], places=12)
+
+    def test_identify_errors_name_the_field(self):
+        run = self.fast_run(sequence=no_slip_sequence())
+        rid = run["id"]
+        for body, status, field in [({"model": "spline"}, 400, "model"), ({"phase": "nope"}, 400, "phase"),
+                                    ({"bogus": 1}, 400, "bogus"), ({"phase": "hold"}, 422, "phase")]:
+            st, r, _ = self.srv.post(f"/api/v1/runs/{rid}/identify", body)
+            self.assertEqual((st, r["field"]), (status, field), r)
+        st, r, _ = self.srv.post(f"/api/v1/runs/{rid}/identify", {"phase": "hold"})
+        self.assertIn("at least 50 are needed", r["error"])
+        st, r, _ = self.srv.post("/api/v1/runs/999/identify", {})
+        self.assertEqual((st, r["field"]), (404, "id"))
+        st, r, _ = self.srv.get(f"/api/v1/runs/{rid}/identify")
+        self.assertEqual(st, 405)
+        st, doc, _ = self.srv.get("/api/v1/openapi.json")
+        self.assertIn("/runs/{id}/identify", doc["paths"])
+        self.assertIn("identifications", doc["components"]["schemas"]["Run"]["allOf"][1]["properties"])
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--matbench", required=True)
+    args, rest = ap.parse_known_args()
+    MATBENCH = os.path.abspath(args.matbench)
+    test_server.MATBENCH = MATBENCH
+    unittest.main(argv=[sys.argv[0], *rest])
