@@ -6,6 +6,7 @@ add_library(matbench_core STATIC
   core/sim_rig.cc
   core/compare.cc
   core/run_config.cc
+  core/criteria.cc
 )
 target_link_libraries(matbench_core PUBLIC matbench::control matbench::control_json matbench::plant nlohmann_json::nlohmann_json
                       PRIVATE matbench::warnings)

@@ -5,6 +5,7 @@ find_package(Ceres REQUIRED)
 add_library(matbench_analysis STATIC
   identify.cc
   run_identify.cc
+  test_record.cc
 )
 target_link_libraries(matbench_analysis PUBLIC matbench::plant matbench::core matbench::db matbench::include
                       PRIVATE Ceres::ceres Eigen3::Eigen matbench::warnings)

@@ -13,7 +13,9 @@
 #include <sstream>
 
 #include "db/run_store.h"
+#include "server/analysis/test_record.h"
 #include "server/core/compare.h"
+#include "server/core/criteria.h"
 #include "server/core/run.h"
 
 namespace po = boost::program_options;
@@ -178,10 +180,16 @@ int run_main(int argc, char** argv) {
   po::options_description d(
       "Usage: matbench run --strategy ID [options]\n"
       "Runs one test sequence on the simulated rig as fast as the CPU allows and prints its\n"
-      "metrics per phase.\n\nOptions");
+      "metrics per phase, and the verdicts of the sequence's criteria.\n"
+      "Exit: 0 completed (verdict pass, not_measured or none), 1 error, 2 bad options,\n"
+      "3 not completed (aborted/faulted), 4 completed with verdict fail.\n\nOptions");
   d.add_options()("strategy", po::value<std::string>()->default_value("constant"),
                   "slip-velocity mode: constant | po | sg | flc | pso")(
-      "csv", po::value<std::string>(), "FILE: write every control-period sample as CSV");
+      "csv", po::value<std::string>(), "FILE: write every control-period sample as CSV")(
+      "specimen", po::value<std::string>(), "ID: wheel/roller pair under test (test record)")(
+      "operator", po::value<std::string>(), "NAME: who runs the test (test record)")(
+      "notes", po::value<std::string>(), "TEXT: notes on the test (editable later: PATCH /api/v1/runs/{id})")(
+      "tag", po::value<std::vector<std::string>>()->composing(), "TAG: a searchable tag (repeatable)");
   add_common(d);
   po::variables_map vm;
   if (const auto rc = parse_args(argc, argv, d, vm, "run",
@@ -190,6 +198,18 @@ int run_main(int argc, char** argv) {
     return *rc;
   try {
     core::RunConfig cfg = build_config(vm, vm["strategy"].as<std::string>());
+    db::RunRecord test_record;
+    {
+      json tr = json::object();
+      for (const char* k : {"specimen", "operator", "notes"})
+        if (vm.count(k)) tr[k] = vm[k].as<std::string>();
+      if (vm.count("tag")) tr["tags"] = vm["tag"].as<std::vector<std::string>>();
+      try {
+        analysis::apply_test_record(tr, test_record);
+      } catch (const ParamError& e) {
+        throw ParamError(e.field(), (e.field().rfind("tags", 0) == 0 ? std::string("--tag: ") : std::string("--")) + e.what());
+      }
+    }
     std::ofstream csv;
     std::string buf;
     if (vm.count("csv")) {
@@ -204,7 +224,12 @@ int run_main(int argc, char** argv) {
       const std::filesystem::path p = vm["db"].as<std::string>();
       if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path());
       store = std::make_unique<db::RunStore>(p.string());
-      run_id = store->create_run(record_of(cfg, "cli"));
+      db::RunRecord rec = record_of(cfg, "cli");
+      rec.specimen = test_record.specimen;
+      rec.operator_name = test_record.operator_name;
+      rec.notes = test_record.notes;
+      rec.tags = test_record.tags;
+      run_id = store->create_run(rec);
       pending.reserve(4096);
     }
     const auto result = core::run_simulated(cfg, [&](const core::Sample& s) {
@@ -223,11 +248,14 @@ int run_main(int argc, char** argv) {
       }
     });
     if (csv.is_open()) csv << buf;
+    const bool completed = result.state == core::RunState::completed;
+    json phases = phases_json(result.phases);
+    const std::string verdict = core::apply_criteria(cfg.sequence, phases, completed);
     if (store) {
       store->append_samples(run_id, pending);
       store->finish_run(run_id, final_status(result.state),
-                        result.alarm == core::Alarm::none ? "" : core::alarm_name(result.alarm),
-                        phases_json(result.phases));
+                        result.alarm == core::Alarm::none ? "" : core::alarm_name(result.alarm), phases);
+      store->set_verdict(run_id, verdict);
     }
     if (vm["json"].as<bool>()) {
       json out = {{"strategy", cfg.strategy},
@@ -236,7 +264,12 @@ int run_main(int argc, char** argv) {
                   {"status", core::run_state_name(result.state)},
                   {"alarm", core::alarm_name(result.alarm)},
                   {"samples", result.samples},
-                  {"phases", phases_json(result.phases)}};
+                  {"phases", phases},
+                  {"verdict", verdict.empty() ? json(nullptr) : json(verdict)},
+                  {"specimen", test_record.specimen},
+                  {"operator", test_record.operator_name},
+                  {"notes", test_record.notes},
+                  {"tags", test_record.tags}};
       // The names GET /runs/{id} uses for the same things, so one script can read both.
       out["reason"] = result.alarm == core::Alarm::none ? "" : core::alarm_name(result.alarm);
       out["sample_count"] = result.samples;
@@ -249,8 +282,20 @@ int run_main(int argc, char** argv) {
       if (result.alarm != core::Alarm::none) std::cout << " (" << core::alarm_name(result.alarm) << ")";
       std::cout << ", " << result.samples << " samples\n";
       print_table(std::cout, result.phases);
+      if (!verdict.empty()) {
+        std::cout << "verdict " << verdict << "\n";
+        for (const auto& p : phases)
+          for (const auto& c : p.value("criteria", json::array()))
+            std::cout << "  " << p["name"].get<std::string>() << " " << c["metric"].get<std::string>()
+                      << (c.contains("min") ? " >= " + fmt(c["min"].get<double>(), "%g") : "")
+                      << (c.contains("max") ? " <= " + fmt(c["max"].get<double>(), "%g") : "") << ": "
+                      << (c["value"].is_number() ? fmt(c["value"].get<double>(), "%.4g") : "-") << " "
+                      << c["verdict"].get<std::string>() << "\n";
+      }
     }
-    return result.state == core::RunState::completed ? 0 : 3;
+    // 3: the run did not complete; 4: it completed and a criterion failed (kExitVerdictFail).
+    if (!completed) return 3;
+    return verdict == db::kVerdictFail ? 4 : 0;
   } catch (const ParamError& e) {
     return usage_error(e.what(), "run");
   } catch (const std::exception& e) {

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "control/params.h"
+#include "server/core/metrics.h"
 
 namespace matbench::core {
 namespace {
@@ -48,6 +49,38 @@ void reject_unknown(const json& j, const std::string& path, std::initializer_lis
     for (const char* k : keys) ok = ok || it.key() == k;
     if (!ok) fail(join(path, it.key()), "unknown field");
   }
+}
+
+std::vector<Criterion> parse_criteria(const json& j, const std::string& path) {
+  if (!j.is_array()) fail(path, "must be an array of {\"metric\", \"min\" and/or \"max\"}");
+  std::vector<Criterion> out;
+  for (std::size_t k = 0; k < j.size(); ++k) {
+    const std::string cp = path + "[" + std::to_string(k) + "]";
+    const json& c = j[k];
+    if (!c.is_object()) fail(cp, "must be an object");
+    reject_unknown(c, cp, {"metric", "min", "max"});
+    const json& m = need(c, "metric", cp);
+    std::string names;
+    bool known = false;
+    for (const auto& f : kMetricFields) {
+      names += (names.empty() ? "" : ", ") + std::string(f.name);
+      known = known || (m.is_string() && m.get<std::string>() == f.name);
+    }
+    if (!known) fail(cp + ".metric", "unknown metric " + m.dump() + " (known: " + names + ")");
+    Criterion cr;
+    cr.metric = m.get<std::string>();
+    for (const char* b : {"min", "max"}) {
+      if (!c.contains(b)) continue;
+      const json& v = c[b];
+      if (!v.is_number() || !std::isfinite(v.get<double>())) fail(cp + "." + b, "must be a finite number, got " + v.dump());
+      (std::string(b) == "min" ? cr.min : cr.max) = v.get<double>();
+    }
+    if (!cr.min && !cr.max) fail(cp, "needs \"min\" and/or \"max\"");
+    if (cr.min && cr.max && *cr.min > *cr.max)
+      fail(cp + ".min", "min = " + format_number(*cr.min) + " is above max = " + format_number(*cr.max));
+    out.push_back(std::move(cr));
+  }
+  return out;
 }
 
 }  // namespace
@@ -159,22 +192,26 @@ Sequence parse_sequence(const json& j) {
         fail(path + ".phase", "must be a non-empty string");
       step.phase = st["phase"].get<std::string>();
     }
+    if (st.contains("criteria")) {
+      if (step.phase.empty()) fail(path + ".criteria", "needs a \"phase\" on the same step (criteria judge a phase)");
+      step.criteria = parse_criteria(st["criteria"], path + ".criteria");
+    }
     const json& act = need(st, "action", path);
     if (!act.is_string()) fail(path + ".action", "must be a string");
     const std::string a = act.get<std::string>();
     if (a == "torque_ramp") {
-      reject_unknown(st, path, {"at_s", "action", "phase", "target_Nm", "rate_Nm_per_s"});
+      reject_unknown(st, path, {"at_s", "action", "phase", "criteria", "target_Nm", "rate_Nm_per_s"});
       TorqueRamp r;
       r.target_Nm = number(st, "target_Nm", path, -28.1, 28.1, "N*m");
       r.rate_Nm_per_s = number(st, "rate_Nm_per_s", path, 0.01, 1000, "N*m/s");
       step.action = r;
     } else if (a == "spray") {
-      reject_unknown(st, path, {"at_s", "action", "phase", "on"});
+      reject_unknown(st, path, {"at_s", "action", "phase", "criteria", "on"});
       const json& on = need(st, "on", path);
       if (!on.is_boolean()) fail(path + ".on", "must be true or false");
       step.action = Spray{on.get<bool>()};
     } else if (a == "set_adhesion") {
-      reject_unknown(st, path, {"at_s", "action", "phase", "model", "target"});
+      reject_unknown(st, path, {"at_s", "action", "phase", "criteria", "model", "target"});
       SetAdhesion sa;
       sa.model = parse_adhesion(need(st, "model", path), path + ".model");
       if (st.contains("target")) {
@@ -184,7 +221,7 @@ Sequence parse_sequence(const json& j) {
       }
       step.action = sa;
     } else if (a == "roller_speed") {
-      reject_unknown(st, path, {"at_s", "action", "phase", "rpm"});
+      reject_unknown(st, path, {"at_s", "action", "phase", "criteria", "rpm"});
       step.action = RollerSpeed{number(st, "rpm", path, 0, 200, "rpm")};
     } else {
       fail(path + ".action", "unknown action '" + a + "' (known: torque_ramp, spray, set_adhesion, roller_speed)");
@@ -230,6 +267,16 @@ json to_json(const Sequence& s) {
         },
         st.action);
     if (!st.phase.empty()) o["phase"] = st.phase;
+    if (!st.criteria.empty()) {
+      json cs = json::array();
+      for (const auto& c : st.criteria) {
+        json cj = {{"metric", c.metric}};
+        if (c.min) cj["min"] = *c.min;
+        if (c.max) cj["max"] = *c.max;
+        cs.push_back(cj);
+      }
+      o["criteria"] = cs;
+    }
     steps.push_back(o);
   }
   return {{"name", s.name},
@@ -245,7 +292,7 @@ std::vector<Phase> Sequence::phases() const {
   for (const auto& st : steps) {
     if (st.phase.empty()) continue;
     if (!out.empty()) out.back().end_s = st.at_s;
-    out.push_back({st.phase, st.at_s, duration_s});
+    out.push_back({st.phase, st.at_s, duration_s, st.criteria});
   }
   return out;
 }

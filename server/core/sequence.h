@@ -11,8 +11,10 @@
 // Actions: torque_ramp {target_Nm, rate_Nm_per_s}, spray {on}, set_adhesion {model,
 // target: "dry"(default)|"wet"}, roller_speed {rpm}. A step's optional "phase" starts a
 // metrics phase at its time; a phase lasts until the next one starts or the sequence ends.
+// A step with a phase may carry "criteria": [{"metric": NAME, "min": x, "max": y}, ...].
 #include <nlohmann/json.hpp>
 
+#include <optional>
 #include <string>
 #include <string_view>
 #include <variant>
@@ -38,16 +40,26 @@ struct RollerSpeed {
 };
 using Action = std::variant<TorqueRamp, Spray, SetAdhesion, RollerSpeed>;
 
+//! A limit on one metric of a phase (OpenHTF-style measurement validator), e.g.
+//! {"metric":"utilisation","min":0.97}: pass when min <= value <= max (each bound optional,
+//! at least one given). See server/core/criteria.h for the verdicts.
+struct Criterion {
+  std::string metric;               //!< a PhaseMetrics field name (kMetricFields)
+  std::optional<double> min, max;
+};
+
 struct Step {
   double at_s = 0;     //!< [s] sequence time of the step
   Action action;
   std::string phase;   //!< non-empty: a metrics phase of this name starts here
+  std::vector<Criterion> criteria;  //!< limits on that phase's metrics (only with `phase`)
 };
 
 struct Phase {
   std::string name;
   double start_s = 0;  //!< [s]
   double end_s = 0;    //!< [s]
+  std::vector<Criterion> criteria;
 };
 
 struct Sequence {

@@ -10,6 +10,7 @@
 #include "server/core/metrics.h"
 #include "server/core/sequence.h"
 #include "server/http/util.h"
+#include "server/analysis/test_record.h"
 
 namespace matbench::http {
 
@@ -102,7 +103,12 @@ json run_to_json(const db::RunRecord& r, bool full) {
             {"sequence_name", r.sequence.is_object() ? r.sequence.value("name", "") : std::string()},
             {"params", r.params},
             {"metrics", r.metrics},
-            {"phases", r.metrics}};  // the name `matbench run --json` uses
+            {"phases", r.metrics},  // the name `matbench run --json` uses
+            {"verdict", r.verdict.empty() ? json(nullptr) : json(r.verdict)},
+            {"specimen", r.specimen},
+            {"operator", r.operator_name},
+            {"notes", r.notes},
+            {"tags", r.tags}};
   if (full) {
     j["sequence"] = r.sequence;
     j["rig"] = r.rig;
@@ -159,6 +165,7 @@ ApiResponse Api::handle(const ApiRequest& req) {
       if (rest.empty()) {
         if (m == "GET") return get_run(*id);
         if (m == "DELETE") return delete_run(*id);
+        if (m == "PATCH") return patch_run(*id, req.body);
         return method_not_allowed();
       }
       if (rest == "/abort") return m == "POST" ? abort_run(*id) : method_not_allowed();
@@ -237,8 +244,8 @@ ApiResponse Api::create_run(std::string_view body) {
   ApiResponse err;
   auto j = parse_object(body, err);
   if (!j) return err;
-  static const std::set<std::string> allowed{"strategy", "params", "sequence", "rig",
-                                             "pace",     "seed",   "flc_rules"};
+  static const std::set<std::string> allowed{"strategy", "params", "sequence", "rig",      "pace",    "seed",
+                                             "flc_rules", "specimen", "operator", "notes", "tags"};
   for (const auto& [k, v] : j->items())
     if (!allowed.count(k)) return error(400, "unknown field '" + k + "'", k);
   runtime::Pace pace = runtime::Pace::realtime;
@@ -263,6 +270,9 @@ ApiResponse Api::create_run(std::string_view body) {
     return error(400, "strategy must be a string", "strategy");
   if (j->contains("sequence") && !(*j)["sequence"].is_string() && !(*j)["sequence"].is_object())
     return error(400, "sequence must be a built-in name or an object", "sequence");
+
+  db::RunRecord test_record;
+  analysis::apply_test_record(*j, test_record);  // ParamError: 400 naming the field
 
   core::RunConfig cfg;
   try {
@@ -293,6 +303,10 @@ ApiResponse Api::create_run(std::string_view body) {
     rec.status = db::kStatusQueued;
     rec.created_at = iso_now();
     rec.source = "server";
+    rec.specimen = test_record.specimen;
+    rec.operator_name = test_record.operator_name;
+    rec.notes = test_record.notes;
+    rec.tags = test_record.tags;
     id = ctx_.store->create_run(rec);
   } catch (...) {
     ctx_.runner->release_claim();
@@ -324,6 +338,12 @@ ApiResponse Api::list_runs(std::string_view query) {
         return error(400, "status must be one of queued, running, completed, aborted, faulted, interrupted",
                      "status");
       f.status = v;
+    } else if (k == "verdict") {
+      if (v != db::kVerdictPass && v != db::kVerdictFail && v != db::kVerdictNotMeasured)
+        return error(400, "verdict must be one of pass, fail, not_measured", "verdict");
+      f.verdict = v;
+    } else if (k == "q") {
+      f.text = v;  // substring of specimen, operator, notes or a tag
     } else {
       return error(400, "unknown query parameter '" + k + "'", k);
     }

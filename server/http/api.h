@@ -76,6 +76,7 @@ class Api {
   ApiResponse get_comparison(std::int64_t id);
   // Issue 12 (api_analysis.cc): identification, test record.
   ApiResponse identify_run(std::int64_t id, std::string_view body);
+  ApiResponse patch_run(std::int64_t id, std::string_view body);
 
   ApiContext ctx_;
   std::int64_t started_ns_;

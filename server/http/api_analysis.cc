@@ -3,6 +3,7 @@
 #include <set>
 
 #include "server/analysis/run_identify.h"
+#include "server/analysis/test_record.h"
 #include "server/http/api.h"
 #include "server/http/util.h"
 
@@ -91,6 +92,23 @@ ApiResponse Api::identify_run(std::int64_t id, std::string_view body) {
     }
   };
   return resp;
+}
+
+ApiResponse Api::patch_run(std::int64_t id, std::string_view body) {
+  json j = json::parse(body.begin(), body.end(), nullptr, false);
+  if (j.is_discarded()) return error_reply(400, "malformed JSON body", "body");
+  if (!j.is_object()) return error_reply(400, "the body must be a JSON object", "body");
+  for (const auto& [k, v] : j.items())
+    if (k != "notes")
+      return error_reply(400, "field '" + k + "' cannot be changed after the start (only notes can)", k);
+  if (!j.contains("notes")) return error_reply(400, "notes is required", "notes");
+  const std::string notes = analysis::checked_notes(j["notes"]);  // ParamError -> 400
+  if (!ctx_.store->get_run(id)) return error_reply(404, "no run " + std::to_string(id), "id");
+  ctx_.store->update_notes(id, notes);  // and a notes_edited event {old, new}
+  auto r = ctx_.store->get_run(id);
+  json out = run_to_json(*r, true);
+  out["events"] = ctx_.store->events(id);
+  return json_reply(200, out);
 }
 
 }  // namespace matbench::http

@@ -1,5 +1,7 @@
 #include "server/runtime/runner.h"
 
+#include "server/core/criteria.h"
+
 #include <time.h>
 
 #include <algorithm>
@@ -369,12 +371,15 @@ void Runner::run_job(Job& job) {
     std::cerr << "matbench serve: run " << id << ": " << reason << "\n";
   }
   rec_drops = rec_lost;
+  std::string verdict;
   try {
     for (const auto& m : run->metrics()) metrics.push_back(core::to_json(m));
+    verdict = core::apply_criteria(run->config().sequence, metrics, std::strcmp(status, db::kStatusCompleted) == 0);
   } catch (const std::exception&) {
   }
   try {
     store_.finish_run(id, status, reason, metrics);
+    store_.set_verdict(id, verdict);
     const LatencyStats ls = hist_.snapshot();
     store_.add_event(id, run->t(), "timing",
                      {{"pace", pace_name(job.pace)}, {"cycles", cycles_.load()},
