@@ -13,6 +13,8 @@ set(MATBENCH_ANALYSIS_E2E
   Identify.test_one_phase_as_one_object_and_the_text_form
   Identify.test_a_csv_is_identified_by_phase_index
   Identify.test_bad_input_gives_a_message_and_a_non_zero_exit
+  Verdict.test_passing_and_failing_criteria_in_run_json_the_store_and_the_exit_code
+  Api.test_verdicts_record_history_filters_and_notes_edit_over_rest
   Api.test_identify_endpoint_fits_stores_and_get_run_returns_it
   Api.test_identify_errors_name_the_field
 )

@@ -114,6 +114,56 @@ def no_slip_sequence():
             "steps": [{"at_s": 0.5, "action": "torque_ramp", "target_Nm": 2, "rate_Nm_per_s": 5, "phase": "hold"}]}
 
 
+def criteria_sequence():
+    """paper-dry-wet with one passing and one failing criterion (FLC, seed 1: dry utilisation
+    0.999, wet ripple_pp 0.074, so ripple_pp <= 0.05 fails)."""
+    seq = json.loads(mb("sequences", "paper-dry-wet").stdout)
+    seq["name"] = "criteria"
+    for st in seq["steps"]:
+        if st.get("phase") == "dry":
+            st["criteria"] = [{"metric": "utilisation", "min": 0.97}]
+        if st.get("phase") == "wet":
+            st["criteria"] = [{"metric": "ripple_pp", "max": 0.05}]
+    return seq
+
+
+class Verdict(unittest.TestCase):
+    def test_passing_and_failing_criteria_in_run_json_the_store_and_the_exit_code(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            path = os.path.join(tmp, "c.json")
+            with open(path, "w") as f:
+                json.dump(criteria_sequence(), f)
+            db = os.path.join(tmp, "h.db")
+            p = mb("run", "--strategy", "flc", "--sequence", path, "--db", db, "--json", "--specimen", "W7/R2",
+                   "--operator", "Ana", "--notes", "first wet test", "--tag", "wet", "--tag", "issue12", check=False)
+            self.assertEqual(p.returncode, 4, p.stderr)  # completed, verdict fail
+            out = json.loads(p.stdout)
+            self.assertEqual(out["verdict"], "fail")
+            ph = {x["name"]: x for x in out["phases"]}
+            self.assertEqual(ph["dry"]["verdict"], "pass")
+            self.assertEqual(ph["dry"]["criteria"],
+                             [{"metric": "utilisation", "min": 0.97, "value": ph["dry"]["utilisation"], "verdict": "pass"}])
+            self.assertEqual(ph["wet"]["verdict"], "fail")
+            self.assertEqual(ph["wet"]["criteria"][0]["value"], ph["wet"]["ripple_pp"])
+            self.assertIsNone(ph["coast"]["verdict"])
+            self.assertEqual((out["specimen"], out["operator"], out["tags"]), ("W7/R2", "Ana", ["wet", "issue12"]))
+            con = sqlite3.connect(db)
+            row = con.execute("SELECT verdict, specimen, operator, notes, tags, metrics FROM runs").fetchone()
+            con.close()
+            self.assertEqual(row[:5], ("fail", "W7/R2", "Ana", "first wet test", '["wet","issue12"]'))
+            self.assertEqual(json.loads(row[5]), out["phases"])
+            # Without criteria: no verdict, exit 0; a bad criterion: exit 2 naming the field.
+            p = mb("run", "--strategy", "constant", "--json", check=False)
+            self.assertEqual((p.returncode, json.loads(p.stdout)["verdict"]), (0, None))
+            bad = criteria_sequence()
+            bad["steps"][0]["criteria"] = [{"metric": "utilisation", "min": "high"}]
+            with open(path, "w") as f:
+                json.dump(bad, f)
+            p = mb("run", "--sequence", path, check=False)
+            self.assertEqual(p.returncode, 2)
+            self.assertIn("steps[0].criteria[0].min: must be a finite number", p.stderr)
+
+
 class Api(unittest.TestCase):
     def setUp(self):
         self.tmp = tempfile.TemporaryDirectory()
@@ -144,6 +194,45 @@ class Api(unittest.TestCase):
         self.assertEqual(st, 200, all_)
         self.assertEqual([x["phase"] for x in all_], ["dry", "wet", "coast"])
         self.assertAlmostEqual(all_[0]["mu_peak"], r["mu_peak"], places=12)
+
+    def test_verdicts_record_history_filters_and_notes_edit_over_rest(self):
+        run = self.fast_run(sequence=criteria_sequence(), specimen="W7/R2", operator="Ana", notes="n1",
+                            tags=["wet", "issue12"])
+        self.assertEqual(run["verdict"], "fail")
+        ph = {x["name"]: x for x in run["phases"]}
+        self.assertEqual((ph["dry"]["verdict"], ph["wet"]["verdict"]), ("pass", "fail"))
+        self.assertEqual(ph["wet"]["criteria"][0]["verdict"], "fail")
+        self.assertEqual((run["specimen"], run["operator"], run["notes"], run["tags"]),
+                         ("W7/R2", "Ana", "n1", ["wet", "issue12"]))
+        other = self.fast_run(strategy="constant")  # no criteria: no verdict
+        self.assertIsNone(other["verdict"])
+        st, h, _ = self.srv.get("/api/v1/runs?verdict=fail")
+        self.assertEqual(([r["id"] for r in h["runs"]], h["total"]), ([run["id"]], 1))
+        self.assertEqual(h["runs"][0]["verdict"], "fail")
+        st, h, _ = self.srv.get("/api/v1/runs?verdict=pass")
+        self.assertEqual(h["total"], 0)
+        for q in ("w7/r2", "ana", "issue12", "N1"):
+            st, h, _ = self.srv.get("/api/v1/runs?q=" + q.replace("/", "%2F"))
+            self.assertEqual([r["id"] for r in h["runs"]], [run["id"]], q)
+        st, r, _ = self.srv.get("/api/v1/runs?verdict=maybe")
+        self.assertEqual((st, r["field"]), (400, "verdict"))
+        # Notes are editable after the run, and the edit is kept in its events.
+        st, r, _ = self.srv.request("PATCH", f"/api/v1/runs/{run['id']}", {"notes": "wheel re-profiled"})
+        self.assertEqual((st, r["notes"]), (200, "wheel re-profiled"))
+        st, got, _ = self.srv.get(f"/api/v1/runs/{run['id']}")
+        ev = [e for e in got["events"] if e["type"] == "notes_edited"]
+        self.assertEqual(ev[-1]["data"], {"old": "n1", "new": "wheel re-profiled"})
+        for body, field in [({"specimen": "x"}, "specimen"), ({"notes": 3}, "notes"), ({}, "notes")]:
+            st, r, _ = self.srv.request("PATCH", f"/api/v1/runs/{run['id']}", body)
+            self.assertEqual((st, r["field"]), (400, field), body)
+        st, r, _ = self.srv.request("PATCH", "/api/v1/runs/999", {"notes": "x"})
+        self.assertEqual(st, 404)
+        for body, field in [({"tags": "wet"}, "tags"), ({"tags": [""]}, "tags[0]"), ({"operator": 5}, "operator"),
+                            ({"specimen": "x" * 101}, "specimen")]:
+            req = {"strategy": "constant", "sequence": "paper-dry-wet", "pace": "fast"}
+            req.update(body)
+            st, r, _ = self.srv.post("/api/v1/runs", req)
+            self.assertEqual((st, r["field"]), (400, field), body)
 
     def test_identify_errors_name_the_field(self):
         run = self.fast_run(sequence=no_slip_sequence())
