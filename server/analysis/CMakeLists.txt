@@ -6,6 +6,7 @@ add_library(matbench_analysis STATIC
   identify.cc
   run_identify.cc
   test_record.cc
+  report.cc
 )
 target_link_libraries(matbench_analysis PUBLIC matbench::plant matbench::core matbench::db matbench::include
                       PRIVATE Ceres::ceres Eigen3::Eigen matbench::warnings)

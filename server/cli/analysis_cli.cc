@@ -9,6 +9,7 @@
 #include <iostream>
 
 #include "db/run_store.h"
+#include "server/analysis/report.h"
 #include "server/analysis/run_identify.h"
 
 namespace po = boost::program_options;
@@ -155,6 +156,61 @@ int identify_main(int argc, char** argv) {
     return usage_error(e.what(), "identify");
   } catch (const std::exception& e) {
     std::cerr << "matbench identify: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+int report_main(int argc, char** argv) {
+  po::options_description d(
+      "Usage: matbench report RUN_ID [options]\n"
+      "Writes the test report of a stored run: one self-contained HTML file (inline SVG, no\n"
+      "scripts, no network) with the record, configuration, sequence, verdicts, metrics per\n"
+      "phase, the four time panels, mu-slip with the identified curves (matbench identify),\n"
+      "and the events and alarms.\n\nOptions");
+  d.add_options()("help,h", "show this help")("run", po::value<std::string>(), "RUN_ID")(
+      "db", po::value<std::string>()->default_value("var/matbench.db"), "FILE: the run store")(
+      "html", po::value<std::string>(), "FILE: write here (default: report-RUN_ID.html)");
+  po::positional_options_description pos;
+  pos.add("run", 1);
+  po::variables_map vm;
+  try {
+    po::store(po::command_line_parser(argc, argv).options(d).positional(pos).run(), vm);
+    po::notify(vm);
+  } catch (const po::error& e) {
+    return usage_error(e.what(), "report");
+  }
+  if (vm.count("help")) {
+    std::cout << d;
+    return 0;
+  }
+  if (!vm.count("run") || !is_run_id(vm["run"].as<std::string>()))
+    return usage_error("give a RUN_ID (a positive integer)", "report");
+  try {
+    auto store = open_store(vm["db"].as<std::string>());
+    const std::int64_t id = std::stoll(vm["run"].as<std::string>());
+    analysis::RunData data;
+    try {
+      data = analysis::load_run(*store, id);
+    } catch (const db::RunNotFound&) {
+      std::cerr << "matbench report: no run " << id << " in '" << vm["db"].as<std::string>() << "'\n";
+      return 1;
+    }
+    const std::string html = analysis::html_report(data, store->identifications(id), store->events(id));
+    const std::string out = vm.count("html") ? vm["html"].as<std::string>() : "report-" + std::to_string(id) + ".html";
+    std::ofstream f(out, std::ios::binary);
+    if (!f) return usage_error("--html: cannot write '" + out + "'", "report");
+    f << html;
+    f.close();
+    if (!f) {
+      std::cerr << "matbench report: writing '" << out << "' failed\n";
+      return 1;
+    }
+    std::cout << out << "\n";
+    return 0;
+  } catch (const ParamError& e) {
+    return usage_error(e.what(), "report");
+  } catch (const std::exception& e) {
+    std::cerr << "matbench report: " << e.what() << "\n";
     return 1;
   }
 }

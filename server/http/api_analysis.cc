@@ -49,7 +49,8 @@ ApiResponse Api::identify_run(std::int64_t id, std::string_view body) {
   }
   const auto r = ctx_.store->get_run(id);
   if (!r) return error_reply(404, "no run " + std::to_string(id), "id");
-  if (r->status == db::kStatusQueued || r->status == db::kStatusRunning || ctx_.runner->active_id() == id)
+  // The status turns final after the recorder closed (every sample stored), so it is the test.
+  if (r->status == db::kStatusQueued || r->status == db::kStatusRunning)
     return error_reply(409, "run " + std::to_string(id) + " is active: identify it when it has ended", "id");
   if (!only.empty()) {
     // Unknown phase: 400 now, before the samples are read.

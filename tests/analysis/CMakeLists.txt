@@ -17,6 +17,7 @@ set(MATBENCH_ANALYSIS_E2E
   Api.test_verdicts_record_history_filters_and_notes_edit_over_rest
   Api.test_identify_endpoint_fits_stores_and_get_run_returns_it
   Api.test_identify_errors_name_the_field
+  Api.test_html_report_opens_offline_in_chromium_without_errors_and_its_metrics_equal_get_run
 )
 foreach(t ${MATBENCH_ANALYSIS_E2E})
   add_test(NAME analysis.${t}

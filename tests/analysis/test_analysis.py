@@ -234,6 +234,36 @@ class Api(unittest.TestCase):
             st, r, _ = self.srv.post("/api/v1/runs", req)
             self.assertEqual((st, r["field"]), (400, field), body)
 
+    def test_html_report_opens_offline_in_chromium_without_errors_and_its_metrics_equal_get_run(self):
+        run = self.fast_run(sequence=criteria_sequence(), specimen="W7 <R2>", operator="Ana", notes="a & b",
+                            tags=["wet"])
+        st, _, _ = self.srv.post(f"/api/v1/runs/{run['id']}/identify", {})
+        self.assertEqual(st, 200)
+        st, got, _ = self.srv.get(f"/api/v1/runs/{run['id']}")
+        html = os.path.join(self.tmp.name, "report.html")
+        p = mb("report", str(run["id"]), "--db", self.srv.db, "--html", html, check=False)
+        self.assertEqual(p.returncode, 0, p.stderr)
+        with open(html, encoding="utf-8") as f:
+            text = f.read()
+        for needle in ("<svg", "W7 &lt;R2&gt;", "a &amp; b", 'class="fail"', "identified (double_exponential)"):
+            self.assertIn(needle, text)
+        for bad in ("<script", "http://", "https://"):  # self-contained, nothing to fetch
+            self.assertNotIn(bad, text.replace('xmlns="http://www.w3.org/2000/svg"', ""))
+        runj = os.path.join(self.tmp.name, "run.json")
+        with open(runj, "w") as f:
+            json.dump(got, f)
+        web = os.path.join(HERE, "..", "..", "web")
+        if not os.path.exists(os.path.join(web, "node_modules", "playwright-core", "package.json")):
+            subprocess.run(["npm", "ci", "--no-audit", "--no-fund", "--loglevel=error"], cwd=web, check=True,
+                           env={**os.environ, "PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD": "1"}, timeout=300)
+        out = subprocess.run(["node", os.path.join(HERE, "report_check.mjs"), html, runj], capture_output=True,
+                             text=True, timeout=120)
+        self.assertEqual(out.returncode, 0, out.stdout + out.stderr)
+        self.assertIn("compared 39 metric values", out.stdout)
+        # Bad input: no such run, not a run id.
+        self.assertEqual(mb("report", "999", "--db", self.srv.db, check=False).returncode, 1)
+        self.assertEqual(mb("report", "x1", "--db", self.srv.db, check=False).returncode, 2)
+
     def test_identify_errors_name_the_field(self):
         run = self.fast_run(sequence=no_slip_sequence())
         rid = run["id"]
