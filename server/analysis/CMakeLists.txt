@@ -7,6 +7,7 @@ add_library(matbench_analysis STATIC
   run_identify.cc
   test_record.cc
   report.cc
+  replay.cc
 )
 target_link_libraries(matbench_analysis PUBLIC matbench::plant matbench::core matbench::db matbench::include
                       PRIVATE Ceres::ceres Eigen3::Eigen matbench::warnings)

@@ -9,6 +9,7 @@
 #include <iostream>
 
 #include "db/run_store.h"
+#include "server/analysis/replay.h"
 #include "server/analysis/report.h"
 #include "server/analysis/run_identify.h"
 
@@ -156,6 +157,88 @@ int identify_main(int argc, char** argv) {
     return usage_error(e.what(), "identify");
   } catch (const std::exception& e) {
     std::cerr << "matbench identify: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+int replay_main(int argc, char** argv) {
+  po::options_description d(
+      "Usage: matbench replay RUN_ID [--strategy S]... [options]\n"
+      "Runs the recorded run's sequence on the simulated rig with each phase's identified curve\n"
+      "(matbench identify; identified now when none is stored) instead of the configured one,\n"
+      "and prints recorded against simulated steady mu, search time, ripple and slip per phase.\n"
+      "Default strategy: the recorded one with its parameters; others run at their defaults.\n"
+      "To compare strategies on the identified curves: matbench compare --from-run RUN_ID.\n\nOptions");
+  d.add_options()("help,h", "show this help")("run", po::value<std::string>(), "RUN_ID")(
+      "db", po::value<std::string>()->default_value("var/matbench.db"), "FILE: the run store")(
+      "strategy", po::value<std::vector<std::string>>()->composing(), "S: strategy to replay (repeatable)")(
+      "json", po::bool_switch(), "print JSON");
+  po::positional_options_description pos;
+  pos.add("run", 1);
+  po::variables_map vm;
+  try {
+    po::store(po::command_line_parser(argc, argv).options(d).positional(pos).run(), vm);
+    po::notify(vm);
+  } catch (const po::error& e) {
+    return usage_error(e.what(), "replay");
+  }
+  if (vm.count("help")) {
+    std::cout << d;
+    return 0;
+  }
+  if (!vm.count("run") || !is_run_id(vm["run"].as<std::string>()))
+    return usage_error("give a RUN_ID (a positive integer)", "replay");
+  try {
+    auto store = open_store(vm["db"].as<std::string>());
+    const std::int64_t id = std::stoll(vm["run"].as<std::string>());
+    json ids;
+    analysis::RunData data;
+    try {
+      data = analysis::load_run(*store, id);
+      ids = store->identifications(id);
+      if (ids.empty()) {
+        analysis::identify_stored_run(*store, id, "", {});
+        ids = store->identifications(id);
+      }
+    } catch (const db::RunNotFound&) {
+      std::cerr << "matbench replay: no run " << id << " in '" << vm["db"].as<std::string>() << "'\n";
+      return 1;
+    }
+    std::vector<std::string> strategies;
+    if (vm.count("strategy")) strategies = vm["strategy"].as<std::vector<std::string>>();
+    const json out = analysis::replay(data, ids, strategies);
+    if (vm["json"].as<bool>()) {
+      std::cout << out.dump(2) << "\n";
+    } else {
+      std::cout << "run " << id << " replayed on its identified curves (" << data.record.sequence.value("name", "")
+                << "):\n";
+      for (const auto& n : out["replaced"]) std::cout << "  " << n.get<std::string>() << "\n";
+      auto cell = [](const json& v, const char* f) { return v.is_number() ? num(v.get<double>(), f) : std::string("-"); };
+      for (const auto& r : out["results"]) {
+        std::cout << "\n" << r["strategy"].get<std::string>() << " (" << r["status"].get<std::string>() << ")\n";
+        char line[200];
+        std::snprintf(line, sizeof line, "%-8s %17s %17s %17s %17s\n", "phase", "mu_hat rec/sim", "search_s rec/sim",
+                      "ripplepp rec/sim", "slip rec/sim");
+        std::cout << line;
+        for (const auto& p : r["phases"]) {
+          const json& a = p["recorded"];
+          const json& b = p["simulated"];
+          std::snprintf(line, sizeof line, "%-8s %8s %8s %8s %8s %8s %8s %8s %8s\n", p["name"].get<std::string>().c_str(),
+                        cell(a["mu_hat"], "%.3f").c_str(), cell(b["mu_hat"], "%.3f").c_str(),
+                        cell(a["search_time_s"], "%.2f").c_str(), cell(b["search_time_s"], "%.2f").c_str(),
+                        cell(a["ripple_pp"], "%.3f").c_str(), cell(b["ripple_pp"], "%.3f").c_str(),
+                        cell(a["slip_mean"], "%.3f").c_str(), cell(b["slip_mean"], "%.3f").c_str());
+          std::cout << line;
+        }
+      }
+    }
+    bool ok = true;
+    for (const auto& r : out["results"]) ok = ok && r["status"] == "completed";
+    return ok ? 0 : 3;
+  } catch (const ParamError& e) {
+    return usage_error(e.what(), "replay");
+  } catch (const std::exception& e) {
+    std::cerr << "matbench replay: " << e.what() << "\n";
     return 1;
   }
 }

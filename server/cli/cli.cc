@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "db/run_store.h"
+#include "server/analysis/replay.h"
 #include "server/analysis/test_record.h"
 #include "server/core/compare.h"
 #include "server/core/criteria.h"
@@ -312,7 +313,9 @@ int compare_main(int argc, char** argv) {
   d.add_options()("strategies", po::value<std::string>(), "a,b,...: strategy ids (default: all)")(
       "seeds", po::value<int>()->default_value(1), "K: repeat over seeds seed..seed+K-1, report mean and spread")(
       "threads", po::value<int>()->default_value(0), "worker threads (0 = one per core)")(
-      "csv-dir", po::value<std::string>(), "DIR: write each strategy's samples (first seed) as DIR/<id>.csv");
+      "csv-dir", po::value<std::string>(), "DIR: write each strategy's samples (first seed) as DIR/<id>.csv")(
+      "from-run", po::value<std::string>(),
+      "RUN_ID: the sequence, rig and seed of this stored run (--db) with its identified curves (matbench replay)");
   add_common(d);
   po::variables_map vm;
   if (const auto rc = parse_args(argc, argv, d, vm, "compare")) return *rc;
@@ -322,6 +325,27 @@ int compare_main(int argc, char** argv) {
     po::variables_map base_vm = vm;
     base_vm.erase("set");
     req.base = build_config(base_vm, vm.count("flc-rules") ? "flc" : "constant");
+    if (vm.count("from-run")) {
+      // The recorded run on its identified curves (identified now when none is stored).
+      if (!vm.count("db")) return usage_error("--from-run needs --db FILE (the store that holds the run)", "compare");
+      if (!vm["sequence"].defaulted()) return usage_error("--from-run and --sequence exclude each other", "compare");
+      const std::string rid = vm["from-run"].as<std::string>();
+      if (rid.empty() || rid.find_first_not_of("0123456789") != std::string::npos || rid.size() > 18)
+        return usage_error("--from-run: '" + rid + "' is not a run id", "compare");
+      db::RunStore src(vm["db"].as<std::string>());
+      const std::int64_t id = std::stoll(rid);
+      if (!src.get_run(id)) {
+        std::cerr << "matbench compare: no run " << id << " in '" << vm["db"].as<std::string>() << "'\n";
+        return 1;
+      }
+      if (src.identifications(id).empty()) analysis::identify_stored_run(src, id, "", {});
+      const analysis::RunData data = analysis::load_run(src, id);
+      const core::Sequence twin = analysis::twin_sequence(data.record.sequence, src.identifications(id));
+      core::RunConfig from = analysis::replay_config(data.record, twin, "constant");
+      if (!vm["seed"].defaulted()) from.seed = req.base.seed;
+      from.extras = req.base.extras;
+      req.base = from;
+    }
     if (vm.count("set"))
       for (const auto& s : vm["set"].as<std::vector<std::string>>()) req.base.params.push_back(parse_set(s));
     req.seeds = vm["seeds"].as<int>();

@@ -91,6 +91,31 @@ class Identify(unittest.TestCase):
         self.assertEqual((r["phase"], r["model"]["model"]), ("0", "polach"))
         self.assertAlmostEqual(r["mu_peak"], 0.600, delta=0.01)  # polach family fitted to the dry curve
 
+    def test_replay_on_the_identified_curves_reproduces_steady_mu_within_0_01(self):
+        mb("identify", str(self.run_id), "--db", self.db)
+        out = json.loads(mb("replay", str(self.run_id), "--db", self.db, "--strategy", "flc", "--strategy", "pso",
+                            "--json").stdout)
+        self.assertEqual(out["replaced"][:2], ["phase dry: dry curve", "phase wet: wet curve"])
+        ident = {r["phase"]: r for r in json.loads(mb("identify", str(self.run_id), "--db", self.db, "--json").stdout)}
+        self.assertEqual(out["sequence"]["adhesion"]["dry"], ident["dry"]["model"])
+        self.assertEqual(out["sequence"]["adhesion"]["wet"], ident["wet"]["model"])
+        flc, pso = out["results"]
+        self.assertEqual((flc["strategy"], flc["status"], pso["strategy"]), ("flc", "completed", "pso"))
+        for p in flc["phases"][:2]:
+            self.assertAlmostEqual(p["simulated"]["mu_hat"], p["recorded"]["mu_hat"], delta=0.01, msg=p["name"])
+            self.assertIsNotNone(p["simulated"]["search_time_s"])
+        # compare --from-run: the same twin, every strategy at its defaults; flc equals the replay.
+        cmp = json.loads(mb("compare", "--from-run", str(self.run_id), "--db", self.db, "--strategies", "flc,constant",
+                            "--json").stdout)
+        self.assertEqual(cmp["sequence"], "paper-dry-wet (identified)")
+        got = {r["strategy"]: r for r in cmp["results"]}
+        self.assertAlmostEqual(got["flc"]["phases"][0]["mu_hat"], flc["phases"][0]["simulated"]["mu_hat"], places=12)
+        p = mb("compare", "--from-run", "999", "--db", self.db, check=False)
+        self.assertEqual(p.returncode, 1)
+        p = mb("replay", str(self.run_id), "--db", self.db, "--strategy", "nope", check=False)
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("unknown strategy 'nope'", p.stderr)
+
     def test_bad_input_gives_a_message_and_a_non_zero_exit(self):
         p = mb("identify", str(self.run_id), "--db", self.db, "--phase", "nope", check=False)
         self.assertEqual(p.returncode, 2)
