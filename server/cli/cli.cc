@@ -373,8 +373,10 @@ int compare_main(int argc, char** argv) {
     json out = core::compare(req, [&](const core::RunConfig& c, const core::RunResult& r) {
       if (!store) return;
       const auto id = store->create_run(record_of(c, "comparison"));
-      store->finish_run(id, final_status(r.state), r.alarm == core::Alarm::none ? "" : core::alarm_name(r.alarm),
-                        phases_json(r.phases));
+      json ph = phases_json(r.phases);
+      const std::string verdict = core::apply_criteria(c.sequence, ph, r.state == core::RunState::completed);
+      store->finish_run(id, final_status(r.state), r.alarm == core::Alarm::none ? "" : core::alarm_name(r.alarm), ph);
+      store->set_verdict(id, verdict);
     });
     if (store) {
       json request = {{"strategies", json::array()}, {"sequence", req.base.sequence.name},
