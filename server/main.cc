@@ -19,6 +19,7 @@ const char* kUsage =
     "  compare   run every strategy on the same sequence, print the comparison\n"
     "  sequences list the built-in test sequences or print one as JSON\n"
     "  identify  fit an adhesion curve to a recorded run's phases\n"
+    "  replay    rerun a recorded run in simulation on its identified curves\n"
     "  report    write a stored run's test report as one self-contained HTML file\n"
     "Run 'matbench <command> --help' for a command's options.\n";
 }
@@ -37,6 +38,7 @@ int main(int argc, char** argv) {
   if (cmd == "compare") return matbench::cli::compare_main(argc - 1, argv + 1);
   if (cmd == "sequences") return matbench::cli::sequences_main(argc - 1, argv + 1);
   if (cmd == "identify") return matbench::cli::identify_main(argc - 1, argv + 1);
+  if (cmd == "replay") return matbench::cli::replay_main(argc - 1, argv + 1);
   if (cmd == "report") return matbench::cli::report_main(argc - 1, argv + 1);
 #ifdef MATBENCH_HAVE_HTTP
   if (cmd == "serve") return matbench::serve_main(argc - 1, argv + 1);
