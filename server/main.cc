@@ -3,6 +3,7 @@
 #include <iostream>
 #include <string>
 
+#include "server/cli/analysis_cli.h"
 #include "server/cli/cli.h"
 #include "server/cli/user_cli.h"
 
@@ -20,6 +21,9 @@ const char* kUsage =
     "  sequences list the built-in test sequences or print one as JSON\n"
     "  user      add, list, remove users of `serve --auth on` (roles viewer, operator, admin)\n"
     "  token     add, list, remove tokens for scripts (Authorization: Bearer ...)\n"
+    "  identify  fit an adhesion curve to a recorded run's phases\n"
+    "  replay    rerun a recorded run in simulation on its identified curves\n"
+    "  report    write a stored run's test report as one self-contained HTML file\n"
     "Run 'matbench <command> --help' for a command's options.\n";
 }
 
@@ -38,6 +42,9 @@ int main(int argc, char** argv) {
   if (cmd == "sequences") return matbench::cli::sequences_main(argc - 1, argv + 1);
   if (cmd == "user") return matbench::cli::user_main(argc - 1, argv + 1);
   if (cmd == "token") return matbench::cli::token_main(argc - 1, argv + 1);
+  if (cmd == "identify") return matbench::cli::identify_main(argc - 1, argv + 1);
+  if (cmd == "replay") return matbench::cli::replay_main(argc - 1, argv + 1);
+  if (cmd == "report") return matbench::cli::report_main(argc - 1, argv + 1);
 #ifdef MATBENCH_HAVE_HTTP
   if (cmd == "serve") return matbench::serve_main(argc - 1, argv + 1);
 #else

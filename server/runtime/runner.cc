@@ -1,5 +1,7 @@
 #include "server/runtime/runner.h"
 
+#include "server/core/criteria.h"
+
 #include <time.h>
 
 #include <ctime>
@@ -477,6 +479,8 @@ void Runner::finish_job(Active& a) {
   f.metrics = nlohmann::json::array();
   try {
     for (const auto& m : run.metrics()) f.metrics.push_back(core::to_json(m));
+    // Each phase's criteria judged on its metrics (a run cut short cannot pass).
+    f.verdict = core::apply_criteria(run.config().sequence, f.metrics, f.status == db::kStatusCompleted);
   } catch (const std::exception&) {
   }
   const bool realtime = a.pace == Pace::realtime;
@@ -543,6 +547,7 @@ bool Runner::store_op(StoreOp& op) {
   try {
     if (op.type.empty()) {
       store_.finish_run(op.fin.id, op.fin.status, op.fin.reason, op.fin.metrics);
+      store_.set_verdict(op.fin.id, op.fin.verdict);
       op.type = "timing";  // the run row is stored: what is left is its timing event
       op.run = op.fin.id;
       op.t = op.fin.t;

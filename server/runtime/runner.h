@@ -165,7 +165,7 @@ class Runner {
   //! it after the run's last events and before its run_end (so the record is in order).
   struct Finish {
     std::int64_t id = 0;
-    std::string status, reason;
+    std::string status, reason, verdict;
     nlohmann::json metrics, timing;
     double t = 0;
   };
