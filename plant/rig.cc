@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 
 namespace matbench::plant {
@@ -79,6 +80,10 @@ const ParamTable<RigConfig>& RigConfig::table() {
       {{"substep_s", "s", 50e-6, 1e-6, 1e-2,
         "integration sub-step; 50 us converges (see the plant convergence test)"},
        &C::substep_s},
+      {{"integration_tol_mps", "m/s", 1e-4, 0.0, 1e-2,
+        "local error bound of the adaptive L-stable step in slip; 0 selects fixed sub-steps of "
+        "substep_s (the reference scheme)"},
+       &C::integration_tol_mps},
   });
   return t;
 }
@@ -104,6 +109,8 @@ void RollerRig::reset() {
   last_speed_W_ = last_speed_R_ = 0;
   restart_encoder_history();
   peak_valid_ = false;
+  cache_valid_ = false;
+  h_next_ = 0;
 }
 
 void RollerRig::set_dry_curve(const AdhesionCurve& c) { set_dry_curve(std::make_shared<const AdhesionCurve>(c)); }
@@ -113,12 +120,14 @@ void RollerRig::set_dry_curve(std::shared_ptr<const AdhesionCurve> c) {
   if (!c) return;
   dry_ = std::move(c);
   peak_valid_ = false;
+  cache_valid_ = false;
 }
 
 void RollerRig::set_wet_curve(std::shared_ptr<const AdhesionCurve> c) {
   if (!c) return;
   wet_ = std::move(c);
   peak_valid_ = false;
+  cache_valid_ = false;
 }
 
 void RollerRig::set_normal_force(double newtons) {
@@ -171,8 +180,175 @@ std::pair<double, double> RollerRig::blended_mu(double v_slip) const {
   return {(1.0 - s_) * md + s_ * mw, (1.0 - s_) * sd + s_ * sw};
 }
 
+std::pair<double, double> RollerRig::blended_mu_cached(double v_slip, double s) const {
+  if (!cache_valid_ || v_slip != cache_v_) {
+    const auto [md, sd] = dry_->mu_and_slope(v_slip);
+    cache_md_ = md;
+    cache_sd_ = sd;
+    // Wet curve only once the contact has seen water (a dry run never pays for it).
+    if (s > 0.0) {
+      const auto [mw, sw] = wet_->mu_and_slope(v_slip);
+      cache_mw_ = mw;
+      cache_sw_ = sw;
+    } else {
+      cache_mw_ = cache_sw_ = std::numeric_limits<double>::quiet_NaN();
+    }
+    cache_v_ = v_slip;
+    cache_valid_ = true;
+  } else if (s > 0.0 && std::isnan(cache_mw_)) {
+    const auto [mw, sw] = wet_->mu_and_slope(v_slip);
+    cache_mw_ = mw;
+    cache_sw_ = sw;
+  }
+  if (s <= 0.0) return {cache_md_, cache_sd_};
+  if (s >= 1.0) return {cache_mw_, cache_sw_};
+  return {(1.0 - s) * cache_md_ + s * cache_mw_, (1.0 - s) * cache_sd_ + s * cache_sw_};
+}
+
 void RollerRig::step(const RigInputs& in, double dt) {
   if (!(dt > 0.0) || !std::isfinite(dt)) return;
+  if (cfg_.integration_tol_mps > 0.0)
+    step_adaptive(in, dt);
+  else
+    step_fixed(in, dt);
+}
+
+void RollerRig::step_adaptive(const RigInputs& in, double dt) {
+  const double kW = cfg_.r_W / cfg_.Rg_W;  // [m/rad] wheel surface speed per motor rad/s
+  const double kR = cfg_.r_R / cfg_.Rg_R;
+  const double F = normal_force_;
+  const double T_cmd = in.wheel_enabled
+                           ? std::clamp(finite_or_zero(in.wheel_torque_cmd_Nm), -cfg_.T_rated_W,
+                                        cfg_.T_rated_W)
+                           : 0.0;
+  const double rpm_cmd = finite_or_zero(in.roller_speed_rpm);
+  const double ref_to_motor = kRpmToRadS * cfg_.Rg_R;
+  const double TmaxR = cfg_.T_rated_R;
+  const double inv_JW = 1.0 / cfg_.J_W, inv_JR = 1.0 / cfg_.J_R;
+  const double bW = cfg_.beta_W * inv_JW, bR = cfg_.beta_R * inv_JR;
+  const double pW = F * kW * inv_JW, pR = F * kR * inv_JR;
+  const double tol = cfg_.integration_tol_mps;
+  constexpr double kGamma = 1.0 + 0.70710678118654752;  // ROS2's L-stable gamma
+  constexpr double kMinStep = 1e-6;                       // [s]
+  constexpr int kMaxSteps = 4000;                          // per period: bounded work
+
+  // Wetness over the whole period, exact for a held spray state; the midpoint value is used
+  // inside the period.
+  if (dt != cached_dt_) {
+    cached_dt_ = dt;
+    wet_half_ = std::exp(-0.5 * dt / cfg_.tau_wet_s);
+    dry_half_ = std::exp(-0.5 * dt / cfg_.tau_dry_s);
+  }
+  const double s_target = in.spray_on ? 1.0 : 0.0;
+  const double half = in.spray_on ? wet_half_ : dry_half_;
+  const double s_mid = s_target + (s_ - s_target) * half;
+  const double s_end = s_target + (s_ - s_target) * half * half;
+
+  double t = 0.0;
+  double h = h_next_ > 0.0 ? h_next_ : dt;
+  for (int steps = 0; t < dt && steps < kMaxSteps; ++steps) {
+    const double left = dt - t;
+    // Land exactly on the period's end without a sliver of a last step.
+    if (h >= left) {
+      h = left;
+    } else if (h > 0.5 * left) {
+      h = 0.5 * left;
+    }
+    // Torque lag over this step: exact for the held command.
+    double Tw_mean = 0.0, Tw_end = 0.0;
+    if (in.wheel_enabled) {
+      const double dT0 = T_W_ - T_cmd;
+      if (cfg_.torque_lag_s > 0) {
+        const double x = h / cfg_.torque_lag_s;
+        const double em1 = std::expm1(-x);
+        Tw_mean = T_cmd - dT0 * em1 / x;
+        Tw_end = T_cmd + dT0 * (1.0 + em1);
+      } else {
+        Tw_mean = Tw_end = T_cmd;
+      }
+    }
+    // Roller speed PI at the step start (reference ramped to the step start).
+    double ref = ref_rpm_, T_R = 0.0, dTR_domega = 0.0, u = 0.0;
+    const bool roller = in.roller_enabled;
+    if (roller) {
+      const double dref_max = cfg_.roller_accel_rpm_per_s * h;
+      ref += std::clamp(rpm_cmd - ref, -dref_max, dref_max);
+      u = cfg_.roller_kp * (ref * ref_to_motor - omega_R_) + I_R_;
+    }
+    auto roller_torque = [&](double wR) {
+      if (!roller) return 0.0;
+      return std::clamp(cfg_.roller_kp * (ref * ref_to_motor - wR) + I_R_, -TmaxR, TmaxR);
+    };
+    if (roller) {
+      T_R = std::clamp(u, -TmaxR, TmaxR);
+      if (u < TmaxR && u > -TmaxR) dTR_domega = -cfg_.roller_kp;
+    }
+    // Stage 1 at the step start.
+    const double v0 = kW * omega_W_ - kR * omega_R_;
+    const auto [mu0, slope] = blended_mu_cached(v0, s_mid);
+    const double f1W = Tw_mean * inv_JW - bW * omega_W_ - mu0 * pW;
+    const double f1R = T_R * inv_JR - bR * omega_R_ + mu0 * pR;
+    // M = I - gamma h A.
+    const double gh = kGamma * h;
+    const double m11 = 1.0 + gh * (bW + slope * pW * kW), m12 = -gh * slope * pW * kR;
+    const double m21 = -gh * slope * pR * kW;
+    const double m22 = 1.0 + gh * (bR - dTR_domega * inv_JR + slope * pR * kR);
+    const double det = m11 * m22 - m12 * m21;
+    if (det < 0.5 && h > kMinStep) {
+      // The falling flank's growth rate is comparable to 1 / (gamma h): too long a step.
+      h = std::max(kMinStep, 0.25 * h);
+      continue;
+    }
+    const double idet = 1.0 / det;
+    const double k1W = h * idet * (m22 * f1W - m12 * f1R);
+    const double k1R = h * idet * (m11 * f1R - m21 * f1W);
+    // Stage 2 at x0 + k1.
+    const double wW1 = omega_W_ + k1W, wR1 = omega_R_ + k1R;
+    const double mu1 = blended_mu_cached(kW * wW1 - kR * wR1, s_mid).first;
+    const double f2W = Tw_mean * inv_JW - bW * wW1 - mu1 * pW;
+    const double f2R = roller_torque(wR1) * inv_JR - bR * wR1 + mu1 * pR;
+    const double r2W = h * f2W - 2.0 * k1W, r2R = h * f2R - 2.0 * k1R;
+    const double k2W = idet * (m22 * r2W - m12 * r2R);
+    const double k2R = idet * (m11 * r2R - m21 * r2W);
+    // Error of the embedded first-order solution, in slip and roller surface speed.
+    const double eW = 0.5 * (k1W + k2W), eR = 0.5 * (k1R + k2R);
+    const double err = std::max(std::abs(kW * eW - kR * eR), std::abs(kR * eR));
+    const bool accept = !(err > tol) || h <= kMinStep;
+    const double grow = err > 0.0 ? 0.9 * std::sqrt(tol / err) : 4.0;
+    const double h_new = std::max(kMinStep, h * std::clamp(std::isfinite(grow) ? grow : 0.2, 0.2, 4.0));
+    if (!accept) {
+      h = h_new;
+      continue;
+    }
+    const double dW = 1.5 * k1W + 0.5 * k2W, dR = 1.5 * k1R + 0.5 * k2R;
+    theta_W_ += h * (omega_W_ + 0.5 * dW);
+    theta_R_ += h * (omega_R_ + 0.5 * dR);
+    const double wR_start = omega_R_;
+    omega_W_ += dW;
+    omega_R_ += dR;
+    T_W_ = in.wheel_enabled ? Tw_end : 0.0;
+    if (roller) {
+      ref_rpm_ = ref;
+      // PI integrator on the step's mean error (trapezoidal), clamping anti-windup as before.
+      const double e = ref * ref_to_motor - 0.5 * (wR_start + omega_R_);
+      const bool winding_up = (u > TmaxR && e > 0.0) || (u < -TmaxR && e < 0.0);
+      if (!winding_up) I_R_ = std::clamp(I_R_ + cfg_.roller_ki * e * h, -TmaxR, TmaxR);
+      T_R_ = T_R;
+    } else {
+      ref_rpm_ = omega_R_ / ref_to_motor;
+      I_R_ = 0.0;
+      T_R_ = 0.0;
+    }
+    t += h;
+    // Carry the suggestion to the next period, except the shortening forced by its end.
+    h_next_ = std::min(h_new, dt);
+    h = h_new;
+  }
+  if (!in.wheel_enabled) T_W_ = 0.0;
+  s_ = s_end;
+}
+
+void RollerRig::step_fixed(const RigInputs& in, double dt) {
   // The small margin keeps dt = 1 ms, substep = 50 us at 20 sub-steps despite rounding.
   const int n = std::max(1, static_cast<int>(std::ceil(dt / cfg_.substep_s - 1e-9)));
   const double h = dt / n;
@@ -326,7 +502,8 @@ RigTruth RollerRig::truth() const {
   t.v_slip = t.v_W - t.v_R;
   t.torque_W = T_W_;
   t.torque_R = T_R_;
-  t.mu = blended_mu(t.v_slip).first;
+  t.mu = cfg_.integration_tol_mps > 0.0 ? blended_mu_cached(t.v_slip, s_).first
+                                        : blended_mu(t.v_slip).first;
   t.wetness = s_;
   if (!peak_valid_ || std::abs(s_ - peak_s_) > kPeakRefreshWetness) {
     peak_cache_ = blended_peak(*dry_, *wet_, s_);

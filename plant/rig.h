@@ -15,13 +15,28 @@
 //         omega_R_ref slewed at roller_accel_rpm_per_s toward the commanded roller rpm
 //   ds/dt = (target - s) / tau,  target = 1, tau = tau_wet while spraying; target 0, tau_dry after
 //   mu(v) = (1 - s) mu_dry(v) + s mu_wet(v)
-// Integration: n = ceil(dt / substep_s) equal sub-steps under the control period. The stiff
-// adhesion coupling (time constants down to ~35 us on a Polach curve) is treated linearly
-// implicitly: (I - h A) dx = h f(x0), A the Jacobian at the sub-step start (mu linearised with
-// its slope, roller P term included), a 2x2 solve. The torque lag and the wetness are integrated
-// exactly for a held input; the PI integrator by explicit Euler (its dynamics are ~10 ms).
-// Accuracy (tests/plant convergence test): at 50 us, halving the step moves the slip by < 1e-5
-// m/s while adhering and by < 0.01 m/s at the instant of re-adhesion; first order in h.
+// Integration, two schemes (integration_tol_mps selects):
+//  - adaptive (default, integration_tol_mps > 0): the two shaft speeds by ROS2, the L-stable
+//    two-stage Rosenbrock method (Verwer et al. 1999, gamma = 1 + 1/sqrt 2):
+//      (I - gamma h A) k1 = h f(x0),  (I - gamma h A) k2 = h f(x0 + k1) - 2 k1,
+//      x1 = x0 + 3/2 k1 + 1/2 k2,
+//    A the Jacobian at the step start (mu linearised with its slope, roller P term included).
+//    Its embedded first-order solution x0 + k1 gives the local error estimate
+//    |(k1 + k2) / 2| in slip and roller surface speed [m/s]; steps are accepted when it is
+//    <= integration_tol_mps and resized by 0.9 sqrt(tol / err) (within [0.2, 4]x), from 1 us
+//    up to the whole control period. While the wheel adheres the stiff contact mode (time
+//    constants down to ~35 us on a Polach curve) is damped by L-stability and one or two steps
+//    cover a period; on the falling flank and at re-adhesion the estimate shrinks the steps.
+//    The torque lag is exact per step; the wetness is exact over the period (its midpoint value
+//    is used inside it: tau_wet = 2 s moves it by < 3e-4 per period).
+//  - fixed (integration_tol_mps = 0, the previous scheme, kept as the reference): n =
+//    ceil(dt / substep_s) equal sub-steps, linearly implicit Euler (I - h A) dx = h f(x0).
+//    At 50 us halving the step moves the slip by < 1e-5 m/s while adhering and by < 0.01 m/s
+//    at re-adhesion; first order in h.
+// Both: torque lag exact for a held command; PI integrator explicit per (sub-)step.
+// Accuracy (tests/plant Convergence*, tests/core IntegrationAccuracy*): the adaptive scheme
+// stays within 0.01 m/s in slip of the fixed scheme at 5 us on the slip scenarios, and the
+// paper runs' metrics within 0.002 in mu and 0.01 m/s in slip.
 //
 // Drive semantics: wheel_enabled = false gives T_W = 0 at once (power stage off, the wheel
 // coasts); roller_enabled = false gives T_R = 0, clears I_R and lets the reference follow the
@@ -76,7 +91,8 @@ struct RigConfig {
   double speed_window = 10;         //!< [periods] encoder speed-estimate window
   double torque_noise_Nm = 0.02;    //!< [N*m] std of the drive's torque estimate noise
   // integration
-  double substep_s = 50e-6;         //!< [s] integration sub-step (<= control period)
+  double substep_s = 50e-6;         //!< [s] sub-step of the fixed scheme (<= control period)
+  double integration_tol_mps = 1e-4;  //!< [m/s] adaptive step's local error bound; 0 = fixed
 
   //! Schema (units, defaults, limits) of every field above; REST `rig` overrides use it.
   static const ParamTable<RigConfig>& table();
@@ -156,6 +172,11 @@ class RollerRig {
   std::pair<double, double> blended_mu(double v_slip) const;
   //! Recomputes the per-sub-step exponential factors when the sub-step length changes.
   void update_substep_constants(double h);
+  void step_fixed(const RigInputs& in, double dt);
+  void step_adaptive(const RigInputs& in, double dt);
+  //! blended_mu through a one-entry cache of both curves at one slip (truth() at the end of a
+  //! period and the next step's first stage evaluate the same point).
+  std::pair<double, double> blended_mu_cached(double v_slip, double s) const;
   //! Empties the encoder history and records the current counts as its first entry.
   void restart_encoder_history();
   std::int64_t wheel_counts_now() const;
@@ -180,6 +201,14 @@ class RollerRig {
   double lag_mean_ = 0;   // (tau_T / h) (1 - exp(-h / tau_T)): mean weight of the lag transient
   double wet_decay_ = 1;  // exp(-h / tau_wet)
   double dry_decay_ = 1;  // exp(-h / tau_dry)
+  // Adaptive scheme: the last accepted step's suggested size [s] and the period-level wetness
+  // factors, cached per period length.
+  double h_next_ = 0;
+  double cached_dt_ = -1;
+  double wet_half_ = 1, dry_half_ = 1;  // exp(-dt / (2 tau))
+  // blended_mu_cached's entry: both curves' (mu, slope) at cache_v_.
+  mutable bool cache_valid_ = false;
+  mutable double cache_v_ = 0, cache_md_ = 0, cache_sd_ = 0, cache_mw_ = 0, cache_sw_ = 0;
   // Sensors.
   std::uint64_t seed_ = 1;
   std::mt19937_64 rng_;

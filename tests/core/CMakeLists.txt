@@ -5,6 +5,7 @@ add_executable(core_tests
   run_test.cc
   constant_slip_e2e_test.cc
   mat_e2e_test.cc
+  integration_accuracy_test.cc
 )
 target_link_libraries(core_tests PRIVATE matbench::core GTest::gtest_main matbench::warnings)
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)

@@ -4,6 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <tuple>
+
 #include <algorithm>
 #include <cmath>
 #include <numbers>
@@ -417,9 +420,17 @@ struct Trajectory {
 // torque ramped at 5 N*m/s from 0 until it crosses the curve's peak (dry: mu = 0.6 needs 9 N*m,
 // at 1.8 s; Polach dry: 0.491 needs 7.4 N*m, at 1.47 s), where the wheel runs away on the falling
 // flank; cut to 0 at t_cut so it re-adheres (the stiff rising flank again); rolls on to 3 s.
-Trajectory run_slip_scenario(double substep_s, const AdhesionSpec& curve, double t_cut) {
+//! substep_s > 0: the fixed scheme at that sub-step; substep_s = 0: the adaptive scheme at
+//! tolerance tol_mps.
+Trajectory run_slip_scenario(double substep_s, const AdhesionSpec& curve, double t_cut,
+                             double tol_mps = 0) {
   RigConfig c;
-  c.substep_s = substep_s;
+  if (substep_s > 0) {
+    c.substep_s = substep_s;
+    c.integration_tol_mps = 0;
+  } else {
+    c.integration_tol_mps = tol_mps;
+  }
   RollerRig rig(c);
   rig.set_dry_curve(AdhesionCurve(curve));
   rig.set_normal_force(450.0);
@@ -466,7 +477,7 @@ Difference compare(const Trajectory& a, const Trajectory& b, double t_peak) {
 // 0.9e-3 m/s (Polach), both at the instant of re-adhesion, when the slip collapses from metres
 // per second to the rising flank within a few ms; while adhering the runs agree to 1e-5 m/s,
 // and mean mu to 1e-6. Halving keeps halving the difference: the scheme is first order.
-TEST(Convergence, HalvingTheDefaultSubstepChangesTheSlipRunByLessThanTheTolerance) {
+TEST(Convergence, HalvingTheFixedSchemesSubstepChangesTheSlipRunByLessThanTheTolerance) {
   const double h = RigConfig{}.substep_s;
   const Difference d = compare(run_slip_scenario(h, profiles::dry(), 1.95),
                                run_slip_scenario(h / 2, profiles::dry(), 1.95), 1.75);
@@ -479,7 +490,7 @@ TEST(Convergence, HalvingTheDefaultSubstepChangesTheSlipRunByLessThanTheToleranc
   EXPECT_LT(d.mean_dmu, 0.002);
 }
 
-TEST(Convergence, HalvingTheDefaultSubstepOnTheStiffPolachCurveChangesLittle) {
+TEST(Convergence, HalvingTheFixedSchemesSubstepOnTheStiffPolachCurveChangesLittle) {
   // Polach's initial slope (2/pi)(kA + kS) Kv = 49 s/m makes the contact time constant ~35 us,
   // shorter than the sub-step: the linearly implicit step must still converge.
   const double h = RigConfig{}.substep_s;
@@ -489,6 +500,43 @@ TEST(Convergence, HalvingTheDefaultSubstepOnTheStiffPolachCurveChangesLittle) {
   EXPECT_LT(d.max_dv, 0.01);
   EXPECT_LT(d.max_dv_adhering, 1e-4);
   EXPECT_LT(d.mean_dmu, 0.002);
+}
+
+// The adaptive L-stable scheme (the default) against the fixed scheme at 5 us, the reference
+// integration, on the same runaway and re-adhesion scenarios, with the same tolerances.
+TEST(Convergence, TheAdaptiveSchemeStaysWithinTheToleranceOfTheFiveMicrosecondReference) {
+  const double tol = RigConfig{}.integration_tol_mps;
+  ASSERT_GT(tol, 0.0) << "the adaptive scheme is the default";
+  for (const auto& [curve, t_cut, t_peak] :
+       {std::tuple{AdhesionSpec{profiles::dry()}, 1.95, 1.75},
+        std::tuple{AdhesionSpec{profiles::polach_dry()}, 1.6, 1.4}}) {
+    const Difference d = compare(run_slip_scenario(0, curve, t_cut, tol),
+                                 run_slip_scenario(5e-6, curve, t_cut), t_peak);
+    EXPECT_GT(d.max_slip, 1.0);
+    EXPECT_LT(d.max_dv, 0.01);
+    EXPECT_LT(d.max_dv_adhering, 1e-4);
+    EXPECT_LT(d.mean_dmu, 0.002);
+    std::printf("%s: max dv %.2e, adhering %.2e, mean dmu %.2e\n", family_name(curve).c_str(),
+                d.max_dv, d.max_dv_adhering, d.mean_dmu);
+  }
+}
+
+TEST(Convergence, TighteningTheAdaptiveToleranceTenfoldChangesTheSlipRunLittle) {
+  const double tol = RigConfig{}.integration_tol_mps;
+  const Difference d = compare(run_slip_scenario(0, profiles::dry(), 1.95, tol),
+                               run_slip_scenario(0, profiles::dry(), 1.95, tol / 10), 1.75);
+  EXPECT_GT(d.max_slip, 1.0);
+  EXPECT_LT(d.max_dv, 0.01);
+  EXPECT_LT(d.max_dv_adhering, 1e-4);
+  EXPECT_LT(d.mean_dmu, 0.002);
+}
+
+TEST(Convergence, ATooLooseAdaptiveToleranceIsCaughtByTheSameComparison) {
+  // 1e-2 m/s per step lets whole periods pass in one step at re-adhesion: the comparison must
+  // see it, or the tests above prove nothing.
+  const Difference d = compare(run_slip_scenario(0, profiles::dry(), 1.95, 1e-2),
+                               run_slip_scenario(5e-6, profiles::dry(), 1.95), 1.75);
+  EXPECT_TRUE(d.max_dv >= 0.01 || d.max_dv_adhering >= 1e-4) << d.max_dv << " " << d.max_dv_adhering;
 }
 
 }  // namespace
