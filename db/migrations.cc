@@ -65,8 +65,32 @@ CREATE TABLE comparisons (
 );
 )sql";
 
+// v2 (issue 11, `matbench sweep collect --db`). A sweep and its results: each result that ran
+// is an ordinary run (source 'sweep'), linked here with its job number; a job that could not
+// run has no run (run_id NULL). Deleting a run keeps the link row with run_id NULL.
+constexpr const char* kV2Sweeps = R"sql(
+CREATE TABLE sweeps (
+  id         INTEGER PRIMARY KEY AUTOINCREMENT,
+  created_at TEXT    NOT NULL,
+  dir        TEXT    NOT NULL,
+  spec       TEXT    NOT NULL,
+  jobs       INTEGER NOT NULL,
+  results    INTEGER NOT NULL,
+  missing    INTEGER NOT NULL
+);
+CREATE TABLE sweep_results (
+  sweep_id INTEGER NOT NULL REFERENCES sweeps (id) ON DELETE CASCADE,
+  job      INTEGER NOT NULL,
+  run_id   INTEGER REFERENCES runs (id) ON DELETE SET NULL,
+  status   TEXT    NOT NULL,
+  PRIMARY KEY (sweep_id, job)
+);
+CREATE INDEX sweep_results_run ON sweep_results (run_id);
+)sql";
+
 constexpr Migration kMigrations[] = {
     {1, kV1},
+    {2, kV2Sweeps},
 };
 
 int user_version(sqlite::Connection& c) {

@@ -14,7 +14,7 @@ add_library(matbench::core ALIAS matbench_core)
 find_package(Boost 1.81...<1.82 REQUIRED CONFIG COMPONENTS program_options)
 
 # runtime/ (real-time loop runner) and http/ (Beast HTTP/WebSocket, REST) build the console server.
-foreach(sub runtime http)
+foreach(sub runtime http sweep)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${sub}/CMakeLists.txt)
     add_subdirectory(${sub})
   endif()
@@ -23,9 +23,10 @@ endforeach()
 add_executable(matbench
   main.cc
   cli/cli.cc
+  cli/sweep_cli.cc
 )
 target_compile_definitions(matbench PRIVATE MATBENCH_VERSION="${PROJECT_VERSION}")
-target_link_libraries(matbench PRIVATE matbench::core matbench::db Boost::program_options Threads::Threads matbench::warnings)
+target_link_libraries(matbench PRIVATE matbench::core matbench::db matbench::sweep Boost::program_options Threads::Threads matbench::warnings)
 if(TARGET matbench_http)
   target_compile_definitions(matbench PRIVATE MATBENCH_HAVE_HTTP=1)
   target_link_libraries(matbench PRIVATE matbench::http)

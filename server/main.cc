@@ -17,6 +17,7 @@ const char* kUsage =
     "  run       run one test sequence on the simulated rig, print its metrics\n"
     "  compare   run every strategy on the same sequence, print the comparison\n"
     "  sequences list the built-in test sequences or print one as JSON\n"
+    "  sweep     parameter sweeps: plan | run-one | collect | run (local, GNU parallel, Slurm)\n"
     "Run 'matbench <command> --help' for a command's options.\n";
 }
 
@@ -33,6 +34,7 @@ int main(int argc, char** argv) {
   if (cmd == "run") return matbench::cli::run_main(argc - 1, argv + 1);
   if (cmd == "compare") return matbench::cli::compare_main(argc - 1, argv + 1);
   if (cmd == "sequences") return matbench::cli::sequences_main(argc - 1, argv + 1);
+  if (cmd == "sweep") return matbench::cli::sweep_main(argc - 1, argv + 1);
 #ifdef MATBENCH_HAVE_HTTP
   if (cmd == "serve") return matbench::serve_main(argc - 1, argv + 1);
 #else
