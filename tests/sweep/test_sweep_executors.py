@@ -60,6 +60,7 @@ class Slurm:
     def __init__(self, tmp):
         self.procs = []
         self.tmp = tmp
+        os.makedirs(tmp, exist_ok=True)
         for exe in ("munged", "slurmctld", "slurmd", "sbatch", "sinfo"):
             if not shutil.which(exe):
                 raise RuntimeError("%s is not installed (apt-get install slurm-wlm munge)" % exe)
@@ -228,7 +229,10 @@ def main():
                     slurm.stop()
         print("OK")
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if not os.environ.get("MATBENCH_KEEP_TMP"):
+            shutil.rmtree(tmp, ignore_errors=True)
+        else:
+            print("kept", tmp)
 
 
 if __name__ == "__main__":
