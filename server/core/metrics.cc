@@ -1,6 +1,7 @@
 #include "server/core/metrics.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 namespace matbench::core {
@@ -11,8 +12,31 @@ constexpr double kMinRippleTorque = 0.1;
 MetricsRecorder::MetricsRecorder(std::vector<Phase> phases, MetricsConfig cfg)
     : phases_(std::move(phases)), cfg_(cfg) {}
 
+namespace {
+//! This thread's spare channel buffers (empty vectors when none), see the class comment.
+thread_local std::array<std::vector<double>, 7> t_spare;
+}  // namespace
+
 void MetricsRecorder::reserve(std::size_t n) {
-  for (auto* v : {&t_, &mu_hat_, &mu_true_, &mu_peak_, &v_peak_, &torque_, &slip_}) v->reserve(n);
+  std::vector<double>* mine[] = {&t_, &mu_hat_, &mu_true_, &mu_peak_, &v_peak_, &torque_, &slip_};
+  for (std::size_t i = 0; i < 7; ++i) {
+    if (mine[i]->empty() && mine[i]->capacity() < n && t_spare[i].capacity() >= n) {
+      mine[i]->swap(t_spare[i]);
+      mine[i]->clear();
+    }
+    mine[i]->reserve(n);
+  }
+}
+
+MetricsRecorder::~MetricsRecorder() {
+  std::vector<double>* mine[] = {&t_, &mu_hat_, &mu_true_, &mu_peak_, &v_peak_, &torque_, &slip_};
+  for (std::size_t i = 0; i < 7; ++i) {
+    // Keep the larger buffer as this thread's spare; the other is freed.
+    if (mine[i]->capacity() > t_spare[i].capacity()) {
+      mine[i]->clear();
+      t_spare[i].swap(*mine[i]);
+    }
+  }
 }
 
 void MetricsRecorder::push(const Sample& s) {

@@ -38,9 +38,16 @@ struct PhaseMetrics {
 
 //! Accumulates the few channels the metrics need (reserve() first: push() must not allocate
 //! in the loop) and computes them on demand.
+//! The channel buffers (~4 MB for a 75 s run) are recycled per thread: a recorder destroyed
+//! hands them to the next one reserve()d on that thread, so back-to-back runs (compare, sweep,
+//! benchmarks) write into memory that is already mapped instead of page-faulting 1000+ fresh
+//! pages per run (measured: a fifth of a run's CPU in this VM).
 class MetricsRecorder {
  public:
   MetricsRecorder(std::vector<Phase> phases, MetricsConfig cfg = {});
+  ~MetricsRecorder();
+  MetricsRecorder(const MetricsRecorder&) = default;
+  MetricsRecorder& operator=(const MetricsRecorder&) = default;
   void reserve(std::size_t samples);
   //! Keeps the sample if there is reserved room, else counts it in dropped(); never allocates.
   void push(const Sample& s);

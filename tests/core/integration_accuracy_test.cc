@@ -85,7 +85,7 @@ TEST(IntegrationAccuracy, TheComparisonCanFail) {
 
 INSTANTIATE_TEST_SUITE_P(EveryStrategy, IntegrationAccuracy,
                          ::testing::Values("constant", "po", "sg", "flc", "pso"),
-                         [](const auto& info) { return info.param; });
+                         [](const ::testing::TestParamInfo<std::string>& p) { return p.param; });
 
 }  // namespace
 }  // namespace matbench::core

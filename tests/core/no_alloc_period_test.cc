@@ -16,6 +16,9 @@ namespace {
 std::atomic<long> g_allocations{0};
 }  // namespace
 
+// The replacements pair malloc with free on purpose; GCC cannot see that they replace the
+// global operators everywhere and warns about the pairing where it inlines them.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
 void* operator new(std::size_t n) {
   g_allocations.fetch_add(1, std::memory_order_relaxed);
   if (void* p = std::malloc(n ? n : 1)) return p;
@@ -64,7 +67,7 @@ TEST(NoAllocation, TheCounterIsLive) {
 
 INSTANTIATE_TEST_SUITE_P(EveryStrategy, NoAllocation,
                          ::testing::Values("constant", "po", "sg", "flc", "pso"),
-                         [](const auto& info) { return info.param; });
+                         [](const ::testing::TestParamInfo<std::string>& p) { return p.param; });
 
 }  // namespace
 }  // namespace matbench::core
