@@ -259,8 +259,13 @@ void RollerRig::step_adaptive(const RigInputs& in, double dt) {
     if (in.wheel_enabled) {
       const double dT0 = T_W_ - T_cmd;
       if (cfg_.torque_lag_s > 0) {
-        const double x = h / cfg_.torque_lag_s;
-        const double em1 = std::expm1(-x);
+        // Most periods take one whole-period step: cache the lag factors for that length.
+        if (h != lag_h_) {
+          lag_h_ = h;
+          lag_x_ = h / cfg_.torque_lag_s;
+          lag_em1_ = std::expm1(-lag_x_);
+        }
+        const double x = lag_x_, em1 = lag_em1_;
         Tw_mean = T_cmd - dT0 * em1 / x;
         Tw_end = T_cmd + dT0 * (1.0 + em1);
       } else {

@@ -206,6 +206,7 @@ class RollerRig {
   double h_next_ = 0;
   double cached_dt_ = -1;
   double wet_half_ = 1, dry_half_ = 1;  // exp(-dt / (2 tau))
+  double lag_h_ = -1, lag_x_ = 0, lag_em1_ = 0;  // torque lag: h, h / tau_T, expm1(-h / tau_T)
   // blended_mu_cached's entry: both curves' (mu, slope) at cache_v_.
   mutable bool cache_valid_ = false;
   mutable double cache_v_ = 0, cache_md_ = 0, cache_sd_ = 0, cache_mw_ = 0, cache_sw_ = 0;
