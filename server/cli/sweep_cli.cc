@@ -160,13 +160,15 @@ int run_local(const fs::path& dir, const std::vector<sweep::Job>& jobs, unsigned
   return errors ? 1 : 0;
 }
 
-int run_parallel(const fs::path& dir, unsigned jobs_n, const std::string& sshloginfile) {
+int run_parallel(const fs::path& dir, unsigned jobs_n, const std::string& sshloginfile, long per_process) {
   if (!on_path("parallel"))
     return fail("--executor parallel: GNU parallel is not installed (apt-get install parallel)");
   std::vector<std::string> a = {"parallel", "--will-cite", "--halt", "never"};
   if (jobs_n) a.insert(a.end(), {"-j", std::to_string(jobs_n)});
   if (!sshloginfile.empty()) a.insert(a.end(), {"--sshloginfile", sshloginfile});
-  // One job per invocation: parallel does the scheduling (and the remote spreading).
+  // parallel does the scheduling (and the remote spreading); -n passes that many job files to
+  // one matbench process, which spreads the process start-up (~35 ms here) over them.
+  if (per_process > 1) a.insert(a.end(), {"-n", std::to_string(per_process)});
   a.insert(a.end(), {self_exe(), "sweep", "run-one", "--quiet", "{}", "::::", (fs::absolute(dir) / "jobs.txt").string()});
   const int rc = spawn_wait(a);
   if (rc == 127) return fail("--executor parallel: could not start GNU parallel");
@@ -302,7 +304,8 @@ int run_cmd(int argc, char** argv) {
                                                  "the sweep directory and matbench must be at the same paths there)")(
       "partition", po::value<std::string>(), "slurm: partition")(
       "time-limit", po::value<std::string>(), "slurm: time limit per array task (sbatch --time, e.g. 00:10:00)")(
-      "chunk-size", po::value<long>()->default_value(50), "slurm: jobs per array task")(
+      "chunk-size", po::value<long>()->default_value(50),
+      "slurm: jobs per array task; parallel: job files per matbench process (default there: 1)")(
       "quiet,q", po::bool_switch(), "no progress on stderr");
   po::positional_options_description pos;
   pos.add("spec", 1);
@@ -312,6 +315,8 @@ int run_cmd(int argc, char** argv) {
   const std::string ex = vm["executor"].as<std::string>();
   if (ex != "local" && ex != "parallel" && ex != "slurm")
     return fail("run: --executor = '" + ex + "' must be local, parallel or slurm");
+  if (vm["chunk-size"].as<long>() < 1)
+    return fail("run: --chunk-size = " + std::to_string(vm["chunk-size"].as<long>()) + " must be >= 1");
   try {
     const std::string file = vm["spec"].as<std::string>();
     const auto spec = sweep::load_spec(file);
@@ -327,7 +332,9 @@ int run_cmd(int argc, char** argv) {
       if (ex == "local")
         status = run_local(dir, jobs, vm["jobs"].as<unsigned>());
       else if (ex == "parallel")
-        status = run_parallel(dir, vm["jobs"].as<unsigned>(), vm.count("sshloginfile") ? vm["sshloginfile"].as<std::string>() : "");
+        status = run_parallel(dir, vm["jobs"].as<unsigned>(),
+                              vm.count("sshloginfile") ? vm["sshloginfile"].as<std::string>() : "",
+                              vm["chunk-size"].defaulted() ? 1 : vm["chunk-size"].as<long>());
       else
         status = run_slurm(dir, jobs.size(), vm);
       progress.stop();
