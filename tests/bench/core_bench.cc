@@ -1,10 +1,11 @@
 // matbench performance figures. Run: build/tests/bench/core_bench
 //  - BM_PaperDryWet/<strategy>: one 75 s paper-dry-wet run at 1 ms on the simulated rig;
-//    counter x_realtime = simulated seconds per CPU second (target >= 500 on one core).
+//    counter x_realtime = simulated seconds per CPU second (target >= 2500 on one core).
 //  - BM_CompareAll: `matbench compare` over the five strategies on paper-dry-wet using every
-//    core (target < 1 s on the 2-core machine).
+//    core (target < 0.15 s wall on the 2-core machine); cpu_ms_all_threads = its total work.
 //  - BM_RigOnly: the plant alone, to show the split between rig and controller.
 #include <benchmark/benchmark.h>
+#include <sys/resource.h>
 
 #include "control/strategy.h"
 #include "server/core/compare.h"
@@ -46,11 +47,27 @@ static void BM_RigOnly(benchmark::State& state) {
   state.counters["x_realtime"] = benchmark::Counter(simulated, benchmark::Counter::kIsRate);
 }
 
+//! CPU time of the whole process (every thread) [s].
+static double process_cpu_s() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
 static void BM_CompareAll(benchmark::State& state) {
   core::CompareRequest req;
   req.base.sequence = core::builtin_sequence("paper-dry-wet");
-  for (auto _ : state) benchmark::DoNotOptimize(core::compare(req));
+  double cpu = 0;
+  for (auto _ : state) {
+    const double c0 = process_cpu_s();
+    benchmark::DoNotOptimize(core::compare(req));
+    cpu += process_cpu_s() - c0;
+  }
   state.counters["strategies"] = static_cast<double>(control::strategies().size());
+  // CPU of all worker threads per compare: on a shared machine the wall time is what the other
+  // tenants leave; this is the work itself (wall on 2 idle cores >= max(cpu / 2, longest run)).
+  state.counters["cpu_ms_all_threads"] = 1e3 * cpu / static_cast<double>(state.iterations());
 }
 
 // Single-threaded runs are timed in CPU time (the machine is shared; rates use it).
