@@ -246,8 +246,12 @@ void RollerRig::step_adaptive(const RigInputs& in, double dt) {
 
   double t = 0.0;
   double h = h_next_ > 0.0 ? h_next_ : dt;
-  for (int steps = 0; t < dt && steps < kMaxSteps; ++steps) {
+  for (int steps = 0; t < dt; ++steps) {
     const double left = dt - t;
+    // Bounded work per period: past kMaxSteps attempts every step is accepted, at least 1/256 of
+    // what is left of the period, so the period always completes (within 4000 + 1600 steps).
+    const bool out_of_budget = steps >= kMaxSteps;
+    if (out_of_budget) h = std::max(h, std::max(kMinStep, left / 256.0));
     // Land exactly on the period's end without a sliver of a last step.
     if (h >= left) {
       h = left;
@@ -290,19 +294,29 @@ void RollerRig::step_adaptive(const RigInputs& in, double dt) {
     }
     // Stage 1 at the step start.
     const double v0 = kW * omega_W_ - kR * omega_R_;
-    const auto [mu0, slope] = blended_mu_cached(v0, s_mid);
+    const auto [mu0, slope0] = blended_mu_cached(v0, s_mid);
     const double f1W = Tw_mean * inv_JW - bW * omega_W_ - mu0 * pW;
     const double f1R = T_R * inv_JR - bR * omega_R_ + mu0 * pR;
     // M = I - gamma h A.
     const double gh = kGamma * h;
-    const double m11 = 1.0 + gh * (bW + slope * pW * kW), m12 = -gh * slope * pW * kR;
-    const double m21 = -gh * slope * pR * kW;
-    const double m22 = 1.0 + gh * (bR - dTR_domega * inv_JR + slope * pR * kR);
-    const double det = m11 * m22 - m12 * m21;
-    if (det < 0.5 && h > kMinStep) {
-      // The falling flank's growth rate is comparable to 1 / (gamma h): too long a step.
-      h = std::max(kMinStep, 0.25 * h);
-      continue;
+    double m11 = 0, m12 = 0, m21 = 0, m22 = 0, det = 0;
+    auto build = [&](double slope) {
+      m11 = 1.0 + gh * (bW + slope * pW * kW);
+      m12 = -gh * slope * pW * kR;
+      m21 = -gh * slope * pR * kW;
+      m22 = 1.0 + gh * (bR - dTR_domega * inv_JR + slope * pR * kR);
+      det = m11 * m22 - m12 * m21;
+    };
+    build(slope0);
+    if (det < 0.5) {
+      if (h > kMinStep && !out_of_budget) {
+        // The falling flank's growth rate is comparable to 1 / (gamma h): too long a step.
+        h = std::max(kMinStep, 0.25 * h);
+        continue;
+      }
+      // Even the shortest step is too long for this flank (an extreme curve or load): as the
+      // fixed scheme does, take the unstable part explicitly (slope clipped at 0, det >= 1).
+      build(std::max(slope0, 0.0));
     }
     const double idet = 1.0 / det;
     const double k1W = h * idet * (m22 * f1W - m12 * f1R);
@@ -318,7 +332,7 @@ void RollerRig::step_adaptive(const RigInputs& in, double dt) {
     // Error of the embedded first-order solution, in slip and roller surface speed.
     const double eW = 0.5 * (k1W + k2W), eR = 0.5 * (k1R + k2R);
     const double err = std::max(std::abs(kW * eW - kR * eR), std::abs(kR * eR));
-    const bool accept = !(err > tol) || h <= kMinStep;
+    const bool accept = !(err > tol) || h <= kMinStep || out_of_budget;
     const double grow = err > 0.0 ? 0.9 * std::sqrt(tol / err) : 4.0;
     const double h_new = std::max(kMinStep, h * std::clamp(std::isfinite(grow) ? grow : 0.2, 0.2, 4.0));
     if (!accept) {

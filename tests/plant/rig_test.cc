@@ -531,6 +531,34 @@ TEST(Convergence, TighteningTheAdaptiveToleranceTenfoldChangesTheSlipRunLittle) 
   EXPECT_LT(d.mean_dmu, 0.002);
 }
 
+TEST(AdaptiveStep, ExtremeLoadAndInertiaStayFiniteAndEveryPeriodCompletes) {
+  // The stiffest corner of the schema: J_W at its minimum, 20 kN on a Polach curve, torque
+  // jumping at random between the limits. The step budget and the clipped-slope fallback must
+  // keep every period bounded and finite, and the encoder must keep counting the distance.
+  RigConfig c;
+  c.J_W = 1e-5;
+  c.torque_lag_s = 0;
+  RollerRig rig(c, 7);
+  rig.set_dry_curve(AdhesionCurve(profiles::polach_dry()));
+  rig.set_normal_force(20000.0);
+  rig.set_rolling(60.0);
+  RigInputs in;
+  in.roller_enabled = in.wheel_enabled = true;
+  in.roller_speed_rpm = 60.0;
+  std::mt19937 g(3);
+  std::uniform_real_distribution<double> u(-c.T_rated_W, c.T_rated_W);
+  for (int k = 0; k < 2000; ++k) {
+    in.wheel_torque_cmd_Nm = u(g);
+    rig.step(in, 1e-3);
+    const RigTruth x = rig.truth();
+    ASSERT_TRUE(std::isfinite(x.omega_W) && std::isfinite(x.omega_R) && std::isfinite(x.mu)) << "period " << k;
+    ASSERT_LT(std::abs(x.v_slip), 50.0) << "period " << k;
+  }
+  // 2 s at 60 rpm: the roller turned about 2 revolutions' worth of encoder counts (4 x 500 per
+  // motor revolution, gear 192/26): 2 s x 1 rev/s x 7.38 x 2000 = 29,538 counts, within 5 %.
+  EXPECT_NEAR(static_cast<double>(rig.sample(1e-3).roller_counts), 29538.0, 1500.0);
+}
+
 TEST(Convergence, ATooLooseAdaptiveToleranceIsCaughtByTheSameComparison) {
   // 1e-2 m/s per step lets whole periods pass in one step at re-adhesion: the comparison must
   // see it, or the tests above prove nothing.
