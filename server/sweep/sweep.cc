@@ -327,6 +327,24 @@ Job job_from_json(const json& j) {
 
 std::vector<Job> write_plan(const json& spec_json, const Spec& spec, const fs::path& dir) {
   std::vector<Job> jobs = plan_jobs(spec);
+  // Re-planning the same spec keeps results.jsonl (a sweep can be resumed: collect lists what is
+  // missing); another spec in the same directory would mix job numbers, so its results go.
+  {
+    std::ifstream old(dir / "spec.json");
+    json previous;
+    if (old) {
+      try {
+        previous = json::parse(old);
+      } catch (const json::parse_error&) {
+        previous = nullptr;
+      }
+      if (previous != spec_json) {
+        fs::remove(dir / "results.jsonl");
+        fs::remove(dir / "results.csv");
+      }
+    }
+  }
+  fs::remove_all(dir / "jobs");  // job files of an earlier, larger plan must not linger
   fs::create_directories(dir / "jobs");
   const fs::path abs = fs::absolute(dir);
   auto write = [](const fs::path& p, const std::string& text) {

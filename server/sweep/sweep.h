@@ -74,8 +74,9 @@ std::vector<Job> plan_jobs(const Spec& spec);
 nlohmann::json to_json(const Job& job);
 Job job_from_json(const nlohmann::json& j);
 
-//! Writes spec.json, plan.json, jobs/ and jobs.txt into dir (created; an existing results.jsonl
-//! is kept, so a sweep can be resumed). Returns the jobs.
+//! Writes spec.json, plan.json, jobs/ and jobs.txt into dir (created). An existing results.jsonl
+//! is kept when the spec is the same (a sweep can be resumed) and removed when it differs.
+//! Returns the jobs.
 std::vector<Job> write_plan(const nlohmann::json& spec_json, const Spec& spec, const std::filesystem::path& dir);
 
 //! Runs one job on the simulated rig at fast pace. Never throws: a job that cannot run gives

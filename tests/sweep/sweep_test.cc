@@ -234,6 +234,24 @@ TEST(SweepRoundTrip, CollectCountsMissingJobs) {
   fs::remove_all(dir);
 }
 
+TEST(SweepRoundTrip, ReplanningKeepsResultsOfTheSameSpecAndDropsThoseOfAnother) {
+  json spec = {{"strategies", {"constant"}}, {"sequences", {"paper-sim"}}, {"seeds", {1, 2, 3}}};
+  const fs::path dir = temp_dir("replan");
+  auto jobs = write_plan(spec, parse_spec(spec), dir);
+  append_result(dir, run_job(jobs[0]));
+  write_plan(spec, parse_spec(spec), dir);  // same spec: resume
+  EXPECT_EQ(count_results(dir), 1u);
+  json other = spec;
+  other["seeds"] = {7};
+  jobs = write_plan(other, parse_spec(other), dir);
+  EXPECT_EQ(count_results(dir), 0u);
+  EXPECT_EQ(jobs.size(), 1u);
+  int files = 0;
+  for (const auto& e : fs::directory_iterator(dir / "jobs")) files += e.is_regular_file();
+  EXPECT_EQ(files, 1) << "job files of the earlier, larger plan are gone";
+  fs::remove_all(dir);
+}
+
 TEST(SweepRoundTrip, AJobThatCannotRunIsRecordedAsAnError) {
   Job j;
   j.strategy = "constant";
