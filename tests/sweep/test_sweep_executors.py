@@ -179,6 +179,14 @@ def main():
             json.dump(dict(SPEC, seeds=[1, "x"]), f)
         r = subprocess.run([mb, "sweep", "plan", bad, "--out", os.path.join(tmp, "bad")], capture_output=True, text=True)
         assert r.returncode == 2 and "seeds[1]" in r.stderr, (r.returncode, r.stderr)
+        # Usage errors: exit 2 and the offending word named.
+        for argv, word in ((["sweep"], "plan"), (["sweep", "frobnicate"], "frobnicate"),
+                           (["sweep", "run", spec, "--out", os.path.join(tmp, "x"), "--executor", "pbs"], "pbs"),
+                           (["sweep", "run", spec, "--out", os.path.join(tmp, "x"), "--chunk-size", "0"], "--chunk-size"),
+                           (["sweep", "collect", os.path.join(tmp, "nowhere")], "plan.json"),
+                           (["sweep", "run-one", os.path.join(tmp, "nojob.json")], "nojob.json")):
+            r = subprocess.run([mb] + argv, capture_output=True, text=True)
+            assert r.returncode == 2 and word in (r.stdout + r.stderr), (argv, r.returncode, r.stdout, r.stderr)
         # plan / run-one / collect by hand.
         d0 = os.path.join(tmp, "byhand")
         subprocess.run([mb, "sweep", "plan", spec, "--out", d0], check=True, capture_output=True)
