@@ -113,6 +113,17 @@ void RollerRig::reset() {
   h_next_ = 0;
 }
 
+void RollerRig::set_integration(double integration_tol_mps, double substep_s) {
+  RigConfig c = cfg_;
+  c.integration_tol_mps = integration_tol_mps;
+  c.substep_s = substep_s;
+  c.validate();
+  cfg_ = c;
+  cached_h_ = -1;  // the fixed scheme's sub-step constants
+  h_next_ = 0;
+  cache_valid_ = false;
+}
+
 void RollerRig::set_dry_curve(const AdhesionCurve& c) { set_dry_curve(std::make_shared<const AdhesionCurve>(c)); }
 void RollerRig::set_wet_curve(const AdhesionCurve& c) { set_wet_curve(std::make_shared<const AdhesionCurve>(c)); }
 

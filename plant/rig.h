@@ -161,6 +161,11 @@ class RollerRig {
   //! viscous torque beta_R omega_R that holds it. The wheel torque state is left as it is.
   void set_rolling(double roller_rpm);
 
+  //! Switch the integration scheme of this rig (integration_tol_mps, substep_s as in RigConfig;
+  //! throws ParamError naming the field when out of range). Not for the control loop: tests and
+  //! benchmarks use it to step a copy of a rig's state with another scheme.
+  void set_integration(double integration_tol_mps, double substep_s);
+
   const RigConfig& config() const { return cfg_; }
 
  private:

@@ -4,11 +4,15 @@
 // old 50 us default, so this suite takes a few seconds.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <memory>
 #include <string>
 
 #include "control/strategy.h"
 #include "server/core/run.h"
+#include "server/core/sim_rig.h"
 
 namespace matbench::core {
 namespace {
@@ -81,6 +85,71 @@ TEST(IntegrationAccuracy, TheComparisonCanFail) {
   c.params.emplace_back("v_slip_ref", control::find_strategy("constant")->params.at(0).default_value + 0.02);
   const Deviation d = deviation(run_simulated(c), run("constant", "paper-sim", true));
   EXPECT_GT(d.slip, 0.01) << "mu " << d.mu << " slip " << d.slip;
+}
+
+// Local error along each strategy's own closed-loop trajectory: the loop runs on the 5 us
+// reference plant; before every period a copy of the plant's state is stepped with the adaptive
+// scheme under the same inputs, and the two ends are compared. This is the integration error
+// alone, without the closed loop amplifying it into another search path.
+class LocalErrorRig final : public Rig {
+ public:
+  LocalErrorRig(const plant::RigConfig& reference, std::uint64_t seed) : ref_(reference, seed) {}
+  std::string kind() const override { return "sim"; }
+  Feedback read() override { return ref_.read(); }
+  void write(const Command& c) override {
+    ref_.write(c);
+    in_.wheel_enabled = c.wheel_enable;
+    in_.wheel_torque_cmd_Nm = c.wheel_enable ? c.wheel_torque_Nm : 0.0;
+    in_.roller_enabled = c.roller_enable;
+    in_.roller_speed_rpm = c.roller_speed_rpm;
+    in_.spray_on = c.spray_on;
+  }
+  void sync(double dt) override {
+    plant::RollerRig candidate = ref_.plant();
+    candidate.set_integration(plant::RigConfig{}.integration_tol_mps, plant::RigConfig{}.substep_s);
+    candidate.step(in_, dt);
+    ref_.sync(dt);
+    const double e = std::abs(candidate.truth().v_slip - ref_.plant().truth().v_slip);
+    max_error = std::max(max_error, e);
+    sum_error += e;
+    ++periods;
+  }
+  void safe_stop() override {
+    ref_.safe_stop();
+    in_.wheel_enabled = false;
+    in_.wheel_torque_cmd_Nm = 0;
+  }
+  bool set_adhesion(bool wet, std::shared_ptr<const plant::AdhesionCurve> c) override {
+    return ref_.set_adhesion(wet, std::move(c));
+  }
+  bool set_normal_force(double n) override { return ref_.set_normal_force(n); }
+  bool supports_scenarios() const override { return true; }
+
+  double max_error = 0, sum_error = 0;  // [m/s] of slip, per period
+  long periods = 0;
+
+ private:
+  SimRig ref_;
+  plant::RigInputs in_;
+};
+
+TEST_P(IntegrationAccuracy, OnePeriodOfTheAdaptiveSchemeAgreesWithTheReferenceAlongTheClosedLoop) {
+  RunConfig c;
+  c.strategy = GetParam();
+  c.sequence = builtin_sequence("paper-sim");
+  c.rig.integration_tol_mps = 0;
+  c.rig.substep_s = 5e-6;
+  LocalErrorRig rig(c.rig, c.seed);
+  core::Run run(c, rig);
+  while (!run.finished()) run.step(c.period_s);
+  ASSERT_EQ(run.state(), RunState::completed);
+  const double mean = rig.sum_error / static_cast<double>(rig.periods);
+  std::printf("%s paper-sim: local slip error per period max %.2e, mean %.2e m/s over %ld periods\n",
+              GetParam().c_str(), rig.max_error, mean, rig.periods);
+  // Measured: max 1.0-1.1e-4 m/s (the step's own tolerance), mean 2-6e-6 m/s. Bounds: a tenth of
+  // the encoder's slip resolution (0.0105 m/s) in any period, 2e-5 m/s on average.
+  EXPECT_LT(rig.max_error, 1e-3);
+  EXPECT_LT(mean, 2e-5);
 }
 
 INSTANTIATE_TEST_SUITE_P(EveryStrategy, IntegrationAccuracy,
