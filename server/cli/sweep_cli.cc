@@ -5,6 +5,8 @@
 // submits it with `sbatch --wait`. Every job appends its line to DIR/results.jsonl; progress
 // (with an ETA) is the count of those lines, printed on stderr when it is a terminal.
 #include <boost/program_options.hpp>
+#include <fcntl.h>
+#include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -16,6 +18,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iostream>
 #include <thread>
 
@@ -125,15 +128,55 @@ class Progress {
   std::chrono::steady_clock::time_point t0_ = std::chrono::steady_clock::now();
 };
 
+//! Set by SIGINT / SIGTERM during `sweep run`: stop handing out work, then collect what is done.
+std::atomic<bool> g_interrupted{false};
+extern "C" void on_interrupt(int) { g_interrupted = true; }
+
 //! Runs argv as a child process and waits; returns its exit status (127: could not start).
-int spawn_wait(const std::vector<std::string>& args) {
+//! On an interrupt, on_interrupt_child(pid) runs once (e.g. to cancel the engine's work) and
+//! the wait goes on until the child has ended. `out` (optional) receives the child's stdout.
+int spawn_wait(const std::vector<std::string>& args, const std::function<void(pid_t)>& on_interrupt_child = {},
+               std::string* out = nullptr) {
   std::vector<char*> av;
   for (const auto& a : args) av.push_back(const_cast<char*>(a.c_str()));
   av.push_back(nullptr);
+  int fds[2] = {-1, -1};
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  if (out && ::pipe2(fds, O_CLOEXEC) == 0) {
+    posix_spawn_file_actions_adddup2(&fa, fds[1], 1);
+  }
   pid_t pid = 0;
-  if (posix_spawnp(&pid, av[0], nullptr, nullptr, av.data(), environ) != 0) return 127;
+  const int err = posix_spawnp(&pid, av[0], &fa, nullptr, av.data(), environ);
+  posix_spawn_file_actions_destroy(&fa);
+  if (fds[1] >= 0) ::close(fds[1]);
+  if (err != 0) {
+    if (fds[0] >= 0) ::close(fds[0]);
+    return 127;
+  }
+  if (fds[0] >= 0) ::fcntl(fds[0], F_SETFL, O_NONBLOCK);
+  bool told = false;
   int st = 0;
-  while (waitpid(pid, &st, 0) < 0 && errno == EINTR) {
+  for (;;) {
+    if (fds[0] >= 0) {
+      char buf[256];
+      ssize_t n;
+      while ((n = ::read(fds[0], buf, sizeof buf)) > 0) out->append(buf, static_cast<std::size_t>(n));
+    }
+    const pid_t r = waitpid(pid, &st, WNOHANG);
+    if (r == pid) break;
+    if (r < 0 && errno != EINTR) break;
+    if (g_interrupted && !told) {
+      told = true;
+      if (on_interrupt_child) on_interrupt_child(pid);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  if (fds[0] >= 0) {
+    char buf[256];
+    ssize_t n;
+    while ((n = ::read(fds[0], buf, sizeof buf)) > 0) out->append(buf, static_cast<std::size_t>(n));
+    ::close(fds[0]);
   }
   return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + (WIFSIGNALED(st) ? WTERMSIG(st) : 0);
 }
@@ -144,7 +187,7 @@ int run_local(const fs::path& dir, const std::vector<sweep::Job>& jobs, unsigned
   std::atomic<std::size_t> next{0};
   std::atomic<int> errors{0};
   auto worker = [&] {
-    for (std::size_t i = next++; i < jobs.size(); i = next++) {
+    for (std::size_t i = next++; i < jobs.size() && !g_interrupted; i = next++) {
       try {
         sweep::append_result(dir, sweep::run_job(jobs[i]));
       } catch (const std::exception& e) {
@@ -170,7 +213,8 @@ int run_parallel(const fs::path& dir, unsigned jobs_n, const std::string& sshlog
   // one matbench process, which spreads the process start-up (~35 ms here) over them.
   if (per_process > 1) a.insert(a.end(), {"-n", std::to_string(per_process)});
   a.insert(a.end(), {self_exe(), "sweep", "run-one", "--quiet", "{}", "::::", (fs::absolute(dir) / "jobs.txt").string()});
-  const int rc = spawn_wait(a);
+  // On an interrupt: SIGTERM makes GNU parallel start no new job and wait for the running ones.
+  const int rc = spawn_wait(a, [](pid_t pid) { ::kill(pid, SIGTERM); });
   if (rc == 127) return fail("--executor parallel: could not start GNU parallel");
   return rc == 0 ? 0 : 1;
 }
@@ -200,7 +244,15 @@ int run_slurm(const fs::path& dir, std::size_t njobs, const po::variables_map& v
     if (!f) return fail("cannot write " + script.string());
   }
   // sbatch --wait returns when every array task has ended; the engine does the scheduling.
-  const int rc = spawn_wait({"sbatch", "--wait", "--quiet", script.string()});
+  // --parsable prints the job id at submission: an interrupt cancels the array with scancel.
+  std::string out;
+  const int rc = spawn_wait(
+      {"sbatch", "--wait", "--parsable", script.string()},
+      [&out](pid_t) {
+        const std::string id = out.substr(0, out.find_first_of(";\n"));
+        if (!id.empty()) spawn_wait({"scancel", id});
+      },
+      &out);
   if (rc == 127) return fail("--executor slurm: could not start sbatch");
   return rc == 0 ? 0 : 1;
 }
@@ -327,6 +379,11 @@ int run_cmd(int argc, char** argv) {
     const auto jobs = sweep::write_plan(json::parse(f), spec, dir);
     const auto t0 = std::chrono::steady_clock::now();
     int status = 0;
+    struct sigaction sa {};
+    sa.sa_handler = on_interrupt;
+    sigemptyset(&sa.sa_mask);
+    ::sigaction(SIGINT, &sa, nullptr);
+    ::sigaction(SIGTERM, &sa, nullptr);
     {
       Progress progress(dir, jobs.size(), !vm["quiet"].as<bool>());
       if (ex == "local")
@@ -344,6 +401,11 @@ int run_cmd(int argc, char** argv) {
     const auto s = sweep::collect(dir, vm.count("db") ? vm["db"].as<std::string>() : "");
     print_summary(s, dir);
     std::cout << "executor " << ex << ": " << jobs.size() << " jobs in " << wall << " s wall\n";
+    if (g_interrupted) {
+      std::cerr << "matbench sweep: interrupted; " << s.missing << " jobs have no result ("
+                << "'matbench sweep run-one' them from jobs.txt, then 'matbench sweep collect')\n";
+      return 130;
+    }
     return status != 0 || s.missing ? 1 : 0;
   } catch (const ParamError& e) {
     return fail(std::string("spec: ") + e.what());

@@ -202,6 +202,21 @@ def main():
         d1 = os.path.join(tmp, "local")
         subprocess.run([mb, "sweep", "run", spec, "--out", d1, "--quiet"], check=True, capture_output=True)
         check_run("local", d1, reference)
+        # An interrupt stops handing out jobs, collects what is done and exits 130.
+        big = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "bench", "sweep_1000.json")
+        d4 = os.path.join(tmp, "interrupted")
+        p = subprocess.Popen([mb, "sweep", "run", big, "--out", d4, "--quiet"], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+        deadline = time.time() + 60
+        while time.time() < deadline and not (os.path.exists(os.path.join(d4, "results.jsonl"))
+                                              and os.path.getsize(os.path.join(d4, "results.jsonl")) > 0):
+            time.sleep(0.05)
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=120)
+        n = len(results(d4))
+        assert p.returncode == 130 and "interrupted" in err, (p.returncode, out, err)
+        assert 0 < n < 1000 and "%d/1000 jobs have results" % n in out, (n, out)
+        print("interrupt: exit 130 after %d of 1000 jobs, collected" % n)
         # parallel
         if shutil.which("parallel"):
             d2 = os.path.join(tmp, "parallel")
