@@ -24,6 +24,7 @@ const char* kUsage =
     "  identify  fit an adhesion curve to a recorded run's phases\n"
     "  replay    rerun a recorded run in simulation on its identified curves\n"
     "  report    write a stored run's test report as one self-contained HTML file\n"
+    "  sweep     parameter sweeps: plan | run-one | collect | run (local, GNU parallel, Slurm)\n"
     "Run 'matbench <command> --help' for a command's options.\n";
 }
 
@@ -45,6 +46,7 @@ int main(int argc, char** argv) {
   if (cmd == "identify") return matbench::cli::identify_main(argc - 1, argv + 1);
   if (cmd == "replay") return matbench::cli::replay_main(argc - 1, argv + 1);
   if (cmd == "report") return matbench::cli::report_main(argc - 1, argv + 1);
+  if (cmd == "sweep") return matbench::cli::sweep_main(argc - 1, argv + 1);
 #ifdef MATBENCH_HAVE_HTTP
   if (cmd == "serve") return matbench::serve_main(argc - 1, argv + 1);
 #else

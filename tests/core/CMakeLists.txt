@@ -8,6 +8,7 @@ add_executable(core_tests
   fault_campaign_test.cc
   slip_watchdog_test.cc
   braking_test.cc
+  integration_accuracy_test.cc
 )
 target_link_libraries(core_tests PRIVATE matbench::core GTest::gtest_main matbench::warnings)
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)
@@ -21,3 +22,7 @@ target_link_libraries(battery PRIVATE matbench::core Threads::Threads matbench::
 add_executable(battery_tests battery_test.cc)
 target_link_libraries(battery_tests PRIVATE matbench::core GTest::gtest_main Threads::Threads matbench::warnings)
 gtest_discover_tests(battery_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+# Own executable: it replaces the global operator new to count allocations in the period.
+add_executable(core_no_alloc_tests no_alloc_period_test.cc)
+target_link_libraries(core_no_alloc_tests PRIVATE matbench::core GTest::gtest_main matbench::warnings)
+gtest_discover_tests(core_no_alloc_tests DISCOVERY_TIMEOUT 60)
