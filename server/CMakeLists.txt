@@ -14,7 +14,7 @@ add_library(matbench::core ALIAS matbench_core)
 find_package(Boost 1.81...<1.82 REQUIRED CONFIG COMPONENTS program_options)
 
 # runtime/ (real-time loop runner) and http/ (Beast HTTP/WebSocket, REST) build the console server.
-foreach(sub runtime http)
+foreach(sub runtime http can)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${sub}/CMakeLists.txt)
     add_subdirectory(${sub})
   endif()

@@ -1,0 +1,14 @@
+# can/: drive links over CAN. Transport (SocketCAN, local unix bus), the I/O-free CANopen master
+# core (CiA 301/402), emulated nodes, and the CAN rig behind core::Rig.
+find_library(SOCKETCAN_LIBRARY socketcan)
+add_library(matbench_can STATIC
+  socketcan.cc
+  unix_bus.cc
+  canopen.cc
+  cia402.cc
+  rig_config.cc
+)
+target_link_libraries(matbench_can
+  PUBLIC matbench::core matbench::include nlohmann_json::nlohmann_json Threads::Threads
+  PRIVATE matbench::warnings)
+add_library(matbench::can ALIAS matbench_can)

@@ -1,0 +1,123 @@
+#include "server/can/rig_config.h"
+
+#include <cmath>
+#include <fstream>
+
+#include "control/params.h"
+
+namespace matbench::can {
+
+using nlohmann::json;
+using matbench::ParamError;
+using matbench::format_number;
+
+namespace {
+
+double number(const json& j, const std::string& key, const std::string& path, double def, double lo, double hi) {
+  if (!j.contains(key)) return def;
+  const json& v = j.at(key);
+  const std::string field = path + key;
+  if (!v.is_number()) throw ParamError(field, field + " must be a number, got " + v.dump());
+  const double x = v.get<double>();
+  if (!std::isfinite(x)) throw ParamError(field, field + " = " + v.dump() + " is not a finite number");
+  if (x < lo) throw ParamError(field, field + " = " + format_number(x) + " is below the minimum " + format_number(lo));
+  if (x > hi) throw ParamError(field, field + " = " + format_number(x) + " is above the maximum " + format_number(hi));
+  return x;
+}
+
+int integer(const json& j, const std::string& key, const std::string& path, int def, int lo, int hi) {
+  const double x = number(j, key, path, def, lo, hi);
+  if (x != std::floor(x)) throw ParamError(path + key, path + key + " = " + format_number(x) + " must be an integer");
+  return static_cast<int>(x);
+}
+
+std::string text(const json& j, const std::string& key, const std::string& path, const std::string& def) {
+  if (!j.contains(key)) return def;
+  if (!j.at(key).is_string()) throw ParamError(path + key, path + key + " must be a string, got " + j.at(key).dump());
+  return j.at(key).get<std::string>();
+}
+
+void only_keys(const json& j, const std::string& path, std::initializer_list<const char*> keys) {
+  if (!j.is_object()) throw ParamError(path.empty() ? "rig_config" : path.substr(0, path.size() - 1),
+                                       (path.empty() ? std::string("rig configuration") : path.substr(0, path.size() - 1)) +
+                                           " must be an object");
+  for (const auto& [k, v] : j.items()) {
+    bool known = false;
+    for (const char* x : keys) known |= k == x;
+    if (!known) throw ParamError(path + k, path + k + " is not a known key");
+  }
+}
+
+DriveConfig drive(const json& j, const std::string& path, DriveConfig d, const char* profile) {
+  only_keys(j, path, {"node", "profile", "rated_torque_Nm", "rated_speed_rpm", "gear_ratio", "radius_m",
+                      "velocity_unit_rpm", "tpdo_inhibit_100us", "eds"});
+  d.node = static_cast<std::uint8_t>(integer(j, "node", path, d.node, 1, 127));
+  d.profile = text(j, "profile", path, d.profile);
+  if (d.profile != profile)
+    throw ParamError(path + "profile", path + "profile = '" + d.profile + "': this drive supports only '" + profile + "'");
+  d.rated_torque_Nm = number(j, "rated_torque_Nm", path, d.rated_torque_Nm, 0.1, 10000);
+  d.rated_speed_rpm = number(j, "rated_speed_rpm", path, d.rated_speed_rpm, 1, 100000);
+  d.gear_ratio = number(j, "gear_ratio", path, d.gear_ratio, 0.01, 1000);
+  d.radius_m = number(j, "radius_m", path, d.radius_m, 0.001, 10);
+  d.velocity_unit_rpm = number(j, "velocity_unit_rpm", path, d.velocity_unit_rpm, 1e-6, 100);
+  d.tpdo_inhibit_100us = integer(j, "tpdo_inhibit_100us", path, d.tpdo_inhibit_100us, 0, 65535);
+  d.eds = text(j, "eds", path, d.eds);
+  return d;
+}
+
+}  // namespace
+
+RigLinkConfig parse_rig_link_config(const json& j) {
+  RigLinkConfig c;
+  only_keys(j, "", {"bus", "bitrate", "period_s", "feedback_timeout_periods", "heartbeat_producer_ms",
+                    "heartbeat_timeout_ms", "sdo_timeout_ms", "wheel", "roller", "spray"});
+  c.bus = text(j, "bus", "", c.bus);
+  c.bitrate = integer(j, "bitrate", "", c.bitrate, 10'000, 1'000'000);
+  c.period_s = number(j, "period_s", "", c.period_s, 1e-4, 0.1);
+  c.feedback_timeout_periods = integer(j, "feedback_timeout_periods", "", c.feedback_timeout_periods, 1, 1000);
+  c.heartbeat_producer_ms = integer(j, "heartbeat_producer_ms", "", c.heartbeat_producer_ms, 1, 65535);
+  c.heartbeat_timeout_ms = integer(j, "heartbeat_timeout_ms", "", c.heartbeat_timeout_ms, 1, 65535);
+  c.sdo_timeout_ms = integer(j, "sdo_timeout_ms", "", c.sdo_timeout_ms, 1, 60000);
+  if (c.heartbeat_timeout_ms <= c.heartbeat_producer_ms)
+    throw ParamError("heartbeat_timeout_ms", "heartbeat_timeout_ms = " + std::to_string(c.heartbeat_timeout_ms) +
+                                                 " must exceed heartbeat_producer_ms = " +
+                                                 std::to_string(c.heartbeat_producer_ms));
+  if (j.contains("wheel")) c.wheel = drive(j.at("wheel"), "wheel.", c.wheel, "cia402-cst");
+  if (j.contains("roller")) c.roller = drive(j.at("roller"), "roller.", c.roller, "vacon-nxp-vl");
+  if (j.contains("spray")) {
+    only_keys(j.at("spray"), "spray.", {"node"});
+    c.spray_node = static_cast<std::uint8_t>(integer(j.at("spray"), "node", "spray.", c.spray_node, 1, 127));
+  }
+  if (c.wheel.node == c.roller.node || c.wheel.node == c.spray_node || c.roller.node == c.spray_node)
+    throw ParamError("roller.node", "node ids must differ: wheel " + std::to_string(c.wheel.node) + ", roller " +
+                                        std::to_string(c.roller.node) + ", spray " + std::to_string(c.spray_node));
+  return c;
+}
+
+RigLinkConfig load_rig_link_config(const std::string& path) {
+  std::ifstream f(path);
+  if (!f) throw ParamError("rig_config", "rig configuration '" + path + "' is not a readable file");
+  json j;
+  try {
+    j = json::parse(f);
+  } catch (const json::parse_error& e) {
+    throw ParamError("rig_config", "rig configuration '" + path + "': " + e.what());
+  }
+  return parse_rig_link_config(j);
+}
+
+json to_json(const RigLinkConfig& c) {
+  auto drive_json = [](const DriveConfig& d) {
+    json j = {{"node", d.node}, {"profile", d.profile}, {"rated_torque_Nm", d.rated_torque_Nm},
+              {"rated_speed_rpm", d.rated_speed_rpm}, {"gear_ratio", d.gear_ratio}, {"radius_m", d.radius_m},
+              {"velocity_unit_rpm", d.velocity_unit_rpm}, {"tpdo_inhibit_100us", d.tpdo_inhibit_100us}};
+    if (!d.eds.empty()) j["eds"] = d.eds;
+    return j;
+  };
+  return {{"bus", c.bus}, {"bitrate", c.bitrate}, {"period_s", c.period_s},
+          {"feedback_timeout_periods", c.feedback_timeout_periods}, {"heartbeat_producer_ms", c.heartbeat_producer_ms},
+          {"heartbeat_timeout_ms", c.heartbeat_timeout_ms}, {"sdo_timeout_ms", c.sdo_timeout_ms},
+          {"wheel", drive_json(c.wheel)}, {"roller", drive_json(c.roller)}, {"spray", {{"node", c.spray_node}}}};
+}
+
+}  // namespace matbench::can

@@ -1,0 +1,53 @@
+#pragma once
+// The CAN rig's configuration (`--rig-config FILE`, shown in GET /status): bus, bitrate, node
+// ids, per-drive profile, rated values, gear ratios and radii, PDO scaling, feedback and
+// heartbeat timeouts. Validated like sequences: ParamError whose field() is the JSON path
+// ("wheel.node") and whose message names the value and the limit.
+//
+// {"bus": "unix:/tmp/matbench-can", "bitrate": 1000000, "period_s": 0.001,
+//  "feedback_timeout_periods": 3, "heartbeat_producer_ms": 20, "heartbeat_timeout_ms": 100,
+//  "sdo_timeout_ms": 200,
+//  "wheel":  {"node": 1, "profile": "cia402-cst", "rated_torque_Nm": 28.1, "rated_speed_rpm": 604.8,
+//             "gear_ratio": 3.75, "radius_m": 0.125, "velocity_unit_rpm": 0.001, "eds": "wheel.eds"},
+//  "roller": {"node": 2, "profile": "vacon-nxp-vl", "rated_torque_Nm": 28.5, "rated_speed_rpm": 595.5,
+//             "gear_ratio": 7.3846, "radius_m": 0.25, "velocity_unit_rpm": 1, "tpdo_inhibit_100us": 0},
+//  "spray":  {"node": 3}}
+#include <nlohmann/json.hpp>
+
+#include <cstdint>
+#include <string>
+
+namespace matbench::can {
+
+struct DriveConfig {
+  std::uint8_t node = 1;            //!< CANopen node id 1..127
+  std::string profile;              //!< "cia402-cst" (wheel) or "vacon-nxp-vl" (roller)
+  double rated_torque_Nm = 28.1;    //!< [N*m] motor rated torque (0x6076; per-mille base)
+  double rated_speed_rpm = 604.8;   //!< [rpm] motor rated speed
+  double gear_ratio = 3.75;         //!< [-] motor speed / wheel or roller speed
+  double radius_m = 0.125;          //!< [m] wheel or roller radius
+  double velocity_unit_rpm = 0.001; //!< [rpm] motor speed per count of the velocity objects
+  int tpdo_inhibit_100us = 0;       //!< [100 us] TPDO inhibit time written at start-up (VACON: 1000 = 100 ms default)
+  std::string eds;                  //!< optional EDS file (CiA 306) to check the objects against
+};
+
+struct RigLinkConfig {
+  std::string bus;                  //!< "unix:PATH" or a SocketCAN interface (informational here)
+  int bitrate = 1'000'000;          //!< [bit/s] (for the bus-load figure; the interface owns it)
+  double period_s = 0.001;          //!< [s] SYNC period = control period
+  int feedback_timeout_periods = 3; //!< a TPDO missing this many periods in a row is a fault
+  int heartbeat_producer_ms = 20;   //!< [ms] written to 0x1017 of every node
+  int heartbeat_timeout_ms = 100;   //!< [ms] consumer timeout per node
+  int sdo_timeout_ms = 200;         //!< [ms] per SDO request
+  DriveConfig wheel{1, "cia402-cst", 28.1, 604.8, 3.75, 0.125, 0.001, 0, ""};
+  DriveConfig roller{2, "vacon-nxp-vl", 28.5, 595.5, 192.0 / 26.0, 0.25, 1.0, 0, ""};
+  std::uint8_t spray_node = 3;      //!< CiA 401 digital-output node (RPDO1 byte 0 bit 0 = valve open)
+};
+
+//! Parses and validates (unknown keys are rejected, naming them). Throws ParamError.
+RigLinkConfig parse_rig_link_config(const nlohmann::json& j);
+//! Reads a JSON file (ParamError field "rig_config" when unreadable or not JSON).
+RigLinkConfig load_rig_link_config(const std::string& path);
+nlohmann::json to_json(const RigLinkConfig& c);
+
+}  // namespace matbench::can
