@@ -7,8 +7,11 @@ add_library(matbench_can STATIC
   canopen.cc
   cia402.cc
   rig_config.cc
+  master.cc
+  emulator.cc
+  can_rig.cc
 )
 target_link_libraries(matbench_can
-  PUBLIC matbench::core matbench::include nlohmann_json::nlohmann_json Threads::Threads
+  PUBLIC matbench::core matbench::plant matbench::include nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE matbench::warnings)
 add_library(matbench::can ALIAS matbench_can)

@@ -69,12 +69,13 @@ DriveConfig drive(const json& j, const std::string& path, DriveConfig d, const c
 
 RigLinkConfig parse_rig_link_config(const json& j) {
   RigLinkConfig c;
-  only_keys(j, "", {"bus", "bitrate", "period_s", "feedback_timeout_periods", "heartbeat_producer_ms",
+  only_keys(j, "", {"bus", "bitrate", "period_s", "feedback_timeout_periods", "frozen_feedback_periods", "heartbeat_producer_ms",
                     "heartbeat_timeout_ms", "sdo_timeout_ms", "wheel", "roller", "spray"});
   c.bus = text(j, "bus", "", c.bus);
   c.bitrate = integer(j, "bitrate", "", c.bitrate, 10'000, 1'000'000);
   c.period_s = number(j, "period_s", "", c.period_s, 1e-4, 0.1);
   c.feedback_timeout_periods = integer(j, "feedback_timeout_periods", "", c.feedback_timeout_periods, 1, 1000);
+  c.frozen_feedback_periods = integer(j, "frozen_feedback_periods", "", c.frozen_feedback_periods, 2, 100000);
   c.heartbeat_producer_ms = integer(j, "heartbeat_producer_ms", "", c.heartbeat_producer_ms, 1, 65535);
   c.heartbeat_timeout_ms = integer(j, "heartbeat_timeout_ms", "", c.heartbeat_timeout_ms, 1, 65535);
   c.sdo_timeout_ms = integer(j, "sdo_timeout_ms", "", c.sdo_timeout_ms, 1, 60000);
@@ -115,7 +116,8 @@ json to_json(const RigLinkConfig& c) {
     return j;
   };
   return {{"bus", c.bus}, {"bitrate", c.bitrate}, {"period_s", c.period_s},
-          {"feedback_timeout_periods", c.feedback_timeout_periods}, {"heartbeat_producer_ms", c.heartbeat_producer_ms},
+          {"feedback_timeout_periods", c.feedback_timeout_periods},
+          {"frozen_feedback_periods", c.frozen_feedback_periods}, {"heartbeat_producer_ms", c.heartbeat_producer_ms},
           {"heartbeat_timeout_ms", c.heartbeat_timeout_ms}, {"sdo_timeout_ms", c.sdo_timeout_ms},
           {"wheel", drive_json(c.wheel)}, {"roller", drive_json(c.roller)}, {"spray", {{"node", c.spray_node}}}};
 }

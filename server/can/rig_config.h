@@ -5,7 +5,7 @@
 // ("wheel.node") and whose message names the value and the limit.
 //
 // {"bus": "unix:/tmp/matbench-can", "bitrate": 1000000, "period_s": 0.001,
-//  "feedback_timeout_periods": 3, "heartbeat_producer_ms": 20, "heartbeat_timeout_ms": 100,
+//  "feedback_timeout_periods": 3, "frozen_feedback_periods": 50, "heartbeat_producer_ms": 20, "heartbeat_timeout_ms": 100,
 //  "sdo_timeout_ms": 200,
 //  "wheel":  {"node": 1, "profile": "cia402-cst", "rated_torque_Nm": 28.1, "rated_speed_rpm": 604.8,
 //             "gear_ratio": 3.75, "radius_m": 0.125, "velocity_unit_rpm": 0.001, "eds": "wheel.eds"},
@@ -36,6 +36,7 @@ struct RigLinkConfig {
   int bitrate = 1'000'000;          //!< [bit/s] (for the bus-load figure; the interface owns it)
   double period_s = 0.001;          //!< [s] SYNC period = control period
   int feedback_timeout_periods = 3; //!< a TPDO missing this many periods in a row is a fault
+  int frozen_feedback_periods = 50; //!< wheel TPDO bytes unchanged this long while enabled: frozen -> fault
   int heartbeat_producer_ms = 20;   //!< [ms] written to 0x1017 of every node
   int heartbeat_timeout_ms = 100;   //!< [ms] consumer timeout per node
   int sdo_timeout_ms = 200;         //!< [ms] per SDO request

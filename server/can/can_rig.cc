@@ -1,0 +1,136 @@
+#include "server/can/can_rig.h"
+
+#include <time.h>
+
+#include <cmath>
+#include <stdexcept>
+#include <thread>
+
+namespace matbench::can {
+
+namespace {
+TimeNs monotonic_ns() {
+  timespec ts{};
+  ::clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<TimeNs>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+constexpr double kRpmToRadS = 2 * M_PI / 60;
+}  // namespace
+
+void apply_geometry(const RigLinkConfig& cfg, plant::RigConfig& rig) {
+  rig.r_W = cfg.wheel.radius_m;
+  rig.Rg_W = cfg.wheel.gear_ratio;
+  rig.T_rated_W = cfg.wheel.rated_torque_Nm;
+  rig.r_R = cfg.roller.radius_m;
+  rig.Rg_R = cfg.roller.gear_ratio;
+  rig.T_rated_R = cfg.roller.rated_torque_Nm;
+}
+
+CanRig::CanRig(const RigLinkConfig& cfg, std::unique_ptr<Transport> transport, Clock clock)
+    : master_(cfg), transport_(std::move(transport)), clock_(std::move(clock)), roller_gear_(cfg.roller.gear_ratio) {
+  // Only what the master consumes: NMT-free ids it listens to, and every error class.
+  const can_filter filters[] = {
+      {0x080, 0x780},  // EMCY 0x081..0x0FF (and SYNC, ignored)
+      {0x180, 0x780},  // TPDO1
+      {0x280, 0x780},  // TPDO2
+      {0x580, 0x780},  // SDO responses
+      {0x700, 0x780},  // heartbeats
+  };
+  transport_->set_filters(filters, CAN_ERR_MASK);
+}
+
+TimeNs CanRig::now() const { return clock_ ? clock_() : monotonic_ns(); }
+
+void CanRig::drain(TimeNs t) {
+  Frame f;
+  std::int64_t rx_ns = 0;
+  while (transport_->receive(f, rx_ns)) master_.on_frame(f, t);
+  master_.on_time(t);
+  if (!transport_->link_up()) master_.link_lost(master_.cycles());
+}
+
+void CanRig::flush() {
+  Frame f;
+  while (master_.pop_tx(f)) transport_->send(f);  // dropped frames are counted by the transport
+}
+
+void CanRig::connect(double timeout_s, const std::function<void()>& pump) {
+  const TimeNs t0 = now();
+  master_.start(t0);
+  flush();
+  while (master_.phase() == Master::Phase::configuring) {
+    if (pump) pump();
+    else std::this_thread::sleep_for(std::chrono::microseconds(500));
+    const TimeNs t = now();
+    drain(t);
+    flush();
+    if (!transport_->link_up()) throw std::runtime_error("CAN start-up: the bus closed (" + transport_->name() + ")");
+    if (static_cast<double>(t - t0) * 1e-9 > timeout_s)
+      throw std::runtime_error("CAN start-up did not finish within " + std::to_string(timeout_s) + " s");
+  }
+  if (master_.phase() == Master::Phase::failed) throw std::runtime_error("CAN start-up: " + master_.error());
+  rate_t0_ = now();
+}
+
+core::Feedback CanRig::read() {
+  const TimeNs t = now();
+  drain(t);
+  master_.check_feedback();
+  core::Feedback fb;
+  const DriveFeedback& w = master_.wheel();
+  const DriveFeedback& r = master_.roller();
+  fb.fresh = w.count != last_wheel_count_;
+  last_wheel_count_ = w.count;
+  fb.age_s = w.seen ? static_cast<double>(t - w.rx_time) * 1e-9 : 0.0;
+  fb.wheel_enabled = w.state == cia402::State::operation_enabled;
+  fb.roller_enabled = r.state == cia402::State::operation_enabled;
+  fb.drive_fault = master_.faulted();
+  fb.wheel_speed_rad_s = w.speed_rpm * kRpmToRadS;
+  fb.roller_speed_rad_s = r.speed_rpm * kRpmToRadS;
+  fb.wheel_torque_est_Nm = w.torque_Nm;
+  fb.mu_true = fb.mu_peak = fb.v_peak = fb.wetness = std::nan("");  // no ground truth on hardware
+  // frames/s, once a second
+  const std::uint64_t frames = transport_->stats().rx + transport_->stats().tx;
+  if (t - rate_t0_ >= 1'000'000'000) {
+    frames_per_s_ = static_cast<double>(frames - rate_frames0_) / (static_cast<double>(t - rate_t0_) * 1e-9);
+    rate_t0_ = t;
+    rate_frames0_ = frames;
+  }
+  return fb;
+}
+
+void CanRig::write(const core::Command& cmd) {
+  sp_.wheel_enable = cmd.wheel_enable;
+  sp_.wheel_torque_Nm = cmd.wheel_enable && std::isfinite(cmd.wheel_torque_Nm) ? cmd.wheel_torque_Nm : 0.0;
+  sp_.roller_enable = cmd.roller_enable;
+  sp_.roller_motor_rpm = std::isfinite(cmd.roller_speed_rpm) ? cmd.roller_speed_rpm * roller_gear_ : 0.0;
+  sp_.spray_on = cmd.spray_on;
+}
+
+void CanRig::sync(double /*dt*/) {
+  master_.cycle(sp_, now());
+  flush();
+}
+
+void CanRig::safe_stop() {
+  sp_.wheel_enable = false;
+  sp_.wheel_torque_Nm = 0;
+  sp_.spray_on = false;
+  master_.send_safe_state();
+  flush();
+}
+
+nlohmann::json CanRig::link_status() const {
+  nlohmann::json j = master_.status(now());
+  const TransportStats s = transport_->stats();
+  j["interface"] = transport_->name();
+  j["link_up"] = transport_->link_up();
+  j["frames_per_s"] = frames_per_s_;
+  j["tx"] = s.tx;
+  j["rx"] = s.rx;
+  j["tx_dropped"] = s.tx_dropped;
+  j["config"] = to_json(master_.config());
+  return j;
+}
+
+}  // namespace matbench::can

@@ -1,0 +1,352 @@
+#include "server/can/emulator.h"
+
+#include <cmath>
+#include <stdexcept>
+
+namespace matbench::can {
+
+using namespace canopen;
+
+Injection parse_injection(const std::string& text) {
+  std::vector<std::string> parts;
+  std::size_t start = 0;
+  for (;;) {
+    const auto colon = text.find(':', start);
+    parts.push_back(text.substr(start, colon == std::string::npos ? std::string::npos : colon - start));
+    if (colon == std::string::npos) break;
+    start = colon + 1;
+  }
+  auto num = [&](std::size_t i, long lo, long hi) -> long {
+    if (i >= parts.size()) throw std::invalid_argument("fault injection '" + text + "': missing field " + std::to_string(i));
+    std::size_t used = 0;
+    long v = 0;
+    try {
+      v = std::stol(parts[i], &used, 0);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used != parts[i].size() || v < lo || v > hi)
+      throw std::invalid_argument("fault injection '" + text + "': '" + parts[i] + "' must be an integer in [" +
+                                  std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    return v;
+  };
+  Injection inj;
+  const std::string& k = parts[0];
+  if (k == "drop-tpdo") {
+    inj.kind = Injection::Kind::drop_tpdo;
+    inj.node = static_cast<std::uint8_t>(num(1, 1, 127));
+  } else if (k == "delay-tpdo") {
+    inj.kind = Injection::Kind::delay_tpdo;
+    inj.node = static_cast<std::uint8_t>(num(1, 1, 127));
+    inj.periods = static_cast<int>(num(2, 0, 10000));
+  } else if (k == "freeze") {
+    inj.kind = Injection::Kind::freeze_feedback;
+    inj.node = static_cast<std::uint8_t>(num(1, 1, 127));
+  } else if (k == "fault") {
+    inj.kind = Injection::Kind::drive_fault;
+    inj.node = static_cast<std::uint8_t>(num(1, 1, 127));
+    if (parts.size() > 2) inj.emcy_code = static_cast<std::uint16_t>(num(2, 1, 0xFFFF));
+  } else if (k == "heartbeat-stop") {
+    inj.kind = Injection::Kind::heartbeat_stop;
+    inj.node = static_cast<std::uint8_t>(num(1, 1, 127));
+  } else if (k == "bus-off") {
+    inj.kind = Injection::Kind::bus_off;
+  } else if (k == "clear") {
+    inj.kind = Injection::Kind::clear;
+  } else {
+    throw std::invalid_argument("fault injection '" + text +
+                                "': expected drop-tpdo:N, delay-tpdo:N:PERIODS, freeze:N, fault:N[:CODE], "
+                                "heartbeat-stop:N, bus-off or clear");
+  }
+  return inj;
+}
+
+Emulator::Emulator(const EmulatorConfig& cfg) : cfg_(cfg), rig_(cfg.rig, cfg.seed) {
+  wheel_.id = cfg.link.wheel.node;
+  wheel_.name = "wheel";
+  roller_.id = cfg.link.roller.node;
+  roller_.name = "roller";
+  spray_.id = cfg.link.spray_node;
+  spray_.name = "spray";
+  setup_od();
+  sensors_ = rig_.sample(cfg.link.period_s);
+}
+
+void Emulator::setup_od() {
+  auto common = [](Node& n, std::uint32_t device_type, const std::string& name) {
+    n.sdo = SdoServer(n.id);
+    n.sdo.add({0x1000, 0, 4, true, false, false, 0, 0xFFFFFFFF, device_type, ""});
+    n.sdo.add({0x1001, 0, 1, true, false, false, 0, 255, 0, ""});
+    n.sdo.add({0x1008, 0, 0, true, false, false, 0, 0, 0, name});
+    n.sdo.add({0x1017, 0, 2, true, true, false, 0, 65535, 0, ""});
+  };
+  const auto mnm = [](double nm) { return static_cast<std::int64_t>(std::llround(nm * 1000)); };
+  common(wheel_, 0x00020192, "matbench emulated wheel drive (CiA 402 CST)");
+  for (std::uint8_t s : {1, 2, 3}) wheel_.sdo.add({0x1400, s, static_cast<std::uint8_t>(s == 1 ? 4 : s == 2 ? 1 : 2), true, s != 1, false, 0, s == 2 ? 255 : 65535, s == 1 ? 0x200 + wheel_.id : s == 2 ? 255 : 0, ""});
+  for (std::uint8_t s : {1, 2, 3}) wheel_.sdo.add({0x1800, s, static_cast<std::uint8_t>(s == 1 ? 4 : s == 2 ? 1 : 2), true, s != 1, false, 0, s == 2 ? 255 : 65535, s == 1 ? 0x180 + wheel_.id : s == 2 ? 255 : 0, ""});
+  wheel_.sdo.add({0x6040, 0, 2, true, true, false, 0, 0xFFFF, 0, ""});
+  wheel_.sdo.add({0x6041, 0, 2, true, false, false, 0, 0xFFFF, 0x40, ""});
+  wheel_.sdo.add({0x6060, 0, 1, true, true, true, 1, 10, 0, ""});  // modes 1..10; the master wants 10 (CST)
+  wheel_.sdo.add({0x6061, 0, 1, true, false, true, -128, 127, 0, ""});
+  wheel_.sdo.add({0x6071, 0, 2, true, true, true, -1000, 1000, 0, ""});
+  wheel_.sdo.add({0x6076, 0, 4, true, false, false, 0, 0xFFFFFFFF, mnm(cfg_.rig.T_rated_W), ""});
+  wheel_.sdo.add({0x6077, 0, 2, true, false, true, -32768, 32767, 0, ""});
+  wheel_.sdo.add({0x606C, 0, 4, true, false, true, INT32_MIN, INT32_MAX, 0, ""});
+
+  common(roller_, 0x00010192, "VACON NXP OPT-C6 (emulated, CiA 402 VL)");
+  for (std::uint8_t s : {1, 2, 3}) roller_.sdo.add({0x1401, s, static_cast<std::uint8_t>(s == 1 ? 4 : s == 2 ? 1 : 2), true, s != 1, false, 0, s == 2 ? 255 : 65535, s == 1 ? 0x300 + roller_.id : s == 2 ? 255 : 0, ""});
+  // VACON's TPDOs default to event-driven (255) with a 100 ms inhibit time (1000 x 100 us).
+  for (std::uint8_t s : {1, 2, 3}) roller_.sdo.add({0x1801, s, static_cast<std::uint8_t>(s == 1 ? 4 : s == 2 ? 1 : 2), true, s != 1, false, 0, s == 2 ? 255 : 10000, s == 1 ? 0x280 + roller_.id : s == 2 ? 255 : 1000, ""});
+  roller_.sdo.add({0x6040, 0, 2, true, true, false, 0, 0xFFFF, 0, ""});
+  roller_.sdo.add({0x6041, 0, 2, true, false, false, 0, 0xFFFF, 0x40, ""});
+  roller_.sdo.add({0x6060, 0, 1, true, true, true, 2, 2, 0, ""});  // VL only
+  roller_.sdo.add({0x6042, 0, 2, true, true, true, -32768, 32767, 0, ""});
+  roller_.sdo.add({0x6044, 0, 2, true, false, true, -32768, 32767, 0, ""});
+  roller_.sdo.add({0x6076, 0, 4, true, false, false, 0, 0xFFFFFFFF, mnm(cfg_.rig.T_rated_R), ""});
+
+  common(spray_, 0x000F0191, "matbench emulated spray valve (CiA 401)");
+  spray_.sdo.add({0x6200, 0, 1, true, false, false, 0, 255, 1, ""});
+  spray_.sdo.add({0x6200, 1, 1, true, true, false, 0, 255, 0, ""});
+}
+
+Emulator::Node* Emulator::node_by_id(std::uint8_t id) {
+  if (id == wheel_.id) return &wheel_;
+  if (id == roller_.id) return &roller_;
+  if (id == spray_.id) return &spray_;
+  return nullptr;
+}
+
+NmtState Emulator::nmt(std::uint8_t node) const {
+  if (node == wheel_.id) return wheel_.nmt;
+  if (node == roller_.id) return roller_.nmt;
+  if (node == spray_.id) return spray_.nmt;
+  return NmtState::unknown;
+}
+
+std::uint16_t Emulator::hb_ms(Node& n) { return static_cast<std::uint16_t>(n.sdo.find(0x1017, 0)->value); }
+
+void Emulator::boot(TimeNs now) {
+  for (Node* n : {&wheel_, &roller_, &spray_}) {
+    n->nmt = NmtState::boot;
+    if (!bus_off_) tx_.push_back(heartbeat_frame(n->id, NmtState::boot));
+    n->nmt = NmtState::preop;
+    n->next_hb = now;
+  }
+}
+
+void Emulator::nmt_command(Node& n, std::uint8_t cs, TimeNs now) {
+  switch (cs) {
+    case 0x01: n.nmt = NmtState::operational; break;
+    case 0x02: n.nmt = NmtState::stopped; break;
+    case 0x80: n.nmt = NmtState::preop; break;
+    case 0x81:
+    case 0x82:
+      n.nmt = NmtState::boot;
+      if (!bus_off_) tx_.push_back(heartbeat_frame(n.id, NmtState::boot));
+      n.nmt = NmtState::preop;
+      break;
+    default: return;
+  }
+  n.next_hb = now;
+}
+
+void Emulator::on_frame(const Frame& f, TimeNs now) {
+  if (is_error_frame(f) || is_rtr(f) || is_eff(f)) return;
+  const std::uint32_t id = frame_id(f);
+  if (id == cob::kNmt && f.len >= 2) {
+    for (Node* n : {&wheel_, &roller_, &spray_})
+      if (f.data[1] == 0 || f.data[1] == n->id) nmt_command(*n, f.data[0], now);
+    return;
+  }
+  if (id == cob::kSync) {
+    on_sync(now);
+    return;
+  }
+  for (Node* n : {&wheel_, &roller_, &spray_}) {
+    if (id == cob::sdo_rx(n->id)) {
+      if (n->nmt == NmtState::stopped) return;  // SDO is off in stopped
+      Frame out;
+      if (n->sdo.on_frame(f, out) && !bus_off_) tx_.push_back(out);
+      return;
+    }
+  }
+  // RPDOs, taken only when operational (CiA 301), latched until the next SYNC.
+  if (wheel_.nmt == NmtState::operational && id == cob::rpdo(1, wheel_.id) && f.len >= 4) {
+    wheel_.cw_latched = get_u16(f.data);
+    wheel_.target_latched = get_i16(f.data + 2);
+    wheel_.rpdo_new = true;
+  } else if (roller_.nmt == NmtState::operational && id == cob::rpdo(2, roller_.id) && f.len >= 4) {
+    roller_.cw_latched = get_u16(f.data);
+    roller_.target_latched = get_i16(f.data + 2);
+    roller_.rpdo_new = true;
+  } else if (spray_.nmt == NmtState::operational && id == cob::rpdo(1, spray_.id) && f.len >= 1) {
+    spray_.sdo.find(0x6200, 1)->value = f.data[0];
+  }
+}
+
+void Emulator::send_tpdo(Node& n, const Frame& f) {
+  if (bus_off_ || n.drop_tpdo) return;
+  if (n.delay_periods > 0) {
+    n.delayed.push_back(f);
+    while (static_cast<int>(n.delayed.size()) > n.delay_periods) {
+      tx_.push_back(n.delayed.front());
+      n.delayed.pop_front();
+    }
+    return;
+  }
+  tx_.push_back(f);
+}
+
+void Emulator::on_sync(TimeNs now) {
+  (void)now;
+  ++syncs_;
+  const double dt = cfg_.link.period_s;
+  // 1. TPDOs of the feedback sampled at this SYNC (only when operational).
+  if (wheel_.nmt == NmtState::operational) {
+    Frame t = make_frame(cob::tpdo(1, wheel_.id), {0, 0, 0, 0, 0, 0, 0, 0});
+    put_u16(t.data, cia402::statusword_for(wheel_.state));
+    const Scale torque{cfg_.rig.T_rated_W / 1000.0, INT16_MIN, INT16_MAX};
+    const Scale vel{cfg_.link.wheel.velocity_unit_rpm, INT32_MIN, INT32_MAX};
+    put_u16(t.data + 2, static_cast<std::uint16_t>(static_cast<std::int16_t>(encode(sensors_.wheel_torque_est_Nm, torque))));
+    put_u32(t.data + 4, static_cast<std::uint32_t>(static_cast<std::int32_t>(
+                            encode(sensors_.wheel_speed_rad_s * 60.0 / (2 * M_PI), vel))));
+    if (wheel_.frozen) std::copy(wheel_.frozen_bytes.begin() + 2, wheel_.frozen_bytes.end(), t.data + 2);
+    else std::copy(t.data, t.data + 8, wheel_.frozen_bytes.begin());
+    send_tpdo(wheel_, t);
+  }
+  if (roller_.nmt == NmtState::operational) {
+    Frame t = make_frame(cob::tpdo(2, roller_.id), {0, 0, 0, 0});
+    put_u16(t.data, cia402::statusword_for(roller_.state));
+    const Scale vl{cfg_.link.roller.velocity_unit_rpm, INT16_MIN, INT16_MAX};
+    put_u16(t.data + 2, static_cast<std::uint16_t>(static_cast<std::int16_t>(
+                            encode(sensors_.roller_speed_rad_s * 60.0 / (2 * M_PI), vl))));
+    if (roller_.frozen) std::copy(roller_.frozen_bytes.begin() + 2, roller_.frozen_bytes.begin() + 4, t.data + 2);
+    else std::copy(t.data, t.data + 8, roller_.frozen_bytes.begin());
+    send_tpdo(roller_, t);
+  }
+  // 2. The RPDOs received before this SYNC become the set-points.
+  for (Node* n : {&wheel_, &roller_}) {
+    if (n->nmt != NmtState::operational) {
+      // Not operational: power stage off (a drive that leaves operational disables).
+      if (n->state == cia402::State::operation_enabled || n->state == cia402::State::switched_on ||
+          n->state == cia402::State::quick_stop_active)
+        n->state = cia402::State::switch_on_disabled;
+      continue;
+    }
+    if (n->rpdo_new) {
+      n->prev_cw = n->cw;
+      n->cw = n->cw_latched;
+      n->target = n->target_latched;
+      n->rpdo_new = false;
+      if (n->state == cia402::State::quick_stop_active && (n->cw & 0x06) != 0x02) {
+        n->state = cia402::next_state(n->state, n->cw, n->prev_cw);
+      } else if (n->state == cia402::State::quick_stop_active) {
+        n->state = cia402::State::switch_on_disabled;  // quick stop option 2: stopped, then disabled
+      } else {
+        n->state = cia402::next_state(n->state, n->cw, n->prev_cw);
+      }
+      n->sdo.find(0x6040, 0)->value = n->cw;
+    }
+    n->sdo.find(0x6041, 0)->value = cia402::statusword_for(n->state);
+  }
+  const bool w_on = wheel_.state == cia402::State::operation_enabled;
+  in_.wheel_enabled = w_on;
+  in_.wheel_torque_cmd_Nm = w_on ? wheel_.target * cfg_.rig.T_rated_W / 1000.0 : 0.0;
+  const bool r_on = roller_.state == cia402::State::operation_enabled;
+  const bool ramp_bits = (roller_.cw & 0x70) == 0x70;
+  // VL: enabled with the ramp bits follows the target; enabled without them, or quick stop,
+  // ramps to zero on the drive's own ramp; disabled coasts.
+  in_.roller_enabled = r_on || roller_.state == cia402::State::quick_stop_active;
+  in_.roller_speed_rpm = r_on && ramp_bits ? roller_.target * cfg_.link.roller.velocity_unit_rpm / cfg_.rig.Rg_R : 0.0;
+  in_.spray_on = spray_.nmt == NmtState::operational && (spray_.sdo.find(0x6200, 1)->value & 1);
+  // 3. The plant advances one period; the sensors are read for the next SYNC.
+  rig_.step(in_, dt);
+  sensors_ = rig_.sample(dt);
+  const Scale torque{cfg_.rig.T_rated_W / 1000.0, INT16_MIN, INT16_MAX};
+  wheel_.sdo.find(0x6077, 0)->value = encode(sensors_.wheel_torque_est_Nm, torque);
+  wheel_.sdo.find(0x606C, 0)->value = encode(sensors_.wheel_speed_rad_s * 60.0 / (2 * M_PI), {cfg_.link.wheel.velocity_unit_rpm, INT32_MIN, INT32_MAX});
+  roller_.sdo.find(0x6044, 0)->value = encode(sensors_.roller_speed_rad_s * 60.0 / (2 * M_PI), {cfg_.link.roller.velocity_unit_rpm, INT16_MIN, INT16_MAX});
+}
+
+void Emulator::on_time(TimeNs now) {
+  if (bus_off_) return;
+  for (Node* n : {&wheel_, &roller_, &spray_}) {
+    const std::uint16_t ms = hb_ms(*n);
+    if (ms == 0 || n->hb_stopped || now < n->next_hb) continue;
+    tx_.push_back(heartbeat_frame(n->id, n->nmt));
+    n->next_hb = now + static_cast<TimeNs>(ms) * kMs;
+  }
+}
+
+TimeNs Emulator::next_deadline() const {
+  TimeNs d = kNever;
+  for (const Node* n : {&wheel_, &roller_, &spray_}) {
+    const auto* e = const_cast<Node*>(n)->sdo.find(0x1017, 0);
+    if (e->value > 0 && !n->hb_stopped) d = std::min(d, n->next_hb);
+  }
+  return d;
+}
+
+bool Emulator::pop_tx(Frame& f) {
+  if (tx_pos_ >= tx_.size()) {
+    tx_.clear();
+    tx_pos_ = 0;
+    return false;
+  }
+  f = tx_[tx_pos_++];
+  return true;
+}
+
+void Emulator::inject(const Injection& inj) {
+  Node* n = node_by_id(inj.node);
+  switch (inj.kind) {
+    case Injection::Kind::drop_tpdo:
+      if (n) n->drop_tpdo = true;
+      break;
+    case Injection::Kind::delay_tpdo:
+      if (n) n->delay_periods = inj.periods;
+      break;
+    case Injection::Kind::freeze_feedback:
+      if (n) n->frozen = true;
+      break;
+    case Injection::Kind::drive_fault:
+      if (n && n != &spray_) {
+        n->state = cia402::State::fault;
+        if (!bus_off_) tx_.push_back(emcy_frame(n->id, inj.emcy_code, 0x03));  // generic + current
+      } else if (n) {
+        if (!bus_off_) tx_.push_back(emcy_frame(n->id, inj.emcy_code, 0x01));
+      }
+      break;
+    case Injection::Kind::heartbeat_stop:
+      if (n) n->hb_stopped = true;
+      break;
+    case Injection::Kind::bus_off: {
+      // What the master's controller reports when the bus fails; then the nodes fall silent.
+      Frame e = make_frame(CAN_ERR_FLAG | CAN_ERR_BUSOFF, {0, 0, 0, 0, 0, 0, 0, 0});
+      e.len = CAN_ERR_DLC;
+      tx_.push_back(e);
+      bus_off_ = true;
+      break;
+    }
+    case Injection::Kind::clear:
+      for (Node* x : {&wheel_, &roller_, &spray_}) {
+        x->drop_tpdo = x->frozen = x->hb_stopped = false;
+        x->delay_periods = 0;
+        x->delayed.clear();
+      }
+      bus_off_ = false;
+      break;
+  }
+}
+
+nlohmann::json Emulator::status() const {
+  nlohmann::json nodes = nlohmann::json::array();
+  for (const Node* n : {&wheel_, &roller_, &spray_}) {
+    nodes.push_back({{"name", n->name}, {"node", n->id}, {"nmt", nmt_state_name(n->nmt)},
+                     {"cia402", n == &spray_ ? "" : cia402::state_name(n->state)}, {"drop_tpdo", n->drop_tpdo},
+                     {"delay_periods", n->delay_periods}, {"frozen", n->frozen}, {"heartbeat_stopped", n->hb_stopped}});
+  }
+  return {{"syncs", syncs_}, {"bus_off", bus_off_}, {"nodes", nodes}, {"spray_on", in_.spray_on}};
+}
+
+}  // namespace matbench::can

@@ -1,0 +1,114 @@
+#pragma once
+// The rig emulator's CANopen side, I/O-free: three emulated nodes in front of the simulated
+// rig (plant::RollerRig), frames and time in, frames out.
+//   wheel  (node 1): CiA 402 drive in CST: RPDO1 [controlword, target torque per-mille of
+//                    0x6076], TPDO1 [statusword, torque actual, velocity actual INT32]
+//   roller (node 2): VACON-like CiA 402 VL: RPDO2 0x300+n [controlword, VL target rpm],
+//                    TPDO2 0x280+n [statusword, VL actual rpm]; ramps to 0 when its ramp bits
+//                    (controlword bits 4..6) are not all set or it is not enabled
+//   spray  (node 3): CiA 401 digital outputs: RPDO1 byte 0 bit 0 = valve open
+// Each has its NMT state machine (boot-up heartbeat, then pre-operational), a heartbeat
+// producer (0x1017), an SDO server over its object dictionary (CiA 301 abort codes), PDOs on
+// SYNC (only when operational) and an EMCY on a fault. On SYNC k every drive sends its TPDO of
+// the feedback sampled at SYNC k, then takes the RPDO received before SYNC k as its set-point,
+// and the plant advances one period: a command sent with SYNC k acts after it, so the master
+// reads its effect in the TPDO of SYNC k+1, received in its cycle k+2.
+// Fault injection: drop or delay a node's TPDOs, freeze the wheel's feedback, a drive fault
+// with EMCY, heartbeat stop, bus-off.
+#include <nlohmann/json.hpp>
+
+#include <array>
+#include <cstdint>
+#include <deque>
+#include <string>
+#include <vector>
+
+#include "plant/rig.h"
+#include "server/can/canopen.h"
+#include "server/can/cia402.h"
+#include "server/can/rig_config.h"
+
+namespace matbench::can {
+
+struct EmulatorConfig {
+  RigLinkConfig link;
+  plant::RigConfig rig;                //!< the simulated rig (normal force, curves set by the caller)
+  std::uint64_t seed = 1;
+};
+
+//! What to inject, per node (node id as in the rig configuration).
+struct Injection {
+  enum class Kind { drop_tpdo, delay_tpdo, freeze_feedback, drive_fault, heartbeat_stop, bus_off, clear };
+  Kind kind = Kind::clear;
+  std::uint8_t node = 0;         //!< 0 = every node / the bus
+  int periods = 0;               //!< delay in SYNC periods (delay_tpdo)
+  std::uint16_t emcy_code = 0x2310;  //!< drive_fault: EMCY code sent
+};
+//! "drop-tpdo:1", "delay-tpdo:2:5", "freeze:1", "fault:1[:0x2310]", "heartbeat-stop:3", "bus-off"
+//! -> Injection; throws std::invalid_argument naming the text.
+Injection parse_injection(const std::string& text);
+
+class Emulator {
+ public:
+  explicit Emulator(const EmulatorConfig& cfg);
+
+  //! Boot-up: every node sends its boot-up heartbeat and enters pre-operational.
+  void boot(TimeNs now);
+  void on_frame(const Frame& f, TimeNs now);
+  //! Heartbeats due at `now`.
+  void on_time(TimeNs now);
+  bool pop_tx(Frame& f);
+  TimeNs next_deadline() const;
+
+  void inject(const Injection& inj);
+
+  plant::RollerRig& plant() { return rig_; }
+  std::uint64_t syncs() const { return syncs_; }
+  //! Set-points in force (for tests): wheel torque [N*m], roller motor rpm, spray.
+  double wheel_torque_cmd() const { return in_.wheel_torque_cmd_Nm; }
+  bool spray_on() const { return in_.spray_on; }
+  cia402::State wheel_state() const { return wheel_.state; }
+  cia402::State roller_state() const { return roller_.state; }
+  canopen::NmtState nmt(std::uint8_t node) const;
+  nlohmann::json status() const;
+
+ private:
+  struct Node {
+    std::uint8_t id = 0;
+    std::string name;
+    canopen::NmtState nmt = canopen::NmtState::boot;
+    canopen::SdoServer sdo{0};
+    TimeNs next_hb = 0;
+    bool hb_stopped = false;
+    bool drop_tpdo = false;
+    int delay_periods = 0;
+    std::deque<Frame> delayed;
+    // drives
+    cia402::State state = cia402::State::switch_on_disabled;
+    std::uint16_t cw = 0, prev_cw = 0;
+    std::int16_t target = 0;     //!< latched RPDO value (torque per-mille or VL rpm)
+    bool rpdo_new = false;
+    std::uint16_t cw_latched = 0;
+    std::int16_t target_latched = 0;
+    bool frozen = false;
+    std::array<std::uint8_t, 8> frozen_bytes{};
+  };
+  void setup_od();
+  Node* node_by_id(std::uint8_t id);
+  void on_sync(TimeNs now);
+  void send_tpdo(Node& n, const Frame& f);
+  void nmt_command(Node& n, std::uint8_t cs, TimeNs now);
+  std::uint16_t hb_ms(Node& n);
+
+  EmulatorConfig cfg_;
+  plant::RollerRig rig_;
+  plant::RigInputs in_;
+  plant::RigSensors sensors_;
+  Node wheel_, roller_, spray_;
+  bool bus_off_ = false;
+  std::uint64_t syncs_ = 0;
+  std::vector<Frame> tx_;
+  std::size_t tx_pos_ = 0;
+};
+
+}  // namespace matbench::can

@@ -1,0 +1,379 @@
+#include "server/can/master.h"
+
+#include <cmath>
+#include <cstdio>
+
+namespace matbench::can {
+
+using namespace canopen;
+
+const char* link_fault_name(LinkFault f) {
+  switch (f) {
+    case LinkFault::none: return "none";
+    case LinkFault::tpdo_timeout: return "tpdo_timeout";
+    case LinkFault::heartbeat_timeout: return "heartbeat_timeout";
+    case LinkFault::nmt_state: return "nmt_state";
+    case LinkFault::emcy: return "emcy";
+    case LinkFault::drive_fault: return "drive_fault";
+    case LinkFault::frozen_feedback: return "frozen_feedback";
+    case LinkFault::bus_off: return "bus_off";
+    case LinkFault::link_lost: return "link_lost";
+    case LinkFault::config: return "config";
+  }
+  return "unknown";
+}
+
+namespace {
+std::vector<std::uint8_t> le(std::uint32_t v, int n) {
+  std::vector<std::uint8_t> b(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) b[static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(v >> (8 * i));
+  return b;
+}
+std::string hex(unsigned v, int digits) {
+  char buf[16];
+  std::snprintf(buf, sizeof buf, "0x%0*X", digits, v);
+  return buf;
+}
+}  // namespace
+
+Master::Master(const RigLinkConfig& cfg) : cfg_(cfg), roller_drv_(0x70) {
+  const TimeNs sdo_timeout = static_cast<TimeNs>(cfg.sdo_timeout_ms) * kMs;
+  sdo_.emplace_back(cfg.wheel.node, sdo_timeout);
+  sdo_.emplace_back(cfg.roller.node, sdo_timeout);
+  sdo_.emplace_back(cfg.spray_node, sdo_timeout);
+  wheel_torque_scale_ = {cfg.wheel.rated_torque_Nm / 1000.0, -1000, 1000};
+  wheel_speed_scale_ = {cfg.wheel.velocity_unit_rpm, INT32_MIN, INT32_MAX};
+  roller_speed_scale_ = {cfg.roller.velocity_unit_rpm, INT16_MIN, INT16_MAX};
+}
+
+const char* Master::node_name(std::uint8_t node) const {
+  if (node == cfg_.wheel.node) return "wheel";
+  if (node == cfg_.roller.node) return "roller";
+  if (node == cfg_.spray_node) return "spray";
+  return "bus";
+}
+
+void Master::push(const Frame& f) {
+  if (tx_count_ == tx_.size()) {
+    ++tx_overflow_;  // the oldest frame is stale: overwrite it
+    tx_head_ = (tx_head_ + 1) % tx_.size();
+    --tx_count_;
+  }
+  tx_[(tx_head_ + tx_count_) % tx_.size()] = f;
+  ++tx_count_;
+}
+
+bool Master::pop_tx(Frame& f) {
+  for (auto& c : sdo_)
+    if (c.pop_tx(f)) return true;
+  if (tx_count_ == 0) return false;
+  f = tx_[tx_head_];
+  tx_head_ = (tx_head_ + 1) % tx_.size();
+  --tx_count_;
+  return true;
+}
+
+void Master::start(TimeNs now) {
+  jobs_.clear();
+  job_ = 0;
+  error_.clear();
+  fault_ = {};
+  const auto hb = static_cast<std::uint32_t>(cfg_.heartbeat_producer_ms);
+  const std::uint8_t w = cfg_.wheel.node, r = cfg_.roller.node, s = cfg_.spray_node;
+  // wheel: CiA 402 CST
+  jobs_.push_back({w, true, 0x1017, 0, le(hb, 2), "heartbeat producer time"});
+  jobs_.push_back({w, true, 0x6060, 0, le(10, 1), "mode of operation (10 = CST)"});
+  jobs_.push_back({w, true, 0x1800, 2, le(1, 1), "TPDO1 transmission type (1 = on SYNC)"});
+  jobs_.push_back({w, true, 0x1400, 2, le(1, 1), "RPDO1 transmission type (1 = on SYNC)"});
+  jobs_.push_back({w, false, 0x6076, 0, {}, "rated torque"});
+  jobs_.push_back({w, false, 0x1008, 0, {}, "device name"});
+  // roller: VACON NXP, CiA 402 drive profile VL
+  jobs_.push_back({r, true, 0x1017, 0, le(hb, 2), "heartbeat producer time"});
+  jobs_.push_back({r, true, 0x6060, 0, le(2, 1), "mode of operation (2 = VL)"});
+  jobs_.push_back({r, true, 0x1801, 2, le(1, 1), "TPDO2 transmission type (1 = on SYNC)"});
+  jobs_.push_back({r, true, 0x1801, 3, le(static_cast<std::uint32_t>(cfg_.roller.tpdo_inhibit_100us), 2),
+                   "TPDO2 inhibit time (100 us)"});
+  jobs_.push_back({r, true, 0x1401, 2, le(1, 1), "RPDO2 transmission type (1 = on SYNC)"});
+  jobs_.push_back({r, false, 0x6076, 0, {}, "rated torque"});
+  // spray valve: CiA 401 I/O
+  jobs_.push_back({s, true, 0x1017, 0, le(hb, 2), "heartbeat producer time"});
+  push(nmt_frame(NmtCommand::enter_preop, 0));
+  wheel_drv_.request_fault_reset();  // a drive left in fault by a previous run is reset once
+  roller_drv_.request_fault_reset();
+  const TimeNs hb_timeout = static_cast<TimeNs>(cfg_.heartbeat_timeout_ms) * kMs;
+  // Generous until the nodes produce at the configured rate.
+  hb_.watch(w, hb_timeout + static_cast<TimeNs>(cfg_.sdo_timeout_ms) * kMs * 20, now);
+  hb_.watch(r, hb_timeout + static_cast<TimeNs>(cfg_.sdo_timeout_ms) * kMs * 20, now);
+  hb_.watch(s, hb_timeout + static_cast<TimeNs>(cfg_.sdo_timeout_ms) * kMs * 20, now);
+  phase_ = Phase::configuring;
+  next_job(now);
+}
+
+void Master::next_job(TimeNs now) {
+  if (job_ >= jobs_.size()) {
+    push(nmt_frame(NmtCommand::start, 0));
+    const TimeNs hb_timeout = static_cast<TimeNs>(cfg_.heartbeat_timeout_ms) * kMs;
+    hb_.watch(cfg_.wheel.node, hb_timeout, now);
+    hb_.watch(cfg_.roller.node, hb_timeout, now);
+    hb_.watch(cfg_.spray_node, hb_timeout, now);
+    phase_ = Phase::running;
+    return;
+  }
+  const Job& j = jobs_[job_];
+  SdoClient& c = sdo_[j.node == cfg_.wheel.node ? 0 : j.node == cfg_.roller.node ? 1 : 2];
+  if (j.write)
+    c.download(j.index, j.sub, j.data, now);
+  else
+    c.upload(j.index, j.sub, now);
+}
+
+void Master::on_frame(const Frame& f, TimeNs now) {
+  if (is_error_frame(f)) {
+    const ErrorInfo e = decode_error_frame(f);
+    bus_ = next_bus_state(bus_, e);
+    if (bus_ == BusState::bus_off) set_fault(LinkFault::bus_off, 0);
+    return;
+  }
+  if (phase_ == Phase::configuring) {
+    for (std::size_t i = 0; i < sdo_.size(); ++i) {
+      SdoClient& c = sdo_[i];
+      const bool was_busy = c.busy();
+      if (!c.on_frame(f, now)) continue;
+      if (was_busy && !c.busy()) {
+        const Job& j = jobs_[job_];
+        if (c.status() != SdoStatus::done) {
+          char buf[64];
+          std::snprintf(buf, sizeof buf, "abort 0x%08X ", c.abort_code());
+          error_ = std::string(node_name(j.node)) + " (node " + std::to_string(j.node) + "): " +
+                   (j.write ? "write " : "read ") + hex(j.index, 4) + ":" + hex(j.sub, 2).substr(2) + " " + j.what +
+                   ": " + buf + sdo_abort_text(c.abort_code());
+          phase_ = Phase::failed;
+          fault_.kind = LinkFault::config;
+          fault_.node = j.node;
+          return;
+        }
+        if (!j.write && j.index == 0x6076 && c.data().size() == 4) {
+          const double rated = get_u32(c.data().data()) * 1e-3;  // mN*m
+          const DriveConfig& d = j.node == cfg_.wheel.node ? cfg_.wheel : cfg_.roller;
+          if (std::abs(rated - d.rated_torque_Nm) > 0.01 * d.rated_torque_Nm) {
+            error_ = std::string(node_name(j.node)) + " (node " + std::to_string(j.node) + "): 0x6076 rated torque " +
+                     std::to_string(get_u32(c.data().data())) + " mN*m differs from the configuration's " +
+                     std::to_string(d.rated_torque_Nm) + " N*m by more than 1 %";
+            phase_ = Phase::failed;
+            fault_.kind = LinkFault::config;
+            fault_.node = j.node;
+            return;
+          }
+          (j.node == cfg_.wheel.node ? wheel_rated_Nm_ : roller_rated_Nm_) = rated;
+          if (j.node == cfg_.wheel.node) wheel_torque_scale_.unit = rated / 1000.0;
+        }
+        if (!j.write && j.index == 0x1008) device_name_.assign(c.data().begin(), c.data().end());
+        ++job_;
+        next_job(now);
+      }
+      return;
+    }
+  }
+  if (hb_.on_frame(f, now)) {
+    const std::uint8_t node = static_cast<std::uint8_t>(frame_id(f) - 0x700);
+    if (phase_ == Phase::running && cycles_ > 0 && hb_.state(node) != NmtState::operational)
+      set_fault(LinkFault::nmt_state, node);
+    return;
+  }
+  if (auto e = decode_emcy(f)) {
+    last_emcy_ = *e;
+    have_emcy_ = true;
+    if (e->code != 0 && phase_ == Phase::running) set_fault(LinkFault::emcy, e->node, e->code, e->error_register);
+    return;
+  }
+  decode_tpdos(f, now);
+}
+
+void Master::decode_tpdos(const Frame& f, TimeNs now) {
+  if (is_rtr(f) || is_eff(f)) return;
+  const std::uint32_t id = frame_id(f);
+  if (id == cob::tpdo(1, cfg_.wheel.node) && f.len >= 8) {
+    wheel_.statusword = get_u16(f.data);
+    wheel_.state = cia402::decode_statusword(wheel_.statusword);
+    wheel_.torque_Nm = decode(get_i16(f.data + 2), wheel_torque_scale_);
+    wheel_.speed_rpm = decode(get_i32(f.data + 4), wheel_speed_scale_);
+    wheel_.rx_time = now;
+    wheel_.seen = true;
+    ++wheel_.count;
+    std::array<std::uint8_t, 8> b;
+    std::copy(f.data, f.data + 8, b.begin());
+    wheel_same_ = b == wheel_last_bytes_ ? wheel_same_ + 1 : 0;
+    wheel_last_bytes_ = b;
+    if (wheel_.statusword & 0x0008) set_fault(LinkFault::drive_fault, cfg_.wheel.node, 0, 0, wheel_.statusword);
+  } else if (id == cob::tpdo(2, cfg_.roller.node) && f.len >= 4) {
+    roller_.statusword = get_u16(f.data);
+    roller_.state = cia402::decode_statusword(roller_.statusword);
+    roller_.speed_rpm = decode(get_i16(f.data + 2), roller_speed_scale_);
+    roller_.rx_time = now;
+    roller_.seen = true;
+    ++roller_.count;
+    if (roller_.statusword & 0x0008) set_fault(LinkFault::drive_fault, cfg_.roller.node, 0, 0, roller_.statusword);
+  }
+}
+
+void Master::on_time(TimeNs now) {
+  for (auto& c : sdo_) {
+    const bool was_busy = c.busy();
+    c.on_time(now);
+    if (was_busy && !c.busy() && phase_ == Phase::configuring) {
+      const Job& j = jobs_[job_];
+      error_ = std::string(node_name(j.node)) + " (node " + std::to_string(j.node) + "): " + (j.write ? "write " : "read ") +
+               hex(j.index, 4) + ":" + hex(j.sub, 2).substr(2) + " " + j.what + ": no answer within " +
+               std::to_string(cfg_.sdo_timeout_ms) + " ms (abort 0x05040000 SDO protocol timed out)";
+      phase_ = Phase::failed;
+      fault_.kind = LinkFault::config;
+      fault_.node = j.node;
+    }
+  }
+  if (hb_.on_time(now) > 0 && phase_ == Phase::running) {
+    for (std::uint8_t n : {cfg_.wheel.node, cfg_.roller.node, cfg_.spray_node})
+      if (hb_.timed_out(n)) {
+        set_fault(LinkFault::heartbeat_timeout, n);
+        break;
+      }
+  }
+}
+
+TimeNs Master::next_deadline() const {
+  TimeNs d = hb_.next_deadline();
+  for (const auto& c : sdo_) d = std::min(d, c.next_deadline());
+  return d;
+}
+
+void Master::set_fault(LinkFault k, std::uint8_t node, std::uint16_t code, std::uint8_t reg, std::uint16_t sw) {
+  if (fault_.kind != LinkFault::none) return;
+  fault_ = {k, node, code, reg, sw, cycles_};
+}
+
+void Master::link_lost(std::uint64_t period) {
+  if (fault_.kind == LinkFault::none) fault_ = {LinkFault::link_lost, 0, 0, 0, 0, period};
+}
+
+void Master::check_feedback() {
+  // Once per SYNC sent: the TPDOs that answered it should be here by now.
+  if (phase_ != Phase::running || cycles_ == 0 || checked_cycle_ == cycles_) return;
+  checked_cycle_ = cycles_;
+  wheel_.missed = wheel_.count != wheel_seen_at_cycle_ ? 0 : wheel_.missed + 1;
+  roller_.missed = roller_.count != roller_seen_at_cycle_ ? 0 : roller_.missed + 1;
+  wheel_seen_at_cycle_ = wheel_.count;
+  roller_seen_at_cycle_ = roller_.count;
+  if (wheel_.missed >= cfg_.feedback_timeout_periods) set_fault(LinkFault::tpdo_timeout, cfg_.wheel.node);
+  if (roller_.missed >= cfg_.feedback_timeout_periods) set_fault(LinkFault::tpdo_timeout, cfg_.roller.node);
+  if (wheel_same_ >= cfg_.frozen_feedback_periods && wheel_.state == cia402::State::operation_enabled)
+    set_fault(LinkFault::frozen_feedback, cfg_.wheel.node);
+}
+
+void Master::cycle(const Setpoints& in, TimeNs now) {
+  (void)now;
+  if (phase_ != Phase::running) return;
+  Setpoints sp = in;
+  const bool safe = faulted();
+  if (safe) {
+    sp.wheel_enable = false;
+    sp.wheel_torque_Nm = 0;
+    sp.roller_motor_rpm = 0;  // the roller drive ramps down on its own ramp
+    sp.spray_on = false;
+  }
+  // wheel RPDO1 [controlword, target torque per-mille]
+  const cia402::Target wt = safe ? cia402::Target::quick_stop
+                                 : sp.wheel_enable ? cia402::Target::enabled : cia402::Target::disabled;
+  const std::uint16_t wcw = wheel_drv_.step(wheel_.statusword, wt);
+  const bool torque_allowed = !safe && sp.wheel_enable && wheel_.state == cia402::State::operation_enabled;
+  const auto traw = torque_allowed ? encode(sp.wheel_torque_Nm, wheel_torque_scale_) : 0;
+  Frame w = make_frame(cob::rpdo(1, cfg_.wheel.node), {0, 0, 0, 0});
+  put_u16(w.data, wcw);
+  put_u16(w.data + 2, static_cast<std::uint16_t>(static_cast<std::int16_t>(traw)));
+  push(w);
+  // roller RPDO2 (VACON PDO6 Rx, 0x300+n) [controlword, VL target rpm]
+  const cia402::Target rt = sp.roller_enable || safe ? cia402::Target::enabled : cia402::Target::disabled;
+  const std::uint16_t rcw = roller_drv_.step(roller_.statusword, rt);
+  const auto vraw = encode(sp.roller_enable ? sp.roller_motor_rpm : 0.0, roller_speed_scale_);
+  Frame r = make_frame(cob::rpdo(2, cfg_.roller.node), {0, 0, 0, 0});
+  put_u16(r.data, rcw);
+  put_u16(r.data + 2, static_cast<std::uint16_t>(static_cast<std::int16_t>(vraw)));
+  push(r);
+  // spray valve RPDO1 [outputs: bit 0 = valve open]
+  push(make_frame(cob::rpdo(1, cfg_.spray_node), {static_cast<std::uint8_t>(sp.spray_on ? 1 : 0)}));
+  push(sync_frame());
+  ++cycles_;
+}
+
+void Master::send_safe_state() {
+  if (phase_ != Phase::running) return;
+  const bool op = wheel_.state == cia402::State::operation_enabled || wheel_.state == cia402::State::quick_stop_active;
+  Frame w = make_frame(cob::rpdo(1, cfg_.wheel.node), {0, 0, 0, 0});
+  put_u16(w.data, op ? cia402::cw::quick_stop : cia402::cw::shutdown);
+  push(w);
+  Frame r = make_frame(cob::rpdo(2, cfg_.roller.node), {0, 0, 0, 0});
+  put_u16(r.data, roller_drv_.last_controlword());  // keep its state; target 0 rpm: it ramps down
+  push(r);
+  push(make_frame(cob::rpdo(1, cfg_.spray_node), {0}));
+  push(sync_frame());
+}
+
+std::string Master::fault_text() const {
+  const FaultInfo& f = fault_;
+  if (f.kind == LinkFault::none) return "";
+  if (f.kind == LinkFault::config) return error_;
+  std::string who = f.node == 0 ? std::string("bus") : std::string(node_name(f.node)) + " (node " + std::to_string(f.node) + ")";
+  switch (f.kind) {
+    case LinkFault::tpdo_timeout:
+      return who + ": no TPDO for " + std::to_string(cfg_.feedback_timeout_periods) + " periods";
+    case LinkFault::heartbeat_timeout:
+      return who + ": heartbeat timeout (" + std::to_string(cfg_.heartbeat_timeout_ms) + " ms)";
+    case LinkFault::nmt_state: return who + ": left operational (NMT " + nmt_state_name(hb_.state(f.node)) + ")";
+    case LinkFault::emcy: {
+      Emcy e;
+      e.code = f.emcy_code;
+      e.error_register = f.emcy_register;
+      return who + ": EMCY " + e.describe();
+    }
+    case LinkFault::drive_fault: return who + ": statusword " + hex(f.statusword, 4) + " reports fault";
+    case LinkFault::frozen_feedback:
+      return who + ": feedback frozen (TPDO unchanged for " + std::to_string(cfg_.frozen_feedback_periods) + " periods)";
+    case LinkFault::bus_off: return "bus: bus-off";
+    case LinkFault::link_lost: return "bus: link lost (the bus closed)";
+    default: return who + ": " + link_fault_name(f.kind);
+  }
+}
+
+nlohmann::json Master::status(TimeNs now) const {
+  using nlohmann::json;
+  const auto age_ms = [&](const DriveFeedback& d) -> json {
+    if (!d.seen) return nullptr;
+    return static_cast<double>(now - d.rx_time) * 1e-6;
+  };
+  const auto node_json = [&](const char* name, std::uint8_t n) {
+    json j = {{"name", name}, {"node", n}, {"nmt", nmt_state_name(hb_.state(n))}, {"heartbeat_timed_out", hb_.timed_out(n)}};
+    return j;
+  };
+  json wheel = node_json("wheel", cfg_.wheel.node);
+  wheel["cia402"] = cia402::state_name(wheel_.state);
+  wheel["statusword"] = wheel_.statusword;
+  wheel["tpdo_age_ms"] = age_ms(wheel_);
+  wheel["rated_torque_Nm"] = wheel_rated_Nm_;
+  if (!device_name_.empty()) wheel["device_name"] = device_name_;
+  json roller = node_json("roller", cfg_.roller.node);
+  roller["cia402"] = cia402::state_name(roller_.state);
+  roller["statusword"] = roller_.statusword;
+  roller["tpdo_age_ms"] = age_ms(roller_);
+  roller["rated_torque_Nm"] = roller_rated_Nm_;
+  json spray = node_json("spray", cfg_.spray_node);
+  json out = {{"phase", phase_ == Phase::idle ? "idle" : phase_ == Phase::configuring ? "configuring"
+                        : phase_ == Phase::running ? "running" : "failed"},
+              {"bus_state", bus_state_name(bus_)},
+              {"nodes", json::array({wheel, roller, spray})},
+              {"cycles", cycles_},
+              {"last_emcy", have_emcy_ ? json(last_emcy_.describe() + " from node " + std::to_string(last_emcy_.node)) : json(nullptr)},
+              {"fault", faulted() ? json({{"reason", link_fault_name(fault_.kind)}, {"node", fault_.node}, {"text", fault_text()}})
+                                  : json(nullptr)}};
+  if (!error_.empty()) out["error"] = error_;
+  return out;
+}
+
+}  // namespace matbench::can

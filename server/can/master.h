@@ -1,0 +1,153 @@
+#pragma once
+// CANopen master of the rig, I/O-free (lely-core style): frames and time in, frames and the
+// next deadline out. Two phases:
+//  1. start-up configuration by SDO from the rig configuration (rig_config.h), node by node:
+//       wheel  (cia402-cst):   0x1017 heartbeat, 0x6060 = 10 (CST), 0x1800:02 = 1 and 0x1400:02 = 1
+//                              (TPDO1/RPDO1 on SYNC), read 0x6076 rated torque, read 0x1008 name
+//       roller (vacon-nxp-vl): 0x1017, 0x6060 = 2 (VL), 0x1801:02 = 1, 0x1801:03 = inhibit time
+//                              (VACON's 100 ms default lowered), 0x1401:02 = 1, read 0x6076
+//       spray  (CiA 401):      0x1017
+//     then NMT start; an SDO abort or timeout ends start-up naming the node, object and code.
+//  2. cyclic: cycle() queues the RPDOs (wheel RPDO1 [controlword, target torque per-mille],
+//     roller RPDO2 0x300+n [controlword, VL target rpm], spray RPDO1 [outputs]) and then SYNC;
+//     the TPDOs that answer SYNC k are read in cycle k+1 (the extra cycle of CAN delay, docs/can.md).
+// Faults (sticky, first one kept): a TPDO missing feedback_timeout_periods periods in a row, a
+// heartbeat timeout, a node leaving operational, an EMCY, a statusword fault bit, frozen wheel
+// feedback, bus-off. After a fault cycle() sends only the safe state: wheel quick stop at zero
+// torque, roller speed target zero (the drive ramps down).
+#include <nlohmann/json.hpp>
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "server/can/canopen.h"
+#include "server/can/cia402.h"
+#include "server/can/rig_config.h"
+#include "server/can/socketcan.h"
+
+namespace matbench::can {
+
+//! Set-points of one period, in engineering units at the motor shafts.
+struct Setpoints {
+  bool wheel_enable = false;
+  double wheel_torque_Nm = 0;   //!< [N*m] wheel motor torque
+  bool roller_enable = false;
+  double roller_motor_rpm = 0;  //!< [rpm] roller motor speed
+  bool spray_on = false;
+};
+
+//! Latest feedback of one drive.
+struct DriveFeedback {
+  bool seen = false;             //!< at least one TPDO arrived
+  std::uint16_t statusword = 0;
+  cia402::State state = cia402::State::unknown;
+  double torque_Nm = 0;          //!< [N*m] actual torque (wheel only)
+  double speed_rpm = 0;          //!< [rpm] motor speed
+  TimeNs rx_time = 0;            //!< [ns] master time of the last TPDO
+  std::uint64_t count = 0;       //!< TPDOs received
+  int missed = 0;                //!< consecutive periods without a TPDO
+};
+
+enum class LinkFault : std::uint8_t { none, tpdo_timeout, heartbeat_timeout, nmt_state, emcy, drive_fault,
+                                      frozen_feedback, bus_off, link_lost, config };
+const char* link_fault_name(LinkFault f);
+
+struct FaultInfo {
+  LinkFault kind = LinkFault::none;
+  std::uint8_t node = 0;          //!< 0 = the bus / the master
+  std::uint16_t emcy_code = 0;
+  std::uint8_t emcy_register = 0;
+  std::uint16_t statusword = 0;
+  std::uint64_t period = 0;       //!< cycle count when detected
+};
+
+class Master {
+ public:
+  enum class Phase { idle, configuring, running, failed };
+
+  explicit Master(const RigLinkConfig& cfg);
+
+  //! Begins start-up at `now`: NMT pre-operational to all, then the SDO configuration.
+  void start(TimeNs now);
+  Phase phase() const { return phase_; }
+  //! Why start-up failed: "wheel (node 1): write 0x6060:00 = 10: abort 0x06090030 invalid value..."
+  const std::string& error() const { return error_; }
+
+  //! Feed one received frame (data or error frame).
+  void on_frame(const Frame& f, TimeNs now);
+  //! Timeouts (SDO, heartbeat) at `now`.
+  void on_time(TimeNs now);
+  //! The next frame to send.
+  bool pop_tx(Frame& f);
+  TimeNs next_deadline() const;
+
+  //! Start of a control period (after the received frames were fed): counts the drives whose
+  //! TPDO answering the last SYNC did not arrive, faulting after feedback_timeout_periods.
+  void check_feedback();
+  //! End of a control period while running: queues the RPDOs and SYNC. Never allocates.
+  void cycle(const Setpoints& sp, TimeNs now);
+  //! Safe state now, outside the cycle (core::Rig::safe_stop): wheel quick stop / shutdown at
+  //! zero torque, roller target zero, spray off, and a SYNC so that they act. Never allocates.
+  void send_safe_state();
+  //! The link (transport) is gone: a fault.
+  void link_lost(std::uint64_t period);
+
+  const DriveFeedback& wheel() const { return wheel_; }
+  const DriveFeedback& roller() const { return roller_; }
+  const FaultInfo& fault() const { return fault_; }
+  bool faulted() const { return fault_.kind != LinkFault::none; }
+  //! "wheel (node 1): EMCY 0x2310 continuous over-current (register 0x03)"
+  std::string fault_text() const;
+  BusState bus_state() const { return bus_; }
+  //! [N*m] rated torque the wheel / roller reported (0x6076), 0 before start-up read it.
+  double wheel_rated_torque() const { return wheel_rated_Nm_; }
+  std::uint64_t cycles() const { return cycles_; }
+  //! Node states, last EMCY, TPDO ages, bus state and fault as JSON.
+  nlohmann::json status(TimeNs now) const;
+  const RigLinkConfig& config() const { return cfg_; }
+
+ private:
+  struct Job {
+    std::uint8_t node;
+    bool write;
+    std::uint16_t index;
+    std::uint8_t sub;
+    std::vector<std::uint8_t> data;
+    std::string what;  // for errors
+  };
+  void push(const Frame& f);
+  void next_job(TimeNs now);
+  void set_fault(LinkFault k, std::uint8_t node, std::uint16_t code = 0, std::uint8_t reg = 0, std::uint16_t sw = 0);
+  const char* node_name(std::uint8_t node) const;
+  void decode_tpdos(const Frame& f, TimeNs now);
+
+  RigLinkConfig cfg_;
+  Phase phase_ = Phase::idle;
+  std::string error_;
+  std::vector<Job> jobs_;
+  std::size_t job_ = 0;
+  std::vector<canopen::SdoClient> sdo_;  // one per node: wheel, roller, spray
+  canopen::HeartbeatConsumer hb_;
+  cia402::Driver wheel_drv_, roller_drv_;
+  DriveFeedback wheel_, roller_;
+  std::uint64_t wheel_seen_at_cycle_ = 0, roller_seen_at_cycle_ = 0;
+  std::array<std::uint8_t, 8> wheel_last_bytes_{};
+  int wheel_same_ = 0;
+  canopen::Emcy last_emcy_{};
+  bool have_emcy_ = false;
+  FaultInfo fault_;
+  BusState bus_ = BusState::active;
+  std::string device_name_;
+  double wheel_rated_Nm_ = 0, roller_rated_Nm_ = 0;
+  canopen::Scale wheel_torque_scale_, wheel_speed_scale_, roller_speed_scale_;
+  std::uint64_t cycles_ = 0;
+  std::uint64_t checked_cycle_ = 0;  // cycle count at the last check_feedback()
+  // Outgoing frames: a fixed ring so cycle() never allocates.
+  std::array<Frame, 64> tx_{};
+  std::size_t tx_head_ = 0, tx_count_ = 0;
+  std::uint64_t tx_overflow_ = 0;
+};
+
+}  // namespace matbench::can

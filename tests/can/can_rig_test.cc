@@ -1,0 +1,291 @@
+// The CAN rig against the emulated bench in one process, over the socketpair transport, in
+// lockstep on one simulated clock: start-up configuration, paper-dry-wet with every strategy
+// against the in-process simulated rig, and the fault paths (TPDO loss, frozen feedback, EMCY,
+// heartbeat loss, bus-off, lost link) with their detection latency in periods.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdio>
+
+#include "control/strategy.h"
+#include "server/can/can_rig.h"
+#include "server/can/emulator.h"
+#include "server/can/unix_bus.h"
+#include "server/core/run.h"
+
+using namespace matbench;
+using namespace matbench::can;
+using namespace matbench::core;
+
+namespace {
+
+constexpr double kPeriod = 1e-3;
+
+//! Master and emulator on a socketpair, one simulated clock [ns].
+struct Bench {
+  explicit Bench(const Sequence& seq, RigLinkConfig link = {}, std::uint64_t seed = 1) {
+    auto [a, b] = socketpair_bus();
+    emu_side = std::move(b);
+    EmulatorConfig ec;
+    ec.link = link;
+    ec.seed = seed;
+    emu = std::make_unique<Emulator>(ec);
+    emu->plant().set_normal_force(seq.normal_force_N);
+    emu->plant().set_dry_curve(plant::AdhesionCurve(seq.dry));
+    emu->plant().set_wet_curve(plant::AdhesionCurve(seq.wet));
+    emu->boot(t);
+    rig = std::make_unique<CanRig>(link, std::move(a), [this] { return t; });
+    pump();
+  }
+  //! The emulator's turn: everything the master sent, then its heartbeats, then its answers.
+  void pump() {
+    Frame f;
+    std::int64_t ts;
+    while (emu_side->receive(f, ts)) emu->on_frame(f, t);
+    emu->on_time(t);
+    while (emu->pop_tx(f)) emu_side->send(f);
+  }
+  void connect() {
+    rig->connect(5.0, [this] {
+      t += 100'000;  // 0.1 ms per SDO round trip
+      pump();
+    });
+    pump();  // the NMT start
+  }
+  TimeNs t = 1'000'000'000;
+  std::unique_ptr<SeqpacketTransport> emu_side;
+  std::unique_ptr<Emulator> emu;
+  std::unique_ptr<CanRig> rig;
+};
+
+RunConfig config(const std::string& strategy, const Sequence& seq, const RigLinkConfig& link = {}) {
+  RunConfig c;
+  c.strategy = strategy;
+  c.sequence = seq;
+  c.seed = 1;
+  apply_geometry(link, c.rig);
+  return c;
+}
+
+//! One step of the run and the emulator's turn, 1 ms of simulated time.
+const Sample& step(core::Run& run, Bench& b) {
+  const Sample& s = run.step(kPeriod);
+  b.t += static_cast<TimeNs>(kPeriod * 1e9);
+  b.pump();
+  return s;
+}
+
+}  // namespace
+
+TEST(CanRig, StartUpConfiguresEveryNodeBySdoAndStartsThem) {
+  Bench b(builtin_sequence("paper-dry-wet"));
+  b.connect();
+  const Master& m = b.rig->master();
+  EXPECT_EQ(m.phase(), Master::Phase::running);
+  EXPECT_NEAR(m.wheel_rated_torque(), 28.1, 1e-9) << "read back from 0x6076";
+  for (std::uint8_t n : {1, 2, 3}) EXPECT_EQ(b.emu->nmt(n), canopen::NmtState::operational) << int(n);
+  const auto st = b.rig->link_status();
+  EXPECT_EQ(st["nodes"][0]["device_name"], "matbench emulated wheel drive (CiA 402 CST)") << "segmented upload of 0x1008";
+  // The emulator holds what the master wrote.
+  EXPECT_EQ(st["phase"], "running");
+  EXPECT_EQ(st["bus_state"], "error-active");
+}
+
+TEST(CanRig, StartUpErrorsNameTheNodeTheObjectAndTheAbortCode) {
+  {
+    RigLinkConfig link;
+    link.roller.tpdo_inhibit_100us = 20000;  // 2 s: beyond the emulated VACON's 1 s limit
+    Bench b(builtin_sequence("paper-dry-wet"), link);
+    try {
+      b.connect();
+      FAIL() << "start-up accepted an inhibit time the drive refuses";
+    } catch (const std::runtime_error& e) {
+      EXPECT_STREQ(e.what(), "CAN start-up: roller (node 2): write 0x1801:03 TPDO2 inhibit time (100 us): "
+                             "abort 0x06090030 invalid value for parameter (download only)");
+    }
+  }
+  {
+    RigLinkConfig link;
+    link.wheel.rated_torque_Nm = 20;
+    Bench b(builtin_sequence("paper-dry-wet"), link);
+    try {
+      b.connect();
+      FAIL() << "start-up accepted a rated torque that disagrees with the drive";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("wheel (node 1): 0x6076 rated torque 28100 mN*m differs"), std::string::npos)
+          << e.what();
+    }
+  }
+  {
+    Bench b(builtin_sequence("paper-dry-wet"));
+    try {
+      b.rig->connect(5.0, [&] { b.t += 10'000'000; });  // the emulator never answers
+      FAIL() << "start-up without a drive";
+    } catch (const std::runtime_error& e) {
+      EXPECT_STREQ(e.what(), "CAN start-up: wheel (node 1): write 0x1017:00 heartbeat producer time: no answer within "
+                             "200 ms (abort 0x05040000 SDO protocol timed out)");
+    }
+  }
+}
+
+TEST(CanRig, RefusesSetAdhesionStepsNamingTheStep) {
+  Bench b(builtin_sequence("paper-sim"));
+  try {
+    core::Run run(config("constant", builtin_sequence("paper-sim")), *b.rig);
+    FAIL() << "a CAN rig took a set_adhesion step";
+  } catch (const ParamError& e) {
+    EXPECT_EQ(e.field().rfind("sequence.steps[", 0), 0u) << e.field();
+    EXPECT_NE(std::string(e.what()).find("set_adhesion needs the simulated rig; this rig is 'can'"), std::string::npos);
+  }
+}
+
+// paper-dry-wet over CAN against the in-process simulated rig. The CAN path adds one period of
+// delay (docs/can.md), 1-rpm quantisation of the roller speed and per-mille torque steps; the
+// steady adhesion it reaches must agree with the simulated rig's within these bands (measured:
+// at most 0.0006 in mu_hat and 0.0024 in utilisation, SG's wet phase; the run is deterministic).
+constexpr double kMuTol = 0.005;         // |mu_hat(CAN) - mu_hat(sim)|, steady window, per phase
+constexpr double kUtilisationTol = 0.01; // |utilisation(CAN) - utilisation(sim)|
+
+class CanRigStrategies : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(CanRigStrategies, PaperDryWetAgreesWithTheSimulatedRig) {
+  const Sequence seq = builtin_sequence("paper-dry-wet");
+  const RunConfig cfg = config(GetParam(), seq);
+  const RunResult sim = run_simulated(cfg);
+  ASSERT_EQ(sim.state, RunState::completed);
+
+  Bench b(seq);
+  b.connect();
+  core::Run run(cfg, *b.rig);
+  // Truth from the emulated plant over each phase's steady window (the CAN rig has none).
+  struct Acc { double mu = 0, peak = 0; int n = 0; };
+  std::vector<Acc> acc(sim.phases.size());
+  std::size_t steps = 0;
+  while (!run.finished() && steps < 120'000) {
+    const Sample& s = step(run, b);
+    ++steps;
+    if (run.state() != RunState::running) continue;
+    const auto tr = b.emu->plant().truth();
+    for (std::size_t i = 0; i < sim.phases.size(); ++i) {
+      const auto& p = sim.phases[i];
+      const double w = std::min(5.0, 0.5 * (p.t_end - p.t_start));
+      if (s.t >= p.t_end - w && s.t < p.t_end) {
+        acc[i].mu += tr.mu;
+        acc[i].peak += tr.mu_peak;
+        ++acc[i].n;
+      }
+    }
+  }
+  ASSERT_EQ(run.state(), RunState::completed) << alarm_name(run.alarm()) << " " << b.rig->fault_detail();
+  const auto can = run.metrics();
+  ASSERT_EQ(can.size(), sim.phases.size());
+  for (std::size_t i = 0; i < can.size(); ++i) {
+    const auto& p = sim.phases[i];
+    if (std::isnan(p.utilisation)) continue;  // coasting
+    const double util = acc[i].mu / acc[i].peak;
+    std::printf("%-8s %-5s mu_hat sim %.4f can %.4f | utilisation sim %.4f can %.4f\n", GetParam().c_str(),
+                p.name.c_str(), p.mu_hat, can[i].mu_hat, p.utilisation, util);
+    EXPECT_NEAR(can[i].mu_hat, p.mu_hat, kMuTol) << p.name;
+    EXPECT_NEAR(util, p.utilisation, kUtilisationTol) << p.name;
+  }
+  EXPECT_TRUE(std::isnan(can[0].mu_true)) << "no ground truth over CAN";
+  EXPECT_EQ(b.rig->transport().stats().tx_dropped, 0u);
+}
+
+INSTANTIATE_TEST_SUITE_P(EveryStrategy, CanRigStrategies,
+                         ::testing::Values("constant", "po", "sg", "flc", "pso"),
+                         [](const auto& i) { return i.param; });
+
+// Fault injection in the dry phase: periods from the injection to the run's fault, and the
+// wheel torque the emulated drive applies afterwards.
+struct FaultCase {
+  const char* injection;
+  const char* expected_detail;  // start of fault_detail()
+  int max_periods;              // the stated detection bound: the period whose TPDO was already
+                                // on the wire when the fault was injected, plus the timeout
+};
+
+class CanRigFaults : public ::testing::TestWithParam<FaultCase> {};
+
+TEST_P(CanRigFaults, InjectedFaultFaultsTheRunWithTorqueZeroNamingNodeAndReason) {
+  const FaultCase fc = GetParam();
+  const Sequence seq = builtin_sequence("paper-dry-wet");
+  Bench b(seq);
+  b.connect();
+  core::Run run(config("flc", seq), *b.rig);
+  while (!(run.state() == RunState::running && run.t() >= 8.0)) {
+    step(run, b);
+    ASSERT_FALSE(run.finished()) << alarm_name(run.alarm()) << " " << b.rig->fault_detail();
+  }
+  ASSERT_GT(b.emu->wheel_torque_cmd(), 1.0) << "torque on before the fault";
+  b.emu->inject(parse_injection(fc.injection));
+  int periods = 0;
+  while (!run.finished() && periods < 1000) {
+    step(run, b);
+    ++periods;
+  }
+  std::printf("%-16s detected after %d periods: %s / %s\n", fc.injection, periods, alarm_name(run.alarm()),
+              b.rig->fault_detail().c_str());
+  ASSERT_EQ(run.state(), RunState::faulted);
+  EXPECT_EQ(run.alarm(), Alarm::drive_fault);
+  EXPECT_LE(periods, fc.max_periods);
+  EXPECT_EQ(b.rig->fault_detail().rfind(fc.expected_detail, 0), 0u) << b.rig->fault_detail();
+  EXPECT_EQ(run.last().torque_cmd, 0.0);
+  // The emulated wheel drive has zero torque once the safe state has reached it (unless the
+  // bus is gone, when no frame reaches it: then only the drive's own timeouts help).
+  if (std::string(fc.injection) != "bus-off") {
+    for (int i = 0; i < 3; ++i) b.pump();
+    EXPECT_EQ(b.emu->wheel_torque_cmd(), 0.0);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Injections, CanRigFaults,
+    ::testing::Values(FaultCase{"drop-tpdo:1", "wheel (node 1): no TPDO for 3 periods", 1 + 3},
+                      FaultCase{"drop-tpdo:2", "roller (node 2): no TPDO for 3 periods", 1 + 3},
+                      FaultCase{"delay-tpdo:1:10", "wheel (node 1): no TPDO for 3 periods", 1 + 3},
+                      FaultCase{"freeze:1", "wheel (node 1): feedback frozen", 1 + 50},
+                      FaultCase{"fault:1", "wheel (node 1): EMCY 0x2310 continuous over-current", 2},
+                      FaultCase{"fault:2:0x3210", "roller (node 2): EMCY 0x3210 DC link over-voltage", 2},
+                      FaultCase{"heartbeat-stop:3", "spray (node 3): heartbeat timeout (100 ms)", 100 + 20 + 2},
+                      FaultCase{"bus-off", "bus: bus-off", 2}),
+    [](const auto& i) {
+      std::string n = i.param.injection;
+      for (auto& c : n)
+        if (!std::isalnum(static_cast<unsigned char>(c))) c = '_';
+      return n;
+    });
+
+TEST(CanRig, LostLinkFaultsTheRunAtTheNextPeriod) {
+  const Sequence seq = builtin_sequence("paper-dry-wet");
+  Bench b(seq);
+  b.connect();
+  core::Run run(config("constant", seq), *b.rig);
+  while (!(run.state() == RunState::running && run.t() >= 6.0)) step(run, b);
+  b.emu_side.reset();  // the emulator's end closes: the bus is gone
+  int periods = 0;
+  while (!run.finished() && periods < 100) {
+    run.step(kPeriod);
+    b.t += 1'000'000;
+    ++periods;
+  }
+  EXPECT_EQ(run.state(), RunState::faulted);
+  EXPECT_LE(periods, 2);
+  EXPECT_EQ(b.rig->fault_detail(), "bus: link lost (the bus closed)");
+}
+
+TEST(Emulator, FaultInjectionTextIsParsedOrRejectedNamingIt) {
+  const auto d = parse_injection("delay-tpdo:2:5");
+  EXPECT_EQ(d.kind, Injection::Kind::delay_tpdo);
+  EXPECT_EQ(d.node, 2);
+  EXPECT_EQ(d.periods, 5);
+  EXPECT_EQ(parse_injection("fault:1:0x3210").emcy_code, 0x3210);
+  EXPECT_EQ(parse_injection("bus-off").kind, Injection::Kind::bus_off);
+  try {
+    parse_injection("drop-tpdo:200");
+    FAIL();
+  } catch (const std::invalid_argument& e) {
+    EXPECT_STREQ(e.what(), "fault injection 'drop-tpdo:200': '200' must be an integer in [1, 127]");
+  }
+  EXPECT_THROW(parse_injection("explode:1"), std::invalid_argument);
+}
