@@ -20,12 +20,15 @@ foreach(sub runtime http can)
   endif()
 endforeach()
 
+find_library(SOCKETCAN_LIBRARY socketcan REQUIRED)  # matbench can-status (libsocketcan-dev)
 add_executable(matbench
   main.cc
   cli/cli.cc
+  cli/can_cli.cc
 )
 target_compile_definitions(matbench PRIVATE MATBENCH_VERSION="${PROJECT_VERSION}")
 target_link_libraries(matbench PRIVATE matbench::core matbench::db Boost::program_options Threads::Threads matbench::warnings)
+target_link_libraries(matbench PRIVATE matbench::can matbench::runtime ${SOCKETCAN_LIBRARY})
 if(TARGET matbench_http)
   target_compile_definitions(matbench PRIVATE MATBENCH_HAVE_HTTP=1)
   target_link_libraries(matbench PRIVATE matbench::http)

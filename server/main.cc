@@ -3,6 +3,7 @@
 #include <iostream>
 #include <string>
 
+#include "server/cli/can_cli.h"
 #include "server/cli/cli.h"
 
 #ifdef MATBENCH_HAVE_HTTP
@@ -17,6 +18,8 @@ const char* kUsage =
     "  run       run one test sequence on the simulated rig, print its metrics\n"
     "  compare   run every strategy on the same sequence, print the comparison\n"
     "  sequences list the built-in test sequences or print one as JSON\n"
+    "  emulate   run the rig emulator: the simulated rig behind emulated CANopen drives\n"
+    "  can-status print a SocketCAN interface's state and bitrate\n"
     "Run 'matbench <command> --help' for a command's options.\n";
 }
 
@@ -33,6 +36,8 @@ int main(int argc, char** argv) {
   if (cmd == "run") return matbench::cli::run_main(argc - 1, argv + 1);
   if (cmd == "compare") return matbench::cli::compare_main(argc - 1, argv + 1);
   if (cmd == "sequences") return matbench::cli::sequences_main(argc - 1, argv + 1);
+  if (cmd == "emulate") return matbench::cli::emulate_main(argc - 1, argv + 1);
+  if (cmd == "can-status") return matbench::cli::can_status_main(argc - 1, argv + 1);
 #ifdef MATBENCH_HAVE_HTTP
   if (cmd == "serve") return matbench::serve_main(argc - 1, argv + 1);
 #else

@@ -1,6 +1,5 @@
 # can/: drive links over CAN. Transport (SocketCAN, local unix bus), the I/O-free CANopen master
 # core (CiA 301/402), emulated nodes, and the CAN rig behind core::Rig.
-find_library(SOCKETCAN_LIBRARY socketcan)
 add_library(matbench_can STATIC
   socketcan.cc
   unix_bus.cc
@@ -10,6 +9,7 @@ add_library(matbench_can STATIC
   master.cc
   emulator.cc
   can_rig.cc
+  can_service.cc
 )
 target_link_libraries(matbench_can
   PUBLIC matbench::core matbench::plant matbench::include nlohmann_json::nlohmann_json Threads::Threads

@@ -96,7 +96,87 @@ core::Feedback CanRig::read() {
     rate_t0_ = t;
     rate_frames0_ = frames;
   }
+  if (board_ && (++reads_ % 100 == 0 || fb.drive_fault)) publish();
   return fb;
+}
+
+void CanRig::publish() {
+  LinkBoard::Snapshot s;
+  s.valid = true;
+  s.phase = master_.phase();
+  s.bus = master_.bus_state();
+  const RigLinkConfig& c = master_.config();
+  const TimeNs t = now();
+  const std::uint8_t ids[3] = {c.wheel.node, c.roller.node, c.spray_node};
+  for (int i = 0; i < 3; ++i) {
+    s.nodes[i].id = ids[i];
+    s.nodes[i].nmt = master_.nmt(ids[i]);
+    s.nodes[i].heartbeat_timed_out = master_.heartbeat_timed_out(ids[i]);
+  }
+  const DriveFeedback* d[2] = {&master_.wheel(), &master_.roller()};
+  for (int i = 0; i < 2; ++i) {
+    s.nodes[i].cia402 = d[i]->state;
+    s.nodes[i].tpdo_age_ms = d[i]->seen ? static_cast<double>(t - d[i]->rx_time) * 1e-6 : -1;
+  }
+  s.frames_per_s = frames_per_s_;
+  s.cycles = master_.cycles();
+  const TransportStats st = transport_->stats();
+  s.tx = st.tx;
+  s.rx = st.rx;
+  s.tx_dropped = st.tx_dropped;
+  s.link_up = transport_->link_up();
+  s.fault = master_.fault();
+  if (const auto* e = master_.last_emcy()) {
+    s.have_emcy = true;
+    s.emcy = *e;
+  }
+  board_->publish(s);
+}
+
+void LinkBoard::publish(const Snapshot& s) {
+  std::unique_lock lk(m_, std::try_to_lock);  // never wait in the loop: a busy reader skips one
+  if (lk.owns_lock()) snap_ = s;
+}
+
+nlohmann::json LinkBoard::json() const {
+  Snapshot s;
+  {
+    std::lock_guard lk(m_);
+    s = snap_;
+  }
+  using nlohmann::json;
+  json out = {{"bus", bus_}, {"bitrate", cfg_.bitrate}, {"config", to_json(cfg_)}};
+  if (!s.valid) {
+    out["state"] = "not connected";
+    return out;
+  }
+  static const char* phases[] = {"idle", "configuring", "running", "failed"};
+  out["state"] = phases[static_cast<int>(s.phase)];
+  out["bus_state"] = bus_state_name(s.bus);
+  out["link_up"] = s.link_up;
+  out["frames_per_s"] = s.frames_per_s;
+  out["cycles"] = s.cycles;
+  out["tx"] = s.tx;
+  out["rx"] = s.rx;
+  out["tx_dropped"] = s.tx_dropped;
+  const char* names[] = {"wheel", "roller", "spray"};
+  json nodes = json::array();
+  for (int i = 0; i < 3; ++i) {
+    json n = {{"name", names[i]}, {"node", s.nodes[i].id}, {"nmt", canopen::nmt_state_name(s.nodes[i].nmt)},
+              {"heartbeat_timed_out", s.nodes[i].heartbeat_timed_out}};
+    if (i < 2) {
+      n["cia402"] = cia402::state_name(s.nodes[i].cia402);
+      n["tpdo_age_ms"] = s.nodes[i].tpdo_age_ms < 0 ? json(nullptr) : json(s.nodes[i].tpdo_age_ms);
+    }
+    nodes.push_back(n);
+  }
+  out["nodes"] = nodes;
+  out["last_emcy"] = s.have_emcy ? json(s.emcy.describe() + " from node " + std::to_string(s.emcy.node)) : json(nullptr);
+  out["fault"] = s.fault.kind == LinkFault::none
+                     ? json(nullptr)
+                     : json({{"reason", link_fault_name(s.fault.kind)}, {"node", s.fault.node},
+                             {"text", describe_fault(s.fault, cfg_)}});
+  return out;
 }
 
 void CanRig::write(const core::Command& cmd) {

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include <functional>
+#include <mutex>
 #include <memory>
 #include <string>
 
@@ -20,6 +21,40 @@
 #include "server/core/rig_interface.h"
 
 namespace matbench::can {
+
+//! What GET /status shows of the link, shared between the loop thread (writes a plain
+//! snapshot, try_lock: never waits) and HTTP threads (read it as JSON).
+class LinkBoard {
+ public:
+  struct Node {
+    std::uint8_t id = 0;
+    canopen::NmtState nmt = canopen::NmtState::unknown;
+    cia402::State cia402 = cia402::State::unknown;
+    bool heartbeat_timed_out = false;
+    double tpdo_age_ms = -1;  //!< < 0: none received
+  };
+  struct Snapshot {
+    bool valid = false;
+    Master::Phase phase = Master::Phase::idle;
+    BusState bus = BusState::active;
+    Node nodes[3];
+    double frames_per_s = 0;
+    std::uint64_t cycles = 0, tx = 0, rx = 0, tx_dropped = 0;
+    bool link_up = true;
+    FaultInfo fault;
+    bool have_emcy = false;
+    canopen::Emcy emcy;
+  };
+  explicit LinkBoard(RigLinkConfig cfg, std::string bus) : cfg_(std::move(cfg)), bus_(std::move(bus)) {}
+  void publish(const Snapshot& s);
+  nlohmann::json json() const;
+
+ private:
+  RigLinkConfig cfg_;
+  std::string bus_;
+  mutable std::mutex m_;
+  Snapshot snap_;
+};
 
 class CanRig final : public core::Rig {
  public:
@@ -44,9 +79,11 @@ class CanRig final : public core::Rig {
   const Master& master() const { return master_; }
   Transport& transport() { return *transport_; }
   //! "wheel (node 1): EMCY 0x2310 ..." or "".
-  std::string fault_detail() const { return master_.fault_text(); }
+  std::string fault_detail() const override { return master_.fault_text(); }
   //! Master status plus transport counters and frames/s.
   nlohmann::json link_status() const;
+  //! Publish the link's state to `board` every 100 periods (and on a fault).
+  void set_board(std::shared_ptr<LinkBoard> board) { board_ = std::move(board); }
 
  private:
   TimeNs now() const;
@@ -63,6 +100,9 @@ class CanRig final : public core::Rig {
   TimeNs rate_t0_ = 0;
   std::uint64_t rate_frames0_ = 0;
   double frames_per_s_ = 0;
+  std::shared_ptr<LinkBoard> board_;
+  std::uint64_t reads_ = 0;
+  void publish();
 };
 
 //! The run's controller geometry from the rig configuration (radii, gear ratios, rated torque).

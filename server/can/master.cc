@@ -177,7 +177,10 @@ void Master::on_frame(const Frame& f, TimeNs now) {
   if (hb_.on_frame(f, now)) {
     const std::uint8_t node = static_cast<std::uint8_t>(frame_id(f) - 0x700);
     if (phase_ == Phase::running && cycles_ > 0 && hb_.state(node) != NmtState::operational)
-      set_fault(LinkFault::nmt_state, node);
+      if (!faulted()) {
+        set_fault(LinkFault::nmt_state, node);
+        fault_.nmt = hb_.state(node);
+      }
     return;
   }
   if (auto e = decode_emcy(f)) {
@@ -316,17 +319,15 @@ void Master::send_safe_state() {
   push(sync_frame());
 }
 
-std::string Master::fault_text() const {
-  const FaultInfo& f = fault_;
+std::string describe_fault(const FaultInfo& f, const RigLinkConfig& cfg) {
   if (f.kind == LinkFault::none) return "";
-  if (f.kind == LinkFault::config) return error_;
-  std::string who = f.node == 0 ? std::string("bus") : std::string(node_name(f.node)) + " (node " + std::to_string(f.node) + ")";
+  const char* name = f.node == cfg.wheel.node ? "wheel" : f.node == cfg.roller.node ? "roller"
+                     : f.node == cfg.spray_node ? "spray" : "bus";
+  const std::string who = f.node == 0 ? std::string("bus") : std::string(name) + " (node " + std::to_string(f.node) + ")";
   switch (f.kind) {
-    case LinkFault::tpdo_timeout:
-      return who + ": no TPDO for " + std::to_string(cfg_.feedback_timeout_periods) + " periods";
-    case LinkFault::heartbeat_timeout:
-      return who + ": heartbeat timeout (" + std::to_string(cfg_.heartbeat_timeout_ms) + " ms)";
-    case LinkFault::nmt_state: return who + ": left operational (NMT " + nmt_state_name(hb_.state(f.node)) + ")";
+    case LinkFault::tpdo_timeout: return who + ": no TPDO for " + std::to_string(cfg.feedback_timeout_periods) + " periods";
+    case LinkFault::heartbeat_timeout: return who + ": heartbeat timeout (" + std::to_string(cfg.heartbeat_timeout_ms) + " ms)";
+    case LinkFault::nmt_state: return who + ": left operational (NMT " + nmt_state_name(f.nmt) + ")";
     case LinkFault::emcy: {
       Emcy e;
       e.code = f.emcy_code;
@@ -335,11 +336,16 @@ std::string Master::fault_text() const {
     }
     case LinkFault::drive_fault: return who + ": statusword " + hex(f.statusword, 4) + " reports fault";
     case LinkFault::frozen_feedback:
-      return who + ": feedback frozen (TPDO unchanged for " + std::to_string(cfg_.frozen_feedback_periods) + " periods)";
+      return who + ": feedback frozen (TPDO unchanged for " + std::to_string(cfg.frozen_feedback_periods) + " periods)";
     case LinkFault::bus_off: return "bus: bus-off";
     case LinkFault::link_lost: return "bus: link lost (the bus closed)";
     default: return who + ": " + link_fault_name(f.kind);
   }
+}
+
+std::string Master::fault_text() const {
+  if (fault_.kind == LinkFault::config) return error_;
+  return describe_fault(fault_, cfg_);
 }
 
 nlohmann::json Master::status(TimeNs now) const {

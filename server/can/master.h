@@ -61,7 +61,10 @@ struct FaultInfo {
   std::uint8_t emcy_register = 0;
   std::uint16_t statusword = 0;
   std::uint64_t period = 0;       //!< cycle count when detected
+  canopen::NmtState nmt = canopen::NmtState::unknown;  //!< nmt_state: the state reported
 };
+//! "wheel (node 1): EMCY 0x2310 continuous over-current (register 0x03)"; "" for none.
+std::string describe_fault(const FaultInfo& f, const RigLinkConfig& cfg);
 
 class Master {
  public:
@@ -107,6 +110,10 @@ class Master {
   //! Node states, last EMCY, TPDO ages, bus state and fault as JSON.
   nlohmann::json status(TimeNs now) const;
   const RigLinkConfig& config() const { return cfg_; }
+  canopen::NmtState nmt(std::uint8_t node) const { return hb_.state(node); }
+  bool heartbeat_timed_out(std::uint8_t node) const { return hb_.timed_out(node); }
+  //! The last EMCY received (any node), or null.
+  const canopen::Emcy* last_emcy() const { return have_emcy_ ? &last_emcy_ : nullptr; }
 
  private:
   struct Job {

@@ -14,6 +14,7 @@
 
 #include "db/run_store.h"
 #include "server/core/compare.h"
+#include "server/cli/can_cli.h"
 #include "server/core/run.h"
 
 namespace po = boost::program_options;
@@ -58,7 +59,9 @@ void add_common(po::options_description& d) {
       "name=value: override a strategy or slip-block parameter (repeatable; see the schema)")(
       "sequence", po::value<std::string>()->default_value("paper-dry-wet"),
       "paper-dry-wet | paper-sim | FILE (sequence JSON)")(
-      "rig", po::value<std::string>(), "FILE: JSON object of simulated-rig overrides, e.g. {\"J_W\":0.0021}")(
+      "rig", po::value<std::string>(), "FILE: JSON object of simulated-rig overrides, e.g. {\"J_W\":0.0021}; "
+      "run only: can:IFACE | can:unix:PATH drives the CAN rig at realtime pace")(
+      "rig-config", po::value<std::string>(), "FILE: CAN rig configuration JSON (with --rig can:...)")(
       "seed", po::value<long long>()->default_value(1), "random seed (sensor noise, PSO)")(
       "flc-rules", po::value<std::string>(),
       "FILE: FLC rule base and membership breakpoints (JSON; default control/strategies/flc_default.json)")(
@@ -84,7 +87,8 @@ core::RunConfig build_config(const po::variables_map& vm, const std::string& str
     // Validate a file's sequence with file-relative field names.
     j["sequence"] = core::to_json(core::load_sequence(seq));
   }
-  if (vm.count("rig")) j["rig"] = read_json_file(vm["rig"].as<std::string>(), "--rig");
+  if (vm.count("rig") && !is_can_rig(vm["rig"].as<std::string>()))
+    j["rig"] = read_json_file(vm["rig"].as<std::string>(), "--rig");
   if (vm.count("flc-rules")) j["flc_rules"] = read_json_file(vm["flc-rules"].as<std::string>(), "--flc-rules");
   return core::run_config_from_json(j);
 }
@@ -207,7 +211,12 @@ int run_main(int argc, char** argv) {
       run_id = store->create_run(record_of(cfg, "cli"));
       pending.reserve(4096);
     }
-    const auto result = core::run_simulated(cfg, [&](const core::Sample& s) {
+    const std::string can_rig = vm.count("rig") && is_can_rig(vm["rig"].as<std::string>()) ? vm["rig"].as<std::string>() : "";
+    const auto run_on = [&](const std::function<void(const core::Sample&)>& cb) {
+      return can_rig.empty() ? core::run_simulated(cfg, cb)
+                             : run_on_can(cfg, can_rig, vm.count("rig-config") ? vm["rig-config"].as<std::string>() : "", cb);
+    };
+    const auto result = run_on([&](const core::Sample& s) {
       if (store) {
         pending.push_back(s);
         if (pending.size() == pending.capacity()) {
@@ -271,6 +280,8 @@ int compare_main(int argc, char** argv) {
   add_common(d);
   po::variables_map vm;
   if (const auto rc = parse_args(argc, argv, d, vm, "compare")) return *rc;
+  if (vm.count("rig") && is_can_rig(vm["rig"].as<std::string>()))
+    return usage_error("--rig " + vm["rig"].as<std::string>() + ": compare runs on the simulated rig only", "compare");
   try {
     core::CompareRequest req;
     // --set may name any compared strategy's parameters: validated per strategy by compare().

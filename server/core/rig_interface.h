@@ -54,6 +54,9 @@ class Rig {
   virtual bool set_adhesion(bool wet_curve, std::shared_ptr<const plant::AdhesionCurve> curve) = 0;
   virtual bool set_normal_force(double newtons) = 0;
   virtual bool supports_scenarios() const = 0;
+  //! Why the rig reported drive_fault, naming the node and reason ("wheel (node 1): EMCY
+  //! 0x2310 ..."); "" when it has nothing to add. Called outside the period.
+  virtual std::string fault_detail() const { return {}; }
 };
 
 }  // namespace matbench::core

@@ -21,7 +21,7 @@ target_compile_definitions(matbench_http PRIVATE
   MATBENCH_DEFAULT_WEB_DIR="${PROJECT_SOURCE_DIR}/web"
   BOOST_ASIO_NO_DEPRECATED)
 target_link_libraries(matbench_http
-  PUBLIC matbench::runtime matbench::core matbench::db matbench::include Boost::headers
+  PUBLIC matbench::runtime matbench::can matbench::core matbench::db matbench::include Boost::headers
          nlohmann_json::nlohmann_json Threads::Threads
   PRIVATE matbench::warnings)
 add_library(matbench::http ALIAS matbench_http)

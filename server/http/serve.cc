@@ -14,6 +14,7 @@
 
 #include "db/run_store.h"
 #include "server/core/run.h"
+#include "server/can/can_service.h"
 #include "server/core/sim_rig.h"
 #include "server/http/api.h"
 #include "server/http/http_server.h"
@@ -33,11 +34,14 @@ namespace {
 constexpr const char* kVersion = "0.1.0";
 
 constexpr const char* kUsage =
-    "usage: matbench serve [--bind ADDR] [--port N] [--db FILE] [--rig sim] [--web DIR] [--help]\n"
+    "usage: matbench serve [--bind ADDR] [--port N] [--db FILE] [--rig sim|can:IFACE|can:unix:PATH]\n"
+    "                      [--rig-config FILE] [--web DIR] [--help]\n"
     "  --bind ADDR  address to listen on (default 127.0.0.1; 0.0.0.0 exposes the rig to the network)\n"
     "  --port N     TCP port, 0 picks a free one (default 8080)\n"
     "  --db FILE    SQLite run store, created with its directory (default var/matbench.db)\n"
-    "  --rig KIND   rig behind the control loop: sim (default; the only kind in this build)\n"
+    "  --rig KIND   rig behind the control loop: sim (default) or the CAN drive links,\n"
+    "               can:IFACE (SocketCAN) | can:unix:PATH (local bus of 'matbench emulate'); realtime pace only\n"
+    "  --rig-config FILE  CAN rig configuration JSON (node ids, scaling, timeouts; default: the bench)\n"
     "  --web DIR    static files of the web UI (default: the source tree's web/)\n"
     "Prints \"listening on http://ADDR:PORT\" when ready; SIGINT/SIGTERM stop it cleanly.\n";
 
@@ -46,6 +50,7 @@ struct Options {
   int port = 8080;
   std::string db = "var/matbench.db";
   std::string rig = "sim";
+  std::string rig_config;
   std::optional<std::string> web;
 };
 
@@ -80,7 +85,7 @@ int serve(int argc, char** argv) {
       if (i + 1 < argc) return std::string(argv[++i]);
       return std::nullopt;
     };
-    if (a == "--bind" || a == "--port" || a == "--db" || a == "--rig" || a == "--web") {
+    if (a == "--bind" || a == "--port" || a == "--db" || a == "--rig" || a == "--rig-config" || a == "--web") {
       auto v = value();
       if (!v || v->empty()) return bad_args(a + " needs a value");
       if (a == "--bind") {
@@ -100,8 +105,11 @@ int serve(int argc, char** argv) {
       } else if (a == "--db") {
         o.db = *v;
       } else if (a == "--rig") {
-        if (*v != "sim") return bad_args("--rig " + *v + " is not supported (this build has: sim)");
+        if (*v != "sim" && v->rfind("can:", 0) != 0)
+          return bad_args("--rig " + *v + " is not supported (this build has: sim, can:IFACE, can:unix:PATH)");
         o.rig = *v;
+      } else if (a == "--rig-config") {
+        o.rig_config = *v;
       } else {
         if (!std::filesystem::is_directory(*v)) return bad_args("--web " + *v + " is not a directory");
         o.web = *v;
@@ -138,11 +146,25 @@ int serve(int argc, char** argv) {
   for (auto id : store->recovered())
     std::cerr << "matbench serve: run " << id << " was interrupted (marked interrupted)\n";
 
+  std::shared_ptr<can::CanRigService> can_rig;
+  if (o.rig != "sim") {
+    try {
+      can_rig = std::make_shared<can::CanRigService>(o.rig, o.rig_config);
+    } catch (const std::exception& e) {
+      std::cerr << "matbench serve: --rig " << o.rig << ": " << e.what() << "\n";
+      return 1;
+    }
+  }
   runtime::RunnerOptions ropts;
-  ropts.rig_kind = o.rig;
+  ropts.rig_kind = can_rig ? "can" : o.rig;
+  if (can_rig) {
+    ropts.link_status = [can_rig] { return can_rig->link_status(); };
+    ropts.prepare_run = [can_rig](core::RunConfig& cfg) { can_rig->prepare(cfg); };
+  }
   runtime::Runner runner(
       *store,
-      [](const plant::RigConfig& cfg, std::uint64_t seed) -> std::unique_ptr<core::Rig> {
+      [can_rig](const plant::RigConfig& cfg, std::uint64_t seed) -> std::unique_ptr<core::Rig> {
+        if (can_rig) return can_rig->make();
         return std::make_unique<core::SimRig>(cfg, seed);
       },
       ropts);
@@ -156,7 +178,8 @@ int serve(int argc, char** argv) {
   ctx.openapi = kOpenApiJson;
   ctx.live_status = [hub] { return hub->status(); };
   // Everything is validated before anything moves: a throwaway Run on a throwaway rig.
-  ctx.probe = [](const core::RunConfig& cfg) {
+  ctx.probe = [can_rig](const core::RunConfig& cfg) {
+    if (can_rig) return can_rig->probe(cfg);
     core::SimRig rig(cfg.rig, cfg.seed);
     core::Run run(cfg, rig);
   };

@@ -175,7 +175,9 @@ void Runner::run_job(Job& job) {
   try {
     // A fresh simulated rig per run, built from the run's rig overrides and seed, so that a
     // server run is the same computation as `matbench run` with the same seed.
-    if (opts_.rig_kind == "sim") rig_ = factory_(job.cfg.rig, job.cfg.seed);
+    // (A CAN rig too: a fresh SDO start-up per run.)
+    if (opts_.prepare_run) opts_.prepare_run(job.cfg);
+    if (opts_.rig_kind == "sim" || opts_.rig_kind == "can") rig_ = factory_(job.cfg.rig, job.cfg.seed);
     run = std::make_unique<core::Run>(job.cfg, *rig_);
     rec = std::make_unique<db::Recorder>(store_, id);
     store_.set_status(id, db::kStatusRunning);
@@ -351,6 +353,7 @@ void Runner::run_job(Job& job) {
   else if (shutdown_stop) reason = "server shutdown";
   else if (!run->finished()) reason = "step limit";
   else if (alarm != core::Alarm::none) reason = core::alarm_name(alarm);
+  if (alarm == core::Alarm::drive_fault && !rig_->fault_detail().empty()) reason += ": " + rig_->fault_detail();
   if (std::strcmp(status, db::kStatusCompleted) != 0) rig_->safe_stop();
 
   nlohmann::json metrics = nlohmann::json::array();
@@ -472,6 +475,7 @@ nlohmann::json Runner::status_json() const {
   static const char* rig_states[] = {"idle", "running", "safe_stopped"};
   nlohmann::json out;
   out["rig"] = {{"kind", opts_.rig_kind}, {"state", rig_states[std::clamp(rig_state_.load(), 0, 2)]}};
+  if (opts_.link_status) out["rig"]["link"] = opts_.link_status();
   const std::int64_t id = active_id_.load();
   std::lock_guard lk(info_m_);
   if (id != 0) {

@@ -1,0 +1,46 @@
+#include "server/can/can_service.h"
+
+#include <algorithm>
+#include <iostream>
+
+#include "server/can/unix_bus.h"
+
+namespace matbench::can {
+
+CanRigService::CanRigService(const std::string& spec, const std::string& rig_config)
+    : bus_(spec.rfind("can:", 0) == 0 ? spec.substr(4) : spec),
+      cfg_(rig_config.empty() ? RigLinkConfig{} : load_rig_link_config(rig_config)) {
+  if (bus_.empty()) throw std::runtime_error("--rig can: needs an interface or unix:PATH");
+  if (cfg_.bus.empty()) cfg_.bus = bus_;
+  board_ = std::make_shared<LinkBoard>(cfg_, bus_);
+  open_transport(bus_);  // reachable now (throws with the errno text otherwise)
+}
+
+std::unique_ptr<core::Rig> CanRigService::make() {
+  auto rig = std::make_unique<CanRig>(cfg_, open_transport(bus_));
+  rig->set_board(board_);
+  const bool first = first_;
+  first_ = false;
+  try {
+    rig->connect(5.0);
+  } catch (const std::exception& e) {
+    if (!first) throw;
+    std::cerr << "matbench serve: CAN rig not configured yet: " << e.what() << "\n";
+  }
+  return rig;
+}
+
+void CanRigService::prepare(core::RunConfig& cfg) const {
+  apply_geometry(cfg_, cfg.rig);
+  cfg.period_s = cfg_.period_s;
+  cfg.safety.max_feedback_age_s =
+      std::max(cfg.safety.max_feedback_age_s, (cfg_.feedback_timeout_periods + 1) * cfg_.period_s);
+}
+
+void CanRigService::probe(const core::RunConfig& cfg) const {
+  auto [a, b] = socketpair_bus();
+  CanRig rig(cfg_, std::move(a));
+  core::Run run(cfg, rig);
+}
+
+}  // namespace matbench::can
