@@ -207,7 +207,11 @@ void Master::decode_tpdos(const Frame& f, TimeNs now) {
     std::copy(f.data, f.data + 8, b.begin());
     wheel_same_ = b == wheel_last_bytes_ ? wheel_same_ + 1 : 0;
     wheel_last_bytes_ = b;
-    if (wheel_.statusword & 0x0008) set_fault(LinkFault::drive_fault, cfg_.wheel.node, 0, 0, wheel_.statusword);
+    // A drive found in fault at start-up gets its fault reset first (start()): its fault bit
+    // counts once it has been out of fault, or when the reset has not taken in 100 periods.
+    if (!(wheel_.statusword & 0x0008)) wheel_.ready = true;
+    if ((wheel_.statusword & 0x0008) && (wheel_.ready || cycles_ > 100))
+      set_fault(LinkFault::drive_fault, cfg_.wheel.node, 0, 0, wheel_.statusword);
   } else if (id == cob::tpdo(2, cfg_.roller.node) && f.len >= 4) {
     roller_.statusword = get_u16(f.data);
     roller_.state = cia402::decode_statusword(roller_.statusword);
@@ -215,7 +219,9 @@ void Master::decode_tpdos(const Frame& f, TimeNs now) {
     roller_.rx_time = now;
     roller_.seen = true;
     ++roller_.count;
-    if (roller_.statusword & 0x0008) set_fault(LinkFault::drive_fault, cfg_.roller.node, 0, 0, roller_.statusword);
+    if (!(roller_.statusword & 0x0008)) roller_.ready = true;
+    if ((roller_.statusword & 0x0008) && (roller_.ready || cycles_ > 100))
+      set_fault(LinkFault::drive_fault, cfg_.roller.node, 0, 0, roller_.statusword);
   }
 }
 

@@ -48,6 +48,7 @@ struct DriveFeedback {
   TimeNs rx_time = 0;            //!< [ns] master time of the last TPDO
   std::uint64_t count = 0;       //!< TPDOs received
   int missed = 0;                //!< consecutive periods without a TPDO
+  bool ready = false;            //!< reported a state other than fault since start-up
 };
 
 enum class LinkFault : std::uint8_t { none, tpdo_timeout, heartbeat_timeout, nmt_state, emcy, drive_fault,

@@ -10,6 +10,10 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -36,13 +40,71 @@ can::TimeNs mono_ns() {
   return static_cast<can::TimeNs>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
-//! `candump -L` line: "(seconds.micros) IFACE ID#DATA".
-void log_frame(std::FILE* f, const std::string& iface, const can::Frame& fr) {
-  if (!f) return;
-  timespec ts{};
-  ::clock_gettime(CLOCK_REALTIME, &ts);
-  std::fprintf(f, "(%lld.%06ld) %s %s\n", static_cast<long long>(ts.tv_sec), ts.tv_nsec / 1000, iface.c_str(),
-               can::to_candump(fr).c_str());
+//! The traffic log in `candump -L` format ("(seconds.micros) IFACE ID#DATA"), written by its own
+//! thread: the loop only appends (timestamp, frame) to a bounded buffer, so a slow disk never
+//! delays an answer to SYNC; frames beyond the buffer are dropped and counted.
+class TrafficLog {
+ public:
+  TrafficLog(const std::string& path, std::string iface) : iface_(std::move(iface)) {
+    f_ = std::fopen(path.c_str(), "w");
+    if (!f_) throw std::runtime_error("--log " + path + ": " + std::strerror(errno));
+    pending_.reserve(kCapacity);
+    writer_ = std::thread([this] { run(); });
+  }
+  ~TrafficLog() {
+    {
+      std::lock_guard lk(m_);
+      stop_ = true;
+    }
+    cv_.notify_one();
+    writer_.join();
+    std::fclose(f_);
+    if (dropped_) std::cerr << "matbench emulate: traffic log dropped " << dropped_ << " frames\n";
+  }
+  void add(const can::Frame& fr) {
+    timespec ts{};
+    ::clock_gettime(CLOCK_REALTIME, &ts);
+    std::lock_guard lk(m_);
+    if (pending_.size() >= kCapacity) {
+      ++dropped_;
+      return;
+    }
+    pending_.push_back({ts, fr});
+  }
+
+ private:
+  static constexpr std::size_t kCapacity = 1 << 16;
+  void run() {
+    std::vector<std::pair<timespec, can::Frame>> batch;
+    batch.reserve(kCapacity);
+    for (;;) {
+      bool stop;
+      {
+        std::unique_lock lk(m_);
+        cv_.wait_for(lk, std::chrono::milliseconds(50), [&] { return stop_; });
+        batch.swap(pending_);
+        stop = stop_;
+      }
+      for (const auto& [ts, fr] : batch)
+        std::fprintf(f_, "(%lld.%06ld) %s %s\n", static_cast<long long>(ts.tv_sec), ts.tv_nsec / 1000, iface_.c_str(),
+                     can::to_candump(fr).c_str());
+      batch.clear();
+      std::fflush(f_);
+      if (stop) return;
+    }
+  }
+  std::FILE* f_ = nullptr;
+  std::string iface_;
+  std::mutex m_;
+  std::condition_variable cv_;
+  std::vector<std::pair<timespec, can::Frame>> pending_;
+  std::uint64_t dropped_ = 0;
+  bool stop_ = false;
+  std::thread writer_;
+};
+
+void log_frame(TrafficLog* log, const can::Frame& fr) {
+  if (log) log->add(fr);
 }
 
 const char* kEmulateHelp =
@@ -140,11 +202,8 @@ int emulate_main(int argc, char** argv) {
       if (ctl < 0 || ::bind(ctl, reinterpret_cast<sockaddr*>(&addr), sizeof addr) < 0)
         throw std::runtime_error("--control " + control + ": " + std::strerror(errno));
     }
-    std::FILE* log = nullptr;
-    if (!log_path.empty()) {
-      log = std::fopen(log_path.c_str(), "w");
-      if (!log) throw std::runtime_error("--log " + log_path + ": " + std::strerror(errno));
-    }
+    std::unique_ptr<TrafficLog> log;
+    if (!log_path.empty()) log = std::make_unique<TrafficLog>(log_path, iface);
     ::signal(SIGINT, on_signal);
     ::signal(SIGTERM, on_signal);
     ::signal(SIGPIPE, SIG_IGN);
@@ -163,7 +222,7 @@ int emulate_main(int argc, char** argv) {
       can::Frame f;
       std::int64_t ts;
       while (bus->receive(f, ts)) {
-        log_frame(log, iface, f);
+        log_frame(log.get(), f);
         emu.on_frame(f, t);
       }
       if (!injected && emu.syncs() >= static_cast<std::uint64_t>(inject_after)) {
@@ -192,12 +251,12 @@ int emulate_main(int argc, char** argv) {
       }
       emu.on_time(t);
       while (emu.pop_tx(f)) {
-        log_frame(log, iface, f);
+        log_frame(log.get(), f);
         bus->send(f);
       }
       if (!bus->link_up()) throw std::runtime_error("the bus " + spec + " closed");
     }
-    if (log) std::fclose(log);
+    log.reset();
     if (ctl >= 0) {
       ::close(ctl);
       ::unlink(control.c_str());
