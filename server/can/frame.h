@@ -72,6 +72,15 @@ inline constexpr std::uint32_t sdo_rx(unsigned n) { return 0x600 + n; }  // clie
 inline constexpr std::uint32_t heartbeat(unsigned n) { return 0x700 + n; }
 }  // namespace cob
 
+//! Bits a CAN 2.0A data frame of n data bytes occupies on the wire, interframe space included:
+//! 47 + 8n (SOF, 11-bit id, RTR, IDE, r0, DLC, data, CRC + delimiter, ACK, EOF, IFS), plus with
+//! `worst_stuffing` one stuff bit per 4 of the 34 + 8n stuffable bits.
+inline int frame_bits(const Frame& f, bool worst_stuffing) {
+  const int n = f.len > 8 ? 8 : f.len;
+  const int bits = 47 + 8 * n;
+  return worst_stuffing ? bits + (34 + 8 * n - 1) / 4 : bits;
+}
+
 //! `candump -L` text of a frame: "ID#DATA" (3 hex digits for 11-bit ids, 8 for 29-bit,
 //! "R" for remote frames), as canplayer reads it.
 std::string to_candump(const Frame& f);

@@ -274,6 +274,45 @@ TEST(CanRig, LostLinkFaultsTheRunAtTheNextPeriod) {
   EXPECT_EQ(b.rig->fault_detail(), "bus: link lost (the bus closed)");
 }
 
+// Bus load at 1 kHz from the frames the master and the drives actually put on the bus in one
+// period (plus 3 heartbeats at 20 ms): SYNC (0 bytes) 47 bits, wheel RPDO1 (4) 79, roller RPDO2
+// (4) 79, spray RPDO1 (1) 55, wheel TPDO1 (8) 111, roller TPDO2 (4) 79 = 450 bits; worst-case
+// stuffing adds 8 + 16 + 16 + 10 + 24 + 16 = 90; heartbeats 150/s x 55 (+10) bits.
+TEST(CanRig, BusLoadAtOneKilohertzIsTheFramesOfOnePeriod) {
+  const Sequence seq = builtin_sequence("paper-dry-wet");
+  Bench b(seq);
+  b.connect();
+  core::Run run(config("constant", seq), *b.rig);
+  for (int i = 0; i < 50; ++i) step(run, b);  // into the cyclic exchange
+  // One period, counted on the emulator's side of the wire: what the master sent, what the
+  // drives answered.
+  run.step(kPeriod);
+  int bits = 0, worst = 0, frames = 0;
+  Frame f;
+  std::int64_t ts;
+  std::vector<Frame> seen;
+  while (b.emu_side->receive(f, ts)) seen.push_back(f);
+  for (const auto& x : seen) b.emu->on_frame(x, b.t);
+  while (b.emu->pop_tx(f)) seen.push_back(f);
+  for (const auto& x : seen) {
+    if (frame_id(x) >= 0x700) continue;  // heartbeats: counted per second below
+    bits += frame_bits(x, false);
+    worst += frame_bits(x, true);
+    ++frames;
+  }
+  EXPECT_EQ(frames, 6);
+  EXPECT_EQ(bits, 450);
+  EXPECT_EQ(worst, 540);
+  const double hb_bits_per_s = 3 * 50 * 55.0, hb_worst_per_s = 3 * 50 * 65.0;
+  for (const double bitrate : {500e3, 1e6}) {
+    const double load = (bits * 1000.0 + hb_bits_per_s) / bitrate;
+    const double load_worst = (worst * 1000.0 + hb_worst_per_s) / bitrate;
+    std::printf("bus load at 1 kHz, %.0f kbit/s: %.1f %% (worst-case stuffing %.1f %%)\n", bitrate / 1e3, 100 * load,
+                100 * load_worst);
+  }
+  EXPECT_NEAR((bits * 1000.0 + hb_bits_per_s) / 1e6, 0.458, 0.001);
+}
+
 TEST(Emulator, FaultInjectionTextIsParsedOrRejectedNamingIt) {
   const auto d = parse_injection("delay-tpdo:2:5");
   EXPECT_EQ(d.kind, Injection::Kind::delay_tpdo);
