@@ -6,6 +6,7 @@ add_library(matbench_can STATIC
   canopen.cc
   cia402.cc
   rig_config.cc
+  eds.cc
   master.cc
   emulator.cc
   can_rig.cc

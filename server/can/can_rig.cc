@@ -1,5 +1,7 @@
 #include "server/can/can_rig.h"
 
+#include "server/can/eds.h"
+
 #include <time.h>
 
 #include <cmath>
@@ -55,6 +57,12 @@ void CanRig::flush() {
 }
 
 void CanRig::connect(double timeout_s, const std::function<void()>& pump) {
+  // Before the first SDO: every object the master will use exists in the drives' EDS files.
+  const RigLinkConfig& c = master_.config();
+  if (!c.wheel.eds.empty())
+    check_eds_file(c.wheel.eds, c.wheel.profile, "CAN start-up: wheel (node " + std::to_string(c.wheel.node) + ")");
+  if (!c.roller.eds.empty())
+    check_eds_file(c.roller.eds, c.roller.profile, "CAN start-up: roller (node " + std::to_string(c.roller.node) + ")");
   const TimeNs t0 = now();
   master_.start(t0);
   flush();

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <unistd.h>
 
 #include "control/strategy.h"
 #include "server/can/can_rig.h"
@@ -126,6 +127,31 @@ TEST(CanRig, StartUpErrorsNameTheNodeTheObjectAndTheAbortCode) {
                              "200 ms (abort 0x05040000 SDO protocol timed out)");
     }
   }
+}
+
+TEST(CanRig, AnEdsWithoutAnObjectStopsStartUpBeforeTheFirstSdo) {
+  const std::string path = "/tmp/matbench-can-eds-" + std::to_string(::getpid()) + ".eds";
+  {
+    std::FILE* f = std::fopen(path.c_str(), "w");
+    std::fputs("[6041]\nDataType=0x0006\nAccessType=ro\n", f);
+    std::fclose(f);
+  }
+  RigLinkConfig link;
+  link.wheel.eds = path;
+  Bench b(builtin_sequence("paper-dry-wet"), link);
+  Frame f;
+  std::int64_t ts;
+  while (b.emu_side->receive(f, ts)) {}
+  try {
+    b.connect();
+    FAIL() << "start-up with an incomplete EDS";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("CAN start-up: wheel (node 1): EDS '" + path +
+                                          "': 0x1017:00 producer heartbeat time: missing;", 0), 0u)
+        << e.what();
+  }
+  EXPECT_FALSE(b.emu_side->receive(f, ts)) << "no frame went out before the EDS check";
+  std::remove(path.c_str());
 }
 
 TEST(CanRig, RefusesSetAdhesionStepsNamingTheStep) {
