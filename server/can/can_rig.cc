@@ -46,14 +46,20 @@ TimeNs CanRig::now() const { return clock_ ? clock_() : monotonic_ns(); }
 void CanRig::drain(TimeNs t) {
   Frame f;
   std::int64_t rx_ns = 0;
-  while (transport_->receive(f, rx_ns)) master_.on_frame(f, t);
+  while (transport_->receive(f, rx_ns)) {
+    if (log_) log_->add(f);
+    master_.on_frame(f, t);
+  }
   master_.on_time(t);
   if (!transport_->link_up()) master_.link_lost(master_.cycles());
 }
 
 void CanRig::flush() {
   Frame f;
-  while (master_.pop_tx(f)) transport_->send(f);  // dropped frames are counted by the transport
+  while (master_.pop_tx(f)) {
+    if (log_) log_->add(f);
+    transport_->send(f);  // dropped frames are counted by the transport
+  }
 }
 
 void CanRig::connect(double timeout_s, const std::function<void()>& pump) {

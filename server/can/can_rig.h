@@ -16,6 +16,7 @@
 #include <string>
 
 #include "server/can/master.h"
+#include "server/can/traffic_log.h"
 #include "server/can/transport.h"
 #include "plant/rig.h"
 #include "server/core/rig_interface.h"
@@ -82,6 +83,8 @@ class CanRig final : public core::Rig {
   std::string fault_detail() const override { return master_.fault_text(); }
   //! Master status plus transport counters and frames/s.
   nlohmann::json link_status() const;
+  //! Record every frame sent and received from now on in `candump -L` format at `path`.
+  void set_traffic_log(const std::string& path) { log_ = std::make_unique<TrafficLog>(path, transport_->name()); }
   //! Publish the link's state to `board` every 100 periods (and on a fault).
   void set_board(std::shared_ptr<LinkBoard> board) { board_ = std::move(board); }
 
@@ -101,6 +104,7 @@ class CanRig final : public core::Rig {
   std::uint64_t rate_frames0_ = 0;
   double frames_per_s_ = 0;
   std::shared_ptr<LinkBoard> board_;
+  std::unique_ptr<TrafficLog> log_;
   std::uint64_t reads_ = 0;
   void publish();
 };

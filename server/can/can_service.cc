@@ -1,11 +1,18 @@
 #include "server/can/can_service.h"
 
 #include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
 #include <iostream>
 
 #include "server/can/unix_bus.h"
 
 namespace matbench::can {
+
+namespace {
+std::string log_path(const std::string& dir, std::int64_t id) { return dir + "/run-" + std::to_string(id) + ".can.log"; }
+}  // namespace
 
 CanRigService::CanRigService(const std::string& spec, const std::string& rig_config)
     : bus_(spec.rfind("can:", 0) == 0 ? spec.substr(4) : spec),
@@ -19,6 +26,7 @@ CanRigService::CanRigService(const std::string& spec, const std::string& rig_con
 std::unique_ptr<core::Rig> CanRigService::make() {
   auto rig = std::make_unique<CanRig>(cfg_, open_transport(bus_));
   rig->set_board(board_);
+  if (!log_dir_.empty() && next_run_ > 0) rig->set_traffic_log(log_path(log_dir_, next_run_));
   const bool first = first_;
   first_ = false;
   try {
@@ -30,7 +38,22 @@ std::unique_ptr<core::Rig> CanRigService::make() {
   return rig;
 }
 
-void CanRigService::prepare(core::RunConfig& cfg) const {
+void CanRigService::set_log_dir(const std::string& dir) {
+  std::filesystem::create_directories(dir);
+  log_dir_ = dir;
+}
+
+std::optional<std::string> CanRigService::traffic_log(std::int64_t run_id) const {
+  if (log_dir_.empty()) return std::nullopt;
+  std::ifstream f(log_path(log_dir_, run_id));
+  if (!f) return std::nullopt;
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+void CanRigService::prepare(core::RunConfig& cfg, std::int64_t run_id) {
+  next_run_ = run_id;
   apply_geometry(cfg_, cfg.rig);
   cfg.period_s = cfg_.period_s;
   cfg.safety.max_feedback_age_s =

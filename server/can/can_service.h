@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "server/can/can_rig.h"
@@ -25,7 +26,12 @@ class CanRigService {
   //! The run's controller geometry (radii, gear ratios, rated torques), period and feedback-age
   //! limit from the rig configuration: the link's freshness limit is feedback_timeout_periods,
   //! enforced per drive by the master, and the supervisor's must not be tighter.
-  void prepare(core::RunConfig& cfg) const;
+  //! With a log directory, the run's traffic is recorded as DIR/run-<id>.can.log.
+  void prepare(core::RunConfig& cfg, std::int64_t run_id);
+  //! Record each run's traffic in `dir` (created).
+  void set_log_dir(const std::string& dir);
+  //! The traffic log of a run, or nullopt.
+  std::optional<std::string> traffic_log(std::int64_t run_id) const;
   //! Builds a Run on an offline CAN rig: throws ParamError like the run would (set_adhesion).
   void probe(const core::RunConfig& cfg) const;
   nlohmann::json link_status() const { return board_->json(); }
@@ -36,6 +42,8 @@ class CanRigService {
   RigLinkConfig cfg_;
   std::shared_ptr<LinkBoard> board_;
   bool first_ = true;
+  std::string log_dir_;
+  std::int64_t next_run_ = 0;
 };
 
 }  // namespace matbench::can

@@ -24,6 +24,7 @@
 #include "server/can/can_rig.h"
 #include "server/can/emulator.h"
 #include "server/can/socketcan.h"
+#include "server/can/traffic_log.h"
 #include "server/can/unix_bus.h"
 #include "server/runtime/realtime.h"
 
@@ -40,70 +41,7 @@ can::TimeNs mono_ns() {
   return static_cast<can::TimeNs>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
-//! The traffic log in `candump -L` format ("(seconds.micros) IFACE ID#DATA"), written by its own
-//! thread: the loop only appends (timestamp, frame) to a bounded buffer, so a slow disk never
-//! delays an answer to SYNC; frames beyond the buffer are dropped and counted.
-class TrafficLog {
- public:
-  TrafficLog(const std::string& path, std::string iface) : iface_(std::move(iface)) {
-    f_ = std::fopen(path.c_str(), "w");
-    if (!f_) throw std::runtime_error("--log " + path + ": " + std::strerror(errno));
-    pending_.reserve(kCapacity);
-    writer_ = std::thread([this] { run(); });
-  }
-  ~TrafficLog() {
-    {
-      std::lock_guard lk(m_);
-      stop_ = true;
-    }
-    cv_.notify_one();
-    writer_.join();
-    std::fclose(f_);
-    if (dropped_) std::cerr << "matbench emulate: traffic log dropped " << dropped_ << " frames\n";
-  }
-  void add(const can::Frame& fr) {
-    timespec ts{};
-    ::clock_gettime(CLOCK_REALTIME, &ts);
-    std::lock_guard lk(m_);
-    if (pending_.size() >= kCapacity) {
-      ++dropped_;
-      return;
-    }
-    pending_.push_back({ts, fr});
-  }
-
- private:
-  static constexpr std::size_t kCapacity = 1 << 16;
-  void run() {
-    std::vector<std::pair<timespec, can::Frame>> batch;
-    batch.reserve(kCapacity);
-    for (;;) {
-      bool stop;
-      {
-        std::unique_lock lk(m_);
-        cv_.wait_for(lk, std::chrono::milliseconds(50), [&] { return stop_; });
-        batch.swap(pending_);
-        stop = stop_;
-      }
-      for (const auto& [ts, fr] : batch)
-        std::fprintf(f_, "(%lld.%06ld) %s %s\n", static_cast<long long>(ts.tv_sec), ts.tv_nsec / 1000, iface_.c_str(),
-                     can::to_candump(fr).c_str());
-      batch.clear();
-      std::fflush(f_);
-      if (stop) return;
-    }
-  }
-  std::FILE* f_ = nullptr;
-  std::string iface_;
-  std::mutex m_;
-  std::condition_variable cv_;
-  std::vector<std::pair<timespec, can::Frame>> pending_;
-  std::uint64_t dropped_ = 0;
-  bool stop_ = false;
-  std::thread writer_;
-};
-
-void log_frame(TrafficLog* log, const can::Frame& fr) {
+void log_frame(can::TrafficLog* log, const can::Frame& fr) {
   if (log) log->add(fr);
 }
 
@@ -202,8 +140,8 @@ int emulate_main(int argc, char** argv) {
       if (ctl < 0 || ::bind(ctl, reinterpret_cast<sockaddr*>(&addr), sizeof addr) < 0)
         throw std::runtime_error("--control " + control + ": " + std::strerror(errno));
     }
-    std::unique_ptr<TrafficLog> log;
-    if (!log_path.empty()) log = std::make_unique<TrafficLog>(log_path, iface);
+    std::unique_ptr<can::TrafficLog> log;
+    if (!log_path.empty()) log = std::make_unique<can::TrafficLog>(log_path, iface);
     ::signal(SIGINT, on_signal);
     ::signal(SIGTERM, on_signal);
     ::signal(SIGPIPE, SIG_IGN);

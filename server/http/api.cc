@@ -163,6 +163,15 @@ ApiResponse Api::handle(const ApiRequest& req) {
       }
       if (rest == "/abort") return m == "POST" ? abort_run(*id) : method_not_allowed();
       if (rest == "/samples") return m == "GET" ? samples(*id, query) : method_not_allowed();
+      if (rest == "/can.log") {
+        if (m != "GET") return method_not_allowed();
+        const auto text = ctx_.can_log ? ctx_.can_log(*id) : std::nullopt;
+        if (!text) return error(404, "no CAN traffic log for run " + std::to_string(*id), "id");
+        ApiResponse r;
+        r.body = *text;
+        r.content_type = "text/plain; charset=utf-8";
+        return r;
+      }
       return error(404, "unknown API path", "path");
     }
     if (auto id = id_route("/comparisons/", rest)) {

@@ -49,6 +49,8 @@ struct ApiContext {
   std::function<void(const core::RunConfig&)> probe;
   //! {"clients": N, "samples_dropped": N, ...} of the live stream (may be empty).
   std::function<nlohmann::json()> live_status;
+  //! A run's CAN traffic log (candump -L text) or nullopt; empty = no CAN rig.
+  std::function<std::optional<std::string>(std::int64_t)> can_log;
   std::string version = "0.1.0";
   std::string openapi;  //!< the OpenAPI document served at /api/v1/openapi.json
 };

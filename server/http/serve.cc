@@ -5,6 +5,8 @@
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/thread_pool.hpp>
 
+#include <unistd.h>
+
 #include <csignal>
 #include <filesystem>
 #include <iostream>
@@ -159,7 +161,11 @@ int serve(int argc, char** argv) {
   ropts.rig_kind = can_rig ? "can" : o.rig;
   if (can_rig) {
     ropts.link_status = [can_rig] { return can_rig->link_status(); };
-    ropts.prepare_run = [can_rig](core::RunConfig& cfg) { can_rig->prepare(cfg); };
+    ropts.prepare_run = [can_rig](core::RunConfig& cfg, std::int64_t id) { can_rig->prepare(cfg, id); };
+    // Each run's CAN traffic beside the run store (GET /runs/{id}/can.log).
+    const fs::path logs = o.db == ":memory:" ? fs::temp_directory_path() / ("matbench-can-" + std::to_string(::getpid()))
+                                             : fs::path(o.db).parent_path() / "can-logs";
+    can_rig->set_log_dir(logs.string());
   }
   runtime::Runner runner(
       *store,
@@ -177,6 +183,7 @@ int serve(int argc, char** argv) {
   ctx.version = kVersion;
   ctx.openapi = kOpenApiJson;
   ctx.live_status = [hub] { return hub->status(); };
+  if (can_rig) ctx.can_log = [can_rig](std::int64_t id) { return can_rig->traffic_log(id); };
   // Everything is validated before anything moves: a throwaway Run on a throwaway rig.
   ctx.probe = [can_rig](const core::RunConfig& cfg) {
     if (can_rig) return can_rig->probe(cfg);

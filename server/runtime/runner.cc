@@ -176,7 +176,7 @@ void Runner::run_job(Job& job) {
     // A fresh simulated rig per run, built from the run's rig overrides and seed, so that a
     // server run is the same computation as `matbench run` with the same seed.
     // (A CAN rig too: a fresh SDO start-up per run.)
-    if (opts_.prepare_run) opts_.prepare_run(job.cfg);
+    if (opts_.prepare_run) opts_.prepare_run(job.cfg, id);
     if (opts_.rig_kind == "sim" || opts_.rig_kind == "can") rig_ = factory_(job.cfg.rig, job.cfg.seed);
     run = std::make_unique<core::Run>(job.cfg, *rig_);
     rec = std::make_unique<db::Recorder>(store_, id);

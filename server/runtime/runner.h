@@ -87,7 +87,7 @@ struct RunnerOptions {
   std::function<nlohmann::json()> link_status;
   //! Adjusts a run's configuration to the rig before it starts (CAN rig: geometry and
   //! feedback limits from the rig configuration), empty = none.
-  std::function<void(core::RunConfig&)> prepare_run;
+  std::function<void(core::RunConfig&, std::int64_t run_id)> prepare_run;
   std::size_t live_capacity = 1 << 15; //!< [samples] loop -> publisher ring
   std::size_t event_capacity = 4096;   //!< [events] loop -> publisher ring
   int rt_priority = 80;                //!< SCHED_FIFO priority of the loop in realtime pace

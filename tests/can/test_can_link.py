@@ -145,6 +145,22 @@ class Link(unittest.TestCase):
         dry = [m for m in run["metrics"] if m["name"] == "dry"][0]
         self.assertGreater(dry["mu_hat"], 0.45)  # FLC climbs toward the dry peak (0.6) over CAN
         self.assertIsNone(dry["mu_true"])  # no ground truth over CAN
+        # The run's traffic, beside the run, in candump -L format; log2asc reads it.
+        st, log, hdrs = srv.get(f"/api/v1/runs/{rid}/can.log")
+        self.assertEqual(st, 200)
+        self.assertTrue(hdrs["Content-Type"].startswith("text/plain"))
+        lines = log.decode().splitlines()
+        self.assertGreater(len(lines), 3000 * 5)  # >= SYNC, 3 RPDOs, 2 TPDOs per period
+        for line in lines[:50] + lines[-50:]:
+            self.assertRegex(line, r"^\(\d+\.\d{6}\) unix [0-9A-F]{3}#([0-9A-F]{2})*$")
+        if shutil.which("log2asc"):
+            path = os.path.join(self.tmp, "run.log")
+            with open(path, "wb") as f:
+                f.write(log)
+            asc = subprocess.run(["log2asc", "-I", path, "unix"], capture_output=True, text=True, timeout=30)
+            self.assertEqual(asc.returncode, 0, asc.stderr)
+        st, err, _ = srv.get("/api/v1/runs/999/can.log")
+        self.assertEqual((st, err["field"]), (404, "id"))
 
     def test_killing_the_emulator_mid_run_faults_the_run_within_the_configured_periods_with_samples_kept(self):
         srv = self.serve()
