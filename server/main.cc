@@ -4,6 +4,7 @@
 #include <string>
 
 #include "server/cli/analysis_cli.h"
+#include "server/cli/can_cli.h"
 #include "server/cli/cli.h"
 #include "server/cli/user_cli.h"
 
@@ -25,6 +26,8 @@ const char* kUsage =
     "  replay    rerun a recorded run in simulation on its identified curves\n"
     "  report    write a stored run's test report as one self-contained HTML file\n"
     "  sweep     parameter sweeps: plan | run-one | collect | run (local, GNU parallel, Slurm)\n"
+    "  emulate   run the rig emulator: the simulated rig behind emulated CANopen drives\n"
+    "  can-status print a SocketCAN interface's state and bitrate\n"
     "Run 'matbench <command> --help' for a command's options.\n";
 }
 
@@ -47,6 +50,8 @@ int main(int argc, char** argv) {
   if (cmd == "replay") return matbench::cli::replay_main(argc - 1, argv + 1);
   if (cmd == "report") return matbench::cli::report_main(argc - 1, argv + 1);
   if (cmd == "sweep") return matbench::cli::sweep_main(argc - 1, argv + 1);
+  if (cmd == "emulate") return matbench::cli::emulate_main(argc - 1, argv + 1);
+  if (cmd == "can-status") return matbench::cli::can_status_main(argc - 1, argv + 1);
 #ifdef MATBENCH_HAVE_HTTP
   if (cmd == "serve") return matbench::serve_main(argc - 1, argv + 1);
 #else

@@ -70,6 +70,9 @@ class Rig {
   virtual bool supports_scenarios() const = 0;
   //! Fault campaigns (simulated rig): the fault holds for duration_s [s] of rig time.
   virtual bool inject_fault(FaultKind /*kind*/, double /*duration_s*/) { return false; }
+  //! Why the rig reported drive_fault, naming the node and reason ("wheel (node 1): EMCY
+  //! 0x2310 ..."); "" when it has nothing to add. Called outside the period.
+  virtual std::string fault_detail() const { return {}; }
 };
 
 }  // namespace matbench::core

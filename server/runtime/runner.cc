@@ -265,7 +265,9 @@ std::unique_ptr<Runner::Active> Runner::claim_job(Job& job) {
   try {
     // A fresh simulated rig per run, built from the run's rig overrides and seed, so that a
     // server run is the same computation as `matbench run` with the same seed.
-    if (opts_.rig_kind == "sim") rig_ = factory_(job.cfg.rig, job.cfg.seed);
+    // (A CAN rig too: a fresh SDO start-up per run.)
+    if (opts_.prepare_run) opts_.prepare_run(job.cfg, a->id);
+    if (opts_.rig_kind == "sim" || opts_.rig_kind == "can") rig_ = factory_(job.cfg.rig, job.cfg.seed);
     a->run = std::make_unique<core::Run>(job.cfg, *rig_);
     a->rec = std::make_unique<db::Recorder>(store_, a->id);
     store_.set_status(a->id, db::kStatusRunning);
@@ -457,6 +459,7 @@ void Runner::finish_job(Active& a) {
   else if (a.shutdown_stop) f.reason = "server shutdown";
   else if (!run.finished()) f.reason = "step limit";
   else if (alarm != core::Alarm::none) f.reason = core::alarm_name(alarm);
+  if (alarm == core::Alarm::drive_fault && !rig_->fault_detail().empty()) f.reason += ": " + rig_->fault_detail();
   if (f.status != db::kStatusCompleted) rig_->safe_stop();
   if (a.pace == Pace::realtime) leave_realtime();
 
@@ -669,6 +672,7 @@ nlohmann::json Runner::status_json() const {
   static const char* rig_states[] = {"idle", "running", "safe_stopped"};
   nlohmann::json out;
   out["rig"] = {{"kind", opts_.rig_kind}, {"state", rig_states[std::clamp(rig_state_.load(), 0, 2)]}};
+  if (opts_.link_status) out["rig"]["link"] = opts_.link_status();
   const std::int64_t id = active_id_.load();
   std::lock_guard lk(info_m_);
   if (id != 0) {
