@@ -24,6 +24,7 @@ add_executable(matbench
   main.cc
   cli/cli.cc
   cli/user_cli.cc
+  cli/strategies_cli.cc
 )
 target_compile_definitions(matbench PRIVATE MATBENCH_VERSION="${PROJECT_VERSION}")
 target_link_libraries(matbench PRIVATE matbench::core matbench::db Boost::program_options Threads::Threads matbench::warnings)

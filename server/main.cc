@@ -4,6 +4,7 @@
 #include <string>
 
 #include "server/cli/cli.h"
+#include "server/cli/strategies_cli.h"
 #include "server/cli/user_cli.h"
 
 #ifdef MATBENCH_HAVE_HTTP
@@ -18,6 +19,7 @@ const char* kUsage =
     "  run       run one test sequence on the simulated rig, print its metrics\n"
     "  compare   run every strategy on the same sequence, print the comparison\n"
     "  sequences list the built-in test sequences or print one as JSON\n"
+    "  strategies print the strategies and their parameters (unit, default, min, max)\n"
     "  user      add, list, remove users of `serve --auth on` (roles viewer, operator, admin)\n"
     "  token     add, list, remove tokens for scripts (Authorization: Bearer ...)\n"
     "Run 'matbench <command> --help' for a command's options.\n";
@@ -35,6 +37,8 @@ int main(int argc, char** argv) {
   }
   if (cmd == "run") return matbench::cli::run_main(argc - 1, argv + 1);
   if (cmd == "compare") return matbench::cli::compare_main(argc - 1, argv + 1);
+  if (cmd == "strategies") return matbench::cli::strategies_main(argc - 1, argv + 1);
+  if (cmd == "schema") return matbench::cli::schema_main(argc - 1, argv + 1);  // hidden: docs/reference
   if (cmd == "sequences") return matbench::cli::sequences_main(argc - 1, argv + 1);
   if (cmd == "user") return matbench::cli::user_main(argc - 1, argv + 1);
   if (cmd == "token") return matbench::cli::token_main(argc - 1, argv + 1);

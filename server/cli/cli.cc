@@ -150,7 +150,9 @@ std::string final_status(core::RunState s) {
 }
 
 int usage_error(const std::string& msg, const char* cmd) {
-  std::cerr << "matbench " << cmd << ": " << msg << "\n(see 'matbench " << cmd << " --help')\n";
+  std::cerr << "matbench " << cmd << ": " << msg << "\n";
+  // A message that already points to its reference (docs/...) needs no --help pointer.
+  if (msg.find("(see docs/") == std::string::npos) std::cerr << "(see 'matbench " << cmd << " --help')\n";
   return 2;
 }
 

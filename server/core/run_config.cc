@@ -27,6 +27,12 @@ void apply_rig_overrides(plant::RigConfig& cfg, const json& j) {
     const double v = it->get<double>();
     if ((it.key() == "encoder_ppr" || it.key() == "speed_window") && v != std::floor(v))
       throw ParamError("rig." + it.key(), "rig." + it.key() + " = " + format_number(v) + " must be a whole number");
+    if (!table.find(it.key())) {
+      std::string known;
+      for (const auto& b : table.bindings()) known += (known.empty() ? "" : ", ") + std::string(b.spec.name);
+      throw ParamError("rig." + it.key(), "unknown parameter 'rig." + it.key() + "' (known: " + known +
+                                              "; see 'matbench strategies' or docs/reference/parameters.md)");
+    }
     table.set(cfg, it.key(), v, "rig.");
   }
   cfg.validate();

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "control/params.h"
+#include "server/core/sequence_schema.h"
 
 namespace matbench::core {
 namespace {
@@ -14,7 +15,7 @@ namespace {
 using nlohmann::json;
 
 [[noreturn]] void fail(const std::string& field, const std::string& msg) {
-  throw ParamError(field, field + ": " + msg);
+  throw ParamError(field, field + ": " + msg + " (see " + std::string(kSequenceDocs) + ")");
 }
 
 const json& need(const json& j, const std::string& key, const std::string& path) {
@@ -43,6 +44,33 @@ double number(const json& j, const std::string& key, const std::string& path, do
   return x;
 }
 
+//! A number field checked against its kSequenceFields spec (limits and unit from the one table).
+double field(const json& j, std::string_view owner, const char* key, const std::string& path,
+             std::optional<double> max_override = std::nullopt) {
+  const ParamSpec* sp = sequence_field(owner, key);
+  if (!sp) fail(join(path, key), "has no schema entry (internal)");
+  return number(j, key, path, sp->min, max_override ? *max_override : sp->max, sp->unit);
+}
+
+//! Every missing required and every unknown field of a model object, in one message.
+void check_model_fields(const json& j, const std::string& path, std::initializer_list<const char*> keys) {
+  std::string missing, unknown;
+  for (const char* k : keys)
+    if (!j.contains(k)) missing += (missing.empty() ? "" : ", ") + std::string(k);
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    bool ok = it.key() == "model";
+    for (const char* k : keys) ok = ok || it.key() == k;
+    if (!ok) unknown += (unknown.empty() ? "" : ", ") + it.key();
+  }
+  if (missing.empty() && unknown.empty()) return;
+  std::string expected;
+  for (const char* k : keys) expected += (expected.empty() ? "" : ", ") + std::string(k);
+  std::string msg = "model '" + j["model"].get<std::string>() + "'";
+  if (!missing.empty()) msg += " is missing " + missing;
+  if (!unknown.empty()) msg += std::string(missing.empty() ? "" : ";") + " has unknown field(s) " + unknown;
+  fail(path, msg + " (expects " + expected + ")");
+}
+
 void reject_unknown(const json& j, const std::string& path, std::initializer_list<const char*> keys) {
   for (auto it = j.begin(); it != j.end(); ++it) {
     bool ok = false;
@@ -60,27 +88,27 @@ plant::AdhesionSpec parse_adhesion(const json& j, const std::string& path) {
   const std::string model = m.get<std::string>();
   plant::AdhesionSpec spec;
   if (model == "double_exponential") {
-    reject_unknown(j, path, {"model", "a", "b", "c"});
+    check_model_fields(j, path, {"a", "b", "c"});
     plant::DoubleExponentialParams p;
-    p.a = number(j, "a", path, 1e-6, 1000, "s/m");
-    p.b = number(j, "b", path, 1e-6, 1000, "s/m");
-    p.c = number(j, "c", path, 1e-6, 5, "-");
+    p.a = field(j, model, "a", path);
+    p.b = field(j, model, "b", path);
+    p.c = field(j, model, "c", path);
     if (!(p.b > p.a)) {
       fail(join(path, "b"), "b = " + format_number(p.b) + " must be greater than a = " + format_number(p.a));
     }
     spec = p;
   } else if (model == "polach") {
-    reject_unknown(j, path, {"model", "mu0", "A", "B", "kA", "kS", "Kv"});
+    check_model_fields(j, path, {"mu0", "A", "B", "kA", "kS", "Kv"});
     plant::PolachParams p;
-    p.mu0 = number(j, "mu0", path, 1e-6, 2, "-");
-    p.A = number(j, "A", path, 0, 1, "-");
-    p.B = number(j, "B", path, 0, 100, "s/m");
-    p.kA = number(j, "kA", path, 1e-6, 10, "-");
-    p.kS = number(j, "kS", path, 0, 10, "-");
-    p.Kv = number(j, "Kv", path, 1e-3, 1e4, "s/m");
+    p.mu0 = field(j, model, "mu0", path);
+    p.A = field(j, model, "A", path);
+    p.B = field(j, model, "B", path);
+    p.kA = field(j, model, "kA", path);
+    p.kS = field(j, model, "kS", path);
+    p.Kv = field(j, model, "Kv", path);
     spec = p;
   } else if (model == "table") {
-    reject_unknown(j, path, {"model", "points"});
+    check_model_fields(j, path, {"points"});
     const json& pts = need(j, "points", path);
     const std::string pf = join(path, "points");
     if (!pts.is_array() || pts.size() < 2) fail(pf, "must be an array of at least 2 [v, mu] pairs");
@@ -138,9 +166,9 @@ Sequence parse_sequence(const json& j) {
   const json& name = need(j, "name", "");
   if (!name.is_string() || name.get<std::string>().empty()) fail("name", "must be a non-empty string");
   s.name = name.get<std::string>();
-  s.duration_s = number(j, "duration_s", "", 0.01, 3600, "s");
-  s.normal_force_N = number(j, "normal_force_N", "", 1, 5000, "N");
-  s.roller_speed_rpm = number(j, "roller_speed_rpm", "", 0, 200, "rpm");
+  s.duration_s = field(j, "sequence", "duration_s", "");
+  s.normal_force_N = field(j, "sequence", "normal_force_N", "");
+  s.roller_speed_rpm = field(j, "sequence", "roller_speed_rpm", "");
   const json& adh = need(j, "adhesion", "");
   if (!adh.is_object()) fail("adhesion", "must be an object with \"dry\" and \"wet\" models");
   reject_unknown(adh, "adhesion", {"dry", "wet"});
@@ -154,7 +182,10 @@ Sequence parse_sequence(const json& j) {
     const json& st = steps[i];
     if (!st.is_object()) fail(path, "must be an object");
     Step step;
-    step.at_s = number(st, "at_s", path, 0, s.duration_s, "s");
+    step.at_s = field(st, "step", "at_s", path, s.duration_s);
+    if (!s.steps.empty() && step.at_s < s.steps.back().at_s)
+      fail(path + ".at_s", "at_s = " + format_number(step.at_s) + " is before the previous step's at_s = " +
+                               format_number(s.steps.back().at_s) + ": steps must be in time order");
     if (st.contains("phase")) {
       if (!st["phase"].is_string() || st["phase"].get<std::string>().empty())
         fail(path + ".phase", "must be a non-empty string");
@@ -166,8 +197,8 @@ Sequence parse_sequence(const json& j) {
     if (a == "torque_ramp") {
       reject_unknown(st, path, {"at_s", "action", "phase", "target_Nm", "rate_Nm_per_s"});
       TorqueRamp r;
-      r.target_Nm = number(st, "target_Nm", path, -28.1, 28.1, "N*m");
-      r.rate_Nm_per_s = number(st, "rate_Nm_per_s", path, 0.01, 1000, "N*m/s");
+      r.target_Nm = field(st, a, "target_Nm", path);
+      r.rate_Nm_per_s = field(st, a, "rate_Nm_per_s", path);
       step.action = r;
     } else if (a == "spray") {
       reject_unknown(st, path, {"at_s", "action", "phase", "on"});
@@ -186,14 +217,12 @@ Sequence parse_sequence(const json& j) {
       step.action = sa;
     } else if (a == "roller_speed") {
       reject_unknown(st, path, {"at_s", "action", "phase", "rpm"});
-      step.action = RollerSpeed{number(st, "rpm", path, 0, 200, "rpm")};
+      step.action = RollerSpeed{field(st, a, "rpm", path)};
     } else {
       fail(path + ".action", "unknown action '" + a + "' (known: torque_ramp, spray, set_adhesion, roller_speed)");
     }
     s.steps.push_back(std::move(step));
   }
-  std::stable_sort(s.steps.begin(), s.steps.end(),
-                   [](const Step& x, const Step& y) { return x.at_s < y.at_s; });
   // Phase names must be unique so metrics can be addressed by name.
   std::vector<std::string> seen;
   for (std::size_t i = 0; i < s.steps.size(); ++i) {

@@ -56,7 +56,7 @@ struct Sequence {
   double normal_force_N = 450;
   double roller_speed_rpm = 60;
   plant::AdhesionSpec dry, wet;
-  std::vector<Step> steps;  //!< sorted by at_s (stable)
+  std::vector<Step> steps;  //!< in time order (parse_sequence refuses others)
 
   //! The metrics phases, in time order (derived from the steps' `phase` names).
   std::vector<Phase> phases() const;

@@ -92,3 +92,48 @@ TEST(Sequence, UnknownBuiltinOrFileNamesTheSequenceField) {
     EXPECT_EQ(e.field(), "sequence");
   }
 }
+
+TEST(Sequence, StepsOutOfTimeOrderAreRefusedNamingTheStep) {
+  json j = to_json(builtin_sequence("paper-dry-wet"));
+  // A "wet" spray at 35 s written before the "dry" ramp at 5 s: refused, not silently sorted.
+  std::swap(j["steps"][0], j["steps"][1]);
+  const std::string r = field_of(j);
+  EXPECT_EQ(r.substr(0, r.find(" | ")), "steps[1].at_s") << r;
+  EXPECT_NE(r.find("at_s = 5 is before the previous step's at_s = 35"), std::string::npos) << r;
+  EXPECT_NE(r.find("time order"), std::string::npos) << r;
+  // Equal times keep their written order and are accepted.
+  j = to_json(builtin_sequence("paper-dry-wet"));
+  j["steps"][1]["at_s"] = 5;
+  EXPECT_EQ(field_of(j), "accepted");
+}
+
+TEST(Sequence, AModelWithWrongFieldsListsEveryMissingAndUnknownFieldAtOnce) {
+  json j = to_json(builtin_sequence("paper-dry-wet"));
+  j["adhesion"]["dry"] = {{"model", "polach"}, {"mu0", 0.55}, {"A", 0.4}, {"kA", 1.0}, {"alpha", 1}, {"beta", 2}};
+  const std::string r = field_of(j);
+  EXPECT_EQ(r.substr(0, r.find(" | ")), "adhesion.dry") << r;
+  EXPECT_NE(r.find("is missing B, kS, Kv"), std::string::npos) << r;
+  EXPECT_NE(r.find("unknown field(s) alpha, beta"), std::string::npos) << r;
+  EXPECT_NE(r.find("expects mu0, A, B, kA, kS, Kv"), std::string::npos) << r;
+  j = to_json(builtin_sequence("paper-dry-wet"));
+  j["adhesion"]["wet"].erase("c");
+  EXPECT_NE(field_of(j).find("model 'double_exponential' is missing c ("), std::string::npos) << field_of(j);
+}
+
+TEST(Sequence, ErrorsPointToTheSequenceReference) {
+  json j = to_json(builtin_sequence("paper-dry-wet"));
+  j["steps"][0]["rpm"] = 60;
+  const std::string r = field_of(j);
+  EXPECT_EQ(r.substr(0, r.find(" | ")), "steps[0].rpm") << r;
+  EXPECT_NE(r.find("(see docs/sequences.md)"), std::string::npos) << r;
+}
+
+TEST(Sequence, EveryNumericFieldTheParserChecksIsInTheSchemaWithItsLimits) {
+  // Each schema limit is the one the parser enforces: just past max is refused naming it.
+  json j = to_json(builtin_sequence("paper-dry-wet"));
+  j["steps"][0]["target_Nm"] = 28.2;
+  EXPECT_NE(field_of(j).find("above the maximum 28.1 N*m"), std::string::npos) << field_of(j);
+  j = to_json(builtin_sequence("paper-dry-wet"));
+  j["normal_force_N"] = 0.5;
+  EXPECT_NE(field_of(j).find("below the minimum 1 N"), std::string::npos) << field_of(j);
+}
