@@ -40,7 +40,11 @@ double number(const json& j, const std::string& key, const std::string& path, do
   const json& v = j.at(key);
   if (!v.is_number()) fail(field, "must be a number, got " + brief_json(v));
   const double x = v.get<double>();
-  check_param(ParamSpec{field, unit, 0, min, max, ""}, x);
+  try {
+    check_param(ParamSpec{field, unit, 0, min, max, ""}, x);
+  } catch (const ParamError& e) {
+    throw ParamError(e.field(), std::string(e.what()) + " (see " + std::string(kSequenceDocs) + ")");
+  }
   return x;
 }
 

@@ -1,0 +1,139 @@
+#!/usr/bin/env python3
+"""Docs tests: the generated reference equals what the code's schemas give, every entry has a
+unit and a description, every action and model the parser knows is in docs/sequences.md, and
+every ```sh block of docs/getting-started.md runs and succeeds (in a temporary directory, with
+`matbench` on PATH and $MATBENCH_URL pointing to a `matbench serve` this test starts).
+
+    test_docs.py --matbench BIN --source DIR Reference|Vocabulary|GettingStarted
+"""
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import unittest
+
+A = None
+
+
+def schema():
+    return json.loads(subprocess.run([A.matbench, "schema", "--json"], check=True, capture_output=True,
+                                     text=True).stdout)
+
+
+def read(rel):
+    with open(os.path.join(A.source, rel), encoding="utf-8") as f:
+        return f.read()
+
+
+class Reference(unittest.TestCase):
+    def test_committed_reference_equals_the_generated_one(self):
+        r = subprocess.run([sys.executable, os.path.join(A.source, "scripts", "gen-docs"), "--matbench", A.matbench,
+                            "--out", os.path.join(A.source, "docs", "reference"), "--check"],
+                           capture_output=True, text=True)
+        self.assertEqual(r.returncode, 0, r.stderr)
+
+    def test_check_fails_when_a_generated_file_drifts(self):
+        with tempfile.TemporaryDirectory() as d:
+            gen = os.path.join(A.source, "scripts", "gen-docs")
+            subprocess.run([sys.executable, gen, "--matbench", A.matbench, "--out", d], check=True)
+            with open(os.path.join(d, "metrics.md"), "a", encoding="utf-8") as f:
+                f.write("| `made_up` | - | drift |\n")
+            r = subprocess.run([sys.executable, gen, "--matbench", A.matbench, "--out", d, "--check"],
+                               capture_output=True, text=True)
+            self.assertEqual(r.returncode, 1)
+            self.assertIn("metrics.md differs", r.stderr)
+
+    def test_every_parameter_channel_field_and_metric_has_unit_and_description_in_the_reference(self):
+        s = schema()
+        docs = {n: read("docs/reference/" + n) for n in ("parameters.md", "channels.md", "sequence-fields.md",
+                                                         "metrics.md")}
+        groups = [("parameters.md", p) for st in s["strategies"] for p in st["params"]]
+        groups += [("parameters.md", p) for k in ("slip_block", "safety", "rig") for p in s[k]]
+        groups += [("channels.md", c) for c in s["channels"]] + [("metrics.md", m) for m in s["metrics"]]
+        groups += [("sequence-fields.md", f) for f in s["sequence_fields"]]
+        self.assertGreater(len(groups), 60)
+        for doc, e in groups:
+            self.assertTrue(e["unit"].strip(), e)
+            self.assertTrue(e["description"].strip(), e)
+            row = [l for l in docs[doc].splitlines() if "`%s`" % e["name"] in l]
+            self.assertTrue(row, "%s not in %s" % (e["name"], doc))
+            self.assertTrue(any(e["description"].replace("|", "\\|") in l for l in row), e)
+        self.assertEqual([st["name"] for st in s["states"]],
+                         ["idle", "arming", "running", "stopping", "completed", "aborted", "faulted"])
+
+
+class Vocabulary(unittest.TestCase):
+    def known(self, mutate):
+        seq = json.loads(subprocess.run([A.matbench, "sequences", "paper-dry-wet"], check=True, capture_output=True,
+                                        text=True).stdout)
+        mutate(seq)
+        with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+            json.dump(seq, f)
+        try:
+            r = subprocess.run([A.matbench, "run", "--sequence", f.name], capture_output=True, text=True)
+        finally:
+            os.unlink(f.name)
+        self.assertEqual(r.returncode, 2, r.stderr)
+        self.assertIn("(see docs/sequences.md)", r.stderr)
+        self.assertNotIn("--help", r.stderr)
+        m = re.search(r"known: ([a-z_, ]+)\)", r.stderr)
+        self.assertTrue(m, r.stderr)
+        return [x.strip() for x in m.group(1).split(",")]
+
+    def test_every_action_and_model_the_parser_knows_is_in_the_sequence_reference(self):
+        doc = read("docs/sequences.md")
+        actions = self.known(lambda s: s["steps"][0].__setitem__("action", "flood"))
+        models = self.known(lambda s: s["adhesion"]["dry"].__setitem__("model", "magic"))
+        self.assertEqual(len(actions), 4)
+        self.assertEqual(len(models), 3)
+        for n in actions + models:
+            self.assertIn("### `%s`" % n, doc, n)
+        fields = read("docs/reference/sequence-fields.md")
+        for n in models:
+            if n != "table":
+                self.assertIn("`%s`" % n, fields)
+
+    def test_glossary_and_data_reference_define_every_metric_and_channel(self):
+        s = schema()
+        gl, data = read("docs/glossary.md"), read("docs/data.md")
+        for m in s["metrics"]:
+            self.assertIn("`%s`" % m["name"], gl, m["name"])
+        for c in s["channels"]:
+            self.assertIn("`%s`" % c["name"], gl + data, c["name"])
+        for st in s["states"]:
+            self.assertIn(st["name"], data)
+
+
+class GettingStarted(unittest.TestCase):
+    def test_every_command_of_getting_started_runs_and_succeeds(self):
+        blocks = re.findall(r"```sh\n(.*?)```", read("docs/getting-started.md"), re.S)
+        self.assertGreaterEqual(len(blocks), 5)
+        with tempfile.TemporaryDirectory() as d:
+            os.symlink(os.path.abspath(A.matbench), os.path.join(d, "matbench"))
+            srv = subprocess.Popen([A.matbench, "serve", "--port", "0", "--db", os.path.join(d, "serve.db")],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            try:
+                line = srv.stdout.readline()
+                self.assertTrue(line.startswith("listening on http://"), line)
+                env = dict(os.environ, PATH=d + os.pathsep + os.environ["PATH"],
+                           MATBENCH_URL=line.strip()[len("listening on "):], MATBENCH_SOURCE=A.source)
+                for i, b in enumerate(blocks):
+                    r = subprocess.run(["bash", "-euo", "pipefail", "-c", b], cwd=d, env=env, capture_output=True,
+                                       text=True, timeout=240)
+                    self.assertEqual(r.returncode, 0, "block %d:\n%s\nstdout:\n%s\nstderr:\n%s" %
+                                     (i, b, r.stdout[-2000:], r.stderr[-2000:]))
+            finally:
+                srv.terminate()
+                srv.communicate(timeout=10)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--matbench", required=True)
+    ap.add_argument("--source", required=True)
+    ap.add_argument("suite")
+    A, rest = ap.parse_known_args()
+    sys.exit(0 if unittest.main(argv=[sys.argv[0], A.suite] + rest, exit=False).result.wasSuccessful() else 1)
