@@ -64,6 +64,21 @@ std::string sequence_name(const RunRecord& r) {
   return {};
 }
 
+//! The CSV comment block of a stored run: phase names are its sequence's step phases, in order.
+core::CsvMeta csv_meta_of(const RunRecord& r) {
+  core::CsvMeta m;
+  m.run_id = std::to_string(r.id);
+  m.strategy = r.strategy;
+  m.sequence = sequence_name(r);
+  m.seed = r.seed;
+  m.status = r.status;
+  m.params = r.params.dump();
+  if (r.sequence.is_object() && r.sequence.contains("steps") && r.sequence["steps"].is_array())
+    for (const auto& st : r.sequence["steps"])
+      if (st.is_object() && st.contains("phase") && st["phase"].is_string()) m.phases.push_back(st["phase"].get<std::string>());
+  return m;
+}
+
 // ---- matio helpers -----------------------------------------------------------------------
 
 struct MatVarDeleter {
@@ -129,9 +144,9 @@ void set_field(matvar_t* st, const char* name, matvar_t* value) {
 }  // namespace
 
 void export_csv(const RunStore& store, std::int64_t id, const SampleRange& range, const Sink& sink) {
-  require_run(store, id);
+  const RunRecord run = require_run(store, id);
   Chunker out(sink);
-  out.buf() += core::csv_header();
+  out.buf() += core::csv_metadata(csv_meta_of(run)) + core::csv_header();
   store.for_each_sample(id, range, [&](const core::Sample& s) {
     core::append_csv_row(out.buf(), s);
     return out.maybe_flush();

@@ -149,6 +149,17 @@ std::string final_status(core::RunState s) {
   }
 }
 
+//! The CSV comment block of a CLI run (not stored: no run id).
+core::CsvMeta csv_meta_of(const core::RunConfig& c) {
+  core::CsvMeta m;
+  m.strategy = c.strategy;
+  m.sequence = c.sequence.name;
+  m.seed = c.seed;
+  m.params = core::to_json(c)["params"].dump();
+  for (const auto& p : c.sequence.phases()) m.phases.push_back(p.name);
+  return m;
+}
+
 int usage_error(const std::string& msg, const char* cmd) {
   std::cerr << "matbench " << cmd << ": " << msg << "\n";
   // A message that already points to its reference (docs/...) needs no --help pointer.
@@ -183,7 +194,8 @@ int run_main(int argc, char** argv) {
       "metrics per phase.\n\nOptions");
   d.add_options()("strategy", po::value<std::string>()->default_value("constant"),
                   "slip-velocity mode: constant | po | sg | flc | pso")(
-      "csv", po::value<std::string>(), "FILE: write every control-period sample as CSV");
+      "csv", po::value<std::string>(), "FILE: write every control-period sample as CSV ('-': stdout, the table "
+      "then goes to stderr; '#' metadata lines first, see docs/data.md)");
   add_common(d);
   po::variables_map vm;
   if (const auto rc = parse_args(argc, argv, d, vm, "run",
@@ -192,12 +204,16 @@ int run_main(int argc, char** argv) {
     return *rc;
   try {
     core::RunConfig cfg = build_config(vm, vm["strategy"].as<std::string>());
-    std::ofstream csv;
+    std::ofstream csv_file;
+    std::ostream* csv = nullptr;  // --csv - : stdout (the metrics table then goes to stderr)
     std::string buf;
-    if (vm.count("csv")) {
-      csv.open(vm["csv"].as<std::string>());
-      if (!csv) return usage_error("--csv: cannot write '" + vm["csv"].as<std::string>() + "'", "run");
-      csv << core::csv_header();
+    const bool csv_stdout = vm.count("csv") && vm["csv"].as<std::string>() == "-";
+    if (csv_stdout) {
+      csv = &std::cout;
+    } else if (vm.count("csv")) {
+      csv_file.open(vm["csv"].as<std::string>());
+      if (!csv_file) return usage_error("--csv: cannot write '" + vm["csv"].as<std::string>() + "'", "run");
+      csv = &csv_file;
     }
     std::unique_ptr<db::RunStore> store;
     std::int64_t run_id = 0;
@@ -209,6 +225,11 @@ int run_main(int argc, char** argv) {
       run_id = store->create_run(record_of(cfg, "cli"));
       pending.reserve(4096);
     }
+    if (csv) {
+      core::CsvMeta meta = csv_meta_of(cfg);
+      if (store) meta.run_id = std::to_string(run_id);
+      *csv << core::csv_metadata(meta) << core::csv_header();
+    }
     const auto result = core::run_simulated(cfg, [&](const core::Sample& s) {
       if (store) {
         pending.push_back(s);
@@ -217,14 +238,14 @@ int run_main(int argc, char** argv) {
           pending.clear();
         }
       }
-      if (!csv.is_open()) return;
+      if (!csv) return;
       core::append_csv_row(buf, s);
       if (buf.size() > (1 << 16)) {
-        csv << buf;
+        *csv << buf;
         buf.clear();
       }
     });
-    if (csv.is_open()) csv << buf;
+    if (csv) *csv << buf << std::flush;
     if (store) {
       store->append_samples(run_id, pending);
       store->finish_run(run_id, final_status(result.state),
@@ -244,13 +265,14 @@ int run_main(int argc, char** argv) {
       out["sample_count"] = result.samples;
       out["metrics"] = out["phases"];
       if (store) out["run_id"] = run_id;
-      std::cout << out.dump(2) << "\n";
+      (csv_stdout ? std::cerr : std::cout) << out.dump(2) << "\n";
     } else {
-      std::cout << "strategy " << cfg.strategy << ", sequence " << cfg.sequence.name << ", seed " << cfg.seed
-                << ": " << core::run_state_name(result.state);
-      if (result.alarm != core::Alarm::none) std::cout << " (" << core::alarm_name(result.alarm) << ")";
-      std::cout << ", " << result.samples << " samples\n";
-      print_table(std::cout, result.phases);
+      std::ostream& os = csv_stdout ? std::cerr : std::cout;
+      os << "strategy " << cfg.strategy << ", sequence " << cfg.sequence.name << ", seed " << cfg.seed
+         << ": " << core::run_state_name(result.state);
+      if (result.alarm != core::Alarm::none) os << " (" << core::alarm_name(result.alarm) << ")";
+      os << ", " << result.samples << " samples\n";
+      print_table(os, result.phases);
     }
     return result.state == core::RunState::completed ? 0 : 3;
   } catch (const ParamError& e) {
@@ -322,7 +344,7 @@ int compare_main(int argc, char** argv) {
         const core::RunConfig c = core::config_for(req, r["strategy"].get<std::string>(), req.base.seed);
         std::ofstream f(dir / (c.strategy + ".csv"));
         if (!f) return usage_error("--csv-dir: cannot write in '" + dir.string() + "'", "compare");
-        f << core::csv_header();
+        f << core::csv_metadata(csv_meta_of(c)) << core::csv_header();
         std::string buf;
         core::run_simulated(c, [&](const core::Sample& s) { core::append_csv_row(buf, s); });
         f << buf;

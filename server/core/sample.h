@@ -8,6 +8,8 @@
 #include <string>
 #include <string_view>
 #include <charconv>
+#include <cstdint>
+#include <vector>
 
 namespace matbench::core {
 
@@ -73,6 +75,37 @@ inline std::string csv_header() {
   }
   h += '\n';
   return h;
+}
+
+//! What a CSV export says about itself in its `#` comment block.
+struct CsvMeta {
+  std::string run_id;              //!< "" when the run is not stored
+  std::string strategy, sequence, status;
+  std::uint64_t seed = 1;
+  std::string params;              //!< JSON object text of the effective parameters
+  std::vector<std::string> phases; //!< metrics phase names, index = `phase` code
+};
+
+//! The `#` comment block that precedes the header: every line starts with "# " and holds
+//! "key: value", so pandas (`comment='#'`) and MATLAB (`readtable(..., 'CommentStyle', '#')`)
+//! skip it and a script can parse it. Keys: format, run_id, strategy, sequence, seed, status,
+//! params, phases, states, units (the last three as "code=name" / "channel=unit" lists).
+inline std::string csv_metadata(const CsvMeta& m) {
+  std::string o = "# format: matbench samples CSV v1; '#' lines are metadata, then one header row, one row per 1 ms "
+                  "sample (docs/data.md)\n";
+  if (!m.run_id.empty()) o += "# run_id: " + m.run_id + "\n";
+  o += "# strategy: " + m.strategy + "\n# sequence: " + m.sequence + "\n# seed: " + std::to_string(m.seed) + "\n";
+  if (!m.status.empty()) o += "# status: " + m.status + "\n";
+  if (!m.params.empty()) o += "# params: " + m.params + "\n";
+  o += "# phases: -1=none";
+  for (std::size_t i = 0; i < m.phases.size(); ++i) o += "; " + std::to_string(i) + "=" + m.phases[i];
+  o += "\n# states: ";
+  for (std::size_t i = 0; i < kRunStateNames.size(); ++i) o += (i ? "; " : "") + std::to_string(i) + "=" + kRunStateNames[i];
+  o += "\n# units: ";
+  for (std::size_t i = 0; i < kChannelCount; ++i)
+    o += (i ? "; " : "") + std::string(kChannels[i].name) + "=" + std::string(kChannels[i].unit);
+  o += "\n";
+  return o;
 }
 
 //! Appends one sample as a CSV line ('.' decimal, %.9g, empty field for NaN: what MATLAB's

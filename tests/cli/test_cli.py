@@ -50,7 +50,16 @@ class Run(unittest.TestCase):
             f = os.path.join(d, "s.csv")
             mb("run", "--sequence", "paper-sim", "--csv", f, check=0)
             with open(f, newline="") as fh:
-                rows = list(csv.DictReader(fh))
+                lines = fh.read().splitlines()
+        meta = [l for l in lines if l.startswith("#")]
+        self.assertEqual(lines[:len(meta)], meta)  # the metadata block comes first
+        self.assertIn("# strategy: constant", meta)
+        self.assertIn("# seed: 1", meta)
+        self.assertIn("# phases: -1=none; 0=P1; 1=P2; 2=P3; 3=coast", meta)
+        self.assertIn("# states: 0=idle; 1=arming; 2=running; 3=stopping; 4=completed; 5=aborted; 6=faulted", meta)
+        params = json.loads(next(l for l in meta if l.startswith("# params: "))[len("# params: "):])
+        self.assertEqual(params["v_slip_ref"], 1.0)
+        rows = list(csv.DictReader(lines[len(meta):]))
         for col in ["t", "torque_ref", "torque_cmd", "torque_est", "v_wheel", "v_roller",
                     "v_slip_ref", "v_slip", "mu_hat", "mu_true", "wetness", "state"]:
             self.assertIn(col, rows[0])
@@ -202,6 +211,19 @@ class Compare(unittest.TestCase):
         self.assertEqual(p.returncode, 3)
         self.assertIn("faulted", p.stdout)
         self.assertIn("overspeed", p.stdout)
+
+    def test_csv_dash_writes_the_samples_to_stdout_and_the_table_to_stderr(self):
+        with tempfile.TemporaryDirectory() as d:
+            p = subprocess.run([MATBENCH, "run", "--sequence", "paper-sim", "--csv", "-"], cwd=d,
+                               capture_output=True, text=True)
+            self.assertEqual(p.returncode, 0, p.stderr)
+            self.assertEqual(os.listdir(d), [])  # no file named '-'
+        lines = p.stdout.splitlines()
+        self.assertTrue(lines[0].startswith("# format: matbench samples CSV"), lines[0])
+        data = [l for l in lines if not l.startswith("#")]
+        self.assertTrue(data[0].startswith("t,state,phase,"), data[0])
+        self.assertGreaterEqual(len(data) - 1, 22000)
+        self.assertIn("P3", p.stderr)  # the metrics table
 
     def test_seeds_print_a_spread_row_under_each_phase(self):
         p = mb("compare", "--strategies", "sg", "--sequence", "paper-sim", "--seeds", "2", check=0)

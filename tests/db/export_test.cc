@@ -22,6 +22,7 @@ using test::make_samples;
 //! Minimal CSV reader for what the exporter writes: '\n' lines, ',' fields, no quoting,
 //! an empty field is NaN.
 struct Csv {
+  std::vector<std::string> meta;  //!< the '#' lines before the header
   std::vector<std::string> header;
   std::vector<std::vector<double>> rows;
 };
@@ -35,12 +36,24 @@ std::vector<std::string> split(const std::string& line) {
   return out;
 }
 
+//! "# key: value" of the metadata block, "" when absent.
+std::string meta_value(const std::vector<std::string>& meta, const std::string& key) {
+  for (const auto& l : meta)
+    if (l.rfind("# " + key + ": ", 0) == 0) return l.substr(key.size() + 4);
+  return {};
+}
+
 Csv parse_csv(const std::string& text) {
   Csv csv;
   std::istringstream in(text);
   std::string line;
   bool first = true;
   while (std::getline(in, line)) {
+    if (!line.empty() && line[0] == '#') {  // the metadata block before the header
+      EXPECT_TRUE(first) << "a '#' line after the header: " << line;
+      csv.meta.push_back(line);
+      continue;
+    }
     auto fields = split(line);
     if (first) {
       csv.header = fields;
@@ -94,8 +107,8 @@ TEST_F(Export, CsvParsesBackToTheSameNumbers) {
     return true;
   });
   EXPECT_GE(chunks, 2u);  // 2500 rows are more than one 64 KiB chunk: streamed
-  EXPECT_EQ(text.substr(0, text.find('\n') + 1), core::csv_header());
   const Csv csv = parse_csv(text);
+  EXPECT_NE(text.find("\n" + core::csv_header()), std::string::npos);
   ASSERT_EQ(csv.header.size(), core::kChannelCount);
   for (std::size_t c = 0; c < core::kChannelCount; ++c)
     EXPECT_EQ(csv.header[c], core::kChannels[c].name);
@@ -119,7 +132,36 @@ TEST_F(Export, CsvRowsAreExactlyWhatTheCliWrites) {
   });
   std::string cli = core::csv_header();
   for (std::size_t i = 1000; i <= 1010; i += 2) core::append_csv_row(cli, in_[i]);
-  EXPECT_EQ(text, cli);
+  ASSERT_GT(text.size(), cli.size());
+  EXPECT_EQ(text.substr(text.size() - cli.size()), cli);
+}
+
+TEST_F(Export, CsvStartsWithAMetadataBlockNamingRunSeedStrategyPhasesStatesAndUnits) {
+  RunRecord r = make_run("sg", kStatusCompleted);
+  r.sequence["steps"] = {{{"at_s", 0}, {"action", "spray"}, {"on", false}, {"phase", "dry"}},
+                         {{"at_s", 1}, {"action", "spray"}, {"on", true}},
+                         {{"at_s", 2}, {"action", "spray"}, {"on", true}, {"phase", "wet"}}};
+  const auto id = store_.create_run(r);
+  std::string text;
+  export_csv(store_, id, {}, [&](std::string_view c) {
+    text += c;
+    return true;
+  });
+  const Csv csv = parse_csv(text);
+  EXPECT_EQ(csv.header.size(), core::kChannelCount);
+  EXPECT_TRUE(csv.rows.empty());
+  EXPECT_EQ(meta_value(csv.meta, "run_id"), std::to_string(id));
+  EXPECT_EQ(meta_value(csv.meta, "strategy"), "sg");
+  EXPECT_EQ(meta_value(csv.meta, "sequence"), "dry-wet-dry");
+  EXPECT_EQ(meta_value(csv.meta, "seed"), "18364758544493064720");
+  EXPECT_EQ(meta_value(csv.meta, "status"), "completed");
+  EXPECT_EQ(meta_value(csv.meta, "params"), R"({"v_slip_ref":0.1})");
+  EXPECT_EQ(meta_value(csv.meta, "phases"), "-1=none; 0=dry; 1=wet");
+  EXPECT_EQ(meta_value(csv.meta, "states"), "0=idle; 1=arming; 2=running; 3=stopping; 4=completed; 5=aborted; 6=faulted");
+  const std::string units = meta_value(csv.meta, "units");
+  EXPECT_EQ(units.substr(0, 37), "t=s; state=-; phase=-; torque_ref=N*m") << units;
+  EXPECT_NE(units.find("; v_slip=m/s; mu_hat=-;"), std::string::npos) << units;
+  EXPECT_EQ(meta_value(csv.meta, "nonexistent"), "");
 }
 
 TEST_F(Export, ExportStopsWhenTheSinkGivesUp) {

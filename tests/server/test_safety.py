@@ -319,7 +319,7 @@ class Safety(unittest.TestCase):
         t0 = time.time()
         st, data, _ = srv.get(f"/api/v1/runs/{rid}/samples?format=csv&every=100")
         self.assertEqual(st, 200)
-        self.assertEqual(len(data.decode().strip().splitlines()), 1 + 751)
+        self.assertEqual(len([l for l in data.decode().strip().splitlines() if not l.startswith("#")]), 1 + 751)
         self.assertLess(time.time() - t0, 25)
         for s in stalled:
             s.close()

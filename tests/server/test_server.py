@@ -241,7 +241,12 @@ class Api(unittest.TestCase):
         csv_s = time.time() - t0
         self.assertEqual(st, 200)
         self.assertEqual(hdrs.get("Transfer-Encoding"), "chunked")
-        rows = list(csv.reader(io.StringIO(body.decode())))
+        text = body.decode()
+        meta = [l for l in text.splitlines() if l.startswith("#")]
+        self.assertIn("# run_id: %d" % rid, meta)
+        self.assertIn("# seed: 5", meta)
+        self.assertTrue(any(l.startswith("# units: t=s; state=-") for l in meta), meta)
+        rows = list(csv.reader(io.StringIO(text)))[len(meta):]
         header = rows[0]
         self.assertEqual(header[:3], ["t", "state", "phase"])
         data = rows[1:]
@@ -256,7 +261,7 @@ class Api(unittest.TestCase):
         print(f"\n  CSV export of {len(data)} samples: {csv_s * 1000:.0f} ms (incl. client)", file=sys.stderr)
         # range and decimation
         st, body, _ = self.srv.get(f"/api/v1/runs/{rid}/samples?format=csv&from=10&to=20&every=10")
-        sub = list(csv.reader(io.StringIO(body.decode())))[1:]
+        sub = list(csv.reader(l for l in io.StringIO(body.decode()) if not l.startswith("#")))[1:]
         self.assertTrue(all(10 <= float(r[0]) <= 20 for r in sub))
         self.assertAlmostEqual(len(sub), 10001 / 10, delta=2)  # 10 s at 1 kHz, every 10th
         # JSON
@@ -578,7 +583,7 @@ class Crash(unittest.TestCase):
             st, run, _ = srv2.get(f"/api/v1/runs/{rid}")
             self.assertEqual((st, run["status"]), (200, "interrupted"))
             st, body, _ = srv2.get(f"/api/v1/runs/{rid}/samples?format=csv")
-            rows = list(csv.reader(io.StringIO(body.decode())))[1:]
+            rows = list(csv.reader(l for l in io.StringIO(body.decode()) if not l.startswith("#")))[1:]
             self.assertGreater(len(rows), 1000)  # 1.5 s at 1 kHz were committed before the kill
             st, lst, _ = srv2.get("/api/v1/runs?status=interrupted")
             self.assertIn(rid, [x["id"] for x in lst["runs"]])
