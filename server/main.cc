@@ -35,6 +35,15 @@ int main(int argc, char** argv) {
     std::cout << "matbench " << MATBENCH_VERSION << "\n";
     return 0;
   }
+  // `matbench <command> --version` for every command (scripts check the version they drive).
+  static const char* const kCommands[] = {"run", "compare", "strategies", "schema", "sequences", "user", "token", "serve"};
+  for (const char* c : kCommands)
+    if (cmd == c)
+      for (int i = 2; i < argc; ++i)
+        if (!std::strcmp(argv[i], "--version")) {
+          std::cout << "matbench " << MATBENCH_VERSION << "\n";
+          return 0;
+        }
   if (cmd == "run") return matbench::cli::run_main(argc - 1, argv + 1);
   if (cmd == "compare") return matbench::cli::compare_main(argc - 1, argv + 1);
   if (cmd == "strategies") return matbench::cli::strategies_main(argc - 1, argv + 1);

@@ -107,6 +107,45 @@ class Vocabulary(unittest.TestCase):
             self.assertIn(st["name"], data)
 
 
+class Examples(unittest.TestCase):
+    def test_the_data_reference_stdlib_reader_gets_metadata_and_units(self):
+        code = next(b for b in re.findall(r"```python\n(.*?)```", read("docs/data.md"), re.S) if "DictReader" in b)
+        with tempfile.TemporaryDirectory() as d:
+            subprocess.run([A.matbench, "run", "--strategy", "sg", "--sequence", "paper-sim", "--csv", "run.csv"],
+                           cwd=d, check=True, capture_output=True)
+            ns = {}
+            cwd = os.getcwd()
+            os.chdir(d)
+            try:
+                exec(code, ns)
+            finally:
+                os.chdir(cwd)
+        self.assertEqual(ns["meta"]["strategy"], "sg")
+        self.assertEqual(ns["meta"]["seed"], "1")
+        self.assertEqual(ns["meta"]["phases"], "-1=none; 0=P1; 1=P2; 2=P3; 3=coast")
+        self.assertEqual(ns["units"]["v_slip"], "m/s")
+        self.assertEqual(ns["units"]["torque_est"], "N*m")
+        self.assertGreater(len(ns["rows"]), 22000)
+
+    def test_sequence_reference_complete_example_runs(self):
+        ex = re.search(r"## A complete example\n\n```json\n(.*?)```", read("docs/sequences.md"), re.S).group(1)
+        with tempfile.TemporaryDirectory() as d:
+            with open(os.path.join(d, "ex.json"), "w") as f:
+                f.write(ex)
+            r = subprocess.run([A.matbench, "run", "--sequence", "ex.json", "--json"], cwd=d, capture_output=True,
+                               text=True)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertEqual([p["name"] for p in json.loads(r.stdout)["phases"]], ["dry", "wet", "coast"])
+
+    def test_every_subcommand_has_version(self):
+        want = subprocess.run([A.matbench, "--version"], capture_output=True, text=True, check=True).stdout
+        self.assertRegex(want, r"^matbench \d+\.\d+\.\d+\n$")
+        for cmd in ("run", "compare", "strategies", "sequences", "serve", "user", "token"):
+            r = subprocess.run([A.matbench, cmd, "--version"], capture_output=True, text=True)
+            self.assertEqual((r.returncode, r.stdout), (0, want), cmd)
+        self.assertIn(want.split()[1], read("CHANGELOG.md"))
+
+
 class GettingStarted(unittest.TestCase):
     def test_every_command_of_getting_started_runs_and_succeeds(self):
         blocks = re.findall(r"```sh\n(.*?)```", read("docs/getting-started.md"), re.S)
