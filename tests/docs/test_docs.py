@@ -10,6 +10,7 @@ import argparse
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -137,6 +138,45 @@ class Examples(unittest.TestCase):
         self.assertEqual(r.returncode, 0, r.stderr)
         self.assertEqual([p["name"] for p in json.loads(r.stdout)["phases"]], ["dry", "wet", "coast"])
 
+    def test_python_client_starts_polls_exports_and_streams_live(self):
+        with tempfile.TemporaryDirectory() as d:
+            srv = subprocess.Popen([A.matbench, "serve", "--port", "0", "--db", os.path.join(d, "s.db")],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            try:
+                line = srv.stdout.readline()
+                self.assertTrue(line.startswith("listening on http://"), line)
+                r = subprocess.run([sys.executable, os.path.join(A.source, "examples", "matbench_client.py"),
+                                    "--url", line.strip()[len("listening on "):], "--live", "--csv",
+                                    os.path.join(d, "c.csv")], capture_output=True, text=True, timeout=120)
+            finally:
+                srv.terminate()
+                srv.communicate(timeout=10)
+            self.assertEqual(r.returncode, 0, r.stdout + r.stderr)
+            self.assertRegex(r.stdout, r"run 1: completed, 2\d{4} samples")
+            self.assertIn("P3", r.stdout)
+            m = re.search(r"live: (\d+) samples, events (\S+)", r.stdout)
+            self.assertTrue(m, r.stdout)
+            self.assertGreater(int(m.group(1)), 0)
+            self.assertIn("run_end", m.group(2))
+            with open(os.path.join(d, "c.csv")) as f:
+                text = f.read()
+            self.assertIn("# run_id: 1\n", text)
+            self.assertEqual(len([l for l in text.splitlines() if not l.startswith("#")]) - 1,
+                             int(re.search(r"completed, (\d+) samples", r.stdout).group(1)))
+
+    def test_octave_script_reads_an_export(self):
+        octave = shutil.which("octave-cli") or shutil.which("octave")
+        if not octave:
+            self.skipTest("GNU Octave is not installed (Debian package 'octave'); examples/read_export.m not run")
+        with tempfile.TemporaryDirectory() as d:
+            subprocess.run([A.matbench, "run", "--strategy", "sg", "--sequence", "paper-sim", "--csv",
+                            os.path.join(d, "run.csv")], check=True, capture_output=True)
+            r = subprocess.run([octave, "--no-gui", "--quiet", "--eval", "read_export('%s')" % os.path.join(d, "run.csv")],
+                               cwd=os.path.join(A.source, "examples"), capture_output=True, text=True, timeout=120)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.assertIn("sg on paper-sim, seed 1:", r.stdout)
+        self.assertIn("v_slip=m/s", r.stdout)
+
     def test_every_subcommand_has_version(self):
         want = subprocess.run([A.matbench, "--version"], capture_output=True, text=True, check=True).stdout
         self.assertRegex(want, r"^matbench \d+\.\d+\.\d+\n$")
@@ -175,4 +215,5 @@ if __name__ == "__main__":
     ap.add_argument("--source", required=True)
     ap.add_argument("suite")
     A, rest = ap.parse_known_args()
+    A.matbench, A.source = os.path.abspath(A.matbench), os.path.abspath(A.source)
     sys.exit(0 if unittest.main(argv=[sys.argv[0], A.suite] + rest, exit=False).result.wasSuccessful() else 1)
