@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include "control/filters.h"
 #include "server/core/sim_rig.h"
@@ -143,7 +144,17 @@ Run::Run(const RunConfig& cfg, Rig& rig, bool validate_only) : cfg_(cfg) {
     impl_ = std::make_unique<Impl>(cfg_, rig, validate_only);
   } catch (const ParamError& e) {
     if (e.field() == "strategy") throw;
-    const std::string what = e.what();
+    std::string what = e.what();
+    if (what.find("unknown parameter") != std::string::npos) {  // name the valid ones
+      std::string known;
+      if (const auto* info = control::find_strategy(cfg_.strategy))
+        for (const auto& p : info->params) known += (known.empty() ? "" : ", ") + std::string(p.name);
+      known += "; slip block: ";
+      bool first = true;
+      for (const auto& t : {control::SlipControlConfig::table().specs(), control::DisturbanceObserverConfig::table().specs()})
+        for (const auto& p : t) known += (std::exchange(first, false) ? "" : ", ") + std::string(p.name);
+      what += " (known: " + known + "; see 'matbench strategies " + cfg_.strategy + "')";
+    }
     throw ParamError("params." + e.field(), what.rfind(e.field(), 0) == 0
                                                 ? "params." + what
                                                 : "params." + e.field() + ": " + what);

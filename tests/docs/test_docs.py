@@ -97,6 +97,23 @@ class Vocabulary(unittest.TestCase):
             if n != "table":
                 self.assertIn("`%s`" % n, fields)
 
+    def test_unknown_parameter_names_list_the_valid_ones(self):
+        r = subprocess.run([A.matbench, "run", "--strategy", "sg", "--set", "nope=1"], capture_output=True, text=True)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("unknown parameter 'nope' for strategy 'sg' (known: alpha, update_s", r.stderr)
+        self.assertIn("slip block: kp, ki, detect_mps", r.stderr)
+        with tempfile.NamedTemporaryFile("w", suffix=".json", delete=False) as f:
+            f.write('{"inertia": 0.002}')
+        try:
+            r = subprocess.run([A.matbench, "run", "--rig", f.name], capture_output=True, text=True)
+        finally:
+            os.unlink(f.name)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("unknown parameter 'rig.inertia' (known: r_W, Rg_W, J_W,", r.stderr)
+        r = subprocess.run([A.matbench, "strategies", "nope"], capture_output=True, text=True)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("unknown strategy 'nope' (known: constant, po, sg, flc, pso)", r.stderr)
+
     def test_glossary_and_data_reference_define_every_metric_and_channel(self):
         s = schema()
         gl, data = read("docs/glossary.md"), read("docs/data.md")
