@@ -230,8 +230,8 @@ void export_mat(const RunStore& store, std::int64_t id, const SampleRange& range
           mat_fail("cannot write variable " + name, tmp);
       }
 
-      const char* fields[] = {"run_id", "strategy", "sequence", "status",
-                              "channels", "units", "created_at"};
+      const char* fields[] = {"run_id", "strategy", "sequence", "status", "channels", "units", "created_at",
+                              "seed", "params", "phases", "states", "metrics", "events"};
       size_t one[2] = {1, 1};
       MatVar meta(Mat_VarCreateStruct("meta", 2, one, fields, std::size(fields)));
       if (!meta) mat_fail("cannot create the meta struct", tmp);
@@ -247,6 +247,17 @@ void export_mat(const RunStore& store, std::int64_t id, const SampleRange& range
       set_field(meta.get(), "channels", mat_cellstr(names));
       set_field(meta.get(), "units", mat_cellstr(units));
       set_field(meta.get(), "created_at", mat_string(run.created_at));
+      // Self-contained like the CSV: seed as text (a uint64 does not fit a double), the effective
+      // parameters and the per-phase metrics as JSON text (jsondecode in MATLAB), phase names
+      // (index + 1 = phase code + 1) and state names (index = state code + 1).
+      const core::CsvMeta cm = csv_meta_of(run);
+      std::vector<std::string> states(core::kRunStateNames.begin(), core::kRunStateNames.end());
+      set_field(meta.get(), "seed", mat_string(std::to_string(run.seed)));
+      set_field(meta.get(), "params", mat_string(run.params.dump()));
+      set_field(meta.get(), "phases", mat_cellstr(cm.phases));
+      set_field(meta.get(), "states", mat_cellstr(states));
+      set_field(meta.get(), "metrics", mat_string(run.metrics.dump()));
+      set_field(meta.get(), "events", mat_string(store.events(id).dump()));
       if (Mat_VarWrite(mat.get(), meta.get(), MAT_COMPRESSION_NONE) != 0)
         mat_fail("cannot write the meta struct", tmp);
     }  // Mat_Close

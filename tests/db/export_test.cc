@@ -260,6 +260,45 @@ TEST_F(Export, MatFileReadsBackWithTheSameColumnsAndTheMetaStruct) {
   Mat_Close(mat);
 }
 
+TEST_F(Export, MatMetaHasSeedParamsPhaseNamesStateNamesAndMetrics) {
+  RunRecord r = make_run("sg", kStatusCompleted);
+  r.sequence["steps"] = {{{"at_s", 0}, {"action", "spray"}, {"on", false}, {"phase", "dry"}},
+                         {{"at_s", 2}, {"action", "spray"}, {"on", true}, {"phase", "wet"}}};
+  r.metrics = {{{"name", "dry"}, {"utilisation", 0.999}}, {{"name", "wet"}, {"utilisation", nullptr}}};
+  const auto id = store_.create_run(r);
+  store_.add_event(id, 2.0, "phase", {{"phase", "wet"}});
+  store_.finish_run(id, kStatusCompleted, "", r.metrics);
+  test::TempDir dir;
+  const auto path = dir.file("m.mat");
+  export_mat(store_, id, {}, path);
+  mat_t* mat = Mat_Open(path.c_str(), MAT_ACC_RDONLY);
+  ASSERT_NE(mat, nullptr);
+  matvar_t* meta = Mat_VarRead(mat, "meta");
+  ASSERT_NE(meta, nullptr);
+  EXPECT_EQ(mat_text(Mat_VarGetStructFieldByName(meta, "seed", 0)), "18364758544493064720");
+  EXPECT_EQ(mat_text(Mat_VarGetStructFieldByName(meta, "params", 0)), R"({"v_slip_ref":0.1})");
+  matvar_t* phases = Mat_VarGetStructFieldByName(meta, "phases", 0);
+  ASSERT_NE(phases, nullptr);
+  ASSERT_EQ(phases->dims[0] * phases->dims[1], 2u);
+  EXPECT_EQ(mat_text(Mat_VarGetCell(phases, 0)), "dry");
+  EXPECT_EQ(mat_text(Mat_VarGetCell(phases, 1)), "wet");
+  matvar_t* states = Mat_VarGetStructFieldByName(meta, "states", 0);
+  ASSERT_NE(states, nullptr);
+  ASSERT_EQ(states->dims[0] * states->dims[1], 7u);
+  EXPECT_EQ(mat_text(Mat_VarGetCell(states, 4)), "completed");
+  EXPECT_EQ(mat_text(Mat_VarGetCell(states, 6)), "faulted");
+  const auto metrics = nlohmann::json::parse(mat_text(Mat_VarGetStructFieldByName(meta, "metrics", 0)));
+  ASSERT_EQ(metrics.size(), 2u);
+  EXPECT_EQ(metrics[0]["name"], "dry");
+  EXPECT_DOUBLE_EQ(metrics[0]["utilisation"].get<double>(), 0.999);
+  EXPECT_TRUE(metrics[1]["utilisation"].is_null());
+  const std::string events = mat_text(Mat_VarGetStructFieldByName(meta, "events", 0));
+  EXPECT_EQ(events, store_.events(id).dump());
+  EXPECT_NE(events.find("\"wet\""), std::string::npos) << events;
+  Mat_VarFree(meta);
+  Mat_Close(mat);
+}
+
 TEST_F(Export, MatExportToAnUnwritablePathThrowsAndLeavesNothing) {
   EXPECT_THROW(export_mat(store_, id_, {}, "/nonexistent-dir/run.mat"), std::runtime_error);
 }
