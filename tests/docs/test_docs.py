@@ -47,6 +47,20 @@ class Reference(unittest.TestCase):
             self.assertEqual(r.returncode, 1)
             self.assertIn("metrics.md differs", r.stderr)
 
+    def test_an_entry_without_unit_or_description_is_reported(self):
+        import importlib.machinery
+        import importlib.util
+        path = os.path.join(A.source, "scripts", "gen-docs")
+        spec = importlib.util.spec_from_loader("gen_docs", importlib.machinery.SourceFileLoader("gen_docs", path))
+        gen = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(gen)
+        s = schema()
+        self.assertEqual(gen.incomplete(s), [])
+        s["metrics"].append({"name": "made_up", "unit": "", "description": "x"})
+        s["rig"][0]["description"] = " "
+        self.assertEqual(gen.incomplete(s), ["rig: %s has no description" % s["rig"][0]["name"],
+                                             "metrics: made_up has no unit"])
+
     def test_every_parameter_channel_field_and_metric_has_unit_and_description_in_the_reference(self):
         s = schema()
         docs = {n: read("docs/reference/" + n) for n in ("parameters.md", "channels.md", "sequence-fields.md",
