@@ -64,6 +64,21 @@ std::string sequence_name(const RunRecord& r) {
   return {};
 }
 
+//! The CSV comment block of a stored run: phase names are its sequence's step phases, in order.
+core::CsvMeta csv_meta_of(const RunRecord& r) {
+  core::CsvMeta m;
+  m.run_id = std::to_string(r.id);
+  m.strategy = r.strategy;
+  m.sequence = sequence_name(r);
+  m.seed = r.seed;
+  m.status = r.status;
+  m.params = r.params.dump();
+  if (r.sequence.is_object() && r.sequence.contains("steps") && r.sequence["steps"].is_array())
+    for (const auto& st : r.sequence["steps"])
+      if (st.is_object() && st.contains("phase") && st["phase"].is_string()) m.phases.push_back(st["phase"].get<std::string>());
+  return m;
+}
+
 // ---- matio helpers -----------------------------------------------------------------------
 
 struct MatVarDeleter {
@@ -129,9 +144,9 @@ void set_field(matvar_t* st, const char* name, matvar_t* value) {
 }  // namespace
 
 void export_csv(const RunStore& store, std::int64_t id, const SampleRange& range, const Sink& sink) {
-  require_run(store, id);
+  const RunRecord run = require_run(store, id);
   Chunker out(sink);
-  out.buf() += core::csv_header();
+  out.buf() += core::csv_metadata(csv_meta_of(run)) + core::csv_header();
   store.for_each_sample(id, range, [&](const core::Sample& s) {
     core::append_csv_row(out.buf(), s);
     return out.maybe_flush();
@@ -215,8 +230,8 @@ void export_mat(const RunStore& store, std::int64_t id, const SampleRange& range
           mat_fail("cannot write variable " + name, tmp);
       }
 
-      const char* fields[] = {"run_id", "strategy", "sequence", "status",
-                              "channels", "units", "created_at"};
+      const char* fields[] = {"run_id", "strategy", "sequence", "status", "channels", "units", "created_at",
+                              "seed", "params", "phases", "states", "metrics", "events"};
       size_t one[2] = {1, 1};
       MatVar meta(Mat_VarCreateStruct("meta", 2, one, fields, std::size(fields)));
       if (!meta) mat_fail("cannot create the meta struct", tmp);
@@ -232,6 +247,17 @@ void export_mat(const RunStore& store, std::int64_t id, const SampleRange& range
       set_field(meta.get(), "channels", mat_cellstr(names));
       set_field(meta.get(), "units", mat_cellstr(units));
       set_field(meta.get(), "created_at", mat_string(run.created_at));
+      // Self-contained like the CSV: seed as text (a uint64 does not fit a double), the effective
+      // parameters and the per-phase metrics as JSON text (jsondecode in MATLAB), phase names
+      // (index + 1 = phase code + 1) and state names (index = state code + 1).
+      const core::CsvMeta cm = csv_meta_of(run);
+      std::vector<std::string> states(core::kRunStateNames.begin(), core::kRunStateNames.end());
+      set_field(meta.get(), "seed", mat_string(std::to_string(run.seed)));
+      set_field(meta.get(), "params", mat_string(run.params.dump()));
+      set_field(meta.get(), "phases", mat_cellstr(cm.phases));
+      set_field(meta.get(), "states", mat_cellstr(states));
+      set_field(meta.get(), "metrics", mat_string(run.metrics.dump()));
+      set_field(meta.get(), "events", mat_string(store.events(id).dump()));
       if (Mat_VarWrite(mat.get(), meta.get(), MAT_COMPRESSION_NONE) != 0)
         mat_fail("cannot write the meta struct", tmp);
     }  // Mat_Close

@@ -6,6 +6,7 @@
 #include "server/cli/analysis_cli.h"
 #include "server/cli/can_cli.h"
 #include "server/cli/cli.h"
+#include "server/cli/strategies_cli.h"
 #include "server/cli/user_cli.h"
 
 #ifdef MATBENCH_HAVE_HTTP
@@ -20,6 +21,7 @@ const char* kUsage =
     "  run       run one test sequence on the simulated rig, print its metrics\n"
     "  compare   run every strategy on the same sequence, print the comparison\n"
     "  sequences list the built-in test sequences or print one as JSON\n"
+    "  strategies print the strategies and their parameters (unit, default, min, max)\n"
     "  user      add, list, remove users of `serve --auth on` (roles viewer, operator, admin)\n"
     "  token     add, list, remove tokens for scripts (Authorization: Bearer ...)\n"
     "  identify  fit an adhesion curve to a recorded run's phases\n"
@@ -41,8 +43,19 @@ int main(int argc, char** argv) {
     std::cout << "matbench " << MATBENCH_VERSION << "\n";
     return 0;
   }
+  // `matbench <command> --version` for every command (scripts check the version they drive).
+  static const char* const kCommands[] = {"run", "compare", "strategies", "schema", "sequences", "user", "token", "serve"};
+  for (const char* c : kCommands)
+    if (cmd == c)
+      for (int i = 2; i < argc; ++i)
+        if (!std::strcmp(argv[i], "--version")) {
+          std::cout << "matbench " << MATBENCH_VERSION << "\n";
+          return 0;
+        }
   if (cmd == "run") return matbench::cli::run_main(argc - 1, argv + 1);
   if (cmd == "compare") return matbench::cli::compare_main(argc - 1, argv + 1);
+  if (cmd == "strategies") return matbench::cli::strategies_main(argc - 1, argv + 1);
+  if (cmd == "schema") return matbench::cli::schema_main(argc - 1, argv + 1);  // hidden: docs/reference
   if (cmd == "sequences") return matbench::cli::sequences_main(argc - 1, argv + 1);
   if (cmd == "user") return matbench::cli::user_main(argc - 1, argv + 1);
   if (cmd == "token") return matbench::cli::token_main(argc - 1, argv + 1);

@@ -156,8 +156,21 @@ std::string final_status(core::RunState s) {
   }
 }
 
+//! The CSV comment block of a CLI run (not stored: no run id).
+core::CsvMeta csv_meta_of(const core::RunConfig& c) {
+  core::CsvMeta m;
+  m.strategy = c.strategy;
+  m.sequence = c.sequence.name;
+  m.seed = c.seed;
+  m.params = core::to_json(c)["params"].dump();
+  for (const auto& p : c.sequence.phases()) m.phases.push_back(p.name);
+  return m;
+}
+
 int usage_error(const std::string& msg, const char* cmd) {
-  std::cerr << "matbench " << cmd << ": " << msg << "\n(see 'matbench " << cmd << " --help')\n";
+  std::cerr << "matbench " << cmd << ": " << msg << "\n";
+  // A message that already points to its reference (docs/...) needs no --help pointer.
+  if (msg.find("(see docs/") == std::string::npos) std::cerr << "(see 'matbench " << cmd << " --help')\n";
   return 2;
 }
 
@@ -190,7 +203,8 @@ int run_main(int argc, char** argv) {
       "3 not completed (aborted/faulted), 4 completed with verdict fail.\n\nOptions");
   d.add_options()("strategy", po::value<std::string>()->default_value("constant"),
                   "slip-velocity mode: constant | po | sg | flc | pso")(
-      "csv", po::value<std::string>(), "FILE: write every control-period sample as CSV")(
+      "csv", po::value<std::string>(), "FILE: write every control-period sample as CSV ('-': stdout, the table "
+      "then goes to stderr; '#' metadata lines first, see docs/data.md)")(
       "specimen", po::value<std::string>(), "ID: wheel/roller pair under test (test record)")(
       "operator", po::value<std::string>(), "NAME: who runs the test (test record)")(
       "notes", po::value<std::string>(), "TEXT: notes on the test (editable later: PATCH /api/v1/runs/{id})")(
@@ -215,12 +229,16 @@ int run_main(int argc, char** argv) {
         throw ParamError(e.field(), (e.field().rfind("tags", 0) == 0 ? std::string("--tag: ") : std::string("--")) + e.what());
       }
     }
-    std::ofstream csv;
+    std::ofstream csv_file;
+    std::ostream* csv = nullptr;  // --csv - : stdout (the metrics table then goes to stderr)
     std::string buf;
-    if (vm.count("csv")) {
-      csv.open(vm["csv"].as<std::string>());
-      if (!csv) return usage_error("--csv: cannot write '" + vm["csv"].as<std::string>() + "'", "run");
-      csv << core::csv_header();
+    const bool csv_stdout = vm.count("csv") && vm["csv"].as<std::string>() == "-";
+    if (csv_stdout) {
+      csv = &std::cout;
+    } else if (vm.count("csv")) {
+      csv_file.open(vm["csv"].as<std::string>());
+      if (!csv_file) return usage_error("--csv: cannot write '" + vm["csv"].as<std::string>() + "'", "run");
+      csv = &csv_file;
     }
     std::unique_ptr<db::RunStore> store;
     std::int64_t run_id = 0;
@@ -237,6 +255,11 @@ int run_main(int argc, char** argv) {
       run_id = store->create_run(rec);
       pending.reserve(4096);
     }
+    if (csv) {
+      core::CsvMeta meta = csv_meta_of(cfg);
+      if (store) meta.run_id = std::to_string(run_id);
+      *csv << core::csv_metadata(meta) << core::csv_header();
+    }
     const std::string can_rig = vm.count("rig") && is_can_rig(vm["rig"].as<std::string>()) ? vm["rig"].as<std::string>() : "";
     const auto run_on = [&](const std::function<void(const core::Sample&)>& cb) {
       return can_rig.empty() ? core::run_simulated(cfg, cb)
@@ -250,14 +273,14 @@ int run_main(int argc, char** argv) {
           pending.clear();
         }
       }
-      if (!csv.is_open()) return;
+      if (!csv) return;
       core::append_csv_row(buf, s);
       if (buf.size() > (1 << 16)) {
-        csv << buf;
+        *csv << buf;
         buf.clear();
       }
     });
-    if (csv.is_open()) csv << buf;
+    if (csv) *csv << buf << std::flush;
     const bool completed = result.state == core::RunState::completed;
     json phases = phases_json(result.phases);
     const std::string verdict = core::apply_criteria(cfg.sequence, phases, completed);
@@ -285,18 +308,19 @@ int run_main(int argc, char** argv) {
       out["sample_count"] = result.samples;
       out["metrics"] = out["phases"];
       if (store) out["run_id"] = run_id;
-      std::cout << out.dump(2) << "\n";
+      (csv_stdout ? std::cerr : std::cout) << out.dump(2) << "\n";
     } else {
-      std::cout << "strategy " << cfg.strategy << ", sequence " << cfg.sequence.name << ", seed " << cfg.seed
-                << ": " << core::run_state_name(result.state);
-      if (result.alarm != core::Alarm::none) std::cout << " (" << core::alarm_name(result.alarm) << ")";
-      std::cout << ", " << result.samples << " samples\n";
-      print_table(std::cout, result.phases);
+      std::ostream& os = csv_stdout ? std::cerr : std::cout;
+      os << "strategy " << cfg.strategy << ", sequence " << cfg.sequence.name << ", seed " << cfg.seed
+         << ": " << core::run_state_name(result.state);
+      if (result.alarm != core::Alarm::none) os << " (" << core::alarm_name(result.alarm) << ")";
+      os << ", " << result.samples << " samples\n";
+      print_table(os, result.phases);
       if (!verdict.empty()) {
-        std::cout << "verdict " << verdict << "\n";
+        os << "verdict " << verdict << "\n";
         for (const auto& p : phases)
           for (const auto& c : p.value("criteria", json::array()))
-            std::cout << "  " << p["name"].get<std::string>() << " " << c["metric"].get<std::string>()
+            os << "  " << p["name"].get<std::string>() << " " << c["metric"].get<std::string>()
                       << (c.contains("min") ? " >= " + fmt(c["min"].get<double>(), "%g") : "")
                       << (c.contains("max") ? " <= " + fmt(c["max"].get<double>(), "%g") : "") << ": "
                       << (c["value"].is_number() ? fmt(c["value"].get<double>(), "%.4g") : "-") << " "
@@ -402,7 +426,7 @@ int compare_main(int argc, char** argv) {
         const core::RunConfig c = core::config_for(req, r["strategy"].get<std::string>(), req.base.seed);
         std::ofstream f(dir / (c.strategy + ".csv"));
         if (!f) return usage_error("--csv-dir: cannot write in '" + dir.string() + "'", "compare");
-        f << core::csv_header();
+        f << core::csv_metadata(csv_meta_of(c)) << core::csv_header();
         std::string buf;
         core::run_simulated(c, [&](const core::Sample& s) { core::append_csv_row(buf, s); });
         f << buf;
