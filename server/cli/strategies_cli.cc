@@ -46,6 +46,8 @@ constexpr MetricDoc kMetricDocs[] = {
     {"slip_max", "m/s", "largest slip velocity over the steady window"},
     {"slip_peak", "m/s", "mean over the steady window of the slip velocity at the curve's peak (simulated rig)"},
     {"slip_error", "m/s", "slip_mean - slip_peak: how far the operating point sits from the peak (> 0: beyond it)"},
+    {"tracking", "-", "integral of mu_true over the whole phase / integral of mu_peak (transients included; simulated rig), a fraction"},
+    {"recovery_s", "s", "after an instant adhesion change in the phase: time until mu_true stays within 2 % of the new peak"},
 };
 
 const MetricDoc* metric_doc(std::string_view n) {

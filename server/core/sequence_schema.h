@@ -19,7 +19,7 @@ struct SequenceField {
 
 inline constexpr double kRequired = __builtin_nan("");
 
-inline constexpr std::array<SequenceField, 17> kSequenceFields{{
+inline constexpr std::array<SequenceField, 18> kSequenceFields{{
     {"sequence", {"duration_s", "s", kRequired, 0.01, 3600, "length of the sequence; the run stops when it ends"}},
     {"sequence", {"normal_force_N", "N", kRequired, 1, 5000, "wheel-on-roller normal force F_N for the whole test"}},
     {"sequence", {"roller_speed_rpm", "rpm", kRequired, 0, 200, "roller (not motor) speed the roller drive holds; 60 rpm = 1.571 m/s"}},
