@@ -10,6 +10,7 @@
 #include <stdexcept>
 
 #include "db/migrations.h"
+#include "db/run_store.h"
 #include "db/sqlite.h"
 
 namespace matbench::db {
@@ -21,15 +22,6 @@ namespace {
 // tokens are cached so that scripts polling every 50 ms do not pay it per request.
 constexpr std::uint32_t kPwdT = 2, kPwdM = 19 * 1024, kTokT = 1, kTokM = 1024, kPar = 1;
 constexpr std::size_t kSalt = 16, kHash = 32;
-
-std::string now_iso() {
-  std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
 
 void random_bytes(unsigned char* p, std::size_t n) {
   while (n > 0) {
@@ -114,7 +106,7 @@ void AuthStore::add_user(const std::string& name, const std::string& role, const
   exists.bind(1, name);
   if (exists.step()) throw std::invalid_argument("user '" + name + "' exists already");
   sqlite::Statement st(impl_->conn, "INSERT INTO users (name, role, hash, created_at) VALUES (?, ?, ?, ?)");
-  st.bind(1, name).bind(2, role).bind(3, h).bind(4, now_iso()).run();
+  st.bind(1, name).bind(2, role).bind(3, h).bind(4, iso8601_now()).run();
 }
 
 void AuthStore::set_password(const std::string& name, const std::string& password) {
@@ -175,7 +167,7 @@ std::string AuthStore::add_token(const std::string& name, const std::string& rol
   exists.bind(1, name);
   if (exists.step()) throw std::invalid_argument("token '" + name + "' exists already");
   sqlite::Statement st(impl_->conn, "INSERT INTO tokens (name, role, hash, created_at) VALUES (?, ?, ?, ?)");
-  st.bind(1, name).bind(2, role).bind(3, h).bind(4, now_iso()).run();
+  st.bind(1, name).bind(2, role).bind(3, h).bind(4, iso8601_now()).run();
   return secret;
 }
 
@@ -219,7 +211,7 @@ void AuthStore::audit(const AuditRecord& r) {
   sqlite::Statement st(impl_->conn,
                        "INSERT INTO audit (at, principal, role, source, method, path, summary, status, run_id) "
                        "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)");
-  st.bind(1, now_iso()).bind(2, r.principal).bind(3, r.role).bind(4, r.source).bind(5, r.method)
+  st.bind(1, iso8601_now()).bind(2, r.principal).bind(3, r.role).bind(4, r.source).bind(5, r.method)
       .bind(6, r.path).bind(7, r.summary).bind(8, r.status);
   if (r.run_id) st.bind(9, r.run_id);
   st.run();

@@ -529,4 +529,6 @@ std::string RunStore::integrity_check() const {
   return out;
 }
 
+std::string iso8601_now() { return now_iso8601(); }
+
 }  // namespace matbench::db

@@ -84,6 +84,9 @@ struct SampleRange {
   int every = 1;         //!< keep every n-th sample (>= 1)
 };
 
+//! Now as ISO-8601 UTC with milliseconds ("2026-12-15T09:30:00.123Z"): every stored time.
+std::string iso8601_now();
+
 class RunStore {
  public:
   //! Opens (creating) the database, applies migrations, enables WAL, recovers interrupted runs.

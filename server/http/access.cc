@@ -2,17 +2,11 @@
 
 #include <ctime>
 
+#include "db/run_store.h"
+
 namespace matbench::http {
 
 namespace {
-std::string iso_now() {
-  std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
 constexpr std::string_view kCookie = "matbench_session";
 }  // namespace
 
@@ -99,7 +93,7 @@ std::optional<Access::Holder> Access::holder() const {
 std::optional<Access::Holder> Access::take(const Principal& p) {
   std::lock_guard lk(m_);
   auto prev = holder_;
-  holder_ = Holder{p.name, p.role, iso_now()};
+  holder_ = Holder{p.name, p.role, db::iso8601_now()};
   return prev;
 }
 
@@ -116,7 +110,7 @@ bool Access::may_command(const Principal& p, std::string& why, bool& took) {
   if (!enabled()) return true;  // one local user: nothing to arbitrate
   std::lock_guard lk(m_);
   if (!holder_) {
-    holder_ = Holder{p.name, p.role, iso_now()};
+    holder_ = Holder{p.name, p.role, db::iso8601_now()};
     took = true;
     return true;
   }

@@ -41,15 +41,6 @@ ApiResponse error(int status, std::string_view message, std::string_view field) 
   return r;
 }
 
-std::string iso_now() {
-  std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
 std::optional<std::int64_t> parse_int(std::string_view s) {
   std::int64_t v = 0;
   if (s.empty()) return std::nullopt;
@@ -593,7 +584,7 @@ ApiResponse Api::create_run(std::string_view body) {
     rec.pace = runtime::pace_name(pace);
     rec.seed = cfg.seed;
     rec.status = db::kStatusQueued;
-    rec.created_at = iso_now();
+    rec.created_at = db::iso8601_now();
     rec.source = "server";
     rec.specimen = test_record.specimen;
     rec.operator_name = test_record.operator_name;

@@ -91,15 +91,6 @@ void Runner::shutdown() {
   if (publisher_thread_.joinable()) publisher_thread_.join();
 }
 
-std::string iso_now_utc() {
-  std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  gmtime_r(&t, &tm);
-  char buf[32];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
-  return buf;
-}
-
 ClaimResult Runner::claim() {
   if (stopping_) return ClaimResult::shutting_down;
   // Under the interlock's lock: an e-stop either latched before this (refused) or comes after
@@ -121,7 +112,7 @@ void Runner::latch(const std::string& reason, std::int64_t run) {
     interlock_.latched = true;
     interlock_.reason = reason;
     interlock_.run = run;
-    interlock_.since = iso_now_utc();
+    interlock_.since = db::iso8601_now();
   }
   interlock_seq_.fetch_add(1);
 }
