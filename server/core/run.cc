@@ -328,10 +328,12 @@ const Sample& Run::step(double dt, StepEvents* events) {
                               off > cfg_.safety.torque_tracking_Nm + cfg_.safety.torque_tracking_frac * std::abs(m.last_cmd_Nm)
                           ? m.tracking_time + dt
                           : 0;
-    const bool jump = (std::isfinite(m.last_wheel) &&
-                       std::abs(fb.wheel_speed_rad_s - m.last_wheel) > cfg_.safety.max_speed_step_rad_s) ||
-                      (std::isfinite(m.last_roller) &&
-                       std::abs(fb.roller_speed_rad_s - m.last_roller) > cfg_.safety.max_speed_step_rad_s);
+    // Speed readings jumping further in one period than the wheel can accelerate (checked while
+    // the sequence drives the rig; arming spins the roller up from rest).
+    const bool jump = driven && (std::isfinite(m.last_wheel) &&
+                       std::abs(fb.wheel_speed_rad_s - m.last_wheel) > cfg_.safety.max_speed_step_rad_s ||
+                       (std::isfinite(m.last_roller) &&
+                        std::abs(fb.roller_speed_rad_s - m.last_roller) > cfg_.safety.max_speed_step_rad_s));
     if (fb.fresh && !repeated) {
       m.last_wheel = fb.wheel_speed_rad_s;
       m.last_roller = fb.roller_speed_rad_s;

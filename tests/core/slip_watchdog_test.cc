@@ -3,6 +3,7 @@
 // run with `slip_watchdog`; shorter excursions, or slip below the limit, do not.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <functional>
 
@@ -26,7 +27,12 @@ class SlipRig final : public Rig {
     fb.roller_enabled = cmd.roller_enable;
     const double v_r = cmd.roller_speed_rpm * 2 * M_PI / 60 * 0.25;
     fb.roller_speed_rad_s = v_r * (192.0 / 26.0) / 0.25;
-    fb.wheel_speed_rad_s = (v_r + (slip ? slip(t) : 0.0)) * 3.75 / 0.125;
+    // The scripted slip is reached at a rate the wheel can accelerate (0.9 m/s per 1 ms read,
+    // 27 rad/s at the motor): a jump of the reading beyond that is an encoder fault to the
+    // supervisor (safety.max_speed_step_rad_s).
+    const double want = slip ? slip(t) : 0.0;
+    shown += std::clamp(want - shown, -0.9, 0.9);
+    fb.wheel_speed_rad_s = (v_r + shown) * 3.75 / 0.125;
     fb.wheel_torque_est_Nm = cmd.wheel_torque_Nm;
     fb.mu_true = fb.mu_peak = fb.v_peak = fb.wetness = NAN;
     return fb;
@@ -41,6 +47,7 @@ class SlipRig final : public Rig {
   Command cmd;
   double t = 0;                       //!< [s] sequence time, set by the test
   std::function<double(double)> slip; //!< [m/s] slip at sequence time t
+  double shown = 0;                   //!< [m/s] slip the wheel reading shows (rate-limited)
 };
 
 RunConfig config(double target_Nm = 4) {
