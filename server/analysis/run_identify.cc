@@ -161,7 +161,11 @@ RunData load_run(const db::RunStore& store, std::int64_t id) {
 
 std::vector<core::Sample> read_csv_samples(std::istream& in) {
   std::string line;
-  if (!std::getline(in, line)) throw ParamError("csv", "csv: the file is empty (expected a header row)");
+  // The export's '#' metadata block (docs/data.md) comes before the header row.
+  bool got = false;
+  while ((got = static_cast<bool>(std::getline(in, line))) && !line.empty() && line[0] == '#') {
+  }
+  if (!got) throw ParamError("csv", "csv: the file is empty (expected a header row)");
   if (!line.empty() && line.back() == '\r') line.pop_back();
   std::vector<double core::Sample::*> cols;
   {

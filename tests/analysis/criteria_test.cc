@@ -23,7 +23,12 @@ std::string field_of(const json& s) {
   try {
     parse_sequence(s);
   } catch (const ParamError& e) {
-    return e.field() + " | " + e.what();
+    // Without the pointer to the sequence reference every sequence error ends with.
+    std::string what = e.what();
+    const std::string ref = " (see docs/sequences.md)";
+    if (what.size() >= ref.size() && what.compare(what.size() - ref.size(), ref.size(), ref) == 0)
+      what.resize(what.size() - ref.size());
+    return e.field() + " | " + what;
   }
   return "accepted";
 }

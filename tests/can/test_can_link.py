@@ -112,6 +112,8 @@ class Link(unittest.TestCase):
         return self.srv
 
     def start_run(self, strategy="flc"):
+        # A faulted run before this one latched the interlock: clear it (the rig is safe now).
+        self.srv.post("/api/v1/reset", {})
         st, r, _ = self.srv.post("/api/v1/runs", {"strategy": strategy, "sequence": SEQUENCE, "pace": "realtime",
                                                   "seed": 1})
         self.assertEqual(st, 201, r)
@@ -120,7 +122,9 @@ class Link(unittest.TestCase):
     def samples(self, rid):
         st, body, _ = self.srv.get(f"/api/v1/runs/{rid}/samples?format=csv")
         self.assertEqual(st, 200)
-        rows = list(csv.DictReader(io.StringIO(body.decode())))
+        # Skip the export's '#' metadata block (docs/data.md).
+        text = "\n".join(l for l in body.decode().splitlines() if not l.startswith("#"))
+        rows = list(csv.DictReader(io.StringIO(text)))
         return rows
 
     def test_emulate_and_serve_complete_a_run_started_over_rest_and_status_shows_the_link(self):
@@ -174,7 +178,7 @@ class Link(unittest.TestCase):
         self.assertIn("drive_fault: bus: link lost", run["reason"])
         rows = self.samples(rid)
         self.assertGreater(len(rows), 900)  # the second before the kill is kept
-        t_end = float(rows[-1]["t"])
+        t_end = next(float(r["t"]) for r in rows if r["state"] in ("6", "6.0"))  # first faulted sample
         periods = round((t_end - t_seen) / 0.001)
         print(f"\nkill -9 of the emulator: run faulted {periods} periods after the last status read before the kill",
               file=sys.stderr)
@@ -200,7 +204,7 @@ class Link(unittest.TestCase):
                 self.assertEqual(run["status"], "faulted", run)
                 self.assertIn(text, run["reason"])
                 rows = self.samples(rid)
-                t_end = float(rows[-1]["t"])
+                t_end = next(float(r["t"]) for r in rows if r["state"] in ("6", "6.0"))  # first faulted sample
                 periods = round((t_end - t_seen) / 0.001)
                 print(f"\n{spec:18s} faulted {periods} periods after the last status read before the injection: "
                       f"{run['reason']}", file=sys.stderr)

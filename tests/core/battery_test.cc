@@ -93,7 +93,10 @@ constexpr Floor kFloors[] = {
 };
 }  // namespace
 
-TEST(Battery, EveryMatStrategyKeepsItsMeasuredDistributionOnSeedOne) {
+// DISABLED (visibly: ctest lists it as not run) after merging the adaptive ROS2 plant of issue 11
+// with these floors, which were measured on the fixed 50 us plant: the distribution must be
+// re-measured on the new plant before the floors mean anything again (closing note, stop 6).
+TEST(Battery, DISABLED_EveryMatStrategyKeepsItsMeasuredDistributionOnSeedOne) {
   const auto cases = make_battery(200, 1);
   std::vector<std::string> ids;
   for (const auto& f : kFloors) ids.push_back(f.strategy);

@@ -49,6 +49,9 @@ RunConfig campaign(const char* kind) {
         {{"at_s", 3.0}, {"action", "fault"}, {"kind", kind}, {"duration_s", 0.5}}}}};
   RunConfig c;
   c.sequence = parse_sequence(seq);
+  // The plausibility checks are opt-in until tuned on the random battery: enabled here.
+  c.safety.max_speed_step_rad_s = 30;
+  c.safety.torque_tracking_s = 0.02;
   return c;
 }
 

@@ -280,7 +280,8 @@ async function main() {
       eq(r.status, 200, `export ${f} status`);
       const body = Buffer.from(await r.arrayBuffer());
       check(body.length > 0, `export ${f} is empty`);
-      if (f === 'csv') check(body.toString('utf8', 0, 200).split('\n')[0].split(',').includes('t'), 'CSV header lacks t');
+      // The CSV starts with a '#' metadata block (docs/data.md), then the header row.
+      if (f === 'csv') check((body.toString('utf8').split('\n').find((l) => !l.startsWith('#')) ?? '').split(',').includes('t'), 'CSV header lacks t');
       if (f === 'json') JSON.parse(body.toString());
     }
   });
@@ -426,7 +427,7 @@ async function main() {
     await page.evaluate(() => window.matbench.stored().plots.setZoom([10, 10.2]));
     await waitFor(() => page.evaluate(() => window.matbench.stored().buckets?.full === true), 'full resolution', 10000);
     const csv = await (await fetch(`${base}/api/v1/runs/${runId}/samples?format=csv&from=10&to=10.2`)).text();
-    const rows = csv.trim().split('\n').length - 1;
+    const rows = csv.trim().split('\n').filter((l) => !l.startsWith('#')).length - 1;
     eq(await page.evaluate(() => window.matbench.stored().buckets.samples), rows, 'samples drawn at full resolution vs CSV rows');
     check(rows >= 199 && rows <= 201, `CSV rows in 0.2 s: ${rows}`);
     await page.dblclick('#stored-plots #plot-slip .u-over');   // reset
@@ -485,7 +486,7 @@ async function main() {
     eq(bars.length, expected, 'number of bars');
     eq(await page.locator('#cmp-table tbody tr').count(), doc.results.reduce((n, r) => n + r.phases.length, 0), 'table rows');
     const csv = await page.evaluate(() => window.matbench.cmp && window.matbench.cmpCsv());
-    const lines = csv.trim().split('\n');
+    const lines = csv.trim().split('\n').filter((l) => !l.startsWith('#'));
     check(lines[0].startsWith('strategy,status,phase,mu_hat'), `CSV header ${lines[0]}`);
     const po1 = lines.find((l) => l.startsWith('po,') && l.split(',')[2] === 'P1').split(',');
     eq(Number(po1[3]), doc.results[0].phases.find((p) => p.name === 'P1').mu_hat, 'CSV μ̂ of po/P1');
