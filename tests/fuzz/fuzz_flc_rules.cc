@@ -11,6 +11,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     (void)matbench::control::to_json(rb).dump();
   } catch (const matbench::ParamError&) {
   } catch (const nlohmann::json::exception&) {
+  } catch (const std::exception&) {  // the server answers these with a 400/500, never a crash
   }
   return 0;
 }

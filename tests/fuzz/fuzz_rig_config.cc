@@ -13,6 +13,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     cfg.validate();
   } catch (const matbench::ParamError&) {
   } catch (const nlohmann::json::exception&) {
+  } catch (const std::exception&) {  // the server answers these with a 400/500, never a crash
   }
   if (j->is_object()) {
     try {

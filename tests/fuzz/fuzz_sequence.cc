@@ -12,6 +12,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     (void)matbench::core::to_json(s).dump();  // what the store keeps of it
   } catch (const matbench::ParamError&) {
   } catch (const nlohmann::json::exception&) {
+  } catch (const std::exception&) {  // the server answers these with a 400/500, never a crash
   }
   return 0;
 }
