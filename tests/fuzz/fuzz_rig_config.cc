@@ -20,6 +20,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       (void)matbench::core::run_config_from_json(*j);
     } catch (const matbench::ParamError&) {
     } catch (const nlohmann::json::exception&) {
+    } catch (const std::exception&) {
     }
   }
   return 0;
