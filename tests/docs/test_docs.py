@@ -102,7 +102,7 @@ class Vocabulary(unittest.TestCase):
         doc = read("docs/sequences.md")
         actions = self.known(lambda s: s["steps"][0].__setitem__("action", "flood"))
         models = self.known(lambda s: s["adhesion"]["dry"].__setitem__("model", "magic"))
-        self.assertEqual(len(actions), 4)
+        self.assertEqual(len(actions), 5)  # torque_ramp, spray, set_adhesion, roller_speed, fault
         self.assertEqual(len(models), 3)
         for n in actions + models:
             self.assertIn("### `%s`" % n, doc, n)
@@ -126,7 +126,7 @@ class Vocabulary(unittest.TestCase):
         self.assertIn("unknown parameter 'rig.inertia' (known: r_W, Rg_W, J_W,", r.stderr)
         r = subprocess.run([A.matbench, "strategies", "nope"], capture_output=True, text=True)
         self.assertEqual(r.returncode, 2)
-        self.assertIn("unknown strategy 'nope' (known: constant, po, sg, flc, pso)", r.stderr)
+        self.assertIn("unknown strategy 'nope' (known: constant, po, sg, flc, pso, es)", r.stderr)
 
     def test_glossary_and_data_reference_define_every_metric_and_channel(self):
         s = schema()
