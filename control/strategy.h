@@ -51,11 +51,24 @@ struct StrategyOutput {
   double v_wheel_ref = 0;  //!< [m/s] wheel surface-speed reference the slip PI tracks
 };
 
+//! Named parameter values as given by a user (`--set`, REST `params`).
+using ParamValues = std::vector<std::pair<std::string, double>>;
+
+//! A named set of parameter values applied before the user's own (`--preset`, REST `preset`).
+//! "default" (no values: the schema defaults, our robust strategy) exists for every strategy;
+//! "paper" (the algorithm as literally as the paper gives it) for the paper's five.
+struct StrategyPreset {
+  std::string name;         //!< "default", "paper"
+  std::string description;  //!< one line: what the preset changes and why
+  ParamValues values;       //!< overrides of the schema defaults
+};
+
 //! Identity and schema of a strategy, as REST `GET /strategies` lists it.
 struct StrategyInfo {
-  std::string id;                //!< "constant", "po", "sg", "flc", "pso", "es"
-  std::string title;             //!< human name
-  std::vector<ParamSpec> params; //!< the strategy's own parameters
+  std::string id;                       //!< "constant", "po", "sg", "flc", "pso", "es"
+  std::string title;                    //!< human name
+  std::vector<ParamSpec> params;        //!< the strategy's own parameters
+  std::vector<StrategyPreset> presets;  //!< "default" first, then "paper" where the paper has it
 };
 
 class Strategy {
@@ -68,9 +81,6 @@ class Strategy {
   //! Strategy id ("constant", ...).
   virtual std::string_view id() const = 0;
 };
-
-//! Named parameter values as given by a user (`--set`, REST `params`).
-using ParamValues = std::vector<std::pair<std::string, double>>;
 
 struct FlcRuleBase;  // control/strategies/flc.h
 //! Non-numeric strategy data (e.g. an FLC rule base loaded from JSON); null = built-in default.
@@ -87,5 +97,8 @@ std::unique_ptr<Strategy> make_strategy(std::string_view id, const ParamValues& 
 const std::vector<StrategyInfo>& strategies();
 //! Info of one strategy or nullptr.
 const StrategyInfo* find_strategy(std::string_view id);
+//! The values of preset `preset` of strategy `id`; throws ParamError (field "preset") naming the
+//! presets the strategy has when it has no such preset, or (field "strategy") for an unknown id.
+const ParamValues& preset_values(std::string_view id, std::string_view preset);
 
 }  // namespace matbench::control

@@ -1,5 +1,6 @@
 // The one place that knows every strategy id, its title and its schema.
 #include <stdexcept>
+#include <utility>
 
 #include "control/strategies/constant.h"
 #include "control/strategies/es.h"
@@ -36,25 +37,42 @@ struct Entry {
   std::unique_ptr<Strategy> (*make)(const ParamValues&, std::uint64_t seed, const StrategyExtras&);
 };
 
+std::vector<StrategyPreset> presets_of(const ParamValues* paper, std::string_view paper_description) {
+  std::vector<StrategyPreset> out = {
+      {"default", "the schema defaults: matbench's robust strategy (docs/strategies.md)", {}}};
+  if (paper) out.push_back({"paper", std::string(paper_description), *paper});
+  return out;
+}
+
+template <class S>
+StrategyInfo info_of(std::string id, std::string title, std::string_view paper_description) {
+  const auto specs = S::Config::table().specs();
+  const ParamValues paper = S::Config::paper_preset();
+  return {std::move(id), std::move(title), specs, presets_of(&paper, paper_description)};
+}
+
 const std::vector<Entry>& entries() {
   static const std::vector<Entry> e = {
-      {{"constant", "Constant slip velocity", ConstantSlip::Config::table().specs()},
+      {info_of<ConstantSlip>("constant", "Constant slip velocity",
+                             "constant slip is the paper's own (section III-A): same as default"),
        [](const ParamValues& v, std::uint64_t, const StrategyExtras&) { return build<ConstantSlip>(v, "constant"); }},
-      {{"po", "MAT: Perturb and Observe", PerturbObserve::Config::table().specs()},
+      {info_of<PerturbObserve>("po", "MAT: Perturb and Observe", "P&O as the paper's eqs. 6-7 give it"),
        [](const ParamValues& v, std::uint64_t, const StrategyExtras&) { return build<PerturbObserve>(v, "po"); }},
-      {{"sg", "MAT: Steepest Gradient", SteepestGradient::Config::table().specs()},
+      {info_of<SteepestGradient>("sg", "MAT: Steepest Gradient", "SG as the paper's eqs. 8-11 give it"),
        [](const ParamValues& v, std::uint64_t, const StrategyExtras&) { return build<SteepestGradient>(v, "sg"); }},
-      {{"flc", "MAT: Fuzzy Logic Control", FuzzyMat::Config::table().specs()},
+      {info_of<FuzzyMat>("flc", "MAT: Fuzzy Logic Control", "the pure FLC of the paper's section IV-A"),
        [](const ParamValues& v, std::uint64_t, const StrategyExtras& x) -> std::unique_ptr<Strategy> {
          const auto cfg = config_of<FuzzyMat>(v, "flc");
          if (x.flc_rules) return std::make_unique<FuzzyMat>(cfg, *x.flc_rules);
          return std::make_unique<FuzzyMat>(cfg);
        }},
-      {{"pso", "MAT: Particle Swarm Optimisation", ParticleSwarm::Config::table().specs()},
+      {info_of<ParticleSwarm>("pso", "MAT: Particle Swarm Optimisation", "PSO as the paper's eqs. 15-16 give it"),
        [](const ParamValues& v, std::uint64_t seed, const StrategyExtras&) -> std::unique_ptr<Strategy> {
          return std::make_unique<ParticleSwarm>(config_of<ParticleSwarm>(v, "pso"), seed);
        }},
-      {{"es", "MAT: Extremum Seeking", ExtremumSeeking::Config::table().specs()},
+      // Extremum seeking is not in the paper: it has no paper preset.
+      {{"es", "MAT: Extremum Seeking", ExtremumSeeking::Config::table().specs(),
+        presets_of(nullptr, {})},
        [](const ParamValues& v, std::uint64_t, const StrategyExtras&) { return build<ExtremumSeeking>(v, "es"); }},
   };
   return e;
@@ -84,6 +102,18 @@ const StrategyInfo* find_strategy(std::string_view id) {
   for (const auto& s : strategies())
     if (s.id == id) return &s;
   return nullptr;
+}
+
+const ParamValues& preset_values(std::string_view id, std::string_view preset) {
+  const StrategyInfo* info = find_strategy(id);
+  if (!info) throw ParamError("strategy", "unknown strategy '" + std::string(id) + "'");
+  std::string known;
+  for (const auto& p : info->presets) {
+    if (p.name == preset) return p.values;
+    known += (known.empty() ? "" : ", ") + p.name;
+  }
+  throw ParamError("preset", "preset: strategy '" + std::string(id) + "' has no preset '" + std::string(preset) +
+                                 "' (it has: " + known + ")");
 }
 
 }  // namespace matbench::control

@@ -17,4 +17,7 @@ StrategyOutput ConstantSlip::step(const StrategyInput& in) {
   return {cfg_.v_slip_ref, roller_or_wheel(in) + cfg_.v_slip_ref};
 }
 
+// Constant slip (paper section III-A) has nothing added to it: its paper preset is its default.
+ParamValues ConstantSlip::Config::paper_preset() { return {}; }
+
 }  // namespace matbench::control

@@ -13,6 +13,9 @@ class ConstantSlip final : public Strategy {
   struct Config {
     double v_slip_ref = 1.0;  //!< [m/s] slip-velocity set point
     static const ParamTable<Config>& table();
+    //! The `paper` preset: values that make this strategy the algorithm as literally as the
+    //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
+    static ParamValues paper_preset();
   };
   explicit ConstantSlip(const Config& cfg);
   StrategyOutput step(const StrategyInput& in) override;

@@ -215,4 +215,6 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
   return {v_cmd_, v_r + v_cmd_};
 }
 
+ParamValues FuzzyMat::Config::paper_preset() { return {}; }  // TODO(issue 14): fill
+
 }  // namespace matbench::control

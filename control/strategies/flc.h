@@ -87,6 +87,9 @@ class FuzzyMat final : public Strategy {
     double v_max = 1.5;       //!< [m/s] highest slip command
     double v_start = 0.15;    //!< [m/s] slip command at engagement
     static const ParamTable<Config>& table();
+    //! The `paper` preset: values that make this strategy the algorithm as literally as the
+    //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
+    static ParamValues paper_preset();
   };
 
   struct Status {

@@ -134,4 +134,6 @@ StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   return {v_ref_ - v_r, v_ref_};
 }
 
+ParamValues PerturbObserve::Config::paper_preset() { return {}; }  // TODO(issue 14): fill
+
 }  // namespace matbench::control

@@ -61,6 +61,9 @@ class PerturbObserve final : public Strategy {
     double lead_idle = 0.15;      //!< [m/s] v*_W - v_W while slip control is not engaged
     double stall_slip_mps = 0.03; //!< [m/s] a_0 that has brought the slip below this reverses
     static const ParamTable<Config>& table();
+    //! The `paper` preset: values that make this strategy the algorithm as literally as the
+    //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
+    static ParamValues paper_preset();
   };
 
   //! Search-logic state, exposed for tests and plots.

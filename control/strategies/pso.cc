@@ -259,4 +259,6 @@ StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
   return {cmd, v_r + cmd};
 }
 
+ParamValues ParticleSwarm::Config::paper_preset() { return {}; }  // TODO(issue 14): fill
+
 }  // namespace matbench::control

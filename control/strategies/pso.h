@@ -74,6 +74,9 @@ class ParticleSwarm final : public Strategy {
     double reset_slip_mps = 0.1;   //!< [m/s] slip change that re-initialises the swarm
     double v_start = 0.15;         //!< [m/s] slip command before engagement
     static const ParamTable<Config>& table();
+    //! The `paper` preset: values that make this strategy the algorithm as literally as the
+    //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
+    static ParamValues paper_preset();
   };
 
   enum class Phase : int { idle = 0, searching = 1, holding = 2 };

@@ -120,4 +120,6 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
   return {v_cmd_, v_r + v_cmd_};
 }
 
+ParamValues SteepestGradient::Config::paper_preset() { return {}; }  // TODO(issue 14): fill
+
 }  // namespace matbench::control

@@ -50,6 +50,9 @@ class SteepestGradient final : public Strategy {
     double v_start = 0.15;      //!< [m/s] slip command before/at engagement
     double track_band = 0.1;    //!< [m/s] measured slip is eq. (11)'s base within this of the command
     static const ParamTable<Config>& table();
+    //! The `paper` preset: values that make this strategy the algorithm as literally as the
+    //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
+    static ParamValues paper_preset();
   };
 
   struct Status {

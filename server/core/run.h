@@ -54,7 +54,8 @@ struct SafetyConfig {
 //! Everything a run needs, validated before anything moves.
 struct RunConfig {
   std::string strategy = "constant";
-  control::ParamValues params;       //!< strategy and slip-block overrides (`--set`)
+  std::string preset = "default";    //!< strategy preset applied under params ("default", "paper")
+  control::ParamValues params;       //!< preset values, then strategy and slip-block overrides (`--set`)
   Sequence sequence;
   plant::RigConfig rig;              //!< simulated rig (overrides from `--rig` / REST `rig`)
   SafetyConfig safety;

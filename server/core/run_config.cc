@@ -61,7 +61,14 @@ RunConfig run_config_from_json(const json& j) {
     for (const auto& s : control::strategies()) known += (known.empty() ? "" : ", ") + s.id;
     throw ParamError("strategy", "strategy: unknown strategy '" + c.strategy + "' (known: " + known + ")");
   }
-  if (j.contains("params")) c.params = parse_param_values(j["params"]);
+  if (j.contains("preset")) {
+    if (!j["preset"].is_string()) throw ParamError("preset", "preset: must be a string (\"default\" or \"paper\")");
+    c.preset = j["preset"].get<std::string>();
+  }
+  // The preset's values first, the user's own on top (later values win in make_strategy).
+  c.params = control::preset_values(c.strategy, c.preset);
+  if (j.contains("params"))
+    for (auto& nv : parse_param_values(j["params"])) c.params.push_back(std::move(nv));
   if (!j.contains("sequence")) {
     c.sequence = builtin_sequence("paper-dry-wet");
   } else if (j["sequence"].is_string()) {
@@ -128,7 +135,7 @@ json to_json(const RunConfig& c) {
   json rig = json::object();
   rig["kind"] = "sim";
   for (const auto& [n, v] : plant::RigConfig::table().values(c.rig)) rig[n] = v;
-  json out = {{"strategy", c.strategy}, {"params", params},  {"sequence", to_json(c.sequence)},
+  json out = {{"strategy", c.strategy}, {"preset", c.preset}, {"params", params},  {"sequence", to_json(c.sequence)},
               {"rig", rig},             {"seed", c.seed},    {"period_s", c.period_s}};
   if (c.extras.flc_rules) out["flc_rules"] = control::to_json(*c.extras.flc_rules);
   return out;

@@ -495,7 +495,7 @@ ApiResponse Api::create_run(std::string_view body) {
   ApiResponse err;
   auto j = parse_object(body, err);
   if (!j) return err;
-  static const std::set<std::string> allowed{"strategy", "params", "sequence", "rig",      "pace",    "seed",
+  static const std::set<std::string> allowed{"strategy", "preset", "params", "sequence", "rig", "pace", "seed",
                                              "flc_rules", "specimen", "operator", "notes", "tags"};
   for (const auto& [k, v] : j->items())
     if (!allowed.count(k)) return error(400, "unknown field '" + k + "'", k);

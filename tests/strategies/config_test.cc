@@ -132,5 +132,31 @@ TEST(Registry, PassesAnFlcRuleBaseFromTheExtras) {
   EXPECT_EQ(f->rules().output.breakpoints, rb->output.breakpoints);
 }
 
+
+// Presets (issue 14): every strategy has "default" (no values) first; the paper's five have
+// "paper"; an unknown preset names the field and the presets there are.
+TEST(StrategyPresets, DefaultFirstPaperForThePapersFiveAndAClearErrorOtherwise) {
+  for (const auto& info : strategies()) {
+    ASSERT_FALSE(info.presets.empty()) << info.id;
+    EXPECT_EQ(info.presets.front().name, "default") << info.id;
+    EXPECT_TRUE(info.presets.front().values.empty()) << info.id;
+    const bool has_paper = info.presets.size() > 1 && info.presets[1].name == "paper";
+    EXPECT_EQ(has_paper, info.id != "es") << info.id;
+    for (const auto& p : info.presets) {
+      auto s = make_strategy(info.id, p.values, 1);  // every preset builds (values in range)
+      EXPECT_EQ(s->id(), info.id);
+    }
+  }
+  EXPECT_TRUE(preset_values("po", "default").empty());
+  try {
+    preset_values("es", "paper");
+    FAIL() << "es has no paper preset";
+  } catch (const ParamError& e) {
+    EXPECT_EQ(e.field(), "preset");
+    EXPECT_NE(std::string(e.what()).find("default"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(preset_values("nope", "default"), ParamError);
+}
+
 }  // namespace
 }  // namespace matbench::control
