@@ -5,6 +5,8 @@
 #include <limits>
 #include <numbers>
 
+#include <Eigen/Dense>
+
 namespace matbench::plant {
 namespace {
 
@@ -84,8 +86,35 @@ const ParamTable<RigConfig>& RigConfig::table() {
         "local error bound of the adaptive L-stable step in slip; 0 selects fixed sub-steps of "
         "substep_s (the reference scheme)"},
        &C::integration_tol_mps},
+      {{"drivetrain_compliant", "-", 0.0, 0.0, 1.0,
+        "drive-train compliance: 0 = rigid wheel side (Table 1's single inertia), 1 = motor "
+        "and wheel as two masses on the belt/shaft below; off until shown to matter"},
+       &C::drivetrain_compliant},
+      {{"drivetrain_motor_share", "-", 0.5, 0.05, 0.95,
+        "share of J_W on the motor rotor, the rest on the wheel (both at the motor shaft); "
+        "Table 1 gives only the total, 0.5 assumed: a 4 kW motor's rotor and the 0.125 m "
+        "wheel referred through (90/24)^2 = 14 are of the same order"},
+       &C::drivetrain_motor_share},
+      {{"drivetrain_k_Nm_per_rad", "N*m/rad", 2000.0, 1.0, 1e6,
+        "belt/shaft torsional stiffness at the motor shaft; not in the paper: an 8M timing belt "
+        "on the 24-tooth pulley gives ~9e3, in series with the wheel shaft and couplings 2000 "
+        "assumed, which puts the first torsional mode at sqrt(k (1/J_m + 1/J_L)) / 2 pi = "
+        "318 Hz with share 0.5"},
+       &C::drivetrain_k_Nm_per_rad},
+      {{"drivetrain_c_Nms_per_rad", "N*m*s/rad", 0.05, 0.0, 100.0,
+        "belt/shaft damping at the motor shaft; 0.05 gives a damping ratio c / (2 sqrt(k J_m "
+        "J_L / J_W)) = 0.025 with the defaults, typical of rubber belt drives (0.02-0.05)"},
+       &C::drivetrain_c_Nms_per_rad},
   });
   return t;
+}
+
+void RigConfig::validate() const {
+  table().validate(*this, "rig.");
+  if (drivetrain_compliant != 0.0 && drivetrain_compliant != 1.0)
+    throw ParamError("rig.drivetrain_compliant",
+                     "rig.drivetrain_compliant = " + format_number(drivetrain_compliant) +
+                         " must be 0 (rigid) or 1 (two-mass)");
 }
 
 RollerRig::RollerRig(const RigConfig& config, std::uint64_t seed)
@@ -104,6 +133,7 @@ void RollerRig::reset() {
   ref_rpm_ = 0;
   s_ = 0;
   theta_W_ = theta_R_ = 0;
+  omega_L_ = phi_ = 0;
   rng_.seed(seed_);
   unit_normal_.reset();
   last_speed_W_ = last_speed_R_ = 0;
@@ -155,6 +185,8 @@ void RollerRig::set_rolling(double roller_rpm) {
   const double kW = cfg_.r_W / cfg_.Rg_W, kR = cfg_.r_R / cfg_.Rg_R;
   omega_R_ = roller_rpm * kRpmToRadS * cfg_.Rg_R;
   omega_W_ = omega_R_ * kR / kW;  // same surface speed: zero slip, hence zero adhesion force
+  omega_L_ = omega_W_;           // two-mass model: both masses at that speed, shaft untwisted
+  phi_ = 0;
   ref_rpm_ = roller_rpm;
   // With e = 0 the PI output is its integrator; preload it with the viscous torque that holds
   // this speed, so the roller neither sags nor kicks when the loop starts.
@@ -218,7 +250,9 @@ std::pair<double, double> RollerRig::blended_mu_cached(double v_slip, double s) 
 
 void RollerRig::step(const RigInputs& in, double dt) {
   if (!(dt > 0.0) || !std::isfinite(dt)) return;
-  if (cfg_.integration_tol_mps > 0.0)
+  if (cfg_.compliant())
+    step_compliant(in, dt);
+  else if (cfg_.integration_tol_mps > 0.0)
     step_adaptive(in, dt);
   else
     step_fixed(in, dt);
@@ -378,6 +412,159 @@ void RollerRig::step_adaptive(const RigInputs& in, double dt) {
   s_ = s_end;
 }
 
+void RollerRig::step_compliant(const RigInputs& in, double dt) {
+  // State x = (omega_W motor, omega_L wheel, phi twist, omega_R roller), equations in rig.h.
+  // Adaptive: ROS2 as step_adaptive, with the motor's surface speed in the error as well.
+  // Fixed: n = ceil(dt / substep_s) linearly implicit Euler steps (I - h A) dx = h f(x0).
+  using Vec4 = Eigen::Vector4d;
+  using Mat4 = Eigen::Matrix4d;
+  const bool adaptive = cfg_.integration_tol_mps > 0.0;
+  const double kW = cfg_.r_W / cfg_.Rg_W, kR = cfg_.r_R / cfg_.Rg_R;
+  const double F = normal_force_;
+  const double T_cmd = in.wheel_enabled
+                           ? std::clamp(finite_or_zero(in.wheel_torque_cmd_Nm), -cfg_.T_rated_W,
+                                        cfg_.T_rated_W)
+                           : 0.0;
+  const double rpm_cmd = finite_or_zero(in.roller_speed_rpm);
+  const double ref_to_motor = kRpmToRadS * cfg_.Rg_R;
+  const double TmaxR = cfg_.T_rated_R;
+  const double Jm = cfg_.drivetrain_motor_share * cfg_.J_W;
+  const double JL = (1.0 - cfg_.drivetrain_motor_share) * cfg_.J_W;
+  const double ks = cfg_.drivetrain_k_Nm_per_rad, cs = cfg_.drivetrain_c_Nms_per_rad;
+  const double tol = cfg_.integration_tol_mps;
+  constexpr double kGammaRos2 = 1.0 + 0.70710678118654752;
+  constexpr double kMinStep = 1e-6;  // [s]
+  constexpr int kMaxSteps = 4000;    // per period (adaptive): bounded work
+  const double gamma = adaptive ? kGammaRos2 : 1.0;
+  const int n_fixed = std::max(1, static_cast<int>(std::ceil(dt / cfg_.substep_s - 1e-9)));
+
+  // Wetness: exact over the period for a held spray state, its midpoint value inside it.
+  if (dt != cached_dt_) {
+    cached_dt_ = dt;
+    wet_half_ = std::exp(-0.5 * dt / cfg_.tau_wet_s);
+    dry_half_ = std::exp(-0.5 * dt / cfg_.tau_dry_s);
+  }
+  const double s_target = in.spray_on ? 1.0 : 0.0;
+  const double half = in.spray_on ? wet_half_ : dry_half_;
+  const double s_mid = s_target + (s_ - s_target) * half;
+  const double s_end = s_target + (s_ - s_target) * half * half;
+
+  // f(x) for a held motor torque Tw and roller torque T_R, at adhesion mu.
+  auto rhs = [&](const Vec4& x, double Tw, double T_R, double mu) {
+    const double shaft = ks * x[2] + cs * (x[0] - x[1]);
+    return Vec4((Tw - cfg_.beta_W * x[0] - shaft) / Jm, (shaft - mu * F * kW) / JL, x[0] - x[1],
+                (T_R - cfg_.beta_R * x[3] + mu * F * kR) / cfg_.J_R);
+  };
+  // M = I - gamma h A, A = df/dx with mu linearised (slope [s/m]) and the roller P term.
+  auto iteration_matrix = [&](double slope, double dTR_domega, double h) {
+    Mat4 A;
+    A << -(cfg_.beta_W + cs) / Jm, cs / Jm, -ks / Jm, 0.0,                          //
+        cs / JL, -(cs + slope * F * kW * kW) / JL, ks / JL, slope * F * kW * kR / JL,  //
+        1.0, -1.0, 0.0, 0.0,                                                          //
+        0.0, slope * F * kR * kW / cfg_.J_R, 0.0,
+        (dTR_domega - cfg_.beta_R - slope * F * kR * kR) / cfg_.J_R;
+    return Mat4(Mat4::Identity() - gamma * h * A);
+  };
+
+  double t = 0.0;
+  double h = adaptive ? (h_next_ > 0.0 ? h_next_ : dt) : dt / n_fixed;
+  for (int steps = 0; t < dt; ++steps) {
+    const double left = dt - t;
+    const bool out_of_budget = adaptive && steps >= kMaxSteps;
+    if (out_of_budget) h = std::max(h, std::max(kMinStep, left / 256.0));
+    if (h >= left || (!adaptive && steps == n_fixed - 1)) {
+      h = left;
+    } else if (adaptive && h > 0.5 * left) {
+      h = 0.5 * left;
+    }
+    // Torque lag over this step: exact for the held command.
+    double Tw_mean = 0.0, Tw_end = 0.0;
+    if (in.wheel_enabled) {
+      const double dT0 = T_W_ - T_cmd;
+      if (cfg_.torque_lag_s > 0) {
+        const double x = h / cfg_.torque_lag_s, em1 = std::expm1(-x);
+        Tw_mean = T_cmd - dT0 * em1 / x;
+        Tw_end = T_cmd + dT0 * (1.0 + em1);
+      } else {
+        Tw_mean = Tw_end = T_cmd;
+      }
+    }
+    // Roller speed PI at the step start (reference ramped to the step start).
+    double ref = ref_rpm_, T_R = 0.0, dTR_domega = 0.0, u = 0.0;
+    const bool roller = in.roller_enabled;
+    if (roller) {
+      const double dref_max = cfg_.roller_accel_rpm_per_s * h;
+      ref += std::clamp(rpm_cmd - ref, -dref_max, dref_max);
+      u = cfg_.roller_kp * (ref * ref_to_motor - omega_R_) + I_R_;
+      T_R = std::clamp(u, -TmaxR, TmaxR);
+      if (u < TmaxR && u > -TmaxR) dTR_domega = -cfg_.roller_kp;
+    }
+    auto roller_torque = [&](double wR) {
+      if (!roller) return 0.0;
+      return std::clamp(cfg_.roller_kp * (ref * ref_to_motor - wR) + I_R_, -TmaxR, TmaxR);
+    };
+    const Vec4 x0(omega_W_, omega_L_, phi_, omega_R_);
+    const auto [mu0, slope0] = blended_mu_cached(kW * x0[1] - kR * x0[3], s_mid);
+    const Vec4 f0 = rhs(x0, Tw_mean, T_R, mu0);
+    Eigen::PartialPivLU<Mat4> lu(iteration_matrix(slope0, dTR_domega, h));
+    if (lu.determinant() < 0.5) {
+      if (adaptive && h > kMinStep && !out_of_budget) {
+        h = std::max(kMinStep, 0.25 * h);  // the falling flank grows too fast for this step
+        continue;
+      }
+      // As the rigid schemes: take the unstable flank explicitly (slope clipped at 0; the rest
+      // of A is passive, so det(M) >= 1).
+      lu.compute(iteration_matrix(std::max(slope0, 0.0), dTR_domega, h));
+    }
+    const Vec4 k1 = lu.solve(h * f0);
+    Vec4 dx = k1;
+    double h_new = h;
+    if (adaptive) {
+      const Vec4 x1 = x0 + k1;
+      const double mu1 = blended_mu_cached(kW * x1[1] - kR * x1[3], s_mid).first;
+      const Vec4 k2 = lu.solve(h * rhs(x1, Tw_mean, roller_torque(x1[3]), mu1) - 2.0 * k1);
+      const Vec4 e = 0.5 * (k1 + k2);
+      const double err = std::max({std::abs(kW * e[1] - kR * e[3]), std::abs(kR * e[3]),
+                                   std::abs(kW * e[0])});
+      const bool accept = !(err > tol) || h <= kMinStep || out_of_budget;
+      const double grow = err > 0.0 ? 0.9 * std::sqrt(tol / err) : 4.0;
+      h_new = std::max(kMinStep, h * std::clamp(std::isfinite(grow) ? grow : 0.2, 0.2, 4.0));
+      if (!accept) {
+        h = h_new;
+        continue;
+      }
+      dx = 1.5 * k1 + 0.5 * k2;
+    }
+    theta_W_ += h * (omega_W_ + 0.5 * dx[0]);
+    theta_R_ += h * (omega_R_ + 0.5 * dx[3]);
+    const double wR_start = omega_R_;
+    omega_W_ += dx[0];
+    omega_L_ += dx[1];
+    phi_ += dx[2];
+    omega_R_ += dx[3];
+    T_W_ = in.wheel_enabled ? Tw_end : 0.0;
+    if (roller) {
+      ref_rpm_ = ref;
+      // PI integrator on the step's mean error (trapezoidal), clamping anti-windup.
+      const double e = ref * ref_to_motor - 0.5 * (wR_start + omega_R_);
+      const bool winding_up = (u > TmaxR && e > 0.0) || (u < -TmaxR && e < 0.0);
+      if (!winding_up) I_R_ = std::clamp(I_R_ + cfg_.roller_ki * e * h, -TmaxR, TmaxR);
+      T_R_ = T_R;
+    } else {
+      ref_rpm_ = omega_R_ / ref_to_motor;
+      I_R_ = 0.0;
+      T_R_ = 0.0;
+    }
+    t += h;
+    if (adaptive) {
+      h_next_ = std::min(h_new, dt);
+      h = h_new;
+    }
+  }
+  if (!in.wheel_enabled) T_W_ = 0.0;
+  s_ = s_end;
+}
+
 void RollerRig::step_fixed(const RigInputs& in, double dt) {
   // The small margin keeps dt = 1 ms, substep = 50 us at 20 sub-steps despite rounding.
   const int n = std::max(1, static_cast<int>(std::ceil(dt / cfg_.substep_s - 1e-9)));
@@ -527,14 +714,19 @@ RigTruth RollerRig::truth() const {
   const double kW = cfg_.r_W / cfg_.Rg_W, kR = cfg_.r_R / cfg_.Rg_R;
   t.omega_W = omega_W_;
   t.omega_R = omega_R_;
-  t.v_W = kW * omega_W_;
+  t.omega_wheel = cfg_.compliant() ? omega_L_ : omega_W_;
+  t.v_W = kW * t.omega_wheel;
   t.v_R = kR * omega_R_;
   t.v_slip = t.v_W - t.v_R;
   t.torque_W = T_W_;
   t.torque_R = T_R_;
-  t.mu = cfg_.integration_tol_mps > 0.0 ? blended_mu_cached(t.v_slip, s_).first
+  t.mu = cfg_.integration_tol_mps > 0.0 || cfg_.compliant() ? blended_mu_cached(t.v_slip, s_).first
                                         : blended_mu(t.v_slip).first;
   t.wetness = s_;
+  if (cfg_.compliant()) {
+    t.shaft_twist = phi_;
+    t.shaft_torque = cfg_.drivetrain_k_Nm_per_rad * phi_ + cfg_.drivetrain_c_Nms_per_rad * (omega_W_ - omega_L_);
+  }
   if (!peak_valid_ || std::abs(s_ - peak_s_) > kPeakRefreshWetness) {
     peak_cache_ = blended_peak(*dry_, *wet_, s_);
     peak_s_ = s_;

@@ -15,6 +15,23 @@
 //         omega_R_ref slewed at roller_accel_rpm_per_s toward the commanded roller rpm
 //   ds/dt = (target - s) / tau,  target = 1, tau = tau_wet while spraying; target 0, tau_dry after
 //   mu(v) = (1 - s) mu_dry(v) + s mu_wet(v)
+//   mu is the paper's eq. 1 (mu = F_a / F_N), v_slip its eq. 2, the wheel and roller torques eqs. 3-5.
+// Drive-train compliance (drivetrain_compliant = 1; off by default): the wheel side becomes two
+// masses, the motor rotor J_m = share J_W and the wheel J_L = (1 - share) J_W (both referred to
+// the motor shaft), joined by the belt/shaft of stiffness k and damping c (also at the motor
+// shaft), twist phi = theta_m - theta_L:
+//   J_m d(omega_W)/dt = T_W - beta_W omega_W - k phi - c (omega_W - omega_L)
+//   J_L d(omega_L)/dt = k phi + c (omega_W - omega_L) - mu(v_slip) F_N r_W / Rg_W
+//   d(phi)/dt         = omega_W - omega_L,      v_W = omega_L r_W / Rg_W
+// The encoder and the drive's torque estimate stay on the motor shaft (omega_W, T_W), so a
+// controller sees the shaft's oscillation, as on the paper's belt-driven bench (section II).
+// With k -> infinity this is the rigid model above. The four states integrate with the same
+// schemes as below (4x4 linear solves, Eigen, fixed size: no allocation); the adaptive step
+// also bounds the error of the motor's surface speed, so an excited shaft mode is resolved,
+// and L-stability keeps a stiff, unexcited one (k up to 1e6 N*m/rad, ~7 kHz) stable.
+// Energy: with c = beta_W = 0, no contact and the drives off,
+//   E = J_m omega_W^2 / 2 + J_L omega_L^2 / 2 + k phi^2 / 2 is constant (tests/plant
+//   DriveTrain*); with c > 0, dE/dt = -c (omega_W - omega_L)^2.
 // Integration, two schemes (integration_tol_mps selects):
 //  - adaptive (default, integration_tol_mps > 0): the two shaft speeds by ROS2, the L-stable
 //    two-stage Rosenbrock method (Verwer et al. 1999, gamma = 1 + 1/sqrt 2):
@@ -93,11 +110,18 @@ struct RigConfig {
   // integration
   double substep_s = 50e-6;         //!< [s] sub-step of the fixed scheme (<= control period)
   double integration_tol_mps = 1e-4;  //!< [m/s] adaptive step's local error bound; 0 = fixed
+  // drive-train compliance (assumptions, not in the paper: see the schema's descriptions)
+  double drivetrain_compliant = 0;        //!< [-] 0 = rigid wheel side (default), 1 = two-mass
+  double drivetrain_motor_share = 0.5;    //!< [-] share of J_W on the motor rotor
+  double drivetrain_k_Nm_per_rad = 2000;  //!< [N*m/rad] belt/shaft stiffness at the motor shaft
+  double drivetrain_c_Nms_per_rad = 0.05; //!< [N*m*s/rad] belt/shaft damping at the motor shaft
 
   //! Schema (units, defaults, limits) of every field above; REST `rig` overrides use it.
   static const ParamTable<RigConfig>& table();
-  //! Throws ParamError naming the field when a value is out of range.
-  void validate() const { table().validate(*this, "rig."); }
+  //! Throws ParamError naming the field when a value is out of range (or drivetrain_compliant
+  //! is neither 0 nor 1).
+  void validate() const;
+  bool compliant() const { return drivetrain_compliant != 0.0; }
 };
 
 //! Actuator inputs held over one control period.
@@ -128,6 +152,9 @@ struct RigTruth {
   double mu_peak = 0;              //!< [-] peak of the curve in force (blend at this wetness)
   double v_peak = 0;               //!< [m/s] slip velocity of that peak
   double wetness = 0;              //!< [-]
+  double omega_wheel = 0;          //!< [rad/s] wheel speed referred to the motor shaft (= omega_W when rigid)
+  double shaft_twist = 0;          //!< [rad] belt/shaft twist at the motor shaft (0 when rigid)
+  double shaft_torque = 0;         //!< [N*m] k twist + c (omega_W - omega_wheel) (0 when rigid)
 };
 
 //! The rig: a pure model. No I/O, no clock; step() does not allocate.
@@ -179,6 +206,8 @@ class RollerRig {
   void update_substep_constants(double h);
   void step_fixed(const RigInputs& in, double dt);
   void step_adaptive(const RigInputs& in, double dt);
+  //! The two-mass wheel side (drivetrain_compliant = 1), either scheme.
+  void step_compliant(const RigInputs& in, double dt);
   //! blended_mu through a one-entry cache of both curves at one slip (truth() at the end of a
   //! period and the next step's first stage evaluate the same point).
   std::pair<double, double> blended_mu_cached(double v_slip, double s) const;
@@ -200,6 +229,8 @@ class RollerRig {
   double s_ = 0;        // [-] wetness
   double theta_W_ = 0;  // [rad] wheel motor shaft angle (encoder phase)
   double theta_R_ = 0;  // [rad] roller motor shaft angle
+  double omega_L_ = 0;  // [rad/s] wheel (load) speed at the motor shaft; two-mass model only
+  double phi_ = 0;      // [rad] belt/shaft twist; two-mass model only
   // Sub-step constants, cached per sub-step length h.
   double cached_h_ = -1;
   double lag_decay_ = 0;  // exp(-h / tau_T)

@@ -24,8 +24,12 @@ void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 namespace matbench::plant {
 namespace {
 
-TEST(RollerRig, StepSampleAndTruthDoNotAllocate) {
-  RollerRig rig;
+class NoAlloc : public ::testing::TestWithParam<double> {};  // drivetrain_compliant
+
+TEST_P(NoAlloc, StepSampleAndTruthDoNotAllocate) {
+  RigConfig c;
+  c.drivetrain_compliant = GetParam();
+  RollerRig rig(c);
   rig.set_dry_curve(AdhesionCurve(TableParams{{{0.1, 0.5}, {0.25, 0.6}, {1.0, 0.45}}}));
   rig.set_wet_curve(AdhesionCurve(profiles::polach_wet()));
   rig.set_normal_force(450.0);
@@ -49,6 +53,9 @@ TEST(RollerRig, StepSampleAndTruthDoNotAllocate) {
   const AdhesionCurve table(TableParams{{{0.1, 0.5}, {1.0, 0.45}}});
   EXPECT_GT(g_allocations.load() - at_build, 0);
 }
+
+INSTANTIATE_TEST_SUITE_P(RollerRig, NoAlloc, ::testing::Values(0.0, 1.0),
+                         [](const auto& i) { return i.param == 0.0 ? "Rigid" : "TwoMass"; });
 
 }  // namespace
 }  // namespace matbench::plant

@@ -374,6 +374,8 @@ TEST(RollerRig, SeededRandomCommandsNeverProduceNaN) {
     RigConfig c;
     c.substep_s = 20e-6 + 200e-6 * u(gen);
     c.roller_kp = 50 * u(gen);
+    c.drivetrain_compliant = episode % 2;  // half the episodes with the two-mass drive train
+    c.integration_tol_mps = episode % 4 < 2 ? c.integration_tol_mps : 0.0;
     RollerRig rig(c, episode);
     // Each episode mixes the curve families, including the stiff Polach one.
     const int fam = episode % 3;
