@@ -163,7 +163,7 @@ TEST(DriveTrain, DampedEnergyLossEqualsTheDissipatedPower) {
 // ---- the paper's slip scenario with the compliant drive train ------------------------------
 
 struct SlipRun {
-  std::vector<double> v_slip, mu, w_motor;
+  std::vector<double> v_slip, mu;
 };
 
 // As rig_test's run_slip_scenario: F_N = 450 N, roller at 60 rpm, wheel torque ramped at
@@ -182,7 +182,6 @@ SlipRun slip_run(const RigConfig& c) {
     const RigTruth t = rig.truth();
     r.v_slip.push_back(t.v_slip);
     r.mu.push_back(t.mu);
-    r.w_motor.push_back(rig.sample(1e-3).wheel_speed_rad_s);
   }
   return r;
 }
@@ -245,18 +244,25 @@ TEST(DriveTrain, AVeryStiffShaftIntegratesStablyAndApproachesTheRigidRig) {
   expect_close(diff(slip_run(stiff), slip_run(RigConfig{})), "k = 1e6 vs rigid");
 }
 
-TEST(DriveTrain, TheMotorEncoderSeesTheShaftSwingThatTheRigidRigDoesNot) {
-  // What the option is for: after the torque cut at 1.95 s the wheel re-adheres with a jolt; the
-  // compliant shaft rings at 318 Hz (ζ = 0.025), which the motor encoder's 10-period window sees
-  // as speed ripple. Compare the period-to-period spread of the measured motor speed while
-  // adhering (0.5-1.5 s, torque ramping slowly) with the rigid rig's: it must not be smaller.
-  const SlipRun soft = slip_run(compliant()), rigid = slip_run(RigConfig{});
-  auto spread = [](const std::vector<double>& w) {
-    double s = 0;
-    for (int k = 501; k < 1500; ++k) s += std::abs(w[k] - 2 * w[k - 1] + w[k - 2]);
-    return s;
-  };
-  EXPECT_GE(spread(soft.w_motor), spread(rigid.w_motor));
+TEST(DriveTrain, UnderASteadyLoadTheShaftTwistsByTheTransmittedTorqueOverItsStiffness) {
+  // Steady adhesion at T_W = 5 N*m, F_N = 450 N, roller at 60 rpm: no acceleration, so the shaft
+  // carries T_W - beta_W w_m and k phi = 5 - 0.001 w_m (phi ~ 2.5 mrad); the wheel then carries
+  // it into the contact: mu = k phi Rg_W / (F_N r_W), as the rigid rig's test has it.
+  RigConfig c = compliant();
+  RollerRig rig(c);
+  rig.set_normal_force(450.0);
+  rig.set_rolling(60.0);
+  RigInputs in;
+  in.roller_enabled = in.wheel_enabled = true;
+  in.roller_speed_rpm = 60.0;
+  in.wheel_torque_cmd_Nm = 5.0;
+  for (int k = 0; k < 2000; ++k) rig.step(in, 1e-3);
+  const RigTruth t = rig.truth();
+  const double shaft = 5.0 - c.beta_W * t.omega_W;
+  EXPECT_NEAR(c.drivetrain_k_Nm_per_rad * t.shaft_twist, shaft, 0.002 * shaft);
+  EXPECT_NEAR(t.shaft_torque, shaft, 0.002 * shaft);
+  EXPECT_NEAR(t.mu, shaft * 3.75 / (450.0 * 0.125), 1e-3);
+  EXPECT_NEAR(t.omega_wheel, t.omega_W, 1e-3) << "both masses turn together in steady state";
 }
 
 // ---- the switch ------------------------------------------------------------------------------
