@@ -16,8 +16,10 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
         "low-pass making in.a_wheel the vehicle's acceleration: 20x the perturbation period, "
         "so the wheel's own +-da ramps average out"},
        &C::tau_accel_s},
-      {{"accel_max", "m/s^2", 1.0, 0.0, 10.0,
-        "clamp of the current acceleration: about a train's traction acceleration limit"},
+      {{"accel_max", "m/s^2", 0.1, 0.0, 10.0,
+        "clamp of the current acceleration a_W, below delta_a_min so that a_0 always slows the "
+        "wheel: a_W is the wheel's own acceleration filtered, and the former 1 m/s^2 let a slow "
+        "runaway feed itself (battery seed 1 faults 15 -> 5); the rig's roller holds its speed"},
        &C::accel_max},
       {{"period_s", "s", 0.1, 0.005, 5.0,
         "perturbation period; 0.1 s spans several slip-loop time constants (~15 ms) so the "
@@ -49,6 +51,22 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
         "change detection (stall): a_0 that has brought the slip below this reverses to a_1, since "
         "no peak lies there; 3x the encoder resolution, below every peak the rig shows (0.05 m/s)"},
        &C::stall_slip_mps},
+      {{"delta_a_rel", "1/s", 2.0, 0.0, 100.0,
+        "slip-relative step: da = delta_a_rel |v_slip| (|v_slip| over one period), within "
+        "[delta_a_min, delta_a], so one period moves the slip by delta_a_rel*period = 20 % of itself "
+        "on every curve, sharp low-slip peaks and flat high-slip ones alike; 0 = the constant da of "
+        "the paper (battery sweep, docs/strategies.md)"},
+       &C::delta_a_rel},
+      {{"delta_a_min", "m/s^2", 0.2, 0.0, 20.0,
+        "floor of the slip-relative da: 0.2 m/s^2 moves the slip 0.02 m/s per period, two encoder "
+        "speed steps, so a decision still sees a torque change (battery recovery median 1.03 s at "
+        "0.1, 0.86 s at 0.2)"},
+       &C::delta_a_min},
+      {{"bounds", "-", 1.0, 0.0, 1.0,
+        "1 = v*_W kept within [v_W - lag_max, v_W + lead_max] and the stall detection on (added "
+        "to the paper: no integrator wind-up, no zero-slip stall); 0 = off, the paper's open "
+        "integration of a_0/a_1"},
+       &C::bounds},
   });
   return t;
 }
@@ -56,6 +74,7 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
 PerturbObserve::PerturbObserve(const Config& cfg) : cfg_(cfg) {
   Config::table().validate(cfg_);
   accel_f_.set_tau(cfg_.tau_accel_s);
+  slip_f_.set_tau(cfg_.period_s);
   if (cfg_.lead_idle > cfg_.lead_max) {
     throw ParamError("lead_idle", "lead_idle = " + format_number(cfg_.lead_idle) +
                                       " must not exceed lead_max = " + format_number(cfg_.lead_max) +
@@ -69,6 +88,12 @@ void PerturbObserve::reset() {
   engaged_ = false;
   primed_ = false;
   accel_f_.reset();
+  slip_f_.reset();
+}
+
+double PerturbObserve::current_delta_a() const {
+  if (cfg_.delta_a_rel <= 0) return cfg_.delta_a;
+  return std::clamp(cfg_.delta_a_rel * slip_f_.value(), std::min(cfg_.delta_a_min, cfg_.delta_a), cfg_.delta_a);
 }
 
 void PerturbObserve::restart_period() {
@@ -87,6 +112,7 @@ StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   const double a_w = std::clamp(accel_f_.step(a_in, dt), -cfg_.accel_max, cfg_.accel_max);
   const double v_r = finite_or(in.v_roller, v_w);  // plotting only
   const double t_est = finite_or(in.torque_est, st_.torque_now);
+  slip_f_.step(std::abs(finite_or(in.v_slip, slip_f_.value())), dt);
 
   // Torque filter runs always, so it is settled at engagement.
   if (!primed_ || cfg_.tau_torque_s <= 0) {
@@ -113,7 +139,8 @@ StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   st_.counter_s += dt;
   st_.torque_max = std::max(st_.torque_max, st_.torque_now);
   const double d_te = st_.torque_max - st_.torque_now;
-  const bool stalled = finite_or(in.v_slip, 1.0) < cfg_.stall_slip_mps;
+  const bool bounded = cfg_.bounds > 0.5;
+  const bool stalled = bounded && finite_or(in.v_slip, 1.0) < cfg_.stall_slip_mps;
   if (st_.counter_s >= cfg_.period_s && d_te > cfg_.threshold_Nm && !(stalled && st_.accelerating)) {
     // (A stalled wheel's torque is noise around zero: it says nothing about the peak.)
     st_.accelerating = !st_.accelerating;
@@ -124,16 +151,22 @@ StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   }
 
   // Signal adaptation: integrate a_0 or a_1, then the safety bound around the wheel speed.
-  double a_cmd = a_w + (st_.accelerating ? cfg_.delta_a : -cfg_.delta_a);
+  const double da = current_delta_a();
+  double a_cmd = a_w + (st_.accelerating ? da : -da);
   // Stalled (no slip): climb at da whatever a_W reads, or a negative a_W estimate (e.g. a
   // braking transient) would hold the wheel at zero slip and zero torque.
-  if (st_.accelerating && stalled) a_cmd = std::max(a_cmd, cfg_.delta_a);
+  if (st_.accelerating && stalled) a_cmd = std::max(a_cmd, da);
   v_ref_ += a_cmd * dt;
-  v_ref_ = std::clamp(v_ref_, v_w - cfg_.lag_max, v_w + cfg_.lead_max);
+  if (bounded) v_ref_ = std::clamp(v_ref_, v_w - cfg_.lag_max, v_w + cfg_.lead_max);
   if (!std::isfinite(v_ref_)) v_ref_ = v_w;
   return {v_ref_ - v_r, v_ref_};
 }
 
-ParamValues PerturbObserve::Config::paper_preset() { return {}; }  // TODO(issue 14): fill
+ParamValues PerturbObserve::Config::paper_preset() {
+  // The paper's eqs. 6-7 and its Fig. "PO" without what matbench added: a_W is the observer's
+  // wheel acceleration as it comes (no 2 s low-pass, no clamp or outlier hold within the schema's
+  // 10 m/s^2), a constant da, and no lead/lag bound or stall detection.
+  return {{"tau_accel_s", 0.0}, {"accel_max", 10.0}, {"delta_a_rel", 0.0}, {"bounds", 0.0}};
+}
 
 }  // namespace matbench::control

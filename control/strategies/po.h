@@ -1,11 +1,19 @@
 #pragma once
-// Perturb & Observe maximum adhesion tracking (paper section III-B-1, Fig. "PO", eqs. 9-10):
+// Perturb & Observe maximum adhesion tracking (paper section III-B-1, Fig. "PO", eqs. 6-7):
 //
-//   a_0 = a_W - da,   a_1 = a_W + da,   v*_W(k) = v*_W(k-1) + a_{S_m} dt
+//   a_0 = a_W - da  (6),   a_1 = a_W + da  (7),   v*_W(k) = v*_W(k-1) + a_{S_m} dt
 //
 // a_W, "the current acceleration", is in.a_wheel (the observer's 20 ms-filtered wheel
 // acceleration) low-passed again with tau_accel_s and clamped to +-accel_max: the acceleration
-// of the vehicle that the wheel shares when the slip is held. With the PI tracking v*_W, the slip
+// of the vehicle that the wheel shares when the slip is held. The clamp (0.1 m/s^2) is below
+// the smallest da, so a_0 always slows the wheel relative to itself: with 1 m/s^2 a wheel
+// slowly running away fed its own a_W and a_0 still accelerated (slip watchdog in braking).
+//
+// Step size (not in the paper, whose da is a constant): da = delta_a_rel |v_slip| within
+// [delta_a_min, delta_a], |v_slip| low-passed over one period. One period then moves the slip
+// by delta_a_rel * period_s = 20 % of itself, on a 0.05 m/s ice peak as on a 0.8 m/s plateau;
+// the constant 0.5 m/s^2 moved it 0.05 m/s per period, the whole width of a sharp low-slip peak.
+// This and the stall detection are the only places P&O reads the measured slip. With the PI tracking v*_W, the slip
 // is then ramped up (a_1) or down (a_0) at da. P&O therefore needs no roller speed.
 // Why not the 20 ms signal itself: integrating it reproduces the wheel speed, so v*_W follows the
 // wheel and the PI error only grows at da while a wheel past the peak accelerates at ~10 m/s^2;
@@ -28,7 +36,7 @@
 // fixed-length a_0 let the slip ratchet up the flat side of the dry curve (run-away in the
 // first sweep).
 //
-// Safety bound (P&O must not need v_R): v_W - lag_max <= v*_W <= v_W + lead_max. It bounds the
+// Safety bound (`bounds` = 1; P&O must not need v_R): v_W - lag_max <= v*_W <= v_W + lead_max. It bounds the
 // PI error, so the integrator cannot wind up while the wheel cannot follow (torque-limited by
 // T*), and the lower bound is wider so that a wheel accelerating past the peak can be pulled
 // back hard (kp*lag_max at once, ki*lag_max per second).
@@ -50,9 +58,9 @@ namespace matbench::control {
 class PerturbObserve final : public Strategy {
  public:
   struct Config {
-    double delta_a = 0.5;         //!< [m/s^2] acceleration perturbation da
+    double delta_a = 0.5;         //!< [m/s^2] acceleration perturbation da (the largest, when relative)
     double tau_accel_s = 2.0;     //!< [s] low-pass of in.a_wheel giving the current acceleration a_W
-    double accel_max = 1.0;       //!< [m/s^2] clamp of |a_W|
+    double accel_max = 0.1;       //!< [m/s^2] clamp of |a_W|
     double period_s = 0.1;        //!< [s] perturbation period: minimum dwell of a_0 / a_1
     double threshold_Nm = 0.08;   //!< [N*m] torque drop T_max - T_now that reverses S_m
     double tau_torque_s = 0.005;  //!< [s] low-pass on T^_eW before the max search
@@ -60,6 +68,9 @@ class PerturbObserve final : public Strategy {
     double lag_max = 1.0;         //!< [m/s] bound on v_W - v*_W (how far it may lag)
     double lead_idle = 0.15;      //!< [m/s] v*_W - v_W while slip control is not engaged
     double stall_slip_mps = 0.03; //!< [m/s] a_0 that has brought the slip below this reverses
+    double delta_a_rel = 2.0;     //!< [1/s] da = delta_a_rel |v_slip| within [delta_a_min, delta_a]; 0 = constant da
+    double delta_a_min = 0.2;     //!< [m/s^2] floor of the slip-relative da
+    double bounds = 1;            //!< [-] 1 = the lead/lag safety bound around v_W, 0 = off (paper)
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -84,8 +95,10 @@ class PerturbObserve final : public Strategy {
   void restart_period();
   Config cfg_;
   Status st_;
+  double current_delta_a() const;
   double v_ref_ = 0;
   LowPass accel_f_;
+  LowPass slip_f_;  // |v_slip| over one perturbation period: the base of the relative da
   bool engaged_ = false;
   bool primed_ = false;  // torque filter started
 };

@@ -23,16 +23,18 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
       {{"tau_mu_s", "s", 0.02, 0.0, 1.0,
         "mu^ low-pass; 20 ms, the same lag as the slip filter"},
        &C::tau_mu_s},
-      {{"eps_dv", "m/s", 0.004, 1e-6, 1.0,
-        "slip differences below this are noise (filtered quantisation ~0.002 m/s): guard path"},
+      {{"eps_dv", "m/s", 0.004, 0.0, 1.0,
+        "slip differences below this are noise (filtered quantisation ~0.002 m/s): guard path; "
+        "0 = no guard (paper): only an exactly zero difference skips the update"},
        &C::eps_dv},
       {{"probe_mps", "m/s", 0.01, 0.0, 0.5,
-        "change detection: guard-path probing step (turned round at v_min/v_max: bound detection); "
-        "larger than eps_dv so the next difference is measurable, small enough to dither within "
-        "1 % of the peak mu"},
+        "change detection: floor of the guard-path probing step (turned round at v_min/v_max: "
+        "bound detection); above eps_dv so the next difference is measurable; 0 with "
+        "probe_rel = 0 = hold (paper)"},
        &C::probe_mps},
-      {{"step_max", "m/s", 0.05, 1e-4, 1.0,
-        "clamp of one update's step; bounds the paper's large corrections on steep curves"},
+      {{"step_max", "m/s", 0.05, 0.0, 1.0,
+        "clamp of one update's step; bounds the paper's large corrections on steep curves; "
+        "0 = no clamp (paper)"},
        &C::step_max},
       {{"v_min", "m/s", 0.05, 0.0, 3.0, "lowest slip command; keeps the slip loop engaged"},
        &C::v_min},
@@ -43,9 +45,30 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "slip command at engagement: just above the 0.1 m/s detection, on the stable side"},
        &C::v_start},
       {{"track_band", "m/s", 0.1, 0.0, 3.0,
-        "eq. (11) uses the measured slip within this of the last command (10x the PI's tracking "
+        "eq. (8) uses the measured slip within this of the last command (10x the PI's tracking "
         "error), so a transient excursion after an adhesion drop is not adopted as the command"},
        &C::track_band},
+      {{"alpha_rel", "-", 0.0, 0.0, 10.0,
+        "step relative to the operating point: alpha = alpha_rel s^2 / mu^, so the step is "
+        "alpha_rel s (K s / mu^), a fraction of the slip s set by the curve's relative slope, "
+        "the same on a 0.05 m/s ice peak and a 0.8 m/s Polach plateau; 0 (default) = the constant "
+        "alpha: 0.6 halved the battery's misses but tripled the wet ripple and lengthened the "
+        "paper-sim P3 search 8x (sweep, docs/strategies.md)"},
+       &C::alpha_rel},
+      {{"step_rel", "-", 0.3, 0.0, 10.0,
+        "clamp of one step relative to the slip, |step| <= step_rel s (and step_max); 0 = "
+        "step_max only"},
+       &C::step_rel},
+      {{"probe_rel", "-", 0.05, 0.0, 1.0,
+        "change detection: guard-path probe relative to the slip, max(probe_mps, probe_rel s): "
+        "5 % of the slip keeps the slope observable on sharp and flat curves alike; 10 % searched the battery better but lengthened the wet search 13 % (sweep)"},
+       &C::probe_rel},
+      {{"base_mode", "-", 0.0, 0.0, 2.0,
+        "base of eq. (8): 0 = the filtered slip v_slip,f(k) within track_band of the last command "
+        "(default: no adopted excursion, no filter lag); 1 = v_slip,f(k-1), the paper's "
+        "v_slip(k-1) (the filtered signal eq. (10) differentiates); 2 = the raw measured slip at "
+        "update k-1"},
+       &C::base_mode},
   });
   return t;
 }
@@ -70,8 +93,17 @@ void SteepestGradient::reset() {
   slip_f_.reset();
   mu_f_.reset();
   v_cmd_ = cfg_.v_start;
-  prev_v_ = prev_mu_ = 0;
+  prev_v_ = prev_mu_ = prev_raw_ = 0;
   cadence_.reset();
+}
+
+double SteepestGradient::slope_step(double slope, double v_slip_f, double mu_f) const {
+  const double s = std::max(v_slip_f, cfg_.v_min);
+  // Relative gain: alpha = alpha_rel s^2 / mu^, floored at mu^ = 0.01 (no adhesion to scale by).
+  const double alpha = cfg_.alpha_rel > 0 ? cfg_.alpha_rel * s * s / std::max(std::abs(mu_f), 0.01) : cfg_.alpha;
+  double limit = cfg_.step_max > 0 ? cfg_.step_max : INFINITY;
+  if (cfg_.step_rel > 0) limit = std::min(limit, cfg_.step_rel * s);
+  return std::clamp(alpha * slope, -limit, limit);
 }
 
 StrategyOutput SteepestGradient::step(const StrategyInput& in) {
@@ -86,40 +118,52 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
     v_cmd_ = cfg_.v_start;
     return {v_cmd_, v_r + v_cmd_};
   }
+  const double raw = finite_or(in.v_slip, vs);
   if (tick.first) {
     prev_v_ = vs;
     prev_mu_ = mu;
+    prev_raw_ = raw;
     v_cmd_ = std::clamp(cfg_.v_start, cfg_.v_min, cfg_.v_max);
   }
 
   if (tick.update) {
-    const double dv = vs - prev_v_;   // (13)
-    const double dmu = mu - prev_mu_; // (12)
+    const double dv = vs - prev_v_;   // (10)
+    const double dmu = mu - prev_mu_; // (9)
     double step = 0;
-    if (std::abs(dv) < cfg_.eps_dv) {
+    if (std::abs(dv) < cfg_.eps_dv || dv == 0) {
       st_.guarded = true;
-      step = cfg_.probe_mps * st_.direction;
+      const double s = std::max(vs, cfg_.v_min);
+      step = std::max(cfg_.probe_mps, cfg_.probe_rel * s) * st_.direction;
     } else {
       st_.guarded = false;
-      st_.slope = dmu / dv;  // (14)
-      step = std::clamp(cfg_.alpha * st_.slope, -cfg_.step_max, cfg_.step_max);
+      st_.slope = dmu / dv;  // (11)
+      step = slope_step(st_.slope, vs, mu);
       if (step > 0) st_.direction = 1;
       if (step < 0) st_.direction = -1;
     }
     if (!std::isfinite(step)) step = 0;
     st_.step = step;
-    const double base = std::clamp(vs, v_cmd_ - cfg_.track_band, v_cmd_ + cfg_.track_band);
-    v_cmd_ = std::clamp(base + step, cfg_.v_min, cfg_.v_max);  // (11)
+    double base = std::clamp(vs, v_cmd_ - cfg_.track_band, v_cmd_ + cfg_.track_band);
+    if (cfg_.base_mode > 1.5) base = prev_raw_;
+    else if (cfg_.base_mode > 0.5) base = prev_v_;
+    v_cmd_ = std::clamp(base + step, cfg_.v_min, cfg_.v_max);  // (8)
     // Bound detection: a command resting on a limit means the peak is inside the range (e.g. the
     // curve rose after an ice patch while SG sat at v_min): the probe turns round.
     if (v_cmd_ <= cfg_.v_min && step < 0) st_.direction = 1;
     if (v_cmd_ >= cfg_.v_max && step > 0) st_.direction = -1;
     prev_v_ = vs;
     prev_mu_ = mu;
+    prev_raw_ = raw;
   }
   return {v_cmd_, v_r + v_cmd_};
 }
 
-ParamValues SteepestGradient::Config::paper_preset() { return {}; }  // TODO(issue 14): fill
+ParamValues SteepestGradient::Config::paper_preset() {
+  // Eqs. 8-11 as the paper writes them: the base is v_slip(k-1), the step alpha K unclamped, no
+  // guard (only an exact 0/0 is skipped, then the command holds) and no probe; the constant alpha
+  // and the command limits [v_min, v_max] stay.
+  return {{"base_mode", 1.0}, {"step_max", 0.0}, {"step_rel", 0.0}, {"eps_dv", 0.0},
+          {"probe_mps", 0.0}, {"probe_rel", 0.0}, {"alpha_rel", 0.0}};
+}
 
 }  // namespace matbench::control

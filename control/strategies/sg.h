@@ -1,17 +1,20 @@
 #pragma once
-// Steepest Gradient maximum adhesion tracking (paper section III-B-2, eqs. 11-14,
+// Steepest Gradient maximum adhesion tracking (paper section III-B-2, eqs. 8-11,
 // Fig. "steepest_block"), evaluated every update_s (not every control period):
 //
-//   dmu^(k)     = mu^_f(k) - mu^_f(k-1)                          (12)
-//   dv_slip(k)  = v_slip,f(k) - v_slip,f(k-1)                    (13)
-//   K(k)        = dmu^(k) / dv_slip(k)                           (14)
-//   v*_slip(k)  = base(k) + clamp(alpha K(k), +-step_max)        (11)
-//   base(k)     = clamp(v_slip,f(k), v*_slip(k-1) +- track_band)
+//   dmu^(k)     = mu^_f(k) - mu^_f(k-1)                          (9)
+//   dv_slip(k)  = v_slip,f(k) - v_slip,f(k-1)                    (10)
+//   K(k)        = dmu^(k) / dv_slip(k)                           (11)
+//   v*_slip(k)  = base(k) + clamp(alpha K(k), +-limit(k))        (8)
+//   limit(k)    = min(step_max, step_rel s),  s = max(v_slip,f(k), v_min)
+//   base(k)     = clamp(v_slip,f(k), v*_slip(k-1) +- track_band)   (base_mode 0, default)
 //   v*_slip     clamped to [v_min, v_max];   v*_W = v_R + v*_slip
 //
 // mu^_f and v_slip,f are the two low-pass filters of the paper (control/filters.h LowPass) ahead
-// of the discrete differences. Eq. (11) adds the step to the *measured* previous slip (as the
-// paper writes it), so the command cannot wind up when the PI is torque-limited. But a sudden
+// of the discrete differences. The paper's eq. (8) adds the step to v_slip(k-1), the measured
+// slip of the previous update (base_mode 1: v_slip,f(k-1), the signal eq. (10) differentiates;
+// base_mode 2: the raw sample). The default uses the filtered slip of *this* update instead (one
+// update_s less lag, no command wind-up when the PI is torque-limited either). But a sudden
 // loss of adhesion throws the measured slip far above the command for a few tens of ms while the
 // PI pulls it back; adopting that excursion as the new command would park the wheel on the far,
 // flat side of the curve where the gradient is too small to climb back (measured: 35 % of the
@@ -19,10 +22,13 @@
 // command, which is all of normal tracking, and the command is the base outside it.
 //
 // Guard (|dv_slip| < eps_dv, the slope 0/0 is undefined): the slope is not evaluated; instead a
-// probing step of probe_mps is taken in the direction of the last valid step (initially +1,
-// i.e. towards more slip). Holding instead would freeze the command at any point where the slip
-// happens to be still (e.g. after an adhesion change), while the probe keeps the gradient
-// observable and costs a dither of about probe_mps around the peak.
+// probing step of max(probe_mps, probe_rel s) is taken in the direction of the last valid step
+// (initially +1, i.e. towards more slip). Holding instead would freeze the command at any point
+// where the slip happens to be still (e.g. after an adhesion change), while the probe keeps the
+// gradient observable and costs a dither of about 5 % of the slip around the peak. The step
+// clamp and probe are relative to the slip (issue 8): the former 0.05 m/s clamp was the whole
+// width of a 0.05 m/s ice peak. alpha_rel > 0 makes alpha itself relative (alpha_rel s^2/mu^);
+// it is off by default (docs/strategies.md: it raised the ripple on flat curves).
 //
 // Change detection (issue 8): the guard-path probe (a still slip after a change is probed, so the
 // new slope is measured), the track band (an excursion after a drop is not adopted), and bound
@@ -38,7 +44,7 @@ namespace matbench::control {
 class SteepestGradient final : public Strategy {
  public:
   struct Config {
-    double alpha = 0.02;        //!< [(m/s)^2] adaptation constant of eq. (11)
+    double alpha = 0.02;        //!< [(m/s)^2] adaptation constant of eq. (8)
     double update_s = 0.05;     //!< [s] interval of the discrete differences
     double tau_slip_s = 0.02;   //!< [s] low-pass on v_slip before D(z)
     double tau_mu_s = 0.02;     //!< [s] low-pass on mu^ before D(z)
@@ -48,7 +54,11 @@ class SteepestGradient final : public Strategy {
     double v_min = 0.05;        //!< [m/s] lowest slip command
     double v_max = 1.5;         //!< [m/s] highest slip command
     double v_start = 0.15;      //!< [m/s] slip command before/at engagement
-    double track_band = 0.1;    //!< [m/s] measured slip is eq. (11)'s base within this of the command
+    double track_band = 0.1;    //!< [m/s] measured slip is eq. (8)'s base within this of the command
+    double alpha_rel = 0.0;     //!< [-] > 0: alpha = alpha_rel s^2 / mu^ (s = max(v_slip,f, v_min)); 0 = constant alpha
+    double step_rel = 0.3;      //!< [-] > 0: |step| also within step_rel s; 0 = step_max only
+    double probe_rel = 0.05;    //!< [-] guard-path probe = max(probe_mps, probe_rel s)
+    double base_mode = 0;       //!< [-] eq. (8)'s base: 0 = banded v_slip,f(k), 1 = v_slip,f(k-1), 2 = raw v_slip(k-1)
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -63,6 +73,9 @@ class SteepestGradient final : public Strategy {
   };
 
   explicit SteepestGradient(const Config& cfg);
+  //! The step of one update from the slope and the operating point (eqs. 8, 11), before the
+  //! command limits; exposed for tests.
+  double slope_step(double slope, double v_slip_f, double mu_f) const;
   StrategyOutput step(const StrategyInput& in) override;
   void reset() override;
   std::string_view id() const override { return "sg"; }
@@ -74,6 +87,7 @@ class SteepestGradient final : public Strategy {
   LowPass slip_f_, mu_f_;
   double v_cmd_ = 0;
   double prev_v_ = 0, prev_mu_ = 0;
+  double prev_raw_ = 0;  // [m/s] unfiltered slip sampled at the last update (base_mode 2)
   SearchCadence cadence_;
 };
 

@@ -18,6 +18,13 @@ PerturbObserve::Config cfg() {
   c.lag_max = 0.3;
   c.lead_idle = 0.05;
   c.tau_accel_s = 0;  // a_W passes through
+  c.delta_a_rel = 0;  // constant da (the relative step has its own tests)
+  return c;
+}
+
+PerturbObserve::Config paper() {
+  auto c = PerturbObserve::Config::table().defaults();
+  for (const auto& [name, v] : PerturbObserve::Config::paper_preset()) PerturbObserve::Config::table().set(c, name, v);
   return c;
 }
 
@@ -145,6 +152,53 @@ TEST(PerturbObserve, AStalledA0ReversesToA1AndClimbsAtDeltaAWhateverTheAccelerat
   for (int i = 0; i < 150; ++i) ref = po.step(s).v_wheel_ref;
   EXPECT_TRUE(po.status().accelerating);
   EXPECT_NEAR(ref, std::min(before + 150 * 0.5e-3, s.v_wheel + 0.1), 1e-9) << "+da, bounded by lead_max";
+}
+
+TEST(PerturbObserve, StepIsRelativeToTheSlipWithinItsFloorAndCeiling) {
+  // da = delta_a_rel |v_slip| = 2 * 0.15 = 0.3 m/s^2 inside [0.2, 0.5]: v*_W climbs 0.3e-3 m/s
+  // per 1 ms period; at 0.05 m/s of slip the floor 0.2 applies, at 0.4 m/s the ceiling 0.5.
+  for (const auto& [slip, da] : {std::pair{0.15, 0.3}, std::pair{0.05, 0.2}, std::pair{0.4, 0.5}}) {
+    auto c = cfg();
+    c.delta_a_rel = 2.0;
+    c.delta_a_min = 0.2;
+    c.delta_a = 0.5;
+    c.stall_slip_mps = 0.0;
+    c.lead_max = 1.0;
+    PerturbObserve po(c);
+    StrategyInput s = in(5.0, false);
+    s.v_wheel = 1.6 + slip;
+    s.v_slip = slip;
+    const double start = po.step(s).v_wheel_ref;
+    s.active = true;
+    StrategyOutput out;
+    for (int k = 0; k < 20; ++k) {
+      s.torque_est = 5.0 + 0.001 * k;  // rising: a_1 throughout
+      out = po.step(s);
+    }
+    EXPECT_NEAR(out.v_wheel_ref, start + 20 * da * 1e-3, 1e-9) << "slip " << slip;
+  }
+}
+
+TEST(PerturbObserve, PaperPresetIntegratesWithoutBoundsAndTakesTheAccelerationAsItComes) {
+  // Paper preset: constant da = 0.5, a_W = in.a_wheel (no low-pass, clamp 10), no lead bound.
+  // 1 s of a_1 with a_W = 0.8 m/s^2 moves v*_W by (0.8 + 0.5) * 1 = 1.3 m/s, where the
+  // default bound would stop it 0.2 m/s above the wheel.
+  PerturbObserve po(paper());
+  StrategyInput s = in(5.0, false);
+  s.a_wheel = 0.8;
+  const double start = po.step(s).v_wheel_ref;
+  s.active = true;
+  StrategyOutput out;
+  for (int k = 0; k < 1000; ++k) {
+    s.torque_est = 5.0 + 0.001 * k;
+    out = po.step(s);
+  }
+  EXPECT_TRUE(po.status().accelerating);
+  EXPECT_NEAR(out.v_wheel_ref, start + 1000 * 1.3e-3, 1e-9);
+  PerturbObserve def(PerturbObserve::Config::table().defaults());
+  def.step(in(5.0, false));
+  for (int k = 0; k < 1000; ++k) out = def.step(in(5.0 + 0.001 * k));
+  EXPECT_NEAR(out.v_wheel_ref, 2.0 + 0.2, 1e-12) << "default: bounded by lead_max";
 }
 
 }  // namespace matbench::control

@@ -1,4 +1,5 @@
-// Steepest Gradient: eq. 11 on a valid slope, and the guard path when the slip did not move.
+// Steepest Gradient: eq. 8 on a valid slope (slope eq. 11), the guard path when the slip did not
+// move, the slip-relative clamp and probe, and the paper preset's base v_slip(k-1).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -13,6 +14,12 @@ SteepestGradient::Config unfiltered() {
   c.tau_slip_s = 0;  // pass-through filters: the differences are the raw ones
   c.tau_mu_s = 0;
   c.update_s = 0.01;
+  return c;
+}
+
+SteepestGradient::Config paper_unfiltered() {
+  auto c = unfiltered();
+  for (const auto& [name, v] : SteepestGradient::Config::paper_preset()) SteepestGradient::Config::table().set(c, name, v);
   return c;
 }
 
@@ -47,45 +54,95 @@ TEST(SteepestGradient, StepsByAlphaTimesTheSlopeFromTheMeasuredSlip) {
   EXPECT_NEAR(out.v_wheel_ref, 1.5 + 0.23, 1e-9);
 }
 
-TEST(SteepestGradient, ClampsALargeSlopeToStepMax) {
+TEST(SteepestGradient, ClampsALargeSlopeToStepMaxAndAFractionOfTheSlip) {
   auto c = unfiltered();
   c.alpha = 1.0;
   c.step_max = 0.05;
+  c.step_rel = 0.3;
   SteepestGradient sg(c);
   run_interval(sg, active(0.10, 0.40));
-  const auto out = run_interval(sg, active(0.11, 0.50));  // K = 10 -> 10 m/s step, clamped
+  // K = 10 -> a 10 m/s step, clamped to min(0.05, 0.3 * 0.11 = 0.033).
+  auto out = run_interval(sg, active(0.11, 0.50));
+  EXPECT_NEAR(out.v_slip_ref, 0.11 + 0.033, 1e-9);
+  c.step_rel = 0;  // step_max alone
+  SteepestGradient sg2(c);
+  run_interval(sg2, active(0.10, 0.40));
+  out = run_interval(sg2, active(0.11, 0.50));
   EXPECT_NEAR(out.v_slip_ref, 0.11 + 0.05, 1e-9);
+}
+
+TEST(SteepestGradient, PaperPresetAddsTheUnclampedStepToThePreviousUpdatesSlip) {
+  // Eq. 8 literally: v* = v_slip(k-1) + alpha K. dmu = 0.01, dv = 0.02: K = 0.5; alpha = 0.02:
+  // v* = 0.20 + 0.01 = 0.21 m/s (the default adds it to this update's 0.22: 0.23).
+  SteepestGradient sg(paper_unfiltered());
+  run_interval(sg, active(0.20, 0.50));
+  auto out = run_interval(sg, active(0.22, 0.51));
+  EXPECT_FALSE(sg.status().guarded);
+  EXPECT_NEAR(sg.status().slope, 0.5, 1e-9);
+  EXPECT_NEAR(out.v_slip_ref, 0.21, 1e-9);
+  // No clamp: alpha = 1, K = 10 -> 0.11 + 10 m/s, only the command limit v_max = 1.5 holds it.
+  auto c = paper_unfiltered();
+  c.alpha = 1.0;
+  SteepestGradient big(c);
+  run_interval(big, active(0.10, 0.40));
+  out = run_interval(big, active(0.11, 0.50));
+  EXPECT_NEAR(out.v_slip_ref, 1.5, 1e-12);
+}
+
+TEST(SteepestGradient, PaperPresetHoldsWhereTheSlipDidNotMove) {
+  // No guard, no probe: dv = 0 exactly skips the update (no NaN) and the command stays at the
+  // base v_slip(k-1) = 0.30, where the default probes.
+  SteepestGradient sg(paper_unfiltered());
+  run_interval(sg, active(0.30, 0.50));
+  const auto out = run_interval(sg, active(0.30, 0.52));
+  EXPECT_TRUE(sg.status().guarded);
+  EXPECT_NEAR(out.v_slip_ref, 0.30, 1e-12);
+}
+
+TEST(SteepestGradient, RelativeAlphaScalesTheStepBySlipSquaredOverMu) {
+  // alpha = alpha_rel s^2 / mu^ = 0.5 * 0.2^2 / 0.4 = 0.05; K = 0.5 -> step 0.025 m/s.
+  auto c = unfiltered();
+  c.alpha_rel = 0.5;
+  c.step_rel = 0;
+  c.step_max = 0;
+  SteepestGradient sg(c);
+  EXPECT_NEAR(sg.slope_step(0.5, 0.2, 0.4), 0.025, 1e-12);
+  EXPECT_NEAR(sg.slope_step(-0.5, 0.2, 0.4), -0.025, 1e-12);
 }
 
 TEST(SteepestGradient, ZeroSlipChangeTakesTheGuardPathWithoutNaN) {
   auto c = unfiltered();
   c.probe_mps = 0.01;
+  c.probe_rel = 0.05;
   SteepestGradient sg(c);
   run_interval(sg, active(0.30, 0.50));
-  // dv = 0 exactly, dmu != 0: the slope 0.02/0 is not evaluated; probe +0.01 (initial direction).
+  // dv = 0 exactly, dmu != 0: the slope 0.02/0 is not evaluated; probe up (initial direction)
+  // by max(0.01, 0.05 * 0.30) = 0.015 m/s.
   const auto out = run_interval(sg, active(0.30, 0.52));
   EXPECT_TRUE(sg.status().guarded);
   EXPECT_TRUE(std::isfinite(out.v_slip_ref));
   EXPECT_TRUE(std::isfinite(out.v_wheel_ref));
-  EXPECT_NEAR(out.v_slip_ref, 0.31, 1e-9);
+  EXPECT_NEAR(out.v_slip_ref, 0.315, 1e-9);
 }
 
 TEST(SteepestGradient, GuardPathProbesInTheDirectionOfTheLastValidStep) {
   auto c = unfiltered();
   c.probe_mps = 0.01;
+  c.probe_rel = 0.05;
   SteepestGradient sg(c);
   run_interval(sg, active(0.40, 0.55));
   run_interval(sg, active(0.45, 0.54));  // K = -0.2: step down
   EXPECT_EQ(sg.status().direction, -1);
   const auto out = run_interval(sg, active(0.45, 0.54));  // dv = 0: guard, probe down
   EXPECT_TRUE(sg.status().guarded);
-  EXPECT_NEAR(out.v_slip_ref, 0.44, 1e-9);
+  EXPECT_NEAR(out.v_slip_ref, 0.45 - 0.05 * 0.45, 1e-9);  // max(0.01, probe_rel 0.05 * 0.45)
 }
 
 TEST(SteepestGradient, CommandStaysInsideItsLimits) {
   auto c = unfiltered();
   c.alpha = 10.0;
   c.step_max = 1.0;
+  c.step_rel = 0;  // the command limit, not the step clamp, is under test
   c.v_max = 0.6;
   SteepestGradient sg(c);
   run_interval(sg, active(0.50, 0.1));
