@@ -49,11 +49,10 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "error), so a transient excursion after an adhesion drop is not adopted as the command"},
        &C::track_band},
       {{"alpha_rel", "-", 0.0, 0.0, 10.0,
-        "step relative to the operating point: alpha = alpha_rel s^2 / mu^, so the step is "
-        "alpha_rel s (K s / mu^), a fraction of the slip s set by the curve's relative slope, "
-        "the same on a 0.05 m/s ice peak and a 0.8 m/s Polach plateau; 0 (default) = the constant "
-        "alpha: 0.6 halved the battery's misses but tripled the wet ripple and lengthened the "
-        "paper-sim P3 search 8x (sweep, docs/strategies.md)"},
+        "gain relative to the operating point: alpha = max(alpha, alpha_rel s^2 / mu^), i.e. a "
+        "step of alpha_rel s (K s / mu^), larger where the curve is flat and mu^ low; 0 (default) "
+        "= the constant alpha: 0.05-0.2 changed the battery's misses by < 5 % and raised the wet "
+        "ripple 10-35 %, 0.6 in place of alpha tripled it (sweep, docs/strategies.md)"},
        &C::alpha_rel},
       {{"step_rel", "-", 0.3, 0.0, 10.0,
         "clamp of one step relative to the slip, |step| <= step_rel s (and step_max); 0 = "
@@ -99,8 +98,9 @@ void SteepestGradient::reset() {
 
 double SteepestGradient::slope_step(double slope, double v_slip_f, double mu_f) const {
   const double s = std::max(v_slip_f, cfg_.v_min);
-  // Relative gain: alpha = alpha_rel s^2 / mu^, floored at mu^ = 0.01 (no adhesion to scale by).
-  const double alpha = cfg_.alpha_rel > 0 ? cfg_.alpha_rel * s * s / std::max(std::abs(mu_f), 0.01) : cfg_.alpha;
+  // Relative gain: alpha = max(alpha, alpha_rel s^2 / mu^), mu^ floored at 0.01.
+  const double alpha =
+      cfg_.alpha_rel > 0 ? std::max(cfg_.alpha, cfg_.alpha_rel * s * s / std::max(std::abs(mu_f), 0.01)) : cfg_.alpha;
   double limit = cfg_.step_max > 0 ? cfg_.step_max : INFINITY;
   if (cfg_.step_rel > 0) limit = std::min(limit, cfg_.step_rel * s);
   return std::clamp(alpha * slope, -limit, limit);

@@ -27,8 +27,9 @@
 // where the slip happens to be still (e.g. after an adhesion change), while the probe keeps the
 // gradient observable and costs a dither of about 5 % of the slip around the peak. The step
 // clamp and probe are relative to the slip (issue 8): the former 0.05 m/s clamp was the whole
-// width of a 0.05 m/s ice peak. alpha_rel > 0 makes alpha itself relative (alpha_rel s^2/mu^);
-// it is off by default (docs/strategies.md: it raised the ripple on flat curves).
+// width of a 0.05 m/s ice peak. alpha_rel > 0 raises alpha where the curve is flat and mu^ low
+// (max(alpha, alpha_rel s^2/mu^)); off by default (docs/strategies.md: it raised the ripple on
+// flat curves and gained little).
 //
 // Change detection (issue 8): the guard-path probe (a still slip after a change is probed, so the
 // new slope is measured), the track band (an excursion after a drop is not adopted), and bound
@@ -55,7 +56,7 @@ class SteepestGradient final : public Strategy {
     double v_max = 1.5;         //!< [m/s] highest slip command
     double v_start = 0.15;      //!< [m/s] slip command before/at engagement
     double track_band = 0.1;    //!< [m/s] measured slip is eq. (8)'s base within this of the command
-    double alpha_rel = 0.0;     //!< [-] > 0: alpha = alpha_rel s^2 / mu^ (s = max(v_slip,f, v_min)); 0 = constant alpha
+    double alpha_rel = 0.0;     //!< [-] > 0: alpha = max(alpha, alpha_rel s^2 / mu^), s = max(v_slip,f, v_min)
     double step_rel = 0.3;      //!< [-] > 0: |step| also within step_rel s; 0 = step_max only
     double probe_rel = 0.05;    //!< [-] guard-path probe = max(probe_mps, probe_rel s)
     double base_mode = 0;       //!< [-] eq. (8)'s base: 0 = banded v_slip,f(k), 1 = v_slip,f(k-1), 2 = raw v_slip(k-1)

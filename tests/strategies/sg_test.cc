@@ -99,8 +99,8 @@ TEST(SteepestGradient, PaperPresetHoldsWhereTheSlipDidNotMove) {
   EXPECT_NEAR(out.v_slip_ref, 0.30, 1e-12);
 }
 
-TEST(SteepestGradient, RelativeAlphaScalesTheStepBySlipSquaredOverMu) {
-  // alpha = alpha_rel s^2 / mu^ = 0.5 * 0.2^2 / 0.4 = 0.05; K = 0.5 -> step 0.025 m/s.
+TEST(SteepestGradient, RelativeAlphaRaisesTheGainBySlipSquaredOverMu) {
+  // alpha = max(0.02, alpha_rel s^2 / mu^ = 0.5 * 0.2^2 / 0.4 = 0.05); K = 0.5 -> step 0.025 m/s.
   auto c = unfiltered();
   c.alpha_rel = 0.5;
   c.step_rel = 0;
@@ -108,6 +108,8 @@ TEST(SteepestGradient, RelativeAlphaScalesTheStepBySlipSquaredOverMu) {
   SteepestGradient sg(c);
   EXPECT_NEAR(sg.slope_step(0.5, 0.2, 0.4), 0.025, 1e-12);
   EXPECT_NEAR(sg.slope_step(-0.5, 0.2, 0.4), -0.025, 1e-12);
+  // At 0.05 m/s: 0.5 * 0.0025 / 0.4 = 0.003 < alpha 0.02, so alpha holds: step 0.01 m/s.
+  EXPECT_NEAR(sg.slope_step(0.5, 0.05, 0.4), 0.01, 1e-12);
 }
 
 TEST(SteepestGradient, ZeroSlipChangeTakesTheGuardPathWithoutNaN) {
