@@ -9,8 +9,9 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
   using C = Config;
   static const ParamTable<C> t({
       {{"delta_a", "m/s^2", 0.5, 0.01, 20.0,
-        "acceleration perturbation; 0.5 m/s^2 moves the PI error 0.05 m/s per 0.1 s period, "
-        "about 0.2 N*m of torque, well above the 0.02 N*m estimate noise (sweep)"},
+        "acceleration perturbation: the ceiling of the slip-relative da (the constant da when "
+        "delta_a_rel = 0); 0.5 m/s^2 moves the PI error 0.05 m/s per 0.1 s period, about 0.2 N*m "
+        "of torque, well above the 0.02 N*m estimate noise (sweep)"},
        &C::delta_a},
       {{"tau_accel_s", "s", 2.0, 0.0, 60.0,
         "low-pass making in.a_wheel the vehicle's acceleration: 20x the perturbation period, "

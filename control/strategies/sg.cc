@@ -49,8 +49,8 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "error), so a transient excursion after an adhesion drop is not adopted as the command"},
        &C::track_band},
       {{"alpha_rel", "-", 0.0, 0.0, 10.0,
-        "gain relative to the operating point: alpha = max(alpha, alpha_rel s^2 / mu^), i.e. a "
-        "step of alpha_rel s (K s / mu^), larger where the curve is flat and mu^ low; 0 (default) "
+        "gain relative to the operating point: alpha = max(alpha, alpha_rel s^2 / mu^), i.e. a step "
+        "of at least alpha_rel s (K s / mu^), larger where the curve is flat and mu^ low; 0 (default) "
         "= the constant alpha: 0.05-0.2 changed the battery's misses by < 5 % and raised the wet "
         "ripple 10-35 %, 0.6 in place of alpha tripled it (sweep, docs/strategies.md)"},
        &C::alpha_rel},
