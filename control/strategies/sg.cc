@@ -62,6 +62,17 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "change detection: guard-path probe relative to the slip, max(probe_mps, probe_rel s): "
         "5 % of the slip keeps the slope observable on sharp and flat curves alike; 10 % searched the battery better but lengthened the wet search 13 % (sweep)"},
        &C::probe_rel},
+      {{"gain_grow", "-", 1.5, 1.0, 10.0,
+        "momentum: while consecutive valid steps keep their sign (far from the peak) the "
+        "multiplier of alpha K grows by this factor per update, back to 1 on a sign change (the "
+        "peak crossed); with gain_max 4 the battery's median recovery fell 2.07 -> 1.98 s and the "
+        "dry search 0.86 -> 0.52 s; 2/8 recovered in 1.46 s but slowed paper-sim P3 by 58 %; "
+        "1 = off (paper)"},
+       &C::gain_grow},
+      {{"gain_max", "-", 4.0, 1.0, 100.0,
+        "ceiling of the momentum multiplier; the step stays within the clamp min(step_max, "
+        "step_rel s) whatever the multiplier"},
+       &C::gain_max},
       {{"base_mode", "-", 0.0, 0.0, 2.0,
         "base of eq. (8): 0 = the filtered slip v_slip,f(k) within track_band of the last command "
         "(default: no adopted excursion, no filter lag); 1 = v_slip,f(k-1), the paper's "
@@ -137,9 +148,11 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
     } else {
       st_.guarded = false;
       st_.slope = dmu / dv;  // (11)
-      step = slope_step(st_.slope, vs, mu);
-      if (step > 0) st_.direction = 1;
-      if (step < 0) st_.direction = -1;
+      const double raw_step = slope_step(st_.slope, vs, mu);
+      const int dir = raw_step > 0 ? 1 : raw_step < 0 ? -1 : st_.direction;
+      st_.gain = dir == st_.direction ? std::min(st_.gain * cfg_.gain_grow, cfg_.gain_max) : 1.0;
+      step = st_.gain == 1.0 ? raw_step : slope_step(st_.gain * st_.slope, vs, mu);
+      st_.direction = dir;
     }
     if (!std::isfinite(step)) step = 0;
     st_.step = step;
@@ -159,11 +172,11 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
 }
 
 ParamValues SteepestGradient::Config::paper_preset() {
-  // Eqs. 8-11 as the paper writes them: the base is v_slip(k-1), the step alpha K unclamped, no
-  // guard (only an exact 0/0 is skipped, then the command holds) and no probe; the constant alpha
-  // and the command limits [v_min, v_max] stay.
+  // Eqs. 8-11 as the paper writes them: the base is v_slip(k-1), the step alpha K unclamped and
+  // without momentum, no guard (only an exact 0/0 is skipped, then the command holds) and no
+  // probe; the constant alpha and the command limits [v_min, v_max] stay.
   return {{"base_mode", 1.0}, {"step_max", 0.0}, {"step_rel", 0.0}, {"eps_dv", 0.0},
-          {"probe_mps", 0.0}, {"probe_rel", 0.0}, {"alpha_rel", 0.0}};
+          {"probe_mps", 0.0}, {"probe_rel", 0.0}, {"alpha_rel", 0.0}, {"gain_grow", 1.0}};
 }
 
 }  // namespace matbench::control

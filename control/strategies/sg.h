@@ -29,7 +29,10 @@
 // clamp and probe are relative to the slip (issue 8): the former 0.05 m/s clamp was the whole
 // width of a 0.05 m/s ice peak. alpha_rel > 0 raises alpha where the curve is flat and mu^ low
 // (max(alpha, alpha_rel s^2/mu^)); off by default (docs/strategies.md: it raised the ripple on
-// flat curves and gained little).
+// flat curves and gained little). Momentum instead: while consecutive valid steps keep their
+// sign (the operating point is far from the peak), alpha K is multiplied by gain_grow per update
+// up to gain_max, and back to 1 on a sign change (the peak was crossed), so the search speeds up
+// on flat curves without a larger gain at the peak, where the gradient is noise.
 //
 // Change detection (issue 8): the guard-path probe (a still slip after a change is probed, so the
 // new slope is measured), the track band (an excursion after a drop is not adopted), and bound
@@ -59,6 +62,8 @@ class SteepestGradient final : public Strategy {
     double alpha_rel = 0.0;     //!< [-] > 0: alpha = max(alpha, alpha_rel s^2 / mu^), s = max(v_slip,f, v_min)
     double step_rel = 0.3;      //!< [-] > 0: |step| also within step_rel s; 0 = step_max only
     double probe_rel = 0.05;    //!< [-] guard-path probe = max(probe_mps, probe_rel s)
+    double gain_grow = 1.5;     //!< [-] alpha K multiplier grows by this per same-sign step (1 = off)
+    double gain_max = 4.0;      //!< [-] ceiling of that multiplier
     double base_mode = 0;       //!< [-] eq. (8)'s base: 0 = banded v_slip,f(k), 1 = v_slip,f(k-1), 2 = raw v_slip(k-1)
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
@@ -71,6 +76,7 @@ class SteepestGradient final : public Strategy {
     double step = 0;       //!< [m/s] last applied step
     bool guarded = false;  //!< last update took the guard path
     int direction = 1;     //!< sign of the last valid step
+    double gain = 1;       //!< [-] momentum multiplier of alpha K (grows while the sign repeats)
   };
 
   explicit SteepestGradient(const Config& cfg);

@@ -14,6 +14,7 @@ SteepestGradient::Config unfiltered() {
   c.tau_slip_s = 0;  // pass-through filters: the differences are the raw ones
   c.tau_mu_s = 0;
   c.update_s = 0.01;
+  c.gain_grow = 1;  // no momentum (it has its own test)
   return c;
 }
 
@@ -97,6 +98,26 @@ TEST(SteepestGradient, PaperPresetHoldsWhereTheSlipDidNotMove) {
   const auto out = run_interval(sg, active(0.30, 0.52));
   EXPECT_TRUE(sg.status().guarded);
   EXPECT_NEAR(out.v_slip_ref, 0.30, 1e-12);
+}
+
+TEST(SteepestGradient, MomentumGrowsTheStepWhileItsSignRepeatsAndResetsOnAFlip) {
+  auto c = unfiltered();
+  c.gain_grow = 1.5;
+  c.gain_max = 2.0;
+  SteepestGradient sg(c);
+  run_interval(sg, active(0.20, 0.50));  // dv = 0: probe up by max(0.01, 0.05 * 0.2) = 0.01
+  // K = 0.5, alpha K = 0.01, same sign as the initial direction: gain 1.5 -> 0.22 + 0.015.
+  auto out = run_interval(sg, active(0.22, 0.51));
+  EXPECT_NEAR(sg.status().gain, 1.5, 1e-12);
+  EXPECT_NEAR(out.v_slip_ref, 0.235, 1e-9);
+  // Again up: gain min(2.25, gain_max 2) = 2 -> 0.24 + 0.02.
+  out = run_interval(sg, active(0.24, 0.52));
+  EXPECT_NEAR(sg.status().gain, 2.0, 1e-12);
+  EXPECT_NEAR(out.v_slip_ref, 0.26, 1e-9);
+  // K = -0.5: the sign flips (peak crossed), gain back to 1 -> 0.26 - 0.01.
+  out = run_interval(sg, active(0.26, 0.51));
+  EXPECT_NEAR(sg.status().gain, 1.0, 1e-12);
+  EXPECT_NEAR(out.v_slip_ref, 0.25, 1e-9);
 }
 
 TEST(SteepestGradient, RelativeAlphaRaisesTheGainBySlipSquaredOverMu) {
