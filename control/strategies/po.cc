@@ -39,10 +39,10 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
         "bound on v*_W - v_W (P&O has no roller speed): keeps the PI integrator from winding up "
         "while torque-limited; above lead_idle"},
        &C::lead_max},
-      {{"lag_max", "m/s", 1.0, 0.001, 5.0,
+      {{"lag_max", "m/s", 2.0, 0.001, 5.0,
         "bound on v_W - v*_W: wide, so the PI can pull back a wheel accelerating past the peak "
-        "(1.0 keeps a dry->wet drop's excursion at ~2 m/s; no effect on normal tracking); "
-        "bounded so the integrator cannot wind far"},
+        "(kp*2 = 16 N*m at once: battery 5 seeds faults 31 -> 17 and slip violations 64 -> 47 "
+        "against 1.0; no effect on normal tracking); bounded so the integrator cannot wind far"},
        &C::lag_max},
       {{"lead_idle", "m/s", 0.15, 0.0, 2.0,
         "lead of v*_W over v_W before engagement: ki*0.15 = 6 N*m/s > the 5 N*m/s torque ramp, so "

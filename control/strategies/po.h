@@ -65,7 +65,7 @@ class PerturbObserve final : public Strategy {
     double threshold_Nm = 0.08;   //!< [N*m] torque drop T_max - T_now that reverses S_m
     double tau_torque_s = 0.005;  //!< [s] low-pass on T^_eW before the max search
     double lead_max = 0.2;        //!< [m/s] bound on v*_W - v_W (how far the reference leads)
-    double lag_max = 1.0;         //!< [m/s] bound on v_W - v*_W (how far it may lag)
+    double lag_max = 2.0;         //!< [m/s] bound on v_W - v*_W (how far it may lag)
     double lead_idle = 0.15;      //!< [m/s] v*_W - v_W while slip control is not engaged
     double stall_slip_mps = 0.03; //!< [m/s] a_0 that has brought the slip below this reverses
     double delta_a_rel = 2.0;     //!< [1/s] da = delta_a_rel |v_slip| within [delta_a_min, delta_a]; 0 = constant da
