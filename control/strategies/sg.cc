@@ -54,13 +54,16 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "= the constant alpha: 0.05-0.2 changed the battery's misses by < 5 % and raised the wet "
         "ripple 10-35 %, 0.6 in place of alpha tripled it (sweep, docs/strategies.md)"},
        &C::alpha_rel},
-      {{"step_rel", "-", 0.3, 0.0, 10.0,
-        "clamp of one step relative to the slip, |step| <= step_rel s (and step_max); 0 = "
-        "step_max only"},
+      {{"step_rel", "-", 0.6, 0.0, 10.0,
+        "clamp of one step relative to the slip, |step| <= step_rel s (and step_max): on a 0.05 "
+        "m/s peak 0.03 m/s instead of 0.05; 0.6 rather than 0.3 because a slip that collapsed "
+        "after a change must climb back fast (battery recovery 1.74 vs 2.23 s); 0 = step_max only"},
        &C::step_rel},
-      {{"probe_rel", "-", 0.05, 0.0, 1.0,
-        "change detection: guard-path probe relative to the slip, max(probe_mps, probe_rel s): "
-        "5 % of the slip keeps the slope observable on sharp and flat curves alike; 10 % searched the battery better but lengthened the wet search 13 % (sweep)"},
+      {{"probe_rel", "-", 0.02, 0.0, 1.0,
+        "change detection: guard-path probe relative to the slip, max(probe_mps, probe_rel s), so "
+        "it grows above 0.5 m/s of slip; 0.05 halved the battery's misses below the peak but "
+        "tripled the torque ripple on the low-adhesion braking curves (wsp-change very_low 94.7 %) "
+        "(sweep, docs/strategies.md)"},
        &C::probe_rel},
       {{"gain_grow", "-", 1.5, 1.0, 10.0,
         "momentum: while consecutive valid steps keep their sign (far from the peak) the "

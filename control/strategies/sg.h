@@ -25,9 +25,9 @@
 // probing step of max(probe_mps, probe_rel s) is taken in the direction of the last valid step
 // (initially +1, i.e. towards more slip). Holding instead would freeze the command at any point
 // where the slip happens to be still (e.g. after an adhesion change), while the probe keeps the
-// gradient observable and costs a dither of about 5 % of the slip around the peak. The step
-// clamp and probe are relative to the slip (issue 8): the former 0.05 m/s clamp was the whole
-// width of a 0.05 m/s ice peak. alpha_rel > 0 raises alpha where the curve is flat and mu^ low
+// gradient observable and costs a dither of about probe_mps (2 % of the slip above 0.5 m/s)
+// around the peak. The step clamp is relative to the slip as well (issue 8): the former
+// 0.05 m/s clamp was the whole width of a 0.05 m/s ice peak. alpha_rel > 0 raises alpha where the curve is flat and mu^ low
 // (max(alpha, alpha_rel s^2/mu^)); off by default (docs/strategies.md: it raised the ripple on
 // flat curves and gained little). Momentum instead: while consecutive valid steps keep their
 // sign (the operating point is far from the peak), alpha K is multiplied by gain_grow per update
@@ -60,8 +60,8 @@ class SteepestGradient final : public Strategy {
     double v_start = 0.15;      //!< [m/s] slip command before/at engagement
     double track_band = 0.1;    //!< [m/s] measured slip is eq. (8)'s base within this of the command
     double alpha_rel = 0.0;     //!< [-] > 0: alpha = max(alpha, alpha_rel s^2 / mu^), s = max(v_slip,f, v_min)
-    double step_rel = 0.3;      //!< [-] > 0: |step| also within step_rel s; 0 = step_max only
-    double probe_rel = 0.05;    //!< [-] guard-path probe = max(probe_mps, probe_rel s)
+    double step_rel = 0.6;      //!< [-] > 0: |step| also within step_rel s; 0 = step_max only
+    double probe_rel = 0.02;    //!< [-] guard-path probe = max(probe_mps, probe_rel s)
     double gain_grow = 1.5;     //!< [-] alpha K multiplier grows by this per same-sign step (1 = off)
     double gain_max = 4.0;      //!< [-] ceiling of that multiplier
     double base_mode = 0;       //!< [-] eq. (8)'s base: 0 = banded v_slip,f(k), 1 = v_slip,f(k-1), 2 = raw v_slip(k-1)

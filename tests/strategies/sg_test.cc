@@ -105,7 +105,7 @@ TEST(SteepestGradient, MomentumGrowsTheStepWhileItsSignRepeatsAndResetsOnAFlip) 
   c.gain_grow = 1.5;
   c.gain_max = 2.0;
   SteepestGradient sg(c);
-  run_interval(sg, active(0.20, 0.50));  // dv = 0: probe up by max(0.01, 0.05 * 0.2) = 0.01
+  run_interval(sg, active(0.20, 0.50));  // dv = 0: probe up by max(0.01, 0.02 * 0.2) = 0.01
   // K = 0.5, alpha K = 0.01, same sign as the initial direction: gain 1.5 -> 0.22 + 0.015.
   auto out = run_interval(sg, active(0.22, 0.51));
   EXPECT_NEAR(sg.status().gain, 1.5, 1e-12);
