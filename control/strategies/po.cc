@@ -10,11 +10,11 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
   static const ParamTable<C> t({
       {{"delta_a", "m/s^2", 0.5, 0.01, 20.0,
         "acceleration perturbation: the ceiling of the slip-relative da (the constant da when "
-        "delta_a_rel = 0); 0.5 m/s^2 moves the PI error 0.05 m/s per 0.1 s period, about 0.2 N*m "
+        "delta_a_rel = 0); 0.5 m/s^2 moves the PI error 0.025 m/s per 0.05 s period, about 0.2 N*m "
         "of torque, well above the 0.02 N*m estimate noise (sweep)"},
        &C::delta_a},
       {{"tau_accel_s", "s", 2.0, 0.0, 60.0,
-        "low-pass making in.a_wheel the vehicle's acceleration: 20x the perturbation period, "
+        "low-pass making in.a_wheel the vehicle's acceleration: 40x the perturbation period, "
         "so the wheel's own +-da ramps average out"},
        &C::tau_accel_s},
       {{"accel_max", "m/s^2", 0.1, 0.0, 10.0,
@@ -22,9 +22,11 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
         "wheel: a_W is the wheel's own acceleration filtered, and the former 1 m/s^2 let a slow "
         "runaway feed itself (battery seed 1 faults 15 -> 5); the rig's roller holds its speed"},
        &C::accel_max},
-      {{"period_s", "s", 0.1, 0.005, 5.0,
-        "perturbation period; 0.1 s spans several slip-loop time constants (~15 ms) so the "
-        "torque response is observed before the next decision (sweep)"},
+      {{"period_s", "s", 0.05, 0.005, 5.0,
+        "perturbation period; 0.05 s spans three slip-loop time constants (~15 ms) so the "
+        "torque response is observed before the next decision; with the relative step 0.05 "
+        "rather than 0.1 (battery seeds 1-5 misses 284 -> 256, recovery median 1.06 -> 0.95 s; "
+        "paper-sim P2 search 0.37 -> 0.24 s over 20 seeds)"},
        &C::period_s},
       {{"threshold_Nm", "N*m", 0.08, 0.0, 10.0,
         "change detection: torque drop that means 'past the peak' (either side, so a curve that "
@@ -54,7 +56,7 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
        &C::stall_slip_mps},
       {{"delta_a_rel", "1/s", 2.0, 0.0, 100.0,
         "slip-relative step: da = delta_a_rel |v_slip| (|v_slip| over one period), within "
-        "[delta_a_min, delta_a], so one period moves the slip by delta_a_rel*period = 20 % of itself "
+        "[delta_a_min, delta_a], so one period moves the slip by delta_a_rel*period = 10 % of itself "
         "on every curve, sharp low-slip peaks and flat high-slip ones alike; 0 = the constant da of "
         "the paper (battery sweep, docs/strategies.md)"},
        &C::delta_a_rel},

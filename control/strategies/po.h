@@ -11,7 +11,7 @@
 //
 // Step size (not in the paper, whose da is a constant): da = delta_a_rel |v_slip| within
 // [delta_a_min, delta_a], |v_slip| low-passed over one period. One period then moves the slip
-// by delta_a_rel * period_s = 20 % of itself, on a 0.05 m/s ice peak as on a 0.8 m/s plateau;
+// by delta_a_rel * period_s = 10 % of itself, on a 0.05 m/s ice peak as on a 0.8 m/s plateau;
 // the constant 0.5 m/s^2 moved it 0.05 m/s per period, the whole width of a sharp low-slip peak.
 // This and the stall detection are the only places P&O reads the measured slip. With the PI tracking v*_W, the slip
 // is then ramped up (a_1) or down (a_0) at da. P&O therefore needs no roller speed.
@@ -61,7 +61,7 @@ class PerturbObserve final : public Strategy {
     double delta_a = 0.5;         //!< [m/s^2] acceleration perturbation da (the largest, when relative)
     double tau_accel_s = 2.0;     //!< [s] low-pass of in.a_wheel giving the current acceleration a_W
     double accel_max = 0.1;       //!< [m/s^2] clamp of |a_W|
-    double period_s = 0.1;        //!< [s] perturbation period: minimum dwell of a_0 / a_1
+    double period_s = 0.05;       //!< [s] perturbation period: minimum dwell of a_0 / a_1
     double threshold_Nm = 0.08;   //!< [N*m] torque drop T_max - T_now that reverses S_m
     double tau_torque_s = 0.005;  //!< [s] low-pass on T^_eW before the max search
     double lead_max = 0.2;        //!< [m/s] bound on v*_W - v_W (how far the reference leads)
