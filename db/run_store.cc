@@ -511,6 +511,71 @@ std::optional<nlohmann::json> RunStore::get_comparison(std::int64_t id) const {
                         {"result", parse_json(st.get_text(3), "comparisons.result", id)}};
 }
 
+namespace {
+constexpr const char* kSweepColumns = "id, created_at, dir, spec, jobs, results, missing";
+nlohmann::json read_sweep(const sqlite::Statement& st) {
+  const std::int64_t id = st.get_int(0);
+  return {{"id", id},
+          {"created_at", st.get_text(1)},
+          {"dir", st.get_text(2)},
+          {"spec", parse_json(st.get_text(3), "sweeps.spec", id)},
+          {"jobs", st.get_int(4)},
+          {"results", st.get_int(5)},
+          {"missing", st.get_int(6)}};
+}
+}  // namespace
+
+nlohmann::json RunStore::list_sweeps(int limit, int offset) const {
+  std::lock_guard lk(impl_->mu);
+  sqlite::Statement st(impl_->conn, std::string("SELECT ") + kSweepColumns +
+                                        " FROM sweeps ORDER BY id DESC LIMIT ? OFFSET ?");
+  st.bind(1, static_cast<std::int64_t>(limit)).bind(2, static_cast<std::int64_t>(offset));
+  nlohmann::json out = nlohmann::json::array();
+  while (st.step()) out.push_back(read_sweep(st));
+  return out;
+}
+
+std::int64_t RunStore::count_sweeps() const {
+  std::lock_guard lk(impl_->mu);
+  sqlite::Statement st(impl_->conn, "SELECT count(*) FROM sweeps");
+  return st.step() ? st.get_int(0) : 0;
+}
+
+std::optional<nlohmann::json> RunStore::get_sweep(std::int64_t id) const {
+  std::lock_guard lk(impl_->mu);
+  nlohmann::json out;
+  {
+    sqlite::Statement st(impl_->conn, std::string("SELECT ") + kSweepColumns + " FROM sweeps WHERE id = ?");
+    st.bind(1, id);
+    if (!st.step()) return std::nullopt;
+    out = read_sweep(st);
+  }
+  sqlite::Statement st(impl_->conn,
+                       "SELECT s.job, s.status, s.run_id, r.strategy, r.params, r.seed, r.sequence, r.verdict, "
+                       "r.metrics FROM sweep_results s LEFT JOIN runs r ON r.id = s.run_id "
+                       "WHERE s.sweep_id = ? ORDER BY s.job");
+  st.bind(1, id);
+  nlohmann::json points = nlohmann::json::array();
+  while (st.step()) {
+    nlohmann::json p = {{"job", st.get_int(0)}, {"status", st.get_text(1)}, {"run_id", nullptr}};
+    if (!st.is_null(2)) {
+      const std::int64_t run = st.get_int(2);
+      const nlohmann::json seq = parse_json(st.get_text(6), "sequence", run);
+      const std::string verdict = st.get_text(7);
+      p["run_id"] = run;
+      p["strategy"] = st.get_text(3);
+      p["params"] = parse_json(st.get_text(4), "params", run);
+      p["seed"] = st.get_int(5);
+      p["sequence_name"] = seq.is_object() ? seq.value("name", "") : std::string();
+      p["verdict"] = verdict.empty() ? nlohmann::json(nullptr) : nlohmann::json(verdict);
+      p["phases"] = parse_json(st.get_text(8), "metrics", run);
+    }
+    points.push_back(std::move(p));
+  }
+  out["points"] = std::move(points);
+  return out;
+}
+
 std::string RunStore::integrity_check() const {
   std::lock_guard lk(impl_->mu);
   sqlite::Statement st(impl_->conn, "PRAGMA integrity_check");

@@ -138,6 +138,15 @@ class RunStore {
   //! {"id", "created_at", "request", "result"} or nullopt.
   std::optional<nlohmann::json> get_comparison(std::int64_t id) const;
 
+  //! Sweeps stored by `matbench sweep collect --db` (schema v4), newest first:
+  //! [{"id", "created_at", "dir", "spec", "jobs", "results", "missing"}].
+  nlohmann::json list_sweeps(int limit, int offset) const;
+  std::int64_t count_sweeps() const;
+  //! One sweep as list_sweeps gives it plus "points", one per stored job in job order:
+  //! {"job", "status", "run_id" (null when the job has no run), and of its run "strategy",
+  //! "params", "seed", "sequence_name", "verdict", "phases"}; nullopt when there is none.
+  std::optional<nlohmann::json> get_sweep(std::int64_t id) const;
+
   //! "ok" when PRAGMA integrity_check passes.
   std::string integrity_check() const;
 

@@ -12,6 +12,7 @@ add_library(matbench_http STATIC
   access.cc
   api.cc
   api_analysis.cc
+  api_sweeps.cc
   hub.cc
   http_server.cc
   serve.cc

@@ -27,6 +27,23 @@ namespace {
 
 using nlohmann::json;
 
+std::optional<double> parse_double(std::string_view s) {
+  if (s.empty()) return std::nullopt;
+  try {
+    std::size_t n = 0;
+    const double v = std::stod(std::string(s), &n);
+    if (n != s.size() || !std::isfinite(v)) return std::nullopt;
+    return v;
+  } catch (...) {
+    return std::nullopt;
+  }
+}
+
+constexpr int kMaxJsonDepth = 32;  // deepest nesting a request body may have
+struct TooDeep {};
+
+}  // namespace
+
 ApiResponse json_response(int status, const json& j) {
   ApiResponse r;
   r.status = status;
@@ -49,23 +66,7 @@ std::optional<std::int64_t> parse_int(std::string_view s) {
   return v;
 }
 
-std::optional<double> parse_double(std::string_view s) {
-  if (s.empty()) return std::nullopt;
-  try {
-    std::size_t n = 0;
-    const double v = std::stod(std::string(s), &n);
-    if (n != s.size() || !std::isfinite(v)) return std::nullopt;
-    return v;
-  } catch (...) {
-    return std::nullopt;
-  }
-}
-
-constexpr int kMaxJsonDepth = 32;  // deepest nesting a request body may have
-struct TooDeep {};
-
-//! Parses a JSON request body that must be an object, at most kMaxJsonDepth levels deep (deeper
-//! bodies are refused while parsing, before anything could recurse over them).
+// Deeper bodies are refused while parsing, before anything could recurse over them.
 std::optional<json> parse_object(std::string_view body, ApiResponse& err) {
   json j;
   try {
@@ -90,6 +91,8 @@ std::optional<json> parse_object(std::string_view body, ApiResponse& err) {
   }
   return j;
 }
+
+namespace {
 
 //! A store failure as a response: 507 when the disk or database is full, else 500; never the
 //! SQL text (it stays in the server's log).
@@ -409,6 +412,7 @@ ApiResponse Api::route(const ApiRequest& req, std::string_view p, std::string_vi
       }
       if (rest == "/samples") return m == "GET" ? samples(*id, query) : method_not_allowed();
       if (rest == "/identify") return m == "POST" ? identify_run(*id, req.body) : method_not_allowed();
+      if (rest == "/report") return m == "GET" ? run_report(*id) : method_not_allowed();
       if (rest == "/can.log") {
         if (m != "GET") return method_not_allowed();
         const auto text = ctx_.can_log ? ctx_.can_log(*id) : std::nullopt;
@@ -419,6 +423,12 @@ ApiResponse Api::route(const ApiRequest& req, std::string_view p, std::string_vi
         return r;
       }
       return error(404, "unknown API path", "path");
+    }
+    if (p == "/sweeps") return m == "GET" ? list_sweeps(query) : method_not_allowed();
+    if (auto id = id_route("/sweeps/", rest)) {
+      if (*id < 0) return error(400, "sweep id must be a positive integer", "id");
+      if (!rest.empty()) return error(404, "unknown API path", "path");
+      return m == "GET" ? get_sweep(*id) : method_not_allowed();
     }
     if (auto id = id_route("/comparisons/", rest)) {
       if (*id < 0) return error(400, "comparison id must be a positive integer", "id");

@@ -116,15 +116,30 @@ class Api {
   std::optional<ApiResponse> check_storage(double duration_s, double period_s);
   ApiResponse create_comparison(std::string_view body);
   ApiResponse get_comparison(std::int64_t id);
-  // Issue 12 (api_analysis.cc): identification, test record.
+  // Issue 12 (api_analysis.cc): identification, test record, report.
   ApiResponse identify_run(std::int64_t id, std::string_view body);
   ApiResponse patch_run(std::int64_t id, std::string_view body);
+  ApiResponse run_report(std::int64_t id);
+  // Issue 11 (api_sweeps.cc): the stored sweeps, read-only.
+  ApiResponse list_sweeps(std::string_view query);
+  ApiResponse get_sweep(std::int64_t id);
 
   ApiContext ctx_;
   Access access_;
   std::int64_t started_ns_;
   std::shared_ptr<std::atomic<int>> comparisons_ = std::make_shared<std::atomic<int>>(0);
 };
+
+// Shared by the API's translation units (api.cc, api_analysis.cc, api_sweeps.cc).
+//! A JSON response (invalid UTF-8 replaced, never thrown on).
+ApiResponse json_response(int status, const nlohmann::json& j);
+//! A 4xx/5xx response: {"error": message, "field": field}.
+ApiResponse error(int status, std::string_view message, std::string_view field);
+//! A whole decimal integer, or nullopt.
+std::optional<std::int64_t> parse_int(std::string_view s);
+//! A request body that must be a JSON object at most 32 levels deep; nullopt with `err` (400
+//! naming "body") otherwise.
+std::optional<nlohmann::json> parse_object(std::string_view body, ApiResponse& err);
 
 //! A RunRecord as REST returns it (full: with params, sequence, rig, metrics).
 nlohmann::json run_to_json(const db::RunRecord& r, bool full = true);

@@ -1,7 +1,9 @@
-// REST endpoints of issue 12 (identification, test record), kept out of api.cc so that the
-// router there only gains one line per path.
+// REST endpoints of issue 12 (identification, test record, report), kept out of api.cc so that
+// the router there only gains one line per path.
+#include <cstdio>
 #include <set>
 
+#include "server/analysis/report.h"
 #include "server/analysis/run_identify.h"
 #include "server/analysis/test_record.h"
 #include "server/http/api.h"
@@ -11,47 +13,33 @@ namespace matbench::http {
 
 using nlohmann::json;
 
-namespace {
-ApiResponse json_reply(int status, const json& j) {
-  ApiResponse r;
-  r.status = status;
-  r.body = j.dump(-1, ' ', false, json::error_handler_t::replace);
-  return r;
-}
-ApiResponse error_reply(int status, std::string_view message, std::string_view field) {
-  ApiResponse r;
-  r.status = status;
-  r.body = error_body(message, field);
-  return r;
-}
-}  // namespace
-
 ApiResponse Api::identify_run(std::int64_t id, std::string_view body) {
   json j = json::object();
   if (!body.empty()) {
-    j = json::parse(body.begin(), body.end(), nullptr, false);
-    if (j.is_discarded()) return error_reply(400, "malformed JSON body", "body");
-    if (!j.is_object()) return error_reply(400, "the body must be a JSON object", "body");
+    ApiResponse err;
+    auto parsed = parse_object(body, err);
+    if (!parsed) return err;
+    j = std::move(*parsed);
   }
   static const std::set<std::string> allowed{"phase", "model"};
   for (const auto& [k, v] : j.items())
-    if (!allowed.count(k)) return error_reply(400, "unknown field '" + k + "'", k);
+    if (!allowed.count(k)) return error(400, "unknown field '" + k + "'", k);
   std::string only;
   if (j.contains("phase")) {
     if (!j["phase"].is_string() || j["phase"].get<std::string>().empty())
-      return error_reply(400, "phase must be a non-empty string (a phase name)", "phase");
+      return error(400, "phase must be a non-empty string (a phase name)", "phase");
     only = j["phase"].get<std::string>();
   }
   analysis::IdentifyConfig cfg;
   if (j.contains("model")) {
-    if (!j["model"].is_string()) return error_reply(400, "model must be a string", "model");
+    if (!j["model"].is_string()) return error(400, "model must be a string", "model");
     cfg.model = analysis::parse_model_family(j["model"].get<std::string>(), "model");  // ParamError -> 400
   }
   const auto r = ctx_.store->get_run(id);
-  if (!r) return error_reply(404, "no run " + std::to_string(id), "id");
+  if (!r) return error(404, "no run " + std::to_string(id), "id");
   // The status turns final after the recorder closed (every sample stored), so it is the test.
   if (r->status == db::kStatusQueued || r->status == db::kStatusRunning)
-    return error_reply(409, "run " + std::to_string(id) + " is active: identify it when it has ended", "id");
+    return error(409, "run " + std::to_string(id) + " is active: identify it when it has ended", "id");
   if (!only.empty()) {
     // Unknown phase: 400 now, before the samples are read.
     bool found = false;
@@ -63,7 +51,7 @@ ApiResponse Api::identify_run(std::int64_t id, std::string_view body) {
         list += (list.empty() ? "" : ", ") + phases[i].name;
       }
     }
-    if (!found) return error_reply(400, "phase = '" + only + "' is not a phase of run " + std::to_string(id) +
+    if (!found) return error(400, "phase = '" + only + "' is not a phase of run " + std::to_string(id) +
                                             " (" + (list.empty() ? std::string("it has none") : list) + ")",
                                    "phase");
   }
@@ -82,34 +70,64 @@ ApiResponse Api::identify_run(std::int64_t id, std::string_view body) {
         else if (first_error.empty()) first_error = x["error"].get<std::string>();
       }
       if (!only.empty() ? !all_ok : !any_ok)
-        return error_reply(422, first_error.empty() ? "the run has no metrics phases" : first_error, "phase");
-      return json_reply(200, out);
+        return error(422, first_error.empty() ? "the run has no metrics phases" : first_error, "phase");
+      return json_response(200, out);
     } catch (const db::RunNotFound&) {
-      return error_reply(404, "no run " + std::to_string(id), "id");
+      return error(404, "no run " + std::to_string(id), "id");
     } catch (const ParamError& e) {
-      return error_reply(400, e.what(), e.field());
+      return error(400, e.what(), e.field());
     } catch (const std::exception& e) {
-      return error_reply(500, e.what(), "server");
+      return error(500, e.what(), "server");
     }
   };
   return resp;
 }
 
 ApiResponse Api::patch_run(std::int64_t id, std::string_view body) {
-  json j = json::parse(body.begin(), body.end(), nullptr, false);
-  if (j.is_discarded()) return error_reply(400, "malformed JSON body", "body");
-  if (!j.is_object()) return error_reply(400, "the body must be a JSON object", "body");
+  ApiResponse err;
+  auto parsed = parse_object(body, err);
+  if (!parsed) return err;
+  const json& j = *parsed;
   for (const auto& [k, v] : j.items())
     if (k != "notes")
-      return error_reply(400, "field '" + k + "' cannot be changed after the start (only notes can)", k);
-  if (!j.contains("notes")) return error_reply(400, "notes is required", "notes");
-  const std::string notes = analysis::checked_notes(j["notes"]);  // ParamError -> 400
-  if (!ctx_.store->get_run(id)) return error_reply(404, "no run " + std::to_string(id), "id");
+      return error(400, "field '" + k + "' cannot be changed after the start (only notes can)", k);
+  if (!j.contains("notes")) return error(400, "notes is required", "notes");
+  const std::string notes = analysis::checked_notes(j.at("notes"));  // ParamError -> 400
+  if (!ctx_.store->get_run(id)) return error(404, "no run " + std::to_string(id), "id");
   ctx_.store->update_notes(id, notes);  // and a notes_edited event {old, new}
   auto r = ctx_.store->get_run(id);
   json out = run_to_json(*r, true);
   out["events"] = ctx_.store->events(id);
-  return json_reply(200, out);
+  return json_response(200, out);
+}
+
+ApiResponse Api::run_report(std::int64_t id) {
+  const auto r = ctx_.store->get_run(id);
+  if (!r) return error(404, "no run " + std::to_string(id), "id");
+  if (r->status == db::kStatusQueued || r->status == db::kStatusRunning)
+    return error(409, "run " + std::to_string(id) + " is active: its report exists when it has ended", "id");
+  ApiResponse resp;
+  db::RunStore* store = ctx_.store;
+  // Reads every sample (a 75 s run: 75,001) and draws the panels: off the I/O threads.
+  resp.deferred = [store, id]() {
+    try {
+      const analysis::RunData data = analysis::load_run(*store, id);
+      ApiResponse out;
+      out.body = analysis::html_report(data, store->identifications(id), store->events(id));
+      out.content_type = "text/html; charset=utf-8";
+      out.headers.emplace_back("Content-Disposition", "inline; filename=\"report-" + std::to_string(id) + ".html\"");
+      // The report is self-contained: nothing to fetch, nothing to run.
+      out.headers.emplace_back("Content-Security-Policy",
+                               "default-src 'none'; style-src 'unsafe-inline'; img-src data:; sandbox");
+      return out;
+    } catch (const db::RunNotFound&) {
+      return error(404, "no run " + std::to_string(id), "id");
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "matbench serve: report of run %lld: %s\n", static_cast<long long>(id), e.what());
+      return error(500, "the report of run " + std::to_string(id) + " failed", "server");
+    }
+  };
+  return resp;
 }
 
 }  // namespace matbench::http

@@ -62,3 +62,16 @@ foreach(t Auth.test_serve_refuses_auth_off_off_loopback_and_auth_on_without_user
                    --matbench $<TARGET_FILE:matbench> ${t})
   set_tests_properties(server.${t} PROPERTIES TIMEOUT 120 LABELS server)
 endforeach()
+
+# REST the console's run page and sweep page use (issues 11, 12): the HTML report, the stored
+# sweeps, the shared body parser of the identify/notes endpoints.
+foreach(t Report.test_report_is_self_contained_html_whose_metrics_equal_get_run_and_matbench_report
+          Report.test_report_errors_name_the_field
+          Report.test_identify_and_notes_bodies_go_through_the_shared_parser
+          Sweeps.test_the_stored_sweep_is_listed_and_each_job_links_its_run_and_metrics
+          Sweeps.test_sweep_errors_name_the_field_and_paging_is_bounded)
+  add_test(NAME server.${t}
+           COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_rest_analysis.py
+                   --matbench $<TARGET_FILE:matbench> ${t})
+  set_tests_properties(server.${t} PROPERTIES TIMEOUT 180 LABELS server)
+endforeach()
