@@ -11,6 +11,7 @@ add_library(matbench_can STATIC
   emulator.cc
   can_rig.cc
   can_service.cc
+  link_watch.cc
 )
 target_link_libraries(matbench_can
   PUBLIC matbench::core matbench::plant matbench::include nlohmann_json::nlohmann_json Threads::Threads

@@ -82,6 +82,7 @@ void CanRig::connect(double timeout_s, const std::function<void()>& pump) {
     if (static_cast<double>(t - t0) * 1e-9 > timeout_s)
       throw std::runtime_error("CAN start-up did not finish within " + std::to_string(timeout_s) + " s");
   }
+  if (board_) publish();  // GET /status and the live `link` event show the configured nodes before a run
   if (master_.phase() == Master::Phase::failed) throw std::runtime_error("CAN start-up: " + master_.error());
   rate_t0_ = now();
 }
@@ -126,6 +127,8 @@ void CanRig::publish() {
     s.nodes[i].id = ids[i];
     s.nodes[i].nmt = master_.nmt(ids[i]);
     s.nodes[i].heartbeat_timed_out = master_.heartbeat_timed_out(ids[i]);
+    const TimeNs hb = master_.heartbeat_last_seen(ids[i]);
+    s.nodes[i].heartbeat_age_ms = hb > 0 ? static_cast<double>(t - hb) * 1e-6 : -1;
   }
   const DriveFeedback* d[2] = {&master_.wheel(), &master_.roller()};
   for (int i = 0; i < 2; ++i) {
@@ -138,6 +141,9 @@ void CanRig::publish() {
   s.tx = st.tx;
   s.rx = st.rx;
   s.tx_dropped = st.tx_dropped;
+  s.error_frames = master_.error_frames();
+  s.tx_errors = master_.tx_error_counter();
+  s.rx_errors = master_.rx_error_counter();
   s.link_up = transport_->link_up();
   s.fault = master_.fault();
   if (const auto* e = master_.last_emcy()) {
@@ -173,11 +179,14 @@ nlohmann::json LinkBoard::json() const {
   out["tx"] = s.tx;
   out["rx"] = s.rx;
   out["tx_dropped"] = s.tx_dropped;
+  out["error_frames"] = s.error_frames;
+  out["error_counters"] = {{"tx", s.tx_errors}, {"rx", s.rx_errors}};
   const char* names[] = {"wheel", "roller", "spray"};
   json nodes = json::array();
   for (int i = 0; i < 3; ++i) {
     json n = {{"name", names[i]}, {"node", s.nodes[i].id}, {"nmt", canopen::nmt_state_name(s.nodes[i].nmt)},
-              {"heartbeat_timed_out", s.nodes[i].heartbeat_timed_out}};
+              {"heartbeat_timed_out", s.nodes[i].heartbeat_timed_out},
+              {"heartbeat_age_ms", s.nodes[i].heartbeat_age_ms < 0 ? json(nullptr) : json(s.nodes[i].heartbeat_age_ms)}};
     if (i < 2) {
       n["cia402"] = cia402::state_name(s.nodes[i].cia402);
       n["tpdo_age_ms"] = s.nodes[i].tpdo_age_ms < 0 ? json(nullptr) : json(s.nodes[i].tpdo_age_ms);

@@ -32,7 +32,8 @@ class LinkBoard {
     canopen::NmtState nmt = canopen::NmtState::unknown;
     cia402::State cia402 = cia402::State::unknown;
     bool heartbeat_timed_out = false;
-    double tpdo_age_ms = -1;  //!< < 0: none received
+    double tpdo_age_ms = -1;       //!< < 0: none received
+    double heartbeat_age_ms = -1;  //!< [ms] since its last heartbeat (or its watch began); < 0: none
   };
   struct Snapshot {
     bool valid = false;
@@ -41,6 +42,8 @@ class LinkBoard {
     Node nodes[3];
     double frames_per_s = 0;
     std::uint64_t cycles = 0, tx = 0, rx = 0, tx_dropped = 0;
+    std::uint64_t error_frames = 0;
+    std::uint8_t tx_errors = 0, rx_errors = 0;  //!< controller error counters (last error frame)
     bool link_up = true;
     FaultInfo fault;
     bool have_emcy = false;

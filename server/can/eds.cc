@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cstdio>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <stdexcept>
 
@@ -80,6 +81,10 @@ std::map<std::uint32_t, EdsObject> parse_eds(const std::string& text) {
       if (parse_hex(h, t)) od[key].data_type = static_cast<std::uint16_t>(t);
     } else if (k == "accesstype") {
       od[key].access = lower(v);
+    } else if (k == "pdomapping") {
+      od[key].pdo_mapping = v == "1";
+    } else if (k == "defaultvalue") {
+      od[key].default_value = v;
     }
   }
   return od;
@@ -127,12 +132,107 @@ std::vector<std::string> check_eds(const std::map<std::uint32_t, EdsObject>& od,
   return problems;
 }
 
+std::vector<PdoLayout> pdo_layouts(const std::string& profile) {
+  if (profile == "cia402-cst")
+    return {{"RPDO1", 0x1600, {{0x6040, 0, 16, "controlword"}, {0x6071, 0, 16, "target torque"}}},
+            {"TPDO1", 0x1A00,
+             {{0x6041, 0, 16, "statusword"}, {0x6077, 0, 16, "torque actual"}, {0x606C, 0, 32, "velocity actual"}}}};
+  return {{"RPDO2", 0x1601, {{0x6040, 0, 16, "controlword"}, {0x6042, 0, 16, "vl target velocity"}}},
+          {"TPDO2", 0x1A01, {{0x6041, 0, 16, "statusword"}, {0x6044, 0, 16, "vl velocity actual"}}}};
+}
+
+namespace {
+//! DefaultValue as a number: 0x hex, else decimal; nullopt for anything else ($NODEID+...).
+std::optional<std::uint64_t> default_number(const std::string& v) {
+  std::string t = lower(trim(v));
+  if (t.empty()) return std::nullopt;
+  const bool hex = t.rfind("0x", 0) == 0;
+  if (hex) t = t.substr(2);
+  if (t.empty()) return std::nullopt;
+  std::size_t used = 0;
+  try {
+    const std::uint64_t n = std::stoull(t, &used, hex ? 16 : 10);
+    if (used == t.size()) return n;
+  } catch (const std::exception&) {
+  }
+  return std::nullopt;
+}
+
+std::string hex32(std::uint64_t v) {
+  char b[24];
+  std::snprintf(b, sizeof b, "0x%08llX", static_cast<unsigned long long>(v));
+  return b;
+}
+
+std::string object_id(std::uint16_t index, std::uint8_t sub) {
+  char b[16];
+  std::snprintf(b, sizeof b, "0x%04X:%02X", index, sub);
+  return b;
+}
+
+//! The mapping parameter's problems: count (sub 0) and each entry's DefaultValue.
+void check_mapping_parameter(const std::map<std::uint32_t, EdsObject>& od, const PdoLayout& p,
+                             std::vector<std::string>& problems) {
+  const auto at = [&](std::uint8_t sub) { return od.find(static_cast<std::uint32_t>(p.map_index) << 8 | sub); };
+  std::string expected;
+  for (const auto& e : p.entries) expected += (expected.empty() ? "" : ", ") + hex32(e.entry());
+  const std::string head = object_id(p.map_index, 0).substr(0, 6) + " " + p.name + " mapping";
+  const auto count = at(0);
+  if (count == od.end()) {
+    problems.push_back(head + ": missing (the master " + (p.name[0] == 'R' ? "encodes " : "decodes ") + expected + ")");
+    return;
+  }
+  const auto n = default_number(count->second.default_value);
+  if (n != p.entries.size())
+    problems.push_back(object_id(p.map_index, 0) + " " + p.name + " mapping count: DefaultValue " +
+                       (count->second.default_value.empty() ? std::string("none") : count->second.default_value) +
+                       ", the master uses " + std::to_string(p.entries.size()) + " entries (" + expected + ")");
+  for (std::size_t i = 0; i < p.entries.size(); ++i) {
+    const PdoEntry& e = p.entries[i];
+    const auto sub = static_cast<std::uint8_t>(i + 1);
+    const std::string id = object_id(p.map_index, sub) + " " + p.name + " mapping entry " + std::to_string(i + 1);
+    const std::string want = hex32(e.entry()) + " (" + object_id(e.index, e.sub) + ", " + std::to_string(e.bits) + " bits)";
+    const auto it = at(sub);
+    if (it == od.end()) {
+      problems.push_back(id + ": missing, the master " + (p.name[0] == 'R' ? "encodes " : "decodes ") + want);
+      continue;
+    }
+    const auto v = default_number(it->second.default_value);
+    if (v != e.entry())
+      problems.push_back(id + ": DefaultValue " +
+                         (it->second.default_value.empty() ? std::string("none") : it->second.default_value) +
+                         ", the master " + (p.name[0] == 'R' ? "encodes " : "decodes ") + want);
+  }
+}
+}  // namespace
+
+std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObject>& od,
+                                           const std::vector<PdoLayout>& pdos) {
+  std::vector<std::string> problems;
+  for (const auto& p : pdos) {
+    unsigned bits = 0;
+    for (const auto& e : p.entries) {
+      bits += e.bits;
+      const auto it = od.find(static_cast<std::uint32_t>(e.index) << 8 | e.sub);
+      if (it == od.end()) continue;  // check_eds names it
+      if (!it->second.pdo_mapping)
+        problems.push_back(object_id(e.index, e.sub) + " " + e.what + " (" + p.name +
+                           "): not PDO-mappable (PDOMapping=0), the master maps it into " + p.name);
+    }
+    if (bits > 64) problems.push_back(std::string(p.name) + ": " + std::to_string(bits) + " bits mapped, a CAN frame has 64");
+    check_mapping_parameter(od, p, problems);
+  }
+  return problems;
+}
+
 void check_eds_file(const std::string& path, const std::string& profile, const std::string& who) {
   std::ifstream f(path);
   if (!f) throw std::runtime_error(who + ": EDS '" + path + "' is not a readable file");
   std::stringstream ss;
   ss << f.rdbuf();
-  const auto problems = check_eds(parse_eds(ss.str()), eds_needs(profile));
+  const auto od = parse_eds(ss.str());
+  auto problems = check_eds(od, eds_needs(profile));
+  for (auto& p : check_pdo_mapping(od, pdo_layouts(profile))) problems.push_back(std::move(p));
   if (problems.empty()) return;
   std::string msg = who + ": EDS '" + path + "':";
   for (const auto& p : problems) msg += " " + p + ";";

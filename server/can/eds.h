@@ -1,8 +1,11 @@
 #pragma once
 // EDS (CiA 306 INI, as drive makers ship them) check: before the first SDO the master makes
 // sure every object it will read or write exists in the drive's EDS with the right data type
-// and access. Sections are "[6060]" for a variable and "[1800sub2]" for a sub-index, with
-// DataType=0x0005 and AccessType=ro|wo|rw|rwr|rww|const.
+// and access, and that the PDOs it encodes and decodes match the drive's: each object it
+// places in a PDO is PDO-mappable there (PDOMapping=1), and the PDO's mapping parameter
+// (0x1600.. receive, 0x1A00.. transmit) maps exactly those objects in that order by default.
+// Sections are "[6060]" for a variable and "[1800sub2]" for a sub-index, with DataType=0x0005,
+// AccessType=ro|wo|rw|rwr|rww|const, PDOMapping=0|1 and DefaultValue=0x60400010.
 #include <cstdint>
 #include <map>
 #include <string>
@@ -13,6 +16,8 @@ namespace matbench::can {
 struct EdsObject {
   std::uint16_t data_type = 0;  //!< CiA 301 type code (0x0002 INTEGER8 ... 0x0009 VISIBLE_STRING)
   std::string access;           //!< lower case
+  bool pdo_mapping = false;     //!< PDOMapping=1: may be mapped into a PDO
+  std::string default_value;    //!< DefaultValue as written ("" when none)
 };
 //! Object dictionary of an EDS text: key index << 8 | sub (a variable is sub 0).
 std::map<std::uint32_t, EdsObject> parse_eds(const std::string& text);
@@ -29,7 +34,30 @@ struct EdsNeed {
 std::vector<EdsNeed> eds_needs(const std::string& profile);
 //! One line per problem ("0x6060:00 modes of operation: missing"); empty when all is there.
 std::vector<std::string> check_eds(const std::map<std::uint32_t, EdsObject>& od, const std::vector<EdsNeed>& needs);
-//! Reads `path` and checks it for `profile`; throws std::runtime_error naming the file and
+//! One object in a PDO: a mapping entry is index << 16 | sub << 8 | bits (CiA 301).
+struct PdoEntry {
+  std::uint16_t index;
+  std::uint8_t sub;
+  std::uint8_t bits;
+  const char* what;
+  std::uint32_t entry() const { return static_cast<std::uint32_t>(index) << 16 | static_cast<std::uint32_t>(sub) << 8 | bits; }
+};
+//! A PDO as the master encodes (receive PDO of the drive) or decodes (transmit PDO) it.
+struct PdoLayout {
+  const char* name;         //!< "RPDO1", "TPDO2", ...
+  std::uint16_t map_index;  //!< its mapping parameter: 0x1600 + n - 1 (RPDOn), 0x1A00 + n - 1 (TPDOn)
+  std::vector<PdoEntry> entries;
+};
+//! The PDOs of a drive of `profile` (domain.md section 5): cia402-cst RPDO1 [controlword,
+//! target torque], TPDO1 [statusword, torque actual, velocity actual]; vacon-nxp-vl RPDO2
+//! [controlword, vl target velocity], TPDO2 [statusword, vl velocity actual].
+std::vector<PdoLayout> pdo_layouts(const std::string& profile);
+//! One line per problem ("0x6071:00 target torque (RPDO1): not PDO-mappable (PDOMapping=0)",
+//! "0x1A00:03 TPDO1 mapping entry 3: DefaultValue 0x606C0010, the master decodes 0x606C0020
+//! (0x606C:00, 32 bits)"); objects missing from `od` are left to check_eds.
+std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObject>& od,
+                                           const std::vector<PdoLayout>& pdos);
+//! Reads `path` and checks it for `profile` (check_eds and check_pdo_mapping); throws std::runtime_error naming the file and
 //! every problem.
 void check_eds_file(const std::string& path, const std::string& profile, const std::string& who);
 

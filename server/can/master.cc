@@ -131,6 +131,11 @@ void Master::on_frame(const Frame& f, TimeNs now) {
   if (is_error_frame(f)) {
     const ErrorInfo e = decode_error_frame(f);
     bus_ = next_bus_state(bus_, e);
+    ++error_frames_;
+    if (f.can_id & (CAN_ERR_CRTL | CAN_ERR_CNT)) {
+      tx_errors_ = e.tx_errors;
+      rx_errors_ = e.rx_errors;
+    }
     if (bus_ == BusState::bus_off) set_fault(LinkFault::bus_off, 0);
     return;
   }

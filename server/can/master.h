@@ -105,6 +105,11 @@ class Master {
   //! "wheel (node 1): EMCY 0x2310 continuous over-current (register 0x03)"
   std::string fault_text() const;
   BusState bus_state() const { return bus_; }
+  //! Error frames received, and the controller's error counters of the last one that carried
+  //! them (transmit / receive error counter, 0 before).
+  std::uint64_t error_frames() const { return error_frames_; }
+  std::uint8_t tx_error_counter() const { return tx_errors_; }
+  std::uint8_t rx_error_counter() const { return rx_errors_; }
   //! [N*m] rated torque the wheel / roller reported (0x6076), 0 before start-up read it.
   double wheel_rated_torque() const { return wheel_rated_Nm_; }
   std::uint64_t cycles() const { return cycles_; }
@@ -113,6 +118,8 @@ class Master {
   const RigLinkConfig& config() const { return cfg_; }
   canopen::NmtState nmt(std::uint8_t node) const { return hb_.state(node); }
   bool heartbeat_timed_out(std::uint8_t node) const { return hb_.timed_out(node); }
+  //! [ns] master time of the node's last heartbeat (or of the start of its watch).
+  TimeNs heartbeat_last_seen(std::uint8_t node) const { return hb_.last_seen(node); }
   //! The last EMCY received (any node), or null.
   const canopen::Emcy* last_emcy() const { return have_emcy_ ? &last_emcy_ : nullptr; }
 
@@ -147,6 +154,8 @@ class Master {
   bool have_emcy_ = false;
   FaultInfo fault_;
   BusState bus_ = BusState::active;
+  std::uint64_t error_frames_ = 0;
+  std::uint8_t tx_errors_ = 0, rx_errors_ = 0;
   std::string device_name_;
   double wheel_rated_Nm_ = 0, roller_rated_Nm_ = 0;
   canopen::Scale wheel_torque_scale_, wheel_speed_scale_, roller_speed_scale_;

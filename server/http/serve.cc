@@ -23,6 +23,7 @@
 #include "db/run_store.h"
 #include "server/core/run.h"
 #include "server/can/can_service.h"
+#include "server/can/link_watch.h"
 #include "server/core/sim_rig.h"
 #include "server/http/api.h"
 #include "server/http/http_server.h"
@@ -257,6 +258,8 @@ int serve(int argc, char** argv) {
     const fs::path logs = o.db == ":memory:" ? fs::temp_directory_path() / ("matbench-can-" + std::to_string(::getpid()))
                                              : fs::path(o.db).parent_path() / "can-logs";
     can_rig->set_log_dir(logs.string());
+  } else {
+    ropts.link_status = [] { return can::sim_link_status(); };
   }
   runtime::Runner runner(
       *store,
@@ -269,6 +272,11 @@ int serve(int argc, char** argv) {
   hub_opts.stall_timeout_s = o.ws_stall_s;
   auto hub = std::make_shared<LiveHub>(hub_opts, kVersion);
   runner.set_listener(hub.get());
+  // The live `link` event: the CAN link's state, published when it changes.
+  std::optional<can::LinkWatch> link_watch;
+  if (can_rig)
+    link_watch.emplace([can_rig] { return can_rig->link_status(); },
+                       [hub](const nlohmann::json& ev) { hub->publish_event(ev); });
 
   ApiContext ctx;
   ctx.store = store.get();

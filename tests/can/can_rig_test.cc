@@ -354,3 +354,32 @@ TEST(Emulator, FaultInjectionTextIsParsedOrRejectedNamingIt) {
   }
   EXPECT_THROW(parse_injection("explode:1"), std::invalid_argument);
 }
+
+TEST(CanRig, TheLinkBoardShowsHeartbeatAgesErrorCountersAndTheBusOff) {
+  const Sequence seq = builtin_sequence("paper-dry-wet");
+  const RigLinkConfig link;
+  Bench b(seq, link);
+  auto board = std::make_shared<LinkBoard>(link, "unix:test");
+  b.rig->set_board(board);
+  b.connect();
+  core::Run run(config("constant", seq), *b.rig);
+  while (!(run.state() == RunState::running && run.t() >= 1.0)) step(run, b);
+  nlohmann::json j = board->json();
+  EXPECT_EQ(j["state"], "running");
+  EXPECT_EQ(j["error_frames"], 0);
+  EXPECT_EQ(j["error_counters"], nlohmann::json({{"tx", 0}, {"rx", 0}}));
+  ASSERT_EQ(j["nodes"].size(), 3u);
+  for (const auto& n : j["nodes"]) {
+    // Every node beats every heartbeat_producer_ms (20 ms); the board is at most 100 periods old.
+    ASSERT_TRUE(n["heartbeat_age_ms"].is_number()) << n.dump();
+    EXPECT_GE(n["heartbeat_age_ms"].get<double>(), 0.0) << n.dump();
+    EXPECT_LE(n["heartbeat_age_ms"].get<double>(), link.heartbeat_producer_ms + 1.0) << n.dump();
+    EXPECT_EQ(n["nmt"], "operational") << n.dump();
+  }
+  b.emu->inject(parse_injection("bus-off"));
+  while (!run.finished()) step(run, b);
+  j = board->json();
+  EXPECT_EQ(j["bus_state"], "bus-off");
+  EXPECT_EQ(j["error_frames"], 1);
+  EXPECT_EQ(j["fault"]["reason"], "bus_off");
+}

@@ -12,17 +12,31 @@ using namespace matbench::can;
 
 namespace {
 
-std::string object(const char* section, const char* type, const char* access) {
+std::string object(const char* section, const char* type, const char* access, bool mappable = false,
+                   const char* default_value = nullptr) {
   return std::string("[") + section + "]\nParameterName=x\nObjectType=0x7\nDataType=" + type +
-         "\nAccessType=" + access + "\nPDOMapping=0\n\n";
+         "\nAccessType=" + access + (default_value ? std::string("\nDefaultValue=") + default_value : "") +
+         "\nPDOMapping=" + (mappable ? "1" : "0") + "\n\n";
+}
+
+//! A PDO mapping parameter `index` (e.g. "1600") with these DefaultValue entries.
+std::string mapping(const char* index, std::initializer_list<const char*> entries) {
+  std::string out = std::string("[") + index + "]\nSubNumber=" + std::to_string(entries.size() + 1) +
+                    "\nObjectType=0x9\n\n" + object((std::string(index) + "sub0").c_str(), "0x0005", "rw", false,
+                                                     std::to_string(entries.size()).c_str());
+  int i = 1;
+  for (const char* e : entries)
+    out += object((std::string(index) + "sub" + std::to_string(i++)).c_str(), "0x0007", "rw", false, e);
+  return out;
 }
 
 std::string wheel_eds() {
   return "[FileInfo]\nFileName=wheel.eds\n\n[DeviceInfo]\nVendorName=matbench\n\n" + object("1008", "0x0009", "const") +
          object("1017", "0x0006", "rw") + "[1400]\nSubNumber=3\nObjectType=0x9\n\n" + object("1400sub2", "0x0005", "rw") +
-         object("1800sub2", "0x0005", "rw") + object("6040", "0x0006", "rww") + object("6041", "0x0006", "ro") +
-         object("6060", "0x0002", "rw") + object("6071", "0x0003", "rww") + object("6076", "0x0007", "ro") +
-         object("6077", "0x0003", "ro") + object("606C", "0x0004", "ro");
+         mapping("1600", {"0x60400010", "0x60710010"}) + object("1800sub2", "0x0005", "rw") +
+         mapping("1A00", {"0x60410010", "0x60770010", "0x606C0020"}) + object("6040", "0x0006", "rww", true) +
+         object("6041", "0x0006", "ro", true) + object("6060", "0x0002", "rw") + object("6071", "0x0003", "rww", true) +
+         object("6076", "0x0007", "ro") + object("6077", "0x0003", "ro", true) + object("606C", "0x0004", "ro", true);
 }
 
 void replace_once(std::string& text, const std::string& from, const std::string& to) {
@@ -44,6 +58,74 @@ TEST(Eds, ParsesVariablesAndSubIndicesCaseInsensitively) {
 
 TEST(Eds, ACompleteWheelEdsHasEverythingTheMasterUses) {
   EXPECT_TRUE(check_eds(parse_eds(wheel_eds()), eds_needs("cia402-cst")).empty());
+  const auto p = check_pdo_mapping(parse_eds(wheel_eds()), pdo_layouts("cia402-cst"));
+  EXPECT_TRUE(p.empty()) << p.front();
+}
+
+TEST(Eds, PdoMappingEntriesAreTheObjectsTheMasterEncodesAndDecodes) {
+  // CiA 301 entry = index << 16 | sub << 8 | bits: controlword 0x6040:00, 16 bits = 0x60400010.
+  const auto w = pdo_layouts("cia402-cst");
+  ASSERT_EQ(w.size(), 2u);
+  EXPECT_EQ(w[0].map_index, 0x1600);
+  EXPECT_EQ(w[0].entries[0].entry(), 0x60400010u);
+  EXPECT_EQ(w[1].map_index, 0x1A00);
+  EXPECT_EQ(w[1].entries[2].entry(), 0x606C0020u);  // velocity actual, INTEGER32
+  const auto r = pdo_layouts("vacon-nxp-vl");
+  ASSERT_EQ(r.size(), 2u);
+  EXPECT_EQ((r[0].map_index << 16) | r[0].entries[1].entry() >> 16, 0x16016042u);  // RPDO2: vl target
+  EXPECT_EQ((r[1].map_index << 16) | r[1].entries[1].entry() >> 16, 0x1A016044u);  // TPDO2: vl actual
+}
+
+TEST(Eds, UnmappableObjectsAndADifferentDefaultMappingAreNamed) {
+  std::string text = wheel_eds();
+  replace_once(text, object("6071", "0x0003", "rww", true), object("6071", "0x0003", "rww", false));
+  replace_once(text, "DefaultValue=0x606C0020", "DefaultValue=0x606C0010");  // velocity as 16 bits
+  replace_once(text, "[1600sub0]\nParameterName=x\nObjectType=0x7\nDataType=0x0005\nAccessType=rw\nDefaultValue=2",
+               "[1600sub0]\nParameterName=x\nObjectType=0x7\nDataType=0x0005\nAccessType=rw\nDefaultValue=3");
+  const auto p = check_pdo_mapping(parse_eds(text), pdo_layouts("cia402-cst"));
+  ASSERT_EQ(p.size(), 3u);
+  EXPECT_EQ(p[0], "0x6071:00 target torque (RPDO1): not PDO-mappable (PDOMapping=0), the master maps it into RPDO1");
+  EXPECT_EQ(p[1], "0x1600:00 RPDO1 mapping count: DefaultValue 3, the master uses 2 entries (0x60400010, 0x60710010)");
+  EXPECT_EQ(p[2], "0x1A00:03 TPDO1 mapping entry 3: DefaultValue 0x606C0010, the master decodes 0x606C0020 "
+                  "(0x606C:00, 32 bits)");
+}
+
+TEST(Eds, AMissingMappingParameterOrEntryIsNamedAndDecimalDefaultsAreRead) {
+  std::string text = wheel_eds();
+  replace_once(text, mapping("1A00", {"0x60410010", "0x60770010", "0x606C0020"}), "");
+  // 1618935824 = 0x607F0010 (decimal, as some tools write it): not the target torque.
+  replace_once(text, "DefaultValue=0x60710010", "DefaultValue=1618935824");
+  const auto p = check_pdo_mapping(parse_eds(text), pdo_layouts("cia402-cst"));
+  ASSERT_EQ(p.size(), 2u);
+  EXPECT_EQ(p[0], "0x1600:02 RPDO1 mapping entry 2: DefaultValue 1618935824, the master encodes 0x60710010 "
+                  "(0x6071:00, 16 bits)");
+  EXPECT_EQ(p[1], "0x1A00 TPDO1 mapping: missing (the master decodes 0x60410010, 0x60770010, 0x606C0020)");
+  replace_once(text, "DefaultValue=1618935824", "DefaultValue=1618018320");  // = 0x60710010
+  EXPECT_EQ(check_pdo_mapping(parse_eds(text), pdo_layouts("cia402-cst")).size(), 1u);
+}
+
+TEST(Eds, TheFileCheckIncludesThePdoMapping) {
+  const std::string path = "/tmp/matbench-eds-pdo-" + std::to_string(::getpid()) + ".eds";
+  std::string text = wheel_eds();
+  {
+    std::ofstream f(path);
+    f << text;
+  }
+  EXPECT_NO_THROW(check_eds_file(path, "cia402-cst", "wheel (node 1)"));
+  replace_once(text, object("6077", "0x0003", "ro", true), object("6077", "0x0003", "ro", false));
+  {
+    std::ofstream f(path);
+    f << text;
+  }
+  try {
+    check_eds_file(path, "cia402-cst", "wheel (node 1)");
+    FAIL() << "an unmappable torque actual passed";
+  } catch (const std::runtime_error& e) {
+    EXPECT_STREQ(e.what(), ("wheel (node 1): EDS '" + path +
+                            "': 0x6077:00 torque actual (TPDO1): not PDO-mappable (PDOMapping=0), the master maps "
+                            "it into TPDO1").c_str());
+  }
+  std::remove(path.c_str());
 }
 
 TEST(Eds, MissingObjectsWrongTypesAndAccessAreNamed) {
@@ -62,7 +144,7 @@ TEST(Eds, FileCheckThrowsNamingTheDriveTheFileAndEveryProblem) {
   const std::string path = "/tmp/matbench-eds-test-" + std::to_string(::getpid()) + ".eds";
   {
     std::ofstream f(path);
-    f << object("6041", "0x0006", "ro");
+    f << object("6041", "0x0006", "ro", true);
   }
   try {
     check_eds_file(path, "vacon-nxp-vl", "roller (node 2)");
@@ -71,7 +153,8 @@ TEST(Eds, FileCheckThrowsNamingTheDriveTheFileAndEveryProblem) {
     const std::string m = e.what();
     EXPECT_EQ(m.rfind("roller (node 2): EDS '" + path + "': 0x1017:00 producer heartbeat time: missing;", 0), 0u) << m;
     EXPECT_NE(m.find("0x6042:00 vl target velocity (RPDO2): missing"), std::string::npos) << m;
-    EXPECT_EQ(m.find("0x6041"), std::string::npos) << "statusword is there";
+    EXPECT_EQ(m.find("0x6041:00 statusword (TPDO2)"), std::string::npos) << "statusword is there, mappable";
+    EXPECT_NE(m.find("0x1A01 TPDO2 mapping: missing (the master decodes 0x60410010, 0x60440010)"), std::string::npos) << m;
   }
   std::remove(path.c_str());
   EXPECT_THROW(check_eds_file("/nonexistent/x.eds", "cia402-cst", "wheel (node 1)"), std::runtime_error);

@@ -19,6 +19,7 @@ import unittest
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "server"))
 from test_server import FINAL  # noqa: E402
+from wsclient import WsClient  # noqa: E402
 import test_server  # noqa: E402
 
 MATBENCH = None
@@ -212,6 +213,45 @@ class Link(unittest.TestCase):
                 self.assertLessEqual(periods, bound + 150)
                 self.assertEqual(float(rows[-1]["torque_cmd"]), 0.0)
         self.assertIn("must be an integer", self.emu.inject("drop-tpdo:999"))
+
+    def test_the_live_stream_carries_a_link_event_when_a_node_or_the_bus_changes(self):
+        srv = self.serve()
+        ws = WsClient("127.0.0.1", srv.port, timeout=15)
+        try:
+            self.assertEqual(ws.recv_json()["type"], "hello")
+
+            def next_link(pred, timeout=15):
+                deadline = time.time() + timeout
+                while time.time() < deadline:
+                    m = ws.recv_json()
+                    self.assertIsNotNone(m, "the live stream closed")
+                    if m.get("type") == "event" and m.get("event") == "link" and pred(m["link"]):
+                        return m["link"]
+                self.fail("no matching link event")
+
+            rid = self.start_run()
+            # The run's start-up configures the nodes: a link event with them operational.
+            link = next_link(lambda l: l.get("state") == "running" and
+                             [n["nmt"] for n in l["nodes"]] == ["operational"] * 3 and
+                             l["nodes"][0].get("cia402") == "operation_enabled")
+            self.assertEqual(link["bus_state"], "error-active")
+            self.assertEqual(link["error_counters"], {"tx": 0, "rx": 0})
+            for n in link["nodes"]:
+                self.assertIsInstance(n["heartbeat_age_ms"], (int, float))
+            srv.wait_running(rid, min_t=0.4)
+            self.assertEqual(self.emu.inject("bus-off"), "ok")
+            link = next_link(lambda l: l.get("fault") is not None)
+            self.assertEqual(link["fault"]["reason"], "bus_off")
+            self.assertEqual(link["bus_state"], "bus-off")
+            self.assertGreaterEqual(link["error_frames"], 1)
+            run = srv.wait_final(rid, timeout=20)
+            self.assertEqual(run["status"], "faulted", run)
+            # The same state GET /status shows (the discrete part of it).
+            st = srv.get("/api/v1/status")[1]["rig"]["link"]
+            self.assertEqual((st["bus_state"], st["fault"]["reason"]), ("bus-off", "bus_off"))
+        finally:
+            ws.close()
+            self.emu.inject("clear")
 
     def test_headless_run_on_the_can_rig_completes_and_the_traffic_log_parses_with_log2asc(self):
         seq = os.path.join(self.tmp, "seq.json")
