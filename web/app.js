@@ -20,6 +20,14 @@ import { startCompare, fillCompareForm, openComparison, openRunComparison, cmp, 
 import { startHealth } from './js/health.js';
 import { showView } from './js/views.js';
 import { startAccess } from './js/access.js';
+// Issues 7, 11, 12 (run page: verdicts, test record, identification, report; drive link; sweeps).
+import { startVerdicts } from './js/verdicts.js';
+import { startRecord } from './js/record.js';
+import { startIdentify, identificationsOf } from './js/identify.js';
+import { startRunLinks } from './js/runlinks.js';
+import { startLinkState } from './js/linkstate.js';
+import { startSweeps, openSweep, sweepsState } from './js/sweeps.js';
+import { startHistoryVerdicts } from './js/histverdict.js';
 
 // Replies to the operator's commands (not alarms: those stay in js/alarms.js until
 // acknowledged). A confirmation fades after 15 s; an error stays until the next message.
@@ -62,6 +70,8 @@ function route() {
   else if ((m = /^#compare\?runs=([\d,]+)/.exec(h))) openRunComparison(m[1].split(',').filter(Boolean).map(Number));
   else if (h === '#compare') showView('compare');
   else if (h === '#health') showView('health');
+  else if ((m = /^#sweep\/(\d+)/.exec(h))) { showView('sweeps'); openSweep(Number(m[1])); }
+  else if (h === '#sweeps') showView('sweeps');
   else showView('live');
 }
 
@@ -74,6 +84,7 @@ async function main() {
   startStored();
   startCompare();
   startHealth();
+  startVerdicts(); startRecord(); startIdentify(); startRunLinks(); startLinkState(); startSweeps(); startHistoryVerdicts();
   live.connect();
   startAccess();
   await Promise.all([loadStrategies(), loadSequences()]);
@@ -82,7 +93,7 @@ async function main() {
   on('open-run', (id) => { history.replaceState(null, '', `#run/${id}`); openRun(id); });
   on('compare-runs', (ids) => openRunComparison(ids));
   on('run:started', () => showView('live', ''));
-  for (const [btn, view] of [['#stored-back', 'live'], ['#cmp-back', 'live'], ['#health-back', 'live'], ['#nav-compare', 'compare'], ['#nav-health', 'health']])
+  for (const [btn, view] of [['#stored-back', 'live'], ['#cmp-back', 'live'], ['#health-back', 'live'], ['#nav-compare', 'compare'], ['#nav-health', 'health'], ['#sweeps-back', 'live'], ['#nav-sweeps', 'sweeps']])
     $(btn).addEventListener('click', () => showView(view, view === 'live' ? '' : `#${view}`));
   window.addEventListener('hashchange', route);
   route();
@@ -92,4 +103,4 @@ async function main() {
 main();
 
 // For the browser test and for poking at it from the devtools console.
-window.matbench = { live, state, api, stored: storedState, cmp, cmpCsv: tableCsv };
+window.matbench = { live, state, api, stored: storedState, cmp, cmpCsv: tableCsv, identified: identificationsOf, sweeps: sweepsState };

@@ -9,4 +9,7 @@ web="$here/../../web"
 if [[ ! -f "$web/node_modules/playwright-core/package.json" || ! -f "$web/node_modules/uplot/dist/uPlot.esm.js" ]]; then
   (cd "$web" && PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD=1 npm ci --no-audit --no-fund --loglevel=error)
 fi
-exec node "$here/console.test.mjs" "$@"
+status=0
+node "$here/console.test.mjs" "$@" || status=$?
+node "$here/analysis.test.mjs" "$@" || status=$?   # run page, drive link, sweep page (issues 7, 11, 12)
+exit $status

@@ -26,6 +26,7 @@ export async function loadHistory() {
   const q = new URLSearchParams({ limit, offset: hist.offset });
   if ($('#f-strategy').value) q.set('strategy', $('#f-strategy').value);
   if ($('#f-status').value) q.set('status', $('#f-status').value);
+  emit('history:query', q);   // other filters (histverdict.js: verdict, record search)
   const ticket = ++hist.ticket;
   const r = await api('GET', `/runs?${q}`);
   if (ticket !== hist.ticket) return;   // a newer request was sent meanwhile: it renders
@@ -53,6 +54,7 @@ export async function loadHistory() {
           disabled: active || run.status === 'queued' || run.status === 'running' ? true : undefined,
           'aria-label': `Delete run ${run.id}` }, 'Delete')));
   }));
+  emit('history:rows', rows);
   if (!rows.length) $('#runs tbody').append(el('tr', {}, el('td', { colspan: 9, class: 'hint', text: r.ok ? 'No runs.' : `History unavailable: ${r.body?.error ?? r.status}` })));
   const from = rows.length ? hist.offset + 1 : hist.offset;
   $('#page-info').textContent = `${from}–${hist.offset + rows.length}${hist.total !== null ? ` of ${hist.total}` : ''}`;

@@ -115,6 +115,7 @@ function collectRunBody() {
   const body = { strategy: $('#strategy').value, params, sequence, pace: $('#pace').value };
   const seed = $('#seed').value;
   if (seed !== '') body.seed = Number(seed);
+  emit('run:body', body);   // other modules add their fields (record.js: the test record)
   return { body };
 }
 

@@ -3,7 +3,7 @@
 // for the visible range on every zoom. The details panel under it: metadata, metrics per
 // phase, the run's health (missed periods, overruns, wake-up p99/max, recorder loss), events,
 // exports, parameters.
-import { $, API, api, el, fmt, fmtDate, listOf, on, setText } from './util.js';
+import { $, API, api, el, emit, fmt, fmtDate, listOf, on, setText } from './util.js';
 import { TimePlots, phasesOf } from './plot.js';
 import { MuSlipPlot } from './scatter.js';
 import { PLOT_CHANNELS } from './channels.js';
@@ -67,6 +67,7 @@ export async function openRun(id) {
   setText($('#stored-h'), `Stored run #${id}`);
   const r = await api('GET', `/runs/${encodeURIComponent(id)}`);
   renderDetails(id, r);
+  emit('stored:run', id, r.ok ? r.body.run ?? r.body : null);  // verdicts, record, identify, links
   if (!r.ok) return;
   cur.run = r.body.run ?? r.body;
   scatter.setSequence(cur.run.sequence);

@@ -1,8 +1,8 @@
-// Which view fills the main area: live, stored run, compare or health (one at a time; the run
+// Which view fills the main area: live, stored run, compare, health or sweeps (one at a time; the run
 // panel, history and alarms stay). The URL hash says it, so a view can be shared.
 import { $, emit } from './util.js';
 
-const VIEWS = ['live', 'stored', 'compare', 'health'];
+const VIEWS = ['live', 'stored', 'compare', 'health', 'sweeps'];
 export let current = 'live';
 
 export function showView(name, hash) {
