@@ -53,7 +53,7 @@ function render(map, errors = []) {
   $('#identify-table thead').replaceChildren(el('tr', {}, el('th', { scope: 'col', text: 'phase' }),
     ...COLS.map(([, label]) => el('th', { scope: 'col', text: label }))));
   const cell = (r, k) => {
-    if (k === 'model') return r.model?.type ?? '–';
+    if (k === 'model') return String(r.model?.model ?? r.model?.type ?? '–').replace('_', ' ');
     if (k === 'slip_range') return Array.isArray(r.slip_range) ? r.slip_range.map((v) => fmt(v, 3)).join(' – ') : '–';
     if (k === 'warnings') return (r.warnings ?? []).join('; ') || '–';
     return fmt(r[k], k === 'points' ? 6 : 4);

@@ -62,10 +62,13 @@ function drawScatter(canvas, axis, pts) {
   g.beginPath(); g.moveTo(L, T); g.lineTo(L, H - B); g.lineTo(W - R, H - B); g.stroke();
   for (let k = 0; k <= 4; k++) {
     const yv = y0 + ((y1 - y0) * k) / 4, xv = x0 + ((x1 - x0) * k) / 4;
-    g.fillText(fmt(yv, 3), 4, Y(yv) + 4);
-    g.fillText(fmt(xv, 3), X(xv) - 12, H - B + 14);
+    g.fillText(fmt(yv, 4), 4, Y(yv) + 4);
+    g.textAlign = k === 4 ? 'right' : k === 0 ? 'left' : 'center';
+    g.fillText(fmt(xv, 3), X(xv), H - B + 14);
+    g.textAlign = 'left';
   }
   g.fillText(AXES[axis][1], (W - L) / 2, H - 4);
+  g.fillText(QUALITY.find(([k]) => k === cur.quality)?.[1] ?? cur.quality, L + 6, T + 10);
   const drawn = [];
   // Dominated jobs first (hollow), then each strategy's front (solid, joined in x order).
   for (const p of pts) {
