@@ -335,6 +335,7 @@ ApiResponse Api::route(const ApiRequest& req, std::string_view p, std::string_vi
       return r;
     }
     if (p == "/strategies") return m == "GET" ? strategies() : method_not_allowed();
+    if (p == "/schema") return m == "GET" ? schema() : method_not_allowed();
     if (p == "/sequences") return m == "GET" ? sequences() : method_not_allowed();
     if (p == "/sequences/validate") return m == "POST" ? validate_sequence(req.body) : method_not_allowed();
     if (p == "/estop") {
@@ -468,6 +469,19 @@ ApiResponse Api::strategies() {
     list.push_back({{"id", info.id}, {"title", info.title}, {"params", std::move(params)}});
   }
   return json_response(200, {{"strategies", std::move(list)}, {"slip_params", std::move(slip)}});
+}
+
+// The safety supervisor's limits and the simulated rig's parameters, as schemas (name, unit,
+// default, min, max, description): the console draws its limit lines from them instead of
+// copying the numbers. A run holds to the safety defaults; a stored run carries its rig.
+ApiResponse Api::schema() {
+  const auto specs = [](const std::vector<ParamSpec>& in) {
+    json out = json::array();
+    for (const auto& s : in) out.push_back(param_spec_json(s));
+    return out;
+  };
+  return json_response(200, {{"safety", specs(core::SafetyConfig::table().specs())},
+                             {"rig", specs(plant::RigConfig::table().specs())}});
 }
 
 ApiResponse Api::sequences() {

@@ -94,6 +94,7 @@ class Api {
  private:
   ApiResponse status();
   ApiResponse strategies();
+  ApiResponse schema();  //!< GET /schema: safety limits and rig parameters
   ApiResponse sequences();
   ApiResponse validate_sequence(std::string_view body);
   ApiResponse create_run(std::string_view body);
