@@ -6,6 +6,7 @@
 //   runpanel.js  run panel (start form, parameter drawer)          history.js  history table
 //   status.js    header (rig/run state, link)                      alarms.js   banners, interlock
 //   compare.js   compare page        sequences.js custom sequences  health.js   health page
+//   limits.js    limit lines from the server's schema (GET /schema)
 import { $, api, emit, on } from './js/util.js';
 import { state } from './js/state.js';
 import { live } from './js/live.js';
@@ -20,6 +21,7 @@ import { startCompare, fillCompareForm, openComparison, openRunComparison, cmp, 
 import { startHealth } from './js/health.js';
 import { showView } from './js/views.js';
 import { startAccess } from './js/access.js';
+import { loadSchema } from './js/limits.js';
 
 // Replies to the operator's commands (not alarms: those stay in js/alarms.js until
 // acknowledged). A confirmation fades after 15 s; an error stays until the next message.
@@ -38,8 +40,8 @@ on('message', message);
 // E-STOP: always sent, whatever the page believes (link lost included); says if it failed.
 async function estop() {
   const r = await api('POST', '/estop', {}, { timeoutMs: 2000 });
-  message(r.ok ? 'E-STOP sent: torque to zero, wheel drive disabled.'
-    : `E-STOP failed: ${r.body?.error ?? r.status} — use the hardware E-STOP`, r.ok ? 'warn' : 'error');
+  // Sent: the alarm banner says so (one incident, one entry); not sent: said here as well.
+  if (!r.ok) message(`E-STOP failed: ${r.body?.error ?? r.status} — use the hardware E-STOP`, 'error');
   emit('estop:sent', r.ok, r.body?.error ?? r.status);
   refreshStatus();
 }
@@ -77,6 +79,7 @@ async function main() {
   live.connect();
   startAccess();
   await Promise.all([loadStrategies(), loadSequences()]);
+  await loadSchema();   // after the slip block's schema: the limits need both
   startSequences();
   fillCompareForm();
   on('open-run', (id) => { history.replaceState(null, '', `#run/${id}`); openRun(id); });

@@ -179,6 +179,68 @@ async function main() {
     await page.waitForSelector('#st-link[data-link="up"]', { timeout: 10000 });
   });
 
+  await test('an idle live view requests no animation frames (redraws are scheduled by new data, not polled)', async () => {
+    // Counted from the page's first script on: the old draw loop asked for a frame 60 times a
+    // second whether or not anything had changed.
+    const p2 = await context.newPage();
+    await p2.addInitScript(() => {
+      window.__raf = 0;
+      const raf = window.requestAnimationFrame.bind(window);
+      window.requestAnimationFrame = (f) => { window.__raf++; return raf(f); };
+    });
+    await p2.goto(base + '/');
+    await p2.waitForSelector('body[data-ready="true"]');
+    await p2.waitForSelector('#st-link[data-link="up"]');
+    await p2.waitForTimeout(500);   // the first draws and the layout settle
+    const n0 = await p2.evaluate(() => window.__raf);
+    await p2.waitForTimeout(2000);
+    const n = (await p2.evaluate(() => window.__raf)) - n0;
+    await p2.close();
+    // The status poll (1 Hz) may schedule a header update: a few frames, not 120.
+    check(n <= 8, `${n} animation frames requested in 2 s with no run`);
+  });
+
+  await test('y tick labels at tiny ranges have the digits to differ and never read "-0"', async () => {
+    // A constant torque of -1e-7 N·m and a speed of 0.4290 ± 1e-5 m/s (the screenshots showed
+    // "-0 -0 -0" and "0.429 0.429"), drawn with the live stream frozen.
+    await page.check('#freeze');
+    const ticks = await page.evaluate(async () => {
+      const v = window.matbench.live.view;
+      const n = 200, t = Array.from({ length: n }, (_, i) => i * 0.1);
+      const cols = v.cols.map(() => new Array(n).fill(null));
+      const at = (name) => ['t', 'torque_ref', 'torque_cmd', 'torque_est', 'v_wheel', 'v_roller'].indexOf(name);
+      cols[0] = t;
+      for (const ch of ['torque_ref', 'torque_cmd', 'torque_est']) cols[at(ch)] = t.map(() => -1e-7);
+      cols[at('v_wheel')] = t.map((_, i) => 0.429 + (i % 2 ? 1e-5 : 0));
+      cols[at('v_roller')] = t.map(() => 0.429);
+      v.setData(cols, [0, 20]);
+      await new Promise((r) => setTimeout(r, 100));
+      await new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)));
+      return Object.fromEntries(v.panels.slice(0, 2).map((p) => [p.def.id, p.u.axes[1]._values]));
+    });
+    await page.uncheck('#freeze');
+    for (const [id, labels] of Object.entries(ticks)) {
+      check(Array.isArray(labels) && labels.length >= 2, `${id}: tick labels ${JSON.stringify(labels)}`);
+      eq(new Set(labels).size, labels.length, `${id}: distinct tick labels in ${JSON.stringify(labels)}`);
+      check(!labels.some((l) => /^-0(\.0*)?$/.test(String(l))), `${id}: "-0" among ${JSON.stringify(labels)}`);
+    }
+  });
+
+  await test('the limit lines come from GET /schema, not from numbers in the page', async () => {
+    const sc = (await rest('GET', '/schema')).json;
+    check(sc && Array.isArray(sc.safety) && Array.isArray(sc.rig), `GET /schema: ${JSON.stringify(sc)?.slice(0, 200)}`);
+    const d = (list) => Object.fromEntries(list.map((p) => [p.name, p.default]));
+    const safety = d(sc.safety), rig = d(sc.rig);
+    const lim = await page.evaluate(() => window.matbench.live.view.limits);
+    const red = (id) => (lim[id] ?? []).filter((l) => l.level === 'red').map((l) => l.v);
+    const near = (a, b) => Math.abs(a - b) < 1e-9;
+    check(red('torque').some((v) => near(v, Math.min(rig.T_rated_W, safety.max_torque_Nm))), `torque limits ${red('torque')}`);
+    check(red('speed').some((v) => near(v, safety.max_wheel_speed_rad_s * rig.r_W / rig.Rg_W)), `overspeed ${red('speed')}`);
+    check(red('slip').some((v) => near(v, safety.max_slip_mps)), `slip trip ${red('slip')}`);
+    const slipDefault = (await rest('GET', '/strategies')).json.slip_params.find((p) => p.name === 'detect_mps').default;
+    check((lim.slip ?? []).some((l) => l.level === 'yellow' && near(l.v, slipDefault)), `slip detection ${JSON.stringify(lim.slip)}`);
+  });
+
   await test('an out-of-range parameter shows the server error naming the field and starts nothing', async () => {
     await page.selectOption('#strategy', 'constant');
     const spec = specsOf(strategies.find((s) => s.id === 'constant'))[0];
@@ -306,6 +368,27 @@ async function main() {
       await page.evaluate(() => window.scrollTo(0, 0));
       await page.screenshot({ path: screenshot });
       console.log(`# screenshot ${screenshot} (realtime run in progress)`);
+      // While it streams: the read-out under the plots is rewritten at most twice a second
+      // (every redraw cost a page layout), the plots redraw at most drawHz times a second.
+      const rates = await page.evaluate(async () => {
+        const cells = [...document.querySelectorAll('#live-plots .readout td')];
+        const writes = new Map();
+        const note = (ms) => { for (const m of ms) { const td = m.target.closest?.('td') ?? m.target.parentElement; writes.set(td, (writes.get(td) ?? 0) + 1); } };
+        const mo = new MutationObserver(note);
+        for (const c of cells) mo.observe(c, { childList: true, characterData: true, subtree: true });
+        let draws = 0;
+        const u = window.matbench.live.plots[0].u;
+        const hook = () => { draws++; };
+        u.hooks.draw.push(hook);
+        await new Promise((r) => setTimeout(r, 3000));
+        note(mo.takeRecords());
+        mo.disconnect();
+        u.hooks.draw.splice(u.hooks.draw.indexOf(hook), 1);
+        return { writesPerCell: Math.max(0, ...writes.values()), draws };
+      });
+      console.log(`# live: ${rates.draws} torque-panel redraws, ${rates.writesPerCell.toFixed(1)} writes of the busiest read-out cell in 3 s`);
+      check(rates.draws >= 1 && rates.draws <= 33, `torque panel redrawn ${rates.draws} times in 3 s`);
+      check(rates.writesPerCell <= 7, `a read-out cell rewritten ${rates.writesPerCell} times in 3 s`);
       await shoot(page, 'live');
       await page.evaluate(() => window.scrollTo(0, 0));
       // At 1366×768, Start and the four plots are in the viewport together (no scrolling).
@@ -320,6 +403,8 @@ async function main() {
     const r = (await rest('GET', `/runs/${id}`)).json;
     eq((r.run ?? r).status, 'aborted', 'status of the aborted run');
     await waitFor(async () => (await page.textContent('#st-run')) === 'none', 'the header to clear the run', 5000);
+    // "The rig is busy: run N holds the rig" does not outlive run N
+    await waitFor(async () => !/busy/.test(await page.textContent('#start-result')), 'the busy message to go with the run', 5000);
   });
 
   await test('the history filters by status and deletes a run', async () => {
@@ -454,6 +539,37 @@ async function main() {
     check(d.peak && Number.isFinite(d.peak.mu), 'no peak marked');
   });
 
+  await test('a stored run\'s identified curves are drawn in its μ–slip view, apart from the sequence\'s, and its limits are its own', async () => {
+    // FLC on paper-dry-wet identifies both phases (docs/analysis.md); a rig override of the
+    // drive's rating moves this run's torque limit line.
+    const made = await rest('POST', '/runs', { strategy: 'flc', sequence: 'paper-dry-wet', pace: 'fast', seed: 1, rig: { T_rated_W: 25 } });
+    eq(made.status, 201, `POST /runs (fast flc): ${made.text}`);
+    const id = made.json.id;
+    await waitFor(async () => (await rest('GET', `/runs/${id}`)).json?.status === 'completed', 'the flc run to complete', 60000, 250);
+    const idr = await rest('POST', `/runs/${id}/identify`, {});
+    eq(idr.status, 200, `POST /runs/${id}/identify: ${idr.text.slice(0, 200)}`);
+    const stored = (await rest('GET', `/runs/${id}`)).json.identifications;
+    await page.evaluate((rid) => { location.hash = `#run/${rid}`; }, id);
+    await waitFor(() => page.evaluate((rid) => window.matbench.stored().id === rid
+      && window.matbench.stored().scatter.drawn.curves.some((c) => c.name.startsWith('identified')), id), 'identified curves drawn', 10000);
+    const d = await page.evaluate(() => window.matbench.stored().scatter.drawn);
+    const seqCurves = d.curves.filter((c) => !c.name.startsWith('identified'));
+    check(seqCurves.some((c) => c.name === 'dry') && seqCurves.some((c) => c.name === 'wet'), `sequence curves: ${d.curves.map((c) => c.name)}`);
+    for (const [phase, fit] of Object.entries(stored)) {
+      if (!fit.model) continue;
+      const c = d.curves.find((x) => x.name === `identified ${phase}`);
+      check(c, `no identified curve for phase ${phase} among ${d.curves.map((x) => x.name)}`);
+      check(Math.abs(c.fitted_peak.mu - fit.mu_peak) < 1e-12 && Math.abs(c.fitted_peak.v - fit.v_peak) < 1e-12, `${phase}: marked peak ${JSON.stringify(c.fitted_peak)} vs stored ${fit.mu_peak} @ ${fit.v_peak}`);
+      // the drawn curve is the stored model: its sampled peak lies on the fitted one
+      check(Math.abs(c.peak.mu - fit.mu_peak) < 0.005, `${phase}: drawn curve peaks at μ ${c.peak.mu}, fit ${fit.mu_peak}`);
+      for (const s of seqCurves) check(c.color !== s.color && JSON.stringify(c.dash) !== JSON.stringify(s.dash), `identified ${phase} drawn like ${s.name}`);
+    }
+    check(d.curves.filter((c) => c.name.startsWith('identified')).length >= 2, 'fewer than two identified curves (dry, wet)');
+    const lim = await page.evaluate(() => window.matbench.stored().plots.limits.torque.map((l) => l.v));
+    check(lim.includes(25) && lim.includes(-25), `stored run's torque limit lines ${lim}, expected ±25 (its rig)`);
+    await shoot(page, 'stored-identified');
+  });
+
   await test('a comparison of three strategies shows bar charts whose values equal GET /comparisons/{id}', async () => {
     await page.click('#nav-compare');
     await page.waitForSelector('#view-compare:not([hidden])');
@@ -566,9 +682,10 @@ async function main() {
   await test('E-STOP is accepted with no run and the page made no off-site request', async () => {
     check(await page.isEnabled('#estop'), 'E-STOP disabled');
     await page.click('#estop');
-    await page.waitForSelector('#banner:not([hidden])');
-    const b = await page.textContent('#banner');
-    check(/E-STOP sent/.test(b), `banner after E-STOP: ${b}`);
+    const banner = page.locator('.alarm[data-kind="estop"]');
+    await banner.waitFor({ timeout: 5000 });
+    // the alarm banner is the one entry: no second "E-STOP sent" line under it
+    check(await page.isHidden('#banner') || !/E-STOP/.test(await page.textContent('#banner')), `a second E-STOP line: ${await page.textContent('#banner')}`);
     // and the server took it: the rig is in its safe state
     const st = (await rest('GET', '/status')).json;
     eq(st.rig.state, 'safe_stopped', 'rig state after the E-STOP button');
@@ -583,6 +700,7 @@ async function main() {
       await page.click('#reset');
       await page.waitForSelector('#interlock', { state: 'hidden', timeout: 5000 });
     }
+    await acknowledgeAll(page);   // the earlier test's E-STOP banner
     await page.selectOption('#strategy', 'constant');
     await page.selectOption('#sequence', 'paper-dry-wet');
     await page.selectOption('#pace', 'realtime');
@@ -597,6 +715,17 @@ async function main() {
     const st = (await rest('GET', '/status')).json;
     eq(st.interlock?.latched, true, 'server interlock after the E-STOP');
     await page.waitForSelector('#interlock:not([hidden])', { timeout: 5000 });
+    // One incident, one entry: the console's "sent", the server's alarm, the run's end and the
+    // latch are one banner that says E-STOP once and the interlock once.
+    await page.waitForTimeout(1000);
+    const alarms = await page.$$eval('.alarm .what', (ws) => ws.map((w) => w.textContent));
+    eq(alarms.length, 1, `banners after one E-STOP (${JSON.stringify(alarms)})`);
+    eq((alarms[0].match(/E-STOP/g) ?? []).length, 1, `"E-STOP" in "${alarms[0]}"`);
+    check((alarms[0].match(/interlock/gi) ?? []).length <= 1, `the interlock repeated in "${alarms[0]}"`);
+    check(alarms[0].includes(`run #${id}`), `the banner does not name run #${id}: "${alarms[0]}"`);
+    // ...and no green "Run #N started." under the red interlock box
+    const res = await page.$eval('#start-result', (e) => ({ text: e.textContent, kind: e.dataset.kind }));
+    check(!/started/.test(res.text) && res.kind !== 'ok', `start result after the E-STOP: ${JSON.stringify(res)}`);
     check(await page.isDisabled('#start'), 'Start enabled while interlocked');
     check(/interlocked/i.test(await page.textContent('#start')), `Start does not say why: ${await page.textContent('#start')}`);
     const direct = await rest('POST', '/runs', { strategy: 'constant', sequence: 'paper-dry-wet', pace: 'fast' });

@@ -12,25 +12,36 @@ export function raise(key, kind, text, level = 'red') {
   banners.set(key, { key, kind, level, text, at: new Date() });
   onFrame('alarms', render);
 }
-// One banner per incident: what arrives within 3 s of an E-STOP or fault banner (the
-// server's own report of it, the interlock it latched) is added to that banner.
-function raiseIncident(key, kind, text, level = 'red') {
+// One banner per incident, one entry per banner: what arrives within 3 s of an E-STOP or a
+// fault (the console's own "E-STOP sent", the server's alarm event, the run's end, the
+// interlock it latched) joins that incident instead of being listed again. The banner says the
+// most serious, most specific report (an E-STOP before a fault before the latch; the server's
+// report naming the run before this console's "sent") and, once, that the rig is interlocked.
+const RANK = { estop: 3, fault: 2, interlock: 1 };
+function raiseIncident(key, kind, text, level = 'red', detail = 1) {
   if (banners.has(key)) return;
   const now = Date.now();
-  const recent = [...banners.values()].reverse().find((b) => ['estop', 'fault', 'interlock'].includes(b.kind) && now - b.at.getTime() < 3000);
-  if (recent) {
-    recent.parts ??= [recent.text];
-    if (!recent.parts.includes(text)) recent.parts.push(text);
-    recent.text = recent.parts.join(' · ');
-    recent.keys = [...(recent.keys ?? []), key];
-    // the banner is named after the most serious part: an E-STOP, then a fault, then the latch
-    const rank = { estop: 3, fault: 2, interlock: 1 };
-    if ((rank[kind] ?? 0) > (rank[recent.kind] ?? 0)) recent.kind = kind;
-    banners.set(key, recent);   // a later event with the same key finds it, and is not repeated
-    onFrame('alarms', render);
+  const recent = [...new Set(banners.values())].reverse()
+    .find((b) => b.kind in RANK && now - b.at.getTime() < 3000);
+  if (!recent) {
+    raise(key, kind, text, level);
+    const b = banners.get(key);
+    if (kind === 'interlock') b.latched = text; else b.head = { rank: RANK[kind], detail, text };
+    b.text = textOf(b);
     return;
   }
-  raise(key, kind, text, level);
+  if (kind === 'interlock') recent.latched ??= text;
+  else if (!recent.head || RANK[kind] > recent.head.rank || (RANK[kind] === recent.head.rank && detail > recent.head.detail))
+    recent.head = { rank: RANK[kind], detail, text };
+  if ((RANK[kind] ?? 0) > (RANK[recent.kind] ?? 0)) recent.kind = kind;
+  recent.text = textOf(recent);
+  recent.keys = [...(recent.keys ?? []), key];
+  banners.set(key, recent);   // a later event with the same key finds it, and is not repeated
+  onFrame('alarms', render);
+}
+function textOf(b) {
+  if (!b.head) return b.latched;
+  return b.latched ? `${b.head.text} · rig interlocked — Reset to start again` : b.head.text;
 }
 export function acknowledge(key) {
   const b = banners.get(key);
@@ -83,14 +94,14 @@ export function startAlarms() {
     if (m.kind === 'alarm' && m.alarm === 'abort_requested') {
       // an operator's Abort: not a fault, no banner (the events list and history say it)
     } else if (m.kind === 'alarm' && m.alarm === 'estop') {
-      raiseIncident(`estop:${m.run}`, 'estop', `E-STOP — ${run}${at}: torque zeroed at once, wheel drive disabled`);
+      raiseIncident(`estop:${m.run}`, 'estop', `E-STOP — ${run}${at}: torque zeroed at once, wheel drive disabled`, 'red', m.run ? 3 : 2);
     } else if (m.kind === 'alarm') {
-      raiseIncident(`alarm:${m.run}:${m.alarm}`, 'fault', `FAULT ${m.alarm ?? ''} — ${run}${at}: torque zeroed, wheel drive disabled`);
+      raiseIncident(`alarm:${m.run}:${m.alarm}`, 'fault', `FAULT ${m.alarm ?? ''} — ${run}${at}: torque zeroed, wheel drive disabled`, 'red', 3);
     } else if (m.kind === 'run_end' && m.status === 'faulted') {
       if (![...banners.keys()].some((k) => k.startsWith(`alarm:${m.run}:`)))
         raiseIncident(`alarm:${m.run}:end`, 'fault', `FAULT — ${run} ended faulted${m.reason ? `: ${m.reason}` : ''}${at}`);
     } else if (m.kind === 'run_end' && /e-?stop/i.test(m.reason ?? '')) {
-      raiseIncident(`estop:${m.run}`, 'estop', `E-STOP — ${run} stopped${at}`);
+      raiseIncident(`estop:${m.run}`, 'estop', `E-STOP — ${run} stopped${at}`, 'red', 2);
     } else if (m.kind === 'interlock') {
       state.interlock = { latched: !!m.latched, reason: m.reason ?? null, run: m.run ?? null, since: m.since ?? null };
       if (m.latched) raiseIncident(`interlock:${m.reason}:${m.run}`, 'interlock', `INTERLOCK latched: ${m.reason ?? '?'}${m.run ? ` (run #${m.run})` : ''} — Reset to start again`);
@@ -98,7 +109,7 @@ export function startAlarms() {
     }
   });
   on('estop:sent', (ok, err) => {
-    if (ok) raiseIncident(`estop:local:${Date.now()}`, 'estop', 'E-STOP sent from this console: torque to zero at once, wheel drive disabled');
+    if (ok) raiseIncident(`estop:local:${Date.now()}`, 'estop', 'E-STOP sent from this console: torque to zero at once, wheel drive disabled', 'red', 1);
     else raise(`estop:fail:${Date.now()}`, 'estop', `E-STOP could NOT be delivered: ${err} — use the hardware E-STOP`);
   });
   on('link', (s) => {

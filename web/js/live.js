@@ -157,9 +157,15 @@ export const live = {
     if (!this.ring) return;
     if (msg.run !== undefined && msg.run !== null) this.expectRun(typeof msg.run === 'object' ? msg.run.id : msg.run);
     if (msg.dropped || msg.dropped_total) this.noteDropped(msg);
-    const buckets = this.bucketsOf(msg);
     const count = msg.samples_in_batch ?? msg.count ?? null;
     let sum = 0;
+    const cm = msg.columns;
+    if (cm && Array.isArray(cm.min) && Array.isArray(cm.min[0])) {
+      sum = this.pushColumns(msg, cm);
+      this.noteBatch(typeof count === 'number' ? count : sum);
+      return;
+    }
+    const buckets = this.bucketsOf(msg);
     for (const b of buckets) {
       const t0 = b.min.t ?? b.max.t, t1 = b.max.t ?? t0;
       if (t0 < this.lastT - 1.0) this.resetRun(this.runId);        // time went back: new run
@@ -168,7 +174,28 @@ export const live = {
       this.lastT = Math.max(this.lastT, t1);
       sum += b.n ?? 1;
     }
-    this.samples += typeof count === 'number' ? count : sum;
+    this.noteBatch(typeof count === 'number' ? count : sum);
+  },
+  // The server's layout (server/http/hub.h) straight into the ring's typed columns: the
+  // per-point objects of bucketsOf() were most of the stream's script time at 50 messages/s.
+  pushColumns(msg, cm) {
+    const names = this.channels.map((c) => c.name);
+    const mx = Array.isArray(cm.max) ? cm.max : cm.min;
+    const cols = this.ring.colsOf(names);
+    const ti = names.indexOf('t');
+    const k = cm.min[0].length;
+    for (let b = 0; b < k; b++) {
+      const t0 = (ti >= 0 ? cm.min[ti]?.[b] : null) ?? msg.t?.[b];
+      const t1 = Math.max((ti >= 0 ? mx[ti]?.[b] : null) ?? t0, t0);
+      if (t0 < this.lastT - 1.0) this.resetRun(this.runId);        // time went back: new run
+      this.ring.pushColumn(cols, cm.min, b, t0);
+      if (mx !== cm.min) this.ring.pushColumn(cols, mx, b, t1);
+      this.lastT = Math.max(this.lastT, t1);
+    }
+    return k * (msg.bucket_samples ?? this.hello?.decimation?.bucket_samples ?? 1);
+  },
+  noteBatch(n) {
+    this.samples += n;
     this.rateWin.push([performance.now(), this.lastT]);
     if (this.rateWin.length > 200) this.rateWin.splice(0, 100);
     emit('live:samples');

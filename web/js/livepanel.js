@@ -10,6 +10,7 @@ import { MuSlipPlot } from './scatter.js';
 import { PLOT_CHANNELS } from './channels.js';
 import { fitPlots } from './layout.js';
 import { selectedSequence } from './sequences.js';
+import { limitsFor } from './limits.js';
 
 let plots, scatter, viewLive;
 let dirty = true, lastDraw = 0, drawCost = 0, dropRunBase = 0;
@@ -29,13 +30,24 @@ function runSequence() {
   return info?.sequence ?? selectedSequence();
 }
 
+// Redraws are scheduled, not polled: new data (or a zoom, a resize, the window selector) marks
+// the view dirty and asks for one animation frame, no earlier than 1/drawHz after the last
+// draw and never more than a quarter of the time (so drawing cannot starve the socket). With
+// nothing new to show the page requests no frames at all (a requestAnimationFrame loop that
+// returned early cost a main-frame update 60 times a second).
+let timer = null, framePending = false;
+function schedule() {
+  dirty = true;
+  if (timer !== null || framePending || $('#freeze').checked || viewLive?.hidden) return;
+  const wait = lastDraw + Math.max(1000 / live.drawHz, 4 * drawCost) - performance.now();
+  const ask = () => { timer = null; framePending = true; requestAnimationFrame(draw); };
+  if (wait > 0) timer = setTimeout(ask, wait); else ask();
+}
+
 function draw() {
-  requestAnimationFrame(draw);
+  framePending = false;
   if (!dirty || !live.ring || $('#freeze').checked || viewLive.hidden) return;
   const now = performance.now();
-  // At most live.drawHz redraws a second (a person reads no faster; 20 s over ~330 px moves
-  // 16 px/s), and never more than a quarter of the time, so drawing cannot starve the socket.
-  if (now - lastDraw < Math.max(1000 / live.drawHz, 4 * drawCost)) return;
   lastDraw = now; dirty = false;
   const win = Number($('#window').value);
   const tEnd = live.ring.len ? live.lastT : win;
@@ -46,6 +58,8 @@ function draw() {
   plots.setData(cols, view);
   const c = Object.fromEntries(PLOT_CHANNELS.map((n, i) => [n, cols[i]]));
   scatter.draw(c);
+  // The cost measured up to the next task includes this frame's paint under load, so a
+  // slow (or busy) machine draws less often.
   setTimeout(() => { drawCost = 0.7 * drawCost + 0.3 * (performance.now() - now); }, 0);
 }
 
@@ -59,36 +73,37 @@ function meta() {
 }
 
 function setBands() {
+  plots.setLimits(limitsFor(live.runId ? state.runInfo.get(live.runId) : null));
   const seq = runSequence();
   scatter.setSequence(seq);
   plots.setPhases(phasesOf(seq));
-  dirty = true;
+  schedule();
 }
 
 export function startLivePanel() {
   const root = $('#live-plots');
   viewLive = $('#view-live');
-  on('view', (v) => { if (v === 'live') dirty = true; });
+  on('view', (v) => { if (v === 'live') schedule(); });
   const scat = $('#plot-scatter');
-  plots = new TimePlots(root, { syncKey: 'live', onRange: (r) => { $('#live-unzoom').hidden = !r; dirty = true; } });
+  plots = new TimePlots(root, { syncKey: 'live', readoutHz: 2, onRange: (r) => { $('#live-unzoom').hidden = !r; schedule(); } });
   root.insertBefore(scat, $('#plot-readout', root));
   scatter = new MuSlipPlot($('#scatter'));
   live.plots = plots.panels;
   live.view = plots;
   live.scatter = scatter;
-  fitPlots(root, plots, scatter, () => { dirty = true; });
-  requestAnimationFrame(draw);
+  fitPlots(root, plots, scatter, schedule);
+  schedule();
   $('#live-unzoom').addEventListener('click', () => plots.resetZoom());
-  $('#window').addEventListener('change', () => { dirty = true; });
-  $('#freeze').addEventListener('change', () => { dirty = true; });
+  $('#window').addEventListener('change', schedule);
+  $('#freeze').addEventListener('change', schedule);
 
-  // The counter and rate line change at most 4 times a second: text written on every message
+  // The counter and rate line change at most twice a second: text written on every message
   // cost one page layout per message (issue 10: 999 layouts in 20 s).
   let metaAt = 0;
   on('live:samples', () => {
-    dirty = true;
+    schedule();
     const now = performance.now();
-    if (now - metaAt >= 250) { metaAt = now; onFrame('live-meta', meta); }
+    if (now - metaAt >= 500) { metaAt = now; onFrame('live-meta', meta); }
   });
   // Samples this client lost in this run (the server's count is per connection and
   // cumulative). A fast run is streamed decimated by design: said so, not flagged as a loss.
@@ -114,6 +129,7 @@ export function startLivePanel() {
     });
   });
   on('runinfo', (id) => { if (id === live.runId) setBands(); });
+  on('schema', setBands);
   on('sequence:selected', () => { if (!live.runId || !state.runInfo.get(live.runId)) setBands(); });
   on('live:hello', (msg) => logEvent({ kind: 'link', text: `connected to server ${msg.version ?? ''} (session ${msg.session ?? '?'})` }));
   on('link', (s) => { if (s === 'lost') logEvent({ kind: 'link', text: 'connection lost, reconnecting…' }); });

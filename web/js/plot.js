@@ -12,8 +12,13 @@ import { el, fmt, onFrame, setText } from './util.js';
 const BAND_COLORS = ['rgba(28,100,200,0.07)', 'rgba(43,138,62,0.08)', 'rgba(240,140,0,0.08)', 'rgba(134,142,150,0.10)'];
 
 export class TimePlots {
-  constructor(root, { onRange = () => {}, syncKey = 'mb' } = {}) {
+  constructor(root, { onRange = () => {}, syncKey = 'mb', readoutHz = Infinity } = {}) {
     this.root = root;
+    // Without a cursor on a plot the read-out shows the newest sample; live, at readoutHz at
+    // most (its text changing on every redraw cost a page layout and paint each time).
+    this.readoutMs = 1000 / readoutHz;
+    this.readoutAt = -Infinity;
+    this.readoutTimer = null;
     this.onRange = onRange;
     this.panels = [];
     this.phases = [];     // [{name, t0, t1}]
@@ -21,6 +26,8 @@ export class TimePlots {
     this.zoom = null;     // [t0, t1] chosen by the operator, or null
     this.view = [0, 20];  // x range shown when not zoomed
     this.cols = PLOT_CHANNELS.map(() => []);
+    this.ticks = {};      // panel id -> the y tick labels drawn last (for the tests)
+    this.limits = {};     // panel id -> [{v, level, label}] (limits.js, from the server's schema)
     const sync = uPlot.sync(syncKey);
     for (const def of PANELS) {
       const fig = el('figure', { class: 'plot', id: `plot-${def.id}`, 'data-panel': def.id });
@@ -33,13 +40,15 @@ export class TimePlots {
       const self = this;
       const opts = {
         width: 400, height: 180,
-        scales: { x: { time: false, auto: false, range: () => self.xRange() } },
+        scales: { x: { time: false, auto: false, range: () => self.xRange() },
+          y: { range: (u, lo, hi) => yRange(lo, hi, def.minSpan) } },
         legend: { show: false },
         cursor: { sync: { key: sync.key, setSeries: false }, drag: { x: true, y: false, setScale: false } },
         select: { show: true },
         axes: [
           { label: 't [s]', size: 30, labelSize: 14, font: '11px system-ui', labelFont: '11px system-ui' },
-          { label: `${def.title} [${def.unit}]`, size: 46, labelSize: 14, font: '11px system-ui', labelFont: '11px system-ui' },
+          { label: `${def.title} [${def.unit}]`, size: 46, labelSize: 14, font: '11px system-ui', labelFont: '11px system-ui',
+            values: (u, splits, ax, space, incr) => (self.ticks[def.id] = tickLabels(splits, incr)) },
         ],
         series: [{ label: 't' }, ...def.series.map((s) => ({
           label: s.label, stroke: s.color, width: 1.25, dash: s.dash, spanGaps: false, points: { show: false },
@@ -67,6 +76,7 @@ export class TimePlots {
 
   setPhases(p) { this.phases = p ?? []; this.redraw(); }
   setMarkers(m) { this.markers = m ?? []; this.redraw(); }
+  setLimits(l) { this.limits = l ?? {}; this.redraw(); }
   setData(cols, view) {
     this.cols = cols;
     if (view) this.view = view;
@@ -74,7 +84,16 @@ export class TimePlots {
       u.setData([cols[0], ...idx.map((i) => cols[i] ?? [])], false);
       u.setScale('x', { min: this.xRange()[0], max: this.xRange()[1] });
     }
-    if (this.cursorIdx === null || this.cursorIdx === undefined) this.renderReadout(cols[0].length - 1);
+    if (this.cursorIdx === null || this.cursorIdx === undefined) this.latestReadout();
+  }
+  latestReadout() {
+    const wait = this.readoutAt + this.readoutMs - performance.now();
+    if (wait > 0) {
+      this.readoutTimer ??= setTimeout(() => { this.readoutTimer = null; this.latestReadout(); }, wait);
+      return;
+    }
+    this.readoutAt = performance.now();
+    if (this.cursorIdx === null || this.cursorIdx === undefined) this.renderReadout(this.cols[0].length - 1);
   }
   redraw() { for (const { u } of this.panels) u.redraw(false); }
   resize(width, height) {
@@ -180,7 +199,7 @@ export class TimePlots {
     const { ctx, bbox } = u;
     ctx.save();
     ctx.font = `${Math.round(10 * devicePixelRatio)}px system-ui`;
-    ctx.textBaseline = 'top';
+    ctx.textBaseline = 'top'; ctx.textAlign = 'left';
     this.phases.forEach((p, k) => {
       const x0 = Math.max(bbox.left, u.valToPos(p.t0, 'x', true));
       const x1 = Math.min(bbox.left + bbox.width, u.valToPos(p.t1, 'x', true));
@@ -200,8 +219,12 @@ export class TimePlots {
     ctx.save();
     ctx.beginPath(); ctx.rect(bbox.left, bbox.top, bbox.width, bbox.height); ctx.clip();
     ctx.font = `${Math.round(10 * dpr)}px system-ui`;
+    // uPlot leaves the context right- or centre-aligned after its axes: the labels below are
+    // placed by their left end (they were drawn a label's width left of the plot's edge).
+    ctx.textAlign = 'left'; ctx.textBaseline = 'alphabetic';
     const ymin = u.scales.y.min, ymax = u.scales.y.max;
-    for (const L of def.limits) {
+    let offScale = 0;
+    for (const L of this.limits[def.id] ?? []) {
       const inRange = L.v >= ymin && L.v <= ymax;
       ctx.strokeStyle = LIMIT_COLORS[L.level];
       ctx.fillStyle = LIMIT_COLORS[L.level];
@@ -212,9 +235,9 @@ export class TimePlots {
         ctx.beginPath(); ctx.moveTo(bbox.left, y); ctx.lineTo(bbox.left + bbox.width, y); ctx.stroke();
         if (L.label) ctx.fillText(L.label, bbox.left + bbox.width - ctx.measureText(L.label).width - 4 * dpr, y - 3 * dpr);
       } else if (L.label && L.v > ymax) {
-        // off scale: say where it is rather than squash the traces
+        // off scale: say where it is rather than squash the traces (one line each, stacked)
         const txt = `${L.label} ↑`;
-        ctx.fillText(txt, bbox.left + bbox.width - ctx.measureText(txt).width - 4 * dpr, bbox.top + 12 * dpr);
+        ctx.fillText(txt, bbox.left + bbox.width - ctx.measureText(txt).width - 4 * dpr, bbox.top + (12 + 12 * offScale++) * dpr);
       }
     }
     ctx.setLineDash([]);
@@ -232,6 +255,29 @@ export class TimePlots {
   summary() {
     return this.panels.map(({ def, u }) => ({ id: def.id, points: u.data[0].length, x: [u.scales.x.min, u.scales.x.max],
       series: u.series.slice(1).map((s) => s.label) }));
+  }
+}
+
+// y range of a panel: the data's, padded, and never narrower than the panel's minSpan (a
+// constant signal would otherwise be drawn over 1e-6 of its unit, noise as a full-height wall).
+function yRange(lo, hi, minSpan = 0) {
+  if (lo === null || hi === null || !Number.isFinite(lo) || !Number.isFinite(hi)) return [0, 1];
+  if (hi - lo < minSpan) { const mid = (lo + hi) / 2; lo = mid - minSpan / 2; hi = mid + minSpan / 2; }
+  return uPlot.rangeNum(lo, hi, 0.1, true);
+}
+
+// Tick labels with as many decimals as it takes for neighbours to differ (uPlot's defaults
+// printed "0.429 0.429" at small spans) and never "-0".
+export function tickLabels(splits, incr) {
+  let d = Number.isFinite(incr) && incr > 0 ? Math.max(0, Math.min(10, -Math.floor(Math.log10(incr) + 1e-9))) : 0;
+  const fmt1 = (v, k) => {
+    const x = Math.abs(v) < (incr || 1) * 1e-9 ? 0 : v;
+    const t = x.toFixed(k);
+    return Number(t) === 0 ? t.replace(/^-/, '') : t;
+  };
+  for (;; d++) {
+    const out = splits.map((v) => fmt1(v, d));
+    if (d >= 10 || new Set(out).size === out.length) return out;
   }
 }
 

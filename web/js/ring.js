@@ -13,6 +13,21 @@ export class Ring {
     for (const n of this.names) this.cols[n][i] = row[n] ?? NaN;
     if (this.len < this.cap) this.len++; else this.start = (this.start + 1) % this.cap;
   }
+  // The column store of each name (undefined for a name it does not keep).
+  colsOf(names) { return names.map((n) => this.cols[n]); }
+  // Appends point b of a column-major batch (src[c][b] is channel c, the order of `cols`) at
+  // time t, without building an object per point (the server's layout, server/http/hub.h).
+  pushColumn(cols, src, b, t) {
+    const i = (this.start + this.len) % this.cap;
+    for (let c = 0; c < cols.length; c++) {
+      const col = cols[c];
+      if (!col) continue;
+      const v = src[c]?.[b];
+      col[i] = v === null || v === undefined ? NaN : v;
+    }
+    this.cols.t[i] = t;
+    if (this.len < this.cap) this.len++; else this.start = (this.start + 1) % this.cap;
+  }
   last(name) { return this.len ? this.cols[name][(this.start + this.len - 1) % this.cap] : NaN; }
   // Plain arrays of the points with t0 <= t (<= t1), nulls for NaN (uPlot draws gaps).
   window(names, t0, t1 = Infinity) {

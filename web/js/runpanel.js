@@ -54,6 +54,7 @@ export function renderParamForm() {
 export async function loadStrategies() {
   const r = await api('GET', '/strategies');
   state.strategies = listOf(r.body, 'strategies');
+  state.slipParams = r.body?.slip_params ?? [];
   $('#strategy').replaceChildren(...state.strategies.map((s) =>
     el('option', { value: s.id, text: s.title ? `${s.title} (${s.id})` : s.id })));
   $('#f-strategy').replaceChildren(el('option', { value: '', text: 'all' }),
@@ -219,4 +220,17 @@ export function startRunPanel() {
   on('runinfo', () => onFrame('runpanel', () => { follow(); updateStart(); }));
   on('link', () => onFrame('runpanel', updateStart));
   on('interlock', () => onFrame('runpanel', updateStart));
+  // "Run #N started." is true only while it runs: its end replaces it (an E-STOP or fault would
+  // otherwise leave a green "started" under the red interlock box).
+  on('live:event', (m) => {
+    const out = $('#start-result');
+    if (m.kind !== 'run_end') return;
+    // "The rig is busy: run N holds the rig" is over once run N ended.
+    if (out.dataset.kind === 'error' && new RegExp(`\\brun #?${m.run} holds`).test(out.textContent)) {
+      out.textContent = ''; out.dataset.kind = ''; return;
+    }
+    if (out.dataset.kind !== 'ok' || out.textContent !== `Run #${m.run} started.`) return;
+    out.textContent = `Run #${m.run} ended: ${m.status ?? '?'}${m.reason ? ` (${m.reason})` : ''}.`;
+    out.dataset.kind = m.status === 'completed' ? 'done' : 'warn';
+  });
 }

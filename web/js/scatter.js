@@ -7,10 +7,16 @@ export class MuSlipPlot {
   constructor(canvas) {
     this.canvas = canvas;
     this.sequence = null;  // sequence JSON (its adhesion curves)
-    this.identified = null; // an identified curve {model…} where one exists
+    this.identified = [];   // curves identified from a stored run: [{phase, model, v_peak, mu_peak, slip_range}]
     this.drawn = { curves: [], points: 0, peak: null };
   }
   setSequence(seq) { this.sequence = seq ?? null; }
+  // GET /runs/{id} "identifications" ({phase: {model, mu_peak, v_peak, slip_range, …}}, or an
+  // {phase, error} where a fit failed): drawn over the sequence's curves in their own colours.
+  setIdentified(ids) {
+    this.identified = Object.entries(ids ?? {}).map(([phase, x]) => ({ phase, ...x }))
+      .filter((x) => x.model && curveFn(x.model));
+  }
   // Setting a canvas's size clears it, even to the same size: only on a real change, and
   // redrawn at once from the last data (no blank frame while the layout settles).
   resize(w, h) {
@@ -37,29 +43,52 @@ export class MuSlipPlot {
     g.beginPath(); g.moveTo(L, T); g.lineTo(L, H - B); g.lineTo(W - R, H - B); g.stroke();
     for (let k = 0; k <= 4; k++) { const m = (ymax * k) / 4; g.fillText(m.toFixed(1), L - 24, Y(m) + 4); }
     const step = [0.05, 0.1, 0.2, 0.25, 0.5, 1].find((s) => xmax / s <= 6) ?? 1;
-    for (let v = 0; v <= xmax + 1e-9; v += step) g.fillText(v.toFixed(step < 0.1 ? 2 : step < 1 ? (step === 0.25 ? 2 : 1) : 0), X(v) - 10, H - B + 14);
+    for (let v = 0; v <= xmax + 1e-9; v += step) { const txt = v.toFixed(step < 0.1 ? 2 : step < 1 ? (step === 0.25 ? 2 : 1) : 0); g.fillText(txt, Math.min(X(v) - 10, W - g.measureText(txt).width - 1), H - B + 14); }
     g.fillText('slip velocity v_slip [m/s]', (W - L) / 2, H - 4);
     g.save(); g.translate(12, (H - B) / 2 + 30); g.rotate(-Math.PI / 2); g.fillText('adhesion μ [–]', 0, 0); g.restore();
 
     // curves in force
     const curves = [];
     const wet = lastFinite(cols.wetness) ?? 0;
-    const src = this.identified ? { dry: this.identified, wet: null } : curvesAt(this.sequence, tNow);
+    const src = curvesAt(this.sequence, tNow);
     const fd = curveFn(src.dry), fw = curveFn(src.wet);
-    const line = (fn, style, width, dash, name) => {
-      const s = sampleCurve(fn, xmax);
+    // A curve's path is rebuilt only when what it depends on changes (the models, the plot's
+    // size and x range, the wetness to 0.01): sampling three curves on every redraw was about
+    // half of this view's cost.
+    const key = [W, H, xmax, wet.toFixed(2)].join('|');
+    const cache = this.curveCache ?? (this.curveCache = new Map());
+    if (cache.key !== key) { cache.clear(); cache.key = key; }
+    const line = (fn, style, width, dash, name, deps) => {
+      let c = cache.get(name);
+      if (!c || c.deps.some((d, i) => d !== deps[i])) {
+        const s = sampleCurve(fn, xmax);
+        const path = new Path2D();
+        s.xs.forEach((v, i) => (i ? path.lineTo(X(v), Y(s.ys[i])) : path.moveTo(X(v), Y(s.ys[i]))));
+        c = { deps, path, points: s.xs.length, peak: s.peak };
+        cache.set(name, c);
+      }
       g.strokeStyle = style; g.lineWidth = width; g.setLineDash(dash);
-      g.beginPath();
-      s.xs.forEach((v, i) => (i ? g.lineTo(X(v), Y(s.ys[i])) : g.moveTo(X(v), Y(s.ys[i]))));
-      g.stroke(); g.setLineDash([]);
-      curves.push({ name, points: s.xs.length, peak: s.peak });
-      return s;
+      g.stroke(c.path); g.setLineDash([]);
+      curves.push({ name, points: c.points, peak: c.peak, color: style, width, dash });
+      return c;
     };
     let inForce = null;
-    if (fd) line(fd, '#868e96', 1, [4, 3], this.identified ? 'identified' : 'dry');
-    if (fw) line(fw, '#74c0fc', 1, [4, 3], 'wet');
-    if (fd && fw) inForce = line((v) => (1 - wet) * fd(v) + wet * fw(v), '#343a40', 2, [], `in force (wetness ${wet.toFixed(2)})`);
+    if (fd) line(fd, '#868e96', 1, [4, 3], 'dry', [src.dry]);
+    if (fw) line(fw, '#74c0fc', 1, [4, 3], 'wet', [src.wet]);
+    if (fd && fw) inForce = line((v) => (1 - wet) * fd(v) + wet * fw(v), '#343a40', 2, [], `in force (wetness ${wet.toFixed(2)})`, [src.dry, src.wet]);
     else if (fd) inForce = curves[0] && { peak: curves[0].peak };
+    // Identified curves: violet, dash-dot, each with its peak as an open circle; their peaks
+    // are listed under the legend (beside the peaks, close curves' labels overlapped).
+    const fits = [];
+    this.identified.forEach((x, k) => {
+      const color = IDENT_COLORS[k % IDENT_COLORS.length];
+      const c = line(curveFn(x.model), color, 2, [7, 3, 2, 3], `identified ${x.phase}`, [x.model]);
+      const pv = x.v_peak ?? c.peak.v, pm = x.mu_peak ?? c.peak.mu;
+      g.strokeStyle = color; g.lineWidth = 1.5;
+      g.beginPath(); g.arc(X(pv), Y(pm), 5, 0, 2 * Math.PI); g.stroke();
+      curves[curves.length - 1].fitted_peak = { v: pv, mu: pm };
+      fits.push({ color, text: `${x.phase} fit: μ ${pm.toFixed(3)} at ${pv.toFixed(2)} m/s` });
+    });
 
     // trajectory: older points faint, the last second emphasised
     let count = 0;
@@ -104,10 +133,18 @@ export class MuSlipPlot {
     g.strokeStyle = 'rgba(43,138,62,1)'; g.beginPath(); g.arc(lx + 3, T + 22, 3.5, 0, 2 * Math.PI); g.stroke(); g.fillText('μ true', lx + 10, T + 26);
     g.strokeStyle = '#343a40'; g.lineWidth = 2; g.beginPath(); g.moveTo(lx - 2, T + 37); g.lineTo(lx + 8, T + 37); g.stroke();
     g.fillText('curve in force', lx + 10, T + 41);
+    if (this.identified.length) {
+      g.strokeStyle = IDENT_COLORS[0]; g.lineWidth = 2; g.setLineDash([7, 3, 2, 3]);
+      g.beginPath(); g.moveTo(lx - 6, T + 52); g.lineTo(lx + 8, T + 52); g.stroke(); g.setLineDash([]);
+      g.fillStyle = '#495057'; g.fillText('identified (stored fit)', lx + 10, T + 56);
+      fits.forEach((f, k) => { g.fillStyle = f.color; g.fillText(f.text, lx - 40, T + 71 + 13 * k); });
+    }
     this.drawn = { curves, points: count, peak };
     this.canvas.dataset.curves = String(curves.length);
   }
 }
+
+const IDENT_COLORS = ['#9c36b5', '#5f3dc4', '#c2255c'];
 
 function lastFinite(a) {
   if (!a) return null;

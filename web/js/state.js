@@ -6,6 +6,8 @@ export const state = {
   link: 'connecting',  // 'up' | 'lost' | 'connecting'  (live WebSocket and REST together)
   interlock: null,     // {latched, reason, run, since} from the server (issue 7 latch)
   strategies: [],
+  slipParams: [],      // GET /strategies "slip_params": the slip block's schema
+  schema: null,        // GET /schema: {safety: [ParamSpec], rig: [ParamSpec]}
   sequences: [],
   runInfo: new Map(),  // id -> GET /runs/{id} body (strategy, params, sequence), for the header
   startedHere: new Set(),

@@ -11,6 +11,7 @@ import { bucketsToColumns } from './ring.js';
 import { fitPlots } from './layout.js';
 import { seqName, recordingIncomplete } from './history.js';
 import { showView } from './views.js';
+import { limitsFor } from './limits.js';
 
 let plots = null, scatter = null;
 const cur = { id: null, run: null, ticket: 0, full: [0, 1], last: null };
@@ -70,7 +71,9 @@ export async function openRun(id) {
   if (!r.ok) return;
   cur.run = r.body.run ?? r.body;
   scatter.setSequence(cur.run.sequence);
+  scatter.setIdentified(r.body.identifications);   // POST /runs/{id}/identify stores them
   plots.setPhases(phasesOf(cur.run.sequence));
+  plots.setLimits(limitsFor(cur.run));   // this run's rig and slip parameters
   plots.setMarkers(listOf(cur.run.events ?? [], 'events')
     .filter((e) => ['phase', 'alarm', 'run_end'].includes(e.type) && typeof e.t === 'number')
     .map((e) => ({ t: e.t, kind: e.type, label: e.data?.phase ?? e.data?.alarm ?? e.data?.status })));
