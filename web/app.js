@@ -36,6 +36,11 @@ function message(text, kind = 'error') {
   if (kind !== 'error') messageTimer = setTimeout(() => { b.hidden = true; }, 15000);
 }
 on('message', message);
+// "Abort requested for run #N." is over once run N ended (its end is in the events and history).
+on('live:event', (m) => {
+  const b = $('#banner');
+  if (m.kind === 'run_end' && !b.hidden && b.textContent === `Abort requested for run #${m.run}.`) message('');
+});
 
 // E-STOP: always sent, whatever the page believes (link lost included); says if it failed.
 async function estop() {

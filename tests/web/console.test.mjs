@@ -675,6 +675,8 @@ async function main() {
     await p2.waitForFunction((rid) => window.matbench.live.runId === rid, id, { timeout: 15000 });
     await page.click('#abort');
     await waitFor(async () => (await p2.textContent('#st-run')) === 'none', 'page 2 header to clear', 15000);
+    // the reply "Abort requested for run #N." goes with the run
+    await waitFor(async () => (await page.isHidden('#banner')) || !(await page.textContent('#banner')).includes(`run #${id}`), 'the abort reply to go with the run', 5000);
     await waitFor(() => p2.$eval('#run-fields', (f) => !f.disabled), 'page 2 form editable again', 5000);
     await p2.close();
   });
