@@ -13,22 +13,40 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
   using C = Config;
   static const ParamTable<C> t({
-      {{"v_min", "m/s", 0.05, 0.0, 3.0, "search range low end: above zero so the slip loop stays engaged"},
+      {{"v_min", "m/s", 0.03, 0.001, 3.0,
+        "search range low end: below the lowest peak slip the rig shows (0.05 m/s), above zero so "
+        "the slip loop stays engaged and ln v exists"},
        &C::v_min},
-      {{"v_max", "m/s", 0.8, 0.0, 3.0,
-        "search range high end: 2x the largest built-in peak slip (0.45 m/s) and below the 1.0 m/s "
-        "constant-slip set point, so a particle plus the PI's overshoot stays under 1.2 m/s"},
+      {{"v_max", "m/s", 0.8, 0.001, 3.0,
+        "search range high end: the highest peak slip the rig shows (0.8 m/s; 2x the built-in "
+        "sequences' 0.45) and below the 1.0 m/s constant-slip set point"},
        &C::v_max},
+      {{"log_space", "-", 1, 0, 1,
+        "1: eqs. 15-16 move ln v_slip, so every step is a share of the slip and one swarm serves "
+        "peaks from 0.05 to 0.8 m/s; 0: they move v_slip itself, as the paper writes them"},
+       &C::log_space},
       {{"delta_mps", "m/s", 0.04, 0.001, 0.5,
-        "slip perturbation per window: 0.04 m/s moves mu by ~0.01 on the flat side (0.1 N*m at "
-        "450 N), 30x the torque noise of a window mean (sweep)"},
+        "slip perturbation per window (the upper bound when delta_rel > 0): 0.04 m/s moves mu by "
+        "~0.01 on the flat side (0.1 N*m at 450 N), 30x the torque noise of a window mean (sweep)"},
        &C::delta_mps},
-      {{"settle_s", "s", 0.06, 0.0, 2.0,
-        "unmeasured start of a sub-window: 4 slip-loop time constants (~15 ms) after a step (sweep)"},
+      {{"delta_rel", "-", 0.2, 0.0, 1.0,
+        "perturbation as a share of the particle's slip (0: the fixed delta_mps): the same share "
+        "of the curve at any peak slip; 0.2 of 0.2 m/s is the 0.04 chosen on the paper's curve"},
+       &C::delta_rel},
+      {{"delta_min_mps", "m/s", 0.012, 0.0, 0.5,
+        "smallest relative perturbation: just above the 0.0105 m/s encoder resolution"},
+       &C::delta_min_mps},
+      {{"settle_s", "s", 0.03, 0.0, 2.0,
+        "unmeasured start of a sub-window after the command has arrived: 2 slip-loop time "
+        "constants (~15 ms); the slew already lets the loop follow (battery sweep)"},
        &C::settle_s},
-      {{"measure_s", "s", 0.06, 0.001, 2.0,
-        "averaged end of a sub-window: 6 encoder windows, torque noise / 8 (sweep)"},
+      {{"measure_s", "s", 0.045, 0.001, 2.0,
+        "averaged end of a sub-window: 4-5 encoder windows, torque noise / 7 (battery sweep)"},
        &C::measure_s},
+      {{"rate_max", "m/s^2", 4.0, 0.0, 1000.0,
+        "slew of the slip command between sub-windows (0: a step, as before): a 0.5 m/s jump "
+        "takes 0.125 s, so the slip PI follows instead of overshooting into the unstable side"},
+       &C::rate_max},
       {{"w", "-", 0.5, 0.0, 1.0, "inertia weight; <= 1 for safety (paper), 0.5 damps the swarm in ~4 sweeps"},
        &C::w},
       {{"c1", "-", 0.8, 0.0, 1.0, "cognitive coefficient; <= 1 for safety (paper) (sweep)"}, &C::c1},
@@ -36,39 +54,75 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "social coefficient; <= 1 for safety (paper), at the limit for fast convergence to g_best (sweep)"},
        &C::c2},
       {{"u_max", "m/s", 0.3, 0.001, 3.0,
-        "velocity clamp: a third of the search range per sweep, so no jump crosses it whole"},
+        "velocity clamp in linear space (log_space = 0): a third of the search range per sweep"},
        &C::u_max},
+      {{"u_max_rel", "-", 0.7, 0.001, 5.0,
+        "velocity clamp in log space: ln 2, at most a doubling or halving of the slip per sweep"},
+       &C::u_max_rel},
       {{"eps_spread", "m/s", 0.03, 0.0, 1.0,
-        "converged when the swarm is narrower than this: below the ~0.1 m/s width of the 1 % band "
-        "around the dry peak"},
+        "convergence in linear space: the swarm narrower than this (below the ~0.1 m/s width of "
+        "the 1 % band around the dry peak)"},
        &C::eps_spread},
-      {{"max_iter", "-", 6, 1, 100,
-        "converged after this many sweeps (~0.36 s per particle, ~1.4 s per sweep) (sweep)"},
+      {{"eps_rel", "-", 0.15, 0.0, 5.0,
+        "convergence in log space: ln(max/min) below this, i.e. every particle within ~15 % of "
+        "the others (a parabola-like peak loses < 1 % of mu 7 % off its slip) (sweep)"},
+       &C::eps_rel},
+      {{"max_iter", "-", 3, 1, 100,
+        "converged after this many sweeps (~0.3 s per particle, ~1.1 s per sweep): 6 left the "
+        "search running through half the battery's 7.5 s phases (battery sweep)"},
        &C::max_iter},
+      {{"objective", "-", 1, 0, 1,
+        "fitness: 0 = |dT/dv| alone (the paper's plain objective); 1 = w_slope |dT/dv| x - T, "
+        "the window's torque ranked first, so a flat unstable region cannot win"},
+       &C::objective},
+      {{"w_slope", "-", 0.1, 0.0, 100.0,
+        "objective 1: weight of |dT/d ln v| against the window's torque (both N*m); small, the "
+        "torque does the ranking and the slope only breaks near-ties (battery sweep)"},
+       &C::w_slope},
       {{"k_unstable", "-", 1.0, 0.0, 100.0,
-        "extra cost of a negative slope: breaks ties against flat unstable regions, biasing "
-        "towards the stable side"},
+        "objective 1: extra cost of a negative slope, biasing ties towards the stable side"},
        &C::k_unstable},
-      {{"w_torque", "1/(m/s)", 5.0, 0.0, 1000.0,
-        "weight of the window's mean torque: 1 N*m more counts like 5 N*m/(m/s) less slope, so the "
-        "flat far side (1.3 N*m below the dry peak) loses to the peak (sweep)"},
-       &C::w_torque},
+      {{"unimodal", "-", 1, 0, 1,
+        "1: a sweep ends at a particle worse than the best whose slope points back, since on one "
+        "peak everything beyond is worse (and deeper in the unstable side); 0: every particle"},
+       &C::unimodal},
+      {{"edge_slope", "-", 0.05, 0.0, 10.0,
+        "unimodal: a best at the swarm's edge whose relative slope d ln T / d ln v points out "
+        "by more than this moves the swarm beyond it by reseed_span (the peak lies outside; "
+        "0.05 is a 0.5 % torque rise over a 10 % slip step, 5x a window's noise) (battery sweep)"},
+       &C::edge_slope},
+      {{"search_check", "-", 1, 0, 1,
+        "change detection during the search: 1 = a particle's two x - delta/2 torques must agree, "
+        "and the held torque the one measured at g_best, else the swarm searches again; 0: only "
+        "while holding (the paper)"},
+       &C::search_check},
+      {{"search_check_rel", "-", 0.15, 0.0, 1.0,
+        "change detection during the search: the share of the window's torque by which its two "
+        "x - delta/2 sub-windows must disagree (beyond what the slope explains); an instant "
+        "change moves it by 30 % or more, noise at a few encoder counts of slip by up to 10 %"},
+       &C::search_check_rel},
+      {{"reseed_span", "-", 3.0, 0.0, 100.0,
+        "change detection: a new search after a change seeds the swarm over [x/span, x span] "
+        "around the current slip x, forgetting every best (0: the whole range, as the paper) (sweep)"},
+       &C::reseed_span},
       {{"tau_monitor_s", "s", 0.1, 0.0, 5.0,
         "low-pass of torque and slip while holding: ignores noise, passes a wetting in ~0.3 s"},
        &C::tau_monitor_s},
       {{"reset_torque_Nm", "N*m", 0.5, 0.0, 30.0,
-        "torque change that re-initialises: mu 0.033 at 450 N, 10x the held torque's noise"},
+        "change detection: upper bound of the torque change that starts a new search (mu 0.033 "
+        "at 450 N, 10x the held torque's noise)"},
        &C::reset_torque_Nm},
       {{"reset_torque_rel", "-", 0.05, 0.0, 1.0,
-        "change detection: a held torque that moves by this share re-initialises (if below "
+        "change detection: a held torque that moves by this share starts a new search (if below "
         "reset_torque_Nm); 5 % is the 0.5 N*m of the paper's 9-10 N*m and scales to mu 0.05"},
        &C::reset_torque_rel},
       {{"reset_torque_min_Nm", "N*m", 0.03, 0.0, 30.0,
-        "floor of the relative torque threshold: 20x the 100-ms filtered estimate's noise"},
+        "change detection: floor of the relative torque threshold, 20x the 100-ms filtered "
+        "estimate's noise"},
        &C::reset_torque_min_Nm},
       {{"reset_slip_mps", "m/s", 0.1, 0.0, 3.0,
-        "change detection: slip change that re-initialises: the slip loop holds +-0.02 m/s, so 0.1 "
-        "means it lost control"},
+        "change detection: slip change that starts a new search: the slip loop holds +-0.02 "
+        "m/s, so 0.1 means it lost control"},
        &C::reset_slip_mps},
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip command before engagement: just above the 0.1 m/s detection"},
@@ -77,9 +131,9 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
   return t;
 }
 
-double ParticleSwarm::reset_threshold() const {
-  const double held = ref_set_ ? std::abs(ref_t_) : std::abs(st_.g_torque);
-  return std::min(cfg_.reset_torque_Nm, std::max(cfg_.reset_torque_rel * held, cfg_.reset_torque_min_Nm));
+double ParticleSwarm::reset_threshold(double torque) const {
+  return std::min(cfg_.reset_torque_Nm,
+                  std::max(cfg_.reset_torque_rel * std::abs(torque), cfg_.reset_torque_min_Nm));
 }
 
 ParticleSwarm::ParticleSwarm(const Config& cfg, std::uint64_t seed)
@@ -89,8 +143,19 @@ ParticleSwarm::ParticleSwarm(const Config& cfg, std::uint64_t seed)
     throw ParamError("v_min", "v_min = " + format_number(cfg_.v_min) +
                                   " must be below v_max = " + format_number(cfg_.v_max) + " m/s");
   }
-  if (cfg_.max_iter != std::floor(cfg_.max_iter)) {
-    throw ParamError("max_iter", "max_iter = " + format_number(cfg_.max_iter) + " must be a whole number");
+  auto whole = [](const char* name, double v, bool switch01) {
+    if (v != std::floor(v))
+      throw ParamError(name, std::string(name) + " = " + format_number(v) + " must be a whole number" +
+                                 (switch01 ? " (0 or 1)" : ""));
+  };
+  whole("max_iter", cfg_.max_iter, false);
+  whole("log_space", cfg_.log_space, true);
+  whole("objective", cfg_.objective, true);
+  whole("unimodal", cfg_.unimodal, true);
+  whole("search_check", cfg_.search_check, true);
+  if (cfg_.reseed_span != 0 && cfg_.reseed_span < 1.1) {
+    throw ParamError("reseed_span", "reseed_span = " + format_number(cfg_.reseed_span) +
+                                        " must be 0 (the whole range) or at least 1.1");
   }
   torque_f_.set_tau(cfg_.tau_monitor_s);
   slip_f_.set_tau(cfg_.tau_monitor_s);
@@ -104,6 +169,9 @@ void ParticleSwarm::reset() {
   sub_ = 0;
   sub_t_ = sum_t_ = sum_v_ = 0;
   n_ = 0;
+  cmd_.reset(cfg_.v_start);
+  arrived_ = false;
+  stop_sweep_ = false;
   torque_f_.reset();
   slip_f_.reset();
   hold_t_ = ref_t_ = ref_v_ = 0;
@@ -116,15 +184,28 @@ double ParticleSwarm::uniform() {
 
 ParticleSwarm::Move ParticleSwarm::move(const Config& c, double x, double u, double p_best,
                                         double g_best, double r1, double r2) {
-  double u1 = c.w * u + c.c1 * r1 * (p_best - x) + c.c2 * r2 * (g_best - x);  // (18)
+  if (c.log_space != 0) {  // (15)-(16) on y = ln x: u in ln units
+    const double y = std::log(x);
+    double u1 = c.w * u + c.c1 * r1 * (std::log(p_best) - y) + c.c2 * r2 * (std::log(g_best) - y);  // (15)
+    u1 = std::clamp(u1, -c.u_max_rel, c.u_max_rel);
+    const double y1 = std::clamp(y + u1, std::log(c.v_min), std::log(c.v_max));  // (16)
+    return {std::exp(y1), y1 - y};
+  }
+  double u1 = c.w * u + c.c1 * r1 * (p_best - x) + c.c2 * r2 * (g_best - x);  // (15)
   u1 = std::clamp(u1, -c.u_max, c.u_max);
-  const double x1 = std::clamp(x + u1, c.v_min, c.v_max);  // (19)
+  const double x1 = std::clamp(x + u1, c.v_min, c.v_max);  // (16)
   return {x1, x1 - x};
 }
 
-double ParticleSwarm::fitness(const Config& c, double slope, double torque) {
-  if (!std::isfinite(slope) || !std::isfinite(torque)) return kInf;
-  return std::abs(slope) + c.k_unstable * std::max(0.0, -slope) - c.w_torque * torque;
+double ParticleSwarm::fitness(const Config& c, double x, double slope, double torque) {
+  if (!std::isfinite(slope) || !std::isfinite(torque) || !std::isfinite(x)) return kInf;
+  if (c.objective == 0) return std::abs(slope);
+  return c.w_slope * (std::abs(slope) + c.k_unstable * std::max(0.0, -slope)) * x - torque;
+}
+
+double ParticleSwarm::delta_at(const Config& c, double x) {
+  if (c.delta_rel <= 0) return c.delta_mps;
+  return std::clamp(c.delta_rel * x, std::min(c.delta_min_mps, c.delta_mps), c.delta_mps);
 }
 
 namespace {
@@ -138,24 +219,41 @@ void serpentine(const std::array<double, ParticleSwarm::kParticles>& x, int swee
 }
 }  // namespace
 
-void ParticleSwarm::start_search() {
+void ParticleSwarm::start_search(bool after_change, double around) {
   st_.phase = Phase::searching;
   st_.iteration = 0;
   st_.particle = 0;
   ++st_.searches;
-  const double span = cfg_.v_max - cfg_.v_min;
+  if (after_change) ++st_.changes;
+  // Stratified seeding over [lo, hi]: the whole range, or around the current slip after a change.
+  double lo = cfg_.v_min, hi = cfg_.v_max;
+  if (after_change && cfg_.reseed_span > 0 && std::isfinite(around)) {
+    const double x0 = std::clamp(around, cfg_.v_min, cfg_.v_max);
+    lo = std::max(cfg_.v_min, x0 / cfg_.reseed_span);
+    hi = std::min(cfg_.v_max, x0 * cfg_.reseed_span);
+  }
+  const bool logs = cfg_.log_space != 0;
+  const double a = logs ? std::log(lo) : lo, b = logs ? std::log(hi) : hi;
   for (int i = 0; i < kParticles; ++i) {
-    st_.x[i] = cfg_.v_min + (i + uniform()) / kParticles * span;
+    const double y = a + (i + uniform()) / kParticles * (b - a);
+    st_.x[i] = logs ? std::exp(y) : y;
     st_.u[i] = 0;
     st_.p_best[i] = st_.x[i];
-    st_.p_fit[i] = kInf;
+    st_.p_fit[i] = kInf;  // stale bests are forgotten
   }
   st_.g_fit = kInf;
   st_.g_best = st_.x[0];
+  st_.g_torque = 0;
   serpentine(st_.x, 0, st_.order);
+  begin_particle();
+}
+
+void ParticleSwarm::begin_particle() {
   sub_ = 0;
   sub_t_ = sum_t_ = sum_v_ = 0;
   n_ = 0;
+  arrived_ = false;
+  limited_ = false;
 }
 
 void ParticleSwarm::finish_particle() {
@@ -163,7 +261,22 @@ void ParticleSwarm::finish_particle() {
   const double dv = mv_[1] - 0.5 * (mv_[0] + mv_[2]);
   const double dT = mt_[1] - 0.5 * (mt_[0] + mt_[2]);
   const double t_mean = (mt_[0] + mt_[1] + mt_[2]) / 3.0;
-  const double f = std::abs(dv) < 0.25 * cfg_.delta_mps ? kInf : fitness(cfg_, dT / dv, t_mean);
+  const double slope = dT / dv;
+  // A window whose slip did not follow the command, or whose torque was held by the operator's
+  // T* (the Min selector), says nothing about the curve.
+  const bool valid = !limited_ && std::abs(dv) >= 0.25 * delta_at(cfg_, st_.x[i]);
+  // The curve changed under this very window: its two x - delta/2 torques disagree by more than
+  // the slope explains.
+  if (cfg_.search_check != 0 && valid &&
+      std::abs(mt_[2] - mt_[0] - slope * (mv_[2] - mv_[0])) >
+          std::max(cfg_.search_check_rel * std::abs(t_mean), reset_threshold(t_mean))) {
+    start_search(true, st_.x[i]);
+    return;
+  }
+  const double f = valid ? fitness(cfg_, st_.x[i], slope, t_mean) : kInf;
+  // Clearly past the best: its torque is below the best's by more than the change threshold
+  // (a noisy slope sign near the peak, or at a few encoder counts of slip, does not end a sweep).
+  const bool worse = f >= st_.g_fit && t_mean < st_.g_torque - reset_threshold(st_.g_torque);
   if (f < st_.p_fit[i]) {
     st_.p_fit[i] = f;
     st_.p_best[i] = st_.x[i];
@@ -172,14 +285,25 @@ void ParticleSwarm::finish_particle() {
     st_.g_fit = f;
     st_.g_best = st_.x[i];
     st_.g_torque = t_mean;
+    st_.g_slope = slope;
   }
-  if (++st_.particle < kParticles) return;
+  // Unimodal: worse than the best and the slope points back along the sweep (ascending: s < 0,
+  // descending: s > 0): the rest of this sweep lies further beyond the peak.
+  if (cfg_.unimodal != 0 && worse && std::isfinite(f)) {
+    const bool ascending = st_.iteration % 2 == 0;
+    if ((ascending && slope < 0) || (!ascending && slope > 0)) stop_sweep_ = true;
+  }
+  begin_particle();
+  if (++st_.particle < kParticles && !stop_sweep_) return;
 
-  // A sweep is complete: converged, or move the swarm (eqs. 18-19).
+  // A sweep is complete: converged, or move the swarm (eqs. 15-16).
   st_.particle = 0;
+  stop_sweep_ = false;
   ++st_.iteration;
   const auto [lo, hi] = std::minmax_element(st_.x.begin(), st_.x.end());
-  const bool converged = (*hi - *lo) < cfg_.eps_spread || st_.iteration >= static_cast<int>(cfg_.max_iter);
+  if (cfg_.unimodal != 0 && shift_range(*lo, *hi)) return;
+  const bool narrow = cfg_.log_space != 0 ? std::log(*hi / *lo) < cfg_.eps_rel : (*hi - *lo) < cfg_.eps_spread;
+  const bool converged = narrow || st_.iteration >= static_cast<int>(cfg_.max_iter);
   if (converged && std::isfinite(st_.g_fit)) {
     st_.phase = Phase::holding;
     hold_t_ = 0;
@@ -188,7 +312,7 @@ void ParticleSwarm::finish_particle() {
   }
   if (converged) {  // nothing measurable (e.g. torque-limited throughout): search again
     --st_.searches;
-    start_search();
+    start_search(false, st_.g_best);
     return;
   }
   for (int k = 0; k < kParticles; ++k) {
@@ -200,6 +324,86 @@ void ParticleSwarm::finish_particle() {
   serpentine(st_.x, st_.iteration, st_.order);
 }
 
+bool ParticleSwarm::shift_range(double lo, double hi) {
+  // The best is the swarm's edge and its slope points out of the swarm (relative slope
+  // d ln T / d ln v beyond edge_slope): on one peak, the peak lies outside. Seed the swarm
+  // beyond the edge, by the re-seed span, keeping the (valid) global best.
+  if (!std::isfinite(st_.g_fit) || !(std::abs(st_.g_torque) > 0)) return false;
+  const double e = st_.g_slope * st_.g_best / std::abs(st_.g_torque);
+  const double span = cfg_.reseed_span > 0 ? cfg_.reseed_span : 3.0;
+  double a = 0, b = 0;
+  if (st_.g_best >= hi && e > cfg_.edge_slope && st_.g_best < cfg_.v_max) {
+    a = st_.g_best;
+    b = std::min(cfg_.v_max, st_.g_best * span);
+  } else if (st_.g_best <= lo && e < -cfg_.edge_slope && st_.g_best > cfg_.v_min) {
+    a = std::max(cfg_.v_min, st_.g_best / span);
+    b = st_.g_best;
+  } else {
+    return false;
+  }
+  ++st_.shifts;
+  st_.iteration = 0;
+  st_.particle = 0;
+  const bool logs = cfg_.log_space != 0;
+  const double ya = logs ? std::log(a) : a, yb = logs ? std::log(b) : b;
+  for (int i = 0; i < kParticles; ++i) {
+    const double y = ya + (i + uniform()) / kParticles * (yb - ya);
+    st_.x[i] = logs ? std::exp(y) : y;
+    st_.u[i] = 0;
+    st_.p_best[i] = st_.x[i];
+    st_.p_fit[i] = kInf;
+  }
+  serpentine(st_.x, 0, st_.order);
+  begin_particle();
+  return true;
+}
+
+double ParticleSwarm::search_step(double dt, double tq, double vs, bool at_limit) {
+  const double x = st_.x[st_.order[st_.particle]];
+  const double half = 0.5 * delta_at(cfg_, x) * (sub_ == 1 ? 1.0 : -1.0);
+  const double target = std::clamp(x + half, cfg_.v_min, cfg_.v_max);
+  const double cmd = cfg_.rate_max > 0 ? cmd_.step(target, cfg_.rate_max, dt) : target;
+  if (cfg_.rate_max <= 0) cmd_.reset(cmd);
+  if (!arrived_) arrived_ = cmd == target;
+  if (!arrived_) return cmd;  // a sub-window's clock starts when the command has arrived
+  const double settle = sub_ == 0 ? 2.0 * cfg_.settle_s : cfg_.settle_s;
+  sub_t_ += dt;
+  if (sub_t_ > settle) {
+    limited_ = limited_ || at_limit;
+    sum_t_ += tq;
+    sum_v_ += vs;
+    ++n_;
+  }
+  if (sub_t_ >= settle + cfg_.measure_s) {
+    mt_[sub_] = n_ > 0 ? sum_t_ / n_ : tq;
+    mv_[sub_] = n_ > 0 ? sum_v_ / n_ : vs;
+    sub_t_ = sum_t_ = sum_v_ = 0;
+    n_ = 0;
+    arrived_ = false;
+    if (++sub_ == 3) finish_particle();
+  }
+  return cmd;
+}
+
+void ParticleSwarm::hold_step(double dt, double tf, double vf) {
+  hold_t_ += dt;
+  if (!ref_set_ && hold_t_ >= cfg_.settle_s + cfg_.measure_s + 3 * cfg_.tau_monitor_s) {
+    ref_t_ = tf;
+    ref_v_ = vf;
+    ref_set_ = true;
+    // The adhesion changed while the swarm was searching: the held torque is not the one
+    // measured at g_best.
+    if (cfg_.search_check != 0 && std::abs(ref_t_ - st_.g_torque) > reset_threshold(ref_t_)) {
+      start_search(true, st_.g_best);
+      return;
+    }
+  }
+  if (ref_set_ && (std::abs(tf - ref_t_) > reset_threshold(ref_t_) ||
+                   std::abs(vf - ref_v_) > cfg_.reset_slip_mps)) {
+    start_search(true, st_.g_best);
+  }
+}
+
 StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
   const double dt = usable_dt(in);
   const double v_r = roller_or_wheel(in);
@@ -209,56 +413,40 @@ StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
   const double vf = slip_f_.step(vs, dt);
 
   if (!in.active) {
-    if (st_.phase != Phase::idle) {
-      st_.phase = Phase::idle;
-    }
+    st_.phase = Phase::idle;
+    cmd_.reset(cfg_.v_start);
     return {cfg_.v_start, v_r + cfg_.v_start};
   }
-  if (st_.phase == Phase::idle) start_search();
-
+  if (st_.phase == Phase::idle) {
+    cmd_.reset(std::isfinite(vs) ? std::max(vs, 0.0) : cfg_.v_start);
+    start_search(false, cfg_.v_start);
+  }
   double cmd = st_.g_best;
   if (st_.phase == Phase::searching) {
-    const double x = st_.x[st_.order[st_.particle]];
-    const double half = 0.5 * cfg_.delta_mps * (sub_ == 1 ? 1.0 : -1.0);
-    cmd = std::clamp(x + half, cfg_.v_min, cfg_.v_max);
-    const double settle = sub_ == 0 ? 2.0 * cfg_.settle_s : cfg_.settle_s;
-    sub_t_ += dt;
-    if (sub_t_ > settle) {
-      sum_t_ += tq;
-      sum_v_ += vs;
-      ++n_;
-    }
-    if (sub_t_ >= settle + cfg_.measure_s) {
-      mt_[sub_] = n_ > 0 ? sum_t_ / n_ : tq;
-      mv_[sub_] = n_ > 0 ? sum_v_ / n_ : vs;
-      sub_t_ = sum_t_ = sum_v_ = 0;
-      n_ = 0;
-      if (++sub_ == 3) {
-        sub_ = 0;
-        finish_particle();
-      }
-    }
-  } else {  // holding at g_best; watch for a new adhesion condition
-    hold_t_ += dt;
-    if (!ref_set_ && hold_t_ >= cfg_.settle_s + cfg_.measure_s + cfg_.tau_monitor_s) {
-      ref_t_ = tf;
-      ref_v_ = vf;
-      ref_set_ = true;
-      if (std::abs(ref_t_ - st_.g_torque) > reset_threshold()) {  // changed while searching
-        start_search();
-        return {st_.g_best, v_r + st_.g_best};
-      }
-    }
-    if (ref_set_ && (std::abs(tf - ref_t_) > reset_threshold() ||
-                     std::abs(vf - ref_v_) > cfg_.reset_slip_mps)) {
-      start_search();
-    }
-    cmd = st_.g_best;
+    // The Min selector passes T* instead of the PI's torque: the slip is not under control.
+    const bool at_limit = std::isfinite(in.torque_ref) && std::isfinite(in.torque_cmd) &&
+                          in.torque_cmd >= in.torque_ref - 0.01 * std::max(1.0, std::abs(in.torque_ref));
+    cmd = search_step(dt, tq, vs, at_limit);
+  } else {
+    hold_step(dt, tf, vf);
+    cmd = st_.phase == Phase::holding ? (cfg_.rate_max > 0 ? cmd_.step(st_.g_best, cfg_.rate_max, dt) : st_.g_best)
+                                      : cmd_.value();
   }
-  if (!std::isfinite(cmd)) cmd = cfg_.v_start;
+  if (!std::isfinite(cmd)) {
+    cmd = cfg_.v_start;
+    cmd_.reset(cmd);
+  }
+  if (cfg_.rate_max <= 0) cmd_.reset(cmd);
   return {cmd, v_r + cmd};
 }
 
-ParamValues ParticleSwarm::Config::paper_preset() { return {}; }  // TODO(issue 14): fill
+ParamValues ParticleSwarm::Config::paper_preset() {
+  // The paper's algorithm: eqs. 15-16 on v_slip without a velocity clamp (u_max at its maximum
+  // exceeds any move inside the range), the plain |dT/dv| objective, a fixed perturbation, the
+  // command stepped, every particle visited, the reset function only while holding and a reset
+  // that re-initialises the whole range.
+  return {{"log_space", 0},  {"u_max", 3.0},    {"objective", 0},    {"delta_rel", 0},
+          {"rate_max", 0},   {"unimodal", 0},   {"search_check", 0}, {"reseed_span", 0}};
+}
 
 }  // namespace matbench::control

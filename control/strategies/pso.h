@@ -1,44 +1,63 @@
 #pragma once
-// Particle Swarm Optimisation maximum adhesion tracking (paper section IV-B, eqs. 18-19,
+// Particle Swarm Optimisation maximum adhesion tracking (paper section IV-B, eqs. 15-16,
 // Fig. "pso_flowchart"). Four particles over slip velocity, evaluated on the running rig in turn:
 //
-//   u_i(k+1) = w u_i(k) + c1 r1 (p_best,i - x_i(k)) + c2 r2 (g_best - x_i(k))      (18)
-//   x_i(k+1) = x_i(k) + u_i(k+1)                                                     (19)
-//   |u| <= u_max, x clamped to [v_min, v_max] (a clamped move keeps only the part taken).
+//   u_i(k+1) = w u_i(k) + c1 r1 (p_best,i - x_i(k)) + c2 r2 (g_best - x_i(k))      (15)
+//   x_i(k+1) = x_i(k) + u_i(k+1)                                                     (16)
+//
+// applied to y = ln v_slip when log_space = 1 (default: a step is a share of the slip, so the
+// same swarm serves peaks at 0.05 and 0.8 m/s; |u| <= u_max_rel), to v_slip itself when
+// log_space = 0 (the paper; |u| <= u_max). x is clamped to [v_min, v_max] (a clamped move keeps
+// only the part taken).
 //
 // Evaluation of particle i (one window = three sub-windows of settle_s + measure_s): the slip
-// command is x_i - delta/2, x_i + delta/2, x_i - delta/2; in each sub-window the means of T^_eW
-// and v_slip over the last measure_s are taken (T1..T3, v1..v3). The local slope
+// command is x_i - delta/2, x_i + delta/2, x_i - delta/2, delta = clamp(delta_rel x_i,
+// delta_min_mps, delta_mps) (delta_mps alone when delta_rel = 0); the command moves at most
+// rate_max between sub-windows (0: a step), and a sub-window's clock starts when it has arrived.
+// In each sub-window the means of T^_eW and v_slip over the last measure_s are taken (T1..T3,
+// v1..v3). The local slope
 //   s_i = (T2 - (T1 + T3)/2) / (v2 - (v1 + v3)/2)            [N*m/(m/s)]
 // is the paper's dT^_e/dv_slip at x_i; the symmetric pattern cancels a linear drift of the
 // adhesion during the window (wetting), which a two-point difference would read as slope.
-// Fitness (minimised, as the paper: the slope is ~0 only at the peak):
-//   f_i = |s_i| + k_unstable * max(0, -s_i) - w_torque * T_i,   T_i = (T1 + T2 + T3)/3
-// |s| alone is ambiguous: a flat region far on the unstable side also has |s| ~ 0, and the dry
-// curve's whole far side has an almost uniform slope (-1.5 .. -2.5 N*m/(m/s) at 450 N) while
-// |s| is below that only within ~0.05 m/s of the peak, so with noise the swarm held 1.0 m/s on
-// 7 of 20 seeds. Two documented tie-breaks: negative slopes cost more (the stable side wins
-// ties), and the window's mean torque - the quantity MAT maximises - separates the flat far side
-// (low torque) from the peak. A window whose slip did not follow the command
-// (|v2 - (v1+v3)/2| < delta/4, e.g. torque-limited by T*) is invalid: fitness = inf.
-// Particles are evaluated in position order, alternately ascending and descending (serpentine),
-// so the rig steps between neighbours; the first sub-window of each particle settles twice as
-// long, since the step into it is the largest.
+// Fitness (minimised):
+//   objective 0 (the paper): f_i = |s_i|
+//   objective 1 (default):   f_i = w_slope (|s_i| + k_unstable max(0, -s_i)) x_i - T_i,
+//                            T_i = (T1 + T2 + T3)/3
+// |s| alone is ambiguous: a flat region far on the unstable side (a plateau table, the dry
+// curve's far side) also has |s| ~ 0, and the swarm held there (issue 8: 0.66 m/s on a peak at
+// 0.06 m/s). The default ranks by the window's mean torque - the quantity MAT maximises - and
+// uses the slope scaled by the slip, |dT/d ln v| [N*m], to sharpen the ranking near the peak
+// (there the torque deficit is quadratic in the distance, the slope linear). Both terms are in
+// N*m, so the ranking is the same at any adhesion level, normal force and slip scale.
+// A window whose slip did not follow the command (|v2 - (v1+v3)/2| < delta/4, e.g. torque-limited
+// by T*) is invalid: fitness = inf. Particles are evaluated in position order, alternately
+// ascending and descending (serpentine), so the rig steps between neighbours; the first
+// sub-window of each particle settles twice as long, since the step into it is the largest.
+// With unimodal = 1 (default) a sweep stops early once a particle is worse than the best so far
+// and its slope points back (s < 0 ascending, s > 0 descending): on a curve with one peak every
+// particle beyond it is worse still, and visiting it would only take the wheel deeper into the
+// unstable side (a steep one ran the wheel to overspeed). The skipped particles keep their
+// p_best and move by eqs. 15-16 as usual.
 //
-// After each sweep of the four particles p_best and g_best are updated and eqs. 18-19 move the
-// swarm; the search has converged when the spread max(x) - min(x) < eps_spread or after
-// max_iter sweeps, and v*_slip is then held at g_best. Reset (a new adhesion condition): while
-// holding, T^_f and v_slip,f (low-passed, tau_monitor_s) are compared with their values one
-// window after convergence; |dT| > reset_torque_Nm OR |dv| > reset_slip_mps re-initialises
-// the swarm (OR, because the slip loop holds the slip, so a change of adhesion shows mostly in
-// the torque). The torque threshold is relative: min(reset_torque_Nm, max(reset_torque_rel |T_held|,
-// reset_torque_min_Nm)) - a fixed 0.5 N*m is mu 0.033 at 450 N, more than a whole low-adhesion
-// peak (mu 0.05 at 300 N is 0.5 N*m), so on such curves a change up or down never re-initialised
-// the swarm (issue 8: 53 % of the peak). The same test is applied once against the torque measured at g_best during the
-// search: if the held torque differs from it by more than reset_torque_Nm, the adhesion changed
-// while the swarm was searching (e.g. during wetting, when the torque tie-break favours whichever
-// particle was evaluated first) and the search is repeated. Initial positions are stratified: x_i = v_min + (i + r_i)/4 (v_max - v_min).
-// Random numbers come from a std::mt19937_64 seeded by the run seed, so runs reproduce.
+// After each sweep p_best and g_best are updated and eqs. 15-16 move the swarm; the search has
+// converged when the spread (ln(max/min) < eps_rel in log space, max - min < eps_spread in
+// linear) is small or after max_iter sweeps, and v*_slip is then held at g_best.
+// Change detection (the paper's reset function): while holding, T^_f and v_slip,f (low-passed,
+// tau_monitor_s) are compared with their values one window after convergence; |dT| >
+// min(reset_torque_Nm, max(reset_torque_rel |T_held|, reset_torque_min_Nm)) OR |dv| >
+// reset_slip_mps starts a new search (OR, because the slip loop holds the slip, so a change of
+// adhesion shows mostly in the torque; relative, because a fixed 0.5 N*m is more than a whole
+// low-adhesion peak). With search_check = 1 (default) the same torque test also runs during a
+// search: the two x - delta/2 sub-windows of a particle (T1, T3) must agree, and the torque held
+// one window after convergence must agree with the torque measured at g_best; otherwise the
+// curve changed under the swarm and its bests are stale (issue 8: adhesion improved and the
+// swarm stayed at its old best).
+// A new search after a change forgets every p_best and g_best and, with reseed_span > 0, seeds
+// the swarm stratified over [x0 / reseed_span, x0 reseed_span] (log) around the current slip x0,
+// so it searches again from where it is; reseed_span = 0 re-initialises over the whole range as
+// the paper does. The first search is stratified over [v_min, v_max]: x_i from stratum i of
+// four (in ln v with log_space = 1). Random numbers come from a std::mt19937_64 seeded by the run
+// seed, so runs reproduce.
 #include <array>
 #include <cstdint>
 #include <random>
@@ -54,19 +73,31 @@ class ParticleSwarm final : public Strategy {
   static constexpr int kParticles = 4;  //!< the paper's N_p
 
   struct Config {
-    double v_min = 0.05;           //!< [m/s] search range, low end
+    double v_min = 0.03;           //!< [m/s] search range, low end
     double v_max = 0.8;            //!< [m/s] search range, high end
-    double delta_mps = 0.04;       //!< [m/s] slip perturbation of one evaluation window
-    double settle_s = 0.06;        //!< [s] unmeasured start of each sub-window
-    double measure_s = 0.06;       //!< [s] averaged end of each sub-window
-    double w = 0.5;                //!< [-] inertia weight of eq. 18
+    double log_space = 1;          //!< [-] 1: the swarm flies in ln v_slip; 0: in v_slip (paper)
+    double delta_mps = 0.04;       //!< [m/s] slip perturbation of one window (upper bound if delta_rel > 0)
+    double delta_rel = 0.2;        //!< [-] perturbation as a share of the particle's slip (0: delta_mps)
+    double delta_min_mps = 0.012;  //!< [m/s] smallest relative perturbation
+    double settle_s = 0.03;        //!< [s] unmeasured start of each sub-window
+    double measure_s = 0.045;      //!< [s] averaged end of each sub-window
+    double rate_max = 4.0;         //!< [m/s^2] slew of the command between sub-windows (0: step)
+    double w = 0.5;                //!< [-] inertia weight of eq. 15
     double c1 = 0.8;               //!< [-] cognitive coefficient
     double c2 = 1.0;               //!< [-] social coefficient
-    double u_max = 0.3;            //!< [m/s] velocity clamp per iteration
-    double eps_spread = 0.03;      //!< [m/s] convergence: swarm spread below this
-    double max_iter = 6;           //!< [-] convergence: at most this many sweeps
-    double k_unstable = 1.0;       //!< [-] extra cost of a negative slope (tie-break)
-    double w_torque = 5.0;         //!< [1/(m/s)] weight of the window's mean torque (tie-break)
+    double u_max = 0.3;            //!< [m/s] velocity clamp per iteration (linear space)
+    double u_max_rel = 0.7;        //!< [-] velocity clamp per iteration in ln v (log space)
+    double eps_spread = 0.03;      //!< [m/s] convergence: swarm spread below this (linear space)
+    double eps_rel = 0.15;         //!< [-] convergence: ln(max/min) below this (log space)
+    double max_iter = 3;           //!< [-] convergence: at most this many sweeps
+    double objective = 1;          //!< [-] 0: |s| (paper); 1: w_slope |s| x - T (default)
+    double w_slope = 0.1;          //!< [-] weight of the slip-scaled slope in objective 1
+    double k_unstable = 1.0;       //!< [-] extra cost of a negative slope in objective 1
+    double unimodal = 1;           //!< [-] 1: end a sweep at a particle past the peak
+    double edge_slope = 0.05;      //!< [-] unimodal: relative slope at an edge best that moves the swarm
+    double search_check = 1;       //!< [-] 1: change detection during the search as well
+    double search_check_rel = 0.15;  //!< [-] in-search torque disagreement that means a change
+    double reseed_span = 3.0;      //!< [-] re-seed around the current slip by this factor (0: whole range)
     double tau_monitor_s = 0.1;    //!< [s] low-pass of torque and slip while holding
     double reset_torque_Nm = 0.5;  //!< [N*m] torque change that re-initialises the swarm (upper bound)
     double reset_torque_rel = 0.05;   //!< [-] ... or this share of the held torque, if smaller
@@ -86,9 +117,12 @@ class ParticleSwarm final : public Strategy {
     int particle = 0;    //!< position in this sweep's evaluation order
     std::array<int, kParticles> order{};  //!< evaluation order (serpentine by position)
     int searches = 0;    //!< searches started since reset() (1 + number of re-initialisations)
+    int changes = 0;     //!< of which started by change detection
     double g_best = 0;   //!< [m/s]
     double g_fit = 0;    //!< [N*m/(m/s)]
     double g_torque = 0; //!< [N*m] mean torque measured at g_best
+    double g_slope = 0;  //!< [N*m/(m/s)] local slope measured at g_best
+    int shifts = 0;      //!< swarm moved beyond its edge (unimodal) since reset()
     std::array<double, kParticles> x{}, u{}, p_best{}, p_fit{};
   };
 
@@ -98,22 +132,30 @@ class ParticleSwarm final : public Strategy {
   std::string_view id() const override { return "pso"; }
   const Status& status() const { return st_; }
 
-  //! Eqs. 18-19 for one particle with given random numbers r1, r2 in [0, 1]; velocity clamped
-  //! to +-u_max, position to [v_min, v_max] (the returned velocity is the move actually made).
+  //! Eqs. 15-16 for one particle with given random numbers r1, r2 in [0, 1]; positions x,
+  //! p_best, g_best in m/s. In log space (log_space = 1) the update runs on ln x and u is in ln
+  //! units, clamped to +-u_max_rel; else on x, clamped to +-u_max [m/s]. The position is clamped
+  //! to [v_min, v_max] and the returned velocity is the move actually made.
   struct Move {
     double x = 0, u = 0;
   };
   static Move move(const Config& c, double x, double u, double p_best, double g_best, double r1,
                    double r2);
-  //! Fitness of a window with local slope s [N*m/(m/s)] and mean torque T [N*m]:
-  //! |s| + k_unstable max(0, -s) - w_torque T.
-  static double fitness(const Config& c, double slope, double torque);
+  //! Fitness of a window at slip x [m/s] with local slope s [N*m/(m/s)] and mean torque T [N*m]:
+  //! objective 0: |s|; objective 1: w_slope (|s| + k_unstable max(0, -s)) x - T.
+  static double fitness(const Config& c, double x, double slope, double torque);
+  //! The perturbation delta [m/s] of a window at slip x.
+  static double delta_at(const Config& c, double x);
 
  private:
   double uniform();  // [0, 1) from rng_
-  void start_search();
-  double reset_threshold() const;  // [N*m] relative torque change threshold (header)
+  void start_search(bool after_change, double around);
+  double reset_threshold(double torque) const;  // [N*m] change threshold at this torque (header)
+  void begin_particle();
+  bool shift_range(double lo, double hi);  // unimodal edge rule; true if the swarm was re-seeded
   void finish_particle();
+  double search_step(double dt, double tq, double vs, bool at_limit);  // returns the command [m/s]
+  void hold_step(double dt, double tf, double vf);
   Config cfg_;
   std::uint64_t seed_;
   std::mt19937_64 rng_;
@@ -121,6 +163,10 @@ class ParticleSwarm final : public Strategy {
   // evaluation window
   int sub_ = 0;
   double sub_t_ = 0, sum_t_ = 0, sum_v_ = 0;
+  RateLimiter cmd_;  // the slip command, slewed between sub-windows
+  bool arrived_ = false;
+  bool limited_ = false;  // the window's torque was held by T* at some measured sample
+  bool stop_sweep_ = false;  // unimodal: the rest of this sweep lies beyond the peak
   int n_ = 0;
   std::array<double, 3> mt_{}, mv_{};
   // holding

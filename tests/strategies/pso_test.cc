@@ -1,18 +1,20 @@
-// PSO: eqs. 18-19 with fixed random numbers, the fitness, and the search/hold/reset cycle on a
-// synthetic torque-slip map.
+// PSO: eqs. 15-16 with fixed random numbers (linear, as the paper, and in ln v), the fitness,
+// the search/hold/change-detection cycle on a synthetic torque-slip map, and the paper preset.
 #include <gtest/gtest.h>
 
 #include <cmath>
 
 #include "control/strategies/pso.h"
+#include "control/strategy.h"
 
 namespace matbench::control {
 namespace {
 
 ParticleSwarm::Config defaults() { return ParticleSwarm::Config::table().defaults(); }
 
-TEST(Pso, VelocityAndPositionUpdateFollowEquations18And19) {
+TEST(Pso, VelocityAndPositionUpdateFollowEquations15And16InLinearSpace) {
   auto c = defaults();
+  c.log_space = 0;
   c.w = 0.5;
   c.c1 = 0.8;
   c.c2 = 1.0;
@@ -24,6 +26,7 @@ TEST(Pso, VelocityAndPositionUpdateFollowEquations18And19) {
 
 TEST(Pso, VelocityIsClampedAndAPositionAtTheBoundKeepsOnlyTheMoveTaken) {
   auto c = defaults();
+  c.log_space = 0;
   c.w = 0.5;
   c.c1 = 0.8;
   c.c2 = 1.0;
@@ -35,17 +38,56 @@ TEST(Pso, VelocityIsClampedAndAPositionAtTheBoundKeepsOnlyTheMoveTaken) {
   EXPECT_NEAR(m.u, 0.1, 1e-12);
 }
 
-TEST(Pso, FitnessIsTheAbsoluteSlopeWithAnExtraCostOnTheUnstableSideLessTheTorqueTieBreak) {
+TEST(Pso, InLogSpaceTheSameEquationsMoveTheLogarithmOfTheSlip) {
+  auto c = defaults();  // log_space = 1
+  c.w = 0.5;
+  c.c1 = 0.8;
+  c.c2 = 1.0;
+  c.u_max_rel = 0.7;
+  // x = 0.1, p_best = 0.2, g_best = 0.4, u = 0.1 (ln units), r1 = 0.5, r2 = 0.25:
+  // u' = 0.05 + 0.8*0.5*ln 2 + 1.0*0.25*ln 4 = 0.05 + 0.4 ln 2 + 0.5 ln 2 = 0.05 + 0.9 ln 2
+  //    = 0.673832 (below u_max_rel); x' = 0.1 exp(u') = 0.196177.
+  const auto m = ParticleSwarm::move(c, 0.1, 0.1, 0.2, 0.4, 0.5, 0.25);
+  EXPECT_NEAR(m.u, 0.05 + 0.9 * std::log(2.0), 1e-12);
+  EXPECT_NEAR(m.x, 0.1 * std::exp(0.05 + 0.9 * std::log(2.0)), 1e-12);
+  // The same pull at half the slip: the same share of it (a relative step).
+  const auto m10 = ParticleSwarm::move(c, 0.05, 0.1, 0.1, 0.2, 0.5, 0.25);
+  EXPECT_NEAR(m10.u, m.u, 1e-12);
+  // Clamped to +-u_max_rel = 0.7: x = 0.1 pulled to g_best 0.8 by r2 = 1 (u = ln 8 = 2.08).
+  const auto mc = ParticleSwarm::move(c, 0.1, 0.0, 0.1, 0.8, 0.0, 1.0);
+  EXPECT_NEAR(mc.u, 0.7, 1e-12);
+  EXPECT_NEAR(mc.x, 0.1 * std::exp(0.7), 1e-12);
+}
+
+TEST(Pso, PaperObjectiveIsTheAbsoluteSlopeAndTheDefaultRanksTheTorqueFirst) {
   auto c = defaults();
+  c.objective = 0;
+  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, 0.3, 2.0, 9.0), 2.0);
+  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, 0.3, -2.0, 9.0), 2.0);
+  c.objective = 1;
+  c.w_slope = 0.5;
   c.k_unstable = 1.0;
-  c.w_torque = 0.0;
-  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, 2.0, 9.0), 2.0);
-  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, -2.0, 9.0), 4.0);
-  c.w_torque = 5.0;
-  // |s| = 2 and 1 N*m more torque (5 units) beats a flat point with 1 N*m less torque.
-  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, 2.0, 9.0), 2.0 - 45.0);
-  EXPECT_LT(ParticleSwarm::fitness(c, -2.0, 9.0), ParticleSwarm::fitness(c, 0.0, 7.6));
-  EXPECT_TRUE(std::isinf(ParticleSwarm::fitness(c, NAN, 9.0)));
+  // 0.5 * 2 * 0.3 - 9 = -8.7; negative slope costs double: 0.5 * 4 * 0.3 - 9 = -8.4.
+  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, 0.3, 2.0, 9.0), 0.5 * 2.0 * 0.3 - 9.0);
+  EXPECT_DOUBLE_EQ(ParticleSwarm::fitness(c, 0.3, -2.0, 9.0), 0.5 * 4.0 * 0.3 - 9.0);
+  // A flat plateau (s = 0) 1 N*m below the peak loses to a point near the peak with some slope.
+  EXPECT_LT(ParticleSwarm::fitness(c, 0.2, 1.0, 9.0), ParticleSwarm::fitness(c, 0.6, 0.0, 8.0));
+  // Scale-free: the same curve at 10x the torque and 10x the slip (the same slope) scales the
+  // fitness by 10, so it ranks the same way.
+  EXPECT_DOUBLE_EQ(10 * ParticleSwarm::fitness(c, 0.3, 2.0, 9.0), ParticleSwarm::fitness(c, 3.0, 2.0, 90.0));
+  EXPECT_TRUE(std::isinf(ParticleSwarm::fitness(c, 0.3, NAN, 9.0)));
+}
+
+TEST(Pso, ThePerturbationIsAShareOfTheSlipBetweenItsBounds) {
+  auto c = defaults();
+  c.delta_rel = 0.2;
+  c.delta_min_mps = 0.012;
+  c.delta_mps = 0.04;
+  EXPECT_DOUBLE_EQ(ParticleSwarm::delta_at(c, 0.1), 0.02);
+  EXPECT_DOUBLE_EQ(ParticleSwarm::delta_at(c, 0.03), 0.012);
+  EXPECT_DOUBLE_EQ(ParticleSwarm::delta_at(c, 0.5), 0.04);
+  c.delta_rel = 0;  // the paper preset: fixed
+  EXPECT_DOUBLE_EQ(ParticleSwarm::delta_at(c, 0.03), 0.04);
 }
 
 // A quasi-static rig: the slip follows the command at once and the torque is 15 * mu(v) on a
@@ -58,14 +100,16 @@ TEST(Pso, ConvergesNearThePeakOfAQuasiStaticCurveAndReinitialisesWhenItChanges) 
   StrategyInput in;
   in.active = true;
   in.v_roller = 1.571;
+  in.torque_ref = 30;  // T* well above the curve: the slip loop, not T*, sets the torque
   double cmd = 0.15;
   bool wet = false;
   double t = 0;
-  for (; t < 30.0; t += 1e-3) {  // 6 sweeps of ~1.7 s each per search
+  for (; t < 30.0; t += 1e-3) {  // at most 4 sweeps of ~1.1 s each per search
     if (t > 12.0) wet = true;
     in.v_slip = cmd;
     in.v_wheel = in.v_roller + cmd;
     in.torque_est = 15.0 * (wet ? mu_wet(cmd) : mu_dry(cmd));
+    in.torque_cmd = in.torque_est;
     cmd = pso.step(in).v_slip_ref;
     ASSERT_TRUE(std::isfinite(cmd));
     if (t > 11.9 && t < 11.901) {
@@ -78,15 +122,140 @@ TEST(Pso, ConvergesNearThePeakOfAQuasiStaticCurveAndReinitialisesWhenItChanges) 
   EXPECT_NEAR(mu_wet(cmd), 0.25, 0.25 * 0.02) << "wet g_best " << cmd;
 }
 
+// Runs the strategy on a quasi-static rig (the slip follows the command at once, torque =
+// 15 mu(v)) for `seconds`; `mu` may switch curves by time. Returns the last command.
+template <class Mu>
+double run_quasi_static(Strategy& s, Mu mu, double t0, double seconds, double cmd = 0.15) {
+  StrategyInput in;
+  in.active = true;
+  in.v_roller = 1.571;
+  in.torque_ref = 30;
+  for (double t = t0; t < t0 + seconds; t += 1e-3) {
+    in.v_slip = cmd;
+    in.v_wheel = in.v_roller + cmd;
+    in.torque_est = 15.0 * mu(t, cmd);
+    in.torque_cmd = in.torque_est;
+    cmd = s.step(in).v_slip_ref;
+    if (!std::isfinite(cmd)) return NAN;
+  }
+  return cmd;
+}
+
+// A table-like curve: a sharp peak of 0.4 at 0.1 m/s, then a plateau at 0.3 from 0.3 m/s on.
+double mu_plateau(double v) {
+  if (v < 0.1) return 0.4 * v / 0.1;
+  if (v < 0.3) return 0.4 - 0.1 * (v - 0.1) / 0.2;
+  return 0.3;
+}
+
+TEST(Pso, TheDefaultFindsASharpPeakBeforeAPlateauWhereThePaperObjectiveHoldsTheFlat) {
+  // The paper's |dT/dv| is ~0 on the whole plateau as at the peak (issue 8: 0.66 m/s held on a
+  // peak at 0.06 m/s); the default ranks by torque first.
+  ParticleSwarm def(defaults(), 5);
+  const double v_def = run_quasi_static(def, [](double, double v) { return mu_plateau(v); }, 0, 12);
+  EXPECT_EQ(def.status().phase, ParticleSwarm::Phase::holding);
+  EXPECT_GT(mu_plateau(v_def), 0.97 * 0.4) << "default held " << v_def;
+  int on_plateau = 0;
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    auto paper = make_strategy("pso", preset_values("pso", "paper"), seed);
+    const double v = run_quasi_static(*paper, [](double, double v) { return mu_plateau(v); }, 0, 30);
+    on_plateau += v > 0.3 ? 1 : 0;
+  }
+  EXPECT_GE(on_plateau, 3) << "the plain objective should prefer the flat plateau on most seeds";
+}
+
+TEST(Pso, PaperPresetIsTheLinearUpdateWithThePlainObjectiveAndWholeRangeResets) {
+  const ParamValues& p = preset_values("pso", "paper");
+  auto value = [&](const std::string& name) {
+    for (const auto& [n, v] : p)
+      if (n == name) return v;
+    return static_cast<double>(NAN);
+  };
+  EXPECT_EQ(value("log_space"), 0);
+  EXPECT_EQ(value("objective"), 0);
+  EXPECT_EQ(value("reseed_span"), 0);
+  EXPECT_EQ(value("search_check"), 0);
+  EXPECT_EQ(value("unimodal"), 0);
+  EXPECT_EQ(value("rate_max"), 0);
+  EXPECT_EQ(value("delta_rel"), 0);
+  EXPECT_EQ(value("u_max"), 3.0);  // the schema's maximum: no clamp inside the range
+  const auto d = defaults();
+  EXPECT_NE(d.log_space, 0);
+  EXPECT_NE(d.objective, 0);
+  EXPECT_GT(d.reseed_span, 0);
+  EXPECT_NO_THROW(make_strategy("pso", p, 1));
+}
+
+TEST(Pso, AChangeWhileHoldingReseedsAroundTheHeldSlipAndForgetsTheOldBests) {
+  auto c = defaults();
+  ParticleSwarm pso(c, 3);
+  auto mu = [](double t, double v) { return t < 10 ? mu_dry(v) : 2.0 * mu_wet(v); };
+  double cmd = run_quasi_static(pso, mu, 0, 9.99);
+  ASSERT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
+  const double held = cmd;
+  EXPECT_EQ(pso.status().changes, 0);
+  // Adhesion up (wet x2: peak 0.5 at 0.35 m/s): the torque at the held slip rises, a search
+  // starts around the held slip with every best forgotten.
+  StrategyInput in;
+  in.active = true;
+  in.v_roller = 1.571;
+  in.torque_ref = 30;
+  bool seen = false;
+  for (double t = 10; t < 11 && !seen; t += 1e-3) {
+    in.v_slip = cmd;
+    in.torque_est = 15.0 * mu(t, cmd);
+    in.torque_cmd = in.torque_est;
+    cmd = pso.step(in).v_slip_ref;
+    if (pso.status().changes == 1) {
+      seen = true;
+      const auto& st = pso.status();
+      EXPECT_EQ(st.phase, ParticleSwarm::Phase::searching);
+      for (int i = 0; i < ParticleSwarm::kParticles; ++i) {
+        EXPECT_GE(st.x[i], held / c.reseed_span - 1e-12) << i;
+        EXPECT_LE(st.x[i], held * c.reseed_span + 1e-12) << i;
+        EXPECT_TRUE(std::isinf(st.p_fit[i])) << "stale p_best of particle " << i;
+      }
+      EXPECT_TRUE(std::isinf(st.g_fit)) << "stale g_best";
+    }
+  }
+  ASSERT_TRUE(seen) << "the change was not detected within 1 s";
+  cmd = run_quasi_static(pso, mu, 11, 8, cmd);
+  EXPECT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
+  EXPECT_GT(2.0 * mu_wet(cmd), 0.97 * 0.5) << "new peak 0.5 at 0.35 m/s; held " << cmd;
+}
+
+TEST(Pso, RejectsASwitchThatIsNotZeroOrOneAndASpanBelowOnePointOne) {
+  auto c = defaults();
+  c.objective = 0.5;
+  try {
+    ParticleSwarm p(c, 1);
+    FAIL();
+  } catch (const ParamError& e) {
+    EXPECT_EQ(e.field(), "objective");
+    EXPECT_NE(std::string(e.what()).find("(0 or 1)"), std::string::npos) << e.what();
+  }
+  c = defaults();
+  c.reseed_span = 1.05;
+  try {
+    ParticleSwarm p(c, 1);
+    FAIL();
+  } catch (const ParamError& e) {
+    EXPECT_EQ(e.field(), "reseed_span");
+    EXPECT_NE(std::string(e.what()).find("at least 1.1"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Pso, SameSeedReproducesTheSameSearch) {
   auto run = [](std::uint64_t seed) {
     ParticleSwarm pso(defaults(), seed);
     StrategyInput in;
     in.active = true;
+    in.torque_ref = 30;
     double cmd = 0.15, sum = 0;
     for (int k = 0; k < 5000; ++k) {
       in.v_slip = cmd;
       in.torque_est = 15.0 * mu_dry(cmd);
+      in.torque_cmd = in.torque_est;
       cmd = pso.step(in).v_slip_ref;
       sum += cmd;
     }
