@@ -245,7 +245,55 @@ void ParticleSwarm::start_search(bool after_change, double around) {
   st_.g_best = st_.x[0];
   st_.g_torque = 0;
   serpentine(st_.x, 0, st_.order);
+  // Directional re-seed (unimodal): first one window at the current slip, whose slope says on
+  // which side of it the new peak lies (probe_done seeds the swarm there).
+  probing_ = after_change && cfg_.reseed_span > 0 && cfg_.unimodal != 0 && std::isfinite(around);
+  if (probing_) {
+    st_.x[0] = std::clamp(around, cfg_.v_min, cfg_.v_max);
+    st_.p_best[0] = st_.x[0];
+    st_.order = {0, 1, 2, 3};
+  }
   begin_particle();
+}
+
+void ParticleSwarm::seed(double lo, double hi) {
+  const bool logs = cfg_.log_space != 0;
+  const double a = logs ? std::log(lo) : lo, b = logs ? std::log(hi) : hi;
+  for (int i = 0; i < kParticles; ++i) {
+    const double y = a + (i + uniform()) / kParticles * (b - a);
+    st_.x[i] = logs ? std::exp(y) : y;
+    st_.u[i] = 0;
+    st_.p_best[i] = st_.x[i];
+    st_.p_fit[i] = kInf;
+  }
+  st_.iteration = 0;
+  st_.particle = 0;
+  serpentine(st_.x, 0, st_.order);
+  begin_particle();
+}
+
+void ParticleSwarm::probe_done(double x0, double f, double slope, double torque) {
+  probing_ = false;
+  const double span = cfg_.reseed_span;
+  const double e = std::isfinite(f) && std::abs(torque) > 0 ? slope * x0 / std::abs(torque) : 0.0;
+  if (std::isfinite(f)) {
+    st_.g_fit = f;
+    st_.g_best = x0;
+    st_.g_torque = torque;
+    st_.g_slope = slope;
+  }
+  double lo = x0 / std::sqrt(span), hi = x0 * std::sqrt(span);  // near the peak already
+  if (std::isfinite(f) && e > cfg_.edge_slope) {
+    lo = x0;
+    hi = x0 * span;
+  } else if (std::isfinite(f) && e < -cfg_.edge_slope) {
+    lo = x0 / span;
+    hi = x0;
+  } else if (!std::isfinite(f)) {
+    lo = x0 / span;
+    hi = x0 * span;
+  }
+  seed(std::max(cfg_.v_min, lo), std::min(cfg_.v_max, hi));
 }
 
 void ParticleSwarm::begin_particle() {
@@ -274,6 +322,10 @@ void ParticleSwarm::finish_particle() {
     return;
   }
   const double f = valid ? fitness(cfg_, st_.x[i], slope, t_mean) : kInf;
+  if (probing_) {
+    probe_done(st_.x[i], f, slope, t_mean);
+    return;
+  }
   // Clearly past the best: its torque is below the best's by more than the change threshold
   // (a noisy slope sign near the peak, or at a few encoder counts of slip, does not end a sweep).
   const bool worse = f >= st_.g_fit && t_mean < st_.g_torque - reset_threshold(st_.g_torque);

@@ -152,6 +152,8 @@ class ParticleSwarm final : public Strategy {
   void start_search(bool after_change, double around);
   double reset_threshold(double torque) const;  // [N*m] change threshold at this torque (header)
   void begin_particle();
+  void seed(double lo, double hi);  // stratified positions in [lo, hi], bests of the particles forgotten
+  void probe_done(double x0, double f, double slope, double torque);  // directional re-seed
   bool shift_range(double lo, double hi);  // unimodal edge rule; true if the swarm was re-seeded
   void finish_particle();
   double search_step(double dt, double tq, double vs, bool at_limit);  // returns the command [m/s]
@@ -166,7 +168,8 @@ class ParticleSwarm final : public Strategy {
   RateLimiter cmd_;  // the slip command, slewed between sub-windows
   bool arrived_ = false;
   bool limited_ = false;  // the window's torque was held by T* at some measured sample
-  bool stop_sweep_ = false;  // unimodal: the rest of this sweep lies beyond the peak
+  bool stop_sweep_ = false;
+  bool probing_ = false;     // evaluating the one window at the current slip after a change  // unimodal: the rest of this sweep lies beyond the peak
   int n_ = 0;
   std::array<double, 3> mt_{}, mv_{};
   // holding
