@@ -1,6 +1,7 @@
 #pragma once
 // Extremum-seeking maximum adhesion tracking (issue 8's sixth strategy; none of the paper's).
-// A small sinusoidal slip dither, demodulation of mu^ to estimate the slope dmu/dv_slip, and an
+// A small sinusoidal slip dither, demodulation of mu^ (the paper's eq. 12, from the disturbance
+// observer of eq. 14) to estimate the slope dmu/dv_slip, and an
 // integrator that drives the slope to zero, i.e. the slip command to the curve's peak:
 //
 //   v*_slip(t) = v^(t) + A(t) sin(w t),              A = clamp(a_rel v^, a_min, a_max)

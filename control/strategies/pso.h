@@ -37,7 +37,9 @@
 // and its slope points back (s < 0 ascending, s > 0 descending): on a curve with one peak every
 // particle beyond it is worse still, and visiting it would only take the wheel deeper into the
 // unstable side (a steep one ran the wheel to overspeed). The skipped particles keep their
-// p_best and move by eqs. 15-16 as usual.
+// p_best and move by eqs. 15-16 as usual. And a best at the swarm's edge whose relative slope
+// d ln T / d ln v points out of the swarm by more than edge_slope moves the swarm beyond that
+// edge by reseed_span, keeping g_best (eqs. 15-16 never carry a swarm past its best).
 //
 // After each sweep p_best and g_best are updated and eqs. 15-16 move the swarm; the search has
 // converged when the spread (ln(max/min) < eps_rel in log space, max - min < eps_spread in
@@ -53,9 +55,10 @@
 // curve changed under the swarm and its bests are stale (issue 8: adhesion improved and the
 // swarm stayed at its old best).
 // A new search after a change forgets every p_best and g_best and, with reseed_span > 0, seeds
-// the swarm stratified over [x0 / reseed_span, x0 reseed_span] (log) around the current slip x0,
-// so it searches again from where it is; reseed_span = 0 re-initialises over the whole range as
-// the paper does. The first search is stratified over [v_min, v_max]: x_i from stratum i of
+// the swarm around the current slip x0, so it searches again from where it is: with unimodal = 1
+// one window at x0 comes first and its relative slope picks the side, [x0, x0 span] (rising),
+// [x0 / span, x0] (falling) or [x0 / sqrt(span), x0 sqrt(span)] (near the peak); otherwise
+// [x0 / span, x0 span]. reseed_span = 0 re-initialises over the whole range as the paper does. The first search is stratified over [v_min, v_max]: x_i from stratum i of
 // four (in ln v with log_space = 1). Random numbers come from a std::mt19937_64 seeded by the run
 // seed, so runs reproduce.
 #include <array>
@@ -106,7 +109,7 @@ class ParticleSwarm final : public Strategy {
     double v_start = 0.15;         //!< [m/s] slip command before engagement
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
-    //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
+    //! paper gives it (docs/strategies.md, PSO); applied before any `--set`.
     static ParamValues paper_preset();
   };
 
