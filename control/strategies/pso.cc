@@ -75,9 +75,9 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "fitness: 0 = |dT/dv| alone (the paper's plain objective); 1 = w_slope |dT/dv| x - T, "
         "the window's torque ranked first, so a flat unstable region cannot win"},
        &C::objective},
-      {{"w_slope", "-", 0.1, 0.0, 100.0,
+      {{"w_slope", "-", 0.2, 0.0, 100.0,
         "objective 1: weight of |dT/d ln v| against the window's torque (both N*m); small, the "
-        "torque does the ranking and the slope only breaks near-ties (battery sweep)"},
+        "torque does the ranking and the slope only breaks near-ties on a flat top (battery sweep)"},
        &C::w_slope},
       {{"k_unstable", "-", 1.0, 0.0, 100.0,
         "objective 1: extra cost of a negative slope, biasing ties towards the stable side"},

@@ -94,7 +94,7 @@ class ParticleSwarm final : public Strategy {
     double eps_rel = 0.15;         //!< [-] convergence: ln(max/min) below this (log space)
     double max_iter = 3;           //!< [-] convergence: at most this many sweeps
     double objective = 1;          //!< [-] 0: |s| (paper); 1: w_slope |s| x - T (default)
-    double w_slope = 0.1;          //!< [-] weight of the slip-scaled slope in objective 1
+    double w_slope = 0.2;          //!< [-] weight of the slip-scaled slope in objective 1
     double k_unstable = 1.0;       //!< [-] extra cost of a negative slope in objective 1
     double unimodal = 1;           //!< [-] 1: end a sweep at a particle past the peak
     double edge_slope = 0.05;      //!< [-] unimodal: relative slope at an edge best that moves the swarm
