@@ -224,6 +224,28 @@ TEST(Pso, AChangeWhileHoldingReseedsAroundTheHeldSlipAndForgetsTheOldBests) {
   EXPECT_GT(2.0 * mu_wet(cmd), 0.97 * 0.5) << "new peak 0.5 at 0.35 m/s; held " << cmd;
 }
 
+TEST(Pso, AfterAChangeOneWindowAtTheCurrentSlipPicksTheSideTheSwarmIsSeededOn) {
+  // Dry peak (0.25 m/s) held; then a curve rising through the held slip with its peak at
+  // 0.6 m/s: mu = 0.5 (v/0.6) exp(1 - v/0.6), relative slope d ln mu / d ln v = 1 - v/0.6 =
+  // 0.58 at 0.25 m/s (> edge_slope), so the swarm is seeded on [x0, x0 span].
+  auto c = defaults();
+  ParticleSwarm pso(c, 11);
+  auto far = [](double v) { return 0.5 * (v / 0.6) * std::exp(1 - v / 0.6); };
+  auto mu = [&](double t, double v) { return t < 10 ? mu_dry(v) : far(v); };
+  double cmd = run_quasi_static(pso, mu, 0, 9.99);
+  ASSERT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
+  const double x0 = cmd;
+  cmd = run_quasi_static(pso, mu, 10, 1.0, cmd);  // detection (~0.1 s) + probe window (~0.3 s)
+  ASSERT_EQ(pso.status().changes, 1);
+  for (int i = 0; i < ParticleSwarm::kParticles; ++i) {
+    EXPECT_GE(pso.status().x[i], x0 - 1e-9) << i;
+    EXPECT_LE(pso.status().x[i], x0 * c.reseed_span + 1e-9) << i;
+  }
+  EXPECT_GE(pso.status().g_best, x0 - 1e-9) << "the best so far lies on the rising side";
+  cmd = run_quasi_static(pso, mu, 11, 8, cmd);
+  EXPECT_GT(far(cmd), 0.97 * 0.5) << "new peak 0.5 at 0.6 m/s; held " << cmd;
+}
+
 TEST(Pso, RejectsASwitchThatIsNotZeroOrOneAndASpanBelowOnePointOne) {
   auto c = defaults();
   c.objective = 0.5;
