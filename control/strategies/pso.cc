@@ -71,6 +71,11 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "converged after this many sweeps (~0.3 s per particle, ~1.1 s per sweep): 6 left the "
         "search running through half the battery's 7.5 s phases (battery sweep)"},
        &C::max_iter},
+      {{"max_iter_change", "-", 1, 1, 100,
+        "change detection: at most this many sweeps in a search after a change; one, since the "
+        "probe already put the swarm on the new peak's side (recovery median 3 -> 1.6 s on the "
+        "battery at the same utilisation; battery sweep)"},
+       &C::max_iter_change},
       {{"objective", "-", 1, 0, 1,
         "fitness: 0 = |dT/dv| alone (the paper's plain objective); 1 = w_slope |dT/dv| x - T, "
         "the window's torque ranked first, so a flat unstable region cannot win"},
@@ -149,6 +154,7 @@ ParticleSwarm::ParticleSwarm(const Config& cfg, std::uint64_t seed)
                                  (switch01 ? " (0 or 1)" : ""));
   };
   whole("max_iter", cfg_.max_iter, false);
+  whole("max_iter_change", cfg_.max_iter_change, false);
   whole("log_space", cfg_.log_space, true);
   whole("objective", cfg_.objective, true);
   whole("unimodal", cfg_.unimodal, true);
@@ -225,6 +231,7 @@ void ParticleSwarm::start_search(bool after_change, double around) {
   st_.particle = 0;
   ++st_.searches;
   if (after_change) ++st_.changes;
+  iter_limit_ = static_cast<int>(after_change ? cfg_.max_iter_change : cfg_.max_iter);
   // Stratified seeding over [lo, hi]: the whole range, or around the current slip after a change.
   double lo = cfg_.v_min, hi = cfg_.v_max;
   if (after_change && cfg_.reseed_span > 0 && std::isfinite(around)) {
@@ -355,7 +362,7 @@ void ParticleSwarm::finish_particle() {
   const auto [lo, hi] = std::minmax_element(st_.x.begin(), st_.x.end());
   if (cfg_.unimodal != 0 && shift_range(*lo, *hi)) return;
   const bool narrow = cfg_.log_space != 0 ? std::log(*hi / *lo) < cfg_.eps_rel : (*hi - *lo) < cfg_.eps_spread;
-  const bool converged = narrow || st_.iteration >= static_cast<int>(cfg_.max_iter);
+  const bool converged = narrow || st_.iteration >= iter_limit_;
   if (converged && std::isfinite(st_.g_fit)) {
     st_.phase = Phase::holding;
     hold_t_ = 0;
@@ -498,7 +505,8 @@ ParamValues ParticleSwarm::Config::paper_preset() {
   // command stepped, every particle visited, the reset function only while holding and a reset
   // that re-initialises the whole range.
   return {{"log_space", 0},  {"u_max", 3.0},    {"objective", 0},    {"delta_rel", 0},
-          {"rate_max", 0},   {"unimodal", 0},   {"search_check", 0}, {"reseed_span", 0}};
+          {"rate_max", 0},   {"unimodal", 0},   {"search_check", 0}, {"reseed_span", 0},
+          {"max_iter_change", 3}};
 }
 
 }  // namespace matbench::control

@@ -93,6 +93,7 @@ class ParticleSwarm final : public Strategy {
     double eps_spread = 0.03;      //!< [m/s] convergence: swarm spread below this (linear space)
     double eps_rel = 0.15;         //!< [-] convergence: ln(max/min) below this (log space)
     double max_iter = 3;           //!< [-] convergence: at most this many sweeps
+    double max_iter_change = 1;    //!< [-] ... in a search after a detected change
     double objective = 1;          //!< [-] 0: |s| (paper); 1: w_slope |s| x - T (default)
     double w_slope = 0.2;          //!< [-] weight of the slip-scaled slope in objective 1
     double k_unstable = 1.0;       //!< [-] extra cost of a negative slope in objective 1
@@ -172,7 +173,8 @@ class ParticleSwarm final : public Strategy {
   bool arrived_ = false;
   bool limited_ = false;  // the window's torque was held by T* at some measured sample
   bool stop_sweep_ = false;
-  bool probing_ = false;     // evaluating the one window at the current slip after a change  // unimodal: the rest of this sweep lies beyond the peak
+  bool probing_ = false;
+  int iter_limit_ = 3;  // sweeps allowed in this search (max_iter or max_iter_change)     // evaluating the one window at the current slip after a change  // unimodal: the rest of this sweep lies beyond the peak
   int n_ = 0;
   std::array<double, 3> mt_{}, mv_{};
   // holding
