@@ -139,7 +139,11 @@ std::vector<BatteryCase> make_battery(int count, std::uint64_t seed) {
 
 std::vector<BatteryResult> run_battery(const std::vector<BatteryCase>& cases,
                                        const std::vector<std::string>& strategies, int threads,
-                                       std::uint64_t run_seed, const control::ParamValues& params) {
+                                       std::uint64_t run_seed, const control::ParamValues& params,
+                                       const control::ParamValues& safety) {
+  SafetyConfig limits;
+  for (const auto& [name, v] : safety)
+    SafetyConfig::table().set(limits, name, v, "safety.");  // throws naming an unknown or out-of-range limit
   std::vector<BatteryResult> results;
   for (const auto& s : strategies)
     for (std::size_t i = 0; i < cases.size(); ++i) {
@@ -162,6 +166,7 @@ std::vector<BatteryResult> run_battery(const std::vector<BatteryCase>& cases,
         cfg.strategy = r.strategy;
         cfg.sequence = c.sequence;
         cfg.seed = run_seed + r.case_index;
+        cfg.safety = limits;
         if (const auto* info = control::find_strategy(r.strategy))
           for (const auto& [name, v] : params)
             for (const auto& spec : info->params)

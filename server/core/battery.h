@@ -41,12 +41,14 @@ struct BatteryResult {
 };
 
 //! Every strategy on every case on the simulated rig (fast), over `threads` threads (0 = one per
-//! core). `params` apply to the strategies whose schema has them (sweeps). Results in
-//! (strategy, case) order.
+//! core). `params` apply to the strategies whose schema has them (sweeps); `safety` overrides
+//! the supervisor's limits (SafetyConfig names, checked: an unknown name throws ParamError).
+//! Results in (strategy, case) order.
 std::vector<BatteryResult> run_battery(const std::vector<BatteryCase>& cases,
                                        const std::vector<std::string>& strategies, int threads = 0,
                                        std::uint64_t run_seed = 1,
-                                       const control::ParamValues& params = {});
+                                       const control::ParamValues& params = {},
+                                       const control::ParamValues& safety = {});
 
 //! The distribution of one strategy over one kind of phase: "traction/before", "braking/up"
 //! (the phase after a change up), ... Quantiles are of steady utilisation (|mu_true| / mu_peak).

@@ -54,18 +54,18 @@ const ParamTable<SafetyConfig>& SafetyConfig::table() {
         "after an e-stop, abort or fault, recording goes on this long at zero torque, so the "
         "torque decay and the wheel's re-adhesion are in the record"},
        &C::tail_record_s},
-      {{"max_speed_step_rad_s", "rad/s", 1000, 1, 1000,
-        "a speed reading may change by at most this in one period (the wheel cannot accelerate faster than "
-        "(rated torque + the largest adhesion torque) / J_W, about 25 rad/s per ms); 1000 = off by default until "
-        "tuned on the random battery, 30 in the fault campaigns"},
+      {{"max_speed_step_rad_s", "rad/s", 50, 1, 1000,
+        "a speed reading may change by at most this in one period: the wheel cannot accelerate faster than "
+        "(rated torque + the largest adhesion torque) / J_W, about 25 rad/s per ms; 2x that. On the random "
+        "battery (5 seeds, 6000 runs) no reading stepped by 10 rad/s; 1000 turns the check off"},
        &C::max_speed_step_rad_s},
       {{"torque_tracking_Nm", "N*m", 1.0, 0.05, 30,
         "drive torque estimate off the command by more than this (plus torque_tracking_frac of it)..."},
        &C::torque_tracking_Nm},
       {{"torque_tracking_frac", "1", 0.2, 0, 1, "...plus this fraction of the command..."}, &C::torque_tracking_frac},
-      {{"torque_tracking_s", "s", 1.0, 0.002, 1,
-        "...for this long: the drive does not follow its command (saturated, lost phase); 1 s = off by default "
-        "until tuned on the random battery (high-speed and braking runs), 0.02 s in the fault campaigns"},
+      {{"torque_tracking_s", "s", 0.05, 0.002, 1,
+        "...for this long: the drive does not follow its command (saturated, lost phase). 50 periods; on the "
+        "random battery (5 seeds, 6000 runs) not even 0.02 s tripped"},
        &C::torque_tracking_s},
       {{"slip_watchdog_mps", "m/s", 1.5, 0.05, 10,
         "slip watchdog (WSP safety timer) limit: 1.5x the constant-slip set point, 2x the highest "

@@ -40,11 +40,11 @@ struct SafetyConfig {
   double stop_ramp_Nm_per_s = 20;      //!< [N*m/s] torque ramp-down on abort/stop
   double arming_timeout_s = 15;        //!< [s] roller must reach speed within this
   double tail_record_s = 0.5;          //!< [s] recorded after an e-stop/abort/fault (torque decay)
-  double max_speed_step_rad_s = 1000;  //!< [rad/s] larger jumps of a speed reading in one period
+  double max_speed_step_rad_s = 50;    //!< [rad/s] larger jumps of a speed reading in one period
                                        //!< are an encoder fault (1000 = off; 30 in fault campaigns)
   double torque_tracking_Nm = 1.0;     //!< [N*m] drive torque off its command by more than this
   double torque_tracking_frac = 0.2;   //!< [-] ... plus this fraction of the command
-  double torque_tracking_s = 1.0;      //!< [s] ... for this long: the drive does not follow
+  double torque_tracking_s = 0.05;      //!< [s] ... for this long: the drive does not follow
                                        //!< (1 s = off by default; 0.02 in fault campaigns)
   double slip_watchdog_mps = 1.5;      //!< [m/s] WSP safety timer: |slip| above this ...
   double slip_watchdog_s = 2.0;        //!< [s] ... for longer than this cuts the torque: fault

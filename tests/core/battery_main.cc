@@ -1,6 +1,7 @@
 // `battery`: every strategy over the seeded random battery (server/core/battery.h), printing the
 // distribution per strategy and kind of phase as a Markdown table (or JSON lines with --json).
 //   battery [--count N] [--seed S] [--seeds K (S..S+K-1, one distribution)] [--strategies a,b,...] [--threads K] [--worst K] [--json]
+//           [--set name=value]... (strategy parameters)  [--safety name=value]... (supervisor limits, e.g. max_speed_step_rad_s)
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -30,7 +31,7 @@ int main(int argc, char** argv) {
   bool json = false;
   int dump = -1;  // print case N's sequence as JSON and exit
   std::vector<std::string> strategies;
-  control::ParamValues params;
+  control::ParamValues params, safety;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
@@ -47,14 +48,14 @@ int main(int argc, char** argv) {
     else if (a == "--worst") worst = std::stoi(next());
     else if (a == "--json") json = true;
     else if (a == "--dump") dump = std::stoi(next());
-    else if (a == "--set") {
+    else if (a == "--set" || a == "--safety") {
       const std::string kv = next();
       const auto eq = kv.find('=');
       if (eq == std::string::npos) {
-        std::fprintf(stderr, "battery: --set needs name=value\n");
+        std::fprintf(stderr, "battery: %s needs name=value\n", a.c_str());
         return 2;
       }
-      params.emplace_back(kv.substr(0, eq), std::stod(kv.substr(eq + 1)));
+      (a == "--set" ? params : safety).emplace_back(kv.substr(0, eq), std::stod(kv.substr(eq + 1)));
     }
     else if (a == "--strategies") {
       std::string s = next();
@@ -64,12 +65,24 @@ int main(int argc, char** argv) {
         p = q + 1;
       }
     } else {
-      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--dump CASE] [--json]\n");
+      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--safety name=value]... [--dump CASE] [--json]\n");
       return a == "--help" ? 0 : 2;
     }
   }
   if (strategies.empty())
     for (const auto& s : control::strategies()) strategies.push_back(s.id);
+  // A --set name no battery strategy has would be silently ignored by run_battery (it applies
+  // each name where the schema has it): refuse it instead.
+  for (const auto& [name, v] : params) {
+    bool known = false;
+    for (const auto& id : strategies)
+      if (const auto* info = control::find_strategy(id))
+        for (const auto& spec : info->params) known = known || spec.name == name;
+    if (!known) {
+      std::fprintf(stderr, "battery: --set %s: no strategy of this battery has that parameter\n", name.c_str());
+      return 2;
+    }
+  }
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<BatteryCase> cases;
   for (int k = 0; k < seeds; ++k)
@@ -78,7 +91,13 @@ int main(int argc, char** argv) {
     std::printf("%s\n", to_json(cases.at(static_cast<std::size_t>(dump)).sequence).dump(1).c_str());
     return 0;
   }
-  const auto results = run_battery(cases, strategies, threads, 1, params);
+  std::vector<BatteryResult> results;
+  try {
+    results = run_battery(cases, strategies, threads, 1, params, safety);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "battery: %s\n", e.what());
+    return 2;
+  }
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const auto rows = summarize(cases, results);
   if (json) {
