@@ -26,6 +26,7 @@ find_library(SOCKETCAN_LIBRARY socketcan REQUIRED)  # matbench can-status (libso
 add_executable(matbench
   main.cc
   cli/cli.cc
+  cli/options.cc
   cli/user_cli.cc
   cli/analysis_cli.cc
   cli/sweep_cli.cc

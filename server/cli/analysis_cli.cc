@@ -6,12 +6,15 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iostream>
+#include <optional>
 
 #include "db/run_store.h"
 #include "server/analysis/replay.h"
 #include "server/analysis/report.h"
 #include "server/analysis/run_identify.h"
+#include "server/cli/options.h"
 
 namespace po = boost::program_options;
 using nlohmann::json;
@@ -19,20 +22,45 @@ using nlohmann::json;
 namespace matbench::cli {
 namespace {
 
-int usage_error(const std::string& msg, const char* cmd) {
-  std::cerr << "matbench " << cmd << ": " << msg << "\n(see 'matbench " << cmd << " --help')\n";
-  return 2;
-}
-
-bool is_run_id(const std::string& s) {
-  return !s.empty() && s.size() < 19 && s.find_first_not_of("0123456789") == std::string::npos;
-}
-
 //! Opens an existing store (a missing file is an error: nothing to analyse in it).
 std::unique_ptr<db::RunStore> open_store(const std::string& path) {
   if (!std::filesystem::exists(path))
     throw ParamError("--db", "--db: no run store at '" + path + "'");
   return std::make_unique<db::RunStore>(path);
+}
+
+//! The arguments of a command on one stored run: RUN_ID (positional) and --db.
+void add_run_args(po::options_description& d) {
+  d.add_options()("run", po::value<std::string>(), "RUN_ID")(
+      "db", po::value<std::string>()->default_value("var/matbench.db"), "FILE: the run store");
+}
+
+//! Parses a command of add_run_args(); an exit code when it is done (help, bad options).
+std::optional<int> parse_run_args(int argc, char** argv, const po::options_description& d, po::variables_map& vm,
+                                  const char* cmd) {
+  po::positional_options_description pos;
+  pos.add("run", 1);
+  if (const auto rc = parse_args(argc, argv, d, vm, cmd, pos)) return rc;
+  if (!vm.count("run") || !is_run_id(vm["run"].as<std::string>()))
+    return usage_error("give a RUN_ID (a positive integer)", cmd);
+  return std::nullopt;
+}
+
+//! guarded() for a command on run `id` of the store at --db: a missing run is "no run ID in
+//! 'DB'" (exit 1).
+int with_run(const char* cmd, const po::variables_map& vm,
+             const std::function<int(db::RunStore&, std::int64_t)>& body) {
+  return guarded(cmd, [&] {
+    const std::string path = vm["db"].as<std::string>();
+    auto store = open_store(path);
+    const std::int64_t id = vm.count("run") ? std::stoll(vm["run"].as<std::string>()) : 0;
+    try {
+      return body(*store, id);
+    } catch (const db::RunNotFound& e) {
+      std::cerr << "matbench " << cmd << ": no run " << e.id() << " in '" << path << "'\n";
+      return 1;
+    }
+  });
 }
 
 std::string num(double v, const char* f = "%.4f") {
@@ -90,18 +118,9 @@ int identify_main(int argc, char** argv) {
   po::positional_options_description pos;
   pos.add("target", 1);
   po::variables_map vm;
-  try {
-    po::store(po::command_line_parser(argc, argv).options(d).positional(pos).run(), vm);
-    po::notify(vm);
-  } catch (const po::error& e) {
-    return usage_error(e.what(), "identify");
-  }
-  if (vm.count("help")) {
-    std::cout << d;
-    return 0;
-  }
+  if (const auto rc = parse_args(argc, argv, d, vm, "identify", pos)) return *rc;
   if (!vm.count("target")) return usage_error("give a RUN_ID or a CSV file", "identify");
-  try {
+  return guarded("identify", [&] {
     analysis::IdentifyConfig cfg;
     cfg.model = analysis::parse_model_family(vm["model"].as<std::string>(), "--model");
     const std::string only = vm.count("phase") ? vm["phase"].as<std::string>() : "";
@@ -110,14 +129,11 @@ int identify_main(int argc, char** argv) {
     bool all_ok = true;
     if (is_run_id(target) && !std::filesystem::exists(target)) {
       if (vm.count("from")) return usage_error("--from applies to a CSV; a run's windows come from its sequence", "identify");
-      auto store = open_store(vm["db"].as<std::string>());
-      const std::int64_t id = std::stoll(target);
-      try {
-        out = analysis::identify_stored_run(*store, id, only, cfg, &all_ok);
-      } catch (const db::RunNotFound&) {
-        std::cerr << "matbench identify: no run " << id << " in '" << vm["db"].as<std::string>() << "'\n";
-        return 1;
-      }
+      const int rc = with_run("identify", vm, [&](db::RunStore& store, std::int64_t) {
+        out = analysis::identify_stored_run(store, std::stoll(target), only, cfg, &all_ok);
+        return 0;
+      });
+      if (rc) return rc;
     } else {
       std::ifstream f(target);
       if (!f) return usage_error("cannot read '" + target + "' (neither a run id nor a readable CSV file)", "identify");
@@ -153,12 +169,7 @@ int identify_main(int argc, char** argv) {
       return 1;
     }
     return 0;
-  } catch (const ParamError& e) {
-    return usage_error(e.what(), "identify");
-  } catch (const std::exception& e) {
-    std::cerr << "matbench identify: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }
 
 int replay_main(int argc, char** argv) {
@@ -169,40 +180,21 @@ int replay_main(int argc, char** argv) {
       "and prints recorded against simulated steady mu, search time, ripple and slip per phase.\n"
       "Default strategy: the recorded one with its parameters; others run at their defaults.\n"
       "To compare strategies on the identified curves: matbench compare --from-run RUN_ID.\n\nOptions");
-  d.add_options()("help,h", "show this help")("run", po::value<std::string>(), "RUN_ID")(
-      "db", po::value<std::string>()->default_value("var/matbench.db"), "FILE: the run store")(
+  add_run_args(d);
+  d.add_options()("help,h", "show this help")(
       "strategy", po::value<std::vector<std::string>>()->composing(), "S: strategy to replay (repeatable)")(
       "json", po::bool_switch(), "print JSON");
-  po::positional_options_description pos;
-  pos.add("run", 1);
   po::variables_map vm;
-  try {
-    po::store(po::command_line_parser(argc, argv).options(d).positional(pos).run(), vm);
-    po::notify(vm);
-  } catch (const po::error& e) {
-    return usage_error(e.what(), "replay");
-  }
-  if (vm.count("help")) {
-    std::cout << d;
-    return 0;
-  }
-  if (!vm.count("run") || !is_run_id(vm["run"].as<std::string>()))
-    return usage_error("give a RUN_ID (a positive integer)", "replay");
-  try {
-    auto store = open_store(vm["db"].as<std::string>());
-    const std::int64_t id = std::stoll(vm["run"].as<std::string>());
+  if (const auto rc = parse_run_args(argc, argv, d, vm, "replay")) return *rc;
+  return with_run("replay", vm, [&](db::RunStore& st, std::int64_t id) {
+    auto* store = &st;
     json ids;
     analysis::RunData data;
-    try {
-      data = analysis::load_run(*store, id);
+    data = analysis::load_run(*store, id);
+    ids = store->identifications(id);
+    if (ids.empty()) {
+      analysis::identify_stored_run(*store, id, "", {});
       ids = store->identifications(id);
-      if (ids.empty()) {
-        analysis::identify_stored_run(*store, id, "", {});
-        ids = store->identifications(id);
-      }
-    } catch (const db::RunNotFound&) {
-      std::cerr << "matbench replay: no run " << id << " in '" << vm["db"].as<std::string>() << "'\n";
-      return 1;
     }
     std::vector<std::string> strategies;
     if (vm.count("strategy")) strategies = vm["strategy"].as<std::vector<std::string>>();
@@ -235,12 +227,7 @@ int replay_main(int argc, char** argv) {
     bool ok = true;
     for (const auto& r : out["results"]) ok = ok && r["status"] == "completed";
     return ok ? 0 : 3;
-  } catch (const ParamError& e) {
-    return usage_error(e.what(), "replay");
-  } catch (const std::exception& e) {
-    std::cerr << "matbench replay: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }
 
 int report_main(int argc, char** argv) {
@@ -250,34 +237,15 @@ int report_main(int argc, char** argv) {
       "scripts, no network) with the record, configuration, sequence, verdicts, metrics per\n"
       "phase, the four time panels, mu-slip with the identified curves (matbench identify),\n"
       "and the events and alarms.\n\nOptions");
-  d.add_options()("help,h", "show this help")("run", po::value<std::string>(), "RUN_ID")(
-      "db", po::value<std::string>()->default_value("var/matbench.db"), "FILE: the run store")(
+  add_run_args(d);
+  d.add_options()("help,h", "show this help")(
       "html", po::value<std::string>(), "FILE: write here (default: report-RUN_ID.html)");
-  po::positional_options_description pos;
-  pos.add("run", 1);
   po::variables_map vm;
-  try {
-    po::store(po::command_line_parser(argc, argv).options(d).positional(pos).run(), vm);
-    po::notify(vm);
-  } catch (const po::error& e) {
-    return usage_error(e.what(), "report");
-  }
-  if (vm.count("help")) {
-    std::cout << d;
-    return 0;
-  }
-  if (!vm.count("run") || !is_run_id(vm["run"].as<std::string>()))
-    return usage_error("give a RUN_ID (a positive integer)", "report");
-  try {
-    auto store = open_store(vm["db"].as<std::string>());
-    const std::int64_t id = std::stoll(vm["run"].as<std::string>());
+  if (const auto rc = parse_run_args(argc, argv, d, vm, "report")) return *rc;
+  return with_run("report", vm, [&](db::RunStore& st, std::int64_t id) {
+    auto* store = &st;
     analysis::RunData data;
-    try {
-      data = analysis::load_run(*store, id);
-    } catch (const db::RunNotFound&) {
-      std::cerr << "matbench report: no run " << id << " in '" << vm["db"].as<std::string>() << "'\n";
-      return 1;
-    }
+    data = analysis::load_run(*store, id);
     const std::string html = analysis::html_report(data, store->identifications(id), store->events(id));
     const std::string out = vm.count("html") ? vm["html"].as<std::string>() : "report-" + std::to_string(id) + ".html";
     std::ofstream f(out, std::ios::binary);
@@ -290,12 +258,7 @@ int report_main(int argc, char** argv) {
     }
     std::cout << out << "\n";
     return 0;
-  } catch (const ParamError& e) {
-    return usage_error(e.what(), "report");
-  } catch (const std::exception& e) {
-    std::cerr << "matbench report: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }
 
 }  // namespace matbench::cli

@@ -18,6 +18,7 @@
 #include "server/core/compare.h"
 #include "server/core/criteria.h"
 #include "server/cli/can_cli.h"
+#include "server/cli/options.h"
 #include "server/core/run.h"
 
 namespace po = boost::program_options;
@@ -167,31 +168,6 @@ core::CsvMeta csv_meta_of(const core::RunConfig& c) {
   return m;
 }
 
-int usage_error(const std::string& msg, const char* cmd) {
-  std::cerr << "matbench " << cmd << ": " << msg << "\n";
-  // A message that already points to its reference (docs/...) needs no --help pointer.
-  if (msg.find("(see docs/") == std::string::npos) std::cerr << "(see 'matbench " << cmd << " --help')\n";
-  return 2;
-}
-
-//! Parses argv into vm; returns an exit code when the command is done (bad options: 2,
-//! --help printed: 0), nothing when it should run.
-std::optional<int> parse_args(int argc, char** argv, const po::options_description& d,
-                              po::variables_map& vm, const char* cmd, const char* help_tail = "") {
-  try {
-    const po::positional_options_description none;  // no bare words: "run po" is a mistake
-    po::store(po::command_line_parser(argc, argv).options(d).positional(none).run(), vm);
-    po::notify(vm);
-  } catch (const po::error& e) {
-    return usage_error(e.what(), cmd);
-  }
-  if (vm.count("help")) {
-    std::cout << d << help_tail;
-    return 0;
-  }
-  return std::nullopt;
-}
-
 }  // namespace
 
 int run_main(int argc, char** argv) {
@@ -211,7 +187,7 @@ int run_main(int argc, char** argv) {
       "tag", po::value<std::vector<std::string>>()->composing(), "TAG: a searchable tag (repeatable)");
   add_common(d);
   po::variables_map vm;
-  if (const auto rc = parse_args(argc, argv, d, vm, "run",
+  if (const auto rc = parse_args(argc, argv, d, vm, "run", {},
                                  "\nParameters (--set name=value) of each strategy: GET /api/v1/strategies or "
                                  "docs/strategies.md.\n"))
     return *rc;
@@ -480,16 +456,7 @@ int sequences_main(int argc, char** argv) {
   po::positional_options_description pos;
   pos.add("name", 1);
   po::variables_map vm;
-  try {
-    po::store(po::command_line_parser(argc, argv).options(d).positional(pos).run(), vm);
-    po::notify(vm);
-  } catch (const po::error& e) {
-    return usage_error(e.what(), "sequences");
-  }
-  if (vm.count("help")) {
-    std::cout << d;
-    return 0;
-  }
+  if (const auto rc = parse_args(argc, argv, d, vm, "sequences", pos)) return *rc;
   try {
     if (!vm.count("name")) {
       for (const auto& n : core::builtin_sequence_names()) {
