@@ -17,6 +17,8 @@
 #include "control/strategy.h"
 #include "db/run_store.h"
 #include "db/sqlite.h"
+#include "server/core/battery.h"
+#include "server/core/json_brief.h"
 #include "server/core/run.h"
 
 namespace matbench::sweep {
@@ -25,6 +27,34 @@ using nlohmann::json;
 namespace fs = std::filesystem;
 
 namespace {
+
+//! `{"battery": {"count": N, "seed": S}}`: the N sequences of core::make_battery(N, S), the
+//! seeded random curve battery (same N and S, same curves), each labelled by its name
+//! "battery-S-i". `f` names the entry ("sequences[2]").
+std::vector<SequenceRef> battery_source(const json& v, const std::string& f) {
+  if (v.size() != 1 || !v.contains("battery") || !v["battery"].is_object())
+    throw ParamError(f, f + ": a sequence source object is {\"battery\": {\"count\": N, \"seed\": S}}, got " +
+                            core::brief_json(v));
+  const json& b = v["battery"];
+  for (const auto& [k, x] : b.items())
+    if (k != "count" && k != "seed")
+      throw ParamError(f + ".battery." + k, f + ".battery: unknown field '" + k + "' (known: count, seed)");
+  if (!b.contains("count") || !b["count"].is_number_integer() || b["count"].get<long long>() < 1 ||
+      b["count"].get<long long>() > 10000)
+    throw ParamError(f + ".battery.count", f + ".battery.count: must be an integer in [1, 10000], got " +
+                                               (b.contains("count") ? core::brief_json(b["count"]) : "nothing"));
+  std::uint64_t seed = 1;
+  if (b.contains("seed")) {
+    if (!b["seed"].is_number_integer() || b["seed"].get<long long>() < 0)
+      throw ParamError(f + ".battery.seed", f + ".battery.seed: must be a non-negative integer, got " +
+                                                core::brief_json(b["seed"]));
+    seed = b["seed"].get<std::uint64_t>();
+  }
+  std::vector<SequenceRef> out;
+  for (const auto& c : core::make_battery(b["count"].get<int>(), seed))
+    out.push_back({c.sequence.name, core::to_json(c.sequence)});
+  return out;
+}
 
 //! The slip block's (or its observer's) schema entry for a name, or null.
 const ParamSpec* block_spec(std::string_view name) {
@@ -177,9 +207,10 @@ Spec parse_spec(const json& j, const fs::path& base_dir) {
   for (std::size_t i = 0; i < j["sequences"].size(); ++i) {
     const json& v = j["sequences"][i];
     const std::string f = "sequences[" + std::to_string(i) + "]";
-    if (v.is_object() && v.contains("battery"))
-      throw ParamError(f, f + ": the {\"battery\": ...} source (random curve battery of issue 6) is not available "
-                              "in this build; list built-in names or sequence files");
+    if (v.is_object()) {
+      for (auto& ref : battery_source(v, f)) s.sequences.push_back(std::move(ref));
+      continue;
+    }
     if (!v.is_string() || v.get<std::string>().empty())
       throw ParamError(f, f + ": must be a built-in sequence name or a sequence file, got " + v.dump());
     const std::string label = v.get<std::string>();

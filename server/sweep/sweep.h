@@ -6,7 +6,7 @@
 //    "params": {"name": [v, ...] | {"min": a, "max": b}, "flc.k_torque": [...], ...},
 //    "sampling": "grid" | "random" | "lhs",   "count": N (random / lhs: points per strategy),
 //    "sample_seed": S (random / lhs, default 1),
-//    "sequences": ["paper-dry-wet", "path/to/sequence.json", ...],
+//    "sequences": ["paper-dry-wet", "path/to/sequence.json", {"battery": {"count": N, "seed": S}}, ...],
 //    "seeds": [1, 2, ...]}
 // A bare parameter name applies to every listed strategy that has it (or to all of them for a
 // slip-block parameter such as kp); "id.name" to strategy id only. grid takes lists only and
@@ -20,7 +20,8 @@
 // (one self-contained job each: strategy, params, sequence name and definition, seed),
 // jobs.txt (their paths, one a line, for GNU parallel and Slurm array tasks), results.jsonl
 // (one line per finished job, appended under an exclusive lock), results.csv (collect).
-// The `{"battery": {...}}` sequence source is not implemented (needs core/battery.h).
+// `{"battery": {"count": N, "seed": S}}` (seed default 1) stands for the N sequences of the seeded
+// random curve battery (core::make_battery), labelled "battery-S-0" .. "battery-S-(N-1)".
 #include <nlohmann/json.hpp>
 
 #include <cstdint>

@@ -10,6 +10,7 @@
 #include <set>
 
 #include "control/params.h"
+#include "server/core/battery.h"
 #include "server/sweep/sweep.h"
 
 namespace matbench::sweep {
@@ -65,7 +66,13 @@ TEST(SweepSpec, BadInputIsRejectedNamingTheField) {
             "params.flc.k_torque.min");
   EXPECT_EQ(field_of(with(base(), "params", {{"kp", {"8"}}})), "params.kp[0]");  // not a number
   EXPECT_EQ(field_of(with(base(), "sequences", {"paper-sim", "no-such-file.json"})), "sequences[1]");
-  EXPECT_EQ(field_of(with(base(), "sequences", {{{"battery", {{"count", 3}, {"seed", 1}}}}})), "sequences[0]");
+  EXPECT_EQ(field_of(with(base(), "sequences", {"paper-sim", {{"battery", {{"count", 0}}}}})),
+            "sequences[1].battery.count");
+  EXPECT_EQ(field_of(with(base(), "sequences", {{{"battery", {{"count", 2}, {"seed", -1}}}}})),
+            "sequences[0].battery.seed");
+  EXPECT_EQ(field_of(with(base(), "sequences", {{{"battery", {{"count", 2}, {"colour", 1}}}}})),
+            "sequences[0].battery.colour");
+  EXPECT_EQ(field_of(with(base(), "sequences", {{{"batery", {{"count", 2}}}}})), "sequences[0]");
   EXPECT_EQ(field_of(with(base(), "seeds", {1, -2})), "seeds[1]");
   EXPECT_EQ(field_of(with(base(), "seeds", json::array())), "seeds");
   EXPECT_EQ(field_of(with(base(), "colour", 1)), "colour");
@@ -107,6 +114,26 @@ TEST(SweepPlan, GridIsEachStrategysProductOfItsOwnAxesTimesSequencesAndSeeds) {
   EXPECT_EQ(flc, 36);
   EXPECT_EQ(flc_points.size(), 6u);
   for (std::size_t i = 0; i < jobs.size(); ++i) EXPECT_EQ(jobs[i].id, static_cast<int>(i));
+}
+
+TEST(SweepPlan, TheBatterySourceStandsForItsSeededCasesAndTheirJobsRun) {
+  const Spec spec = parse_spec(with(base(), "sequences", {"paper-sim", {{"battery", {{"count", 3}, {"seed", 7}}}}}));
+  ASSERT_EQ(spec.sequences.size(), 4u);
+  const auto cases = core::make_battery(3, 7);  // same count and seed, same curves
+  for (std::size_t i = 0; i < 3; ++i) {
+    EXPECT_EQ(spec.sequences[i + 1].label, "battery-7-" + std::to_string(i));
+    EXPECT_EQ(spec.sequences[i + 1].definition, core::to_json(cases[i].sequence));
+  }
+  EXPECT_EQ(parse_spec(with(base(), "sequences", {{{"battery", {{"count", 2}}}}})).sequences[1].label,
+            "battery-1-1");  // seed defaults to 1
+  const auto jobs = plan_jobs(spec);
+  ASSERT_EQ(jobs.size(), 2u * 4u);  // po, flc x 4 sequences x 1 seed
+  const json line = run_job(job_from_json(to_json(jobs[1])));
+  EXPECT_EQ(line["sequence"], "battery-7-0");
+  EXPECT_EQ(line["status"], "completed") << line.dump();
+  ASSERT_EQ(line["phases"].size(), 2u);
+  EXPECT_EQ(line["phases"][0]["name"], "before");
+  EXPECT_EQ(line["phases"][1]["name"], "after");
 }
 
 TEST(SweepPlan, LatinHypercubePutsOnePointInEveryStratumOfEveryRange) {
