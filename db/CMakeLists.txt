@@ -20,6 +20,7 @@ target_compile_features(matbench_db PUBLIC cxx_std_20)
 # include root and nlohmann_json directly.
 if(TARGET matbench::core)
   target_link_libraries(matbench_db PUBLIC matbench::core)
+  target_sources(matbench_db PRIVATE comparison_recorder.cc)  # stores a comparison's runs
 else()
   target_link_libraries(matbench_db PUBLIC matbench::include nlohmann_json::nlohmann_json)
 endif()

@@ -511,6 +511,36 @@ std::optional<nlohmann::json> RunStore::get_comparison(std::int64_t id) const {
                         {"result", parse_json(st.get_text(3), "comparisons.result", id)}};
 }
 
+nlohmann::json RunStore::list_comparisons(int limit, int offset) const {
+  std::lock_guard lk(impl_->mu);
+  sqlite::Statement st(impl_->conn,
+                       "SELECT id, created_at, request, result FROM comparisons ORDER BY id DESC LIMIT ? OFFSET ?");
+  st.bind(1, static_cast<std::int64_t>(limit)).bind(2, static_cast<std::int64_t>(offset));
+  nlohmann::json out = nlohmann::json::array();
+  while (st.step()) {
+    const std::int64_t id = st.get_int(0);
+    out.push_back({{"id", id},
+                   {"created_at", st.get_text(1)},
+                   {"request", parse_json(st.get_text(2), "comparisons.request", id)},
+                   {"result", parse_json(st.get_text(3), "comparisons.result", id)}});
+  }
+  return out;
+}
+
+std::int64_t RunStore::count_comparisons() const {
+  std::lock_guard lk(impl_->mu);
+  sqlite::Statement st(impl_->conn, "SELECT count(*) FROM comparisons");
+  st.step();
+  return st.get_int(0);
+}
+
+bool RunStore::delete_comparison(std::int64_t id) {
+  std::lock_guard lk(impl_->mu);
+  sqlite::Statement st(impl_->conn, "DELETE FROM comparisons WHERE id = ?");
+  st.bind(1, id).run();
+  return impl_->conn.changes() > 0;
+}
+
 std::string RunStore::integrity_check() const {
   std::lock_guard lk(impl_->mu);
   sqlite::Statement st(impl_->conn, "PRAGMA integrity_check");

@@ -137,6 +137,11 @@ class RunStore {
   std::int64_t create_comparison(const nlohmann::json& request, const nlohmann::json& result);
   //! {"id", "created_at", "request", "result"} or nullopt.
   std::optional<nlohmann::json> get_comparison(std::int64_t id) const;
+  //! Newest first: [{"id", "created_at", "request", "result"}, ...], at most `limit` from `offset`.
+  nlohmann::json list_comparisons(int limit = 50, int offset = 0) const;
+  std::int64_t count_comparisons() const;
+  //! Deletes the comparison record (the runs it made stay in the history); false if none.
+  bool delete_comparison(std::int64_t id);
 
   //! "ok" when PRAGMA integrity_check passes.
   std::string integrity_check() const;

@@ -18,6 +18,7 @@
 #include "server/core/sequence.h"
 #include "server/http/util.h"
 #include "db/buckets.h"
+#include "db/comparison_recorder.h"
 #include "db/sqlite.h"
 #include "server/analysis/test_record.h"
 
@@ -380,7 +381,10 @@ ApiResponse Api::route(const ApiRequest& req, std::string_view p, std::string_vi
       }
       return method_not_allowed();
     }
-    if (p == "/comparisons") return m == "POST" ? create_comparison(req.body) : method_not_allowed();
+    if (p == "/comparisons") {
+      if (m == "POST") return create_comparison(req.body);
+      return m == "GET" ? list_comparisons(query) : method_not_allowed();
+    }
     const auto id_route = [&](std::string_view base, std::string_view& rest) -> std::optional<std::int64_t> {
       if (p.rfind(base, 0) != 0) return std::nullopt;
       std::string_view tail = p.substr(base.size());
@@ -423,6 +427,7 @@ ApiResponse Api::route(const ApiRequest& req, std::string_view p, std::string_vi
     if (auto id = id_route("/comparisons/", rest)) {
       if (*id < 0) return error(400, "comparison id must be a positive integer", "id");
       if (!rest.empty()) return error(404, "unknown API path", "path");
+      if (m == "DELETE") return delete_comparison(*id);
       return m == "GET" ? get_comparison(*id) : method_not_allowed();
     }
     return error(404, "unknown API path", "path");
@@ -755,22 +760,15 @@ ApiResponse Api::create_comparison(std::string_view body) {
   ApiResponse err;
   auto j = parse_object(body, err);
   if (!j) return err;
-  static const std::set<std::string> allowed{"strategies", "sequence", "seeds", "seed",
-                                             "params",     "rig",      "flc_rules"};
+  static const std::set<std::string> allowed{"strategies", "sequence", "seeds", "seed", "params",
+                                             "rig",        "flc_rules", "runs", "store_runs"};
   for (const auto& [k, v] : j->items())
     if (!allowed.count(k)) return error(400, "unknown field '" + k + "'", k);
-  if (j->contains("seeds")) {
-    const json& s = (*j)["seeds"];
-    if (!s.is_number_integer() || s.get<std::int64_t>() < 1 || s.get<std::int64_t>() > 20)
-      return error(400, "seeds must be an integer in [1, 20]", "seeds");
-  }
-  if (j->contains("strategies")) {
-    const json& s = (*j)["strategies"];
-    if (!s.is_array() || s.empty()) return error(400, "strategies must be a non-empty array of ids", "strategies");
-    for (std::size_t i = 0; i < s.size(); ++i) {
-      if (!s[i].is_string() || !control::find_strategy(s[i].get<std::string>()))
-        return error(400, "unknown strategy " + core::brief_json(s[i]), "strategies[" + std::to_string(i) + "]");
-    }
+  if (j->contains("runs")) return compare_stored_runs(*j);
+  bool store_runs = true;  // every run with its samples; false: a summary-only comparison
+  if (j->contains("store_runs")) {
+    if (!(*j)["store_runs"].is_boolean()) return error(400, "store_runs must be true or false", "store_runs");
+    store_runs = (*j)["store_runs"].get<bool>();
   }
   core::CompareRequest req;
   try {
@@ -780,8 +778,8 @@ ApiResponse Api::create_comparison(std::string_view body) {
   }
   // Keep one core for the control loop and the server.
   if (req.threads <= 0 || req.threads > 2) req.threads = 2;
-  const std::size_t n_strategies = req.strategies.empty() ? control::strategies().size() : req.strategies.size();
-  const double sim_s = static_cast<double>(n_strategies) * static_cast<double>(req.seeds) *
+  const std::size_t n_entries = core::entries_of(req).size();
+  const double sim_s = static_cast<double>(n_entries) * static_cast<double>(req.seeds) *
                        req.base.sequence.duration_s;
   if (sim_s > ctx_.quotas.max_compare_s)
     return error(400, "this comparison simulates " + format_number(sim_s) +
@@ -800,13 +798,16 @@ ApiResponse Api::create_comparison(std::string_view body) {
   db::RunStore* store = ctx_.store;
   json request = *j;
   auto slots = comparisons_;
-  r.deferred = [store, req, request, slots]() {
+  r.deferred = [store, req, request, slots, store_runs, n_entries]() {
     struct Slot {
       std::shared_ptr<std::atomic<int>> n;
       ~Slot() { n->fetch_sub(1); }
     } slot{slots};
     try {
-      json result = core::compare(req);
+      // Every run goes into the history with its samples (source "comparison").
+      db::ComparisonRecorder recorder(store_runs ? store : nullptr, n_entries);
+      json result = core::compare(req, recorder.hooks());
+      recorder.annotate(result);
       const std::int64_t id = store->create_comparison(request, result);
       ApiResponse ok = json_response(201, {{"id", id}, {"result", result}});
       ok.headers.emplace_back("Location", "/api/v1/comparisons/" + std::to_string(id));
@@ -823,12 +824,81 @@ ApiResponse Api::create_comparison(std::string_view body) {
   return r;
 }
 
+ApiResponse Api::compare_stored_runs(const json& j) {
+  for (const auto& [k, v] : j.items())
+    if (k != "runs") return error(400, "runs compares stored runs: '" + k + "' does not apply (give runs alone)", k);
+  const json& ids = j["runs"];
+  if (!ids.is_array()) return error(400, "runs must be an array of run ids", "runs");
+  std::vector<core::StoredRun> runs;
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    const std::string f = "runs[" + std::to_string(i) + "]";
+    if (!ids[i].is_number_integer() || ids[i].get<std::int64_t>() < 1)
+      return error(400, f + " must be a positive integer run id", f);
+    const auto rec = ctx_.store->get_run(ids[i].get<std::int64_t>());
+    if (!rec) return error(400, f + ": no run " + std::to_string(ids[i].get<std::int64_t>()), f);
+    runs.push_back({rec->id, rec->strategy, rec->status, rec->sequence.value("name", ""), rec->seed, rec->params,
+                    rec->metrics});
+  }
+  json result = core::compare_stored(runs);  // ParamError -> 400 naming runs[i]
+  const std::int64_t id = ctx_.store->create_comparison(j, result);
+  ApiResponse ok = json_response(201, {{"id", id}, {"result", result}});
+  ok.headers.emplace_back("Location", "/api/v1/comparisons/" + std::to_string(id));
+  return ok;
+}
+
+//! A stored comparison as REST gives it: the result document with its record.
+static json comparison_json(const json& c) {
+  json out = c.contains("result") && c["result"].is_object() ? c["result"] : json::object();
+  out["id"] = c["id"];
+  out["created_at"] = c["created_at"];
+  out["request"] = c.value("request", json::object());
+  return out;
+}
+
 ApiResponse Api::get_comparison(std::int64_t id) {
   auto c = ctx_.store->get_comparison(id);
   if (!c) return error(404, "no comparison " + std::to_string(id), "id");
-  // The stored result is the `matbench compare --json` document.
-  if (c->is_object() && c->contains("result") && c->contains("request")) return json_response(200, (*c)["result"]);
-  return json_response(200, *c);
+  // The stored result is the `matbench compare --json` document, with its request and time.
+  return json_response(200, comparison_json(*c));
+}
+
+ApiResponse Api::list_comparisons(std::string_view query) {
+  auto q = parse_query(query);
+  if (!q) return error(400, "malformed query string", "query");
+  int limit = 50, offset = 0;
+  for (const auto& [k, v] : *q) {
+    auto n = parse_int(v);
+    if (k == "limit") {
+      if (!n || *n < 1 || *n > 1000) return error(400, "limit must be an integer in [1, 1000]", "limit");
+      limit = static_cast<int>(*n);
+    } else if (k == "offset") {
+      if (!n || *n < 0 || *n > 1000000000) return error(400, "offset must be a non-negative integer", "offset");
+      offset = static_cast<int>(*n);
+    } else {
+      return error(400, "unknown query parameter '" + k + "' (known: limit, offset)", k);
+    }
+  }
+  // The list carries each comparison's record and labels, not its tables.
+  json list = json::array();
+  for (const auto& c : ctx_.store->list_comparisons(limit, offset)) {
+    const json& res = c["result"];
+    json item = {{"id", c["id"]}, {"created_at", c["created_at"]}, {"request", c["request"]},
+                 {"kind", res.value("kind", "strategies")}, {"sequence", res.value("sequence", json(nullptr))},
+                 {"labels", json::array()}, {"run_ids", json::array()}};
+    for (const auto& r : res.value("results", json::array())) {
+      item["labels"].push_back(r.value("label", r.value("strategy", "")));
+      if (r.contains("run_id")) item["run_ids"].push_back(r["run_id"]);
+      for (const auto& x : r.value("run_ids", json::array())) item["run_ids"].push_back(x);
+    }
+    list.push_back(std::move(item));
+  }
+  return json_response(200, {{"comparisons", std::move(list)}, {"total", ctx_.store->count_comparisons()},
+                             {"limit", limit}, {"offset", offset}});
+}
+
+ApiResponse Api::delete_comparison(std::int64_t id) {
+  if (!ctx_.store->delete_comparison(id)) return error(404, "no comparison " + std::to_string(id), "id");
+  return json_response(200, {{"deleted", id}});
 }
 
 }  // namespace matbench::http

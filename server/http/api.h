@@ -116,6 +116,9 @@ class Api {
   std::optional<ApiResponse> check_storage(double duration_s, double period_s);
   ApiResponse create_comparison(std::string_view body);
   ApiResponse get_comparison(std::int64_t id);
+  ApiResponse list_comparisons(std::string_view query);
+  ApiResponse delete_comparison(std::int64_t id);
+  ApiResponse compare_stored_runs(const nlohmann::json& body);
   // Issue 12 (api_analysis.cc): identification, test record.
   ApiResponse identify_run(std::int64_t id, std::string_view body);
   ApiResponse patch_run(std::int64_t id, std::string_view body);

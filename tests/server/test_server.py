@@ -505,7 +505,73 @@ class Api(unittest.TestCase):
         st, c, _ = self.srv.get(f"/api/v1/comparisons/{r['id']}")
         self.assertEqual(st, 200)
         cli = cli_json("compare", "--strategies", "constant", "--seeds", "1")
+        # The stored comparison has its record, and the run ids it made (the CLI without --db none).
+        self.assertEqual((c["id"], c["request"]), (r["id"], body))
+        self.assertRegex(c["created_at"], r"^\d{4}-\d\d-\d\dT")
+        run_ids = [x.pop("run_ids") for x in c["results"]]
+        self.assertEqual(len(run_ids[0]), 1)
         assert_numbers_close(self, c["results"], cli["results"])
+        # Its run is in the history with every sample (not a 0-sample record).
+        st, run, _ = self.srv.get(f"/api/v1/runs/{run_ids[0][0]}")
+        self.assertEqual((st, run["source"]), (200, "comparison"))
+        self.assertGreater(run["sample_count"], 75000)
+        st, csv_text, _ = self.srv.get(f"/api/v1/runs/{run_ids[0][0]}/samples?format=csv&every=1000")
+        self.assertGreater(len([l for l in csv_text.decode().splitlines() if not l.startswith("#")]), 70)
+
+    def test_comparisons_of_labelled_parameter_sets_and_of_stored_runs_list_and_delete(self):
+        body = {"strategies": [{"strategy": "sg", "label": "sg-a02", "params": {"alpha": 0.02}},
+                               {"strategy": "sg", "label": "sg-a05", "params": {"alpha": 0.05}}],
+                "sequence": "paper-sim"}
+        st, a, _ = self.srv.post("/api/v1/comparisons", body)
+        self.assertEqual(st, 201, a)
+        res = a["result"]["results"]
+        self.assertEqual([(x["label"], x["params"]["alpha"]) for x in res], [("sg-a02", 0.02), ("sg-a05", 0.05)])
+        cli = cli_json("compare", "--strategies", "sg-a02=sg,sg-a05=sg", "--set", "sg-a02.alpha=0.02",
+                       "--set", "sg-a05.alpha=0.05", "--sequence", "paper-sim")
+        assert_numbers_close(self, [x["phases"] for x in res], [x["phases"] for x in cli["results"]])
+        # Per strategy id: {"sg": {...}} applies to sg only.
+        st, b, _ = self.srv.post("/api/v1/comparisons", {"strategies": ["constant", "sg"], "sequence": "paper-sim",
+                                                         "params": {"sg": {"alpha": 0.05}}})
+        self.assertEqual(st, 201, b)
+        self.assertEqual(b["result"]["results"][1]["params"]["alpha"], 0.05)
+        self.assertNotIn("alpha", b["result"]["results"][0]["params"])
+        st, e, _ = self.srv.post("/api/v1/comparisons", {"strategies": ["sg"], "params": {"po": {"alpha": 1}}})
+        self.assertEqual((st, e["field"]), (400, "params.po"))
+        # Three stored runs by id, side by side.
+        ids = [x["run_ids"][0] for x in res] + [b["result"]["results"][0]["run_ids"][0]]
+        st, c, _ = self.srv.post("/api/v1/comparisons", {"runs": ids})
+        self.assertEqual(st, 201, c)
+        self.assertEqual(c["result"]["kind"], "runs")
+        self.assertEqual([x["run_id"] for x in c["result"]["results"]], ids)
+        self.assertEqual([x["strategy"] for x in c["result"]["results"]], ["sg", "sg", "constant"])
+        self.assertEqual(c["result"]["results"][1]["phases"][0]["mu_hat"], res[1]["phases"][0]["mu_hat"])
+        for bad, field in (({"runs": [ids[0]]}, "runs"), ({"runs": [ids[0], ids[0]]}, "runs[1]"),
+                           ({"runs": [ids[0], 999999]}, "runs[1]"), ({"runs": ids, "seeds": 2}, "seeds")):
+            st, e, _ = self.srv.post("/api/v1/comparisons", bad)
+            self.assertEqual((st, e["field"]), (400, field), bad)
+        # A summary-only comparison says so and makes no runs.
+        st, total_before, _ = self.srv.get("/api/v1/runs?limit=1")
+        st, so, _ = self.srv.post("/api/v1/comparisons", {"strategies": ["constant"], "sequence": "paper-sim",
+                                                          "store_runs": False})
+        self.assertEqual((st, so["result"]["summary_only"]), (201, True))
+        self.assertNotIn("run_ids", so["result"]["results"][0])
+        st, total_after, _ = self.srv.get("/api/v1/runs?limit=1")
+        self.assertEqual(total_after["total"], total_before["total"])
+        # List (newest first) and delete.
+        st, lst, _ = self.srv.get("/api/v1/comparisons?limit=1000")
+        self.assertEqual(st, 200)
+        got = [x["id"] for x in lst["comparisons"]]
+        self.assertEqual(got[:4], [so["id"], c["id"], b["id"], a["id"]])
+        item = next(x for x in lst["comparisons"] if x["id"] == a["id"])
+        self.assertEqual((item["labels"], item["request"]), (["sg-a02", "sg-a05"], body))
+        st, d, _ = self.srv.request("DELETE", f"/api/v1/comparisons/{c['id']}")
+        self.assertEqual((st, d), (200, {"deleted": c["id"]}))
+        st, _, _ = self.srv.get(f"/api/v1/comparisons/{c['id']}")
+        self.assertEqual(st, 404)
+        st, _, _ = self.srv.request("DELETE", f"/api/v1/comparisons/{c['id']}")
+        self.assertEqual(st, 404)
+        st, run, _ = self.srv.get(f"/api/v1/runs/{ids[0]}")  # its runs stay
+        self.assertEqual(st, 200)
 
     def test_origin_rejected_with_403_unless_it_is_the_consoles_own(self):
         for origin in ("http://evil.example", "null", "http://127.0.0.2.evil.example:1"):
