@@ -9,9 +9,12 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <map>
+#include <memory>
 #include <optional>
 #include <sstream>
 
+#include "db/comparison_recorder.h"
 #include "db/run_store.h"
 #include "server/analysis/replay.h"
 #include "server/analysis/test_record.h"
@@ -19,6 +22,8 @@
 #include "server/core/criteria.h"
 #include "server/cli/can_cli.h"
 #include "server/cli/options.h"
+#include "server/cli/progress.h"
+#include "server/cli/table.h"
 #include "server/core/run.h"
 
 namespace po = boost::program_options;
@@ -104,28 +109,11 @@ std::string fmt(double v, const char* f = "%.3f") {
   return b;
 }
 
-//! One row per phase; with `spread` (same length) a "+-" row under each.
-void print_table(std::ostream& os, const std::vector<core::PhaseMetrics>& phases,
-                 const std::vector<core::PhaseMetrics>& spread = {}) {
-  char line[256];
-  int w = 8;  // the phase column fits the longest name
-  for (const auto& m : phases) w = std::max(w, static_cast<int>(std::min<std::size_t>(m.name.size(), 40)));
-  std::snprintf(line, sizeof line, "%-*s %7s %7s %7s %6s %8s %8s %8s %7s %7s %7s\n", w, "phase", "mu_hat",
-                "mu_true", "mu_peak", "util", "search_s", "ripplepp", "ripplesd", "slip", "slipmax",
-                "v_peak");
-  os << line;
-  const auto row = [&](const core::PhaseMetrics& m) {
-    std::snprintf(line, sizeof line, "%-*s %7s %7s %7s %6s %8s %8s %8s %7s %7s %7s\n", w, m.name.c_str(),
-                  fmt(m.mu_hat).c_str(), fmt(m.mu_true).c_str(), fmt(m.mu_peak).c_str(),
-                  fmt(100 * m.utilisation, "%.1f%%").c_str(), fmt(m.search_time_s, "%.2f").c_str(),
-                  fmt(m.ripple_pp).c_str(), fmt(m.ripple_std, "%.4f").c_str(), fmt(m.slip_mean).c_str(),
-                  fmt(m.slip_max).c_str(), fmt(m.slip_peak).c_str());
-    os << line;
-  };
-  for (std::size_t i = 0; i < phases.size(); ++i) {
-    row(phases[i]);
-    if (i < spread.size()) row(spread[i]);
-  }
+//! One row per phase (the shared vocabulary of server/cli/table.h).
+void print_table(std::ostream& os, const nlohmann::json& phases) {
+  std::vector<TableRow> rows;
+  for (const auto& p : phases) rows.push_back({p.value("name", ""), p, ""});
+  print_metrics_table(os, "phase", rows);
 }
 
 json phases_json(const std::vector<core::PhaseMetrics>& phases) {
@@ -291,7 +279,7 @@ int run_main(int argc, char** argv) {
          << ": " << core::run_state_name(result.state);
       if (result.alarm != core::Alarm::none) os << " (" << core::alarm_name(result.alarm) << ")";
       os << ", " << result.samples << " samples\n";
-      print_table(os, result.phases);
+      print_table(os, phases);
       if (!verdict.empty()) {
         os << "verdict " << verdict << "\n";
         for (const auto& p : phases)
@@ -314,35 +302,155 @@ int run_main(int argc, char** argv) {
   }
 }
 
+namespace {
+
+//! --strategies "a,b,LABEL=ID": the compared entries (labels default to the ids).
+std::vector<core::CompareEntry> parse_entries(const std::string& list) {
+  if (list.empty()) throw ParamError("--strategies", "--strategies: empty list");
+  std::vector<core::CompareEntry> out;
+  std::stringstream ss(list);
+  for (std::string tok; std::getline(ss, tok, ',');) {
+    const auto eq = tok.find('=');
+    core::CompareEntry e;
+    e.label = eq == std::string::npos ? tok : tok.substr(0, eq);
+    e.strategy = eq == std::string::npos ? tok : tok.substr(eq + 1);
+    if (!control::find_strategy(e.strategy)) {
+      std::string known;
+      for (const auto& x : control::strategies()) known += (known.empty() ? "" : ", ") + x.id;
+      throw ParamError("--strategies", "--strategies: unknown strategy '" + e.strategy + "' (known: " + known + ")");
+    }
+    if (e.label.empty()) throw ParamError("--strategies", "--strategies: empty label in '" + tok + "'");
+    out.push_back(std::move(e));
+  }
+  return out;
+}
+
+//! --set [LABEL.|ID.]name=value: onto the entries it names, else shared (base.params).
+void apply_set(core::CompareRequest& req, const std::string& arg) {
+  auto [name, v] = parse_set(arg);
+  const auto dot = name.find('.');
+  if (dot != std::string::npos) {
+    const std::string who = name.substr(0, dot), n = name.substr(dot + 1);
+    if (req.entries.empty()) req.entries = core::entries_of(req);
+    bool label = false, used = false;
+    for (const auto& e : req.entries) label = label || e.label == who;
+    for (auto& e : req.entries)
+      if (label ? e.label == who : e.strategy == who) {
+        e.params.emplace_back(n, v);
+        used = true;
+      }
+    if (!used)
+      throw ParamError("--set", "--set " + name + ": '" + who + "' is neither a compared label nor strategy id");
+    return;
+  }
+  req.base.params.emplace_back(name, v);
+}
+
+//! Stored runs by id for compare_stored().
+std::vector<core::StoredRun> stored_runs(db::RunStore& store, const std::string& list) {
+  std::vector<core::StoredRun> out;
+  std::stringstream ss(list);
+  for (std::string tok; std::getline(ss, tok, ',');) {
+    if (!is_run_id(tok)) throw ParamError("--runs", "--runs: '" + tok + "' is not a run id");
+    const auto r = store.get_run(std::stoll(tok));
+    if (!r) throw ParamError("--runs", "--runs: no run " + tok + " in the store");
+    out.push_back({r->id, r->strategy, r->status, r->sequence.value("name", ""), r->seed, r->params, r->metrics});
+  }
+  return out;
+}
+
+//! The request a stored comparison records: entries with their own parameters, shared ones,
+//! sequence, seeds.
+json request_json(const core::CompareRequest& req) {
+  json entries = json::array();
+  for (const auto& e : core::entries_of(req)) {
+    json p = json::object();
+    for (const auto& [n, v] : e.params) p[n] = v;
+    entries.push_back({{"label", e.label}, {"strategy", e.strategy}, {"params", p}});
+  }
+  json shared = json::object();
+  for (const auto& [n, v] : req.base.params) shared[n] = v;
+  return {{"strategies", entries}, {"params", shared}, {"sequence", req.base.sequence.name},
+          {"seeds", req.seeds}, {"seed", req.base.seed}, {"source", "cli"}};
+}
+
+}  // namespace
+
 int compare_main(int argc, char** argv) {
   po::options_description d(
       "Usage: matbench compare [options]\n"
       "Runs every strategy on the same sequence on the simulated rig, in parallel over the\n"
-      "cores, and prints the comparison per phase.\n\nOptions");
-  d.add_options()("strategies", po::value<std::string>(), "a,b,...: strategy ids (default: all)")(
-      "seeds", po::value<int>()->default_value(1), "K: repeat over seeds seed..seed+K-1, report mean and spread")(
+      "cores, and prints one side-by-side table per phase (one row per strategy, units under\n"
+      "the column names; utilisation, tracking and ripple in percent there, fractions in --json\n"
+      "and --csv). With --runs: the stored runs side by side instead.\n\nOptions");
+  d.add_options()("strategies", po::value<std::string>(),
+                  "a,b,LABEL=ID,...: strategy ids (default: all); LABEL=ID compares a strategy under a label, "
+                  "e.g. sg,fast=sg --set fast.alpha=0.05")(
+      "seeds", po::value<int>()->default_value(1),
+      "K: repeat over seeds seed..seed+K-1 (K <= 1000, as over REST), report mean and spread")(
       "threads", po::value<int>()->default_value(0), "worker threads (0 = one per core)")(
-      "csv-dir", po::value<std::string>(), "DIR: write each strategy's samples (first seed) as DIR/<id>.csv")(
+      "csv", po::value<std::string>(), "FILE: write the summary table as CSV ('-': stdout)")(
+      "csv-dir", po::value<std::string>(), "DIR: write each strategy's samples (first seed) as DIR/<label>.csv")(
+      "runs", po::value<std::string>(), "ID,ID,...: compare these stored runs (--db) phase by phase instead")(
+      "quiet", po::bool_switch(), "no progress line on stderr")(
       "from-run", po::value<std::string>(),
       "RUN_ID: the sequence, rig and seed of this stored run (--db) with its identified curves (matbench replay)");
   add_common(d);
   po::variables_map vm;
-  if (const auto rc = parse_args(argc, argv, d, vm, "compare")) return *rc;
+  if (const auto rc = parse_args(argc, argv, d, vm, "compare", {},
+                                 "\n--set name=value applies to every compared strategy that has the parameter;\n"
+                                 "--set ID.name=value or LABEL.name=value to that one only.\n"))
+    return *rc;
   if (vm.count("rig") && is_can_rig(vm["rig"].as<std::string>()))
     return usage_error("--rig " + vm["rig"].as<std::string>() + ": compare runs on the simulated rig only", "compare");
-  try {
+  return guarded("compare", [&]() -> int {
+    const bool to_stdout = vm.count("csv") && vm["csv"].as<std::string>() == "-";
+    std::ostream& out_os = to_stdout ? std::cerr : std::cout;
+    const auto write_csv = [&](const json& out) {
+      if (!vm.count("csv")) return true;
+      if (to_stdout) {
+        write_comparison_csv(std::cout, out);
+        return true;
+      }
+      std::ofstream f(vm["csv"].as<std::string>());
+      if (!f) return false;
+      write_comparison_csv(f, out);
+      return static_cast<bool>(f);
+    };
+    if (vm.count("runs")) {
+      if (!vm.count("db")) return usage_error("--runs needs --db FILE (the store that holds the runs)", "compare");
+      for (const char* k : {"strategies", "from-run", "csv-dir", "set"})
+        if (vm.count(k)) return usage_error(std::string("--runs and --") + k + " exclude each other", "compare");
+      db::RunStore store(vm["db"].as<std::string>());
+      json out = core::compare_stored(stored_runs(store, vm["runs"].as<std::string>()));
+      json req = {{"runs", json::array()}, {"source", "cli"}};
+      for (const auto& r : out["results"]) req["runs"].push_back(r["run_id"]);
+      out["id"] = store.create_comparison(req, out);
+      if (!write_csv(out)) return usage_error("--csv: cannot write '" + vm["csv"].as<std::string>() + "'", "compare");
+      if (vm["json"].as<bool>()) {
+        out_os << out.dump(2) << "\n";
+        return 0;
+      }
+      out_os << "stored runs";
+      for (const auto& r : out["results"])
+        out_os << " " << r["run_id"].get<std::int64_t>() << " (" << r["strategy"].get<std::string>() << ", "
+               << r["sequence"].get<std::string>() << ", seed " << r["seed"].get<std::uint64_t>() << ")";
+      out_os << "; comparison " << out["id"].get<std::int64_t>() << "\n";
+      print_comparison(out_os, out);
+      return 0;
+    }
     core::CompareRequest req;
     // --set may name any compared strategy's parameters: validated per strategy by compare().
     po::variables_map base_vm = vm;
     base_vm.erase("set");
     req.base = build_config(base_vm, vm.count("flc-rules") ? "flc" : "constant");
+    req.base.params.clear();
     if (vm.count("from-run")) {
       // The recorded run on its identified curves (identified now when none is stored).
       if (!vm.count("db")) return usage_error("--from-run needs --db FILE (the store that holds the run)", "compare");
       if (!vm["sequence"].defaulted()) return usage_error("--from-run and --sequence exclude each other", "compare");
       const std::string rid = vm["from-run"].as<std::string>();
-      if (rid.empty() || rid.find_first_not_of("0123456789") != std::string::npos || rid.size() > 18)
-        return usage_error("--from-run: '" + rid + "' is not a run id", "compare");
+      if (!is_run_id(rid)) return usage_error("--from-run: '" + rid + "' is not a run id", "compare");
       db::RunStore src(vm["db"].as<std::string>());
       const std::int64_t id = std::stoll(rid);
       if (!src.get_run(id)) {
@@ -357,21 +465,16 @@ int compare_main(int argc, char** argv) {
       from.extras = req.base.extras;
       req.base = from;
     }
+    if (vm.count("strategies")) req.entries = parse_entries(vm["strategies"].as<std::string>());
     if (vm.count("set"))
-      for (const auto& s : vm["set"].as<std::vector<std::string>>()) req.base.params.push_back(parse_set(s));
+      for (const auto& s : vm["set"].as<std::vector<std::string>>()) apply_set(req, s);
     req.seeds = vm["seeds"].as<int>();
     req.threads = vm["threads"].as<int>();
-    if (req.seeds < 1 || req.seeds > 1000) return usage_error("--seeds must be in [1, 1000]", "compare");
-    if (vm.count("strategies")) {
-      if (vm["strategies"].as<std::string>().empty()) return usage_error("--strategies: empty list", "compare");
-      std::stringstream ss(vm["strategies"].as<std::string>());
-      for (std::string id; std::getline(ss, id, ',');) {
-        if (!control::find_strategy(id)) return usage_error("--strategies: unknown strategy '" + id + "'", "compare");
-        req.strategies.push_back(id);
-      }
-    }
-    if (vm.count("flc-rules") && !req.strategies.empty() &&
-        std::find(req.strategies.begin(), req.strategies.end(), "flc") == req.strategies.end())
+    if (req.seeds < 1 || req.seeds > core::kMaxCompareSeeds)
+      return usage_error("--seeds must be in [1, " + std::to_string(core::kMaxCompareSeeds) + "]", "compare");
+    const auto entries = core::entries_of(req);
+    if (vm.count("flc-rules") && std::none_of(entries.begin(), entries.end(),
+                                              [](const core::CompareEntry& e) { return e.strategy == "flc"; }))
       return usage_error("--flc-rules: given, but flc is not among --strategies", "compare");
     std::unique_ptr<db::RunStore> store;
     if (vm.count("db")) {
@@ -379,28 +482,23 @@ int compare_main(int argc, char** argv) {
       if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path());
       store = std::make_unique<db::RunStore>(p.string());
     }
-    // With --db every run's metadata and metrics go into the history (samples are stored by
-    // 'run --db' and by the server; a comparison keeps only its table).
-    json out = core::compare(req, [&](const core::RunConfig& c, const core::RunResult& r) {
-      if (!store) return;
-      const auto id = store->create_run(record_of(c, "comparison"));
-      json ph = phases_json(r.phases);
-      const std::string verdict = core::apply_criteria(c.sequence, ph, r.state == core::RunState::completed);
-      store->finish_run(id, final_status(r.state), r.alarm == core::Alarm::none ? "" : core::alarm_name(r.alarm), ph);
-      store->set_verdict(id, verdict);
-    });
+    // With --db every run goes into the history with its samples, and the comparison with its
+    // request and the ids of the runs it made.
+    db::ComparisonRecorder recorder(store.get(), entries.size());
+    Progress progress("compare", "runs", entries.size() * static_cast<std::size_t>(req.seeds), vm["quiet"].as<bool>());
+    json out = core::compare(req, recorder.hooks([&](std::size_t done, std::size_t) { progress.update(done); }));
+    progress.finish();
     if (store) {
-      json request = {{"strategies", json::array()}, {"sequence", req.base.sequence.name},
-                      {"seeds", req.seeds}, {"seed", req.base.seed}};
-      for (const auto& r : out["results"]) request["strategies"].push_back(r["strategy"]);
-      out["id"] = store->create_comparison(request, out);
+      recorder.annotate(out);
+      out["id"] = store->create_comparison(request_json(req), out);
     }
+    if (!write_csv(out)) return usage_error("--csv: cannot write '" + vm["csv"].as<std::string>() + "'", "compare");
     if (vm.count("csv-dir")) {
       const std::filesystem::path dir = vm["csv-dir"].as<std::string>();
       std::filesystem::create_directories(dir);
       for (const auto& r : out["results"]) {
-        const core::RunConfig c = core::config_for(req, r["strategy"].get<std::string>(), req.base.seed);
-        std::ofstream f(dir / (c.strategy + ".csv"));
+        const core::RunConfig c = core::config_for(req, r["label"].get<std::string>(), req.base.seed);
+        std::ofstream f(dir / (r["label"].get<std::string>() + ".csv"));
         if (!f) return usage_error("--csv-dir: cannot write in '" + dir.string() + "'", "compare");
         f << core::csv_metadata(csv_meta_of(c)) << core::csv_header();
         std::string buf;
@@ -411,40 +509,25 @@ int compare_main(int argc, char** argv) {
     bool all_completed = true;
     for (const auto& r : out["results"]) all_completed = all_completed && r["status"] == "completed";
     if (vm["json"].as<bool>()) {
-      std::cout << out.dump(2) << "\n";
+      out_os << out.dump(2) << "\n";
       return all_completed ? 0 : 3;
     }
-    std::cout << "sequence " << out["sequence"].get<std::string>() << ", " << req.seeds << " seed(s) from "
-              << req.base.seed << (req.seeds > 1 ? "; each phase: mean over seeds, then +- its std" : "") << "\n";
+    out_os << "sequence " << out["sequence"].get<std::string>() << ", " << req.seeds << " seed(s) from "
+           << req.base.seed << (req.seeds > 1 ? "; each phase: mean over seeds, then +- its std" : "");
+    if (store) out_os << "; comparison " << out["id"].get<std::int64_t>() << " in " << vm["db"].as<std::string>();
+    out_os << "\n";
     for (const auto& r : out["results"]) {
-      std::cout << "\n" << r["strategy"].get<std::string>() << ": " << r["status"].get<std::string>();
+      out_os << r["label"].get<std::string>() << " (" << r["strategy"].get<std::string>()
+             << "): " << r["status"].get<std::string>();
       for (std::size_t k = 0; k < r["statuses"].size(); ++k)
         if (r["statuses"][k] != "completed")
-          std::cout << " (seed " << req.base.seed + k << ": " << r["statuses"][k].get<std::string>() << ", "
-                    << r["alarms"][k].get<std::string>() << ")";
-      std::cout << "\n";
-      std::vector<core::PhaseMetrics> ph, spread;
-      for (const auto& p : r["phases"]) {
-        ph.push_back(core::phase_metrics_from_json(p));
-        if (req.seeds > 1) {
-          core::PhaseMetrics sd;
-          sd.name = "  +-";
-          for (const auto& f : core::kMetricFields) {
-            const auto key = std::string(f.name) + "_std";
-            sd.*(f.member) = p.contains(key) && p[key].is_number() ? p[key].get<double>() : core::kNaN;
-          }
-          spread.push_back(sd);
-        }
-      }
-      print_table(std::cout, ph, spread);
+          out_os << " (seed " << req.base.seed + k << ": " << r["statuses"][k].get<std::string>() << ", "
+                 << r["alarms"][k].get<std::string>() << ")";
+      out_os << "\n";
     }
+    print_comparison(out_os, out);
     return all_completed ? 0 : 3;
-  } catch (const ParamError& e) {
-    return usage_error(e.what(), "compare");
-  } catch (const std::exception& e) {
-    std::cerr << "matbench compare: " << e.what() << "\n";
-    return 1;
-  }
+  });
 }
 
 int sequences_main(int argc, char** argv) {

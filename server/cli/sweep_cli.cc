@@ -3,7 +3,7 @@
 // process; `parallel` hands jobs.txt to GNU parallel (which spreads it over --sshloginfile
 // hosts); `slurm` writes an `sbatch --array` script, one array task per chunk of jobs, and
 // submits it with `sbatch --wait`. Every job appends its line to DIR/results.jsonl; progress
-// (with an ETA) is the count of those lines, printed on stderr when it is a terminal.
+// (with an ETA) is the count of those lines, on stderr (server/cli/progress.h).
 #include <boost/program_options.hpp>
 #include <fcntl.h>
 #include <signal.h>
@@ -24,6 +24,7 @@
 
 #include "control/params.h"
 #include "server/cli/cli.h"
+#include "server/cli/progress.h"
 #include "server/sweep/sweep.h"
 
 extern char** environ;
@@ -52,14 +53,14 @@ bool parse(int argc, char** argv, po::options_description& d, const po::position
            po::variables_map& vm, int& rc) {
   try {
     po::store(po::command_line_parser(argc, argv).options(d).positional(pos).run(), vm);
+    if (vm.count("help")) {  // before notify: --help needs none of the required options
+      std::cout << d;
+      rc = 0;
+      return false;
+    }
     po::notify(vm);
   } catch (const po::error& e) {
     rc = fail(std::string(argv[0]) + ": " + e.what());
-    return false;
-  }
-  if (vm.count("help")) {
-    std::cout << d;
-    rc = 0;
     return false;
   }
   return true;
@@ -86,46 +87,39 @@ bool on_path(const std::string& prog) {
   return false;
 }
 
-//! Progress on stderr while `busy` holds: results.jsonl lines against the job count.
-class Progress {
+//! Progress (cli::Progress: a line in place on a terminal, periodic lines otherwise) of the
+//! results.jsonl lines against the job count, polled while the executor works.
+class SweepProgress {
  public:
-  Progress(const fs::path& dir, std::size_t jobs, bool show)
-      : dir_(dir), jobs_(jobs), base_(sweep::count_results(dir)), show_(show && ::isatty(2)) {
-    if (show_) thread_ = std::thread([this] { loop(); });
+  SweepProgress(const fs::path& dir, std::size_t jobs, bool show)
+      : dir_(dir), base_(sweep::count_results(dir)), progress_("sweep", "jobs", jobs, !show) {
+    if (show) thread_ = std::thread([this] { loop(); });
   }
-  ~Progress() { stop(); }
+  ~SweepProgress() { stop(); }
   void stop() {
     if (!thread_.joinable()) return;
     done_ = true;
     thread_.join();
-    print();
-    std::fputc('\n', stderr);
+    poll();
+    progress_.finish();
   }
 
  private:
+  void poll() {
+    const std::size_t now = sweep::count_results(dir_);
+    progress_.update(now > base_ ? now - base_ : 0);
+  }
   void loop() {
     while (!done_) {
-      print();
-      for (int i = 0; i < 5 && !done_; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      poll();
+      for (int i = 0; i < 2 && !done_; ++i) std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
   }
-  void print() {
-    const std::size_t now = sweep::count_results(dir_);
-    const std::size_t n = now > base_ ? now - base_ : 0;
-    const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
-    char eta[32] = "?";
-    if (n > 0 && n < jobs_) std::snprintf(eta, sizeof eta, "%.0f s", el / n * (jobs_ - n));
-    if (n >= jobs_) std::snprintf(eta, sizeof eta, "0 s");
-    std::fprintf(stderr, "\rsweep: %zu/%zu jobs (%.0f %%), %.1f s elapsed, ETA %s   ", n, jobs_,
-                 jobs_ ? 100.0 * n / jobs_ : 100.0, el, eta);
-    std::fflush(stderr);
-  }
   fs::path dir_;
-  std::size_t jobs_, base_;
-  bool show_;
+  std::size_t base_;
+  Progress progress_;
   std::atomic<bool> done_{false};
   std::thread thread_;
-  std::chrono::steady_clock::time_point t0_ = std::chrono::steady_clock::now();
 };
 
 //! Set by SIGINT / SIGTERM during `sweep run`: stop handing out work, then collect what is done.
@@ -385,7 +379,7 @@ int run_cmd(int argc, char** argv) {
     ::sigaction(SIGINT, &sa, nullptr);
     ::sigaction(SIGTERM, &sa, nullptr);
     {
-      Progress progress(dir, jobs.size(), !vm["quiet"].as<bool>());
+      SweepProgress progress(dir, jobs.size(), !vm["quiet"].as<bool>());
       if (ex == "local")
         status = run_local(dir, jobs, vm["jobs"].as<unsigned>());
       else if (ex == "parallel")

@@ -1,6 +1,6 @@
 # `matbench run` / `compare` as scripts see them (Python 3 stdlib).
 find_package(Python3 REQUIRED COMPONENTS Interpreter)
-foreach(t Run Compare Db)
+foreach(t Run Compare CompareTables Completion Db)
   add_test(NAME cli.${t} COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py
            --matbench $<TARGET_FILE:matbench> ${t})
   set_tests_properties(cli.${t} PROPERTIES TIMEOUT 300 LABELS cli)

@@ -6,6 +6,7 @@ Usage: test_cli.py --matbench PATH [unittest args]
 import csv
 import json
 import os
+import re
 import sqlite3
 import subprocess
 import sys
@@ -244,6 +245,125 @@ class Compare(unittest.TestCase):
             self.assertTrue(os.path.getsize(os.path.join(d, "po.csv")) > 1000)
 
 
+class CompareTables(unittest.TestCase):
+    def test_one_side_by_side_table_per_phase_with_units_and_a_summary_csv(self):
+        with tempfile.TemporaryDirectory() as d:
+            f = os.path.join(d, "sum.csv")
+            p = mb("compare", "--strategies", "constant,sg", "--sequence", "paper-sim", "--csv", f, check=0)
+            js = json.loads(mb("compare", "--strategies", "constant,sg", "--sequence", "paper-sim", "--json",
+                               check=0).stdout)
+            with open(f) as fh:
+                rows = list(csv.DictReader(l for l in fh if not l.startswith("#")))
+        out = p.stdout
+        for ph in ("P1", "P2", "P3", "coast"):
+            self.assertIn("\nphase %s\n" % ph, out)
+        block = out.split("\nphase P1\n")[1].splitlines()
+        self.assertTrue(block[0].startswith("label ") and "utilisation" in block[0], block[0])
+        self.assertTrue(block[1].startswith("[unit]") and "%" in block[1] and "m/s" in block[1], block[1])
+        self.assertEqual([l.split()[0] for l in block[2:4]], ["constant", "sg"])
+        # The summary CSV has the JSON's numbers (fractions), one row per phase and label.
+        self.assertEqual(len(rows), 8)
+        sg_p1 = next(r for r in rows if r["label"] == "sg" and r["phase"] == "P1")
+        want = js["results"][1]["phases"][0]["utilisation"]
+        self.assertAlmostEqual(float(sg_p1["utilisation"]), want, places=6)
+        # ... and the table shows it in percent, 1 decimal.
+        util_col = block[0].split().index("utilisation")
+        self.assertEqual(block[3].split()[util_col], "%.1f" % (100 * want))
+
+    def test_the_same_strategy_twice_under_labels_with_its_own_parameters(self):
+        out = json.loads(mb("compare", "--strategies", "sg,fast=sg", "--set", "fast.alpha=0.05", "--set", "sg.alpha=0.02",
+                            "--sequence", "paper-sim", "--json", check=0).stdout)
+        self.assertEqual([(r["label"], r["strategy"]) for r in out["results"]], [("sg", "sg"), ("fast", "sg")])
+        self.assertEqual([r["params"]["alpha"] for r in out["results"]], [0.02, 0.05])
+        self.assertNotEqual(out["results"][0]["phases"][0]["mu_hat"], out["results"][1]["phases"][0]["mu_hat"])
+        # Each equals a run with those parameters.
+        run = json.loads(mb("run", "--strategy", "sg", "--set", "alpha=0.05", "--sequence", "paper-sim", "--json",
+                            check=0).stdout)
+        self.assertEqual(out["results"][1]["phases"][0]["mu_hat"], run["phases"][0]["mu_hat"])
+        p = mb("compare", "--strategies", "sg,sg", "--sequence", "paper-sim")
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("listed twice", p.stderr)
+        p = mb("compare", "--strategies", "sg", "--set", "nope.alpha=1", "--sequence", "paper-sim")
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("'nope' is neither a compared label nor strategy id", p.stderr)
+        p = mb("compare", "--strategies", "sg", "--set", "sg.alpha=70", "--sequence", "paper-sim")
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("params.sg", p.stderr)
+
+    def test_seed_caps_agree_with_rest(self):
+        p = mb("compare", "--seeds", "1001")
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("[1, 1000]", p.stderr)
+
+    def test_progress_is_one_line_on_a_terminal_stderr_and_never_on_stdout(self):
+        import pty
+        master, slave = pty.openpty()
+        p = subprocess.Popen([MATBENCH, "compare", "--strategies", "pso,es", "--seeds", "20", "--sequence",
+                              "paper-sim", "--threads", "2", "--json"], stdout=subprocess.PIPE, stderr=slave)
+        os.close(slave)
+        err = b""
+        while True:
+            try:
+                chunk = os.read(master, 4096)
+            except OSError:
+                break
+            if not chunk:
+                break
+            err += chunk
+        out = p.communicate(timeout=300)[0]
+        os.close(master)
+        self.assertEqual(p.returncode, 0, err)
+        json.loads(out)  # stdout carries only the JSON
+        text = err.decode()
+        self.assertIn("compare: 40/40 runs (100 %)", text)
+        self.assertIn("ETA", text)
+        self.assertIn("\r", text)
+        self.assertEqual(text.count("\n"), 1, text)  # one line, rewritten in place
+        # Not a terminal: nothing for a short job, periodic lines when asked for often.
+        q = mb("compare", "--strategies", "sg", "--sequence", "paper-sim", "--json", check=0)
+        self.assertEqual(q.stderr, "")
+        env = dict(os.environ, MATBENCH_PROGRESS_S="0")
+        q = subprocess.run([MATBENCH, "compare", "--strategies", "sg", "--seeds", "3", "--sequence", "paper-sim",
+                            "--threads", "1", "--json"], capture_output=True, text=True, env=env, timeout=120)
+        self.assertEqual([l.split(" (")[0] for l in q.stderr.splitlines()][:3],
+                         ["compare: 1/3 runs", "compare: 2/3 runs", "compare: 3/3 runs"])
+        json.loads(q.stdout)
+        q = subprocess.run([MATBENCH, "compare", "--strategies", "sg", "--seeds", "3", "--sequence", "paper-sim",
+                            "--quiet"], capture_output=True, text=True, env=env, timeout=120)
+        self.assertEqual(q.stderr, "")
+
+
+class Completion(unittest.TestCase):
+    def complete(self, script, *words):
+        line = "matbench " + " ".join(words)
+        prog = (script + "\nCOMP_WORDS=(matbench %s); COMP_CWORD=%d; _matbench; printf '%%s\\n' \"${COMPREPLY[@]}\"\n"
+                % (" ".join("'%s'" % w for w in words), len(words)))
+        p = subprocess.run(["bash", "-c", prog], capture_output=True, text=True)
+        self.assertEqual(p.returncode, 0, line + p.stderr)
+        return p.stdout.split()
+
+    def test_the_generated_script_completes_every_subcommand_and_its_options(self):
+        script = mb("completion", "bash", check=0).stdout
+        usage = mb("--help", check=0).stdout
+        listed = [l.split()[0] for l in usage.splitlines() if l.startswith("  ")]
+        self.assertGreaterEqual(len(listed), 14)
+        got = self.complete(script, "")
+        for c in listed:
+            self.assertIn(c, got)
+        self.assertEqual(self.complete(script, "com"), ["compare", "completion"])
+        opts = self.complete(script, "compare", "--s")
+        for o in ("--strategies", "--seeds", "--set", "--sequence", "--seed"):
+            self.assertIn(o, opts)
+        self.assertEqual(self.complete(script, "run", "--strategy", "p"), ["po", "pso"])
+        self.assertEqual(self.complete(script, "sweep", "r"), ["run-one", "run"])
+        self.assertIn("--executor", self.complete(script, "sweep", "run", "--e"))
+        # Every option each command's --help lists is offered for it.
+        for c in ("run", "identify", "serve", "sequences"):
+            helptext = mb(c, "--help", check=0).stdout
+            for o in set(re.findall(r"^  (--[a-z][a-z0-9-]*)", helptext, re.M)):
+                self.assertIn(o, self.complete(script, c, "--"), (c, o))
+
+
 class Db(unittest.TestCase):
     def test_run_and_compare_write_into_one_history(self):
         with tempfile.TemporaryDirectory() as d:
@@ -255,6 +375,33 @@ class Db(unittest.TestCase):
             self.assertEqual(rows[0], (r["run_id"], "constant", "completed"))
             self.assertEqual([x[1] for x in rows[1:]], ["constant", "sg"])
             self.assertEqual(con.execute("pragma integrity_check").fetchone()[0], "ok")
+
+    def test_compare_db_runs_have_their_samples_and_stored_runs_compare_by_id(self):
+        with tempfile.TemporaryDirectory() as d:
+            f = os.path.join(d, "h.db")
+            c = json.loads(mb("compare", "--strategies", "constant,sg", "--sequence", "paper-sim", "--db", f,
+                              "--json", check=0).stdout)
+            ids = [i for r in c["results"] for i in r["run_ids"]]
+            self.assertEqual(len(ids), 2)
+            con = sqlite3.connect(f)
+            for i in ids:
+                n = con.execute("select sample_count, source from runs where id = ?", (i,)).fetchone()
+                self.assertGreater(n[0], 22000, i)
+                self.assertEqual(n[1], "comparison")
+                stored = con.execute("select coalesce(sum(n), 0) from samples where run_id = ?", (i,)).fetchone()[0]
+                self.assertEqual(stored, n[0])
+            req = json.loads(con.execute("select request from comparisons where id = ?", (c["id"],)).fetchone()[0])
+            self.assertEqual([e["label"] for e in req["strategies"]], ["constant", "sg"])
+            r = json.loads(mb("run", "--strategy", "po", "--sequence", "paper-sim", "--db", f, "--json",
+                              check=0).stdout)
+            s = json.loads(mb("compare", "--runs", "%d,%d,%d" % (ids[0], ids[1], r["run_id"]), "--db", f, "--json",
+                              check=0).stdout)
+            self.assertEqual(s["kind"], "runs")
+            self.assertEqual([x["run_id"] for x in s["results"]], [ids[0], ids[1], r["run_id"]])
+            self.assertEqual(s["results"][2]["phases"][1]["mu_hat"], r["phases"][1]["mu_hat"])
+            p = mb("compare", "--runs", "%d,999" % ids[0], "--db", f)
+            self.assertEqual(p.returncode, 2)
+            self.assertIn("no run 999", p.stderr)
 
 
 if __name__ == "__main__":

@@ -12,14 +12,16 @@ import { PANELS } from './channels.js';
 
 const SVG = 'http://www.w3.org/2000/svg';
 const COLORS = ['#1c7ed6', '#d9480f', '#2b8a3e', '#ae3ec9', '#f08c00', '#495057', '#0ca678'];
+// Labels are the metrics' JSON names (one vocabulary with the CLI, CSV, REST and docs), with
+// their unit; fractions are shown in percent where scaled (the 4th entry).
 export const BAR_METRICS = [
-  ['search_time_s', 'Search time', 's'], ['ripple_pp', 'Torque ripple p-p', 'N·m'],
-  ['mu_hat', 'Steady μ̂', '–'], ['utilisation', 'Utilisation', '%'],
+  ['search_time_s', 'search_time_s', 's'], ['ripple_pp', 'ripple_pp', '–'],
+  ['mu_hat', 'mu_hat', '–'], ['utilisation', 'utilisation', '%'],
 ];
 const TABLE_COLS = [
-  ['mu_hat', 'μ̂', 3], ['mu_true', 'μ true', 3], ['mu_peak', 'μ peak', 3], ['utilisation', 'util [%]', 3, 100],
-  ['search_time_s', 'search [s]', 3], ['ripple_pp', 'ripple p-p [N·m]', 3], ['ripple_std', 'ripple std [N·m]', 3],
-  ['slip_mean', 'slip [m/s]', 3], ['slip_max', 'slip max [m/s]', 3], ['slip_peak', 'v_peak [m/s]', 3],
+  ['mu_hat', 'mu_hat', 3], ['mu_true', 'mu_true', 3], ['mu_peak', 'mu_peak', 3], ['utilisation', 'utilisation [%]', 1, 100],
+  ['search_time_s', 'search_time_s [s]', 2], ['ripple_pp', 'ripple_pp [%]', 1, 100], ['ripple_std', 'ripple_std [%]', 2, 100],
+  ['slip_mean', 'slip_mean [m/s]', 3], ['slip_max', 'slip_max [m/s]', 3], ['slip_peak', 'slip_peak [m/s]', 3],
 ];
 const cmp = { doc: null, runs: null, trace: null, hash: '' };
 

@@ -15,12 +15,14 @@ import { showView } from './views.js';
 let plots = null, scatter = null;
 const cur = { id: null, run: null, ticket: 0, full: [0, 1], last: null };
 
+// The metrics' JSON names and units (one vocabulary with the CLI, CSV, REST and docs); the
+// fractions (utilisation, ripple_pp, ripple_std, tracking) are shown as fractions here.
 const METRIC_COLS = [
-  ['t_start', 't start', 's'], ['t_end', 't end', 's'], ['mu_hat', 'μ̂ steady', ''], ['mu_true', 'μ true', ''],
-  ['mu_peak', 'μ peak', ''], ['utilisation', 'utilisation', ''], ['search_time_s', 'search time', 's'],
-  ['ripple_pp', 'ripple p-p', 'N·m'], ['ripple_std', 'ripple std', 'N·m'], ['slip_mean', 'slip mean', 'm/s'],
-  ['slip_max', 'slip max', 'm/s'], ['slip_peak', 'slip at peak', 'm/s'], ['slip_error', 'slip error', 'm/s'],
-  ['tracking', 'tracking', ''], ['recovery_s', 'recovery', 's'],
+  ['t_start', 't_start', 's'], ['t_end', 't_end', 's'], ['mu_hat', 'mu_hat', ''], ['mu_true', 'mu_true', ''],
+  ['mu_peak', 'mu_peak', ''], ['utilisation', 'utilisation', ''], ['search_time_s', 'search_time_s', 's'],
+  ['ripple_pp', 'ripple_pp', ''], ['ripple_std', 'ripple_std', ''], ['slip_mean', 'slip_mean', 'm/s'],
+  ['slip_max', 'slip_max', 'm/s'], ['slip_peak', 'slip_peak', 'm/s'], ['slip_error', 'slip_error', 'm/s'],
+  ['tracking', 'tracking', ''], ['recovery_s', 'recovery_s', 's'],
 ];
 
 function ensurePlots() {
