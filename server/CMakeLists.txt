@@ -27,6 +27,9 @@ add_executable(matbench
   main.cc
   cli/cli.cc
   cli/options.cc
+  cli/commands.cc
+  cli/progress.cc
+  cli/table.cc
   cli/user_cli.cc
   cli/analysis_cli.cc
   cli/sweep_cli.cc
