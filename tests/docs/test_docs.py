@@ -4,7 +4,7 @@ unit and a description, every action and model the parser knows is in docs/seque
 every ```sh block of docs/getting-started.md runs and succeeds (in a temporary directory, with
 `matbench` on PATH and $MATBENCH_URL pointing to a `matbench serve` this test starts).
 
-    test_docs.py --matbench BIN --source DIR Reference|Vocabulary|GettingStarted
+    test_docs.py --matbench BIN --source DIR Reference|Vocabulary|OpenApi|Examples|GettingStarted
 """
 import argparse
 import json
@@ -14,6 +14,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import unittest
 
 A = None
@@ -80,7 +81,108 @@ class Reference(unittest.TestCase):
                          ["idle", "arming", "running", "stopping", "completed", "aborted", "faulted"])
 
 
-class Vocabulary(unittest.TestCase):
+def fractions(s):
+    """Metrics the schema calls a fraction (the only ones a table may show in percent)."""
+    return {m["name"] for m in s["metrics"] if "a fraction" in m["description"]}
+
+
+def table_metrics(s):
+    """Metrics a per-phase table shows: all but the phase bounds."""
+    return [m["name"] for m in s["metrics"] if m["name"] not in ("t_start", "t_end")]
+
+
+class VocabularyNames:
+    """One vocabulary: every output names a quantity as the schema does, with the schema's unit;
+    percent only for a fraction and only where a person reads."""
+
+    def check_table(self, s, lines, first):
+        units = {m["name"]: m["unit"] for m in s["metrics"]}
+        head = lines[0].split()
+        self.assertEqual(head[0], first, lines[0])
+        self.assertEqual(head[1:], table_metrics(s), "table columns are not the schema's metric names")
+        row = lines[1].split()
+        self.assertEqual(row[0], "[unit]", lines[1])
+        for name, unit in zip(head[1:], row[1:]):
+            if unit == "%":
+                self.assertIn(name, fractions(s), "%s is shown in percent but is no fraction" % name)
+            else:
+                self.assertEqual(unit, units[name], name)
+
+    def test_run_table_columns_are_the_json_names_with_their_units(self):
+        s = schema()
+        out = subprocess.run([A.matbench, "run", "--strategy", "sg", "--sequence", "paper-sim"], check=True,
+                             capture_output=True, text=True).stdout.splitlines()
+        i = next(k for k, l in enumerate(out) if l.startswith("phase "))
+        self.check_table(s, out[i:], "phase")
+        r = json.loads(subprocess.run([A.matbench, "run", "--strategy", "sg", "--sequence", "paper-sim", "--json"],
+                                      check=True, capture_output=True, text=True).stdout)
+        # JSON (machine output): every metric, as a fraction (utilisation <= 1), and nothing else.
+        p = r["phases"][0]
+        self.assertEqual(set(p) - {"name", "verdict", "criteria"}, {m["name"] for m in s["metrics"]})
+        self.assertLessEqual(p["utilisation"], 1.0)
+
+    def test_compare_tables_and_summary_csv_use_the_same_names(self):
+        s = schema()
+        with tempfile.TemporaryDirectory() as d:
+            f = os.path.join(d, "sum.csv")
+            out = subprocess.run([A.matbench, "compare", "--strategies", "constant,sg", "--sequence", "paper-sim",
+                                  "--csv", f], check=True, capture_output=True, text=True).stdout.splitlines()
+            with open(f) as fh:
+                csv_lines = fh.read().splitlines()
+        i = next(k for k, l in enumerate(out) if l.startswith("label "))
+        self.check_table(s, out[i:], "label")
+        head = next(l for l in csv_lines if not l.startswith("#")).split(",")
+        self.assertEqual(head, ["phase", "label", "strategy"] + table_metrics(s))
+        units = next(l for l in csv_lines if l.startswith("# units:"))
+        for m in table_metrics(s):  # machine output: fractions stay fractions
+            unit = {x["name"]: x["unit"] for x in s["metrics"]}[m]
+            self.assertIn(" %s=%s;" % (m, unit), units)
+        row = next(l for l in csv_lines if l.startswith("P1,sg,")).split(",")
+        self.assertLessEqual(float(row[head.index("utilisation")]), 1.0)
+
+    def test_openapi_metrics_and_channels_are_the_schemas(self):
+        s = schema()
+        doc = json.loads(read("server/http/openapi.json"))
+        pm = doc["components"]["schemas"]["PhaseMetrics"]["properties"]
+        for m in s["metrics"]:
+            self.assertIn(m["name"], pm)
+            self.assertEqual(pm[m["name"]].get("x-unit"), m["unit"], m["name"])
+            self.assertEqual(pm[m["name"]].get("description"), m["description"], m["name"])
+        self.assertEqual(set(pm) - {"name", "verdict", "criteria"}, {m["name"] for m in s["metrics"]})
+
+    def test_ui_labels_are_the_json_names_with_the_schemas_units(self):
+        s = schema()
+        units = {m["name"]: m["unit"] for m in s["metrics"]}
+        found = 0
+        for rel in ("web/js/compare.js", "web/js/stored.js"):
+            for name, label, rest in re.findall(r"\['(\w+)', '([^']*)'((?:, [^\]]*)?)\]", read(rel)):
+                if name not in units:
+                    continue
+                found += 1
+                m = re.fullmatch(r"(\w+)(?: \[(.+)\])?", label)
+                self.assertTrue(m and m.group(1) == name, "%s: label %r of %s" % (rel, label, name))
+                unit = m.group(2) or (rest.split(", ")[1].strip("'") if rest.startswith(", '") else None)
+                if unit in (None, "", "-", "\u2013"):
+                    self.assertEqual(units[name], "-", "%s: %s has unit %s" % (rel, name, units[name]))
+                elif unit == "%":
+                    self.assertIn(name, fractions(s), "%s: %s shown in percent" % (rel, name))
+                else:
+                    self.assertEqual(unit, units[name], "%s: %s" % (rel, name))
+        self.assertGreater(found, 20)
+
+    def test_docs_use_no_retired_table_names(self):
+        # The CLI table's old headers: a doc that still uses one teaches a name no output has.
+        retired = ["util", "search_s", "ripplepp", "ripplesd", "slipmax", "v_peak"]
+        for rel in ["README.md", "docs/getting-started.md", "docs/data.md", "docs/sequences.md"]:
+            text = read(rel)
+            for n in retired:
+                if n == "v_peak":  # a CSV channel: only wrong as a metrics table column
+                    self.assertNotRegex(text, r"slipmax +v_peak", rel)
+                    continue
+                self.assertNotRegex(text, r"(`%s`|\b%s\b +[a-z_]+ +[a-z_]+)" % (n, n), "%s uses '%s'" % (rel, n))
+
+
+class Vocabulary(VocabularyNames, unittest.TestCase):
     def known(self, mutate):
         seq = json.loads(subprocess.run([A.matbench, "sequences", "paper-dry-wet"], check=True, capture_output=True,
                                         text=True).stdout)
@@ -137,6 +239,174 @@ class Vocabulary(unittest.TestCase):
             self.assertIn("`%s`" % c["name"], gl + data, c["name"])
         for st in s["states"]:
             self.assertIn(st["name"], data)
+
+
+def openapi():
+    return json.loads(read("server/http/openapi.json"))
+
+
+def to_json_schema(s, doc, strict, seen=()):
+    """An OpenAPI 3.0 schema as JSON Schema: $ref inlined, `nullable` as a null alternative, and
+    (strict) objects with listed properties closed, so a response field the document does not
+    define fails."""
+    if isinstance(s, list):
+        return [to_json_schema(x, doc, strict, seen) for x in s]
+    if not isinstance(s, dict):
+        return s
+    if "$ref" in s:
+        name = s["$ref"].split("/")[-1]
+        if name in seen:
+            return {}
+        target = doc["components"]["schemas"][name]
+        return to_json_schema(target, doc, strict, seen + (name,))
+    out = {}
+    for k, v in s.items():
+        if k in ("properties",):
+            out[k] = {n: to_json_schema(x, doc, strict, seen) for n, x in v.items()}
+        elif k in ("items", "additionalProperties", "oneOf", "anyOf", "allOf", "not"):
+            out[k] = to_json_schema(v, doc, strict, seen)
+        elif k in ("nullable", "example", "x-unit", "format", "discriminator"):
+            continue
+        else:
+            out[k] = v
+    if strict and "allOf" in out and all("properties" in part for part in out["allOf"]):
+        # An object composed of parts (Run = RunSummary + details): one closed object of them all.
+        parts, out = out.pop("allOf"), dict(out)
+        props, required = dict(out.get("properties", {})), list(out.get("required", []))
+        for part in parts:
+            props.update(part["properties"])
+            required += part.get("required", [])
+        out.update({"type": "object", "properties": props, "required": required})
+    if strict and "properties" in out and "additionalProperties" not in out and not any(
+            k in out for k in ("allOf", "oneOf", "anyOf")):
+        out["additionalProperties"] = False
+    if s.get("nullable"):
+        out = {"anyOf": [out, {"type": "null"}]}
+    return out
+
+
+class OpenApi(unittest.TestCase):
+    def test_every_operation_has_an_operation_id_and_every_quantity_a_unit_and_description(self):
+        doc = openapi()
+        ids = []
+        for path, item in doc["paths"].items():
+            for m, op in item.items():
+                if m in ("get", "post", "put", "patch", "delete"):
+                    self.assertRegex(op.get("operationId", ""), r"^[a-z][A-Za-z]+$", (m, path))
+                    ids.append(op["operationId"])
+        self.assertEqual(len(ids), len(set(ids)), "operationIds must be unique")
+        self.assertGreaterEqual(len(ids), 22)
+        bad = []
+
+        def walk(x, where):
+            if isinstance(x, dict):
+                if x.get("type") in ("number", "integer") and "/parameters/" not in where:
+                    if not str(x.get("x-unit", "")).strip() or not str(x.get("description", "")).strip():
+                        bad.append(where)
+                for k, v in x.items():
+                    walk(v, where + "/" + k)
+            elif isinstance(x, list):
+                for i, v in enumerate(x):
+                    walk(v, "%s/%d" % (where, i))
+        walk(doc, "")
+        self.assertEqual(bad, [], "numbers without x-unit or description")
+
+    def test_responses_of_the_running_server_match_the_document(self):
+        try:
+            import jsonschema
+        except ImportError:
+            self.skipTest("python3-jsonschema is not installed (scripts/setup installs it)")
+        import urllib.request
+        import urllib.error
+        doc = openapi()
+        checked, mismatches = [], []
+
+        def template(path):
+            for t in doc["paths"]:
+                if re.fullmatch(re.sub(r"\\\{\w+\\\}", r"[^/]+", re.escape(t)), path):
+                    return t
+            self.fail("no path in the document for " + path)
+
+        def call(method, path, body=None, want=None):
+            data = json.dumps(body).encode() if body is not None else None
+            req = urllib.request.Request(url + "/api/v1" + path, data=data, method=method,
+                                         headers={"Content-Type": "application/json"} if data else {})
+            try:
+                with urllib.request.urlopen(req, timeout=120) as r:
+                    status, raw, ctype = r.status, r.read(), r.headers.get("Content-Type", "")
+            except urllib.error.HTTPError as e:
+                status, raw, ctype = e.code, e.read(), e.headers.get("Content-Type", "")
+            if want is not None:
+                self.assertEqual(status, want, "%s %s: %s" % (method, path, raw[:300]))
+            t = template(path.split("?")[0])
+            op = doc["paths"][t].get(method.lower())
+            self.assertIsNotNone(op, "%s %s is not in the document" % (method, t))
+            resp = op["responses"].get(str(status)) or op["responses"].get("default")
+            self.assertIsNotNone(resp, "%s %s answered %d, which the document does not list" % (method, t, status))
+            if "$ref" in resp:
+                resp = doc["components"]["responses"][resp["$ref"].split("/")[-1]]
+            body_out = json.loads(raw) if raw and ctype.startswith("application/json") else None
+            if body_out is not None:
+                schema = resp.get("content", {}).get("application/json", {}).get("schema")
+                self.assertIsNotNone(schema, "%s %s %d: JSON the document does not describe" % (method, t, status))
+                v = jsonschema.Draft202012Validator(to_json_schema(schema, doc, True))
+                for e in v.iter_errors(body_out):
+                    if e.context:  # oneOf/anyOf: the alternative that came closest
+                        e = jsonschema.exceptions.best_match(e.context)
+                    mismatches.append("%s %s -> %d at %s: %s" % (method, path, status,
+                                                                "/".join(map(str, e.absolute_path)), e.message[:300]))
+                checked.append((method, t, status))
+            return status, body_out
+
+        with tempfile.TemporaryDirectory() as d:
+            srv = subprocess.Popen([A.matbench, "serve", "--port", "0", "--db", os.path.join(d, "s.db")],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            try:
+                line = srv.stdout.readline()
+                self.assertTrue(line.startswith("listening on http://"), line)
+                url = line.strip()[len("listening on "):]
+                for p in ("/health", "/status", "/strategies", "/sequences"):
+                    call("GET", p, want=200)
+                seq = json.loads(subprocess.run([A.matbench, "sequences", "paper-sim"], check=True,
+                                                capture_output=True, text=True).stdout)
+                call("POST", "/sequences/validate", seq, want=200)
+                call("POST", "/sequences/validate", dict(seq, duration_s=-1), want=400)
+                _, run = call("POST", "/runs", {"strategy": "sg", "sequence": "paper-sim", "pace": "fast", "seed": 1},
+                              want=201)
+                rid = run["id"]
+                for _ in range(600):
+                    _, r = call("GET", "/runs/%d" % rid, want=200)
+                    if r["status"] not in ("queued", "running"):
+                        break
+                    time.sleep(0.1)
+                self.assertEqual(r["status"], "completed")
+                call("GET", "/runs?limit=5", want=200)
+                call("GET", "/runs?limit=0", want=400)
+                call("GET", "/runs/%d/samples?format=json&every=500" % rid, want=200)
+                call("GET", "/runs/%d/samples?points=50" % rid, want=200)
+                call("PATCH", "/runs/%d" % rid, {"notes": "checked against the OpenAPI document"}, want=200)
+                call("POST", "/runs/%d/abort" % rid, want=409)
+                call("GET", "/runs/999999", want=404)
+                call("POST", "/runs/%d/identify" % rid, {}, want=200)
+                _, c = call("POST", "/comparisons", {"strategies": [
+                    {"strategy": "sg", "label": "sg-a02", "params": {"alpha": 0.02}},
+                    {"strategy": "sg", "label": "sg-a05", "params": {"alpha": 0.05}}],
+                    "sequence": "paper-sim"}, want=201)
+                call("GET", "/comparisons/%d" % c["id"], want=200)
+                _, s2 = call("POST", "/comparisons", {"runs": [rid] + c["result"]["results"][0]["run_ids"]},
+                             want=201)
+                call("POST", "/comparisons", {"runs": [rid]}, want=400)
+                call("GET", "/comparisons", want=200)
+                call("DELETE", "/comparisons/%d" % s2["id"], want=200)
+                call("GET", "/comparisons/%d" % s2["id"], want=404)
+                call("POST", "/estop", want=200)
+                call("POST", "/reset", {}, want=200)
+                call("DELETE", "/runs/%d" % rid, want=200)
+            finally:
+                srv.terminate()
+                srv.communicate(timeout=10)
+        self.assertEqual(mismatches, [], "responses that do not match the document:\n" + "\n".join(mismatches))
+        self.assertGreaterEqual(len({(m, t) for m, t, _ in checked}), 18)
 
 
 class Examples(unittest.TestCase):
