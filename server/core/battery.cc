@@ -139,7 +139,8 @@ std::vector<BatteryCase> make_battery(int count, std::uint64_t seed) {
 
 std::vector<BatteryResult> run_battery(const std::vector<BatteryCase>& cases,
                                        const std::vector<std::string>& strategies, int threads,
-                                       std::uint64_t run_seed, const control::ParamValues& params) {
+                                       std::uint64_t run_seed, const control::ParamValues& params,
+                                       const std::function<void(std::size_t, std::size_t)>& on_progress) {
   std::vector<BatteryResult> results;
   for (const auto& s : strategies)
     for (std::size_t i = 0; i < cases.size(); ++i) {
@@ -152,6 +153,7 @@ std::vector<BatteryResult> run_battery(const std::vector<BatteryCase>& cases,
   n = std::max(1u, std::min<unsigned>(n, static_cast<unsigned>(results.size())));
   std::atomic<std::size_t> next{0};
   std::mutex mu;
+  std::size_t done = 0;
   std::exception_ptr error;
   auto worker = [&] {
     for (std::size_t k = next++; k < results.size(); k = next++) {
@@ -181,6 +183,9 @@ std::vector<BatteryResult> run_battery(const std::vector<BatteryCase>& cases,
         std::lock_guard lk(mu);
         if (!error) error = std::current_exception();
       }
+      std::lock_guard lk(mu);
+      ++done;
+      if (on_progress) on_progress(done, results.size());
     }
   };
   std::vector<std::thread> pool;

@@ -10,6 +10,7 @@
 // (phase `before`), an instant change to a second curve at 8 s (phase `after`), up (peak x1.4..4)
 // or down (x0.25..0.7), end at 16 s. Pure code: no I/O.
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -42,11 +43,13 @@ struct BatteryResult {
 
 //! Every strategy on every case on the simulated rig (fast), over `threads` threads (0 = one per
 //! core). `params` apply to the strategies whose schema has them (sweeps). Results in
-//! (strategy, case) order.
+//! (strategy, case) order. `on_progress` (optional) gets (runs done, total) after each run
+//! (serialised; for a progress line).
 std::vector<BatteryResult> run_battery(const std::vector<BatteryCase>& cases,
                                        const std::vector<std::string>& strategies, int threads = 0,
                                        std::uint64_t run_seed = 1,
-                                       const control::ParamValues& params = {});
+                                       const control::ParamValues& params = {},
+                                       const std::function<void(std::size_t, std::size_t)>& on_progress = {});
 
 //! The distribution of one strategy over one kind of phase: "traction/before", "braking/up"
 //! (the phase after a change up), ... Quantiles are of steady utilisation (|mu_true| / mu_peak).

@@ -14,7 +14,7 @@ target_link_libraries(core_tests PRIVATE matbench::core GTest::gtest_main matben
 gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)
 
 # The seeded random battery (issue 8): the tool that prints the distribution (scripts/battery).
-add_executable(battery battery_main.cc)
+add_executable(battery battery_main.cc ${PROJECT_SOURCE_DIR}/server/cli/progress.cc)  # its progress line
 target_link_libraries(battery PRIVATE matbench::core Threads::Threads matbench::warnings)
 
 # The battery with one seed: the generator's ranges and every MAT strategy's distribution

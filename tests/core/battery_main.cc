@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "control/strategy.h"
+#include "server/cli/progress.h"
 #include "server/core/battery.h"
 
 using namespace matbench;
@@ -27,7 +28,7 @@ std::string fmt(double v, const char* f = "%.3f") {
 int main(int argc, char** argv) {
   int count = 200, threads = 0, worst = 0, seeds = 1;
   std::uint64_t seed = 1;
-  bool json = false;
+  bool json = false, quiet = false;  // quiet: no progress line on stderr
   int dump = -1;  // print case N's sequence as JSON and exit
   std::vector<std::string> strategies;
   control::ParamValues params;
@@ -46,6 +47,7 @@ int main(int argc, char** argv) {
     else if (a == "--seeds") seeds = std::stoi(next());
     else if (a == "--worst") worst = std::stoi(next());
     else if (a == "--json") json = true;
+    else if (a == "--quiet") quiet = true;
     else if (a == "--dump") dump = std::stoi(next());
     else if (a == "--set") {
       const std::string kv = next();
@@ -64,7 +66,7 @@ int main(int argc, char** argv) {
         p = q + 1;
       }
     } else {
-      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--dump CASE] [--json]\n");
+      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--dump CASE] [--json] [--quiet]\n");
       return a == "--help" ? 0 : 2;
     }
   }
@@ -78,7 +80,11 @@ int main(int argc, char** argv) {
     std::printf("%s\n", to_json(cases.at(static_cast<std::size_t>(dump)).sequence).dump(1).c_str());
     return 0;
   }
-  const auto results = run_battery(cases, strategies, threads, 1, params);
+  // Progress with an ETA on stderr (stdout carries the table or JSON): server/cli/progress.h.
+  matbench::cli::Progress progress("battery", "runs", cases.size() * strategies.size(), quiet);
+  const auto results = run_battery(cases, strategies, threads, 1, params,
+                                   [&](std::size_t done, std::size_t) { progress.update(done); });
+  progress.finish();
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const auto rows = summarize(cases, results);
   if (json) {
