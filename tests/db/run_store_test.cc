@@ -262,6 +262,27 @@ TEST(RunStore, ComparisonsRoundTrip) {
   EXPECT_FALSE(store.get_comparison(id + 1));
 }
 
+TEST(RunStore, ComparisonsAreListedNewestFirstAndDeletedOneByOne) {
+  RunStore store(":memory:");
+  const auto a = store.create_comparison({{"n", 1}}, {{"kind", "strategies"}});
+  const auto b = store.create_comparison({{"n", 2}}, {{"kind", "runs"}});
+  const auto c = store.create_comparison({{"n", 3}}, {{"kind", "strategies"}});
+  EXPECT_EQ(store.count_comparisons(), 3);
+  const auto all = store.list_comparisons();
+  ASSERT_EQ(all.size(), 3u);
+  EXPECT_EQ(all[0]["id"], c);
+  EXPECT_EQ(all[2]["id"], a);
+  EXPECT_EQ(all[1]["request"], nlohmann::json({{"n", 2}}));
+  EXPECT_EQ(all[1]["result"]["kind"], "runs");
+  const auto page = store.list_comparisons(1, 1);  // limit 1, offset 1
+  ASSERT_EQ(page.size(), 1u);
+  EXPECT_EQ(page[0]["id"], b);
+  EXPECT_TRUE(store.delete_comparison(b));
+  EXPECT_FALSE(store.delete_comparison(b));
+  EXPECT_FALSE(store.get_comparison(b));
+  EXPECT_EQ(store.count_comparisons(), 2);
+}
+
 TEST(RunStore, RecoveryMarksQueuedAndRunningRunsInterruptedAndKeepsTheirSamples) {
   test::TempDir dir;
   const auto path = dir.file("runs.db");
