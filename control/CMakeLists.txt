@@ -17,8 +17,8 @@ add_library(matbench_control STATIC
 target_link_libraries(matbench_control PUBLIC matbench::params Eigen3::Eigen PRIVATE matbench::warnings)
 add_library(matbench::control ALIAS matbench_control)
 
-# FLC rule bases as JSON: separate so that matbench_control links only Eigen.
-add_library(matbench_control_json STATIC strategies/flc_json.cc)
+# FLC rule bases and slip-speed tables as JSON: separate so that matbench_control links only Eigen.
+add_library(matbench_control_json STATIC strategies/flc_json.cc strategies/constant_json.cc)
 target_link_libraries(matbench_control_json PUBLIC matbench::control nlohmann_json::nlohmann_json
                       PRIVATE matbench::warnings)
 add_library(matbench::control_json ALIAS matbench_control_json)

@@ -12,7 +12,7 @@ const ParamTable<DisturbanceObserverConfig>& DisturbanceObserverConfig::table() 
       {{"dob_beta_m", "N*m*s/rad", 0.001, 0.0, 1.0, "nominal wheel-side viscous friction"},
        &C::beta_m},
       {{"dob_tau_s", "s", 0.02, 1e-4, 1.0,
-        "low-pass of the observer's derivative (eq. 17): 20 ms rejects encoder quantisation"},
+        "low-pass of the observer's derivative (eq. 14): 20 ms rejects encoder quantisation"},
        &C::tau_s},
   });
   return t;

@@ -1,8 +1,9 @@
 #pragma once
-// Load-torque disturbance observer of the wheel motor (paper eq. 17) and the adhesion estimate
-// (eq. 15):
-//   T^_l(s) = T^_e(s) - omega(s) [beta_m + J_m s / (tau s + 1)]
-//   mu^     = T^_l Rg_W / (F_N r_W)
+// Load-torque disturbance observer of the wheel motor (paper eq. 14, the filtered form of the
+// torque balance eq. 13, T^_l = T^_e - beta_m omega - J_m d omega/dt) and the adhesion estimate
+// (eq. 12):
+//   T^_l(s) = T^_e(s) - omega(s) [beta_m + J_m s / (tau s + 1)]   (eq. 14)
+//   mu^     = T^_l Rg_W / (F_N r_W)                               (eq. 12)
 // The filtered derivative J_m s/(tau s + 1) omega is realised as J_m (omega - omega_f)/tau with
 // omega_f = omega/(tau s + 1), so no pure derivative is taken. The observer uses its own copy of
 // the nominal rig parameters (never the plant's true ones).

@@ -20,7 +20,7 @@
 //
 // The wheel speed reference is v*_W = v_R + v*_slip for the slip-reference strategies, or the
 // integrated acceleration command of P&O; either way the strategy returns it. The block also
-// runs the disturbance observer (eq. 17) and mu^ (eq. 15) that strategies and metrics use.
+// runs the disturbance observer (eq. 14) and mu^ (eq. 12) that strategies and metrics use.
 #include <memory>
 
 #include "control/disturbance_observer.h"

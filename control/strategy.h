@@ -31,7 +31,7 @@ struct StrategyInput {
   double torque_est = 0;     //!< [N*m] drive's motor torque estimate T^_eW
   double torque_ref = 0;     //!< [N*m] operator torque reference T*_eW
   double torque_cmd = 0;     //!< [N*m] last torque command sent T''_eW (previous period)
-  double mu_hat = 0;         //!< [-] adhesion estimate from the disturbance observer (eq. 15)
+  double mu_hat = 0;         //!< [-] adhesion estimate mu^ (eq. 12) from the disturbance observer (eq. 14)
 };
 
 // Non-finite feedback is a fault the run's supervisor acts on; until it does, a strategy must not
@@ -71,6 +71,15 @@ struct StrategyInfo {
   std::vector<StrategyPreset> presets;  //!< "default" first, then "paper" where the paper has it
 };
 
+//! Search-update tallies since construction; reset() keeps them, so the share over a window is
+//! the difference of two readings. `probe_updates` counts the updates in which a fallback probe
+//! (a fixed minimum step where the strategy's own law has nothing to act on), not the law, set the
+//! step. Both stay 0 for a strategy that does not count (constant slip).
+struct StrategyCounters {
+  std::uint64_t updates = 0;        //!< search updates made
+  std::uint64_t probe_updates = 0;  //!< ... of which the fallback probe set the step
+};
+
 class Strategy {
  public:
   virtual ~Strategy() = default;
@@ -80,12 +89,16 @@ class Strategy {
   virtual void reset() = 0;
   //! Strategy id ("constant", ...).
   virtual std::string_view id() const = 0;
+  //! Update tallies (see StrategyCounters); read every period by the run, so cheap and const.
+  virtual StrategyCounters counters() const { return {}; }
 };
 
-struct FlcRuleBase;  // control/strategies/flc.h
+struct FlcRuleBase;     // control/strategies/flc.h
+struct SlipSpeedTable;  // control/strategies/constant.h
 //! Non-numeric strategy data (e.g. an FLC rule base loaded from JSON); null = built-in default.
 struct StrategyExtras {
-  std::shared_ptr<const FlcRuleBase> flc_rules;
+  std::shared_ptr<const FlcRuleBase> flc_rules;             //!< flc: rule base and memberships
+  std::shared_ptr<const SlipSpeedTable> v_slip_ref_table;   //!< constant: v*_slip against train speed
 };
 
 //! Registry of strategies: the one place that knows every id.

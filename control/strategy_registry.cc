@@ -55,7 +55,9 @@ const std::vector<Entry>& entries() {
   static const std::vector<Entry> e = {
       {info_of<ConstantSlip>("constant", "Constant slip velocity",
                              "constant slip is the paper's own (section III-A): same as default"),
-       [](const ParamValues& v, std::uint64_t, const StrategyExtras&) { return build<ConstantSlip>(v, "constant"); }},
+       [](const ParamValues& v, std::uint64_t, const StrategyExtras& x) -> std::unique_ptr<Strategy> {
+         return std::make_unique<ConstantSlip>(config_of<ConstantSlip>(v, "constant"), x.v_slip_ref_table);
+       }},
       {info_of<PerturbObserve>("po", "MAT: Perturb and Observe", "P&O as the paper's eqs. 6-7 give it"),
        [](const ParamValues& v, std::uint64_t, const StrategyExtras&) { return build<PerturbObserve>(v, "po"); }},
       {info_of<SteepestGradient>("sg", "MAT: Steepest Gradient", "SG as the paper's eqs. 8-11 give it"),

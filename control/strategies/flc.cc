@@ -27,6 +27,15 @@ FlcRuleBase FlcRuleBase::paper_default() {
   return rb;
 }
 
+FlcRuleBase FlcRuleBase::matbench_default() {
+  using enum FlcTerm;
+  FlcRuleBase rb = paper_default();
+  // dT in Z: more slip bought no torque (flat top, or past it) -> step back; less slip lost none
+  // -> step up again. The FLC then oscillates about the peak by its own steps.
+  rb.rules[static_cast<int>(Z)] = {{PS, PS, Z, NS, NS}};
+  return rb;
+}
+
 namespace {
 void validate_universe(const FlcUniverse& u, const std::string& name) {
   for (std::size_t i = 0; i < u.breakpoints.size(); ++i) {
@@ -115,6 +124,13 @@ double flc_infer(const FlcRuleBase& rb, double e_torque, double e_slip) {
   return flc_centroid(rb.output, flc_fire(rb, e_torque, e_slip));
 }
 
+bool flc_in_dead_zone(const std::array<double, 5>& alpha) {
+  const double z = alpha[static_cast<int>(FlcTerm::Z)];
+  for (int k = 0; k < 5; ++k)
+    if (k != static_cast<int>(FlcTerm::Z) && alpha[k] > z) return false;
+  return true;
+}
+
 const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
   using C = Config;
   static const ParamTable<C> t({
@@ -125,22 +141,29 @@ const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
         "low-pass on torque estimate and slip; 10 ms averages encoder quantisation and torque "
         "noise, short against update_s"},
        &C::tau_s},
-      {{"k_torque", "-", 30.0, 0.0, 1e4,
-        "torque-increment gain: a 0.25 N*m step (mu 0.017 at 450 N) reaches the paper's x1 = 7.5 "
-        "N*m (sweep)"},
+      {{"k_torque", "-", 200.0, 0.0, 1e4,
+        "torque-increment gain: a 0.0375 N*m step (mu 0.0025 at 450 N) reaches the paper's x1 = "
+        "7.5 N*m, fine enough that the top of a flat curve still shows its slope (battery sweep; "
+        "the paper preset keeps 30)"},
        &C::k_torque},
-      {{"k_slip", "-", 25.0, 0.0, 1e4,
-        "slip-increment gain: a 0.02 m/s step reaches the paper's x1 = 0.5 m/s; slopes below "
-        "15*k_slip/k_torque N*m/(m/s) count as shallow (sweep)"},
+      {{"k_slip", "-", 120.0, 0.0, 1e4,
+        "slip-increment gain: a 4 mm/s step reaches the paper's x1 = 0.5 m/s, so the FLC's own "
+        "steps leave the zero term and it dithers about the peak by inference (sweep; paper preset 25)"},
        &C::k_slip},
-      {{"out_gain", "-", 0.1, 0.0, 10.0,
-        "output gain: PB (centroid 0.42 m/s) becomes 0.042 m/s per update, a full-scale search "
-        "of 1 m/s in ~1.2 s (sweep)"},
+      {{"out_gain", "-", 0.05, 0.0, 10.0,
+        "output gain: PB (centroid 0.42 m/s) becomes 21 mm/s per update, NS 12 mm/s: the dither "
+        "about the peak (sweep; paper preset 0.1)"},
        &C::out_gain},
       {{"probe_mps", "m/s", 0.005, 0.0, 0.5,
-        "change detection: minimum step so the slope stays observable when the inputs fall in Z "
-        "(turned round at v_min/v_max: bound detection); 0 = pure FLC"},
+        "change detection: dead-zone step, taken only where Z is the strongest-fired output term "
+        "(nothing moved enough to show a slope), so a still slip stays observable; turned round at "
+        "v_min/v_max (bound detection); 0 = pure FLC"},
        &C::probe_mps},
+      {{"rule_table", "-", 1.0, 0.0, 1.0,
+        "built-in rule table: 0 the paper's as inferred (dT in Z -> Z), 1 matbench's (dT in Z "
+        "answers a slip increment with a step back, so the FLC dithers about the peak by itself); "
+        "not used with flc_rules"},
+       &C::rule_table},
       {{"v_min", "m/s", 0.05, 0.0, 3.0, "lowest slip command; keeps the slip loop engaged"},
        &C::v_min},
       {{"v_max", "m/s", 1.5, 0.0, 3.0, "highest slip command; 1.5x the constant-slip set point"},
@@ -152,8 +175,20 @@ const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
   return t;
 }
 
-FuzzyMat::FuzzyMat(const Config& cfg, const FlcRuleBase& rules) : cfg_(cfg), rules_(rules) {
-  Config::table().validate(cfg_);
+namespace {
+const FuzzyMat::Config& checked(const FuzzyMat::Config& cfg) {
+  FuzzyMat::Config::table().validate(cfg);
+  if (cfg.rule_table != 0 && cfg.rule_table != 1)
+    throw ParamError("rule_table", "rule_table = " + format_number(cfg.rule_table) +
+                                       " must be 0 (the paper's rules) or 1 (matbench's)");
+  return cfg;
+}
+}  // namespace
+
+FuzzyMat::FuzzyMat(const Config& cfg)
+    : FuzzyMat(cfg, checked(cfg).rule_table == 0 ? FlcRuleBase::paper_default() : FlcRuleBase::matbench_default()) {}
+
+FuzzyMat::FuzzyMat(const Config& cfg, const FlcRuleBase& rules) : cfg_(checked(cfg)), rules_(rules) {
   rules_.validate();
   if (cfg_.v_min >= cfg_.v_max) {
     throw ParamError("v_min", "v_min = " + format_number(cfg_.v_min) +
@@ -198,12 +233,17 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
   if (tick.update) {
     st_.e_torque = cfg_.k_torque * (tq - prev_t_);
     st_.e_slip = cfg_.k_slip * (vs - prev_v_);
-    double d = cfg_.out_gain * flc_infer(rules_, st_.e_torque, st_.e_slip);
+    const std::array<double, 5> alpha = flc_fire(rules_, st_.e_torque, st_.e_slip);
+    double d = cfg_.out_gain * flc_centroid(rules_.output, alpha);
     if (!std::isfinite(d)) d = 0;
-    // Any fired non-Z rule sets the direction; a step weaker than the probe becomes the probe.
+    // Any fired non-Z conclusion sets the direction; in the dead zone (Z strongest) the probe
+    // sets the step, elsewhere the inference does.
     if (d > 0) st_.direction = 1;
     if (d < 0) st_.direction = -1;
-    if (std::abs(d) < cfg_.probe_mps) d = cfg_.probe_mps * st_.direction;
+    st_.probe = cfg_.probe_mps > 0 && flc_in_dead_zone(alpha);
+    if (st_.probe) d = cfg_.probe_mps * st_.direction;
+    ++counts_.updates;
+    if (st_.probe) ++counts_.probe_updates;
     st_.output = d;
     v_cmd_ = std::clamp(v_cmd_ + d, cfg_.v_min, cfg_.v_max);
     // Bound detection (as SG): a command resting on a limit turns the probe round.
@@ -215,6 +255,12 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
   return {v_cmd_, v_r + v_cmd_};
 }
 
-ParamValues FuzzyMat::Config::paper_preset() { return {}; }  // TODO(issue 14): fill
+// The pure FLC of section IV-A: the paper's rule table as inferred, no dead-zone probe, and the
+// scaling gains that put the increments this rig typically makes in 50 ms (0.25 N*m, 0.02 m/s)
+// at the paper's x1 (the membership breakpoints are the paper's x1/x2/y1/y2 in every preset).
+// With our finer default gains even the paper's table reaches P3's peak (docs/strategies.md).
+ParamValues FuzzyMat::Config::paper_preset() {
+  return {{"probe_mps", 0.0}, {"rule_table", 0.0}, {"k_torque", 30.0}, {"k_slip", 25.0}, {"out_gain", 0.1}};
+}
 
 }  // namespace matbench::control

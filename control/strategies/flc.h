@@ -1,16 +1,18 @@
 #pragma once
 // Fuzzy Logic Control maximum adhesion tracking (paper section IV-A, Figs. "flc_block",
-// "flc_membership"). Every update_s:
+// "flc_membership"; the torque estimate stands for mu through eq. 4). Every update_s:
 //
 //   e_T = k_torque * (T^_f(k) - T^_f(k-1))        [N*m]  torque increment, scaled
 //   e_v = k_slip   * (v_slip,f(k) - v_slip,f(k-1)) [m/s]  slip increment, scaled
-//   d   = out_gain * FLC(e_T, e_v)                 [m/s]
+//   d   = out_gain * FLC(e_T, e_v)                 [m/s]  the inference sets size and sign
 //   v*_slip(k) = clamp(v*_slip(k-1) + d, v_min, v_max),   v*_W = v_R + v*_slip
 //
 // FLC(): five terms NB NS Z PS PB per variable with peaks at the universe's breakpoints
 // (-x2, -x1, 0, x1, x2); the outer input terms are shoulders (membership 1 beyond +-x2); the
 // output universe is [-y2, y2]. Mamdani: AND = min, implication = min (clipping), aggregation =
 // max, centroid defuzzification integrated exactly (the aggregate is piecewise linear).
+// The paper's figure of the shapes and rules is missing: docs/strategies.md says how they were
+// inferred from the text.
 //
 // Why the scaling gains: the paper's universes (x2 = 15 N*m, 1.0 m/s; y2 = 0.5 m/s) are in raw
 // magnitudes, but over one update the increments are ~0.01-0.5 N*m and ~0.01 m/s, so every input
@@ -18,15 +20,21 @@
 // paper's universes (kept as the membership defaults), and out_gain maps the paper's output
 // universe onto a per-update step.
 //
-// Minimum step: with inputs in Z the FLC outputs ~0, so any still operating point would be an
-// equilibrium (the paper's FLC ends ~12 % below P3's peak). When |d| < probe_mps the command moves
-// by probe_mps in the direction of the sign of the FLC output (kept from the last update when
-// the output is exactly 0), so the slope stays observable. probe_mps = 0 gives the pure FLC
-// (the sweep: it stalls at 0.94 of the wet peak).
+// Two rule tables (rule_table): 0 is the paper's as inferred (a torque increment in Z concludes
+// Z); 1, the default, answers a slip increment that brought no torque (dT in Z, dv not) with a
+// step back: on a flat top more slip buys nothing, so the FLC itself dithers about the peak and
+// the step size stays the inference's. With the paper's table every point where the increments
+// vanish is an equilibrium, so the pure FLC stalls below the peak (the paper: ~12 % below P3's).
 //
-// Change detection (issue 8): the probe keeps the torque/slip increments observable, so a change
-// of the curve shows as a fired non-Z rule; bound detection turns the probe round when the
-// command rests on v_min or v_max (the peak lies inside).
+// Dead-zone fallback (probe_mps): when Z is the strongest-fired output term (the inputs sit in
+// the zero term: nothing moved enough to carry slope information) the command moves by
+// probe_mps in the direction of the FLC output's sign (the last clear decision when it is 0), so
+// the slope stays observable and a change of the curve under a still slip is seen. Elsewhere the
+// inference alone sets the step. counters() tallies updates and probe steps (the `probe_share`
+// metric). probe_mps = 0 with rule_table 0 is the pure FLC (the `paper` preset).
+//
+// Bound detection (issue 8): the probe direction turns round when the command rests on v_min or
+// v_max (the peak lies inside).
 #include <array>
 #include <cstdint>
 #include <string_view>
@@ -56,9 +64,12 @@ struct FlcRuleBase {
   FlcUniverse output;  //!< [m/s] slip command increment (before out_gain)
   std::array<std::array<FlcTerm, 5>, 5> rules{};
 
-  //! The built-in default: the paper's breakpoints and the table documented in
-  //! docs/strategies.md. control/strategies/flc_default.json holds the same data.
+  //! The paper's breakpoints and rule table as inferred from its text (rule_table 0, docs/
+  //! strategies.md). control/strategies/flc_default.json holds the same data.
   static FlcRuleBase paper_default();
+  //! matbench's default (rule_table 1): the paper's with the dT = Z row answering a slip
+  //! increment by a step back (Z,NB -> PS, Z,NS -> PS, Z,PS -> NS, Z,PB -> NS).
+  static FlcRuleBase matbench_default();
   //! Throws ParamError naming the field ("torque.breakpoints[2]") when breakpoints are not
   //! finite and strictly increasing.
   void validate() const;
@@ -73,16 +84,19 @@ std::array<double, 5> flc_fire(const FlcRuleBase& rb, double e_torque, double e_
 double flc_centroid(const FlcUniverse& out, const std::array<double, 5>& alpha);
 //! The whole inference: centroid of the fired rule base.
 double flc_infer(const FlcRuleBase& rb, double e_torque, double e_slip);
+//! True when Z is the strongest-fired output term (ties count as Z): the dead zone.
+bool flc_in_dead_zone(const std::array<double, 5>& alpha);
 
 class FuzzyMat final : public Strategy {
  public:
   struct Config {
     double update_s = 0.05;   //!< [s] increment interval
     double tau_s = 0.01;      //!< [s] low-pass on torque estimate and slip before the increments
-    double k_torque = 30.0;   //!< [-] gain on the torque increment (raw N*m -> universe N*m)
-    double k_slip = 25.0;     //!< [-] gain on the slip increment (raw m/s -> universe m/s)
-    double out_gain = 0.1;    //!< [-] gain on the defuzzified output
-    double probe_mps = 0.005; //!< [m/s] minimum step (0 = pure FLC)
+    double k_torque = 200.0;  //!< [-] gain on the torque increment (raw N*m -> universe N*m)
+    double k_slip = 120.0;    //!< [-] gain on the slip increment (raw m/s -> universe m/s)
+    double out_gain = 0.05;   //!< [-] gain on the defuzzified output
+    double probe_mps = 0.005; //!< [m/s] dead-zone step: where the output's strongest term is Z
+    double rule_table = 1;    //!< [-] built-in rules: 0 the paper's, 1 matbench's (step back on flat)
     double v_min = 0.05;      //!< [m/s] lowest slip command
     double v_max = 1.5;       //!< [m/s] highest slip command
     double v_start = 0.15;    //!< [m/s] slip command at engagement
@@ -96,12 +110,17 @@ class FuzzyMat final : public Strategy {
     double e_torque = 0, e_slip = 0;  //!< last scaled inputs
     double output = 0;                //!< [m/s] last applied step
     int direction = 1;                //!< sign of the last clear FLC decision
+    bool probe = false;               //!< the last step was the dead-zone probe
   };
 
-  explicit FuzzyMat(const Config& cfg, const FlcRuleBase& rules = FlcRuleBase::paper_default());
+  //! With the built-in rule table `cfg.rule_table` selects.
+  explicit FuzzyMat(const Config& cfg);
+  //! With a given rule base (e.g. `flc_rules` JSON); `cfg.rule_table` is then not used.
+  FuzzyMat(const Config& cfg, const FlcRuleBase& rules);
   StrategyOutput step(const StrategyInput& in) override;
   void reset() override;
   std::string_view id() const override { return "flc"; }
+  StrategyCounters counters() const override { return counts_; }
   const Status& status() const { return st_; }
   const FlcRuleBase& rules() const { return rules_; }
 
@@ -112,6 +131,7 @@ class FuzzyMat final : public Strategy {
   LowPass torque_f_, slip_f_;
   double v_cmd_ = 0, prev_t_ = 0, prev_v_ = 0;
   SearchCadence cadence_;
+  StrategyCounters counts_;
 };
 
 }  // namespace matbench::control

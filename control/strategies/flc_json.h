@@ -1,5 +1,6 @@
 #pragma once
-// JSON form of an FLC rule base (control/strategies/flc_default.json is the built-in default):
+// JSON form of an FLC rule base (control/strategies/flc_default.json is the built-in default,
+// rule_table 1; FlcRuleBase::paper_default() is the paper's, rule_table 0):
 //   {"torque": {"unit": "N*m", "breakpoints": [-15, -7.5, 0, 7.5, 15]},
 //    "slip":   {"unit": "m/s", "breakpoints": [-1, -0.5, 0, 0.5, 1]},
 //    "output": {"unit": "m/s", "breakpoints": [-0.5, -0.25, 0, 0.25, 0.5]},

@@ -58,6 +58,9 @@ json read_json_file(const std::string& path, const std::string& what) {
 void add_common(po::options_description& d) {
   d.add_options()("help,h", "show this help")(
       "db", po::value<std::string>(), "FILE: also store the run(s) in this SQLite history (shared with 'serve')")(
+      "preset", po::value<std::string>(),
+      "default | paper: the strategy's parameter preset (paper: the algorithm as literally as the paper "
+      "gives it; see 'matbench strategies ID'); --set applies on top")(
       "set", po::value<std::vector<std::string>>()->composing(),
       "name=value: override a strategy or slip-block parameter (repeatable; see the schema)")(
       "sequence", po::value<std::string>()->default_value("paper-dry-wet"),
@@ -68,6 +71,9 @@ void add_common(po::options_description& d) {
       "seed", po::value<long long>()->default_value(1), "random seed (sensor noise, PSO)")(
       "flc-rules", po::value<std::string>(),
       "FILE: FLC rule base and membership breakpoints (JSON; default control/strategies/flc_default.json)")(
+      "v-slip-ref-table", po::value<std::string>(),
+      "FILE: constant slip against train speed, JSON {\"train_speed_mps\": [...], \"v_slip_ref_mps\": [...]} "
+      "(replaces v_slip_ref; docs/strategies.md)")(
       "json", po::bool_switch(), "print one JSON object instead of the table");
 }
 
@@ -81,6 +87,7 @@ core::RunConfig build_config(const po::variables_map& vm, const std::string& str
       params[n] = v;
     }
   j["params"] = params;
+  if (vm.count("preset")) j["preset"] = vm["preset"].as<std::string>();
   const std::string seq = vm["sequence"].as<std::string>();
   bool builtin = false;
   for (const auto& n : core::builtin_sequence_names()) builtin = builtin || n == seq;
@@ -93,6 +100,8 @@ core::RunConfig build_config(const po::variables_map& vm, const std::string& str
   if (vm.count("rig") && !is_can_rig(vm["rig"].as<std::string>()))
     j["rig"] = read_json_file(vm["rig"].as<std::string>(), "--rig");
   if (vm.count("flc-rules")) j["flc_rules"] = read_json_file(vm["flc-rules"].as<std::string>(), "--flc-rules");
+  if (vm.count("v-slip-ref-table"))
+    j["v_slip_ref_table"] = read_json_file(vm["v-slip-ref-table"].as<std::string>(), "--v-slip-ref-table");
   return core::run_config_from_json(j);
 }
 
@@ -292,6 +301,7 @@ int run_main(int argc, char** argv) {
     }
     if (vm["json"].as<bool>()) {
       json out = {{"strategy", cfg.strategy},
+                  {"preset", cfg.preset},
                   {"sequence", cfg.sequence.name},
                   {"seed", cfg.seed},
                   {"status", core::run_state_name(result.state)},
@@ -311,7 +321,7 @@ int run_main(int argc, char** argv) {
       (csv_stdout ? std::cerr : std::cout) << out.dump(2) << "\n";
     } else {
       std::ostream& os = csv_stdout ? std::cerr : std::cout;
-      os << "strategy " << cfg.strategy << ", sequence " << cfg.sequence.name << ", seed " << cfg.seed
+      os << "strategy " << cfg.strategy << " (preset " << cfg.preset << "), sequence " << cfg.sequence.name << ", seed " << cfg.seed
          << ": " << core::run_state_name(result.state);
       if (result.alarm != core::Alarm::none) os << " (" << core::alarm_name(result.alarm) << ")";
       os << ", " << result.samples << " samples\n";
@@ -342,7 +352,8 @@ int compare_main(int argc, char** argv) {
   po::options_description d(
       "Usage: matbench compare [options]\n"
       "Runs every strategy on the same sequence on the simulated rig, in parallel over the\n"
-      "cores, and prints the comparison per phase.\n\nOptions");
+      "cores, and prints the comparison per phase. With --preset paper and no --strategies it\n"
+      "compares the paper's five (es is not in the paper and has no paper preset).\n\nOptions");
   d.add_options()("strategies", po::value<std::string>(), "a,b,...: strategy ids (default: all)")(
       "seeds", po::value<int>()->default_value(1), "K: repeat over seeds seed..seed+K-1, report mean and spread")(
       "threads", po::value<int>()->default_value(0), "worker threads (0 = one per core)")(
@@ -359,7 +370,16 @@ int compare_main(int argc, char** argv) {
     // --set may name any compared strategy's parameters: validated per strategy by compare().
     po::variables_map base_vm = vm;
     base_vm.erase("set");
-    req.base = build_config(base_vm, vm.count("flc-rules") ? "flc" : "constant");
+    base_vm.erase("preset");  // applied per compared strategy (core::config_for)
+    base_vm.erase("flc-rules");         // these two apply to one strategy's runs each:
+    base_vm.erase("v-slip-ref-table");  // parsed below, kept out of the base's validation
+    req.base = build_config(base_vm, "constant");
+    if (vm.count("flc-rules"))
+      req.base.extras.flc_rules =
+          core::parse_flc_rules_field(read_json_file(vm["flc-rules"].as<std::string>(), "--flc-rules"));
+    if (vm.count("v-slip-ref-table"))
+      req.base.extras.v_slip_ref_table = core::parse_v_slip_ref_table_field(
+          read_json_file(vm["v-slip-ref-table"].as<std::string>(), "--v-slip-ref-table"));
     if (vm.count("from-run")) {
       // The recorded run on its identified curves (identified now when none is stored).
       if (!vm.count("db")) return usage_error("--from-run needs --db FILE (the store that holds the run)", "compare");
@@ -383,6 +403,11 @@ int compare_main(int argc, char** argv) {
     }
     if (vm.count("set"))
       for (const auto& s : vm["set"].as<std::vector<std::string>>()) req.base.params.push_back(parse_set(s));
+    if (vm.count("preset")) {
+      // Validated like REST's "preset" (an unknown name is refused naming the field).
+      req.preset = vm["preset"].as<std::string>();
+      core::check_preset_name(req.preset);
+    }
     req.seeds = vm["seeds"].as<int>();
     req.threads = vm["threads"].as<int>();
     if (req.seeds < 1 || req.seeds > 1000) return usage_error("--seeds must be in [1, 1000]", "compare");
@@ -397,6 +422,9 @@ int compare_main(int argc, char** argv) {
     if (vm.count("flc-rules") && !req.strategies.empty() &&
         std::find(req.strategies.begin(), req.strategies.end(), "flc") == req.strategies.end())
       return usage_error("--flc-rules: given, but flc is not among --strategies", "compare");
+    if (vm.count("v-slip-ref-table") && !req.strategies.empty() &&
+        std::find(req.strategies.begin(), req.strategies.end(), "constant") == req.strategies.end())
+      return usage_error("--v-slip-ref-table: given, but constant is not among --strategies", "compare");
     std::unique_ptr<db::RunStore> store;
     if (vm.count("db")) {
       const std::filesystem::path p = vm["db"].as<std::string>();
@@ -415,7 +443,7 @@ int compare_main(int argc, char** argv) {
     });
     if (store) {
       json request = {{"strategies", json::array()}, {"sequence", req.base.sequence.name},
-                      {"seeds", req.seeds}, {"seed", req.base.seed}};
+                      {"seeds", req.seeds}, {"seed", req.base.seed}, {"preset", req.preset}};
       for (const auto& r : out["results"]) request["strategies"].push_back(r["strategy"]);
       out["id"] = store->create_comparison(request, out);
     }
@@ -438,8 +466,8 @@ int compare_main(int argc, char** argv) {
       std::cout << out.dump(2) << "\n";
       return all_completed ? 0 : 3;
     }
-    std::cout << "sequence " << out["sequence"].get<std::string>() << ", " << req.seeds << " seed(s) from "
-              << req.base.seed << (req.seeds > 1 ? "; each phase: mean over seeds, then +- its std" : "") << "\n";
+    std::cout << "sequence " << out["sequence"].get<std::string>() << ", preset " << req.preset << ", "
+              << req.seeds << " seed(s) from " << req.base.seed << (req.seeds > 1 ? "; each phase: mean over seeds, then +- its std" : "") << "\n";
     for (const auto& r : out["results"]) {
       std::cout << "\n" << r["strategy"].get<std::string>() << ": " << r["status"].get<std::string>();
       for (std::size_t k = 0; k < r["statuses"].size(); ++k)

@@ -48,6 +48,8 @@ constexpr MetricDoc kMetricDocs[] = {
     {"slip_error", "m/s", "slip_mean - slip_peak: how far the operating point sits from the peak (> 0: beyond it)"},
     {"tracking", "-", "integral of mu_true over the whole phase / integral of mu_peak (transients included; simulated rig), a fraction"},
     {"recovery_s", "s", "after an instant adhesion change in the phase: time until mu_true stays within 2 % of the new peak"},
+    {"probe_share", "-", "of the strategy's search updates in the steady window, the fraction its dead-zone probe set "
+                         "(not its own law), a fraction; null for a strategy that does not count its probe steps (today every one but flc)"},
 };
 
 const MetricDoc* metric_doc(std::string_view n) {
@@ -69,6 +71,21 @@ json specs_json(const std::vector<ParamSpec>& v) {
   return a;
 }
 
+//! [{"name", "description", "values": {"param": value}}], "default" first (docs/strategies.md "Presets").
+json presets_json(const control::StrategyInfo& s) {
+  json a = json::array();
+  for (const auto& p : s.presets) {
+    json v = json::object();
+    for (const auto& [n, x] : p.values) v[n] = x;
+    a.push_back({{"name", p.name}, {"description", p.description}, {"values", v}});
+  }
+  return a;
+}
+
+json strategy_json(const control::StrategyInfo& s) {
+  return {{"id", s.id}, {"title", s.title}, {"params", specs_json(s.params)}, {"presets", presets_json(s)}};
+}
+
 std::vector<ParamSpec> slip_block_specs() {
   auto v = control::SlipControlConfig::table().specs();
   for (const auto& p : control::DisturbanceObserverConfig::table().specs()) v.push_back(p);
@@ -79,8 +96,7 @@ json schema_json() {
   json out;
   out["version"] = MATBENCH_VERSION;
   json st = json::array();
-  for (const auto& s : control::strategies())
-    st.push_back({{"id", s.id}, {"title", s.title}, {"params", specs_json(s.params)}});
+  for (const auto& s : control::strategies()) st.push_back(strategy_json(s));
   out["strategies"] = st;
   out["slip_block"] = specs_json(slip_block_specs());
   out["safety"] = specs_json(core::SafetyConfig::table().specs());
@@ -132,7 +148,7 @@ constexpr const char* kStrategiesHelp =
     "Usage: matbench strategies [ID] [--json]\n"
     "Prints the strategies and their parameters (name, unit, default, min, max, description):\n"
     "what `run --set name=value` and REST `params` accept. With ID, only that strategy plus the\n"
-    "slip-control block every strategy shares.\n"
+    "slip-control block every strategy shares, and each strategy's presets (`run --preset`).\n"
     "  --json     print the schema as JSON (as REST GET /api/v1/strategies lists it)\n"
     "  --version  print the version\n";
 
@@ -168,7 +184,7 @@ int strategies_main(int argc, char** argv) {
   if (as_json) {
     json st = json::array();
     for (const auto& s : control::strategies())
-      if (id.empty() || s.id == id) st.push_back({{"id", s.id}, {"title", s.title}, {"params", specs_json(s.params)}});
+      if (id.empty() || s.id == id) st.push_back(strategy_json(s));
     std::cout << json{{"strategies", st}, {"slip_block", specs_json(block)}}.dump(2) << "\n";
     return 0;
   }
@@ -179,6 +195,11 @@ int strategies_main(int argc, char** argv) {
       std::cout << title << "\n  (no parameters of its own)\n";
     else
       print_table(title.c_str(), s.params);
+    for (const auto& p : s.presets) {
+      std::cout << "  preset " << p.name << ":";
+      for (const auto& [n, x] : p.values) std::cout << " " << n << "=" << format_number(x);
+      std::cout << (p.values.empty() ? " (schema defaults)" : "") << " -- " << p.description << "\n";
+    }
     std::cout << "\n";
   }
   print_table("slip-control block (every strategy):", block);

@@ -11,13 +11,34 @@ namespace matbench::core {
 
 using nlohmann::json;
 
+namespace {
+bool has_preset(const control::StrategyInfo& s, const std::string& preset) {
+  for (const auto& p : s.presets)
+    if (p.name == preset) return true;
+  return false;
+}
+}  // namespace
+
+std::vector<std::string> compared_strategies(const CompareRequest& req) {
+  if (!req.strategies.empty()) return req.strategies;
+  std::vector<std::string> out;
+  for (const auto& s : control::strategies())
+    if (has_preset(s, req.preset)) out.push_back(s.id);
+  return out;
+}
+
 RunConfig config_for(const CompareRequest& req, const std::string& id, std::uint64_t seed) {
   const auto* info = control::find_strategy(id);
   if (!info) throw ParamError("strategies", "strategies: unknown strategy '" + id + "'");
   RunConfig c = req.base;
   c.strategy = id;
   c.seed = seed;
-  c.params.clear();
+  c.preset = req.preset;
+  // Each strategy's own data only (so its effective config records nothing it does not use).
+  if (id != "flc") c.extras.flc_rules.reset();
+  if (id != "constant") c.extras.v_slip_ref_table.reset();
+  // The preset's values first, the request's own on top (later values win).
+  c.params = control::preset_values(id, req.preset);
   for (const auto& [n, v] : req.base.params) {
     control::SlipControlConfig probe;
     bool own = false;
@@ -27,6 +48,16 @@ RunConfig config_for(const CompareRequest& req, const std::string& id, std::uint
   return c;
 }
 
+void check_preset_name(const std::string& preset) {
+  std::string known;
+  for (const auto& s : control::strategies())
+    for (const auto& p : s.presets) {
+      if (p.name == preset) return;
+      if (known.find(p.name) == std::string::npos) known += (known.empty() ? "" : ", ") + p.name;
+    }
+  throw ParamError("preset", "preset: no strategy has a preset '" + preset + "' (known: " + known + ")");
+}
+
 CompareRequest compare_request_from_json(const json& j) {
   if (!j.is_object()) throw ParamError("body", "body: must be a JSON object");
   CompareRequest r;
@@ -34,14 +65,26 @@ CompareRequest compare_request_from_json(const json& j) {
   base.erase("strategies");
   base.erase("seeds");
   base.erase("threads");
+  // The preset applies per compared strategy (config_for), not to the base.
+  base.erase("preset");
   // Parameters may belong to any of the compared strategies: compare() checks each name
   // against them, so the base config is validated without them.
   base.erase("params");
-  // The rule base is parsed by the FLC's run config and applies to the FLC runs only.
+  // The rule base applies to the FLC runs only, the slip-speed table to constant slip's.
   const bool has_rules = base.contains("flc_rules") && !base["flc_rules"].is_null();
-  base["strategy"] = has_rules ? "flc" : "constant";
+  const bool has_table = base.contains("v_slip_ref_table") && !base["v_slip_ref_table"].is_null();
+  base.erase("flc_rules");
+  base.erase("v_slip_ref_table");
+  base["strategy"] = "constant";
   r.base = run_config_from_json(base);
+  if (has_rules) r.base.extras.flc_rules = parse_flc_rules_field(j["flc_rules"]);
+  if (has_table) r.base.extras.v_slip_ref_table = parse_v_slip_ref_table_field(j["v_slip_ref_table"]);
   if (j.contains("params")) r.base.params = parse_param_values(j["params"]);
+  if (j.contains("preset")) {
+    if (!j["preset"].is_string()) throw ParamError("preset", "preset: must be a string (\"default\" or \"paper\")");
+    r.preset = j["preset"].get<std::string>();
+    check_preset_name(r.preset);
+  }
   if (j.contains("strategies")) {
     const json& s = j["strategies"];
     if (!s.is_array() || s.empty()) throw ParamError("strategies", "strategies: must be a non-empty array of ids");
@@ -55,6 +98,9 @@ CompareRequest compare_request_from_json(const json& j) {
   if (has_rules && !r.strategies.empty() &&
       std::find(r.strategies.begin(), r.strategies.end(), "flc") == r.strategies.end())
     throw ParamError("flc_rules", "flc_rules: given, but 'flc' is not among the compared strategies");
+  if (has_table && !r.strategies.empty() &&
+      std::find(r.strategies.begin(), r.strategies.end(), "constant") == r.strategies.end())
+    throw ParamError("v_slip_ref_table", "v_slip_ref_table: given, but 'constant' is not among the compared strategies");
   if (j.contains("seeds")) {
     if (!j["seeds"].is_number_integer() || j["seeds"].get<long long>() < 1 || j["seeds"].get<long long>() > 1000)
       throw ParamError("seeds", "seeds: must be an integer in [1, 1000], got " + brief_json(j["seeds"]));
@@ -66,8 +112,11 @@ CompareRequest compare_request_from_json(const json& j) {
 json compare(const CompareRequest& req_in,
              const std::function<void(const RunConfig&, const RunResult&)>& on_run) {
   CompareRequest req = req_in;
+  req.strategies = compared_strategies(req_in);
   if (req.strategies.empty())
-    for (const auto& s : control::strategies()) req.strategies.push_back(s.id);
+    throw ParamError("preset", "preset: no strategy has a preset '" + req.preset + "'");
+  // A listed strategy must have the preset (e.g. es has no "paper": it is not in the paper).
+  for (const auto& id : req.strategies) (void)control::preset_values(id, req.preset);
   if (req.seeds < 1) throw ParamError("seeds", "seeds: must be >= 1");
   if (req.threads < 0) throw ParamError("threads", "threads: must be >= 0 (0 = one per core)");
   for (std::size_t i = 0; i < req.strategies.size(); ++i)
@@ -128,7 +177,7 @@ json compare(const CompareRequest& req_in,
   json results = json::array();
   std::size_t j0 = 0;
   for (const auto& id : req.strategies) {
-    json r = {{"strategy", id}};
+    json r = {{"strategy", id}, {"preset", req.preset}};
     // Per-seed status, then the phases: mean over seeds (and the spread when K > 1).
     json statuses = json::array();
     const auto& first = jobs[j0].result.phases;
@@ -173,7 +222,8 @@ json compare(const CompareRequest& req_in,
     results.push_back(r);
     j0 += static_cast<std::size_t>(req.seeds);
   }
-  return {{"sequence", req.base.sequence.name}, {"seeds", req.seeds}, {"seed", req.base.seed}, {"results", results}};
+  return {{"sequence", req.base.sequence.name}, {"seeds", req.seeds}, {"seed", req.base.seed},
+          {"preset", req.preset},               {"results", results}};
 }
 
 }  // namespace matbench::core

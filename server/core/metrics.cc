@@ -14,12 +14,13 @@ MetricsRecorder::MetricsRecorder(std::vector<Phase> phases, MetricsConfig cfg)
 
 namespace {
 //! This thread's spare channel buffers (empty vectors when none), see the class comment.
-thread_local std::array<std::vector<double>, 7> t_spare;
+thread_local std::array<std::vector<double>, 9> t_spare;
 }  // namespace
 
 void MetricsRecorder::reserve(std::size_t n) {
-  std::vector<double>* mine[] = {&t_, &mu_hat_, &mu_true_, &mu_peak_, &v_peak_, &torque_, &slip_};
-  for (std::size_t i = 0; i < 7; ++i) {
+  std::vector<double>* mine[] = {&t_, &mu_hat_, &mu_true_, &mu_peak_, &v_peak_, &torque_, &slip_,
+                                 &updates_, &probes_};
+  for (std::size_t i = 0; i < t_spare.size(); ++i) {
     if (mine[i]->empty() && mine[i]->capacity() < n && t_spare[i].capacity() >= n) {
       mine[i]->swap(t_spare[i]);
       mine[i]->clear();
@@ -29,8 +30,9 @@ void MetricsRecorder::reserve(std::size_t n) {
 }
 
 MetricsRecorder::~MetricsRecorder() {
-  std::vector<double>* mine[] = {&t_, &mu_hat_, &mu_true_, &mu_peak_, &v_peak_, &torque_, &slip_};
-  for (std::size_t i = 0; i < 7; ++i) {
+  std::vector<double>* mine[] = {&t_, &mu_hat_, &mu_true_, &mu_peak_, &v_peak_, &torque_, &slip_,
+                                 &updates_, &probes_};
+  for (std::size_t i = 0; i < t_spare.size(); ++i) {
     // Keep the larger buffer as this thread's spare; the other is freed.
     if (mine[i]->capacity() > t_spare[i].capacity()) {
       mine[i]->clear();
@@ -39,7 +41,7 @@ MetricsRecorder::~MetricsRecorder() {
   }
 }
 
-void MetricsRecorder::push(const Sample& s) {
+void MetricsRecorder::push(const Sample& s, const control::StrategyCounters& search) {
   // Never grow inside the loop: past the reserved capacity samples are counted, not kept.
   if (t_.size() == t_.capacity()) {
     ++dropped_;
@@ -52,6 +54,8 @@ void MetricsRecorder::push(const Sample& s) {
   v_peak_.push_back(s.v_peak);
   torque_.push_back(s.torque_est);
   slip_.push_back(s.v_slip);
+  updates_.push_back(static_cast<double>(search.updates));
+  probes_.push_back(static_cast<double>(search.probe_updates));
 }
 
 namespace {
@@ -127,6 +131,11 @@ std::vector<PhaseMetrics> MetricsRecorder::compute(double activation_t) const {
     m.slip_max = sl.max;
     m.slip_peak = std::isfinite(tq.mean) && tq.mean < 0 ? -vp.mean : vp.mean;
     m.slip_error = sl.mean - m.slip_peak;
+    // Share of the strategy's search updates in the steady window that were its fallback probe
+    // (cumulative tallies: the difference across the window).
+    const std::size_t before_w = w0 > 0 ? w0 - 1 : w0;
+    const double n_upd = updates_[p1 - 1] - updates_[before_w];
+    if (n_upd > 0) m.probe_share = (probes_[p1 - 1] - probes_[before_w]) / n_upd;
 
     // Tracking: the whole phase, transients included.
     if (loaded) {

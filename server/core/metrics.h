@@ -18,11 +18,15 @@
 //    than 2 % across the phase start; a wetting transient never does): time from the phase start
 //    until the 100-ms moving mean of |mu_true| is within settle_band of mu_peak and stays there
 //    to the end of the phase (NaN when it never does, or the phase has no instant change)
+//  - probe_share: of the strategy's search updates in the steady window, the fraction in which
+//    its fallback probe, not its own law, set the step (StrategyCounters; NaN for a strategy
+//    that does not count, or no update in the window)
 #include <nlohmann/json.hpp>
 
 #include <string>
 #include <vector>
 
+#include "control/strategy.h"
 #include "server/core/sample.h"
 #include "server/core/sequence.h"
 
@@ -44,6 +48,7 @@ struct PhaseMetrics {
   double slip_mean = kNaN, slip_max = kNaN, slip_peak = kNaN, slip_error = kNaN;
   double tracking = kNaN;    //!< [-] integral |mu_true| / integral mu_peak over the phase
   double recovery_s = kNaN;  //!< [s] after an instant adhesion change at the phase start
+  double probe_share = kNaN; //!< [-] fallback-probe updates / search updates, steady window
 };
 
 //! Accumulates the few channels the metrics need (reserve() first: push() must not allocate
@@ -59,8 +64,9 @@ class MetricsRecorder {
   MetricsRecorder(const MetricsRecorder&) = default;
   MetricsRecorder& operator=(const MetricsRecorder&) = default;
   void reserve(std::size_t samples);
-  //! Keeps the sample if there is reserved room, else counts it in dropped(); never allocates.
-  void push(const Sample& s);
+  //! Keeps the sample and the strategy's update tallies at that period if there is reserved
+  //! room, else counts it in dropped(); never allocates.
+  void push(const Sample& s, const control::StrategyCounters& search = {});
   std::size_t dropped() const { return dropped_; }
   //! activation_t: first slip-control activation time [s] or NaN.
   std::vector<PhaseMetrics> compute(double activation_t) const;
@@ -68,7 +74,7 @@ class MetricsRecorder {
  private:
   std::vector<Phase> phases_;
   MetricsConfig cfg_;
-  std::vector<double> t_, mu_hat_, mu_true_, mu_peak_, v_peak_, torque_, slip_;
+  std::vector<double> t_, mu_hat_, mu_true_, mu_peak_, v_peak_, torque_, slip_, updates_, probes_;
   std::size_t dropped_ = 0;
 };
 
@@ -86,7 +92,7 @@ inline constexpr MetricField kMetricFields[] = {
     {"ripple_std", &PhaseMetrics::ripple_std}, {"slip_mean", &PhaseMetrics::slip_mean},
     {"slip_max", &PhaseMetrics::slip_max},     {"slip_peak", &PhaseMetrics::slip_peak},
     {"slip_error", &PhaseMetrics::slip_error}, {"tracking", &PhaseMetrics::tracking},
-    {"recovery_s", &PhaseMetrics::recovery_s},
+    {"recovery_s", &PhaseMetrics::recovery_s}, {"probe_share", &PhaseMetrics::probe_share},
 };
 
 //! JSON object with the fields of `matbench run --json` (NaN becomes null).

@@ -411,7 +411,7 @@ const Sample& Run::step(double dt, StepEvents* events) {
   s.v_peak = fb.v_peak;
   s.wetness = fb.wetness;
   s.slip_active = co.active ? 1.0 : 0.0;
-  if (before == RunState::running || before == RunState::stopping) m.metrics.push(s);
+  if (before == RunState::running || before == RunState::stopping) m.metrics.push(s, m.slip.strategy().counters());
 
   // The period elapses on the rig (the simulation integrates; hardware gets its SYNC).
   m.rig.sync(dt);

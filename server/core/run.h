@@ -67,11 +67,17 @@ struct RunConfig {
 //! Builds a RunConfig from a REST body / CLI pieces:
 //! {"strategy":"constant", "params":{"v_slip_ref":1.0}, "sequence":"paper-dry-wet" | {...},
 //!  "rig":{"J_W":0.002,...}, "seed":1, "flc_rules":{...optional, the FLC rule base JSON of
-//!  control/strategies/flc_json.h...}} (other keys ignored here,
+//!  control/strategies/flc_json.h...}, "v_slip_ref_table":{...optional, constant slip against
+//!  train speed, control/strategies/constant_json.h...}} (other keys ignored here,
 //! e.g. "pace"). Validates everything (strategy id, parameter names and ranges, sequence, rig);
 //! throws ParamError whose field() names the offending field ("params.v_slip_ref",
 //! "sequence.steps[1].rate_Nm_per_s", "rig.J_W", "strategy", "seed").
 RunConfig run_config_from_json(const nlohmann::json& j);
+//! REST/CLI `flc_rules` -> rule base (ParamError fields under "flc_rules.").
+std::shared_ptr<const control::FlcRuleBase> parse_flc_rules_field(const nlohmann::json& j);
+//! REST/CLI `v_slip_ref_table` {"train_speed_mps": [..], "v_slip_ref_mps": [..]} -> table
+//! (ParamError fields under "v_slip_ref_table.").
+std::shared_ptr<const control::SlipSpeedTable> parse_v_slip_ref_table_field(const nlohmann::json& j);
 //! {"name": number, ...} -> values, unchecked names (throws ParamError "params.<name>" for a
 //! non-number).
 control::ParamValues parse_param_values(const nlohmann::json& j);

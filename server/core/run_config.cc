@@ -3,6 +3,7 @@
 #include <limits>
 
 #include "server/core/json_brief.h"
+#include "control/strategies/constant_json.h"
 #include "control/strategies/flc_json.h"
 #include "server/core/run.h"
 
@@ -49,6 +50,34 @@ control::ParamValues parse_param_values(const json& p) {
   return out;
 }
 
+namespace {
+//! A ParamError of a nested parser, re-raised with the field under `prefix`.
+[[noreturn]] void rethrow_under(const std::string& prefix, const ParamError& e) {
+  const std::string what = e.what();
+  if (e.field().empty()) throw ParamError(prefix, prefix + ": " + what);
+  throw ParamError(prefix + "." + e.field(),
+                   what.rfind(e.field(), 0) == 0 ? prefix + "." + what : prefix + "." + e.field() + ": " + what);
+}
+}  // namespace
+
+std::shared_ptr<const control::FlcRuleBase> parse_flc_rules_field(const json& j) {
+  // An engineer's FLC rule base and membership breakpoints (control/strategies/flc_default.json
+  // is the paper's), validated now.
+  try {
+    return std::make_shared<const control::FlcRuleBase>(control::parse_flc_rules(j));
+  } catch (const ParamError& e) {
+    rethrow_under("flc_rules", e);
+  }
+}
+
+std::shared_ptr<const control::SlipSpeedTable> parse_v_slip_ref_table_field(const json& j) {
+  try {
+    return std::make_shared<const control::SlipSpeedTable>(control::parse_slip_speed_table(j));
+  } catch (const ParamError& e) {
+    rethrow_under("v_slip_ref_table", e);
+  }
+}
+
 RunConfig run_config_from_json(const json& j) {
   if (!j.is_object()) throw ParamError("body", "body: must be a JSON object");
   RunConfig c;
@@ -92,15 +121,13 @@ RunConfig run_config_from_json(const json& j) {
   if (j.contains("flc_rules") && !j["flc_rules"].is_null()) {
     if (c.strategy != "flc")
       throw ParamError("flc_rules", "flc_rules: only strategy 'flc' uses a rule base, this run is '" + c.strategy + "'");
-    // An engineer's FLC rule base and membership breakpoints (control/strategies/flc_default.json
-    // is the built-in one), validated now.
-    try {
-      c.extras.flc_rules = std::make_shared<const control::FlcRuleBase>(control::parse_flc_rules(j["flc_rules"]));
-    } catch (const ParamError& e) {
-      const std::string what = e.what();
-      throw ParamError("flc_rules." + e.field(),
-                       what.rfind(e.field(), 0) == 0 ? "flc_rules." + what : "flc_rules." + e.field() + ": " + what);
-    }
+    c.extras.flc_rules = parse_flc_rules_field(j["flc_rules"]);
+  }
+  if (j.contains("v_slip_ref_table") && !j["v_slip_ref_table"].is_null()) {
+    if (c.strategy != "constant")
+      throw ParamError("v_slip_ref_table", "v_slip_ref_table: only strategy 'constant' takes a slip reference "
+                                           "against train speed, this run is '" + c.strategy + "'");
+    c.extras.v_slip_ref_table = parse_v_slip_ref_table_field(j["v_slip_ref_table"]);
   }
   if (j.contains("period_s")) {
     if (!j["period_s"].is_number()) throw ParamError("period_s", "period_s: must be a number");
@@ -138,6 +165,7 @@ json to_json(const RunConfig& c) {
   json out = {{"strategy", c.strategy}, {"preset", c.preset}, {"params", params},  {"sequence", to_json(c.sequence)},
               {"rig", rig},             {"seed", c.seed},    {"period_s", c.period_s}};
   if (c.extras.flc_rules) out["flc_rules"] = control::to_json(*c.extras.flc_rules);
+  if (c.extras.v_slip_ref_table) out["v_slip_ref_table"] = control::to_json(*c.extras.v_slip_ref_table);
   return out;
 }
 

@@ -465,7 +465,14 @@ ApiResponse Api::strategies() {
       params.push_back(std::move(p));
     }
     for (const auto& p : slip) params.push_back(p);
-    list.push_back({{"id", info.id}, {"title", info.title}, {"params", std::move(params)}});
+    // Presets: "default" first (no values: the schema defaults), then "paper" where the paper has it.
+    json presets = json::array();
+    for (const auto& pr : info.presets) {
+      json values = json::object();
+      for (const auto& [n, v] : pr.values) values[n] = v;
+      presets.push_back({{"name", pr.name}, {"description", pr.description}, {"values", std::move(values)}});
+    }
+    list.push_back({{"id", info.id}, {"title", info.title}, {"params", std::move(params)}, {"presets", std::move(presets)}});
   }
   return json_response(200, {{"strategies", std::move(list)}, {"slip_params", std::move(slip)}});
 }
@@ -496,7 +503,7 @@ ApiResponse Api::create_run(std::string_view body) {
   auto j = parse_object(body, err);
   if (!j) return err;
   static const std::set<std::string> allowed{"strategy", "preset", "params", "sequence", "rig", "pace", "seed",
-                                             "flc_rules", "specimen", "operator", "notes", "tags"};
+                                             "flc_rules", "v_slip_ref_table", "specimen", "operator", "notes", "tags"};
   for (const auto& [k, v] : j->items())
     if (!allowed.count(k)) return error(400, "unknown field '" + k + "'", k);
   runtime::Pace pace = runtime::Pace::realtime;
@@ -755,8 +762,8 @@ ApiResponse Api::create_comparison(std::string_view body) {
   ApiResponse err;
   auto j = parse_object(body, err);
   if (!j) return err;
-  static const std::set<std::string> allowed{"strategies", "sequence", "seeds", "seed",
-                                             "params",     "rig",      "flc_rules"};
+  static const std::set<std::string> allowed{"strategies", "preset", "sequence", "seeds", "seed",
+                                             "params",     "rig",    "flc_rules", "v_slip_ref_table"};
   for (const auto& [k, v] : j->items())
     if (!allowed.count(k)) return error(400, "unknown field '" + k + "'", k);
   if (j->contains("seeds")) {
@@ -780,7 +787,7 @@ ApiResponse Api::create_comparison(std::string_view body) {
   }
   // Keep one core for the control loop and the server.
   if (req.threads <= 0 || req.threads > 2) req.threads = 2;
-  const std::size_t n_strategies = req.strategies.empty() ? control::strategies().size() : req.strategies.size();
+  const std::size_t n_strategies = core::compared_strategies(req).size();
   const double sim_s = static_cast<double>(n_strategies) * static_cast<double>(req.seeds) *
                        req.base.sequence.duration_s;
   if (sim_s > ctx_.quotas.max_compare_s)

@@ -170,6 +170,39 @@ class Run(unittest.TestCase):
             self.assertEqual(p.returncode, 2)
             self.assertIn("flc_rules.rules.NB.PS", p.stderr)
 
+    def test_preset_paper_runs_the_pure_flc_and_set_applies_on_top(self):
+        paper = json.loads(mb("run", "--strategy", "flc", "--preset", "paper", "--sequence", "paper-sim",
+                              "--json", check=0).stdout)
+        ours = json.loads(mb("run", "--strategy", "flc", "--sequence", "paper-sim", "--json", check=0).stdout)
+        self.assertEqual((paper["preset"], ours["preset"]), ("paper", "default"))
+        self.assertLess(paper["phases"][2]["utilisation"], 0.95)      # P3: the pure FLC stalls
+        self.assertGreaterEqual(ours["phases"][2]["utilisation"], 0.995)
+        # --set on top: the paper preset with our gains is no longer the paper's run.
+        tuned = json.loads(mb("run", "--strategy", "flc", "--preset", "paper", "--sequence", "paper-sim",
+                              "--set", "k_torque=200", "--set", "k_slip=120", "--set", "out_gain=0.05",
+                              "--json", check=0).stdout)
+        self.assertNotEqual(tuned["phases"][2]["mu_true"], paper["phases"][2]["mu_true"])
+        for args in (["--strategy", "flc", "--preset", "fastest"], ["--strategy", "es", "--preset", "paper"]):
+            p = mb("run", *args)
+            self.assertEqual(p.returncode, 2, args)
+            self.assertIn("preset", p.stderr, args)
+
+    def test_slip_reference_table_file_is_used_and_validated_naming_the_knot(self):
+        with tempfile.TemporaryDirectory() as d:
+            good, bad = os.path.join(d, "good.json"), os.path.join(d, "bad.json")
+            with open(good, "w") as fh:
+                json.dump({"train_speed_mps": [0, 10], "v_slip_ref_mps": [0.5, 0.5]}, fh)
+            with open(bad, "w") as fh:
+                json.dump({"train_speed_mps": [0, -1], "v_slip_ref_mps": [0.5, 0.5]}, fh)
+            out = json.loads(mb("run", "--v-slip-ref-table", good, "--json", check=0).stdout)
+            self.assertAlmostEqual(out["phases"][0]["slip_mean"], 0.5, delta=0.05)  # not the 1.0 set point
+            p = mb("run", "--v-slip-ref-table", bad)
+            self.assertEqual(p.returncode, 2)
+            self.assertIn("v_slip_ref_table.train_speed_mps[1]", p.stderr)
+            p = mb("run", "--strategy", "po", "--v-slip-ref-table", good)
+            self.assertEqual(p.returncode, 2)
+            self.assertIn("v_slip_ref_table", p.stderr)
+
     def test_rig_overrides_from_a_file_are_validated(self):
         with tempfile.TemporaryDirectory() as d:
             f = os.path.join(d, "rig.json")
@@ -190,6 +223,21 @@ class Compare(unittest.TestCase):
             self.assertEqual([p["name"] for p in r["phases"]], ["P1", "P2", "P3", "coast"])
             for f in RUN_FIELDS:
                 self.assertIn(f, r["phases"][0])
+
+    def test_preset_paper_compares_the_papers_five_and_refuses_a_listed_es(self):
+        out = json.loads(mb("compare", "--preset", "paper", "--sequence", "paper-sim", "--json", check=0).stdout)
+        self.assertEqual(out["preset"], "paper")
+        self.assertEqual([r["strategy"] for r in out["results"]], ["constant", "po", "sg", "flc", "pso"])
+        flc = next(r for r in out["results"] if r["strategy"] == "flc")
+        run = json.loads(mb("run", "--strategy", "flc", "--preset", "paper", "--sequence", "paper-sim",
+                            "--json", check=0).stdout)
+        self.assertEqual(flc["phases"][2]["mu_hat"], run["phases"][2]["mu_hat"])  # the same run
+        p = mb("compare", "--preset", "paper", "--strategies", "flc,es")
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("preset: strategy 'es' has no preset 'paper'", p.stderr)
+        p = mb("compare", "--preset", "fastest")
+        self.assertEqual(p.returncode, 2)
+        self.assertIn("preset", p.stderr)
 
     def test_seeds_report_mean_and_spread(self):
         out = json.loads(mb("compare", "--strategies", "pso", "--sequence", "paper-sim",

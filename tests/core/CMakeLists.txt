@@ -26,3 +26,8 @@ gtest_discover_tests(battery_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 add_executable(core_no_alloc_tests no_alloc_period_test.cc)
 target_link_libraries(core_no_alloc_tests PRIVATE matbench::core GTest::gtest_main matbench::warnings)
 gtest_discover_tests(core_no_alloc_tests DISCOVERY_TIMEOUT 60)
+
+# Presets and the FLC's probe share end to end (issue 14), and constant slip against train speed.
+add_executable(presets_e2e_tests presets_e2e_test.cc)
+target_link_libraries(presets_e2e_tests PRIVATE matbench::core GTest::gtest_main matbench::warnings)
+gtest_discover_tests(presets_e2e_tests DISCOVERY_TIMEOUT 60)

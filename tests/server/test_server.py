@@ -507,6 +507,42 @@ class Api(unittest.TestCase):
         cli = cli_json("compare", "--strategies", "constant", "--seeds", "1")
         assert_numbers_close(self, c["results"], cli["results"])
 
+    def test_presets_are_listed_taken_by_runs_and_comparisons_and_bad_ones_name_the_field(self):
+        st, r, _ = self.srv.get("/api/v1/strategies")
+        self.assertEqual(st, 200)
+        by_id = {s["id"]: s for s in r["strategies"]}
+        for sid, s in by_id.items():
+            self.assertEqual(s["presets"][0], {"name": "default", "description": s["presets"][0]["description"],
+                                               "values": {}}, sid)
+        self.assertEqual([p["name"] for p in by_id["es"]["presets"]], ["default"])
+        paper = by_id["flc"]["presets"][1]
+        self.assertEqual(paper["name"], "paper")
+        self.assertEqual(paper["values"]["probe_mps"], 0.0)
+        self.assertEqual(paper["values"]["rule_table"], 0.0)
+        # A run with the preset, one value overridden on top.
+        st, run, _ = self.srv.post("/api/v1/runs", {"strategy": "flc", "preset": "paper", "sequence": "paper-sim",
+                                                    "pace": "fast", "params": {"k_slip": 26}})
+        self.assertEqual(st, 201, run)
+        done = self.srv.wait_final(run["id"])
+        self.assertEqual(done["status"], "completed")
+        self.assertEqual(done["params"]["rule_table"], 0.0)
+        self.assertEqual(done["params"]["k_slip"], 26.0)
+        # A comparison: without strategies, paper compares the paper's five.
+        st, c, _ = self.srv.post("/api/v1/comparisons", {"preset": "paper", "sequence": "paper-sim"})
+        self.assertEqual(st, 201, c)
+        self.assertEqual([x["strategy"] for x in c["result"]["results"]], ["constant", "po", "sg", "flc", "pso"])
+        self.assertEqual({x["preset"] for x in c["result"]["results"]}, {"paper"})
+        for body, field in [({"strategy": "flc", "preset": "fastest", "pace": "fast"}, "preset"),
+                            ({"strategy": "es", "preset": "paper", "pace": "fast"}, "preset")]:
+            st, e, _ = self.srv.post("/api/v1/runs", body)
+            self.assertEqual((st, e["field"]), (400, field), e)
+        for body in ({"preset": "fastest"}, {"preset": "paper", "strategies": ["flc", "es"]}, {"preset": 3}):
+            st, e, _ = self.srv.post("/api/v1/comparisons", body)
+            self.assertEqual((st, e["field"]), (400, "preset"), (body, e))
+        st, e, _ = self.srv.post("/api/v1/runs", {"strategy": "constant", "pace": "fast", "v_slip_ref_table":
+                                                  {"train_speed_mps": [0, 1, 1], "v_slip_ref_mps": [1, 1, 1]}})
+        self.assertEqual((st, e["field"]), (400, "v_slip_ref_table.train_speed_mps[2]"), e)
+
     def test_origin_rejected_with_403_unless_it_is_the_consoles_own(self):
         for origin in ("http://evil.example", "null", "http://127.0.0.2.evil.example:1"):
             with self.assertRaises(HandshakeError) as e:

@@ -1,6 +1,7 @@
 # Unit tests of the MAT strategies (control/strategies/), hand-derived values and seeded NaN checks.
 add_executable(strategies_tests
   flc_test.cc
+  constant_test.cc
   pso_test.cc
   sg_test.cc
   po_test.cc

@@ -3,6 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "control/strategies/flc.h"
 #include "control/strategies/flc_json.h"
@@ -58,16 +61,110 @@ TEST(Flc, SignOfTheOutputFollowsTheSlopeSign) {
   EXPECT_LT(flc_infer(kPaper, 5.0, -0.4), 0.0);   // coming back on the unstable side
 }
 
-TEST(FlcJson, DefaultFileEqualsTheBuiltInRuleBase) {
+TEST(FlcJson, DefaultFileEqualsTheBuiltInDefaultRuleBase) {
+  // The file is what a default run uses (rule_table 1), for an engineer to copy and edit.
   std::ifstream f(MATBENCH_FLC_DEFAULT_JSON);
   ASSERT_TRUE(f.good()) << MATBENCH_FLC_DEFAULT_JSON;
   const auto j = nlohmann::json::parse(f);
   const FlcRuleBase rb = parse_flc_rules(j);
+  const FlcRuleBase ours = FlcRuleBase::matbench_default();
   EXPECT_EQ(rb.torque.breakpoints, kPaper.torque.breakpoints);
   EXPECT_EQ(rb.slip.breakpoints, kPaper.slip.breakpoints);
   EXPECT_EQ(rb.output.breakpoints, kPaper.output.breakpoints);
-  EXPECT_EQ(rb.rules, kPaper.rules);
-  EXPECT_EQ(to_json(kPaper), j);
+  EXPECT_EQ(rb.rules, ours.rules);
+  EXPECT_EQ(to_json(ours), j);
+}
+
+TEST(Flc, OurTableDiffersFromThePapersOnlyWhereTheTorqueIncrementIsZero) {
+  using enum FlcTerm;
+  const FlcRuleBase ours = FlcRuleBase::matbench_default();
+  for (int i = 0; i < 5; ++i)
+    if (i != static_cast<int>(Z)) EXPECT_EQ(ours.rules[i], kPaper.rules[i]) << i;
+  const std::array<FlcTerm, 5> z_row = {PS, PS, Z, NS, NS};  // slip up, no torque: step back
+  EXPECT_EQ(ours.rules[static_cast<int>(Z)], z_row);
+  EXPECT_EQ(kPaper.rules[static_cast<int>(Z)], (std::array<FlcTerm, 5>{Z, Z, Z, Z, Z}));
+}
+
+TEST(Flc, TheDeadZoneIsWhereZIsTheStrongestConclusion) {
+  EXPECT_TRUE(flc_in_dead_zone({0, 0, 1, 0, 0}));
+  EXPECT_TRUE(flc_in_dead_zone({0, 0.5, 0.5, 0, 0}));   // a tie counts as Z
+  EXPECT_FALSE(flc_in_dead_zone({0, 0.6, 0.4, 0, 0}));
+  EXPECT_FALSE(flc_in_dead_zone({0, 0, 0, 0, 0.1}));
+  EXPECT_TRUE(flc_in_dead_zone({0, 0, 0, 0, 0}));       // nothing fired
+  // Both increments zero: only (Z, Z) fires.
+  EXPECT_TRUE(flc_in_dead_zone(flc_fire(kPaper, 0.0, 0.0)));
+  // e_T = 3.75 (Z 0.5, PS 0.5), e_v = 0.75 (PS 0.5, PB 0.5): Z and PS both 0.5 -> dead zone.
+  EXPECT_TRUE(flc_in_dead_zone(flc_fire(kPaper, 3.75, 0.75)));
+  // e_T = 20 (PB), e_v = 0.5 (PS): PB alone.
+  EXPECT_FALSE(flc_in_dead_zone(flc_fire(kPaper, 20.0, 0.5)));
+}
+
+// One update per 10 ms step, no low-pass: each step's increments are exactly the inputs' changes.
+FuzzyMat::Config fast_config(std::vector<std::pair<std::string, double>> overrides = {}) {
+  auto cfg = FuzzyMat::Config::table().defaults();
+  cfg.update_s = 0.01;
+  cfg.tau_s = 0.0;
+  cfg.k_slip = 25;  // the paper preset's gains, for round hand-derived numbers
+  cfg.out_gain = 0.1;
+  for (const auto& [n, v] : overrides) FuzzyMat::Config::table().set(cfg, n, v);
+  return cfg;
+}
+
+StrategyInput engaged(double torque, double slip) {
+  StrategyInput in;
+  in.dt = 0.01;
+  in.active = true;
+  in.v_roller = 5.0;
+  in.v_wheel = 5.0 + slip;
+  in.v_slip = slip;
+  in.torque_est = torque;
+  return in;
+}
+
+TEST(FlcStep, ProbesOnlyInTheDeadZoneAndOtherwiseTakesTheInferredStep) {
+  FuzzyMat f(fast_config());  // rule_table 1, probe 5 mm/s, k_slip 25, out_gain 0.1, v_start 0.15
+  // First update: no increments -> dead zone -> the probe, upwards: 0.15 + 0.005.
+  EXPECT_NEAR(f.step(engaged(5.0, 0.20)).v_slip_ref, 0.155, 1e-12);
+  EXPECT_TRUE(f.status().probe);
+  // Slip +0.02 m/s with the torque still: e_v = 25 * 0.02 = 0.5 (PS, 1), e_T = 0 (Z, 1). Our
+  // table: (Z, PS) -> NS alone, the triangle peaking at -0.25 on [-0.5, 0]: centroid -0.25 m/s,
+  // step 0.1 * -0.25 = -0.025: the inference sets it, no probe.
+  EXPECT_NEAR(f.step(engaged(5.0, 0.22)).v_slip_ref, 0.13, 1e-12);
+  EXPECT_FALSE(f.status().probe);
+  EXPECT_NEAR(f.status().output, -0.025, 1e-12);
+  EXPECT_EQ(f.counters().updates, 2u);
+  EXPECT_EQ(f.counters().probe_updates, 1u);
+  f.reset();  // the tallies are totals since construction
+  EXPECT_EQ(f.counters().updates, 2u);
+}
+
+TEST(FlcStep, ThePapersTableConcludesZeroThereSoOnlyTheProbeMoves) {
+  FuzzyMat f(fast_config({{"rule_table", 0}}));
+  EXPECT_NEAR(f.step(engaged(5.0, 0.20)).v_slip_ref, 0.155, 1e-12);
+  EXPECT_NEAR(f.step(engaged(5.0, 0.22)).v_slip_ref, 0.160, 1e-12);  // (Z, PS) -> Z: the probe
+  EXPECT_EQ(f.counters().probe_updates, 2u);
+}
+
+TEST(FlcStep, ThePaperPresetIsThePureFlcThatStallsWhereTheIncrementsVanish) {
+  auto values = FuzzyMat::Config::paper_preset();
+  EXPECT_EQ(values, (ParamValues{{"probe_mps", 0.0}, {"rule_table", 0.0}, {"k_torque", 30.0}, {"k_slip", 25.0},
+                                  {"out_gain", 0.1}}));
+  FuzzyMat f(fast_config(values));
+  for (int k = 0; k < 10; ++k) EXPECT_NEAR(f.step(engaged(5.0, 0.20)).v_slip_ref, 0.15, 1e-12) << k;
+  EXPECT_NEAR(f.step(engaged(5.0, 0.22)).v_slip_ref, 0.15, 1e-12);  // Z: nothing
+  EXPECT_EQ(f.counters().updates, 11u);
+  EXPECT_EQ(f.counters().probe_updates, 0u);
+}
+
+TEST(FlcStep, RuleTableMustBeZeroOrOne) {
+  auto cfg = fast_config();
+  cfg.rule_table = 0.5;
+  try {
+    FuzzyMat f(cfg);
+    FAIL() << "accepted rule_table 0.5";
+  } catch (const ParamError& e) {
+    EXPECT_EQ(e.field(), "rule_table");
+  }
 }
 
 TEST(FlcJson, RoundTripsThroughToJson) {

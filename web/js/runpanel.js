@@ -9,6 +9,35 @@ import { CUSTOM, customSequence } from './sequences.js';
 const specDefault = (p) => p.default ?? p.default_value ?? p.value;
 const paramSpecs = (s) => listOf(s.params ?? s.parameters ?? s.schema ?? [], 'params');
 let following = null;   // id of the run whose settings the form shows, or null
+
+// The preset selector sits under the strategy select; it is built here so the start form's
+// markup stays as it is. Options come from GET /strategies ("default" first, then "paper").
+function presetSelect() {
+  let sel = document.getElementById('preset');
+  if (!sel) {
+    const label = el('label', { for: 'preset', text: 'Preset' });
+    sel = el('select', { id: 'preset', name: 'preset',
+      title: 'default: matbench\'s robust strategy; paper: the algorithm as literally as the paper gives it' });
+    $('#strategy').after(label, sel);
+    sel.addEventListener('change', applyPreset);
+  }
+  return sel;
+}
+const presetsOf = (s) => listOf(s?.presets ?? [], 'presets');
+
+// Fills the parameter inputs with the schema defaults overridden by the selected preset's values
+// (these become what "Reset to defaults" restores).
+function applyPreset() {
+  const s = state.strategies.find((x) => x.id === $('#strategy').value);
+  const chosen = presetsOf(s).find((p) => p.name === presetSelect().value);
+  const values = chosen?.values ?? {};
+  for (const i of $$('#param-fields input')) {
+    const base = i.dataset.schemaDefault ?? i.dataset.default;
+    i.dataset.schemaDefault = base;
+    i.dataset.default = i.name in values ? values[i.name] : base;
+    i.value = i.dataset.default;
+  }
+}
 let ownValues = null;   // the operator's form values, restored when the followed run ends
 
 export function renderParamForm() {
@@ -49,6 +78,13 @@ export function renderParamForm() {
   }
   $('#params-count').textContent = `(${n})`;
   if (!n) box.append(el('p', { class: 'hint', text: 'No parameters.' }));
+  const sel = presetSelect();
+  const keep = sel.value;
+  const presets = presetsOf(s);
+  sel.replaceChildren(...(presets.length ? presets : [{ name: 'default' }]).map((p) =>
+    el('option', { value: p.name, text: p.name, title: p.description ?? '' })));
+  sel.value = presets.some((p) => p.name === keep) ? keep : 'default';
+  applyPreset();
 }
 
 export async function loadStrategies() {
@@ -87,7 +123,7 @@ function showFieldError(field, message) {
   const pname = f.replace(/^params\./, '').replace(/^strategy\.params\./, '');
   let target = document.getElementById(`param-${pname}`);
   if (!target && f.startsWith('sequence')) target = $('#sequence').value === CUSTOM ? $('#seq-json') : $('#sequence');
-  if (!target && /^(strategy|pace|seed)$/.test(f)) target = document.getElementById(f);
+  if (!target && /^(strategy|preset|pace|seed)$/.test(f)) target = document.getElementById(f);
   if (!target) return null;
   target.setAttribute('aria-invalid', 'true');
   if (target.closest('#params-drawer')) $('#params-drawer').open = true;
@@ -112,7 +148,7 @@ function collectRunBody() {
     if (p.error) return { error: p.error, field: 'sequence' };
     sequence = p.value;
   }
-  const body = { strategy: $('#strategy').value, params, sequence, pace: $('#pace').value };
+  const body = { strategy: $('#strategy').value, preset: presetSelect().value, params, sequence, pace: $('#pace').value };
   const seed = $('#seed').value;
   if (seed !== '') body.seed = Number(seed);
   return { body };
@@ -176,6 +212,7 @@ function follow() {
     if ([...$('#strategy').options].some((o) => o.value === info.strategy) && $('#strategy').value !== info.strategy) {
       $('#strategy').value = info.strategy; renderParamForm();
     }
+    if (info.preset && [...presetSelect().options].some((o) => o.value === info.preset)) presetSelect().value = info.preset;
     for (const [k, v] of Object.entries(info.params ?? {})) {
       const i = document.getElementById(`param-${k}`);
       if (i) i.value = v;
@@ -198,11 +235,12 @@ function follow() {
   }
 }
 function snapshot() {
-  return { strategy: $('#strategy').value, sequence: $('#sequence').value, pace: $('#pace').value, seed: $('#seed').value,
-    params: Object.fromEntries($$('#param-fields input').map((i) => [i.name, i.value])) };
+  return { strategy: $('#strategy').value, preset: presetSelect().value, sequence: $('#sequence').value,
+    pace: $('#pace').value, seed: $('#seed').value, params: Object.fromEntries($$('#param-fields input').map((i) => [i.name, i.value])) };
 }
 function restore(v) {
   $('#strategy').value = v.strategy; renderParamForm();
+  presetSelect().value = v.preset; applyPreset();
   for (const [k, x] of Object.entries(v.params)) { const i = document.getElementById(`param-${k}`); if (i) i.value = x; }
   $('#sequence').value = v.sequence; $('#pace').value = v.pace; $('#seed').value = v.seed;
   emit('sequence:changed');
