@@ -179,6 +179,22 @@ async function main() {
     await page.waitForSelector('#st-link[data-link="up"]', { timeout: 10000 });
   });
 
+  await test('the preset selector lists the strategy\'s presets and fills the form with their values', async () => {
+    const flc = strategies.find((s) => s.id === 'flc');
+    const paper = listOf(flc?.presets ?? [], 'presets').find((p) => p.name === 'paper');
+    check(paper, 'GET /strategies lists no paper preset for flc');
+    await page.selectOption('#strategy', 'flc');
+    const names = await page.$$eval('#preset option', (os) => os.map((o) => o.value));
+    eq(JSON.stringify(names), JSON.stringify(['default', 'paper']), 'flc presets');
+    await page.selectOption('#preset', 'paper');
+    for (const [k, v] of Object.entries(paper.values)) eq(Number(await page.inputValue(`[id="param-${k}"]`)), v, `paper ${k}`);
+    await page.selectOption('#preset', 'default');
+    const probe = specsOf(flc).find((p) => p.name === 'probe_mps');
+    eq(Number(await page.inputValue('[id="param-probe_mps"]')), defaultOf(probe), 'default probe_mps');
+    await page.selectOption('#strategy', 'es');
+    eq(JSON.stringify(await page.$$eval('#preset option', (os) => os.map((o) => o.value))), '["default"]', 'es presets');
+  });
+
   await test('an out-of-range parameter shows the server error naming the field and starts nothing', async () => {
     await page.selectOption('#strategy', 'constant');
     const spec = specsOf(strategies.find((s) => s.id === 'constant'))[0];
