@@ -284,7 +284,7 @@ class Api(unittest.TestCase):
         out = subprocess.run(["node", os.path.join(HERE, "report_check.mjs"), html, runj], capture_output=True,
                              text=True, timeout=120)
         self.assertEqual(out.returncode, 0, out.stdout + out.stderr)
-        self.assertIn("compared 45 metric values", out.stdout)  # 15 metrics x 3 phases (tracking, recovery_s added)
+        self.assertIn("compared 48 metric values", out.stdout)  # 16 metrics x 3 phases (tracking, recovery_s, probe_share added)
         # Bad input: no such run, not a run id.
         self.assertEqual(mb("report", "999", "--db", self.srv.db, check=False).returncode, 1)
         self.assertEqual(mb("report", "x1", "--db", self.srv.db, check=False).returncode, 2)
