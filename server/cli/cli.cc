@@ -64,6 +64,9 @@ json read_json_file(const std::string& path, const std::string& what) {
 void add_common(po::options_description& d) {
   d.add_options()("help,h", "show this help")(
       "db", po::value<std::string>(), "FILE: also store the run(s) in this SQLite history (shared with 'serve')")(
+      "preset", po::value<std::string>(),
+      "default | paper: the strategy's parameter preset (paper: the algorithm as literally as the paper "
+      "gives it; see 'matbench strategies ID'); --set applies on top")(
       "set", po::value<std::vector<std::string>>()->composing(),
       "name=value: override a strategy or slip-block parameter (repeatable; see the schema)")(
       "sequence", po::value<std::string>()->default_value("paper-dry-wet"),
@@ -74,6 +77,9 @@ void add_common(po::options_description& d) {
       "seed", po::value<long long>()->default_value(1), "random seed (sensor noise, PSO)")(
       "flc-rules", po::value<std::string>(),
       "FILE: FLC rule base and membership breakpoints (JSON; default control/strategies/flc_default.json)")(
+      "v-slip-ref-table", po::value<std::string>(),
+      "FILE: constant slip against train speed, JSON {\"train_speed_mps\": [...], \"v_slip_ref_mps\": [...]} "
+      "(replaces v_slip_ref; docs/strategies.md)")(
       "json", po::bool_switch(), "print one JSON object instead of the table");
 }
 
@@ -87,6 +93,7 @@ core::RunConfig build_config(const po::variables_map& vm, const std::string& str
       params[n] = v;
     }
   j["params"] = params;
+  if (vm.count("preset")) j["preset"] = vm["preset"].as<std::string>();
   const std::string seq = vm["sequence"].as<std::string>();
   bool builtin = false;
   for (const auto& n : core::builtin_sequence_names()) builtin = builtin || n == seq;
@@ -99,6 +106,8 @@ core::RunConfig build_config(const po::variables_map& vm, const std::string& str
   if (vm.count("rig") && !is_can_rig(vm["rig"].as<std::string>()))
     j["rig"] = read_json_file(vm["rig"].as<std::string>(), "--rig");
   if (vm.count("flc-rules")) j["flc_rules"] = read_json_file(vm["flc-rules"].as<std::string>(), "--flc-rules");
+  if (vm.count("v-slip-ref-table"))
+    j["v_slip_ref_table"] = read_json_file(vm["v-slip-ref-table"].as<std::string>(), "--v-slip-ref-table");
   return core::run_config_from_json(j);
 }
 
@@ -256,6 +265,7 @@ int run_main(int argc, char** argv) {
     }
     if (vm["json"].as<bool>()) {
       json out = {{"strategy", cfg.strategy},
+                  {"preset", cfg.preset},
                   {"sequence", cfg.sequence.name},
                   {"seed", cfg.seed},
                   {"status", core::run_state_name(result.state)},
@@ -275,7 +285,7 @@ int run_main(int argc, char** argv) {
       (csv_stdout ? std::cerr : std::cout) << out.dump(2) << "\n";
     } else {
       std::ostream& os = csv_stdout ? std::cerr : std::cout;
-      os << "strategy " << cfg.strategy << ", sequence " << cfg.sequence.name << ", seed " << cfg.seed
+      os << "strategy " << cfg.strategy << " (preset " << cfg.preset << "), sequence " << cfg.sequence.name << ", seed " << cfg.seed
          << ": " << core::run_state_name(result.state);
       if (result.alarm != core::Alarm::none) os << " (" << core::alarm_name(result.alarm) << ")";
       os << ", " << result.samples << " samples\n";
@@ -371,7 +381,7 @@ json request_json(const core::CompareRequest& req) {
   json shared = json::object();
   for (const auto& [n, v] : req.base.params) shared[n] = v;
   return {{"strategies", entries}, {"params", shared}, {"sequence", req.base.sequence.name},
-          {"seeds", req.seeds}, {"seed", req.base.seed}, {"source", "cli"}};
+          {"seeds", req.seeds}, {"seed", req.base.seed}, {"preset", req.preset}, {"source", "cli"}};
 }
 
 }  // namespace
@@ -382,7 +392,8 @@ int compare_main(int argc, char** argv) {
       "Runs every strategy on the same sequence on the simulated rig, in parallel over the\n"
       "cores, and prints one side-by-side table per phase (one row per strategy, units under\n"
       "the column names; utilisation, tracking and ripple in percent there, fractions in --json\n"
-      "and --csv). With --runs: the stored runs side by side instead.\n\nOptions");
+      "and --csv). With --runs: the stored runs side by side instead. With --preset paper and no\n"
+      "--strategies it compares the paper's five (es is not in the paper and has no paper preset).\n\nOptions");
   d.add_options()("strategies", po::value<std::string>(),
                   "a,b,LABEL=ID,...: strategy ids (default: all); LABEL=ID compares a strategy under a label, "
                   "e.g. sg,fast=sg --set fast.alpha=0.05")(
@@ -443,8 +454,17 @@ int compare_main(int argc, char** argv) {
     // --set may name any compared strategy's parameters: validated per strategy by compare().
     po::variables_map base_vm = vm;
     base_vm.erase("set");
-    req.base = build_config(base_vm, vm.count("flc-rules") ? "flc" : "constant");
+    base_vm.erase("preset");  // applied per compared strategy (core::config_for)
+    base_vm.erase("flc-rules");         // these two apply to one strategy's runs each:
+    base_vm.erase("v-slip-ref-table");  // parsed below, kept out of the base's validation
+    req.base = build_config(base_vm, "constant");
     req.base.params.clear();
+    if (vm.count("flc-rules"))
+      req.base.extras.flc_rules =
+          core::parse_flc_rules_field(read_json_file(vm["flc-rules"].as<std::string>(), "--flc-rules"));
+    if (vm.count("v-slip-ref-table"))
+      req.base.extras.v_slip_ref_table = core::parse_v_slip_ref_table_field(
+          read_json_file(vm["v-slip-ref-table"].as<std::string>(), "--v-slip-ref-table"));
     if (vm.count("from-run")) {
       // The recorded run on its identified curves (identified now when none is stored).
       if (!vm.count("db")) return usage_error("--from-run needs --db FILE (the store that holds the run)", "compare");
@@ -466,6 +486,11 @@ int compare_main(int argc, char** argv) {
       req.base = from;
     }
     if (vm.count("strategies")) req.entries = parse_entries(vm["strategies"].as<std::string>());
+    if (vm.count("preset")) {
+      // Validated like REST's "preset" (an unknown name is refused naming the field).
+      req.preset = vm["preset"].as<std::string>();
+      core::check_preset_name(req.preset);
+    }
     if (vm.count("set"))
       for (const auto& s : vm["set"].as<std::vector<std::string>>()) apply_set(req, s);
     req.seeds = vm["seeds"].as<int>();
@@ -476,6 +501,9 @@ int compare_main(int argc, char** argv) {
     if (vm.count("flc-rules") && std::none_of(entries.begin(), entries.end(),
                                               [](const core::CompareEntry& e) { return e.strategy == "flc"; }))
       return usage_error("--flc-rules: given, but flc is not among --strategies", "compare");
+    if (vm.count("v-slip-ref-table") && std::none_of(entries.begin(), entries.end(),
+                                                     [](const core::CompareEntry& e) { return e.strategy == "constant"; }))
+      return usage_error("--v-slip-ref-table: given, but constant is not among --strategies", "compare");
     std::unique_ptr<db::RunStore> store;
     if (vm.count("db")) {
       const std::filesystem::path p = vm["db"].as<std::string>();
@@ -512,7 +540,7 @@ int compare_main(int argc, char** argv) {
       out_os << out.dump(2) << "\n";
       return all_completed ? 0 : 3;
     }
-    out_os << "sequence " << out["sequence"].get<std::string>() << ", " << req.seeds << " seed(s) from "
+    out_os << "sequence " << out["sequence"].get<std::string>() << ", preset " << req.preset << ", " << req.seeds << " seed(s) from "
            << req.base.seed << (req.seeds > 1 ? "; each phase: mean over seeds, then +- its std" : "");
     if (store) out_os << "; comparison " << out["id"].get<std::int64_t>() << " in " << vm["db"].as<std::string>();
     out_os << "\n";

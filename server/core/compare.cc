@@ -44,13 +44,32 @@ void validate_entry_params(const CompareEntry& e) {
   }
 }
 
+bool has_preset(const control::StrategyInfo& s, const std::string& preset) {
+  for (const auto& p : s.presets)
+    if (p.name == preset) return true;
+  return false;
+}
+
 }  // namespace
+
+void check_preset_name(const std::string& preset) {
+  std::string known;
+  for (const auto& s : control::strategies())
+    for (const auto& p : s.presets) {
+      if (p.name == preset) return;
+      if (known.find(p.name) == std::string::npos) known += (known.empty() ? "" : ", ") + p.name;
+    }
+  throw ParamError("preset", "preset: no strategy has a preset '" + preset + "' (presets: " + known + ")");
+}
 
 std::vector<CompareEntry> entries_of(const CompareRequest& req) {
   if (!req.entries.empty()) return req.entries;
   std::vector<CompareEntry> out;
   if (req.strategies.empty()) {
-    for (const auto& s : control::strategies()) out.push_back({s.id, s.id, {}});
+    // Every strategy that has the preset: `--preset paper` compares the paper's five and leaves
+    // out es, which is not in the paper (a listed strategy without it is refused by compare()).
+    for (const auto& s : control::strategies())
+      if (has_preset(s, req.preset)) out.push_back({s.id, s.id, {}});
   } else {
     for (const auto& id : req.strategies) out.push_back({id, id, {}});
   }
@@ -68,24 +87,52 @@ RunConfig config_for(const CompareRequest& req, const std::string& label, std::u
   RunConfig c = req.base;
   c.strategy = id;
   c.seed = seed;
-  c.params = shared_params_for(req.base.params, *info);
+  c.preset = req.preset;
+  // Each strategy's own data only (so its effective config records nothing it does not use).
+  if (id != "flc") c.extras.flc_rules.reset();
+  if (id != "constant") c.extras.v_slip_ref_table.reset();
+  // The preset's values first, then the shared parameters that are its own, then the entry's.
+  c.params = control::preset_values(id, req.preset);
+  for (auto& nv : shared_params_for(req.base.params, *info)) c.params.push_back(std::move(nv));
   if (entry)
     for (const auto& nv : entry->params) c.params.push_back(nv);
   return c;
+}
+
+void check_preset_name(const std::string& preset) {
+  std::string known;
+  for (const auto& s : control::strategies())
+    for (const auto& p : s.presets) {
+      if (p.name == preset) return;
+      if (known.find(p.name) == std::string::npos) known += (known.empty() ? "" : ", ") + p.name;
+    }
+  throw ParamError("preset", "preset: no strategy has a preset '" + preset + "' (known: " + known + ")");
 }
 
 CompareRequest compare_request_from_json(const json& j) {
   if (!j.is_object()) throw ParamError("body", "body: must be a JSON object");
   CompareRequest r;
   json base = j;
-  for (const char* k : {"strategies", "seeds", "threads", "params", "runs", "store_runs"}) base.erase(std::string(k));
-  // Parameters may belong to any of the compared strategies: compare() checks each name
-  // against them, so the base config is validated without them.
-  // The rule base is parsed by the FLC's run config and applies to the FLC runs only.
+  // The preset applies per compared strategy (config_for), not to the base. Parameters may
+  // belong to any of the compared strategies: compare() checks each name against them, so the
+  // base config is validated without them. The rule base applies to the FLC runs only, the
+  // slip-speed table to constant slip's.
+  for (const char* k : {"strategies", "seeds", "threads", "params", "runs", "store_runs", "preset"})
+    base.erase(std::string(k));
   const bool has_rules = base.contains("flc_rules") && !base["flc_rules"].is_null();
-  base["strategy"] = has_rules ? "flc" : "constant";
+  const bool has_table = base.contains("v_slip_ref_table") && !base["v_slip_ref_table"].is_null();
+  base.erase("flc_rules");
+  base.erase("v_slip_ref_table");
+  base["strategy"] = "constant";
   r.base = run_config_from_json(base);
   r.base.params.clear();
+  if (has_rules) r.base.extras.flc_rules = parse_flc_rules_field(j["flc_rules"]);
+  if (has_table) r.base.extras.v_slip_ref_table = parse_v_slip_ref_table_field(j["v_slip_ref_table"]);
+  if (j.contains("preset")) {
+    if (!j["preset"].is_string()) throw ParamError("preset", "preset: must be a string (\"default\" or \"paper\")");
+    r.preset = j["preset"].get<std::string>();
+    check_preset_name(r.preset);
+  }
   if (j.contains("strategies")) {
     const json& s = j["strategies"];
     if (!s.is_array() || s.empty())
@@ -131,7 +178,7 @@ CompareRequest compare_request_from_json(const json& j) {
     if (!p.is_object())
       throw ParamError("params", "params: must be an object of {\"name\": number} or {\"label\": {\"name\": number}}");
     if (r.entries.empty())  // per-strategy parameters without a list: every strategy
-      for (const auto& x : control::strategies()) r.entries.push_back({x.id, x.id, {}});
+      r.entries = entries_of(r);
     for (const auto& [k, v] : p.items()) {
       if (!v.is_object()) {
         for (auto& nv : parse_param_values(json{{k, v}})) r.base.params.push_back(std::move(nv));
@@ -163,6 +210,12 @@ CompareRequest compare_request_from_json(const json& j) {
     for (const auto& e : r.entries) flc = flc || e.strategy == "flc";
     if (!flc) throw ParamError("flc_rules", "flc_rules: given, but 'flc' is not among the compared strategies");
   }
+  if (has_table) {
+    bool constant = r.entries.empty();
+    for (const auto& e : r.entries) constant = constant || e.strategy == "constant";
+    if (!constant)
+      throw ParamError("v_slip_ref_table", "v_slip_ref_table: given, but 'constant' is not among the compared strategies");
+  }
   if (j.contains("seeds")) {
     if (!j["seeds"].is_number_integer() || j["seeds"].get<long long>() < 1 ||
         j["seeds"].get<long long>() > kMaxCompareSeeds)
@@ -178,6 +231,10 @@ json compare(const CompareRequest& req_in, const CompareHooks& hooks) {
   req.entries = entries_of(req_in);
   if (req.seeds < 1 || req.seeds > kMaxCompareSeeds)
     throw ParamError("seeds", "seeds: must be in [1, " + std::to_string(kMaxCompareSeeds) + "]");
+  if (req.entries.empty())
+    throw ParamError("preset", "preset: no strategy has a preset '" + req.preset + "'");
+  // A listed strategy must have the preset (e.g. es has no "paper": it is not in the paper).
+  for (const auto& e : req.entries) (void)control::preset_values(e.strategy, req.preset);
   if (req.threads < 0) throw ParamError("threads", "threads: must be >= 0 (0 = one per core)");
   for (std::size_t i = 0; i < req.entries.size(); ++i)
     for (std::size_t k = 0; k < i; ++k)
@@ -250,7 +307,8 @@ json compare(const CompareRequest& req_in, const CompareHooks& hooks) {
   json results = json::array();
   std::size_t j0 = 0;
   for (const auto& entry : req.entries) {
-    json r = {{"label", entry.label}, {"strategy", entry.strategy}, {"params", to_json(jobs[j0].cfg)["params"]}};
+    json r = {{"label", entry.label}, {"strategy", entry.strategy}, {"preset", req.preset},
+            {"params", to_json(jobs[j0].cfg)["params"]}};
     // Per-seed status, then the phases: mean over seeds (and the spread when K > 1).
     json statuses = json::array();
     const auto& first = jobs[j0].result.phases;
@@ -296,7 +354,7 @@ json compare(const CompareRequest& req_in, const CompareHooks& hooks) {
     j0 += static_cast<std::size_t>(req.seeds);
   }
   return {{"kind", "strategies"}, {"sequence", req.base.sequence.name}, {"seeds", req.seeds},
-          {"seed", req.base.seed}, {"results", results}};
+          {"seed", req.base.seed}, {"preset", req.preset}, {"results", results}};
 }
 
 json compare_stored(const std::vector<StoredRun>& runs) {

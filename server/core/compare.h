@@ -25,9 +25,12 @@ struct CompareEntry {
 };
 
 struct CompareRequest {
-  std::vector<std::string> strategies;  //!< ids; used when `entries` is empty (default: every strategy)
+  std::vector<std::string> strategies;  //!< ids; used when `entries` is empty (default: every
+                                        //!< strategy that has `preset`)
   std::vector<CompareEntry> entries;    //!< labelled entries; take precedence over `strategies`
-  RunConfig base;                       //!< sequence, rig, seed, params shared by all
+  std::string preset = "default";       //!< each strategy's preset, applied under the params
+  RunConfig base;                       //!< sequence, rig, seed, params shared by all (its own
+                                        //!< strategy and preset are not used)
   int seeds = 1;                        //!< K in [1, kMaxCompareSeeds]: seeds base.seed .. base.seed + K - 1
   int threads = 0;                      //!< 0 = hardware concurrency
 };
@@ -44,21 +47,28 @@ struct CompareHooks {
 };
 
 //! Validates (throws ParamError) and runs. Result:
-//! {"kind": "strategies", "sequence": name, "seeds": K, "seed": S, "results":[{"label", "strategy",
-//!   "params": {effective values}, "status": "completed" when every seed completed else the first
+//! {"kind": "strategies", "sequence": name, "seeds": K, "seed": S, "preset": name,
+//!  "results":[{"label", "strategy", "preset", "params": {effective values}, "status": "completed" when every seed completed else the first
 //!   other status, "statuses": [per seed], "alarms": [per seed],
 //!   "phases":[{...run fields..., and with K > 1 "<field>_std" spread over seeds}]}]}
 nlohmann::json compare(const CompareRequest& req, const CompareHooks& hooks = {});
 
-//! The entries compare() runs: `entries`, else one per id of `strategies` (else of every strategy).
+//! The entries compare() runs: `entries`, else one per id of `strategies`, else one per strategy
+//! that has `preset` (so `--preset paper` compares the paper's five and leaves out es, which is
+//! not in the paper; a listed strategy without the preset is refused by compare()).
 std::vector<CompareEntry> entries_of(const CompareRequest& req);
 
 //! The run of entry `label` (or strategy id) with seed `seed` that compare() makes: base config,
-//! that strategy, the shared parameters that belong to it or to the slip block, then its own.
+//! that strategy, its preset's values, the shared parameters that belong to it or to the slip
+//! block, then its own. Throws ParamError ("preset") when the strategy has no such preset.
 RunConfig config_for(const CompareRequest& req, const std::string& label, std::uint64_t seed);
 
+//! Throws ParamError ("preset") unless some strategy has a preset of this name.
+void check_preset_name(const std::string& preset);
+
 //! {"strategies": [id | {"strategy", "label"?, "params"?}, ...], "params": {name: number |
-//! label-or-id: {name: number}}, "sequence", "seeds": K, "seed": S, ... RunConfig fields} -> request.
+//! label-or-id: {name: number}}, "preset", "sequence", "seeds": K, "seed": S, ... RunConfig fields}
+//! -> request. An unknown preset is refused naming the field "preset".
 CompareRequest compare_request_from_json(const nlohmann::json& j);
 
 //! A stored run as compare_stored() needs it (the caller reads the store).
