@@ -1,6 +1,7 @@
 # can/: drive links over CAN. Transport (SocketCAN, local unix bus), the I/O-free CANopen master
 # core (CiA 301/402), emulated nodes, and the CAN rig behind core::Rig.
 add_library(matbench_can STATIC
+  fd_io.cc
   socketcan.cc
   unix_bus.cc
   canopen.cc

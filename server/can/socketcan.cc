@@ -12,6 +12,8 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "server/can/fd_io.h"
+
 namespace matbench::can {
 
 bool filter_matches(const can_filter& filter, canid_t id) {
@@ -103,12 +105,6 @@ std::optional<std::int64_t> extract_timestamp(const msghdr& msg) {
   return std::nullopt;
 }
 
-namespace {
-std::runtime_error sys_error(const std::string& what) {
-  return std::runtime_error(what + ": " + std::strerror(errno));
-}
-}  // namespace
-
 SocketCanTransport::SocketCanTransport(const std::string& iface) : iface_(iface) {
   if (iface.empty() || iface.size() >= IFNAMSIZ)
     throw std::runtime_error("CAN interface '" + iface + "': name must be 1.." + std::to_string(IFNAMSIZ - 1) + " characters");
@@ -139,36 +135,14 @@ SocketCanTransport::~SocketCanTransport() {
   if (fd_ >= 0) ::close(fd_);
 }
 
-SendResult SocketCanTransport::send(const Frame& f) {
-  const ssize_t n = ::write(fd_, &f, sizeof f);
-  if (n == static_cast<ssize_t>(sizeof f)) {
-    ++stats_.tx;
-    return SendResult::ok;
-  }
-  if (n < 0 && (errno == ENOBUFS || errno == EAGAIN || errno == EWOULDBLOCK)) {
-    ++stats_.tx_dropped;  // the queue is full: this set-point is stale by the next period
-    return SendResult::dropped;
-  }
-  ++stats_.errors;
-  return SendResult::error;
-}
+SendResult SocketCanTransport::send(const Frame& f) { return send_frame(fd_, f, stats_); }
 
 bool SocketCanTransport::receive(Frame& f, std::int64_t& rx_time_ns) {
-  alignas(cmsghdr) char ctrl[CMSG_SPACE(sizeof(timeval)) + CMSG_SPACE(sizeof(timespec))];
-  iovec iov{&f, sizeof f};
-  msghdr msg{};
-  msg.msg_iov = &iov;
-  msg.msg_iovlen = 1;
-  msg.msg_control = ctrl;
-  msg.msg_controllen = sizeof ctrl;
-  const ssize_t n = ::recvmsg(fd_, &msg, MSG_DONTWAIT);
+  const ssize_t n = recv_frame(fd_, f, rx_time_ns);
   if (n != static_cast<ssize_t>(sizeof f)) {
     if (n >= 0 || (errno != EAGAIN && errno != EWOULDBLOCK)) ++stats_.errors;
     return false;
   }
-  timespec now{};
-  ::clock_gettime(CLOCK_REALTIME, &now);
-  rx_time_ns = extract_timestamp(msg).value_or(static_cast<std::int64_t>(now.tv_sec) * 1'000'000'000 + now.tv_nsec);
   ++stats_.rx;
   return true;
 }

@@ -4,7 +4,6 @@
 #include <poll.h>
 #include <sys/socket.h>
 #include <sys/un.h>
-#include <time.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -12,14 +11,12 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "server/can/fd_io.h"
 #include "server/can/socketcan.h"
 
 namespace matbench::can {
 
 namespace {
-std::runtime_error sys_error(const std::string& what) {
-  return std::runtime_error(what + ": " + std::strerror(errno));
-}
 sockaddr_un unix_addr(const std::string& path) {
   sockaddr_un a{};
   a.sun_family = AF_UNIX;
@@ -28,11 +25,6 @@ sockaddr_un unix_addr(const std::string& path) {
                              " characters");
   std::memcpy(a.sun_path, path.c_str(), path.size() + 1);
   return a;
-}
-std::int64_t realtime_ns() {
-  timespec ts{};
-  ::clock_gettime(CLOCK_REALTIME, &ts);
-  return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 }  // namespace
 
@@ -46,30 +38,14 @@ SeqpacketTransport::~SeqpacketTransport() {
 }
 
 SendResult SeqpacketTransport::send(const Frame& f) {
-  const ssize_t n = ::send(fd_, &f, sizeof f, MSG_DONTWAIT | MSG_NOSIGNAL);
-  if (n == static_cast<ssize_t>(sizeof f)) {
-    ++stats_.tx;
-    return SendResult::ok;
-  }
-  if (n < 0 && (errno == ENOBUFS || errno == EAGAIN || errno == EWOULDBLOCK)) {
-    ++stats_.tx_dropped;
-    return SendResult::dropped;
-  }
-  if (n < 0 && (errno == EPIPE || errno == ECONNRESET || errno == ENOTCONN)) up_ = false;
-  ++stats_.errors;
-  return SendResult::error;
+  const SendResult r = send_frame(fd_, f, stats_);
+  if (r == SendResult::error && (errno == EPIPE || errno == ECONNRESET || errno == ENOTCONN)) up_ = false;
+  return r;
 }
 
 bool SeqpacketTransport::receive(Frame& f, std::int64_t& rx_time_ns) {
   for (;;) {
-    alignas(cmsghdr) char ctrl[CMSG_SPACE(sizeof(timeval)) + CMSG_SPACE(sizeof(timespec))];
-    iovec iov{&f, sizeof f};
-    msghdr msg{};
-    msg.msg_iov = &iov;
-    msg.msg_iovlen = 1;
-    msg.msg_control = ctrl;
-    msg.msg_controllen = sizeof ctrl;
-    const ssize_t n = ::recvmsg(fd_, &msg, MSG_DONTWAIT);
+    const ssize_t n = recv_frame(fd_, f, rx_time_ns);
     if (n == 0) {  // orderly shutdown of the other end: the bus is gone
       up_ = false;
       return false;
@@ -89,7 +65,6 @@ bool SeqpacketTransport::receive(Frame& f, std::int64_t& rx_time_ns) {
       ++stats_.rx_filtered;
       continue;
     }
-    rx_time_ns = extract_timestamp(msg).value_or(realtime_ns());
     ++stats_.rx;
     return true;
   }
