@@ -9,6 +9,7 @@ add_library(matbench_db STATIC
   sqlite.cc
   migrations.cc
   run_store.cc
+  retention.cc
   recorder.cc
   export.cc
   auth_store.cc

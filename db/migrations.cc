@@ -139,11 +139,18 @@ CREATE TABLE sweep_results (
 CREATE INDEX sweep_results_run ON sweep_results (run_id);
 )sql";
 
+// v5 (issue 9, retention): a run marked `keep` is never pruned (`matbench prune`).
+constexpr const char* kV5Keep = R"sql(
+ALTER TABLE runs ADD COLUMN keep INTEGER NOT NULL DEFAULT 0 CHECK (keep IN (0, 1));
+CREATE INDEX runs_created_at ON runs (created_at);
+)sql";
+
 constexpr Migration kMigrations[] = {
     {1, kV1},
     {2, kV2},
     {3, kV3},
     {4, kV4Sweeps},
+    {5, kV5Keep},
 };
 
 int user_version(sqlite::Connection& c) {

@@ -18,11 +18,13 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <ctime>
 #include <mutex>
 #include <stdexcept>
 
 #include "db/migrations.h"
+#include "db/retention.h"
 #include "db/sample_codec.h"
 #include "db/sqlite.h"
 
@@ -34,11 +36,10 @@ constexpr std::size_t kChunkSamples = 1000;
 constexpr const char* kInterruptedReason = "server stopped during the run";
 constexpr const char* kRunColumns =
     "id, strategy, params, sequence, rig, pace, seed, status, reason, created_at, ended_at, "
-    "metrics, sample_count, source, verdict, specimen, operator, notes, tags";
+    "metrics, sample_count, source, verdict, specimen, operator, notes, tags, keep";
 
-std::string now_iso8601() {
+std::string iso8601_at(std::chrono::system_clock::time_point now) {
   using namespace std::chrono;
-  const auto now = system_clock::now();
   const auto ms = duration_cast<milliseconds>(now.time_since_epoch()).count() % 1000;
   const std::time_t tt = system_clock::to_time_t(now);
   std::tm tm{};
@@ -48,6 +49,8 @@ std::string now_iso8601() {
                 tm.tm_mon + 1, tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec, static_cast<int>(ms));
   return buf;
 }
+
+std::string now_iso8601() { return iso8601_at(std::chrono::system_clock::now()); }
 
 bool is_valid_status(const std::string& s) {
   for (const char* k : {kStatusQueued, kStatusRunning, kStatusCompleted, kStatusAborted,
@@ -96,6 +99,7 @@ RunRecord read_run(const sqlite::Statement& st) {
   r.operator_name = st.get_text(16);
   r.notes = st.get_text(17);
   r.tags = parse_json(st.get_text(18), "tags", r.id);
+  r.keep = st.get_int(19) != 0;
   return r;
 }
 
@@ -427,6 +431,13 @@ bool RunStore::delete_run(std::int64_t id) {
   st.bind(1, id).run();
   return c.changes() > 0;
 }
+
+void RunStore::set_keep(std::int64_t id, bool keep) {
+  std::lock_guard lk(impl_->mu);
+  set_run_keep(impl_->conn, id, keep);
+}
+
+PruneResult RunStore::prune(const PruneOptions& o) { return prune_runs(impl_->conn, o, &impl_->mu); }
 
 void RunStore::for_each_sample(std::int64_t id, const SampleRange& range,
                                const std::function<bool(const core::Sample&)>& fn) const {

@@ -62,6 +62,7 @@ struct RunRecord {
   std::string operator_name;  //!< who ran the test (JSON/REST field "operator")
   std::string notes;
   nlohmann::json tags = nlohmann::json::array();  //!< [string, ...]
+  bool keep = false;  //!< never pruned (schema v5)
 };
 
 //! Verdict values, exactly as REST reports them.
@@ -76,6 +77,19 @@ struct RunFilter {
   std::string status;    //!< "" = any
   std::string verdict;   //!< "" = any; else pass | fail | not_measured
   std::string text;      //!< "" = any; else a substring of specimen, operator, notes or a tag
+};
+
+//! What `matbench prune` deletes: runs created more than older_than_days ago that are not
+//! marked keep and not queued or running (and, with keep_tagged, have no tag).
+struct PruneOptions {
+  double older_than_days = 0;  //!< [days] >= 0
+  bool keep_tagged = false;
+  bool dry_run = false;        //!< only list what would go
+};
+
+struct PruneResult {
+  std::vector<std::int64_t> runs;  //!< ids deleted (or, dry run, that would be), ascending
+  std::int64_t samples = 0;        //!< their samples
 };
 
 struct SampleRange {
@@ -128,6 +142,13 @@ class RunStore {
   std::int64_t count_runs(const RunFilter& f = {}) const;
   //! Deletes a run with its samples and events; false if there was none.
   bool delete_run(std::int64_t id);
+  //! Marks a run keep (or clears it); throws RunNotFound when there is none.
+  void set_keep(std::int64_t id, bool keep);
+  //! Deletes old runs with their samples, events and identifications, one transaction per run
+  //! (the recorder of a live server is held up for one run at a time). Never a kept, queued or
+  //! running run: the condition is checked again in each DELETE. Throws std::invalid_argument
+  //! for a negative or non-finite age.
+  PruneResult prune(const PruneOptions& o);
 
   //! Streams the samples of a run in time order without loading them all; the callback returns
   //! false to stop early.

@@ -31,6 +31,7 @@ add_executable(matbench
   cli/sweep_cli.cc
   cli/can_cli.cc
   cli/strategies_cli.cc
+  cli/prune_cli.cc
 )
 target_compile_definitions(matbench PRIVATE MATBENCH_VERSION="${PROJECT_VERSION}")
 target_link_libraries(matbench PRIVATE matbench::core matbench::db matbench::analysis matbench::sweep Boost::program_options Threads::Threads matbench::warnings)

@@ -6,6 +6,7 @@
 #include "server/cli/analysis_cli.h"
 #include "server/cli/can_cli.h"
 #include "server/cli/cli.h"
+#include "server/cli/prune_cli.h"
 #include "server/cli/strategies_cli.h"
 #include "server/cli/user_cli.h"
 
@@ -24,6 +25,8 @@ const char* kUsage =
     "  strategies print the strategies and their parameters (unit, default, min, max)\n"
     "  user      add, list, remove users of `serve --auth on` (roles viewer, operator, admin)\n"
     "  token     add, list, remove tokens for scripts (Authorization: Bearer ...)\n"
+    "  prune     delete old runs from the store (never a kept or running one)\n"
+    "  keep      mark a run keep: never pruned\n"
     "  identify  fit an adhesion curve to a recorded run's phases\n"
     "  replay    rerun a recorded run in simulation on its identified curves\n"
     "  report    write a stored run's test report as one self-contained HTML file\n"
@@ -44,7 +47,7 @@ int main(int argc, char** argv) {
     return 0;
   }
   // `matbench <command> --version` for every command (scripts check the version they drive).
-  static const char* const kCommands[] = {"run", "compare", "strategies", "schema", "sequences", "user", "token", "serve"};
+  static const char* const kCommands[] = {"run", "compare", "strategies", "schema", "sequences", "user", "token", "serve", "prune", "keep"};
   for (const char* c : kCommands)
     if (cmd == c)
       for (int i = 2; i < argc; ++i)
@@ -59,6 +62,8 @@ int main(int argc, char** argv) {
   if (cmd == "sequences") return matbench::cli::sequences_main(argc - 1, argv + 1);
   if (cmd == "user") return matbench::cli::user_main(argc - 1, argv + 1);
   if (cmd == "token") return matbench::cli::token_main(argc - 1, argv + 1);
+  if (cmd == "prune") return matbench::cli::prune_main(argc - 1, argv + 1);
+  if (cmd == "keep") return matbench::cli::keep_main(argc - 1, argv + 1);
   if (cmd == "identify") return matbench::cli::identify_main(argc - 1, argv + 1);
   if (cmd == "replay") return matbench::cli::replay_main(argc - 1, argv + 1);
   if (cmd == "report") return matbench::cli::report_main(argc - 1, argv + 1);

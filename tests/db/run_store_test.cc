@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <limits>
 
 #include "db/migrations.h"
 #include "db/run_store.h"
@@ -139,6 +140,71 @@ TEST(RunStore, DeleteRemovesTheRunWithItsSamplesAndEvents) {
   EXPECT_THROW(store.events(gone), RunNotFound);
   EXPECT_EQ(store.events(keep).size(), 1u);
   EXPECT_EQ(store.get_run(keep)->sample_count, 2500);
+}
+
+TEST(RunStore, PruneDeletesOnlyOldEndedUnkeptRunsWithTheirSamplesEventsAndFits) {
+  RunStore store(":memory:");
+  const auto at = [&](const std::string& created, const std::string& status, nlohmann::json tags = nlohmann::json::array()) {
+    RunRecord r = make_run("constant", status);
+    r.created_at = created;
+    r.tags = std::move(tags);
+    return store.create_run(r);
+  };
+  const std::string old = "2000-01-01T00:00:00.000Z";
+  const auto completed = at(old, kStatusCompleted);
+  const auto interrupted = at(old, kStatusInterrupted);
+  const auto kept = at(old, kStatusAborted);
+  const auto tagged = at(old, kStatusFaulted, {"reference"});
+  const auto running = at(old, kStatusRunning);
+  const auto queued = at(old, kStatusQueued);
+  const auto recent = at(iso8601_now(), kStatusCompleted);
+  store.set_keep(kept, true);
+  store.append_samples(completed, make_samples(2500));
+  store.add_event(completed, 0.5, "phase", {{"phase", 1}});
+  store.put_identification(completed, "dry", {{"model", "polach"}});
+  EXPECT_TRUE(store.get_run(kept)->keep);
+  EXPECT_FALSE(store.get_run(completed)->keep);
+
+  PruneOptions o;
+  o.older_than_days = 30;
+  o.keep_tagged = true;
+  o.dry_run = true;
+  PruneResult r = store.prune(o);
+  EXPECT_EQ(r.runs, (std::vector<std::int64_t>{completed, interrupted}));
+  EXPECT_EQ(r.samples, 2500);
+  EXPECT_TRUE(store.get_run(completed)) << "a dry run deletes nothing";
+
+  o.dry_run = false;
+  r = store.prune(o);
+  EXPECT_EQ(r.runs, (std::vector<std::int64_t>{completed, interrupted}));
+  EXPECT_FALSE(store.get_run(completed));
+  EXPECT_THROW(store.events(completed), RunNotFound);
+  EXPECT_EQ(store.identifications(completed), nlohmann::json::object());
+  EXPECT_EQ(store.integrity_check(), "ok");
+
+  o.keep_tagged = false;  // the tagged run goes now; the kept, active and recent ones never
+  EXPECT_EQ(store.prune(o).runs, (std::vector<std::int64_t>{tagged}));
+  o.older_than_days = 0;
+  EXPECT_EQ(store.prune(o).runs, (std::vector<std::int64_t>{recent}));
+  for (auto id : {kept, running, queued}) EXPECT_TRUE(store.get_run(id)) << id;
+
+  store.set_keep(kept, false);
+  EXPECT_EQ(store.prune(o).runs, (std::vector<std::int64_t>{kept}));
+}
+
+TEST(RunStore, PruneRefusesANegativeOrNonFiniteAgeAndKeepNeedsAnExistingRun) {
+  RunStore store(":memory:");
+  for (double d : {-1.0, std::nan(""), std::numeric_limits<double>::infinity()}) {
+    PruneOptions o;
+    o.older_than_days = d;
+    try {
+      store.prune(o);
+      FAIL() << "expected std::invalid_argument for " << d;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find("older_than_days"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_THROW(store.set_keep(42, true), RunNotFound);
 }
 
 TEST(RunStore, DeleteCascadesToSamplesAndEventsOnDisk) {
