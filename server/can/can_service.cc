@@ -43,13 +43,12 @@ void CanRigService::set_log_dir(const std::string& dir) {
   log_dir_ = dir;
 }
 
-std::optional<std::string> CanRigService::traffic_log(std::int64_t run_id) const {
+std::optional<std::string> CanRigService::traffic_log_file(std::int64_t run_id) const {
   if (log_dir_.empty()) return std::nullopt;
-  std::ifstream f(log_path(log_dir_, run_id));
-  if (!f) return std::nullopt;
-  std::stringstream ss;
-  ss << f.rdbuf();
-  return ss.str();
+  std::string path = log_path(log_dir_, run_id);
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) return std::nullopt;
+  return path;
 }
 
 void CanRigService::prepare(core::RunConfig& cfg, std::int64_t run_id) {

@@ -30,8 +30,9 @@ class CanRigService {
   void prepare(core::RunConfig& cfg, std::int64_t run_id);
   //! Record each run's traffic in `dir` (created).
   void set_log_dir(const std::string& dir);
-  //! The traffic log of a run, or nullopt.
-  std::optional<std::string> traffic_log(std::int64_t run_id) const;
+  //! The file of a run's traffic log, or nullopt when it has none (read it as a stream: a
+  //! long realtime run's log is large).
+  std::optional<std::string> traffic_log_file(std::int64_t run_id) const;
   //! Builds a Run on an offline CAN rig: throws ParamError like the run would (set_adhesion).
   void probe(const core::RunConfig& cfg) const;
   nlohmann::json link_status() const { return board_->json(); }

@@ -2,6 +2,7 @@
 # OpenAPI document. The REST router (api.cc) and the hub (hub.cc) do not include Beast, so that
 # most edits recompile fast.
 find_package(Boost 1.81 REQUIRED)
+find_package(OpenSSL REQUIRED)  # HTTPS/WSS (serve --tls-cert/--tls-key), Beast's ssl_stream
 
 # The OpenAPI document is embedded at build time (re-run when openapi.json changes).
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/openapi.json)
@@ -24,6 +25,6 @@ target_compile_definitions(matbench_http PRIVATE
   BOOST_ASIO_NO_DEPRECATED)
 target_link_libraries(matbench_http
   PUBLIC matbench::runtime matbench::can matbench::core matbench::db matbench::analysis matbench::include Boost::headers
-         nlohmann_json::nlohmann_json Threads::Threads
+         nlohmann_json::nlohmann_json Threads::Threads OpenSSL::SSL OpenSSL::Crypto
   PRIVATE matbench::warnings)
 add_library(matbench::http ALIAS matbench_http)

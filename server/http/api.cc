@@ -157,7 +157,8 @@ json run_to_json(const db::RunRecord& r, bool full) {
             {"specimen", r.specimen},
             {"operator", r.operator_name},
             {"notes", r.notes},
-            {"tags", r.tags}};
+            {"tags", r.tags},
+            {"keep", r.keep}};
   if (full) {
     j["sequence"] = r.sequence;
     j["rig"] = r.rig;
@@ -166,7 +167,7 @@ json run_to_json(const db::RunRecord& r, bool full) {
 }
 
 Api::Api(ApiContext ctx)
-    : ctx_(std::move(ctx)), access_(AccessOptions{ctx_.auth, ctx_.session_idle_s, false}),
+    : ctx_(std::move(ctx)), access_(AccessOptions{ctx_.auth, ctx_.session_idle_s, ctx_.secure_cookies}),
       started_ns_(runtime::mono_ns()) {}
 
 ApiResponse Api::handle(const ApiRequest& req) {
@@ -398,7 +399,7 @@ ApiResponse Api::route(const ApiRequest& req, std::string_view p, std::string_vi
       if (rest.empty()) {
         if (m == "GET") return get_run(*id);
         if (m == "DELETE") return delete_run(*id);
-        if (m == "PATCH") return patch_run(*id, req.body);
+        if (m == "PATCH") return patch_keep(*id, req.body, who);
         return method_not_allowed();
       }
       if (rest == "/abort") {
@@ -408,14 +409,13 @@ ApiResponse Api::route(const ApiRequest& req, std::string_view p, std::string_vi
         return r;
       }
       if (rest == "/samples") return m == "GET" ? samples(*id, query) : method_not_allowed();
-      if (rest == "/identify") return m == "POST" ? identify_run(*id, req.body) : method_not_allowed();
+      if (rest == "/identify") return m == "POST" ? bounded_identify(identify_run(*id, req.body)) : method_not_allowed();
       if (rest == "/can.log") {
         if (m != "GET") return method_not_allowed();
-        const auto text = ctx_.can_log ? ctx_.can_log(*id) : std::nullopt;
-        if (!text) return error(404, "no CAN traffic log for run " + std::to_string(*id), "id");
-        ApiResponse r;
-        r.body = *text;
-        r.content_type = "text/plain; charset=utf-8";
+        const auto file = ctx_.can_log_file ? ctx_.can_log_file(*id) : std::nullopt;
+        if (!file) return error(404, "no CAN traffic log for run " + std::to_string(*id), "id");
+        ApiResponse r;  // streamed from the file in chunks by the export pool (bounded memory)
+        r.export_job = ExportJob{"file", *id, {}, *file};
         return r;
       }
       return error(404, "unknown API path", "path");
@@ -819,6 +819,48 @@ ApiResponse Api::create_comparison(std::string_view body) {
       std::fprintf(stderr, "matbench serve: comparison: %s\n", e.what());
       return error(500, "the comparison failed", "server");
     }
+  };
+  return r;
+}
+
+ApiResponse Api::patch_keep(std::int64_t id, std::string_view body, const Principal& who) {
+  ApiResponse err;
+  auto j = parse_object(body, err);
+  if (!j) return err;
+  if (!j->contains("keep")) return patch_run(id, body);  // notes (api_analysis.cc)
+  const json k = (*j)["keep"];
+  if (!k.is_boolean()) return error(400, "keep must be true or false (got " + core::brief_json(k) + ")", "keep");
+  // Marking protects a run, clearing exposes it to `matbench prune`: like a delete, admin only.
+  if (!k.get<bool>() && db::role_rank(who.role) < db::role_rank("admin"))
+    return error(403, "clearing keep needs the admin role; " + who.name + " is " + who.role, "role");
+  if (!ctx_.store->get_run(id)) return error(404, "no run " + std::to_string(id), "id");
+  j->erase("keep");
+  if (!j->empty()) {
+    ApiResponse rest = patch_run(id, j->dump());  // validated before keep changes
+    if (rest.status != 200) return rest;
+  }
+  ctx_.store->set_keep(id, k.get<bool>());
+  json out = run_to_json(*ctx_.store->get_run(id), true);
+  out["events"] = ctx_.store->events(id);
+  return json_response(200, out);
+}
+
+ApiResponse Api::bounded_identify(ApiResponse r) {
+  if (!r.deferred) return r;  // refused before the fit: no slot needed
+  // A fit runs Ceres for up to 18 s on a worker: bounded like comparisons, refused not queued.
+  if (identifying_->fetch_add(1) >= ctx_.quotas.max_identify) {
+    identifying_->fetch_sub(1);
+    return error(503, "the server is already identifying " + std::to_string(ctx_.quotas.max_identify) +
+                          " runs (matbench serve --max-identify): retry when one has finished",
+                 "identify");
+  }
+  auto fit = std::move(r.deferred);
+  r.deferred = [slots = identifying_, fit = std::move(fit)] {
+    struct Slot {
+      std::shared_ptr<std::atomic<int>> n;
+      ~Slot() { n->fetch_sub(1); }
+    } slot{slots};
+    return fit();
   };
   return r;
 }

@@ -33,11 +33,13 @@ struct ApiRequest {
   bool loopback = true;            //!< the client connected over loopback (E-STOP without login)
 };
 
-//! GET /runs/{id}/samples: what to stream.
+//! GET /runs/{id}/samples (and /can.log): what to stream.
 struct ExportJob {
-  std::string format;  //!< "csv" | "json" | "mat"
+  std::string format;  //!< "csv" | "json" | "mat" | "file" (the text file `file`, chunked)
   std::int64_t id = 0;
   db::SampleRange range;
+  std::string file;                                       //!< format "file": its path
+  std::string content_type = "text/plain; charset=utf-8"; //!< format "file"
 };
 
 struct ApiResponse {
@@ -57,6 +59,7 @@ struct Quotas {
   double max_db_mb = 20000;             //!< [MB] the run store may not grow past this
   double bytes_per_sample = 140;        //!< [B] stored size of one 1 ms sample (measured ~130)
   double free_margin_mb = 64;           //!< [MB] left free on the disk after a run's estimate
+  int max_identify = 2;                 //!< identifications (curve fits) queued or running at once
 };
 
 struct ApiContext {
@@ -66,14 +69,16 @@ struct ApiContext {
   std::function<void(const core::RunConfig&)> probe;
   //! {"clients": N, "samples_dropped": N, ...} of the live stream (may be empty).
   std::function<nlohmann::json()> live_status;
-  //! A run's CAN traffic log (candump -L text) or nullopt; empty = no CAN rig.
-  std::function<std::optional<std::string>(std::int64_t)> can_log;
+  //! The file of a run's CAN traffic log (candump -L text), streamed as it is read; nullopt
+  //! when it has none; empty = no CAN rig.
+  std::function<std::optional<std::string>(std::int64_t)> can_log_file;
   std::string version = "0.1.0";
   std::string openapi;  //!< the OpenAPI document served at /api/v1/openapi.json
   std::string db_path;  //!< the run store's file (":memory:" or "" skips the disk checks)
   Quotas quotas;
   db::AuthStore* auth = nullptr;  //!< users, tokens, audit; nullptr = authentication off
   int session_idle_s = 1800;      //!< [s] browser session idle timeout
+  bool secure_cookies = false;    //!< session cookies carry Secure (served over TLS)
   //! Sends an event to every live client (e.g. who holds control); may be empty.
   std::function<void(const nlohmann::json&)> publish;
 };
@@ -123,7 +128,13 @@ class Api {
   ApiContext ctx_;
   Access access_;
   std::int64_t started_ns_;
+  //! PATCH /runs/{id}: {"keep": bool} here, the other fields (notes) in patch_run.
+  ApiResponse patch_keep(std::int64_t id, std::string_view body, const Principal& who);
+  //! Holds one of the max_identify slots until the fit has run (503 when none is free).
+  ApiResponse bounded_identify(ApiResponse r);
+
   std::shared_ptr<std::atomic<int>> comparisons_ = std::make_shared<std::atomic<int>>(0);
+  std::shared_ptr<std::atomic<int>> identifying_ = std::make_shared<std::atomic<int>>(0);
 };
 
 //! A RunRecord as REST returns it (full: with params, sequence, rig, metrics).

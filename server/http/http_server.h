@@ -3,7 +3,9 @@
 // and one session per connection (Beast advanced-server style): explicit header and body
 // limits, a read timeout, REST via Api, the WebSocket upgrade of /api/v1/live (Origin checked),
 // static files from the web root (no path escape), and blocking work (sample exports streamed
-// in chunks, comparisons) on a worker pool instead of the I/O threads.
+// in chunks, comparisons) on a worker pool instead of the I/O threads. With a TLS context
+// every connection of the port is HTTPS (and the live stream WSS): Beast's ssl_stream over
+// OpenSSL; plain HTTP otherwise.
 #include <boost/asio/thread_pool.hpp>
 
 #include <boost/asio/steady_timer.hpp>
@@ -16,6 +18,10 @@
 #include "server/http/api.h"
 #include "server/http/beast_fwd.h"
 #include "server/http/hub.h"
+
+namespace boost::asio::ssl {
+class context;
+}
 
 namespace matbench::http {
 
@@ -37,7 +43,14 @@ struct ServerShared {
   //! Host header names (lower case, without port) the server answers to: DNS rebinding defence.
   std::vector<std::string> allowed_hosts{"localhost", "127.0.0.1", "::1"};
   std::shared_ptr<std::atomic<int>> connections = std::make_shared<std::atomic<int>>(0);
+  //! Certificate and key of the console (matbench serve --tls-cert/--tls-key); nullptr = plain HTTP.
+  std::shared_ptr<boost::asio::ssl::context> tls;
 };
+
+//! A TLS server context from PEM files; throws std::runtime_error naming the file and
+//! OpenSSL's reason (missing file, not a certificate, key that does not match it).
+std::shared_ptr<boost::asio::ssl::context> make_tls_context(const std::string& cert_file,
+                                                            const std::string& key_file);
 
 //! The Host header's name (without port, lower case) is in `allowed`.
 bool host_allowed(std::string_view host_header, const std::vector<std::string>& allowed);

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <boost/asio/ip/address.hpp>
 #include <boost/asio/signal_set.hpp>
+#include <boost/asio/ssl/context.hpp>
 #include <boost/asio/steady_timer.hpp>
 #include <boost/asio/thread_pool.hpp>
 
@@ -43,7 +44,7 @@ constexpr const char* kVersion = "0.1.0";
 
 constexpr const char* kUsage =
     "usage: matbench serve [--bind ADDR] [--port N] [--db FILE] [--rig sim|can:IFACE|can:unix:PATH]\n"
-    "                      [--rig-config FILE] [--web DIR] [--help]\n"
+    "                      [--rig-config FILE] [--web DIR] [--tls-cert FILE --tls-key FILE] [--help]\n"
     "  --bind ADDR  address to listen on (default 127.0.0.1; 0.0.0.0 exposes the rig to the network)\n"
     "  --port N     TCP port, 0 picks a free one (default 8080)\n"
     "  --db FILE    SQLite run store, created with its directory (default var/matbench.db)\n"
@@ -54,17 +55,21 @@ constexpr const char* kUsage =
     "  --auth on|off  users, roles and tokens (matbench user|token ...); default: off when bound to\n"
     "               loopback, on otherwise. off is refused on any other address; on needs a user.\n"
     "  --session-idle-min M  a browser session ends after M minutes unused (default 30)\n"
+    "  --tls-cert FILE  PEM certificate (chain) of the console: the port then speaks HTTPS and WSS only,\n"
+    "               and session cookies are Secure (default: plain HTTP)\n"
+    "  --tls-key FILE   its PEM private key (unencrypted); both or neither\n"
     "Limits (quotas; a request over one is refused naming the limit):\n"
     "  --max-run-s S        longest sequence a REST run may have [s] (default 3600)\n"
     "  --max-compare-s S    strategies x seeds x duration of one comparison [s] (default 20000)\n"
     "  --max-comparisons N  comparisons queued or running at once (default 2)\n"
+    "  --max-identify N     identifications (curve fits, up to 18 s each) queued or running at once (default 2)\n"
     "  --max-db-mb MB       the run store may not grow past this [MB] (default 20000)\n"
     "  --max-connections N  HTTP/WebSocket connections; past it only E-STOP and /health are served (default 256)\n"
     "  --min-free-mb MB     disk space a run must leave free beyond its estimated size [MB] (default 64)\n"
     "  --ws-stall-s S       a live client that takes nothing this long is disconnected [s] (default 10)\n"
     "  --allowed-host NAME  a Host name the console is reached by, besides localhost, 127.0.0.1, ::1 and\n"
     "                       the --bind address (repeatable; DNS-rebinding defence)\n"
-    "Prints \"listening on http://ADDR:PORT\" when ready; SIGINT/SIGTERM stop it cleanly.\n";
+    "Prints \"listening on http://ADDR:PORT\" (https:// under TLS) when ready; SIGINT/SIGTERM stop it cleanly.\n";
 
 struct Options {
   std::string bind = "127.0.0.1";
@@ -79,6 +84,7 @@ struct Options {
   std::vector<std::string> allowed_hosts;
   std::optional<bool> auth;
   int session_idle_min = 30;
+  std::string tls_cert, tls_key;
 };
 
 //! A number option within [lo, hi], or an error naming it.
@@ -125,7 +131,11 @@ int serve(int argc, char** argv) {
       if (i + 1 < argc) return std::string(argv[++i]);
       return std::nullopt;
     };
-    if (a == "--bind" || a == "--port" || a == "--db" || a == "--rig" || a == "--rig-config" || a == "--web") {
+    if (a == "--tls-cert" || a == "--tls-key") {
+      auto v = value();
+      if (!v || v->empty()) return bad_args(a + " needs a file");
+      (a == "--tls-cert" ? o.tls_cert : o.tls_key) = *v;
+    } else if (a == "--bind" || a == "--port" || a == "--db" || a == "--rig" || a == "--rig-config" || a == "--web") {
       auto v = value();
       if (!v || v->empty()) return bad_args(a + " needs a value");
       if (a == "--bind") {
@@ -170,7 +180,7 @@ int serve(int argc, char** argv) {
       std::string h = *v;
       for (auto& c : h) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
       o.allowed_hosts.push_back(h);
-    } else if (a == "--max-run-s" || a == "--max-compare-s" || a == "--max-comparisons" || a == "--max-db-mb" ||
+    } else if (a == "--max-run-s" || a == "--max-compare-s" || a == "--max-comparisons" || a == "--max-identify" || a == "--max-db-mb" ||
                a == "--max-connections" || a == "--min-free-mb" || a == "--ws-stall-s") {
       auto v = value();
       if (!v || v->empty()) return bad_args(a + " needs a value");
@@ -179,6 +189,7 @@ int serve(int argc, char** argv) {
       if (a == "--max-run-s") x = number_arg(a, *v, 1, 1e6, err), o.quotas.max_run_s = x.value_or(0);
       else if (a == "--max-compare-s") x = number_arg(a, *v, 1, 1e8, err), o.quotas.max_compare_s = x.value_or(0);
       else if (a == "--max-comparisons") x = number_arg(a, *v, 1, 64, err), o.quotas.max_comparisons = static_cast<int>(x.value_or(0));
+      else if (a == "--max-identify") x = number_arg(a, *v, 1, 64, err), o.quotas.max_identify = static_cast<int>(x.value_or(0));
       else if (a == "--max-db-mb") x = number_arg(a, *v, 1, 1e9, err), o.quotas.max_db_mb = x.value_or(0);
       else if (a == "--min-free-mb") x = number_arg(a, *v, 0, 1e6, err), o.quotas.free_margin_mb = x.value_or(0);
       else if (a == "--ws-stall-s") x = number_arg(a, *v, 1, 3600, err), o.ws_stall_s = static_cast<int>(x.value_or(0));
@@ -186,6 +197,19 @@ int serve(int argc, char** argv) {
       if (!x) return bad_args(err);
     } else {
       return bad_args("unknown option '" + std::string(argv[i]) + "'");
+    }
+  }
+
+  if (o.tls_cert.empty() != o.tls_key.empty())
+    return bad_args(o.tls_cert.empty() ? "--tls-key needs --tls-cert" : "--tls-cert needs --tls-key");
+  // TLS first: a bad certificate or key is reported before anything is opened.
+  std::shared_ptr<net::ssl::context> tls;
+  if (!o.tls_cert.empty()) {
+    try {
+      tls = make_tls_context(o.tls_cert, o.tls_key);
+    } catch (const std::exception& e) {
+      std::cerr << "matbench serve: " << e.what() << "\n";
+      return 2;
     }
   }
 
@@ -276,11 +300,12 @@ int serve(int argc, char** argv) {
   ctx.version = kVersion;
   ctx.openapi = kOpenApiJson;
   ctx.live_status = [hub] { return hub->status(); };
-  if (can_rig) ctx.can_log = [can_rig](std::int64_t id) { return can_rig->traffic_log(id); };
+  if (can_rig) ctx.can_log_file = [can_rig](std::int64_t id) { return can_rig->traffic_log_file(id); };
   // Everything is validated before anything moves: a throwaway Run on a throwaway rig.
   ctx.db_path = o.db;
   ctx.auth = auth.get();
   ctx.session_idle_s = o.session_idle_min * 60;
+  ctx.secure_cookies = tls != nullptr;
   ctx.publish = [hub](const nlohmann::json& ev) { hub->publish_event(ev); };
   ctx.quotas = o.quotas;
   ctx.probe = [can_rig](const core::RunConfig& cfg) {
@@ -315,6 +340,7 @@ int serve(int argc, char** argv) {
   for (const auto& h : o.allowed_hosts) shared->allowed_hosts.push_back(h);
   if (o.bind != "0.0.0.0" && o.bind != "::") shared->allowed_hosts.push_back(o.bind);
   shared->web_root = web_root;
+  shared->tls = tls;
 
   std::shared_ptr<Listener> listener;
   try {
@@ -339,7 +365,7 @@ int serve(int argc, char** argv) {
   runner.start();
   listener->run();
   const std::string host = o.bind.find(':') != std::string::npos ? "[" + o.bind + "]" : o.bind;
-  std::cout << "listening on http://" << host << ":" << listener->port() << std::endl;
+  std::cout << "listening on " << (tls ? "https://" : "http://") << host << ":" << listener->port() << std::endl;
 
   std::thread second([&] { ioc.run(); });
   ioc.run();

@@ -1,7 +1,9 @@
 #include "server/http/ws_session.h"
 
 #include <chrono>
+#include <boost/beast/ssl.hpp>
 #include <boost/beast/websocket.hpp>
+#include <boost/beast/websocket/ssl.hpp>
 
 #include <array>
 #include <deque>
@@ -14,10 +16,15 @@ namespace {
 
 constexpr int kSendBufferBytes = 32 * 1024;  // ~0.5 s of live messages at 50 msg/s
 
-class WsSession : public LiveClient, public std::enable_shared_from_this<WsSession> {
+//! Stream: beast::tcp_stream (ws://) or ssl_stream over it (wss://).
+template <class Stream>
+class WsSession : public LiveClient, public std::enable_shared_from_this<WsSession<Stream>> {
+  using std::enable_shared_from_this<WsSession<Stream>>::shared_from_this;
+
  public:
-  WsSession(tcp::socket&& s, std::shared_ptr<LiveHub> hub)
-      : ws_(std::move(s)), hub_(std::move(hub)), id_(hub_->next_session_id()) {}
+  template <class Next>
+  WsSession(Next&& s, std::shared_ptr<LiveHub> hub)
+      : ws_(std::forward<Next>(s)), hub_(std::move(hub)), id_(hub_->next_session_id()) {}
   ~WsSession() override { hub_->leave(id_); }
 
   void run(Request req, nlohmann::json run) {
@@ -161,7 +168,7 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
     if (!q_.empty() && !closed_) do_write();
   }
 
-  websocket::stream<beast::tcp_stream> ws_;
+  websocket::stream<Stream> ws_;
   std::shared_ptr<LiveHub> hub_;
   std::uint64_t id_;
   beast::flat_buffer rbuf_;
@@ -176,7 +183,13 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
 }  // namespace
 
 void start_ws_session(tcp::socket&& socket, Request req, std::shared_ptr<LiveHub> hub, nlohmann::json run) {
-  auto s = std::make_shared<WsSession>(std::move(socket), std::move(hub));
+  auto s = std::make_shared<WsSession<beast::tcp_stream>>(std::move(socket), std::move(hub));
+  s->run(std::move(req), std::move(run));
+}
+
+void start_ws_session(beast::ssl_stream<beast::tcp_stream>&& stream, Request req, std::shared_ptr<LiveHub> hub,
+                      nlohmann::json run) {
+  auto s = std::make_shared<WsSession<beast::ssl_stream<beast::tcp_stream>>>(std::move(stream), std::move(hub));
   s->run(std::move(req), std::move(run));
 }
 

@@ -153,6 +153,7 @@ class Link(unittest.TestCase):
         st, log, hdrs = srv.get(f"/api/v1/runs/{rid}/can.log")
         self.assertEqual(st, 200)
         self.assertTrue(hdrs["Content-Type"].startswith("text/plain"))
+        self.assertEqual(hdrs["Transfer-Encoding"], "chunked", "streamed from the file, not built in memory")
         lines = log.decode().splitlines()
         self.assertGreater(len(lines), 3000 * 5)  # >= SYNC, 3 RPDOs, 2 TPDOs per period
         for line in lines[:50] + lines[-50:]:

@@ -55,8 +55,13 @@ foreach(t ${MATBENCH_SAFETY_TESTS})
 endforeach()
 
 # Access control (issue 9 items 2-4): users, roles, tokens, command authority, audit log.
+# TLS (item 5) and retention (item 6: prune, keep) with the identification bound.
 foreach(t Auth.test_serve_refuses_auth_off_off_loopback_and_auth_on_without_users
-          Auth.test_roles_sessions_tokens_command_authority_and_the_audit_log)
+          Auth.test_roles_sessions_tokens_command_authority_and_the_audit_log
+          Tls.test_bad_certificate_or_key_files_refuse_to_start_with_the_reason
+          Tls.test_https_and_wss_share_the_port_cookies_are_secure_and_exports_stream
+          Retention.test_prune_deletes_old_runs_but_never_kept_tagged_or_running_ones
+          Retention.test_clearing_keep_needs_an_admin_and_identifications_are_bounded)
   add_test(NAME server.${t}
            COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_safety.py
                    --matbench $<TARGET_FILE:matbench> ${t})

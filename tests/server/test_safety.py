@@ -12,6 +12,8 @@ import os
 import resource
 import shutil
 import socket
+import sqlite3
+import ssl
 import subprocess
 import sys
 import tempfile
@@ -38,7 +40,7 @@ class ServerWith(Server):
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                      preexec_fn=preexec)
         line = self.proc.stdout.readline()
-        if not line.startswith("listening on http://"):
+        if not line.startswith(("listening on http://", "listening on https://")):
             err = self.proc.stderr.read() if self.proc.poll() is not None else ""
             raise RuntimeError(f"server did not start: {line!r} {err}")
         self.base = line.strip()[len("listening on "):]
@@ -74,8 +76,12 @@ class ServerWith(Server):
         return 0
 
 
-def send(port, method, path, body=None, headers=None, timeout=30):
-    c = http.client.HTTPConnection("127.0.0.1", port, timeout=timeout)
+def send(port, method, path, body=None, headers=None, timeout=30, tls=None):
+    """(status, parsed JSON or bytes); `tls`: an ssl.SSLContext for HTTPS."""
+    if tls is not None:
+        c = http.client.HTTPSConnection("127.0.0.1", port, timeout=timeout, context=tls)
+    else:
+        c = http.client.HTTPConnection("127.0.0.1", port, timeout=timeout)
     hdrs = {"Content-Type": "application/json"} if body is not None else {}
     hdrs.update(headers or {})
     c.request(method, path, body=body, headers=hdrs)
@@ -516,6 +522,7 @@ class Auth(unittest.TestCase):
         self.assertEqual((st, who["role"]), (200, "viewer"))
         self.assertIn("HttpOnly", vic)
         self.assertIn("SameSite=Strict", vic)
+        self.assertNotIn("Secure", vic, "plain HTTP: a Secure cookie would never be sent back")
         self.assertEqual(self.as_(vic, "GET", "/api/v1/status")[0], 200)
         st, r = self.as_(vic, "POST", "/api/v1/runs", {"pace": "fast"})
         self.assertEqual((st, r["field"]), (403, "role"))
@@ -579,6 +586,262 @@ class Auth(unittest.TestCase):
         self.assertTrue(logins and all(x["summary"] == "(credentials)" for x in logins), "no password in the log")
         st, r = self.as_(otto, "POST", "/api/v1/logout", {})
         self.assertEqual(self.as_(otto, "GET", "/api/v1/status")[0], 401)
+
+
+def make_cert(directory, name="console"):
+    """A self-signed certificate for localhost / 127.0.0.1 and its key (openssl CLI)."""
+    cert, key = os.path.join(directory, name + ".pem"), os.path.join(directory, name + ".key")
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "ec", "-pkeyopt", "ec_paramgen_curve:prime256v1",
+                    "-nodes", "-keyout", key, "-out", cert, "-days", "2", "-subj", "/CN=localhost",
+                    "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1"],
+                   check=True, capture_output=True, timeout=60)
+    return cert, key
+
+
+class Tls(unittest.TestCase):
+    """HTTPS and WSS (`serve --tls-cert/--tls-key`), Secure cookies, clear errors for bad files."""
+
+    def setUp(self):
+        self.tmp = tempfile.mkdtemp(prefix="matbench-tls-")
+        self.db = os.path.join(self.tmp, "runs.db")
+        self.srv = None
+
+    def tearDown(self):
+        if self.srv:
+            self.srv.stop()
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+    def test_bad_certificate_or_key_files_refuse_to_start_with_the_reason(self):
+        cert, key = make_cert(self.tmp)
+        _, other_key = make_cert(self.tmp, "other")
+        garbage = os.path.join(self.tmp, "garbage.pem")
+        with open(garbage, "w") as f:
+            f.write("not a certificate\n")
+        encrypted = os.path.join(self.tmp, "encrypted.key")
+        subprocess.run(["openssl", "pkey", "-in", key, "-aes256", "-passout", "pass:secret", "-out", encrypted],
+                       check=True, capture_output=True, timeout=30)
+        missing = os.path.join(self.tmp, "missing.pem")
+        cases = [(["--tls-cert", cert], "--tls-cert needs --tls-key"),
+                 (["--tls-key", key], "--tls-key needs --tls-cert"),
+                 (["--tls-cert", missing, "--tls-key", key], f"--tls-cert {missing}: no such file"),
+                 (["--tls-cert", cert, "--tls-key", missing], f"--tls-key {missing}: no such file"),
+                 (["--tls-cert", garbage, "--tls-key", key], f"--tls-cert {garbage} is not a PEM certificate"),
+                 (["--tls-cert", cert, "--tls-key", garbage], f"--tls-key {garbage} is not an unencrypted PEM"),
+                 (["--tls-cert", cert, "--tls-key", encrypted], f"--tls-key {encrypted} is not an unencrypted PEM"),
+                 (["--tls-cert", cert, "--tls-key", other_key], f"--tls-key {other_key} does not match")]
+        for args, needle in cases:
+            # stdin closed: an encrypted key must not wait for a pass phrase
+            r = subprocess.run([test_server.MATBENCH, "serve", "--port", "0", "--db", self.db, *args],
+                               capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
+            self.assertEqual(r.returncode, 2, (args, r.stdout, r.stderr))
+            self.assertIn(needle, r.stderr, args)
+            self.assertNotIn("listening", r.stdout)
+
+    def test_https_and_wss_share_the_port_cookies_are_secure_and_exports_stream(self):
+        cert, key = make_cert(self.tmp)
+        r = subprocess.run([test_server.MATBENCH, "user", "add", "ada", "--role", "admin", "--db", self.db],
+                           input="pw-of-ada\n", capture_output=True, text=True, timeout=60)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.srv = ServerWith(self.db, "--tls-cert", cert, "--tls-key", key, "--auth", "on")
+        port = self.srv.port
+        self.assertTrue(self.srv.base.startswith("https://127.0.0.1:"), self.srv.base)
+        tls = ssl.create_default_context(cafile=cert)  # verifies the chain and the name 127.0.0.1
+        st, h = send(port, "GET", "/api/v1/health", tls=tls)
+        self.assertEqual(st, 200, h)
+        # Plain HTTP on the TLS port gets no HTTP answer (and the server lives on).
+        s = socket.create_connection(("127.0.0.1", port), timeout=10)
+        s.sendall(f"GET /api/v1/health HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n\r\n".encode())
+        try:
+            data = s.recv(4096)
+        except (ConnectionResetError, socket.timeout):
+            data = b""
+        s.close()
+        self.assertFalse(data.startswith(b"HTTP/"), data[:80])
+        # A client that does not trust the certificate is refused by its own check.
+        with self.assertRaises(ssl.SSLError):
+            send(port, "GET", "/api/v1/health", tls=ssl.create_default_context())
+
+        c = http.client.HTTPSConnection("127.0.0.1", port, timeout=30, context=tls)
+        c.request("POST", "/api/v1/login", body=json.dumps({"user": "ada", "password": "pw-of-ada"}),
+                  headers={"Content-Type": "application/json"})
+        resp = c.getresponse()
+        resp.read()
+        cookie = resp.getheader("Set-Cookie")
+        c.close()
+        self.assertEqual(resp.status, 200)
+        for attr in ("HttpOnly", "SameSite=Strict", "Secure"):
+            self.assertIn(attr, cookie)
+        auth = {"Cookie": cookie.split(";")[0]}
+
+        ws = WsClient("127.0.0.1", port, headers=auth, ssl_context=tls)
+        try:
+            self.assertEqual(ws.recv_json()["type"], "hello")
+            st, run = send(port, "POST", "/api/v1/runs", json.dumps({"pace": "fast", "sequence": "paper-sim"}),
+                           auth, tls=tls)
+            self.assertEqual(st, 201, run)
+            rid, end = run["id"], None
+            deadline = time.time() + 60
+            while end is None and time.time() < deadline:  # the live stream over WSS
+                m = ws.recv_json()
+                self.assertIsNotNone(m)
+                if m.get("type") == "event" and m.get("run") == rid and m.get("event") == "run_end":
+                    end = m
+            self.assertIsNotNone(end, "run_end over WSS")
+        finally:
+            ws.close()
+        deadline = time.time() + 30
+        while True:
+            st, run = send(port, "GET", f"/api/v1/runs/{rid}", headers=auth, tls=tls)
+            if run["status"] in FINAL:
+                break
+            self.assertLess(time.time(), deadline)
+            time.sleep(0.05)
+        self.assertEqual(run["status"], "completed")
+        # The CSV export through the TLS stream: chunked, every sample.
+        c = http.client.HTTPSConnection("127.0.0.1", port, timeout=60, context=tls)
+        c.request("GET", f"/api/v1/runs/{rid}/samples?format=csv", headers=auth)
+        resp = c.getresponse()
+        body = resp.read().decode()
+        c.close()
+        self.assertEqual((resp.status, resp.getheader("Transfer-Encoding")), (200, "chunked"))
+        rows = [ln for ln in body.splitlines() if ln and not ln.startswith("#")]
+        self.assertEqual(len(rows) - 1, run["sample_count"], "header + one row per sample")
+
+
+class Retention(unittest.TestCase):
+    """`matbench prune`, the keep mark (CLI and REST), and the identification bound."""
+
+    def setUp(self):
+        self.tmp = tempfile.mkdtemp(prefix="matbench-retention-")
+        self.db = os.path.join(self.tmp, "runs.db")
+        self.srv = None
+
+    def tearDown(self):
+        if self.srv:
+            self.srv.stop()
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+    def cli(self, *args, stdin=""):
+        return subprocess.run([test_server.MATBENCH, *args], input=stdin, capture_output=True, text=True,
+                              timeout=120)
+
+    def fast_run(self, port, headers=None, **extra):
+        body = {"pace": "fast", "sequence": "paper-sim", **extra}
+        st, r = send(port, "POST", "/api/v1/runs", json.dumps(body), headers)
+        self.assertEqual(st, 201, r)
+        deadline = time.time() + 60
+        while send(port, "GET", f"/api/v1/runs/{r['id']}", headers=headers)[1]["status"] not in FINAL:
+            self.assertLess(time.time(), deadline)
+            time.sleep(0.05)
+        return r["id"]
+
+    def test_prune_deletes_old_runs_but_never_kept_tagged_or_running_ones(self):
+        # Bad options first: nothing to prune without an explicit age, and no store is created.
+        for args, code, needle in ((["prune"], 2, "--older-than DAYS is required"),
+                                   (["prune", "--older-than", "-1"], 2, "--older-than -1 is not a number of days"),
+                                   (["prune", "--older-than", "x"], 2, "--older-than x is not a number"),
+                                   (["prune", "--older-than", "1", "--bogus"], 2, "unknown option '--bogus'"),
+                                   (["prune", "--older-than", "1", "--db", self.db], 1, "no run store at"),
+                                   (["keep", "--db", self.db], 2, "RUN_ID is required"),
+                                   (["keep", "0", "--db", self.db], 2, "RUN_ID '0' is not a positive integer")):
+            r = self.cli(*args)
+            self.assertEqual(r.returncode, code, (args, r.stderr))
+            self.assertIn(needle, r.stderr, args)
+        self.assertFalse(os.path.exists(self.db))
+
+        self.srv = ServerWith(self.db)
+        port = self.srv.port
+        old, kept, tagged, recent = (self.fast_run(port) for _ in range(4))
+        st, r = send(port, "PATCH", f"/api/v1/runs/{tagged}", json.dumps({"notes": "x"}))
+        self.assertEqual(st, 200, r)
+        self.assertFalse(r["keep"])
+        # REST sets keep; a bad value names the field; an unknown run is 404.
+        st, r = send(port, "PATCH", f"/api/v1/runs/{kept}", json.dumps({"keep": True}))
+        self.assertEqual((st, r["keep"]), (200, True), r)
+        st, r = send(port, "PATCH", f"/api/v1/runs/{kept}", json.dumps({"keep": "yes"}))
+        self.assertEqual((st, r["field"]), (400, "keep"))
+        st, r = send(port, "PATCH", "/api/v1/runs/999", json.dumps({"keep": True}))
+        self.assertEqual((st, r["field"]), (404, "id"))
+        # A realtime run holds the rig while we prune: it must survive even at age 0.
+        st, r = send(port, "POST", "/api/v1/runs", json.dumps({"sequence": "paper-dry-wet"}))  # 75 s
+        self.assertEqual(st, 201, r)
+        running = r["id"]
+        self.srv.wait_running(running)
+        with sqlite3.connect(self.db) as c:  # age the first four by 40 days; tag one
+            c.execute("UPDATE runs SET created_at = '2000-01-01T00:00:00.000Z' WHERE id IN (?, ?, ?, ?)",
+                      (old, kept, tagged, running))
+            c.execute("UPDATE runs SET tags = '[\"reference\"]' WHERE id = ?", (tagged,))
+        self.assertEqual(self.cli("keep", str(999), "--db", self.db).returncode, 1)
+
+        r = self.cli("prune", "--older-than", "30", "--keep-tagged", "--dry-run", "--json", "--db", self.db)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        dry = json.loads(r.stdout)
+        self.assertEqual((dry["runs"], dry["dry_run"]), ([old], True))
+        self.assertEqual(send(port, "GET", f"/api/v1/runs/{old}")[0], 200, "a dry run deletes nothing")
+        r = self.cli("prune", "--older-than", "30", "--keep-tagged", "--json", "--db", self.db)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        done = json.loads(r.stdout)
+        self.assertEqual(done["runs"], [old])
+        self.assertGreater(done["samples"], 1000)
+        self.assertEqual(send(port, "GET", f"/api/v1/runs/{old}")[0], 404)
+        with sqlite3.connect(self.db) as c:
+            for table in ("samples", "events"):
+                n = c.execute(f"SELECT count(*) FROM {table} WHERE run_id = ?", (old,)).fetchone()[0]
+                self.assertEqual(n, 0, f"{table} of the pruned run")
+        # Without --keep-tagged the tagged one goes too; kept, recent and running ones stay.
+        r = self.cli("prune", "--older-than", "30", "--json", "--db", self.db)
+        self.assertEqual(json.loads(r.stdout)["runs"], [tagged], r.stderr)
+        r = self.cli("prune", "--older-than", "0", "--json", "--db", self.db)
+        self.assertEqual(json.loads(r.stdout)["runs"], [recent], r.stderr)
+        for rid in (kept, running):
+            self.assertEqual(send(port, "GET", f"/api/v1/runs/{rid}")[0], 200, rid)
+        send(port, "POST", f"/api/v1/runs/{running}/abort")
+        self.srv.wait_final(running)
+        # keep --off (CLI) exposes the kept run again.
+        r = self.cli("keep", str(kept), "--off", "--db", self.db)
+        self.assertEqual(r.returncode, 0, r.stderr)
+        r = self.cli("prune", "--older-than", "0", "--json", "--db", self.db)
+        self.assertEqual(json.loads(r.stdout)["runs"], sorted([kept, running]), r.stderr)
+
+    def test_clearing_keep_needs_an_admin_and_identifications_are_bounded(self):
+        for name, role in (("ada", "admin"), ("otto", "operator")):
+            r = self.cli("user", "add", name, "--role", role, "--db", self.db, stdin=f"pw-of-{name}\n")
+            self.assertEqual(r.returncode, 0, r.stderr)
+        tok = {}
+        for name, role in (("ops", "operator"), ("root", "admin")):
+            r = self.cli("token", "add", name, "--role", role, "--db", self.db)
+            tok[name] = {"Authorization": "Bearer " + r.stdout.strip()}
+        self.srv = ServerWith(self.db, "--auth", "on", "--max-identify", "1")
+        port = self.srv.port
+        rid = self.fast_run(port, tok["ops"], sequence="paper-dry-wet")
+        st, r = send(port, "PATCH", f"/api/v1/runs/{rid}", json.dumps({"keep": True}), tok["ops"])
+        self.assertEqual((st, r["keep"]), (200, True), r)
+        st, r = send(port, "PATCH", f"/api/v1/runs/{rid}", json.dumps({"keep": False, "notes": "n"}), tok["ops"])
+        self.assertEqual((st, r["field"]), (403, "role"), r)
+        st, r = send(port, "GET", f"/api/v1/runs/{rid}", headers=tok["ops"])
+        self.assertEqual((r["keep"], r["notes"]), (True, ""), "a refused PATCH changes nothing")
+        st, r = send(port, "PATCH", f"/api/v1/runs/{rid}", json.dumps({"keep": False}), tok["root"])
+        self.assertEqual((st, r["keep"]), (200, False), r)
+
+        # Both workers busy with comparisons: the first identification waits in its slot, so a
+        # second is refused at once, naming the limit; the first then completes.
+        for _ in range(2):
+            threading.Thread(target=send, daemon=True,
+                             args=(port, "POST", "/api/v1/comparisons",
+                                   json.dumps({"sequence": "paper-dry-wet", "seeds": 2}), tok["ops"], 300)).start()
+        time.sleep(0.5)
+        first = {}
+        t = threading.Thread(target=lambda: first.update(r=send(port, "POST", f"/api/v1/runs/{rid}/identify", "{}",
+                                                                   tok["ops"], 300)))
+        t.start()
+        time.sleep(0.5)
+        st, r = send(port, "POST", f"/api/v1/runs/{rid}/identify", "{}", tok["ops"])
+        self.assertEqual((st, r["field"]), (503, "identify"), r)
+        self.assertIn("--max-identify", r["error"])
+        t.join(300)
+        self.assertEqual(first["r"][0], 200, first)
+        st, r = send(port, "POST", f"/api/v1/runs/{rid}/identify", "{}", tok["ops"], 300)
+        self.assertEqual(st, 200, "the slot is free again")
 
 
 def main():

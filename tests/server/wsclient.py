@@ -15,9 +15,12 @@ class HandshakeError(Exception):
 
 
 class WsClient:
-    def __init__(self, host, port, path="/api/v1/live", origin=None, timeout=10.0, headers=None):
+    def __init__(self, host, port, path="/api/v1/live", origin=None, timeout=10.0, headers=None,
+                 ssl_context=None):
         self.sock = socket.create_connection((host, port), timeout=timeout)
         self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if ssl_context is not None:  # wss://
+            self.sock = ssl_context.wrap_socket(self.sock, server_hostname=host)
         key = base64.b64encode(os.urandom(16)).decode()
         lines = [f"GET {path} HTTP/1.1", f"Host: {host}:{port}", "Upgrade: websocket",
                  "Connection: Upgrade", f"Sec-WebSocket-Key: {key}", "Sec-WebSocket-Version: 13"]
