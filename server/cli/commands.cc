@@ -10,6 +10,7 @@
 #include "server/cli/analysis_cli.h"
 #include "server/cli/can_cli.h"
 #include "server/cli/cli.h"
+#include "server/cli/prune_cli.h"
 #include "server/cli/strategies_cli.h"
 #include "server/cli/user_cli.h"
 #include "server/core/sequence.h"
@@ -85,6 +86,8 @@ const std::vector<Command>& commands() {
        {"add", "list", "remove", "passwd"}},
       {"token", "add, list, remove tokens for scripts (Authorization: Bearer ...)", token_main,
        {"add", "list", "remove"}},
+      {"prune", "delete old runs from the store (never a kept or running one)", prune_main, {}},
+      {"keep", "mark a run keep: never pruned", keep_main, {}},
       {"identify", "fit an adhesion curve to a recorded run's phases", identify_main, {}},
       {"replay", "rerun a recorded run in simulation on its identified curves", replay_main, {}},
       {"report", "write a stored run's test report as one self-contained HTML file", report_main, {}},

@@ -52,16 +52,6 @@ bool has_preset(const control::StrategyInfo& s, const std::string& preset) {
 
 }  // namespace
 
-void check_preset_name(const std::string& preset) {
-  std::string known;
-  for (const auto& s : control::strategies())
-    for (const auto& p : s.presets) {
-      if (p.name == preset) return;
-      if (known.find(p.name) == std::string::npos) known += (known.empty() ? "" : ", ") + p.name;
-    }
-  throw ParamError("preset", "preset: no strategy has a preset '" + preset + "' (presets: " + known + ")");
-}
-
 std::vector<CompareEntry> entries_of(const CompareRequest& req) {
   if (!req.entries.empty()) return req.entries;
   std::vector<CompareEntry> out;

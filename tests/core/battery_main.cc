@@ -67,8 +67,7 @@ int main(int argc, char** argv) {
         p = q + 1;
       }
     } else {
-      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--safety name=value]... [--dump CASE] [--json] [--quiet]
-");
+      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--safety name=value]... [--dump CASE] [--json] [--quiet]\n");
       return a == "--help" ? 0 : 2;
     }
   }
@@ -101,8 +100,7 @@ int main(int argc, char** argv) {
     results = run_battery(cases, strategies, threads, 1, params, safety,
                           [&](std::size_t done, std::size_t) { progress.update(done); });
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "battery: %s
-", e.what());
+    std::fprintf(stderr, "battery: %s\n", e.what());
     return 2;
   }
   progress.finish();
