@@ -85,18 +85,18 @@ struct Floor {
   double median;  //!< lowest median
   int faulted;    //!< most runs that may end faulted (of 200)
 };
-// Measured on seed 1 at this commit (README "Random battery"), minus a margin of ~0.03 on p10,
-// ~0.01 on the median and a few runs on faults: a regression guard, below the issue's 0.97.
+// Measured on seed 1 after issue 8's second pass (README "Random battery": `battery --count 200
+// --seed 1`) on the adaptive plant, minus a margin of ~0.03 on p10, ~0.01-0.02 on the median and
+// three runs on faults: a regression guard, below the issue's 0.97 (not met everywhere).
+// Lowest p10 / median / faulted runs measured: po 0.913 / 0.996 / 4, sg 0.866 / 0.996 / 4,
+// flc 0.872 / 0.996 / 3, pso 0.894 / 0.998 / 4, es 0.872 / 0.991 / 4.
 constexpr Floor kFloors[] = {
-    {"po", 0.76, 0.98, 12}, {"sg", 0.83, 0.98, 8},  {"flc", 0.83, 0.98, 7},
-    {"pso", 0.72, 0.92, 9}, {"es", 0.84, 0.98, 7},
+    {"po", 0.88, 0.98, 7},  {"sg", 0.83, 0.98, 7}, {"flc", 0.84, 0.98, 6},
+    {"pso", 0.86, 0.98, 7}, {"es", 0.84, 0.98, 7},
 };
 }  // namespace
 
-// DISABLED (visibly: ctest lists it as not run) after merging the adaptive ROS2 plant of issue 11
-// with these floors, which were measured on the fixed 50 us plant: the distribution must be
-// re-measured on the new plant before the floors mean anything again (closing note, stop 6).
-TEST(Battery, DISABLED_EveryMatStrategyKeepsItsMeasuredDistributionOnSeedOne) {
+TEST(Battery, EveryMatStrategyKeepsItsMeasuredDistributionOnSeedOne) {
   const auto cases = make_battery(200, 1);
   std::vector<std::string> ids;
   for (const auto& f : kFloors) ids.push_back(f.strategy);
