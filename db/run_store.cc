@@ -137,14 +137,14 @@ Where where_of(const RunFilter& f) {
 }  // namespace
 
 struct RunStore::Impl {
-  explicit Impl(const std::string& path) : conn(path) {
+  Impl(const std::string& path, StoreOpen mode) : conn(path) {
     // journal_mode cannot change inside a transaction, so it comes before the migrations.
     // ":memory:" answers "memory", which is fine for tests.
     conn.exec("PRAGMA journal_mode = WAL");
     conn.exec("PRAGMA synchronous = NORMAL");
     conn.exec("PRAGMA foreign_keys = ON");
     version = migrate(conn);
-    recover_interrupted();
+    if (mode == StoreOpen::recover) recover_interrupted();
   }
 
   void recover_interrupted() {
@@ -193,7 +193,7 @@ struct RunStore::Impl {
   mutable std::mutex mu;
 };
 
-RunStore::RunStore(const std::string& path) : impl_(std::make_unique<Impl>(path)) {}
+RunStore::RunStore(const std::string& path, StoreOpen mode) : impl_(std::make_unique<Impl>(path, mode)) {}
 RunStore::~RunStore() = default;
 
 int RunStore::schema_version() const { return impl_->version; }

@@ -101,11 +101,22 @@ struct SampleRange {
 //! Now as ISO-8601 UTC with milliseconds ("2026-12-15T09:30:00.123Z"): every stored time.
 std::string iso8601_now();
 
+//! What opening a store does to runs left queued or running.
+enum class StoreOpen {
+  //! Marks them interrupted: only for the process that owns the runs it records (`serve`, at
+  //! its start), since they cannot still be going on.
+  recover,
+  //! Leaves them alone: every other process (`identify`, `report`, `run --db`, `compare --db`,
+  //! `sweep`), which may open the store of a live server whose run is going on right now.
+  shared,
+};
+
 class RunStore {
  public:
-  //! Opens (creating) the database, applies migrations, enables WAL, recovers interrupted runs.
-  //! ":memory:" works for tests. Throws std::runtime_error with SQLite's message on failure.
-  explicit RunStore(const std::string& path);
+  //! Opens (creating) the database, applies migrations, enables WAL and, with
+  //! StoreOpen::recover, marks runs left queued/running interrupted. ":memory:" works for tests.
+  //! Throws std::runtime_error with SQLite's message on failure.
+  explicit RunStore(const std::string& path, StoreOpen mode = StoreOpen::recover);
   ~RunStore();
   RunStore(const RunStore&) = delete;
   RunStore& operator=(const RunStore&) = delete;

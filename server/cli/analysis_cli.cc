@@ -26,7 +26,7 @@ namespace {
 std::unique_ptr<db::RunStore> open_store(const std::string& path) {
   if (!std::filesystem::exists(path))
     throw ParamError("--db", "--db: no run store at '" + path + "'");
-  return std::make_unique<db::RunStore>(path);
+  return std::make_unique<db::RunStore>(path, db::StoreOpen::shared);
 }
 
 //! The arguments of a command on one stored run: RUN_ID (positional) and --db.

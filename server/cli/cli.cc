@@ -219,7 +219,7 @@ int run_main(int argc, char** argv) {
     if (vm.count("db")) {
       const std::filesystem::path p = vm["db"].as<std::string>();
       if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path());
-      store = std::make_unique<db::RunStore>(p.string());
+      store = std::make_unique<db::RunStore>(p.string(), db::StoreOpen::shared);
       db::RunRecord rec = record_of(cfg, "cli");
       rec.specimen = test_record.specimen;
       rec.operator_name = test_record.operator_name;
@@ -432,7 +432,7 @@ int compare_main(int argc, char** argv) {
       if (!vm.count("db")) return usage_error("--runs needs --db FILE (the store that holds the runs)", "compare");
       for (const char* k : {"strategies", "from-run", "csv-dir", "set"})
         if (vm.count(k)) return usage_error(std::string("--runs and --") + k + " exclude each other", "compare");
-      db::RunStore store(vm["db"].as<std::string>());
+      db::RunStore store(vm["db"].as<std::string>(), db::StoreOpen::shared);
       json out = core::compare_stored(stored_runs(store, vm["runs"].as<std::string>()));
       json req = {{"runs", json::array()}, {"source", "cli"}};
       for (const auto& r : out["results"]) req["runs"].push_back(r["run_id"]);
@@ -508,7 +508,7 @@ int compare_main(int argc, char** argv) {
     if (vm.count("db")) {
       const std::filesystem::path p = vm["db"].as<std::string>();
       if (p.has_parent_path()) std::filesystem::create_directories(p.parent_path());
-      store = std::make_unique<db::RunStore>(p.string());
+      store = std::make_unique<db::RunStore>(p.string(), db::StoreOpen::shared);
     }
     // With --db every run goes into the history with its samples, and the comparison with its
     // request and the ids of the runs it made.

@@ -57,7 +57,9 @@ void Progress::finish() {
   std::lock_guard lk(mu_);
   if (finished_) return;
   finished_ = true;
-  if (enabled_ && printed_) print_locked(true);
+  // On a terminal the final line always shows (also for a job too short for an update); to a
+  // file or pipe only when updates were printed (a short job stays silent in logs).
+  if (enabled_ && (printed_ || tty_)) print_locked(true);
 }
 
 void Progress::print_locked(bool final) {

@@ -15,7 +15,7 @@ const std::vector<TableColumn>& table_columns() {
       {"utilisation", "%", 100, "%.1f"}, {"search_time_s", "s", 1, "%.2f"}, {"ripple_pp", "%", 100, "%.1f"},
       {"ripple_std", "%", 100, "%.2f"},  {"slip_mean", "m/s", 1, "%.3f"},  {"slip_max", "m/s", 1, "%.3f"},
       {"slip_peak", "m/s", 1, "%.3f"},   {"slip_error", "m/s", 1, "%.3f"}, {"tracking", "%", 100, "%.1f"},
-      {"recovery_s", "s", 1, "%.2f"},
+      {"recovery_s", "s", 1, "%.2f"},    {"probe_share", "-", 1, "%.2f"},
   };
   return c;
 }

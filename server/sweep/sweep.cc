@@ -537,7 +537,7 @@ CollectSummary collect(const fs::path& dir, const std::string& db_path) {
   if (!db_path.empty()) {
     const fs::path p = db_path;
     if (p.has_parent_path()) fs::create_directories(p.parent_path());
-    db::RunStore store(p.string());  // migrates the schema (sweeps tables included)
+    db::RunStore store(p.string(), db::StoreOpen::shared);  // migrates the schema (sweeps tables included)
     // Job definitions for the stored runs' sequence objects.
     std::vector<json> defs(static_cast<std::size_t>(sum.jobs));
     for (const auto& [id, _] : by_job) {

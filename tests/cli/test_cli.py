@@ -226,9 +226,14 @@ class Compare(unittest.TestCase):
                 self.assertIn(f, r["phases"][0])
 
     def test_preset_paper_compares_the_papers_five_and_refuses_a_listed_es(self):
-        out = json.loads(mb("compare", "--preset", "paper", "--sequence", "paper-sim", "--json", check=0).stdout)
+        # Exit 3: the paper's P&O, without the bounds matbench adds, runs the wheel away on our rig
+        # (docs/strategies.md, P&O): that is the documented finding, and the others complete.
+        out = json.loads(mb("compare", "--preset", "paper", "--sequence", "paper-sim", "--json", check=3).stdout)
         self.assertEqual(out["preset"], "paper")
         self.assertEqual([r["strategy"] for r in out["results"]], ["constant", "po", "sg", "flc", "pso"])
+        status = {r["strategy"]: (r["status"], r["alarms"][0]) for r in out["results"]}
+        self.assertEqual(status.pop("po"), ("faulted", "overspeed"))
+        self.assertTrue(all(s == ("completed", "none") for s in status.values()), status)
         flc = next(r for r in out["results"] if r["strategy"] == "flc")
         run = json.loads(mb("run", "--strategy", "flc", "--preset", "paper", "--sequence", "paper-sim",
                             "--json", check=0).stdout)

@@ -377,6 +377,26 @@ TEST(RunStore, RecoveryMarksQueuedAndRunningRunsInterruptedAndKeepsTheirSamples)
   EXPECT_EQ(store.integrity_check(), "ok");
 }
 
+// A second process opening the store of a live server (identify, report, run --db, ...) must not
+// mark the server's run interrupted: only StoreOpen::recover (serve, at its start) does.
+TEST(RunStore, ASharedOpenLeavesALiveRunAloneWhileTheOwnersStoreStillWrites) {
+  test::TempDir dir;
+  const auto path = dir.file("runs.db");
+  RunStore owner(path);
+  const auto live = owner.create_run(make_run("constant", kStatusRunning));
+  owner.append_samples(live, make_samples(100));
+  {
+    RunStore other(path, StoreOpen::shared);
+    EXPECT_TRUE(other.recovered().empty());
+    EXPECT_EQ(other.get_run(live)->status, kStatusRunning);
+  }
+  EXPECT_EQ(owner.get_run(live)->status, kStatusRunning);
+  owner.append_samples(live, make_samples(100));  // the owner goes on writing
+  EXPECT_TRUE(owner.events(live).empty());
+  RunStore restarted(path);  // the owner's next start: the run cannot still be going on
+  EXPECT_EQ(restarted.recovered(), (std::vector<std::int64_t>{live}));
+}
+
 TEST(Migrations, AnEmptyFileIsMigratedToTheLatestVersion) {
   test::TempDir dir;
   const auto path = dir.file("empty.db");
