@@ -316,7 +316,8 @@ async function main() {
     p2.on('request', (q) => requests.push(q.url()));
     await p2.goto(base + href);
     const cells = await p2.$$eval('td[data-metric]', (t) => t.length);
-    eq(cells, 15 * flc.phases.length, 'metric cells in the report');
+    // One cell per metric field (server/core/metrics.h kMetricFields: 16 since probe_share) per phase.
+    eq(cells, 16 * flc.phases.length, 'metric cells in the report');
     eq(await p2.$eval('#verdict', (e) => e.className), 'fail', 'report verdict');
     await p2.close();
     eq(errs.length, 0, `report page errors ${errs.join('; ')}`);
