@@ -4,16 +4,20 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <optional>
 
 namespace matbench::cli {
 
 namespace {
-double env_interval_s() {
+//! Seconds between lines when stderr is no terminal: none (off, as issue 13 asks) unless
+//! MATBENCH_PROGRESS_S asks for them (a log of a long batch job, e.g. under Slurm).
+std::optional<double> env_interval_s() {
   const char* s = std::getenv("MATBENCH_PROGRESS_S");
-  if (!s || !*s) return 10.0;
+  if (!s || !*s) return std::nullopt;
   char* end = nullptr;
   const double v = std::strtod(s, &end);
-  return end && *end == '\0' && v >= 0 && v < 1e6 ? v : 10.0;
+  if (end && *end == '\0' && v >= 0 && v < 1e6) return v;
+  return 10.0;
 }
 }  // namespace
 
@@ -21,9 +25,9 @@ Progress::Progress(std::string what, std::string unit, std::size_t total, bool q
     : what_(std::move(what)),
       unit_(std::move(unit)),
       total_(total),
-      enabled_(!quiet),
+      enabled_(!quiet && (::isatty(2) == 1 || env_interval_s().has_value())),
       tty_(::isatty(2) == 1),
-      interval_s_(tty_ ? 0.2 : env_interval_s()),
+      interval_s_(tty_ ? 0.2 : env_interval_s().value_or(10.0)),
       t0_(std::chrono::steady_clock::now()),
       last_(t0_) {}
 

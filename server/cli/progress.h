@@ -1,8 +1,8 @@
 #pragma once
 // Progress with an ETA for long CLI work (compare over many seeds, sweep run), always on stderr
 // (stdout may carry data: JSON, CSV). On a terminal: one line rewritten in place ("\r"), at most
-// 5 times a second. Otherwise: one line every MATBENCH_PROGRESS_S seconds (default 10; a
-// short job prints nothing). Off with `quiet`.
+// 5 times a second. Otherwise off (issue 13), unless MATBENCH_PROGRESS_S=N asks for one line
+// every N seconds (a batch job's log; a short job prints nothing). Off with `quiet`.
 #include <chrono>
 #include <cstddef>
 #include <mutex>
