@@ -628,7 +628,7 @@ void Listener::on_accept(beast::error_code ec, tcp::socket socket) {
   } else {
     beast::error_code ignored;
     socket.set_option(tcp::no_delay(true), ignored);
-    if (shared_->tls) std::make_shared<HttpSession<beast::ssl_stream<beast::tcp_stream>>>(std::move(socket), shared_)->run();
+    if (shared_->tls) std::make_shared<HttpSession<boost::asio::ssl::stream<beast::tcp_stream>>>(std::move(socket), shared_)->run();
     else std::make_shared<HttpSession<beast::tcp_stream>>(std::move(socket), shared_)->run();
   }
   if (acceptor_.is_open()) do_accept();

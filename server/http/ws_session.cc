@@ -187,9 +187,9 @@ void start_ws_session(tcp::socket&& socket, Request req, std::shared_ptr<LiveHub
   s->run(std::move(req), std::move(run));
 }
 
-void start_ws_session(beast::ssl_stream<beast::tcp_stream>&& stream, Request req, std::shared_ptr<LiveHub> hub,
+void start_ws_session(boost::asio::ssl::stream<beast::tcp_stream>&& stream, Request req, std::shared_ptr<LiveHub> hub,
                       nlohmann::json run) {
-  auto s = std::make_shared<WsSession<beast::ssl_stream<beast::tcp_stream>>>(std::move(stream), std::move(hub));
+  auto s = std::make_shared<WsSession<boost::asio::ssl::stream<beast::tcp_stream>>>(std::move(stream), std::move(hub));
   s->run(std::move(req), std::move(run));
 }
 

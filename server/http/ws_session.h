@@ -3,7 +3,7 @@
 // queue is bounded: samples messages beyond HubOptions::max_queued_samples replace the oldest
 // queued one (the lost samples are counted and reported in the next "dropped"); events are
 // never dropped, and a client whose queued events exceed max_queued_events is disconnected.
-#include <boost/beast/ssl/ssl_stream.hpp>
+#include <boost/asio/ssl/stream.hpp>
 
 #include <memory>
 
@@ -17,7 +17,7 @@ namespace matbench::http {
 void start_ws_session(tcp::socket&& socket, Request req, std::shared_ptr<LiveHub> hub,
                       nlohmann::json run);
 //! The same over TLS (WSS): takes over the HTTPS connection's stream.
-void start_ws_session(beast::ssl_stream<beast::tcp_stream>&& stream, Request req, std::shared_ptr<LiveHub> hub,
+void start_ws_session(boost::asio::ssl::stream<beast::tcp_stream>&& stream, Request req, std::shared_ptr<LiveHub> hub,
                       nlohmann::json run);
 
 }  // namespace matbench::http
