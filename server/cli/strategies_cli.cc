@@ -34,7 +34,7 @@ struct MetricDoc {
 constexpr MetricDoc kMetricDocs[] = {
     {"t_start", "s", "start of the phase (sequence time of the step that names it)"},
     {"t_end", "s", "end of the phase (start of the next phase, or the end of the sequence)"},
-    {"mu_hat", "-", "mean of the estimated adhesion coefficient mu^ (eq. 15) over the steady window"},
+    {"mu_hat", "-", "mean of the estimated adhesion coefficient mu^ (eq. 12) over the steady window"},
     {"mu_true", "-", "mean of the true adhesion coefficient over the steady window (simulated rig)"},
     {"mu_peak", "-", "mean of the peak adhesion of the curve in force over the steady window (simulated rig)"},
     {"utilisation", "-", "mu_true / mu_peak over the steady window, a fraction (1 = the peak is used); null while coasting"},

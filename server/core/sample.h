@@ -26,7 +26,7 @@ struct Sample {
   double v_roller = 0;     //!< [m/s] measured roller surface speed
   double v_slip_ref = 0;   //!< [m/s] slip-velocity command v*_slip
   double v_slip = 0;       //!< [m/s] measured slip velocity
-  double mu_hat = 0;       //!< [-] adhesion estimate (eq. 15 with the eq. 17 observer)
+  double mu_hat = 0;       //!< [-] adhesion estimate (eq. 12 with the eq. 14 observer)
   double mu_true = kNaN;   //!< [-] true adhesion (simulated rig only, NaN otherwise)
   double mu_peak = kNaN;   //!< [-] peak of the curve in force (simulated rig only)
   double v_peak = kNaN;    //!< [m/s] slip at that peak (simulated rig only)
