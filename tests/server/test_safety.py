@@ -567,7 +567,8 @@ class Auth(unittest.TestCase):
         self.assertEqual(cmds, [("start", "otto"), ("abort", "olga")])
         st, r = send(port, "POST", "/api/v1/runs", json.dumps({"pace": "fast"}), hdr)
         self.assertEqual((st, r["field"]), (409, "control"), "the token is another operator")
-        st, r = send(port, "GET", "/api/v1/status", headers={"Authorization": "Bearer " + tok[:-1] + "0"})
+        wrong = tok[:-1] + ("1" if tok[-1] == "0" else "0")  # a token that ends in "0" stayed itself
+        st, r = send(port, "GET", "/api/v1/status", headers={"Authorization": "Bearer " + wrong})
         self.assertEqual(st, 401)
         # Deleting runs and reading the audit log are the admin's.
         self.assertEqual(self.as_(olga, "DELETE", f"/api/v1/runs/{rid}")[0], 403)
