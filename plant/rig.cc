@@ -258,6 +258,21 @@ void RollerRig::step(const RigInputs& in, double dt) {
     step_fixed(in, dt);
 }
 
+void RollerRig::finish_roller_step(bool roller, double ref_rpm, double ref_to_motor, double omega_R_start,
+                                   double u, double T_R_max, double T_R, double h) {
+  if (roller) {
+    ref_rpm_ = ref_rpm;
+    const double e = ref_rpm * ref_to_motor - 0.5 * (omega_R_start + omega_R_);
+    const bool winding_up = (u > T_R_max && e > 0.0) || (u < -T_R_max && e < 0.0);
+    if (!winding_up) I_R_ = std::clamp(I_R_ + cfg_.roller_ki * e * h, -T_R_max, T_R_max);
+    T_R_ = T_R;
+  } else {
+    ref_rpm_ = omega_R_ / ref_to_motor;
+    I_R_ = 0.0;
+    T_R_ = 0.0;
+  }
+}
+
 void RollerRig::step_adaptive(const RigInputs& in, double dt) {
   const double kW = cfg_.r_W / cfg_.Rg_W;  // [m/rad] wheel surface speed per motor rad/s
   const double kR = cfg_.r_R / cfg_.Rg_R;
@@ -391,18 +406,7 @@ void RollerRig::step_adaptive(const RigInputs& in, double dt) {
     omega_W_ += dW;
     omega_R_ += dR;
     T_W_ = in.wheel_enabled ? Tw_end : 0.0;
-    if (roller) {
-      ref_rpm_ = ref;
-      // PI integrator on the step's mean error (trapezoidal), clamping anti-windup as before.
-      const double e = ref * ref_to_motor - 0.5 * (wR_start + omega_R_);
-      const bool winding_up = (u > TmaxR && e > 0.0) || (u < -TmaxR && e < 0.0);
-      if (!winding_up) I_R_ = std::clamp(I_R_ + cfg_.roller_ki * e * h, -TmaxR, TmaxR);
-      T_R_ = T_R;
-    } else {
-      ref_rpm_ = omega_R_ / ref_to_motor;
-      I_R_ = 0.0;
-      T_R_ = 0.0;
-    }
+    finish_roller_step(roller, ref, ref_to_motor, wR_start, u, TmaxR, T_R, h);
     t += h;
     // Carry the suggestion to the next period, except the shortening forced by its end.
     h_next_ = std::min(h_new, dt);
@@ -543,18 +547,7 @@ void RollerRig::step_compliant(const RigInputs& in, double dt) {
     phi_ += dx[2];
     omega_R_ += dx[3];
     T_W_ = in.wheel_enabled ? Tw_end : 0.0;
-    if (roller) {
-      ref_rpm_ = ref;
-      // PI integrator on the step's mean error (trapezoidal), clamping anti-windup.
-      const double e = ref * ref_to_motor - 0.5 * (wR_start + omega_R_);
-      const bool winding_up = (u > TmaxR && e > 0.0) || (u < -TmaxR && e < 0.0);
-      if (!winding_up) I_R_ = std::clamp(I_R_ + cfg_.roller_ki * e * h, -TmaxR, TmaxR);
-      T_R_ = T_R;
-    } else {
-      ref_rpm_ = omega_R_ / ref_to_motor;
-      I_R_ = 0.0;
-      T_R_ = 0.0;
-    }
+    finish_roller_step(roller, ref, ref_to_motor, wR_start, u, TmaxR, T_R, h);
     t += h;
     if (adaptive) {
       h_next_ = std::min(h_new, dt);

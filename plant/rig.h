@@ -208,6 +208,11 @@ class RollerRig {
   void step_adaptive(const RigInputs& in, double dt);
   //! The two-mass wheel side (drivetrain_compliant = 1), either scheme.
   void step_compliant(const RigInputs& in, double dt);
+  //! End of an accepted sub-step of length h, shared by both wheel-side models: the roller's
+  //! speed-PI integrator on the step's mean error (trapezoidal, clamping anti-windup) and the
+  //! torques/reference it leaves, given the roller speed at the step's start.
+  void finish_roller_step(bool roller, double ref_rpm, double ref_to_motor, double omega_R_start, double u,
+                          double T_R_max, double T_R, double h);
   //! blended_mu through a one-entry cache of both curves at one slip (truth() at the end of a
   //! period and the next step's first stage evaluate the same point).
   std::pair<double, double> blended_mu_cached(double v_slip, double s) const;
