@@ -20,6 +20,78 @@ std::vector<SlipPoint> phase_points(std::span<const core::Sample> samples, int p
   return pts;
 }
 
+PointFilter point_filter_of(const json& params, const json& rig) {
+  PointFilter pf;
+  if (params.is_object() && params.contains("dob_tau_s") && params["dob_tau_s"].is_number())
+    pf.observer_tau_s = params["dob_tau_s"].get<double>();
+  const json* src = nullptr;
+  if (rig.is_object() && rig.contains("speed_window")) src = &rig;
+  else if (rig.is_object() && rig.contains("overrides") && rig["overrides"].is_object() &&
+           rig["overrides"].contains("speed_window"))
+    src = &rig["overrides"];
+  if (src && (*src)["speed_window"].is_number())
+    pf.speed_window = std::max(1, static_cast<int>(std::lround((*src)["speed_window"].get<double>())));
+  return pf;
+}
+
+namespace {
+
+bool usable(const core::Sample& s) {
+  return std::isfinite(s.t) && std::isfinite(s.torque_est) && std::isfinite(s.v_slip) && std::isfinite(s.mu_hat);
+}
+bool slip_controlled(const core::Sample& s) { return s.state == 2.0 && s.slip_active > 0.5; }
+
+// [N*m] least-squares k in T_e = k mu_hat over the slip-controlled samples; NaN if none.
+double torque_per_mu(std::span<const core::Sample> samples) {
+  double tm = 0, mm = 0;
+  for (const core::Sample& s : samples)
+    if (slip_controlled(s) && usable(s)) {
+      tm += s.torque_est * s.mu_hat;
+      mm += s.mu_hat * s.mu_hat;
+    }
+  return mm > 0 ? tm / mm : kNaN;
+}
+
+}  // namespace
+
+std::vector<SlipPoint> fit_points(std::span<const core::Sample> samples, int phase_index, double t_from,
+                                  const PointFilter& pf) {
+  const double k = torque_per_mu(samples);
+  if (!(pf.observer_tau_s > 0) || !(k > 0) || !std::isfinite(k)) return phase_points(samples, phase_index, t_from);
+  const auto n = static_cast<std::size_t>(std::max(1, pf.speed_window));
+  std::vector<double> ring(n, 0.0);
+  std::size_t filled = 0, head = 0;
+  double ring_sum = 0, torque_f = 0, slip_f = 0, t_prev = 0;
+  std::vector<SlipPoint> pts;
+  for (const core::Sample& s : samples) {
+    if (!usable(s) || (filled > 0 && !(s.t > t_prev))) {
+      filled = 0;  // restart: the filters' history ends at a gap
+      ring_sum = 0;
+      if (!usable(s)) continue;
+    }
+    // N-period mean of T_e, as the encoders' speed estimate averages the speed.
+    if (filled == n) ring_sum -= ring[head];
+    else ++filled;
+    ring[head] = s.torque_est;
+    ring_sum += s.torque_est;
+    head = (head + 1) % n;
+    const double torque_mean = ring_sum / static_cast<double>(filled);
+    // The observer's first-order low-pass (control/filters.h LowPass), primed at a restart.
+    if (filled == 1) {
+      torque_f = torque_mean;
+      slip_f = s.v_slip;
+    } else {
+      const double a = 1.0 - std::exp(-(s.t - t_prev) / pf.observer_tau_s);
+      torque_f += a * (torque_mean - torque_f);
+      slip_f += a * (s.v_slip - slip_f);
+    }
+    t_prev = s.t;
+    if (s.phase != phase_index || !slip_controlled(s) || !(s.t >= t_from)) continue;
+    pts.push_back({slip_f, s.mu_hat + (torque_f - s.torque_est) / k});
+  }
+  return pts;
+}
+
 namespace {
 json num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 json estimate_json(const ParamEstimate& e) {
@@ -110,7 +182,8 @@ std::vector<PhaseWindow> phase_windows(const json& sequence, std::span<const cor
 
 std::vector<PhaseIdentification> identify_phases(std::span<const core::Sample> samples,
                                                  const std::vector<PhaseWindow>& phases,
-                                                 const std::string& only, const IdentifyConfig& cfg) {
+                                                 const std::string& only, const IdentifyConfig& cfg,
+                                                 const PointFilter& pf) {
   cfg.validate();
   std::vector<int> which;
   if (only.empty()) {
@@ -134,7 +207,7 @@ std::vector<PhaseIdentification> identify_phases(std::span<const core::Sample> s
     p.index = i;
     p.t_from = w.t_from;
     p.note = w.note;
-    const auto pts = phase_points(samples, i, w.t_from);
+    const auto pts = fit_points(samples, i, w.t_from, pf);
     try {
       p.result = identify(pts, cfg);
     } catch (const IdentifyError& e) {
@@ -156,6 +229,7 @@ RunData load_run(const db::RunStore& store, std::int64_t id) {
     return true;
   });
   d.phases = phase_windows(d.record.sequence, d.samples);
+  d.filter = point_filter_of(d.record.params, d.record.rig);
   return d;
 }
 
@@ -222,7 +296,7 @@ std::vector<PhaseWindow> csv_phases(std::span<const core::Sample> samples, doubl
 json identify_stored_run(db::RunStore& store, std::int64_t id, const std::string& only, const IdentifyConfig& cfg,
                          bool* all_ok) {
   const RunData d = load_run(store, id);
-  const auto res = identify_phases(d.samples, d.phases, only, cfg);
+  const auto res = identify_phases(d.samples, d.phases, only, cfg, d.filter);
   json arr = json::array();
   bool ok = true;
   for (const auto& p : res) {

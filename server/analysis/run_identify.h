@@ -11,7 +11,9 @@
 #include <string>
 #include <vector>
 
+#include "control/disturbance_observer.h"
 #include "db/run_store.h"
+#include "plant/rig.h"
 #include "server/analysis/identify.h"
 #include "server/core/sample.h"
 
@@ -23,6 +25,37 @@ namespace matbench::analysis {
 //! Samples before t_from [s] are left out (see PhaseWindow).
 std::vector<SlipPoint> phase_points(std::span<const core::Sample> samples, int phase_index,
                                     double t_from = -1e300);
+
+//! How identification pairs mu_hat with slip (fit_points). The observer (eq. 14) gives
+//!   mu_hat = (T_e - beta w - J a_f) / k,  a_f = d/dt LPF_tau(w),  k = F_N r_W / Rg_W,
+//! with the drive's torque estimate T_e unfiltered, the acceleration filtered by tau and the
+//! speed w itself the encoders' mean over N periods. So mu_hat - mu = J (dw/dt - a_f) / k, about
+//! J tau d2w/dt2 / k: under a strategy's periodic slip (FLC's probe, P&O's steps) that error is in
+//! antiphase with the slip's deviation and tilts the points (measured on the paper-dry-wet FLC
+//! run, wet phase: +0.004 at 0.32 m/s to -0.006 at 0.41 m/s), which moved the fitted wet
+//! double-exponential peak from 0.35 to 0.26 m/s. Filtering every term of the torque balance
+//! alike, H = LPF_tau after the N-period mean, gives the consistent pair
+//!   mu_c = mu_hat + (H[T_e] - T_e) / k_hat  (= H[mu], up to beta's share),  v_c = LPF_tau(v_slip)
+//! (= H[v_slip]), which lies on the curve to 2e-4 there. k_hat is the least-squares ratio of T_e
+//! to mu_hat over the run's slip-controlled samples (the beta w and J a_f terms bias it by ~1 %,
+//! of a correction below 0.01: < 1e-4 in mu).
+struct PointFilter {
+  //! [s] the run's dob_tau_s (default 0.02); 0 = the raw (v_slip, mu_hat) pairs
+  double observer_tau_s = control::DisturbanceObserverConfig{}.tau_s;
+  //! [periods] the rig's encoder speed window (default 10)
+  int speed_window = static_cast<int>(plant::RigConfig{}.speed_window);
+};
+
+//! The run's PointFilter: dob_tau_s from its parameters, speed_window from its rig (its value or
+//! its overrides'); the schema defaults where the record has none (a CSV, a CAN rig).
+PointFilter point_filter_of(const nlohmann::json& params, const nlohmann::json& rig);
+
+//! The points identification fits for metrics phase `phase_index`: the samples phase_points
+//! selects, each as the observer-matched pair (v_c, mu_c) of PointFilter, the filters run over
+//! the whole recording in time order (restarted after a non-finite value). With
+//! observer_tau_s = 0, or no usable torque-to-mu ratio, the raw pairs of phase_points.
+std::vector<SlipPoint> fit_points(std::span<const core::Sample> samples, int phase_index, double t_from,
+                                  const PointFilter& pf);
 
 //! Which samples of metrics phase i identify its curve: those from t_from on. A phase whose
 //! contact changes gradually (a `spray` step: the wetting transient) starts when the contact is
@@ -65,15 +98,18 @@ struct PhaseIdentification {
 //! Identifies the phases (`phases[i]` is metrics phase i of the samples). With `only`
 //! non-empty, just that phase (its name, or its index as text); an unknown one throws
 //! ParamError(field "phase") listing the phases.
+//! Points by fit_points with `pf`.
 std::vector<PhaseIdentification> identify_phases(std::span<const core::Sample> samples,
                                                  const std::vector<PhaseWindow>& phases,
-                                                 const std::string& only, const IdentifyConfig& cfg);
+                                                 const std::string& only, const IdentifyConfig& cfg,
+                                                 const PointFilter& pf = {});
 
 //! A stored run's phase names (from its sequence) and samples. Throws db::RunNotFound.
 struct RunData {
   db::RunRecord record;
   std::vector<PhaseWindow> phases;
   std::vector<core::Sample> samples;
+  PointFilter filter;  //!< point_filter_of(record.params, record.rig)
 };
 RunData load_run(const db::RunStore& store, std::int64_t id);
 

@@ -1,6 +1,7 @@
 add_executable(analysis_tests
   identify_test.cc
   identify_e2e_test.cc
+  fit_points_test.cc
   criteria_test.cc
   replay_test.cc
 )
@@ -27,10 +28,3 @@ foreach(t ${MATBENCH_ANALYSIS_E2E})
                    --matbench $<TARGET_FILE:matbench> ${t})
   set_tests_properties(analysis.${t} PROPERTIES TIMEOUT 300 LABELS analysis)
 endforeach()
-# DISABLED (visibly: ctest lists it "Not Run (Disabled)"; closing note, stop 7): since the fuzzy
-# FLC of issue 14 became the default, identification of its paper-dry-wet run puts the wet
-# double-exponential peak at 0.26 m/s against the true 0.35 (dry within bounds); the same
-# finding as IdentifyOnTheSimulatedRig.DISABLED_FlcDryWetRunRecoversBothDoubleExponentialPeaks.
-# To mend in server/analysis (prior / conditioning of the fit), not by widening the bound.
-set_tests_properties(analysis.Identify.test_flc_dry_wet_run_identified_within_0_01_mu_and_0_03_m_per_s_and_stored
-                     PROPERTIES DISABLED TRUE)

@@ -14,6 +14,7 @@ using nlohmann::json;
 struct Recorded {
   std::vector<core::Sample> samples;
   std::vector<PhaseWindow> phases;
+  PointFilter filter;  // from the run's effective parameters and rig, as a stored run's
   core::RunResult result;
 };
 
@@ -23,6 +24,8 @@ Recorded record(const std::string& strategy, const core::Sequence& seq) {
   r.samples.reserve(80000);
   r.result = core::run_simulated(cfg, [&](const core::Sample& s) { r.samples.push_back(s); });
   r.phases = phase_windows(core::to_json(seq), r.samples);
+  const json eff = core::to_json(cfg);
+  r.filter = point_filter_of(eff["params"], eff["rig"]);
   return r;
 }
 
@@ -30,7 +33,7 @@ Recorded record(const std::string& strategy, const core::Sequence& seq) {
 void expect_peaks(const Recorded& rec, ModelFamily f, const core::Sequence& seq, double v_peak_tol_wet = 0.03) {
   IdentifyConfig cfg;
   cfg.model = f;
-  const auto res = identify_phases(rec.samples, rec.phases, "", cfg);
+  const auto res = identify_phases(rec.samples, rec.phases, "", cfg, rec.filter);
   ASSERT_EQ(res.size(), 3u);
   const plant::AdhesionCurve dry(seq.dry), wet(seq.wet);
   for (const auto& [i, curve] : {std::pair{0, &dry}, std::pair{1, &wet}}) {
@@ -52,13 +55,10 @@ void expect_peaks(const Recorded& rec, ModelFamily f, const core::Sequence& seq,
   EXPECT_EQ(res[2].phase, "coast");
 }
 
-// DISABLED (visibly; closing note, stop 7) since the fuzzy FLC of issue 14 became the default:
-// its wet phase holds 0.32..0.42 m/s around the true peak (0.35 m/s), yet the fit puts the wet
-// peak at 0.26 m/s (95 % interval 0.16..0.36) with a=0.39 b=14.3 c=0.29 against the true
-// a=1.083 b=5.951 c=0.4465, the flat top leaving the shape undetermined and the weak prior
-// pulling it. The dry peak (0.231 vs 0.243 m/s) and both Polach peaks still pass. To mend in
-// analysis/identify (the prior or the conditioning), not by widening this bound.
-TEST(IdentifyOnTheSimulatedRig, DISABLED_FlcDryWetRunRecoversBothDoubleExponentialPeaks) {
+// The FLC's probe dithers the slip around the peak; the points are the observer-matched pairs
+// of fit_points (with the raw (v_slip, mu_hat) pairs the dither's observer error tilted the wet
+// top and the fitted wet peak slip came out at 0.26 m/s against 0.35).
+TEST(IdentifyOnTheSimulatedRig, FlcDryWetRunRecoversBothDoubleExponentialPeaks) {
   const core::Sequence seq = core::builtin_sequence("paper-dry-wet");
   const Recorded rec = record("flc", seq);
   ASSERT_EQ(rec.result.state, core::RunState::completed);
