@@ -246,6 +246,44 @@ void check_falling_side(IdentifyResult& res, const std::vector<Obs>& all, const 
   }
 }
 
+// [m/s] the slips either side of v_peak where the curve falls `depth` below its peak: a step scan
+// outward (the curve need not be unimodal far out) refined by bisection in the crossing cell;
+// 0 and 10 m/s (the scan range of plant/adhesion.cc's peak) bound it.
+std::pair<double, double> plateau(const plant::AdhesionCurve& c, double depth) {
+  const double v0 = c.peak().v_slip, level = c.peak().mu - depth, h = 1e-3;
+  auto edge = [&](double dir, double limit) {
+    double in = v0;
+    for (double out = v0 + dir * h;; out += dir * h) {
+      if (dir * (out - limit) >= 0) return limit;
+      if (c.mu(out) < level) {
+        for (int i = 0; i < 40; ++i) {
+          const double mid = 0.5 * (in + out);
+          (c.mu(mid) < level ? out : in) = mid;
+        }
+        return 0.5 * (in + out);
+      }
+      in = out;
+    }
+  };
+  return {edge(-1.0, 0.0), edge(1.0, 10.0)};
+}
+
+void check_peak_interval(IdentifyResult& res, const IdentifyConfig& cfg, bool from_plateau) {
+  const ParamEstimate& ci = res.v_peak_ci;
+  const bool wide = !(std::isfinite(ci.lo) && std::isfinite(ci.hi)) || res.v_peak - ci.lo > cfg.peak_slip_tolerance ||
+                    ci.hi - res.v_peak > cfg.peak_slip_tolerance;
+  if (!wide) return;
+  std::string w = "peak slip not determined to +-" + format_number(cfg.peak_slip_tolerance) + " m/s: ";
+  w += std::isfinite(ci.lo) && std::isfinite(ci.hi)
+           ? "its 95 % interval is " + format_number(ci.lo) + " to " + format_number(ci.hi) + " m/s"
+           : std::string("it has no confidence interval");
+  if (from_plateau)
+    w += ", where the fitted curve lies within " + format_number(2 * cfg.mu_resolution) + " of its peak mu " +
+         format_number(res.mu_peak) + " (the points resolve mu to " + format_number(cfg.mu_resolution) +
+         "): the curve is too flat on top for these data to place its peak; the peak mu is determined";
+  res.warnings.push_back(std::move(w));
+}
+
 IdentifyResult fit_table(const std::vector<Obs>& all, const IdentifyConfig& cfg) {
   double lo = std::numeric_limits<double>::infinity(), hi = 0;
   for (const Obs& o : all) {
@@ -333,6 +371,8 @@ void IdentifyConfig::validate() const {
   range("max_points", static_cast<double>(max_points), 100, 1e7, "points");
   range("prior_weight", prior_weight, 0.0, 1.0, "");
   range("max_condition", max_condition, 1e-20, 1e-2, "");
+  range("mu_resolution", mu_resolution, 0.0, 0.1, "");
+  range("peak_slip_tolerance", peak_slip_tolerance, 0.0, 10.0, "m/s");
 }
 
 IdentifyResult identify(std::span<const SlipPoint> points, const IdentifyConfig& cfg) {
@@ -458,6 +498,12 @@ IdentifyResult identify(std::span<const SlipPoint> points, const IdentifyConfig&
     const double sv = grad_ok ? std::sqrt(gv.dot(cov * gv)) : kNaN;
     res.mu_peak_ci = estimate("mu_peak", res.mu_peak, sm);
     res.v_peak_ci = estimate("v_peak", res.v_peak, sv);
+    const bool from_plateau = regularised || !std::isfinite(sv);
+    if (from_plateau) {
+      const auto [vlo, vhi] = plateau(curve, 2 * cfg.mu_resolution);
+      res.v_peak_ci = {"v_peak", res.v_peak, kNaN, vlo, vhi};
+    }
+    check_peak_interval(res, cfg, from_plateau);
   }
 
   const plant::AdhesionCurve curve(res.model);

@@ -17,6 +17,11 @@
 // residuals at the optimum, s^2 = SSR / (n - p), +-1.96 sigma; the peak's by the delta method.
 // Samples 1 ms apart are correlated, so these intervals are optimistic (they treat every point
 // as an independent measurement): read them as the fit's conditioning, not as a guarantee.
+// Where the fit needed the weak prior (the data leave parameters undetermined) the Jacobian's
+// interval describes the prior, not the data: v_peak's interval is then the plateau, the slips
+// where the fitted curve lies within 2 mu_resolution of its peak (any curve within mu_resolution
+// of the fitted one could peak there). An interval reaching further than peak_slip_tolerance
+// from v_peak is a warning: the curve is too flat on top for these points to place its peak.
 #include <cstddef>
 #include <stdexcept>
 #include <string>
@@ -60,6 +65,12 @@ struct IdentifyConfig {
   std::size_t max_points = 6000;  //!< [-] above this, points are thinned evenly before the fit
   double max_condition = 1e-10;  //!< [-] smallest/largest eigenvalue of J^T J below this: ill-posed ...
   double prior_weight = 1e-3;    //!< [-] ... then refit with this weak prior (times sqrt(n)); 0 = never
+  //! [-] the smallest mu difference the points resolve: the systematic error of observer-matched
+  //! points (within 1.5e-4 of the true curve on the simulated paper-dry-wet FLC run), rounded up
+  double mu_resolution = 2.5e-4;
+  //! [m/s] a v_peak interval reaching further than this from v_peak gives a "peak slip not
+  //! determined" warning (the issue's 0.03 m/s)
+  double peak_slip_tolerance = 0.03;
 
   //! Throws ParamError naming the field, value and limit.
   void validate() const;

@@ -117,6 +117,46 @@ TEST(Identify, NoisyPolachPeakWithinStatedBounds) {
   EXPECT_NEAR(r.v_peak, c.peak().v_slip, 0.03);
 }
 
+TEST(Identify, AFlatTopGivesAPeakSlipWarningWithItsIntervalInsteadOfAConfidentNumber) {
+  // The published wet Polach set is flat on top: mu(v* -+ 0.03) lies 6.6e-5 / 5.8e-5 below its
+  // peak 0.27071 at 0.4542 m/s, a quarter of mu_resolution (2.5e-4). Points over 0.30..0.56 m/s
+  // (what a MAT strategy holding that top visits), noise 0.0009 (the observer-matched points' rms
+  // on the simulated rig), 6000 of them: the peak mu is found, the peak slip is not, and the
+  // result says so with an interval that holds the truth.
+  const AdhesionCurve c(plant::profiles::polach_wet());
+  EXPECT_LT(c.peak().mu - c.mu(c.peak().v_slip - 0.03), 2.5e-4);
+  EXPECT_LT(c.peak().mu - c.mu(c.peak().v_slip + 0.03), 2.5e-4);
+  IdentifyConfig cfg;
+  cfg.model = ModelFamily::polach;
+  const IdentifyResult r = identify(sample_curve(c, 0.30, 0.56, 6000, 0.0009, 5), cfg);
+  EXPECT_NEAR(r.mu_peak, c.peak().mu, 0.002);
+  std::string w;
+  for (const auto& x : r.warnings)
+    if (x.find("peak slip not determined to +-0.03 m/s") != std::string::npos) w = x;
+  ASSERT_FALSE(w.empty()) << "no peak-slip warning; v_peak " << r.v_peak;
+  EXPECT_NE(w.find(format_number(r.v_peak_ci.lo) + " to " + format_number(r.v_peak_ci.hi) + " m/s"), std::string::npos)
+      << w;
+  EXPECT_LT(r.v_peak_ci.lo, c.peak().v_slip);
+  EXPECT_GT(r.v_peak_ci.hi, c.peak().v_slip);
+  EXPECT_GT(r.v_peak_ci.hi - r.v_peak_ci.lo, 2 * 0.03);
+  // The data leave Polach's parameters undetermined (the weak prior held them), so the interval
+  // is the plateau: where the fitted curve lies 2 mu_resolution below its peak.
+  EXPECT_FALSE(std::isfinite(r.v_peak_ci.std_error));
+  const AdhesionCurve fitted(r.model);
+  EXPECT_NEAR(fitted.mu(r.v_peak_ci.lo), r.mu_peak - 5e-4, 1e-9);
+  EXPECT_NEAR(fitted.mu(r.v_peak_ci.hi), r.mu_peak - 5e-4, 1e-9);
+}
+
+TEST(Identify, APeakedTopCoveredOnBothSidesGivesNoPeakSlipWarning) {
+  // The dry double exponential over 0.09..0.29 m/s (the FLC's dry range), the same noise: its top
+  // falls 9e-4..1.2e-3 within 0.03 m/s of the peak, well above the resolution.
+  const AdhesionCurve c(plant::profiles::dry());
+  const IdentifyResult r = identify(sample_curve(c, 0.09, 0.29, 6000, 0.0009, 5), {});
+  EXPECT_NEAR(r.v_peak, c.peak().v_slip, 0.03);
+  EXPECT_TRUE(r.warnings.empty()) << r.warnings.front();
+  EXPECT_LT(r.v_peak_ci.hi - r.v_peak_ci.lo, 2 * 0.03);
+}
+
 TEST(Identify, TableKnotsAreBinnedMediansOnTheCurve) {
   // 16 bins of 15 points each (odd counts, so each lower median is a sample of the curve).
   const AdhesionCurve c(plant::profiles::dry());
@@ -196,6 +236,22 @@ TEST(Identify, BadConfigAndModelNamesAreRejectedNamingTheField) {
   } catch (const ParamError& e) {
     EXPECT_EQ(e.field(), "loss_scale");
     EXPECT_NE(std::string(e.what()).find("loss_scale = 0 is outside"), std::string::npos) << e.what();
+  }
+  cfg = {};
+  cfg.mu_resolution = -1e-4;
+  try {
+    cfg.validate();
+    FAIL();
+  } catch (const ParamError& e) {
+    EXPECT_EQ(e.field(), "mu_resolution");
+  }
+  cfg = {};
+  cfg.peak_slip_tolerance = 11;
+  try {
+    cfg.validate();
+    FAIL();
+  } catch (const ParamError& e) {
+    EXPECT_STREQ(e.what(), "peak_slip_tolerance = 11 is outside [0, 10] m/s");
   }
   try {
     parse_model_family("magic", "--model");
