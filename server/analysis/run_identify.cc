@@ -54,40 +54,60 @@ double torque_per_mu(std::span<const core::Sample> samples) {
 
 }  // namespace
 
+namespace {
+
+// H = LPF_tau after the N-period mean, applied to T_e, and LPF_tau to v_slip (see PointFilter).
+class MatchingFilter {
+ public:
+  MatchingFilter(const PointFilter& pf, double k)
+      : ring_(static_cast<std::size_t>(std::max(1, pf.speed_window)), 0.0), tau_(pf.observer_tau_s), k_(k) {}
+  //! Forget the history (a gap): the next sample primes the filters.
+  void restart() {
+    filled_ = 0;
+    sum_ = 0;
+  }
+  //! The matched pair of usable sample s, whose time follows the previous one's.
+  SlipPoint step(const core::Sample& s) {
+    if (filled_ == ring_.size()) sum_ -= ring_[head_];  // N-period mean of T_e, as the
+    else ++filled_;                                     // encoders' speed estimate averages w
+    ring_[head_] = s.torque_est;
+    sum_ += s.torque_est;
+    head_ = (head_ + 1) % ring_.size();
+    const double torque_mean = sum_ / static_cast<double>(filled_);
+    if (filled_ == 1) {  // primed, as control/filters.h LowPass
+      torque_f_ = torque_mean;
+      slip_f_ = s.v_slip;
+    } else {
+      const double a = 1.0 - std::exp(-(s.t - t_prev_) / tau_);
+      torque_f_ += a * (torque_mean - torque_f_);
+      slip_f_ += a * (s.v_slip - slip_f_);
+    }
+    t_prev_ = s.t;
+    return {slip_f_, s.mu_hat + (torque_f_ - s.torque_est) / k_};
+  }
+  bool primed() const { return filled_ > 0; }
+  double t_prev() const { return t_prev_; }
+
+ private:
+  std::vector<double> ring_;
+  std::size_t filled_ = 0, head_ = 0;
+  double sum_ = 0, torque_f_ = 0, slip_f_ = 0, t_prev_ = 0;
+  double tau_, k_;
+};
+
+}  // namespace
+
 std::vector<SlipPoint> fit_points(std::span<const core::Sample> samples, int phase_index, double t_from,
                                   const PointFilter& pf) {
   const double k = torque_per_mu(samples);
   if (!(pf.observer_tau_s > 0) || !(k > 0) || !std::isfinite(k)) return phase_points(samples, phase_index, t_from);
-  const auto n = static_cast<std::size_t>(std::max(1, pf.speed_window));
-  std::vector<double> ring(n, 0.0);
-  std::size_t filled = 0, head = 0;
-  double ring_sum = 0, torque_f = 0, slip_f = 0, t_prev = 0;
+  MatchingFilter filter(pf, k);
   std::vector<SlipPoint> pts;
   for (const core::Sample& s : samples) {
-    if (!usable(s) || (filled > 0 && !(s.t > t_prev))) {
-      filled = 0;  // restart: the filters' history ends at a gap
-      ring_sum = 0;
-      if (!usable(s)) continue;
-    }
-    // N-period mean of T_e, as the encoders' speed estimate averages the speed.
-    if (filled == n) ring_sum -= ring[head];
-    else ++filled;
-    ring[head] = s.torque_est;
-    ring_sum += s.torque_est;
-    head = (head + 1) % n;
-    const double torque_mean = ring_sum / static_cast<double>(filled);
-    // The observer's first-order low-pass (control/filters.h LowPass), primed at a restart.
-    if (filled == 1) {
-      torque_f = torque_mean;
-      slip_f = s.v_slip;
-    } else {
-      const double a = 1.0 - std::exp(-(s.t - t_prev) / pf.observer_tau_s);
-      torque_f += a * (torque_mean - torque_f);
-      slip_f += a * (s.v_slip - slip_f);
-    }
-    t_prev = s.t;
-    if (s.phase != phase_index || !slip_controlled(s) || !(s.t >= t_from)) continue;
-    pts.push_back({slip_f, s.mu_hat + (torque_f - s.torque_est) / k});
+    if (!usable(s) || (filter.primed() && !(s.t > filter.t_prev()))) filter.restart();  // a gap ends the history
+    if (!usable(s)) continue;
+    const SlipPoint p = filter.step(s);
+    if (s.phase == phase_index && slip_controlled(s) && s.t >= t_from) pts.push_back(p);
   }
   return pts;
 }
