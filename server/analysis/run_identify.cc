@@ -20,6 +20,98 @@ std::vector<SlipPoint> phase_points(std::span<const core::Sample> samples, int p
   return pts;
 }
 
+PointFilter point_filter_of(const json& params, const json& rig) {
+  PointFilter pf;
+  if (params.is_object() && params.contains("dob_tau_s") && params["dob_tau_s"].is_number())
+    pf.observer_tau_s = params["dob_tau_s"].get<double>();
+  const json* src = nullptr;
+  if (rig.is_object() && rig.contains("speed_window")) src = &rig;
+  else if (rig.is_object() && rig.contains("overrides") && rig["overrides"].is_object() &&
+           rig["overrides"].contains("speed_window"))
+    src = &rig["overrides"];
+  if (src && (*src)["speed_window"].is_number())
+    pf.speed_window = std::max(1, static_cast<int>(std::lround((*src)["speed_window"].get<double>())));
+  return pf;
+}
+
+namespace {
+
+bool usable(const core::Sample& s) {
+  return std::isfinite(s.t) && std::isfinite(s.torque_est) && std::isfinite(s.v_slip) && std::isfinite(s.mu_hat);
+}
+bool slip_controlled(const core::Sample& s) { return s.state == 2.0 && s.slip_active > 0.5; }
+
+// [N*m] least-squares k in T_e = k mu_hat over the slip-controlled samples; NaN if none.
+double torque_per_mu(std::span<const core::Sample> samples) {
+  double tm = 0, mm = 0;
+  for (const core::Sample& s : samples)
+    if (slip_controlled(s) && usable(s)) {
+      tm += s.torque_est * s.mu_hat;
+      mm += s.mu_hat * s.mu_hat;
+    }
+  return mm > 0 ? tm / mm : kNaN;
+}
+
+}  // namespace
+
+namespace {
+
+// H = LPF_tau after the N-period mean, applied to T_e, and LPF_tau to v_slip (see PointFilter).
+class MatchingFilter {
+ public:
+  MatchingFilter(const PointFilter& pf, double k)
+      : ring_(static_cast<std::size_t>(std::max(1, pf.speed_window)), 0.0), tau_(pf.observer_tau_s), k_(k) {}
+  //! Forget the history (a gap): the next sample primes the filters.
+  void restart() {
+    filled_ = 0;
+    sum_ = 0;
+  }
+  //! The matched pair of usable sample s, whose time follows the previous one's.
+  SlipPoint step(const core::Sample& s) {
+    if (filled_ == ring_.size()) sum_ -= ring_[head_];  // N-period mean of T_e, as the
+    else ++filled_;                                     // encoders' speed estimate averages w
+    ring_[head_] = s.torque_est;
+    sum_ += s.torque_est;
+    head_ = (head_ + 1) % ring_.size();
+    const double torque_mean = sum_ / static_cast<double>(filled_);
+    if (filled_ == 1) {  // primed, as control/filters.h LowPass
+      torque_f_ = torque_mean;
+      slip_f_ = s.v_slip;
+    } else {
+      const double a = 1.0 - std::exp(-(s.t - t_prev_) / tau_);
+      torque_f_ += a * (torque_mean - torque_f_);
+      slip_f_ += a * (s.v_slip - slip_f_);
+    }
+    t_prev_ = s.t;
+    return {slip_f_, s.mu_hat + (torque_f_ - s.torque_est) / k_};
+  }
+  bool primed() const { return filled_ > 0; }
+  double t_prev() const { return t_prev_; }
+
+ private:
+  std::vector<double> ring_;
+  std::size_t filled_ = 0, head_ = 0;
+  double sum_ = 0, torque_f_ = 0, slip_f_ = 0, t_prev_ = 0;
+  double tau_, k_;
+};
+
+}  // namespace
+
+std::vector<SlipPoint> fit_points(std::span<const core::Sample> samples, int phase_index, double t_from,
+                                  const PointFilter& pf) {
+  const double k = torque_per_mu(samples);
+  if (!(pf.observer_tau_s > 0) || !(k > 0) || !std::isfinite(k)) return phase_points(samples, phase_index, t_from);
+  MatchingFilter filter(pf, k);
+  std::vector<SlipPoint> pts;
+  for (const core::Sample& s : samples) {
+    if (!usable(s) || (filter.primed() && !(s.t > filter.t_prev()))) filter.restart();  // a gap ends the history
+    if (!usable(s)) continue;
+    const SlipPoint p = filter.step(s);
+    if (s.phase == phase_index && slip_controlled(s) && s.t >= t_from) pts.push_back(p);
+  }
+  return pts;
+}
+
 namespace {
 json num(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
 json estimate_json(const ParamEstimate& e) {
@@ -110,7 +202,8 @@ std::vector<PhaseWindow> phase_windows(const json& sequence, std::span<const cor
 
 std::vector<PhaseIdentification> identify_phases(std::span<const core::Sample> samples,
                                                  const std::vector<PhaseWindow>& phases,
-                                                 const std::string& only, const IdentifyConfig& cfg) {
+                                                 const std::string& only, const IdentifyConfig& cfg,
+                                                 const PointFilter& pf) {
   cfg.validate();
   std::vector<int> which;
   if (only.empty()) {
@@ -134,7 +227,7 @@ std::vector<PhaseIdentification> identify_phases(std::span<const core::Sample> s
     p.index = i;
     p.t_from = w.t_from;
     p.note = w.note;
-    const auto pts = phase_points(samples, i, w.t_from);
+    const auto pts = fit_points(samples, i, w.t_from, pf);
     try {
       p.result = identify(pts, cfg);
     } catch (const IdentifyError& e) {
@@ -156,6 +249,7 @@ RunData load_run(const db::RunStore& store, std::int64_t id) {
     return true;
   });
   d.phases = phase_windows(d.record.sequence, d.samples);
+  d.filter = point_filter_of(d.record.params, d.record.rig);
   return d;
 }
 
@@ -222,7 +316,7 @@ std::vector<PhaseWindow> csv_phases(std::span<const core::Sample> samples, doubl
 json identify_stored_run(db::RunStore& store, std::int64_t id, const std::string& only, const IdentifyConfig& cfg,
                          bool* all_ok) {
   const RunData d = load_run(store, id);
-  const auto res = identify_phases(d.samples, d.phases, only, cfg);
+  const auto res = identify_phases(d.samples, d.phases, only, cfg, d.filter);
   json arr = json::array();
   bool ok = true;
   for (const auto& p : res) {
