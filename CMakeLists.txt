@@ -26,6 +26,13 @@ add_library(matbench_include INTERFACE)
 target_include_directories(matbench_include INTERFACE ${CMAKE_CURRENT_SOURCE_DIR})
 add_library(matbench::include ALIAS matbench_include)
 
+# The fuzz build instruments every library the harnesses link, not only the harness files:
+# libFuzzer's coverage feedback must see the parsers' branches, and ASan/UBSan their bodies.
+if(MATBENCH_BUILD_FUZZERS)
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 add_subdirectory(control)
 add_subdirectory(plant)
 add_subdirectory(server)

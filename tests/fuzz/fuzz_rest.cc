@@ -1,7 +1,11 @@
 // The REST handler from raw request bytes: Beast's request parser (with the server's limits),
 // then Api::handle exactly as the HTTP session calls it, on an in-memory store and a runner
-// whose loop is not started (a POST /runs that passes validation is claimed and queued; later
-// ones are 409). Deferred work (comparisons) and exports are not executed.
+// whose loop is not started (a POST /runs that passes validation is claimed and queued).
+// Deferred work (comparisons, identifications, reports) and exports are not executed.
+// State carries over between inputs, as in a server, until a run was accepted or the rig got
+// interlocked: then the next input meets a fresh world. Without a loop thread nothing would
+// ever end that run or apply that e-stop, so every later start would be refused and every
+// reset would wait its full second for the loop (the harness ran at 7-17 inputs/s so).
 #include <boost/beast/core/flat_buffer.hpp>
 #include <boost/beast/http.hpp>
 
@@ -35,7 +39,12 @@ struct World {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  static World* w = new World;  // one world: state carries over between inputs, as in a server
+  static World* w = nullptr;
+  static int inputs = 0;
+  if (!w || ++inputs % 10000 == 0) {  // now and then, so that stored state stays small
+    delete w;
+    w = new World;
+  }
   bhttp::request_parser<bhttp::string_body> parser;
   parser.body_limit(1 << 20);
   parser.header_limit(16 * 1024);
@@ -53,6 +62,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (!http::Api::is_api_path(ar.target.substr(0, ar.target.find('?')))) return 0;
   http::ApiResponse r = w->api.handle(ar);
   if (r.status < 100 || r.status > 599) __builtin_trap();
-  if (w->runner.active_id() == 0 && w->runner.interlock().latched) (void)w->runner.reset();
+  if ((ar.method == "POST" && r.status == 201 && ar.target.starts_with("/api/v1/runs")) || w->runner.interlock().latched) {
+    delete w;
+    w = new World;
+  }
   return 0;
 }
