@@ -147,7 +147,9 @@ std::optional<Identity> AuthStore::check_password(const std::string& name, const
     sqlite::Statement st(impl_->conn, "SELECT name, role, created_at, hash FROM users WHERE name = ?");
     st.bind(1, name);
     if (!st.step()) {
-      (void)verify_secret(hash_secret("timing", kPwdT, kPwdM), password);  // same cost: no user probing
+      // The same cost as a known user's check (one verify), so that timing tells no names.
+      static const std::string dummy = hash_secret("timing", kPwdT, kPwdM);
+      (void)verify_secret(dummy, password);
       return std::nullopt;
     }
     id = {st.get_text(0), st.get_text(1), st.get_text(2)};

@@ -265,6 +265,13 @@ ApiResponse Api::login(std::string_view body) {
   if (!access_.enabled()) return error(400, "authentication is off on this server (matbench serve --auth on)", "auth");
   if (!j->contains("user") || !(*j)["user"].is_string()) return error(400, "user must be a string", "user");
   if (!j->contains("password") || !(*j)["password"].is_string()) return error(400, "password must be a string", "password");
+  // A password check costs ~20-40 ms of argon2id on an I/O thread: one at a time, so that a
+  // flood of logins can never hold every I/O thread while an E-STOP waits.
+  struct Slot {
+    std::atomic<int>& n;
+    ~Slot() { n.fetch_sub(1); }
+  } slot{*logging_in_};
+  if (logging_in_->fetch_add(1) >= 1) return error(503, "another login is being checked: retry in a moment", "login");
   auto s = access_.login((*j)["user"].get<std::string>(), (*j)["password"].get<std::string>());
   if (!s) return error(401, "wrong user name or password", "password");
   ApiResponse r = json_response(200, {{"ok", true}, {"user", s->second.name}, {"role", s->second.role}});
@@ -417,8 +424,18 @@ ApiResponse Api::route(const ApiRequest& req, std::string_view p, std::string_vi
         return r;
       }
       if (rest == "/samples") return m == "GET" ? samples(*id, query) : method_not_allowed();
-      if (rest == "/identify") return m == "POST" ? bounded_identify(identify_run(*id, req.body)) : method_not_allowed();
-      if (rest == "/report") return m == "GET" ? run_report(*id) : method_not_allowed();
+      if (rest == "/identify")
+        return m == "POST" ? bounded(identify_run(*id, req.body), identifying_, ctx_.quotas.max_identify,
+                                     "identifying " + std::to_string(ctx_.quotas.max_identify) +
+                                         " runs (matbench serve --max-identify)",
+                                     "identify")
+                           : method_not_allowed();
+      if (rest == "/report")
+        return m == "GET" ? bounded(run_report(*id), reporting_, ctx_.quotas.max_reports,
+                                    "building " + std::to_string(ctx_.quotas.max_reports) +
+                                        " reports (matbench serve --max-reports)",
+                                    "report")
+                          : method_not_allowed();
       if (rest == "/can.log") {
         if (m != "GET") return method_not_allowed();
         const auto file = ctx_.can_log_file ? ctx_.can_log_file(*id) : std::nullopt;
@@ -818,6 +835,9 @@ ApiResponse Api::create_comparison(std::string_view body) {
                           " s (strategies x seeds x sequence duration), above this server's limit of " +
                           format_number(ctx_.quotas.max_compare_s) + " s (matbench serve --max-compare-s)",
                  "seeds");
+  // A comparison that stores its runs' samples needs the disk space of all of them.
+  if (store_runs)
+    if (auto full = check_storage(sim_s, req.base.period_s)) return *full;
   // Bounded: at most max_comparisons queued or running; the rest are refused, not queued.
   if (comparisons_->fetch_add(1) >= ctx_.quotas.max_comparisons) {
     comparisons_->fetch_sub(1);
@@ -909,22 +929,22 @@ ApiResponse Api::patch_keep(std::int64_t id, std::string_view body, const Princi
   return json_response(200, out);
 }
 
-ApiResponse Api::bounded_identify(ApiResponse r) {
-  if (!r.deferred) return r;  // refused before the fit: no slot needed
-  // A fit runs Ceres for up to 18 s on a worker: bounded like comparisons, refused not queued.
-  if (identifying_->fetch_add(1) >= ctx_.quotas.max_identify) {
-    identifying_->fetch_sub(1);
-    return error(503, "the server is already identifying " + std::to_string(ctx_.quotas.max_identify) +
-                          " runs (matbench serve --max-identify): retry when one has finished",
-                 "identify");
+ApiResponse Api::bounded(ApiResponse r, const std::shared_ptr<std::atomic<int>>& slots, int max,
+                         const std::string& what, const char* field) {
+  if (!r.deferred) return r;  // refused before the work: no slot needed
+  // Work on a worker (a fit runs Ceres for up to 18 s, a report reads and draws every sample):
+  // bounded like comparisons, refused not queued.
+  if (slots->fetch_add(1) >= max) {
+    slots->fetch_sub(1);
+    return error(503, "the server is already " + what + ": retry when one has finished", field);
   }
-  auto fit = std::move(r.deferred);
-  r.deferred = [slots = identifying_, fit = std::move(fit)] {
+  auto work = std::move(r.deferred);
+  r.deferred = [slots, work = std::move(work)] {
     struct Slot {
       std::shared_ptr<std::atomic<int>> n;
       ~Slot() { n->fetch_sub(1); }
     } slot{slots};
-    return fit();
+    return work();
   };
   return r;
 }

@@ -60,6 +60,7 @@ struct Quotas {
   double bytes_per_sample = 140;        //!< [B] stored size of one 1 ms sample (measured ~130)
   double free_margin_mb = 64;           //!< [MB] left free on the disk after a run's estimate
   int max_identify = 2;                 //!< identifications (curve fits) queued or running at once
+  int max_reports = 2;                  //!< HTML reports (every sample read and drawn) built at once
 };
 
 struct ApiContext {
@@ -138,11 +139,15 @@ class Api {
   std::int64_t started_ns_;
   //! PATCH /runs/{id}: {"keep": bool} here, the other fields (notes) in patch_run.
   ApiResponse patch_keep(std::int64_t id, std::string_view body, const Principal& who);
-  //! Holds one of the max_identify slots until the fit has run (503 when none is free).
-  ApiResponse bounded_identify(ApiResponse r);
+  //! Holds one of `max` slots of `slots` until r's deferred work has run; 503 naming `field`
+  //! and `what` (e.g. "identifying 2 runs (matbench serve --max-identify)") when none is free.
+  static ApiResponse bounded(ApiResponse r, const std::shared_ptr<std::atomic<int>>& slots, int max,
+                             const std::string& what, const char* field);
 
   std::shared_ptr<std::atomic<int>> comparisons_ = std::make_shared<std::atomic<int>>(0);
   std::shared_ptr<std::atomic<int>> identifying_ = std::make_shared<std::atomic<int>>(0);
+  std::shared_ptr<std::atomic<int>> reporting_ = std::make_shared<std::atomic<int>>(0);
+  std::shared_ptr<std::atomic<int>> logging_in_ = std::make_shared<std::atomic<int>>(0);
 };
 
 // Shared by the API's translation units (api.cc, api_analysis.cc, api_sweeps.cc).

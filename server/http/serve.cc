@@ -64,6 +64,7 @@ constexpr const char* kUsage =
     "  --max-compare-s S    strategies x seeds x duration of one comparison [s] (default 20000)\n"
     "  --max-comparisons N  comparisons queued or running at once (default 2)\n"
     "  --max-identify N     identifications (curve fits, up to 18 s each) queued or running at once (default 2)\n"
+    "  --max-reports N      HTML run reports (GET /runs/{id}/report) built at once (default 2)\n"
     "  --max-db-mb MB       the run store may not grow past this [MB] (default 20000)\n"
     "  --max-connections N  HTTP/WebSocket connections; past it only E-STOP and /health are served (default 256)\n"
     "  --min-free-mb MB     disk space a run must leave free beyond its estimated size [MB] (default 64)\n"
@@ -181,7 +182,7 @@ int serve(int argc, char** argv) {
       std::string h = *v;
       for (auto& c : h) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
       o.allowed_hosts.push_back(h);
-    } else if (a == "--max-run-s" || a == "--max-compare-s" || a == "--max-comparisons" || a == "--max-identify" || a == "--max-db-mb" ||
+    } else if (a == "--max-run-s" || a == "--max-compare-s" || a == "--max-comparisons" || a == "--max-identify" || a == "--max-reports" || a == "--max-db-mb" ||
                a == "--max-connections" || a == "--min-free-mb" || a == "--ws-stall-s") {
       auto v = value();
       if (!v || v->empty()) return bad_args(a + " needs a value");
@@ -191,6 +192,7 @@ int serve(int argc, char** argv) {
       else if (a == "--max-compare-s") x = number_arg(a, *v, 1, 1e8, err), o.quotas.max_compare_s = x.value_or(0);
       else if (a == "--max-comparisons") x = number_arg(a, *v, 1, 64, err), o.quotas.max_comparisons = static_cast<int>(x.value_or(0));
       else if (a == "--max-identify") x = number_arg(a, *v, 1, 64, err), o.quotas.max_identify = static_cast<int>(x.value_or(0));
+      else if (a == "--max-reports") x = number_arg(a, *v, 1, 64, err), o.quotas.max_reports = static_cast<int>(x.value_or(0));
       else if (a == "--max-db-mb") x = number_arg(a, *v, 1, 1e9, err), o.quotas.max_db_mb = x.value_or(0);
       else if (a == "--min-free-mb") x = number_arg(a, *v, 0, 1e6, err), o.quotas.free_margin_mb = x.value_or(0);
       else if (a == "--ws-stall-s") x = number_arg(a, *v, 1, 3600, err), o.ws_stall_s = static_cast<int>(x.value_or(0));

@@ -46,6 +46,7 @@ set(MATBENCH_SAFETY_TESTS
   test_at_the_connection_cap_estop_and_health_answer_and_the_accept_loop_does_not_spin
   test_rebinding_foreign_ports_and_look_alike_content_types_are_refused
   test_quotas_refuse_oversized_requests_and_nothing_stays_locked
+  test_a_comparison_that_stores_its_runs_is_refused_when_the_store_cannot_hold_them
   test_websocket_bad_keys_are_refused_and_non_reading_clients_are_disconnected
   test_record_of_an_estopped_run_is_in_order_with_the_torque_decay_after_it
 )
@@ -59,11 +60,12 @@ endforeach()
 # Access control (issue 9 items 2-4): users, roles, tokens, command authority, audit log.
 # TLS (item 5) and retention (item 6: prune, keep) with the identification bound.
 foreach(t Auth.test_serve_refuses_auth_off_off_loopback_and_auth_on_without_users
+          Auth.test_a_login_flood_never_delays_an_estop_and_names_are_not_told_by_timing
           Auth.test_roles_sessions_tokens_command_authority_and_the_audit_log
           Tls.test_bad_certificate_or_key_files_refuse_to_start_with_the_reason
           Tls.test_https_and_wss_share_the_port_cookies_are_secure_and_exports_stream
           Retention.test_prune_deletes_old_runs_but_never_kept_tagged_or_running_ones
-          Retention.test_clearing_keep_needs_an_admin_and_identifications_are_bounded)
+          Retention.test_clearing_keep_needs_an_admin_and_identifications_and_reports_are_bounded)
   add_test(NAME server.${t}
            COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_safety.py
                    --matbench $<TARGET_FILE:matbench> ${t})

@@ -402,6 +402,18 @@ class Safety(unittest.TestCase):
         time.sleep(0.2)
         self.assertEqual(srv.status_field("VmLck"), 0, "memory unlocked after the realtime run")
 
+    def test_a_comparison_that_stores_its_runs_is_refused_when_the_store_cannot_hold_them(self):
+        # paper-dry-wet x 5 strategies = 375 s of 1 ms samples, about 50 MB at 140 B each.
+        srv = self.start("--max-db-mb", "10")
+        st, r, _ = srv.post("/api/v1/comparisons", {"sequence": "paper-dry-wet"})
+        self.assertEqual((st, r["field"]), (507, "store"), r)
+        self.assertIn("--max-db-mb", r["error"])
+        self.assertEqual(srv.get("/api/v1/runs")[1]["runs"], [], "nothing was started or stored")
+        # A summary-only comparison stores no samples: accepted.
+        st, r, _ = srv.post("/api/v1/comparisons", {"sequence": "paper-sim", "strategies": ["constant"],
+                                                    "store_runs": False})
+        self.assertEqual(st, 201, r)
+
     # Finding 7: non-reading WebSocket clients were never dropped; bad keys were accepted.
     def test_websocket_bad_keys_are_refused_and_non_reading_clients_are_disconnected(self):
         srv = self.start("--ws-stall-s", "2")
@@ -484,6 +496,47 @@ class Auth(unittest.TestCase):
     def as_(self, cookie, method, path, body=None):
         return send(self.srv.port, method, path, json.dumps(body) if body is not None else None,
                     {"Cookie": cookie.split(";")[0]} if cookie else {})
+
+    def test_a_login_flood_never_delays_an_estop_and_names_are_not_told_by_timing(self):
+        r = self.cli("user", "add", "ada", "--role", "operator", stdin="pw-of-ada\n")
+        self.assertEqual(r.returncode, 0, r.stderr)
+        self.srv = ServerWith(self.db, "--auth", "on")
+        # Timing: a wrong password for a known and for an unknown name cost the same (one
+        # argon2id verify each; the unknown name used to pay a hash and a verify).
+        def median_login(user):
+            ts = []
+            for _ in range(7):
+                t0 = time.monotonic()
+                st, _, _ = self.login(user, "wrong")
+                ts.append(time.monotonic() - t0)
+                self.assertEqual(st, 401)
+            return sorted(ts)[3]
+        known, unknown = median_login("ada"), median_login("nobody")
+        self.assertLess(unknown / known, 1.5, f"unknown {unknown:.4f} s vs known {known:.4f} s")
+        # A flood: 24 clients sending wrong passwords for 3 s. One check runs at a time, the
+        # others are told to retry, and an E-STOP from loopback answers at once throughout.
+        stop = threading.Event()
+        codes = []
+        def flood():
+            while not stop.is_set():
+                codes.append(self.login("ada", "wrong")[0])
+        threads = [threading.Thread(target=flood, daemon=True) for _ in range(24)]
+        for t in threads:
+            t.start()
+        worst = 0.0
+        t_end = time.monotonic() + 3
+        while time.monotonic() < t_end:
+            t0 = time.monotonic()
+            st, r = send(self.srv.port, "POST", "/api/v1/estop", "{}")
+            worst = max(worst, time.monotonic() - t0)
+            self.assertEqual(st, 200, r)
+            time.sleep(0.05)
+        stop.set()
+        for t in threads:
+            t.join(30)
+        self.assertIn(503, codes, "concurrent checks were refused")
+        self.assertIn(401, codes)
+        self.assertLess(worst, 0.25, f"slowest E-STOP answer during the flood: {worst:.3f} s")
 
     def test_serve_refuses_auth_off_off_loopback_and_auth_on_without_users(self):
         for args, needle in ((["--bind", "0.0.0.0", "--auth", "off"], "only when bound to loopback"),
@@ -804,7 +857,7 @@ class Retention(unittest.TestCase):
         r = self.cli("prune", "--older-than", "0", "--json", "--db", self.db)
         self.assertEqual(json.loads(r.stdout)["runs"], sorted([kept, running]), r.stderr)
 
-    def test_clearing_keep_needs_an_admin_and_identifications_are_bounded(self):
+    def test_clearing_keep_needs_an_admin_and_identifications_and_reports_are_bounded(self):
         for name, role in (("ada", "admin"), ("otto", "operator")):
             r = self.cli("user", "add", name, "--role", role, "--db", self.db, stdin=f"pw-of-{name}\n")
             self.assertEqual(r.returncode, 0, r.stderr)
@@ -812,7 +865,7 @@ class Retention(unittest.TestCase):
         for name, role in (("ops", "operator"), ("root", "admin")):
             r = self.cli("token", "add", name, "--role", role, "--db", self.db)
             tok[name] = {"Authorization": "Bearer " + r.stdout.strip()}
-        self.srv = ServerWith(self.db, "--auth", "on", "--max-identify", "1")
+        self.srv = ServerWith(self.db, "--auth", "on", "--max-identify", "1", "--max-reports", "1")
         port = self.srv.port
         rid = self.fast_run(port, tok["ops"], sequence="paper-dry-wet")
         st, r = send(port, "PATCH", f"/api/v1/runs/{rid}", json.dumps({"keep": True}), tok["ops"])
@@ -839,8 +892,20 @@ class Retention(unittest.TestCase):
         st, r = send(port, "POST", f"/api/v1/runs/{rid}/identify", "{}", tok["ops"])
         self.assertEqual((st, r["field"]), (503, "identify"), r)
         self.assertIn("--max-identify", r["error"])
+        # Reports (every sample read and drawn) are bounded the same way, by their own limit.
+        report = {}
+        t2 = threading.Thread(target=lambda: report.update(r=send(port, "GET", f"/api/v1/runs/{rid}/report",
+                                                                  headers=tok["ops"], timeout=300)))
+        t2.start()
+        time.sleep(0.5)
+        st, r = send(port, "GET", f"/api/v1/runs/{rid}/report", headers=tok["ops"])
+        self.assertEqual((st, r["field"]), (503, "report"), r)
+        self.assertIn("--max-reports", r["error"])
         t.join(300)
+        t2.join(300)
         self.assertEqual(first["r"][0], 200, first)
+        self.assertEqual(report["r"][0], 200, "the waiting report is built")
+        self.assertIn(b"<html", report["r"][1][:400].lower())
         st, r = send(port, "POST", f"/api/v1/runs/{rid}/identify", "{}", tok["ops"], 300)
         self.assertEqual(st, 200, "the slot is free again")
 
