@@ -253,11 +253,17 @@ RunData load_run(const db::RunStore& store, std::int64_t id) {
   return d;
 }
 
-std::vector<core::Sample> read_csv_samples(std::istream& in) {
+std::vector<core::Sample> read_csv_samples(std::istream& in, json* params) {
   std::string line;
   // The export's '#' metadata block (docs/data.md) comes before the header row.
   bool got = false;
+  if (params) *params = nullptr;
   while ((got = static_cast<bool>(std::getline(in, line))) && !line.empty() && line[0] == '#') {
+    static constexpr std::string_view kParams = "# params: ";
+    if (params && line.starts_with(kParams)) {
+      json j = json::parse(line.substr(kParams.size()), nullptr, false);
+      if (j.is_object()) *params = std::move(j);
+    }
   }
   if (!got) throw ParamError("csv", "csv: the file is empty (expected a header row)");
   if (!line.empty() && line.back() == '\r') line.pop_back();

@@ -115,7 +115,9 @@ RunData load_run(const db::RunStore& store, std::int64_t id);
 
 //! Samples from a CSV written by `run --csv` or GET /runs/{id}/samples?format=csv (columns by
 //! header name; missing columns and empty fields are NaN). Throws ParamError(field "csv").
-std::vector<core::Sample> read_csv_samples(std::istream& in);
+//! `params`, when given, receives the metadata block's `# params:` object (null when absent or
+//! not a JSON object), so that the observer-matching filter uses the run's `dob_tau_s`.
+std::vector<core::Sample> read_csv_samples(std::istream& in, nlohmann::json* params = nullptr);
 //! Phases of CSV samples, named by their indices as text ("0", "1", ...), from t_from on.
 std::vector<PhaseWindow> csv_phases(std::span<const core::Sample> samples, double t_from = -1e300);
 

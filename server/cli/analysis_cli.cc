@@ -137,10 +137,14 @@ int identify_main(int argc, char** argv) {
     } else {
       std::ifstream f(target);
       if (!f) return usage_error("cannot read '" + target + "' (neither a run id nor a readable CSV file)", "identify");
-      const auto samples = analysis::read_csv_samples(f);
+      json params;
+      const auto samples = analysis::read_csv_samples(f, &params);
       const double from = vm.count("from") ? vm["from"].as<double>() : -1e300;
       if (!std::isfinite(from)) return usage_error("--from must be a finite number of seconds", "identify");
-      const auto res = analysis::identify_phases(samples, analysis::csv_phases(samples, from), only, cfg);
+      // The run's observer time constant from the CSV's metadata (the rig's speed window is not
+      // in it: the default applies).
+      const auto res = analysis::identify_phases(samples, analysis::csv_phases(samples, from), only, cfg,
+                                                 analysis::point_filter_of(params, json()));
       out = json::array();
       for (const auto& p : res) {
         out.push_back(p.to_json());

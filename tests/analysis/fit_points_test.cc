@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <numbers>
+#include <sstream>
 
 #include "control/disturbance_observer.h"
 #include "server/analysis/run_identify.h"
@@ -111,6 +112,21 @@ TEST(FitPoints, TheFilterComesFromTheRunsParametersAndRig) {
   const PointFilter rest = point_filter_of({{"dob_tau_s", 0.01}}, {{"kind", "sim"}, {"overrides", {{"speed_window", 20}}}});
   EXPECT_EQ(rest.observer_tau_s, 0.01);
   EXPECT_EQ(rest.speed_window, 20);
+}
+
+TEST(FitPoints, ACsvCarriesTheRunsObserverTimeConstantInItsMetadata) {
+  std::istringstream csv(
+      "# format: matbench samples CSV v1\n# strategy: flc\n# params: {\"dob_tau_s\": 0.035, \"k_torque\": 1}\n"
+      "t,state,phase,v_slip,mu_hat,slip_active\n0.001,2,0,0.3,0.25,1\n");
+  json params;
+  const auto samples = read_csv_samples(csv, &params);
+  ASSERT_EQ(samples.size(), 1u);
+  EXPECT_EQ(point_filter_of(params, json()).observer_tau_s, 0.035);
+  // No params line, or one that is not an object: null, and the defaults apply.
+  std::istringstream bare("# params: [1]\nt,state,phase,v_slip,mu_hat,slip_active\n");
+  (void)read_csv_samples(bare, &params);
+  EXPECT_TRUE(params.is_null());
+  EXPECT_EQ(point_filter_of(params, json()).observer_tau_s, 0.02);
 }
 
 }  // namespace
