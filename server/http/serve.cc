@@ -68,6 +68,9 @@ constexpr const char* kUsage =
     "  --max-connections N  HTTP/WebSocket connections; past it only E-STOP and /health are served (default 256)\n"
     "  --min-free-mb MB     disk space a run must leave free beyond its estimated size [MB] (default 64)\n"
     "  --ws-stall-s S       a live client that takes nothing this long is disconnected [s] (default 10)\n"
+    "Real-time loop (realtime pace):\n"
+    "  --spin-us US         wake this early before each deadline and spin to it [us] (default 50, 0 off, max 500)\n"
+    "  --no-pin             do not pin the loop to the last CPU (default: pinned, every other thread off it)\n"
     "  --allowed-host NAME  a Host name the console is reached by, besides localhost, 127.0.0.1, ::1 and\n"
     "                       the --bind address (repeatable; DNS-rebinding defence)\n"
     "Prints \"listening on http://ADDR:PORT\" (https:// under TLS) when ready; SIGINT/SIGTERM stop it cleanly.\n";
@@ -86,6 +89,7 @@ struct Options {
   std::optional<bool> auth;
   int session_idle_min = 30;
   std::string tls_cert, tls_key;
+  runtime::RealtimeConfig realtime;
 };
 
 //! A number option within [lo, hi], or an error naming it.
@@ -175,6 +179,14 @@ int serve(int argc, char** argv) {
       auto x = v ? number_arg(a, *v, 1, 10080, err) : std::nullopt;
       if (!x) return bad_args(v ? err : a + " needs a value");
       o.session_idle_min = static_cast<int>(*x);
+    } else if (a == "--spin-us") {
+      auto v = value();
+      std::string err;
+      auto x = v ? number_arg(a, *v, runtime::kSpinUsSpec.min, runtime::kSpinUsSpec.max, err) : std::nullopt;
+      if (!x) return bad_args(v ? err : a + " needs a value");
+      o.realtime.spin_us = *x;
+    } else if (a == "--no-pin") {
+      o.realtime.pin_cpu = false;
     } else if (a == "--allowed-host") {
       auto v = value();
       if (!v || v->empty()) return bad_args(a + " needs a value");
@@ -274,6 +286,7 @@ int serve(int argc, char** argv) {
     }
   }
   runtime::RunnerOptions ropts;
+  ropts.realtime = o.realtime;
   ropts.rig_kind = can_rig ? "can" : o.rig;
   if (can_rig) {
     ropts.link_status = [can_rig] { return can_rig->link_status(); };

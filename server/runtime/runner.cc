@@ -2,6 +2,7 @@
 
 #include "server/core/criteria.h"
 
+#include <pthread.h>
 #include <time.h>
 
 #include <ctime>
@@ -42,9 +43,22 @@ std::int64_t mono_ns() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
 }
 
+double measured_period(std::int64_t wake_gap_ns, double period_s) {
+  return std::clamp(static_cast<double>(wake_gap_ns) * 1e-9, 0.5 * period_s, 2.0 * period_s);
+}
+
 namespace {
 
 constexpr std::int64_t kNsPerS = 1000000000LL;
+
+//! Tells the CPU this is a spin-wait (saves power, yields the core's pipeline to its sibling).
+inline void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_ia32_pause();
+#elif defined(__aarch64__)
+  asm volatile("yield");
+#endif
+}
 
 timespec to_timespec(std::int64_t ns) {
   timespec ts;
@@ -76,6 +90,9 @@ void Runner::start() {
   rig_ = factory_(plant::RigConfig{}, 1);
   loop_thread_ = std::thread([this] { loop_main(); });
   publisher_thread_ = std::thread([this] { publisher_main(); });
+  // Names for ps -L / top -H (15 characters at most): which thread is the loop.
+  pthread_setname_np(loop_thread_.native_handle(), "matbench-loop");
+  pthread_setname_np(publisher_thread_.native_handle(), "matbench-pub");
 }
 
 void Runner::shutdown() {
@@ -299,7 +316,7 @@ std::unique_ptr<Runner::Active> Runner::claim_job(Job& job) {
     run_strategy_ = job.cfg.strategy;
     period_s_ = a->period;
     if (a->pace == Pace::realtime) {
-      rt_report_ = enter_realtime(opts_.rt_priority);
+      rt_report_ = enter_realtime(opts_.realtime);
       rt_tried_ = true;
     } else {
       leave_realtime();
@@ -314,6 +331,7 @@ std::unique_ptr<Runner::Active> Runner::claim_job(Job& job) {
   missed_periods_ = 0;
   cycles_ = 0;
   max_cycle_ns_ = 0;
+  counters_run_ = a->id;
   recorder_dropped_run_ = 0;
   run_t_ = 0;
   run_phase_ = -1;
@@ -331,8 +349,8 @@ void Runner::step_loop(Active& a) {
   const std::int64_t id = a.id;
   const double period = a.period;
   const std::int64_t period_ns = static_cast<std::int64_t>(period * 1e9 + 0.5);
-  const double dt_min = 0.5 * period, dt_max = 2.0 * period;
   const bool realtime = a.pace == Pace::realtime;
+  const std::int64_t spin_ns = static_cast<std::int64_t>(opts_.realtime.spin_us * 1000.0 + 0.5);
   std::int64_t prev_wake = mono_ns();
   std::int64_t deadline = prev_wake + period_ns;
   std::uint64_t steps = 0, tail = 0;
@@ -347,12 +365,18 @@ void Runner::step_loop(Active& a) {
           !a.loop_exception)) {
     double dt = period;
     if (realtime) {
-      const timespec ts = to_timespec(deadline);
+      // Sleep until spin_ns before the deadline, then spin: the timer's wake-up latency (tens
+      // of us, more under load) falls inside the spin instead of after the deadline.
+      const timespec ts = to_timespec(deadline - spin_ns);
       while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
       }
-      const std::int64_t wake = mono_ns();
+      std::int64_t wake = mono_ns();
+      while (wake < deadline) {
+        cpu_relax();
+        wake = mono_ns();
+      }
       hist_.add(wake - deadline);
-      dt = std::clamp(static_cast<double>(wake - prev_wake) * 1e-9, dt_min, dt_max);
+      dt = measured_period(wake - prev_wake, period);
       prev_wake = wake;
     }
     // The e-stop is consumed here and only here, by the run's transition to its safe state.
@@ -479,14 +503,23 @@ void Runner::finish_job(Active& a) {
   }
   const bool realtime = a.pace == Pace::realtime;
   const LatencyStats ls = hist_.snapshot();
-  f.timing = {{"pace", pace_name(a.pace)}, {"cycles", cycles_.load()},
+  const std::uint64_t cycles = cycles_.load(), missed = missed_periods_.load(), over = overruns_.load();
+  // This run's own counts (the loop resets them at each run's start); "periods" is the number
+  // of periods its time spanned, so cycles == periods means none was missed.
+  f.timing = {{"pace", pace_name(a.pace)}, {"cycles", cycles}, {"periods", cycles + missed},
               {"wake_latency_us", {{"p50", ls.p50_us}, {"p99", ls.p99_us}, {"max", ls.max_us}, {"count", ls.count}}},
-              {"overruns", overruns_.load()}, {"missed_periods", missed_periods_.load()},
+              {"overruns", over}, {"missed_periods", missed},
               {"recorder_dropped", rec_lost}, {"live_dropped", a.live_drops},
               {"max_cycle_us", static_cast<double>(max_cycle_ns_.load()) / 1000.0},
               {"sched_fifo", realtime && rt_report_.sched_fifo},
               {"memory_locked", realtime && rt_report_.memory_locked},
-              {"timer_slack_1ns", realtime && rt_report_.timer_slack_1ns}};
+              {"timer_slack_1ns", realtime && rt_report_.timer_slack_1ns},
+              {"cpu", realtime && rt_report_.cpu >= 0 ? nlohmann::json(rt_report_.cpu) : nlohmann::json(nullptr)},
+              {"spin_us", realtime ? opts_.realtime.spin_us : 0.0}};
+  total_runs_.fetch_add(1);
+  total_cycles_.fetch_add(cycles);
+  total_overruns_.fetch_add(over);
+  total_missed_.fetch_add(missed);
   f.t = run.t();
   const std::string status = f.status, reason = f.reason;
   {
@@ -666,6 +699,8 @@ nlohmann::json Runner::status_json() const {
   if (opts_.link_status) out["rig"]["link"] = opts_.link_status();
   const std::int64_t id = active_id_.load();
   std::lock_guard lk(info_m_);
+  const LatencyStats ls = hist_.snapshot();
+  const nlohmann::json wake = {{"p50", ls.p50_us}, {"p99", ls.p99_us}, {"max", ls.max_us}, {"count", ls.count}};
   if (id != 0) {
     const int ph = run_phase_.load();
     std::string phase;
@@ -673,22 +708,33 @@ nlohmann::json Runner::status_json() const {
     out["run"] = {{"id", id}, {"phase", phase.empty() ? nlohmann::json(nullptr) : nlohmann::json(phase)},
                   {"t", run_t_.load()},
                   {"state", core::run_state_name(static_cast<core::RunState>(run_state_.load()))},
-                  {"strategy", run_strategy_}, {"pace", run_pace_.load() ? "fast" : "realtime"}};
+                  {"strategy", run_strategy_}, {"pace", run_pace_.load() ? "fast" : "realtime"},
+                  // This run's loop health so far (what its timing event will store).
+                  {"cycles", cycles_.load()}, {"missed_periods", missed_periods_.load()},
+                  {"overruns", overruns_.load()}, {"wake_latency_us", wake}};
   } else {
     out["run"] = nullptr;
   }
-  const LatencyStats ls = hist_.snapshot();
+  const std::int64_t counted = counters_run_.load();
+  const bool pinned = rt_report_.cpu >= 0;
   out["loop"] = {
       {"pace", run_pace_.load() ? "fast" : "realtime"},
       {"period_s", period_s_},
+      {"run", counted ? nlohmann::json(counted) : nlohmann::json(nullptr)},
       {"cycles", cycles_.load()},
-      {"wake_latency_us", {{"p50", ls.p50_us}, {"p99", ls.p99_us}, {"max", ls.max_us}, {"count", ls.count}}},
+      {"wake_latency_us", wake},
       {"max_cycle_us", static_cast<double>(max_cycle_ns_.load()) / 1000.0},
       {"overruns", overruns_.load()},
       {"missed_periods", missed_periods_.load()},
+      {"totals", {{"runs", total_runs_.load()}, {"cycles", total_cycles_.load()},
+                  {"overruns", total_overruns_.load()}, {"missed_periods", total_missed_.load()}}},
       {"realtime", {{"tried", rt_tried_}, {"sched_fifo", rt_report_.sched_fifo},
                     {"priority", rt_report_.priority}, {"memory_locked", rt_report_.memory_locked},
-                    {"timer_slack_1ns", rt_report_.timer_slack_1ns}, {"note", rt_report_.note}}}};
+                    {"timer_slack_1ns", rt_report_.timer_slack_1ns}, {"spin_us", opts_.realtime.spin_us},
+                    {"affinity", {{"cpu", pinned ? nlohmann::json(rt_report_.cpu) : nlohmann::json(nullptr)},
+                                  {"others_moved", rt_report_.others_moved},
+                                  {"note", rt_tried_ ? rt_report_.affinity_note : std::string("no realtime run yet")}}},
+                    {"note", rt_report_.note}}}};
   out["interlock"] = interlock_json();
   {
     std::lock_guard ulk(unstored_m_);

@@ -3,7 +3,9 @@
 // calls Run::step once per period (the Run wires read -> sequence -> control -> safety -> write
 // -> publish inside step). Two paces:
 //   realtime: absolute deadlines on CLOCK_MONOTONIC (clock_nanosleep TIMER_ABSTIME), SCHED_FIFO
-//             + mlockall when permitted, timer slack 1 ns. The wake-up latency (wake - deadline)
+//             + mlockall when permitted, timer slack 1 ns, the loop alone on the last CPU (every
+//             other thread moved off it); it sleeps until spin_us before each deadline and
+//             busy-waits the rest (RealtimeConfig). The wake-up latency (wake - deadline)
 //             goes into a fixed histogram; a cycle that ends after the next deadline is an
 //             overrun, and the deadlines it missed are skipped (not caught up). The MEASURED
 //             period (wake - previous wake) is passed to Run::step, clamped to
@@ -103,11 +105,16 @@ struct RunnerOptions {
   std::function<void(core::RunConfig&, std::int64_t run_id)> prepare_run;
   std::size_t live_capacity = 1 << 15; //!< [samples] loop -> publisher ring
   std::size_t event_capacity = 4096;   //!< [events] loop -> publisher ring
-  int rt_priority = 80;                //!< SCHED_FIFO priority of the loop in realtime pace
+  RealtimeConfig realtime;             //!< realtime pace: SCHED_FIFO priority, spin, affinity
 };
 
 //! CLOCK_MONOTONIC now [ns].
 std::int64_t mono_ns();
+
+//! The period the realtime loop hands to Run::step: the measured time between two wake-ups
+//! [ns], clamped to [0.5, 2] x the nominal `period_s` so that one late cycle (a hiccup of the
+//! machine) cannot destabilise the controller [s].
+double measured_period(std::int64_t wake_gap_ns, double period_s);
 
 class Runner {
  public:
@@ -241,6 +248,9 @@ class Runner {
   std::atomic<std::uint64_t> recorder_dropped_{0};
   std::atomic<std::uint64_t> recorder_dropped_run_{0};
   std::atomic<std::int64_t> max_cycle_ns_{0};
+  std::atomic<std::int64_t> counters_run_{0};  // the run the per-run counters above belong to
+  // Since the server started (all runs): the per-run counters are added at each run's end.
+  std::atomic<std::uint64_t> total_runs_{0}, total_cycles_{0}, total_overruns_{0}, total_missed_{0};
 
   mutable std::mutex il_m_;
   Interlock interlock_;                  // guarded by il_m_

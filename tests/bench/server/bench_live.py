@@ -5,7 +5,9 @@
      sample-to-client latency (client CLOCK_MONOTONIC at receipt minus the pub_ns at which the
      newest / oldest sample of the message left the control loop; same host, same clock);
   2. CSV export of a full 75 s paper-dry-wet run (fast pace), time to the last byte.
-Usage: bench_live.py --matbench build/server/matbench [--clients 20] [--seconds 20]"""
+Each run also reports the machine's load while it ran (CPU busy share of all cores from
+/proc/stat, and the 1-minute load average): the machine may be shared.
+Usage: bench_live.py --matbench build/server/matbench [--clients 20] [--seconds 20] [--serve-arg=--spin-us=0]..."""
 import argparse
 import http.client
 import json
@@ -19,7 +21,7 @@ import threading
 import time
 import urllib.request
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "tests", "server"))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "server"))
 from wsclient import WsClient  # noqa: E402
 
 # See tests/server/test_server.py: until the plant's speed estimate uses the window's real
@@ -34,16 +36,40 @@ def pct(v, p):
     return v[min(len(v) - 1, int(round(p / 100 * (len(v) - 1))))]
 
 
+def cpu_times():
+    """(busy, total) jiffies of all CPUs from /proc/stat."""
+    with open("/proc/stat") as f:
+        v = [int(x) for x in f.readline().split()[1:]]
+    idle = v[3] + v[4]
+    return sum(v) - idle, sum(v)
+
+
+class Load:
+    """The machine's CPU busy share [%] and load average over a with-block."""
+    def __enter__(self):
+        self.t0 = cpu_times()
+        return self
+
+    def __exit__(self, *exc):
+        b1, t1 = cpu_times()
+        self.busy = 100.0 * (b1 - self.t0[0]) / max(1, t1 - self.t0[1])
+        self.loadavg = float(open("/proc/loadavg").read().split()[0])
+
+    def __str__(self):
+        return f"machine: {self.busy:.0f} % CPU busy of {os.cpu_count()} cores, load average {self.loadavg:.2f}"
+
+
 class Srv:
-    def __init__(self, exe, db):
-        self.p = subprocess.Popen([exe, "serve", "--port", "0", "--db", db], stdout=subprocess.PIPE,
+    def __init__(self, exe, db, extra=()):
+        self.p = subprocess.Popen([exe, "serve", "--port", "0", "--db", db, *extra], stdout=subprocess.PIPE,
                                   stderr=subprocess.DEVNULL, text=True)
         self.base = self.p.stdout.readline().strip().split()[-1]
         self.port = int(self.base.rsplit(":", 1)[1])
 
     def call(self, method, path, body=None):
         data = json.dumps(body).encode() if body is not None else (b"" if method == "POST" else None)
-        req = urllib.request.Request(self.base + path, data=data, method=method)
+        req = urllib.request.Request(self.base + path, data=data, method=method,
+                                     headers={"Content-Type": "application/json"} if data else {})
         with urllib.request.urlopen(req, timeout=120) as r:
             return json.loads(r.read())
 
@@ -104,12 +130,16 @@ def main():
     ap.add_argument("--matbench", required=True)
     ap.add_argument("--clients", type=int, default=20)
     ap.add_argument("--seconds", type=float, default=20.0, help="run time of each realtime run [s]")
+    ap.add_argument("--serve-arg", action="append", default=[], help="extra option of matbench serve (repeatable)")
+    ap.add_argument("--no-export", action="store_true", help="skip the CSV export part")
     a = ap.parse_args()
     tmp = tempfile.mkdtemp(prefix="matbench-bench-")
-    srv = Srv(os.path.abspath(a.matbench), os.path.join(tmp, "b.db"))
+    srv = Srv(os.path.abspath(a.matbench), os.path.join(tmp, "b.db"), a.serve_arg)
     try:
-        _, t0 = realtime_run(srv, a.seconds)
-        print("realtime setup:", {k: t0[k] for k in ("sched_fifo", "memory_locked", "timer_slack_1ns")})
+        with Load() as load0:
+            _, t0 = realtime_run(srv, a.seconds)
+        print("realtime setup:", {k: t0.get(k) for k in ("sched_fifo", "memory_locked", "timer_slack_1ns", "cpu", "spin_us")})
+        print(" ", load0)
         print(f"no clients : wake latency p50 {t0['wake_latency_us']['p50']:.0f} us, p99 "
               f"{t0['wake_latency_us']['p99']:.0f} us, max {t0['wake_latency_us']['max']:.0f} us; "
               f"overruns {t0['overruns']} (missed periods {t0['missed_periods']}) over {t0['cycles']} cycles")
@@ -122,7 +152,8 @@ def main():
         for t in th:
             t.start()
         time.sleep(0.5)
-        _, t1 = realtime_run(srv, a.seconds)
+        with Load() as load1:
+            _, t1 = realtime_run(srv, a.seconds)
         stop.set()
         for t in th:
             t.join(timeout=5)
@@ -131,6 +162,7 @@ def main():
         print(f"{a.clients} clients: wake latency p50 {t1['wake_latency_us']['p50']:.0f} us, p99 "
               f"{t1['wake_latency_us']['p99']:.0f} us, max {t1['wake_latency_us']['max']:.0f} us; "
               f"overruns {t1['overruns']} (missed periods {t1['missed_periods']}) over {t1['cycles']} cycles")
+        print(" ", load1)
         print(f"  sample-to-client latency, newest sample of each message: p50 {pct(lat_new, 50):.1f} ms, "
               f"p99 {pct(lat_new, 99):.1f} ms, max {max(lat_new):.1f} ms")
         print(f"  oldest sample of each message (includes the 20 ms batching): p50 {pct(lat_old, 50):.1f} ms, "
@@ -138,6 +170,8 @@ def main():
         print(f"  {msgs} samples messages received ({msgs / a.clients / a.seconds:.1f} /s per client), "
               f"samples dropped for slow clients: {drops}")
 
+        if a.no_export:
+            return
         rid = srv.call("POST", "/api/v1/runs", {"pace": "fast", "seed": 1})["id"]
         run = srv.wait(rid, lambda r: r["status"] == "completed", timeout=60)
         times = []
