@@ -220,6 +220,20 @@ class HttpSession : public std::enable_shared_from_this<HttpSession<Stream>> {
   //! The WebSocket upgrade of /api/v1/live: checks, then the connection is the live session's.
   void upgrade(Request req, std::string_view path, unsigned version) {
     if (path != "/api/v1/live") return send_json(404, error_body("no WebSocket endpoint here", "path"), version, false);
+    // ?format=json (default) | binary: how this client's samples messages go (hub.h).
+    LiveFormat format = LiveFormat::json;
+    {
+      std::string_view p, q;
+      split_target(std::string_view(req.target().data(), req.target().size()), p, q);
+      const auto params = parse_query(q);
+      if (!params) return send_json(400, error_body("malformed query string", "query"), version, false);
+      if (const auto it = params->find("format"); it != params->end()) {
+        if (it->second == "binary") format = LiveFormat::binary;
+        else if (it->second != "json")
+          return send_json(400, error_body("format " + it->second + " is not one of json, binary", "format"), version,
+                           false);
+      }
+    }
     const auto origin = req[bhttp::field::origin];
     const auto host = req[bhttp::field::host];
     if (!origin_allowed(std::string_view(origin.data(), origin.size()), std::string_view(host.data(), host.size())))
@@ -237,8 +251,8 @@ class HttpSession : public std::enable_shared_from_this<HttpSession<Stream>> {
                        false);
     lowest().expires_never();  // the WebSocket stream keeps its own timeouts
     const nlohmann::json st = sh_->runner->status_json();
-    if constexpr (kTls) start_ws_session(std::move(stream_), std::move(req), sh_->hub, st["run"]);
-    else start_ws_session(stream_.release_socket(), std::move(req), sh_->hub, st["run"]);
+    if constexpr (kTls) start_ws_session(std::move(stream_), std::move(req), sh_->hub, st["run"], format);
+    else start_ws_session(stream_.release_socket(), std::move(req), sh_->hub, st["run"], format);
   }
 
   void send_api(ApiResponse r, unsigned version, bool keep_alive) {

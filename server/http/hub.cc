@@ -1,7 +1,9 @@
 #include "server/http/hub.h"
 
+#include <bit>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 
 namespace matbench::http {
 
@@ -15,7 +17,40 @@ void append_num(std::string& out, double v) {
   const int n = std::snprintf(buf, sizeof buf, "%.7g", v);
   out.append(buf, static_cast<std::size_t>(n));
 }
+template <class T>
+void append_le(std::string& out, T v) {
+  static_assert(std::endian::native == std::endian::little, "binary frames are written as little-endian");
+  char b[sizeof(T)];
+  std::memcpy(b, &v, sizeof(T));
+  out.append(b, sizeof(T));
+}
+
+nlohmann::json binary_layout(std::size_t channels) {
+  return {{"magic", "MBL1"},
+          {"endian", "little"},
+          {"header_bytes", kBinaryHeaderBytes},
+          {"channels", channels},
+          {"header",
+           {{{"name", "magic"}, {"type", "u32"}, {"offset", 0}},
+            {{"name", "dropped"}, {"type", "u32"}, {"offset", 4}},
+            {{"name", "run"}, {"type", "u32"}, {"offset", 8}},
+            {{"name", "n"}, {"type", "u32"}, {"offset", 12}},
+            {{"name", "bucket_samples"}, {"type", "u32"}, {"offset", 16}},
+            {{"name", "channels"}, {"type", "u32"}, {"offset", 20}},
+            {{"name", "t0"}, {"type", "f64"}, {"offset", 24}, {"unit", "s"}},
+            {{"name", "pub_ns_oldest"}, {"type", "i64"}, {"offset", 32}, {"unit", "ns"}},
+            {{"name", "pub_ns_newest"}, {"type", "i64"}, {"offset", 40}, {"unit", "ns"}}}},
+          {"arrays",
+           {{{"name", "dt"}, {"type", "f32"}, {"shape", {"n"}}, {"unit", "s"}, {"what", "t_k - t0"}},
+            {{"name", "min"}, {"type", "f32"}, {"shape", {"channels", "n"}}},
+            {{"name", "max"}, {"type", "f32"}, {"shape", {"channels", "n"}}}}},
+          {"layout",
+           "48-byte header, then f32 dt[n], min[channels][n], max[channels][n] (channel c in hello order, "
+           "bucket k fastest); NaN stays NaN; ask for it with ?format=binary"}};
+}
 }  // namespace
+
+const char* live_format_name(LiveFormat f) { return f == LiveFormat::binary ? "binary" : "json"; }
 
 LiveHub::LiveHub(HubOptions opts, std::string version) : opts_(opts), version_(std::move(version)) {
   if (opts_.bucket_samples < 1) opts_.bucket_samples = 1;
@@ -35,7 +70,7 @@ void LiveHub::leave(std::uint64_t id) {
   clients_.erase(id);
 }
 
-std::string LiveHub::hello(std::uint64_t session, const nlohmann::json& run) const {
+std::string LiveHub::hello(std::uint64_t session, const nlohmann::json& run, LiveFormat format) const {
   nlohmann::json ch = nlohmann::json::array();
   for (const auto& c : core::kChannels) ch.push_back({{"name", c.name}, {"unit", c.unit}});
   nlohmann::json j = {
@@ -51,6 +86,8 @@ std::string LiveHub::hello(std::uint64_t session, const nlohmann::json& run) con
         {"layout",
          "samples.columns.min[c][k] / max[c][k]: min/max of channel c (hello order) over bucket k; "
          "samples.t[k]: time of the bucket's first sample [s]; dropped: samples this client lost so far"}}},
+      {"format", live_format_name(format)},
+      {"binary", binary_layout(kC)},
       {"queues", {{"samples_messages", opts_.max_queued_samples}, {"events", opts_.max_queued_events}}},
       {"run", run}};
   return j.dump();
@@ -76,14 +113,17 @@ void LiveHub::close_all() {
   for (auto& s : v) s->close();
 }
 
-void LiveHub::broadcast(std::shared_ptr<const std::string> payload, std::uint32_t samples) {
+std::vector<std::shared_ptr<LiveClient>> LiveHub::clients() const {
   std::vector<std::shared_ptr<LiveClient>> v;
-  {
-    std::lock_guard lk(m_);
-    v.reserve(clients_.size());
-    for (auto& [id, w] : clients_)
-      if (auto s = w.lock()) v.push_back(std::move(s));
-  }
+  std::lock_guard lk(m_);
+  v.reserve(clients_.size());
+  for (auto& [id, w] : clients_)
+    if (auto s = w.lock()) v.push_back(std::move(s));
+  return v;
+}
+
+void LiveHub::broadcast(std::shared_ptr<const std::string> payload, std::uint32_t samples) {
+  const auto v = clients();
   for (auto& s : v) s->send(payload, samples);
   messages_ += v.size();
 }
@@ -124,11 +164,8 @@ void LiveHub::on_samples(std::span<const runtime::LiveSample> batch) {
   }
 }
 
-void LiveHub::flush(bool include_partial) {
-  if (include_partial) close_bucket();
+void LiveHub::build_json(std::string& s) const {
   const std::size_t k = b_t_.size();
-  if (k == 0) return;
-  std::string& s = scratch_;
   s.clear();
   // The payload starts after '{': each session prepends {"dropped":N, itself.
   s += "\"type\":\"samples\",\"run\":";
@@ -164,8 +201,47 @@ void LiveHub::flush(bool include_partial) {
     s += ']';
   }
   s += "}}";
+}
+
+void LiveHub::build_binary(std::string& s) const {
+  // Everything after the session's 8-byte prefix (magic, dropped): hub.h has the layout.
+  const std::size_t k = b_t_.size();
+  s.clear();
+  s.reserve(kBinaryHeaderBytes - kBinaryPrefixBytes + 4 * k * (1 + 2 * kC));
+  append_le<std::uint32_t>(s, static_cast<std::uint32_t>(run_id_));
+  append_le<std::uint32_t>(s, static_cast<std::uint32_t>(k));
+  append_le<std::uint32_t>(s, static_cast<std::uint32_t>(opts_.bucket_samples));
+  append_le<std::uint32_t>(s, static_cast<std::uint32_t>(kC));
+  append_le<double>(s, b_t_[0]);
+  append_le<std::int64_t>(s, b_pub_[0]);
+  append_le<std::int64_t>(s, pub_last_);
+  for (std::size_t i = 0; i < k; ++i) append_le<float>(s, static_cast<float>(b_t_[i] - b_t_[0]));
+  for (int w = 0; w < 2; ++w) {
+    const std::vector<double>& src = w == 0 ? b_min_ : b_max_;
+    for (std::size_t c = 0; c < kC; ++c)
+      for (std::size_t i = 0; i < k; ++i) append_le<float>(s, static_cast<float>(src[i * kC + c]));
+  }
+}
+
+void LiveHub::flush(bool include_partial) {
+  if (include_partial) close_bucket();
+  if (b_t_.empty()) return;
   const std::uint32_t n = batch_samples_ > static_cast<std::uint32_t>(cur_n_) ? batch_samples_ - static_cast<std::uint32_t>(cur_n_) : 1;
-  broadcast(std::make_shared<const std::string>(s), n == 0 ? 1 : n);
+  // Each format is built once per message and only when some client takes it.
+  const auto v = clients();
+  std::shared_ptr<const std::string> json, bin;
+  for (const auto& c : v) {
+    const bool binary = c->format() == LiveFormat::binary;
+    auto& p = binary ? bin : json;
+    if (!p) {
+      std::string& s = binary ? scratch_bin_ : scratch_;
+      if (binary) build_binary(s);
+      else build_json(s);
+      p = std::make_shared<const std::string>(s);
+    }
+    c->send(p, n == 0 ? 1 : n);
+  }
+  messages_ += v.size();
   b_t_.clear();
   b_pub_.clear();
   b_min_.clear();

@@ -11,8 +11,16 @@
 //   t_k: time of the first sample of bucket k [s]; pub_ns: CLOCK_MONOTONIC [ns] at which the
 //   oldest/newest sample of the message left the control loop; "dropped": samples this client
 //   has lost so far (cumulative) because its queue was full. NaN is null.
+// Binary samples (a client that connected with ?format=binary; the hello's "binary" says the
+// same): one binary WebSocket frame per samples message, little-endian,
+//   offset  0 u32 magic 0x314C424D ("MBL1")   4 u32 dropped (this client, cumulative)
+//           8 u32 run    12 u32 n (buckets K)  16 u32 bucket_samples   20 u32 channels C
+//          24 f64 t0 [s] 32 i64 pub_ns oldest  40 i64 pub_ns newest
+//   then f32 dt[K] (t_k - t0 [s]), f32 min[C][K], f32 max[C][K] (channel c in hello order,
+//   bucket k fastest); NaN stays NaN. 48 + 4 K (1 + 2 C) bytes.
 // Events: {"type":"event","event":"state"|"phase"|"alarm"|"run_end","run":id,"t":..,...}
-//   never dropped; a client whose event queue exceeds its bound is disconnected.
+//   never dropped; a client whose event queue exceeds its bound is disconnected. Hello and
+//   events are JSON text frames in both formats.
 #include <nlohmann/json.hpp>
 
 #include <array>
@@ -29,10 +37,22 @@
 
 namespace matbench::http {
 
+//! How a client gets its samples messages: JSON text (the default, for scripts) or binary
+//! Float32 frames (the browser; layout above).
+enum class LiveFormat { json, binary };
+const char* live_format_name(LiveFormat f);
+
+//! Binary samples frame layout (hub.h header comment): sizes and fixed values.
+inline constexpr std::uint32_t kBinaryMagic = 0x314C424D;  //!< "MBL1" read as little-endian u32
+inline constexpr std::size_t kBinaryHeaderBytes = 48;      //!< [bytes] before the f32 arrays
+inline constexpr std::size_t kBinaryPrefixBytes = 8;       //!< [bytes] magic + dropped, per session
+
 //! One live client as the hub sees it (implemented by the WebSocket session).
 class LiveClient {
  public:
   virtual ~LiveClient() = default;
+  //! The format its samples messages are sent in (fixed for the session).
+  virtual LiveFormat format() const { return LiveFormat::json; }
   //! Thread-safe, non-blocking: queues the payload on the client's own bounded queue.
   //! `samples` > 0 marks a droppable samples message carrying that many raw samples.
   virtual void send(std::shared_ptr<const std::string> payload, std::uint32_t samples) = 0;
@@ -57,8 +77,8 @@ class LiveHub : public runtime::LiveListener {
   void join(std::uint64_t id, const std::shared_ptr<LiveClient>& c);
   void leave(std::uint64_t id);
   std::uint64_t next_session_id() { return ++next_id_; }
-  //! The hello message of a new session.
-  std::string hello(std::uint64_t session, const nlohmann::json& run) const;
+  //! The hello message of a new session (its "format" and the binary layout).
+  std::string hello(std::uint64_t session, const nlohmann::json& run, LiveFormat format = LiveFormat::json) const;
   //! {"clients", "samples_dropped", "disconnected_slow", "messages_sent"}
   nlohmann::json status() const;
   void close_all();
@@ -79,6 +99,9 @@ class LiveHub : public runtime::LiveListener {
   void close_bucket();
   void flush(bool include_partial);
   void broadcast(std::shared_ptr<const std::string> payload, std::uint32_t samples);
+  std::vector<std::shared_ptr<LiveClient>> clients() const;
+  void build_json(std::string& s) const;
+  void build_binary(std::string& s) const;
 
   HubOptions opts_;
   std::string version_;
@@ -98,7 +121,7 @@ class LiveHub : public runtime::LiveListener {
   std::int64_t cur_pub_ = 0;                 // pub_ns of the open bucket's first sample
   std::uint32_t batch_samples_ = 0;
   std::int64_t pub_last_ = 0, last_flush_ns_ = 0;
-  std::string scratch_;
+  std::string scratch_, scratch_bin_;
 };
 
 }  // namespace matbench::http

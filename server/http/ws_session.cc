@@ -5,7 +5,9 @@
 #include <boost/beast/websocket.hpp>
 #include <boost/beast/websocket/ssl.hpp>
 
+#include <algorithm>
 #include <array>
+#include <cstring>
 #include <deque>
 
 namespace matbench::http {
@@ -23,8 +25,9 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
 
  public:
   template <class Next>
-  WsSession(Next&& s, std::shared_ptr<LiveHub> hub)
-      : ws_(std::forward<Next>(s)), hub_(std::move(hub)), id_(hub_->next_session_id()) {}
+  WsSession(Next&& s, std::shared_ptr<LiveHub> hub, LiveFormat format)
+      : ws_(std::forward<Next>(s)), hub_(std::move(hub)), id_(hub_->next_session_id()), format_(format) {}
+  LiveFormat format() const override { return format_; }
   ~WsSession() override { hub_->leave(id_); }
 
   void run(Request req, nlohmann::json run) {
@@ -39,7 +42,7 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
     boost::system::error_code ignored;
     beast::get_lowest_layer(ws_).socket().set_option(net::socket_base::send_buffer_size(kSendBufferBytes),
                                                      ignored);
-    hello_ = hub_->hello(id_, run);
+    hello_ = hub_->hello(id_, run, format_);
     ws_.async_accept(req, beast::bind_front_handler(&WsSession::on_accept, shared_from_this()));
   }
 
@@ -138,8 +141,18 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
     writing_ = true;
     write_started_ = std::chrono::steady_clock::now();
     const Item& it = q_.front();
-    ws_.text(true);
-    if (it.samples > 0) {
+    const bool binary = it.samples > 0 && format_ == LiveFormat::binary;
+    ws_.binary(binary);
+    if (binary) {
+      // The shared payload after this session's prefix: magic, then its own dropped count.
+      prefix_.assign(kBinaryPrefixBytes, '\0');
+      const std::uint32_t magic = kBinaryMagic;
+      const auto dropped = static_cast<std::uint32_t>(std::min<std::uint64_t>(dropped_, 0xFFFFFFFFu));
+      std::memcpy(prefix_.data(), &magic, 4);
+      std::memcpy(prefix_.data() + 4, &dropped, 4);
+      std::array<net::const_buffer, 2> bufs{net::buffer(prefix_), net::buffer(*it.payload)};
+      ws_.async_write(bufs, beast::bind_front_handler(&WsSession::on_write, shared_from_this()));
+    } else if (it.samples > 0) {
       prefix_ = "{\"dropped\":" + std::to_string(dropped_) + ",";
       std::array<net::const_buffer, 2> bufs{net::buffer(prefix_), net::buffer(*it.payload)};
       ws_.async_write(bufs, beast::bind_front_handler(&WsSession::on_write, shared_from_this()));
@@ -171,6 +184,7 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
   websocket::stream<Stream> ws_;
   std::shared_ptr<LiveHub> hub_;
   std::uint64_t id_;
+  LiveFormat format_;
   beast::flat_buffer rbuf_;
   std::deque<Item> q_;
   std::size_t queued_samples_ = 0, queued_events_ = 0;
@@ -182,14 +196,16 @@ class WsSession : public LiveClient, public std::enable_shared_from_this<WsSessi
 
 }  // namespace
 
-void start_ws_session(tcp::socket&& socket, Request req, std::shared_ptr<LiveHub> hub, nlohmann::json run) {
-  auto s = std::make_shared<WsSession<beast::tcp_stream>>(std::move(socket), std::move(hub));
+void start_ws_session(tcp::socket&& socket, Request req, std::shared_ptr<LiveHub> hub, nlohmann::json run,
+                      LiveFormat format) {
+  auto s = std::make_shared<WsSession<beast::tcp_stream>>(std::move(socket), std::move(hub), format);
   s->run(std::move(req), std::move(run));
 }
 
 void start_ws_session(boost::asio::ssl::stream<beast::tcp_stream>&& stream, Request req, std::shared_ptr<LiveHub> hub,
-                      nlohmann::json run) {
-  auto s = std::make_shared<WsSession<boost::asio::ssl::stream<beast::tcp_stream>>>(std::move(stream), std::move(hub));
+                      nlohmann::json run, LiveFormat format) {
+  auto s = std::make_shared<WsSession<boost::asio::ssl::stream<beast::tcp_stream>>>(std::move(stream), std::move(hub),
+                                                                                     format);
   s->run(std::move(req), std::move(run));
 }
 

@@ -13,11 +13,12 @@
 namespace matbench::http {
 
 //! Takes over the socket, completes the handshake for `req`, sends the hello, joins the hub.
-//! `run` is the hello's "run" value (the active run or null).
+//! `run` is the hello's "run" value (the active run or null); `format` how its samples messages
+//! go (the upgrade's ?format=json|binary, hub.h).
 void start_ws_session(tcp::socket&& socket, Request req, std::shared_ptr<LiveHub> hub,
-                      nlohmann::json run);
+                      nlohmann::json run, LiveFormat format = LiveFormat::json);
 //! The same over TLS (WSS): takes over the HTTPS connection's stream.
 void start_ws_session(boost::asio::ssl::stream<beast::tcp_stream>&& stream, Request req, std::shared_ptr<LiveHub> hub,
-                      nlohmann::json run);
+                      nlohmann::json run, LiveFormat format = LiveFormat::json);
 
 }  // namespace matbench::http

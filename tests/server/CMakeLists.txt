@@ -82,3 +82,12 @@ foreach(t Report.test_report_is_self_contained_html_whose_metrics_equal_get_run_
                    --matbench $<TARGET_FILE:matbench> ${t})
   set_tests_properties(server.${t} PROPERTIES TIMEOUT 180 LABELS server)
 endforeach()
+
+# The live stream's binary Float32 samples frames against the JSON ones of the same run (issue 11).
+foreach(t LiveBinary.test_binary_frames_carry_the_json_frames_values_as_float32_and_events_stay_json
+          LiveBinary.test_an_unknown_format_is_refused_naming_the_field)
+  add_test(NAME server.${t}
+           COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_live_binary.py
+                   --matbench $<TARGET_FILE:matbench> ${t})
+  set_tests_properties(server.${t} PROPERTIES TIMEOUT 90 LABELS server)
+endforeach()

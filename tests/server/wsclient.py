@@ -1,5 +1,5 @@
 """Minimal WebSocket client (RFC 6455) on the Python 3 standard library, for the matbench
-server tests and benchmark: text frames, ping/pong, close; client frames are masked."""
+server tests and benchmark: text and binary frames, ping/pong, close; client frames are masked."""
 import base64
 import json
 import os
@@ -67,7 +67,14 @@ class WsClient:
 
     def recv_text(self):
         """Next text message as str (answers pings); None when the server closes."""
+        m = self.recv()
+        return m.decode() if isinstance(m, bytes) else m
+
+    def recv(self):
+        """Next message: str for a text frame, bytes for a binary one (answers pings); None when
+        the server closes."""
         message = b""
+        binary = False
         while True:
             b0, b1 = self._read(2)
             opcode, fin = b0 & 0x0F, b0 & 0x80
@@ -88,9 +95,11 @@ class WsClient:
                 except OSError:
                     pass
                 return None
+            if opcode == 0x2:
+                binary = True
             message += payload
             if fin:
-                return message.decode()
+                return message if binary else message.decode()
 
     def recv_json(self):
         t = self.recv_text()

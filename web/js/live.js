@@ -1,4 +1,6 @@
-// Live stream client: the WebSocket /api/v1/live (server/http/hub.h). Keeps a bounded ring of
+// Live stream client: the WebSocket /api/v1/live?format=binary (server/http/hub.h): samples
+// come as binary Float32 frames (no JSON parse of ~20 kB per message), hello and events as
+// JSON text. Keeps a bounded ring of
 // points per channel for the current run, says at once when the link drops (onclose), and
 // reconnects within a second. No DOM here: the app subscribes to its events
 // ('live:hello', 'live:samples', 'live:event', 'live:link', 'live:dropped', 'live:run').
@@ -6,6 +8,9 @@ import { API, emit, listOf } from './util.js';
 import { Ring } from './ring.js';
 
 const CAPACITY = 24000; // points kept (2 per bucket); at 50 msg/s of ~20 buckets that is > 80 s
+const BIN_MAGIC = 0x314C424D; // "MBL1", the first u32 of a binary samples frame
+const BIN_HEADER = 48;        // [bytes] before its f32 arrays
+const isColumn = (x) => Array.isArray(x) || ArrayBuffer.isView(x);
 
 export const live = {
   ws: null, hello: null, channels: [], ring: null, samples: 0, dropped: 0, droppedBase: 0,
@@ -21,7 +26,7 @@ export const live = {
   },
 
   connect() {
-    const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}${API}/live`;
+    const url = `${location.protocol === 'https:' ? 'wss' : 'ws'}://${location.host}${API}/live?format=binary`;
     let ws;
     try { ws = new WebSocket(url); } catch { setTimeout(() => this.connect(), this.retryMs); return; }
     ws.binaryType = 'arraybuffer';
@@ -129,29 +134,37 @@ export const live = {
   },
 
 
-  // Binary frame: little-endian float64, layout described in the hello
-  // ({binary:{dtype:"f64", header:"…", fields:["min","max"]}}): header of `header_doubles`
-  // values then rows of the hello's channels (for min/max, all min rows then all max rows
-  // unless `interleaved`).
+  // Binary samples frame (the hello's "binary" layout, server/http/hub.h): a 48-byte little-
+  // endian header (magic "MBL1", dropped, run, n, bucket_samples, channels: u32; t0: f64;
+  // pub_ns oldest/newest: i64), then f32 dt[n] (t_k - t0), min[channels][n], max[channels][n].
+  // Decoded into the same column-major message as the JSON one, with views, not copies.
   onBinary(buf) {
-    const lay = this.hello?.binary ?? this.hello?.frame;
-    if (!lay || typeof lay !== 'object') return;   // no layout announced: nothing to decode
-    const f32 = /32/.test(lay.dtype ?? lay.type ?? '');
-    const bytes = f32 ? 4 : 8;
-    const hdrBytes = lay.header_bytes ?? (lay.header_doubles ?? 0) * bytes;
-    const dv = new DataView(buf, hdrBytes);
-    const nv = Math.floor(dv.byteLength / bytes);
-    const vals = new Array(nv);
-    for (let i = 0; i < nv; i++) vals[i] = f32 ? dv.getFloat32(i * bytes, true) : dv.getFloat64(i * bytes, true);
-    const nc = this.channels.length;
-    const mm = (lay.fields ?? ['min', 'max']).length === 2 && !lay.plain;
-    const rows = [];
-    for (let i = 0; i + nc <= nv; i += nc) rows.push(vals.slice(i, i + nc));
-    let msg;
-    if (!mm) msg = { rows };
-    else if (lay.interleaved) msg = { min: rows.filter((_, i) => i % 2 === 0), max: rows.filter((_, i) => i % 2 === 1) };
-    else msg = { min: rows.slice(0, rows.length / 2), max: rows.slice(rows.length / 2) };
-    this.onSamples(msg);
+    if (!this.ring || buf.byteLength < BIN_HEADER) return;
+    const dv = new DataView(buf);
+    if (dv.getUint32(0, true) !== BIN_MAGIC) return;
+    const n = dv.getUint32(12, true), nc = dv.getUint32(20, true);
+    if (buf.byteLength < BIN_HEADER + 4 * n * (1 + 2 * nc)) return;
+    const f = new Float32Array(buf, BIN_HEADER, n * (1 + 2 * nc));
+    const t0 = dv.getFloat64(24, true);
+    const t = new Float64Array(n);
+    for (let k = 0; k < n; k++) t[k] = t0 + f[k];
+    const min = new Array(nc), max = new Array(nc);
+    for (let c = 0; c < nc; c++) {
+      min[c] = f.subarray(n * (1 + c), n * (2 + c));
+      max[c] = f.subarray(n * (1 + nc + c), n * (2 + nc + c));
+    }
+    // Time at full precision: t0 (f64) plus the f32 offsets; a bucket's last time from its span.
+    const ti = this.channels.findIndex((c) => c.name === 't');
+    if (ti >= 0 && ti < nc) {
+      const t1 = new Float64Array(n);
+      for (let k = 0; k < n; k++) t1[k] = t[k] + (max[ti][k] - min[ti][k]);
+      min[ti] = t;
+      max[ti] = t1;
+    }
+    this.onSamples({
+      type: 'samples', run: dv.getUint32(8, true), dropped: dv.getUint32(4, true), n,
+      bucket_samples: dv.getUint32(16, true), t, columns: { min, max },
+    });
   },
   onSamples(msg) {
     if (!this.ring) return;
@@ -160,7 +173,7 @@ export const live = {
     const count = msg.samples_in_batch ?? msg.count ?? null;
     let sum = 0;
     const cm = msg.columns;
-    if (cm && Array.isArray(cm.min) && Array.isArray(cm.min[0])) {
+    if (cm && Array.isArray(cm.min) && isColumn(cm.min[0])) {
       sum = this.pushColumns(msg, cm);
       this.noteBatch(typeof count === 'number' ? count : sum);
       return;
