@@ -69,7 +69,7 @@ constexpr const char* kUsage =
     "  --min-free-mb MB     disk space a run must leave free beyond its estimated size [MB] (default 64)\n"
     "  --ws-stall-s S       a live client that takes nothing this long is disconnected [s] (default 10)\n"
     "Real-time loop (realtime pace):\n"
-    "  --spin-us US         wake this early before each deadline and spin to it [us] (default 50, 0 off, max 500)\n"
+    "  --spin-us US         wake this early before each deadline and spin to it [us] (default 200, 0 off, max 500)\n"
     "  --no-pin             do not pin the loop to the last CPU (default: pinned, every other thread off it)\n"
     "  --allowed-host NAME  a Host name the console is reached by, besides localhost, 127.0.0.1, ::1 and\n"
     "                       the --bind address (repeatable; DNS-rebinding defence)\n"

@@ -17,7 +17,7 @@ namespace matbench::runtime {
 //! waits the rest, so the timer's own wake-up latency is hidden. Chosen from measurements
 //! (README, "Real-time loop"); 0 turns it off.
 inline constexpr ParamSpec kSpinUsSpec{
-    "spin_us", "us", 50, 0, 500,
+    "spin_us", "us", 200, 0, 500,
     "the realtime loop wakes this early and spins to the deadline (0: off); costs this much CPU per period"};
 
 //! What the real-time loop is asked to get (each part optional, see RealtimeReport).

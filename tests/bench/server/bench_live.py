@@ -14,6 +14,7 @@ import json
 import os
 import shutil
 import statistics
+import struct
 import subprocess
 import sys
 import tempfile
@@ -48,9 +49,11 @@ class Load:
     """The machine's CPU busy share [%] and load average over a with-block."""
     def __enter__(self):
         self.t0 = cpu_times()
+        self.w0 = time.monotonic()
         return self
 
     def __exit__(self, *exc):
+        self.wall = time.monotonic() - self.w0
         b1, t1 = cpu_times()
         self.busy = 100.0 * (b1 - self.t0[0]) / max(1, t1 - self.t0[1])
         self.loadavg = float(open("/proc/loadavg").read().split()[0])
@@ -103,17 +106,44 @@ def realtime_run(srv, seconds):
     return run, timing
 
 
-def client_thread(port, stop, lat_new, lat_old, counts, idx):
-    ws = WsClient("127.0.0.1", port, timeout=30)
+def server_cpu_s(pid):
+    """utime + stime [s] of the server's threads other than the control loop and its recorder
+    (both named matbench-loop): the publisher, which builds the live messages, and the HTTP /
+    WebSocket threads that send them (/proc/PID/task/TID/stat)."""
+    total = 0
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            with open(f"/proc/{pid}/task/{tid}/stat") as f:
+                s = f.read()
+        except OSError:
+            continue
+        comm = s[s.index("(") + 1:s.rindex(")")]
+        if comm == "matbench-loop":
+            continue
+        v = s.rsplit(")", 1)[1].split()
+        total += int(v[11]) + int(v[12])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+def client_thread(port, stop, lat_new, lat_old, counts, idx, fmt="json"):
+    ws = WsClient("127.0.0.1", port, timeout=30, path=f"/api/v1/live?format={fmt}")
     ws.recv_json()
     n = 0
     dropped = 0
     try:
         while not stop.is_set():
-            m = ws.recv_json()
-            if m is None:
+            raw = ws.recv()
+            if raw is None:
                 break
             now = time.monotonic_ns()
+            if isinstance(raw, bytes):  # binary samples frame (server/http/hub.h)
+                _, dropped, *_ = struct.unpack_from("<6I", raw, 0)
+                pub = struct.unpack_from("<2q", raw, 32)
+                n += 1
+                lat_new.append((now - pub[1]) / 1e6)
+                lat_old.append((now - pub[0]) / 1e6)
+                continue
+            m = json.loads(raw)
             if m.get("type") == "samples":
                 n += 1
                 lat_new.append((now - m["pub_ns"][1]) / 1e6)
@@ -132,28 +162,38 @@ def main():
     ap.add_argument("--seconds", type=float, default=20.0, help="run time of each realtime run [s]")
     ap.add_argument("--serve-arg", action="append", default=[], help="extra option of matbench serve (repeatable)")
     ap.add_argument("--no-export", action="store_true", help="skip the CSV export part")
+    ap.add_argument("--client-format", choices=("json", "binary"), default="json",
+                    help="how the WebSocket clients take their samples (?format=)")
+    ap.add_argument("--skip-idle", action="store_true", help="only the run with clients")
     a = ap.parse_args()
     tmp = tempfile.mkdtemp(prefix="matbench-bench-")
     srv = Srv(os.path.abspath(a.matbench), os.path.join(tmp, "b.db"), a.serve_arg)
     try:
-        with Load() as load0:
-            _, t0 = realtime_run(srv, a.seconds)
-        print("realtime setup:", {k: t0.get(k) for k in ("sched_fifo", "memory_locked", "timer_slack_1ns", "cpu", "spin_us")})
-        print(" ", load0)
-        print(f"no clients : wake latency p50 {t0['wake_latency_us']['p50']:.0f} us, p99 "
-              f"{t0['wake_latency_us']['p99']:.0f} us, max {t0['wake_latency_us']['max']:.0f} us; "
-              f"overruns {t0['overruns']} (missed periods {t0['missed_periods']}) over {t0['cycles']} cycles")
+        if not a.skip_idle:
+            c0 = server_cpu_s(srv.p.pid)
+            with Load() as load0:
+                _, t0 = realtime_run(srv, a.seconds)
+            c0 = server_cpu_s(srv.p.pid) - c0
+            print("realtime setup:", {k: t0.get(k) for k in ("sched_fifo", "memory_locked", "timer_slack_1ns", "cpu", "spin_us")})
+            print(" ", load0)
+            print(f"no clients : wake latency p50 {t0['wake_latency_us']['p50']:.0f} us, p99 "
+                  f"{t0['wake_latency_us']['p99']:.0f} us, max {t0['wake_latency_us']['max']:.0f} us; "
+                  f"overruns {t0['overruns']} (missed periods {t0['missed_periods']}) over {t0['cycles']} cycles; "
+                  f"server CPU outside the loop {100 * c0 / load0.wall:.1f} % of a core")
 
         stop = threading.Event()
         lat_new, lat_old = [], []
         counts = [None] * a.clients
-        th = [threading.Thread(target=client_thread, args=(srv.port, stop, lat_new, lat_old, counts, i), daemon=True)
+        th = [threading.Thread(target=client_thread, args=(srv.port, stop, lat_new, lat_old, counts, i,
+                                                           a.client_format), daemon=True)
               for i in range(a.clients)]
         for t in th:
             t.start()
         time.sleep(0.5)
+        c1 = server_cpu_s(srv.p.pid)
         with Load() as load1:
             _, t1 = realtime_run(srv, a.seconds)
+        c1 = server_cpu_s(srv.p.pid) - c1
         stop.set()
         for t in th:
             t.join(timeout=5)
@@ -163,6 +203,9 @@ def main():
               f"{t1['wake_latency_us']['p99']:.0f} us, max {t1['wake_latency_us']['max']:.0f} us; "
               f"overruns {t1['overruns']} (missed periods {t1['missed_periods']}) over {t1['cycles']} cycles")
         print(" ", load1)
+        print(f"  server CPU outside the loop with {a.clients} {a.client_format} clients: {100 * c1 / load1.wall:.1f} % of a core"
+              + ("" if a.skip_idle else f" ({100 * (c1 / load1.wall - c0 / load0.wall) / a.clients:.2f} % per client "
+                                        "over the run without clients)"))
         print(f"  sample-to-client latency, newest sample of each message: p50 {pct(lat_new, 50):.1f} ms, "
               f"p99 {pct(lat_new, 99):.1f} ms, max {max(lat_new):.1f} ms")
         print(f"  oldest sample of each message (includes the 20 ms batching): p50 {pct(lat_old, 50):.1f} ms, "
