@@ -306,6 +306,7 @@ TEST(Realtime, PinsTheLoopToTheLastAllowedCpuAndMovesTheOtherThreadsOffItOrSaysW
   std::atomic<bool> stop{false};
   std::atomic<int> other_on_last{-1};
   std::atomic<pid_t> other_tid{0};
+  std::atomic<int> other_policy{-1};
   std::thread other([&] {  // a normal thread of the process (the HTTP or recorder threads)
     other_tid = static_cast<pid_t>(::syscall(SYS_gettid));
     while (!stop) std::this_thread::sleep_for(std::chrono::milliseconds(1));
@@ -326,12 +327,15 @@ TEST(Realtime, PinsTheLoopToTheLastAllowedCpuAndMovesTheOtherThreadsOffItOrSaysW
       sched_getaffinity(other_tid.load(), sizeof o, &o);
       other_on_last = CPU_ISSET(r.cpu, &o) ? 1 : 0;
     }
+    // Only the loop is raised: the process's other threads keep SCHED_OTHER.
+    other_policy = sched_getscheduler(other_tid.load());
     runtime::leave_realtime();
     CPU_ZERO(&m);
     sched_getaffinity(0, sizeof m, &m);
     EXPECT_TRUE(CPU_EQUAL(&m, &allowed)) << "back on every allowed CPU";
   });
   loop.join();
+  EXPECT_EQ(other_policy.load(), SCHED_OTHER) << "another thread must not become real-time";
   if (CPU_COUNT(&allowed) >= 2) {
     EXPECT_EQ(r.cpu, last);
     EXPECT_TRUE(r.affinity_note.empty()) << r.affinity_note;
