@@ -1,10 +1,9 @@
 // The live view: the plot component fed from the live ring (window of the last N s, min/max
 // decimated to the pixel width), the μ–slip view, the stream meta line and the events list.
-// Drawing runs in requestAnimationFrame at most 10 times a second (less on a slow machine).
 import { $, el, emit, on, onFrame, setText } from './util.js';
 import { live } from './live.js';
 import { state } from './state.js';
-import { decimate } from './ring.js';
+import { Painter } from './painter.js';
 import { TimePlots, phasesOf } from './plot.js';
 import { MuSlipPlot } from './scatter.js';
 import { PLOT_CHANNELS } from './channels.js';
@@ -13,7 +12,7 @@ import { selectedSequence } from './sequences.js';
 import { limitsFor } from './limits.js';
 
 let plots, scatter, viewLive;
-let dirty = true, lastDraw = 0, drawCost = 0, dropRunBase = 0;
+let dropRunBase = 0;
 const markers = [];
 
 export function logEvent({ kind, text, t, status }) {
@@ -30,37 +29,55 @@ function runSequence() {
   return info?.sequence ?? selectedSequence();
 }
 
-// Redraws are scheduled, not polled: new data (or a zoom, a resize, the window selector) marks
-// the view dirty and asks for one animation frame, no earlier than 1/drawHz after the last
-// draw and never more than a quarter of the time (so drawing cannot starve the socket). With
-// nothing new to show the page requests no frames at all (a requestAnimationFrame loop that
-// returned early cost a main-frame update 60 times a second).
-let timer = null, framePending = false;
-function schedule() {
-  dirty = true;
-  if (timer !== null || framePending || $('#freeze').checked || viewLive?.hidden) return;
-  const wait = lastDraw + Math.max(1000 / live.drawHz, 4 * drawCost) - performance.now();
-  const ask = () => { timer = null; framePending = true; requestAnimationFrame(draw); };
-  if (wait > 0) timer = setTimeout(ask, wait); else ask();
+// Repaints are scheduled, not polled (painter.js): new data, a zoom, a resize or the window
+// selector mark the canvases dirty; each time panel is repainted about as often as its trace
+// moves by a pixel (plot width / window span, 8–20 Hz: at 20 s on a 338 px panel, 17 Hz), the
+// μ–slip view at about 10 Hz (a whole fraction of theirs), those due in one animation frame.
+// The decimated columns are computed once per frame that paints, from the ring's typed columns.
+const TIME_HZ = [8, 20], SCATTER_HZ = 10;
+let painter, cols = null, colsKey = '';
+let dataVersion = 0;
+
+function schedule() { dataVersion++; painter?.invalidate(); }
+
+function liveView() {
+  const win = Number($('#window').value);
+  const tEnd = live.ring?.len ? live.lastT : win;
+  return [Math.max(0, tEnd - win), Math.max(win, tEnd)];
 }
 
-function draw() {
-  framePending = false;
-  if (!dirty || !live.ring || $('#freeze').checked || viewLive.hidden) return;
-  const now = performance.now();
-  lastDraw = now; dirty = false;
-  const win = Number($('#window').value);
-  const tEnd = live.ring.len ? live.lastT : win;
-  const view = [Math.max(0, tEnd - win), Math.max(win, tEnd)];
+function prepare() {
+  const view = liveView();
   const [a, b] = plots.zoom ?? view;
-  const w = plots.panels[0].u.width;
-  const cols = decimate(live.ring.window(PLOT_CHANNELS, a, b), 2 * Math.max(100, w));
-  plots.setData(cols, view);
-  const c = Object.fromEntries(PLOT_CHANNELS.map((n, i) => [n, cols[i]]));
-  scatter.draw(c);
-  // The cost measured up to the next task includes this frame's paint under load, so a
-  // slow (or busy) machine draws less often.
-  setTimeout(() => { drawCost = 0.7 * drawCost + 0.3 * (performance.now() - now); }, 0);
+  const w = Math.max(100, plots.panels[0].u.width);
+  const key = `${dataVersion}|${a}|${b}|${w}`;
+  if (key === colsKey && cols) return;
+  colsKey = key;
+  cols = live.ring.decimated(PLOT_CHANNELS, a, b, w);
+  cols.view = view;
+}
+
+function timeHz(k) {
+  const [a, b] = plots.xRange();
+  const px = plots.panels[k].u.width / Math.max(1e-3, b - a);
+  return Math.min(TIME_HZ[1], Math.max(TIME_HZ[0], px));
+}
+
+function startPainter() {
+  const freeze = $('#freeze');
+  painter = new Painter({
+    enabled: () => !!live.ring && !freeze.checked && !viewLive.hidden,
+    prepare,
+  });
+  plots.panels.forEach((p, k) => painter.add({
+    name: p.def.id, el: p.fig, hz: () => timeHz(k), paint: () => plots.setData(cols, cols.view, [k]),
+  }));
+  painter.add({
+    // A whole fraction of the time panels' rate, so that it is painted in their frames.
+    name: 'scatter', el: $('#plot-scatter'), hz: () => timeHz(0) / Math.max(1, Math.round(timeHz(0) / SCATTER_HZ)),
+    paint: () => scatter.draw(Object.fromEntries(PLOT_CHANNELS.map((n, i) => [n, cols[i]]))),
+  });
+  live.painter = painter;
 }
 
 function meta() {
@@ -91,6 +108,7 @@ export function startLivePanel() {
   live.plots = plots.panels;
   live.view = plots;
   live.scatter = scatter;
+  startPainter();
   fitPlots(root, plots, scatter, schedule);
   schedule();
   $('#live-unzoom').addEventListener('click', () => plots.resetZoom());

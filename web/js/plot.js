@@ -3,7 +3,8 @@
 // (shift-drag), reset (double-click or the Reset button), phase bands and event markers on the
 // time axis, red/yellow limit lines, and a read-out table of every channel at the cursor.
 //
-// Data in: setData(cols, [t0, t1]) with cols in PLOT_CHANNELS order (arrays, null = gap).
+// Data in: setData(cols, [t0, t1], panels?) with cols in PLOT_CHANNELS order (arrays, null =
+// gap); `panels` (indices) repaints only those (the live view paints one or two per frame).
 // When the operator zooms, `onRange([t0, t1] | null)` is called (null: back to the full view).
 import uPlot from '/node_modules/uplot/dist/uPlot.esm.js';
 import { PANELS, PLOT_CHANNELS, LIMIT_COLORS } from './channels.js';
@@ -51,7 +52,9 @@ export class TimePlots {
             values: (u, splits, ax, space, incr) => (self.ticks[def.id] = tickLabels(splits, incr)) },
         ],
         series: [{ label: 't' }, ...def.series.map((s) => ({
-          label: s.label, stroke: s.color, width: 1.25, dash: s.dash, spanGaps: false, points: { show: false },
+          // 1 px: a hairline is what Chromium's software raster draws fastest; at 1.25 px the
+          // four panels' traces cost 9 ms of raster per repaint against 2 ms (measured in-page).
+          label: s.label, stroke: s.color, width: 1, dash: s.dash, spanGaps: false, points: { show: false },
         }))],
         hooks: {
           drawClear: [(u) => self.drawBands(u)],
@@ -77,14 +80,15 @@ export class TimePlots {
   setPhases(p) { this.phases = p ?? []; this.redraw(); }
   setMarkers(m) { this.markers = m ?? []; this.redraw(); }
   setLimits(l) { this.limits = l ?? {}; this.redraw(); }
-  setData(cols, view) {
+  setData(cols, view, panels = null) {
     this.cols = cols;
     if (view) this.view = view;
-    for (const { u, idx } of this.panels) {
+    for (const k of panels ?? this.panels.keys()) {
+      const { u, idx } = this.panels[k];
       u.setData([cols[0], ...idx.map((i) => cols[i] ?? [])], false);
       u.setScale('x', { min: this.xRange()[0], max: this.xRange()[1] });
     }
-    if (this.cursorIdx === null || this.cursorIdx === undefined) this.latestReadout();
+    if (this.cursorT === null || this.cursorT === undefined) this.latestReadout();
   }
   latestReadout() {
     const wait = this.readoutAt + this.readoutMs - performance.now();
@@ -93,7 +97,7 @@ export class TimePlots {
       return;
     }
     this.readoutAt = performance.now();
-    if (this.cursorIdx === null || this.cursorIdx === undefined) this.renderReadout(this.cols[0].length - 1);
+    if (this.cursorT === null || this.cursorT === undefined) this.renderReadout(this.cols[0].length - 1);
   }
   redraw() { for (const { u } of this.panels) u.redraw(false); }
   resize(width, height) {
@@ -157,9 +161,12 @@ export class TimePlots {
     });
   }
 
+  // The read-out follows the cursor's time, looked up in the newest columns: live, the panels
+  // are repainted at different moments, so an index into one panel's data is not one into cols.
   onCursor(u) {
-    this.cursorIdx = u.cursor.idx;
-    onFrame('plot-readout', () => this.renderReadout(this.cursorIdx ?? this.cols[0].length - 1));
+    const i = u.cursor.idx;
+    this.cursorT = i === null || i === undefined ? null : u.data[0][i];
+    onFrame('plot-readout', () => this.renderReadout(this.cursorT === null ? this.cols[0].length - 1 : indexAt(this.cols[0], this.cursorT)));
   }
 
   // The table is built once; each update rewrites only the cells whose text changed.
@@ -193,12 +200,16 @@ export class TimePlots {
     return null;
   }
 
-  // Phase bands behind the traces, with the phase name at the top.
+  // Phase bands behind the traces, with the phase name in the top lane of the panel. The
+  // text boxes drawn in a redraw are kept (u.labels) so the limit labels drawn after the
+  // traces avoid them (at 1920×1080 "torque limit … ↑" was drawn over "coast").
   drawBands(u) {
+    u.labels = [];
     if (!this.phases.length) return;
     const { ctx, bbox } = u;
+    const dpr = devicePixelRatio, h = LANE * dpr;
     ctx.save();
-    ctx.font = `${Math.round(10 * devicePixelRatio)}px system-ui`;
+    ctx.font = `${Math.round(10 * dpr)}px system-ui`;
     ctx.textBaseline = 'top'; ctx.textAlign = 'left';
     this.phases.forEach((p, k) => {
       const x0 = Math.max(bbox.left, u.valToPos(p.t0, 'x', true));
@@ -206,39 +217,53 @@ export class TimePlots {
       if (!(x1 > x0)) return;
       ctx.fillStyle = BAND_COLORS[k % BAND_COLORS.length];
       ctx.fillRect(x0, bbox.top, x1 - x0, bbox.height);
+      // The name only where it fits inside its band (a narrow band's name ran into the next one).
+      const box = { x: x0 + 3 * dpr, y: bbox.top + 2 * dpr, w: textWidth(ctx, p.name), h };
+      if (box.x + box.w > x1 - 2 * dpr || u.labels.some((b) => overlaps(b, box))) return;
       ctx.fillStyle = '#5c6370';
-      ctx.fillText(p.name, x0 + 3 * devicePixelRatio, bbox.top + 2 * devicePixelRatio);
+      ctx.fillText(p.name, box.x, box.y);
+      u.labels.push(box);
     });
     ctx.restore();
   }
 
-  // Event markers (phase changes, alarms, run end) and the limit lines over the traces.
+  // Event markers (phase changes, alarms, run end) and the limit lines over the traces. A
+  // limit's label goes right-aligned above its line, else below it, else in the first free
+  // lane under the phase names; one whose limit is off scale says where it is (↑) in those
+  // lanes rather than squash the traces. No label is drawn over another or over a phase name.
   drawOverlay(u, def) {
     const { ctx, bbox } = u;
-    const dpr = devicePixelRatio;
+    const dpr = devicePixelRatio, h = LANE * dpr;
+    const boxes = u.labels ?? [];
     ctx.save();
     ctx.beginPath(); ctx.rect(bbox.left, bbox.top, bbox.width, bbox.height); ctx.clip();
     ctx.font = `${Math.round(10 * dpr)}px system-ui`;
     // uPlot leaves the context right- or centre-aligned after its axes: the labels below are
-    // placed by their left end (they were drawn a label's width left of the plot's edge).
-    ctx.textAlign = 'left'; ctx.textBaseline = 'alphabetic';
+    // placed by their top-left corner (they were drawn a label's width left of the plot's edge).
+    ctx.textAlign = 'left'; ctx.textBaseline = 'top';
     const ymin = u.scales.y.min, ymax = u.scales.y.max;
-    let offScale = 0;
+    const right = bbox.left + bbox.width - 4 * dpr;
     for (const L of this.limits[def.id] ?? []) {
       const inRange = L.v >= ymin && L.v <= ymax;
       ctx.strokeStyle = LIMIT_COLORS[L.level];
       ctx.fillStyle = LIMIT_COLORS[L.level];
       ctx.lineWidth = 1.5 * dpr;
       ctx.setLineDash([4 * dpr, 3 * dpr]);
+      let text = null, wish = [];
       if (inRange) {
         const y = u.valToPos(L.v, 'y', true);
         ctx.beginPath(); ctx.moveTo(bbox.left, y); ctx.lineTo(bbox.left + bbox.width, y); ctx.stroke();
-        if (L.label) ctx.fillText(L.label, bbox.left + bbox.width - ctx.measureText(L.label).width - 4 * dpr, y - 3 * dpr);
+        text = L.label;
+        wish = [y - h - 1 * dpr, y + 2 * dpr];
       } else if (L.label && L.v > ymax) {
-        // off scale: say where it is rather than squash the traces (one line each, stacked)
-        const txt = `${L.label} ↑`;
-        ctx.fillText(txt, bbox.left + bbox.width - ctx.measureText(txt).width - 4 * dpr, bbox.top + (12 + 12 * offScale++) * dpr);
+        text = `${L.label} ↑`;
       }
+      if (!text) continue;
+      const w = textWidth(ctx, text);
+      const box = placeLabel(boxes, { x: right - w, w, h }, wish, bbox, h);
+      if (!box) continue;   // no free lane left in a very small panel: nothing rather than an overlap
+      ctx.fillText(text, box.x, box.y);
+      boxes.push(box);
     }
     ctx.setLineDash([]);
     for (const m of this.markers) {
@@ -249,6 +274,7 @@ export class TimePlots {
       ctx.beginPath(); ctx.moveTo(x, bbox.top); ctx.lineTo(x, bbox.top + bbox.height); ctx.stroke();
     }
     ctx.restore();
+    u.labels = boxes;
   }
 
   // For the tests and devtools: what is drawn, per panel.
@@ -256,6 +282,39 @@ export class TimePlots {
     return this.panels.map(({ def, u }) => ({ id: def.id, points: u.data[0].length, x: [u.scales.x.min, u.scales.x.max],
       series: u.series.slice(1).map((s) => s.label) }));
   }
+}
+
+const LANE = 12;   // height of a label lane [CSS px]
+
+// Label widths, measured once per font and text (each panel measured every label on every repaint).
+const widths = new Map();
+function textWidth(ctx, text) {
+  const key = `${ctx.font}|${text}`;
+  let w = widths.get(key);
+  if (w === undefined) { w = ctx.measureText(text).width; if (widths.size > 500) widths.clear(); widths.set(key, w); }
+  return w;
+}
+
+const overlaps = (a, b) => a.x < b.x + b.w && b.x < a.x + a.w && a.y < b.y + b.h && b.y < a.y + a.h;
+
+// The first of the wished tops `ys` where a label of size {w, h} at x fits inside bbox without
+// touching the boxes already drawn, else the first free lane from the top down; null if none.
+export function placeLabel(boxes, { x, w, h }, ys, bbox, lane) {
+  const fits = (y) => {
+    const b = { x, y, w, h };
+    return y >= bbox.top && y + h <= bbox.top + bbox.height && !boxes.some((o) => overlaps(o, b)) ? b : null;
+  };
+  for (const y of ys) { const b = fits(y); if (b) return b; }
+  for (let y = bbox.top + 2; y + h <= bbox.top + bbox.height; y += lane) { const b = fits(y); if (b) return b; }
+  return null;
+}
+
+// Index of the point of the sorted array `ts` nearest to t.
+function indexAt(ts, t) {
+  let lo = 0, hi = ts.length - 1;
+  if (hi < 0) return -1;
+  while (lo < hi) { const mid = (lo + hi) >> 1; if (ts[mid] < t) lo = mid + 1; else hi = mid; }
+  return lo > 0 && Math.abs(ts[lo - 1] - t) <= Math.abs(ts[lo] - t) ? lo - 1 : lo;
 }
 
 // y range of a panel: the data's, padded, and never narrower than the panel's minSpan (a

@@ -28,12 +28,11 @@ export class Ring {
     this.cols.t[i] = t;
     if (this.len < this.cap) this.len++; else this.start = (this.start + 1) % this.cap;
   }
-  last(name) { return this.len ? this.cols[name][(this.start + this.len - 1) % this.cap] : NaN; }
-  // Plain arrays of the points with t0 <= t (<= t1), nulls for NaN (uPlot draws gaps).
-  window(names, t0, t1 = Infinity) {
+  // Indices [lo, end) of the points with t0 <= t <= t1 (binary search on the monotonic t column).
+  range(t0, t1 = Infinity) {
     const tcol = this.cols.t;
     const at = (k) => tcol[(this.start + k) % this.cap];
-    let lo = 0, hi = this.len;                      // binary search on the (monotonic) t column
+    let lo = 0, hi = this.len;
     while (lo < hi) { const mid = (lo + hi) >> 1; if (at(mid) < t0) lo = mid + 1; else hi = mid; }
     let end = this.len;
     if (Number.isFinite(t1)) {
@@ -41,6 +40,53 @@ export class Ring {
       while (a < b) { const mid = (a + b) >> 1; if (at(mid) <= t1) a = mid + 1; else b = mid; }
       end = a;
     }
+    return [lo, end];
+  }
+  // The points of [t0, t1] as plot columns (names[0] = 't'), reduced to two per time bucket
+  // of width (t1 - t0) / groups when there are more than 2·groups: each bucket's minimum at
+  // its first t and maximum at its last t, per channel, so peaks survive. Buckets sit on
+  // multiples of their width, not on t0: a sliding window keeps the same envelope while it
+  // scrolls (buckets anchored at t0 re-split the data on every redraw and the traces
+  // shimmered). One pass over the typed columns, no per-point arrays; null for a bucket with
+  // no finite value (uPlot draws a gap).
+  decimated(names, t0, t1, groups) {
+    const [lo, end] = this.range(t0, t1);
+    const nc = names.length, cols = this.colsOf(names), tc = this.cols.t;
+    const out = names.map(() => []);
+    const idx = (k) => (this.start + k) % this.cap;
+    const fin = (v) => (Number.isFinite(v) ? v : null);
+    if (end - lo <= 2 * groups) {
+      for (let k = lo; k < end; k++) {
+        const i = idx(k);
+        for (let c = 0; c < nc; c++) out[c].push(cols[c] ? fin(cols[c][i]) : null);
+      }
+      return out;
+    }
+    const w = (t1 - t0) / groups;
+    const mn = new Float64Array(nc), mx = new Float64Array(nc);
+    for (let k = lo; k < end;) {
+      const first = tc[idx(k)], g = Math.floor(first / w);
+      let last = first;
+      mn.fill(Infinity); mx.fill(-Infinity);
+      for (; k < end; k++) {
+        const i = idx(k), t = tc[i];
+        if (Math.floor(t / w) !== g) break;
+        last = t;
+        for (let c = 1; c < nc; c++) {
+          const v = cols[c]?.[i];                  // NaN (missing) fails both comparisons
+          if (v < mn[c]) mn[c] = v;
+          if (v > mx[c]) mx[c] = v;
+        }
+      }
+      out[0].push(first, last);
+      for (let c = 1; c < nc; c++) out[c].push(mn[c] === Infinity ? null : mn[c], mx[c] === -Infinity ? null : mx[c]);
+    }
+    return out;
+  }
+  last(name) { return this.len ? this.cols[name][(this.start + this.len - 1) % this.cap] : NaN; }
+  // Plain arrays of the points with t0 <= t (<= t1), nulls for NaN (uPlot draws gaps).
+  window(names, t0, t1 = Infinity) {
+    const [lo, end] = this.range(t0, t1);
     const n = end - lo;
     const out = names.map(() => new Array(n));
     for (let k = 0; k < n; k++) {

@@ -91,24 +91,33 @@ export class MuSlipPlot {
     });
 
     // trajectory: older points faint, the last second emphasised
+    // A point whose pixel already holds one of the same style is counted, not drawn again: at
+    // an operating point hundreds of them coincide, and each costs path building and raster.
     let count = 0;
-    const pts = (ys, draw) => {
+    const cells = this.cells?.length === W * H ? this.cells : (this.cells = new Uint8Array(W * H));
+    cells.fill(0);
+    const pts = (ys, bit, draw) => {
       for (let i = 0; i < n; i++) {
         const x = cols.v_slip[i], y = ys[i];
         if (x === null || y === null || x < 0) continue;
-        const recent = tNow - cols.t[i] < 1.0;
-        draw(X(x), Y(y), recent);
         count++;
+        const recent = tNow - cols.t[i] < 1.0;
+        const px = X(x), py = Y(y);
+        const cell = Math.min(H - 1, Math.max(0, py | 0)) * W + Math.min(W - 1, Math.max(0, px | 0));
+        const b = recent ? bit << 1 : bit;
+        if (cells[cell] & b) continue;
+        cells[cell] |= b;
+        draw(px, py, recent);
       }
     };
     // One path per style (old / recent), stroked or filled once: a canvas call per point
     // was most of this view's cost.
     const paths = { told: new Path2D(), tnew: new Path2D(), hold: new Path2D(), hnew: new Path2D() };
-    pts(cols.mu_true, (x, y, r) => {
+    pts(cols.mu_true, 1, (x, y, r) => {
       const p = r ? paths.tnew : paths.told, rad = r ? 3.5 : 2.5;
       p.moveTo(x + rad, y); p.arc(x, y, rad, 0, 2 * Math.PI);
     });
-    pts(cols.mu_hat, (x, y, r) => {
+    pts(cols.mu_hat, 4, (x, y, r) => {
       const s = r ? 3 : 1.6; (r ? paths.hnew : paths.hold).rect(x - s / 2, y - s / 2, s, s);
     });
     g.lineWidth = 1;
