@@ -10,7 +10,7 @@
 // run streams live data and completes, the run is in the history with metrics per phase, the
 // exports download, and Abort stops a realtime run. Exit code 0 only if every check passed;
 // the last line is `web: N passed, M failed`.
-import { spawn } from 'node:child_process';
+import { spawn, spawnSync } from 'node:child_process';
 import { createRequire } from 'node:module';
 import fs from 'node:fs';
 import os from 'node:os';
@@ -389,7 +389,8 @@ async function main() {
       await page.screenshot({ path: screenshot });
       console.log(`# screenshot ${screenshot} (realtime run in progress)`);
       // While it streams: the read-out under the plots is rewritten at most twice a second
-      // (every redraw cost a page layout), the plots redraw at most drawHz times a second.
+      // (every redraw cost a page layout); each plot repaints at most at its cap (painter.js: about
+      // a pixel of scroll per repaint, 8–20 Hz), and no faster than the stream brings data.
       const rates = await page.evaluate(async () => {
         const cells = [...document.querySelectorAll('#live-plots .readout td')];
         const writes = new Map();
@@ -404,10 +405,11 @@ async function main() {
         note(mo.takeRecords());
         mo.disconnect();
         u.hooks.draw.splice(u.hooks.draw.indexOf(hook), 1);
-        return { writesPerCell: Math.max(0, ...writes.values()), draws };
+        return { writesPerCell: Math.max(0, ...writes.values()), draws, hz: window.matbench.live.painter.stats().targets.torque.hz };
       });
       console.log(`# live: ${rates.draws} torque-panel redraws, ${rates.writesPerCell.toFixed(1)} writes of the busiest read-out cell in 3 s`);
-      check(rates.draws >= 1 && rates.draws <= 33, `torque panel redrawn ${rates.draws} times in 3 s`);
+      check(rates.hz >= 8 && rates.hz <= 20, `torque panel's repaint cap ${rates.hz} Hz`);
+      check(rates.draws >= 1 && rates.draws <= Math.ceil(3 * rates.hz) + 2, `torque panel redrawn ${rates.draws} times in 3 s at a cap of ${rates.hz} Hz`);
       check(rates.writesPerCell <= 7, `a read-out cell rewritten ${rates.writesPerCell} times in 3 s`);
       await shoot(page, 'live');
       await page.evaluate(() => window.scrollTo(0, 0));
@@ -634,6 +636,97 @@ async function main() {
     await p2.close();
     await shoot(page, 'compare');
     await page.click('#cmp-back');
+  });
+
+  await test('the compare page lists the stored comparisons as GET /comparisons does, and opens one', async () => {
+    const made = await rest('POST', '/comparisons', { strategies: ['po', { strategy: 'sg', label: 'sg-fast', params: { kp: 10 } }], sequence: 'paper-sim', store_runs: false });
+    eq(made.status, 201, `POST /comparisons: ${made.text.slice(0, 200)}`);
+    await page.goto(`${base}/#compare`);
+    await page.waitForSelector('body[data-ready="true"]');
+    await page.waitForSelector(`#cmp-list tbody tr[data-id="${made.json.id}"]`, { timeout: 10000 });
+    const listed = (await rest('GET', '/comparisons')).json;
+    const rows = await page.$$eval('#cmp-list tbody tr[data-id]', (trs) => trs.map((tr) => [tr.dataset.id, ...[...tr.cells].slice(1, 4).map((c) => c.textContent)]));
+    eq(rows.length, listed.comparisons.length, 'rows of the stored comparisons list');
+    listed.comparisons.forEach((c, i) => {
+      eq(rows[i][0], String(c.id), `row ${i}: id (newest first)`);
+      eq(rows[i][1], c.labels.join(', '), `row ${i}: entries`);
+      eq(rows[i][3], c.sequence, `row ${i}: sequence`);
+    });
+    const mine = rows.find((r) => r[0] === String(made.json.id));
+    eq(mine[1], 'po, sg-fast', 'entries of the new comparison');
+    eq(mine[2], 'po, sg', 'strategies of the new comparison');
+    eq(await page.textContent('#cmp-stored-count'), `(${listed.total})`, 'count');
+    await page.click(`#cmp-list tbody tr[data-id="${made.json.id}"] button.open`);
+    await waitFor(async () => (await page.evaluate(() => location.hash)) === `#compare?c=${made.json.id}`, 'the URL of the opened comparison', 5000);
+    await page.waitForSelector(`#cmp-list tbody tr.open[data-id="${made.json.id}"]`);
+    const doc = (await rest('GET', `/comparisons/${made.json.id}`)).json;
+    await waitFor(async () => (await page.locator('#cmp-bars rect[data-strategy="sg-fast"]').count()) > 0, 'the bars of the opened comparison', 10000);
+    const bar = await page.$eval('#cmp-bars rect[data-metric="mu_hat"][data-strategy="sg-fast"]', (r) => ({ ...r.dataset }));
+    const ph = doc.results.find((r) => r.label === 'sg-fast').phases.find((p) => p.name === bar.phase);
+    eq(Number(bar.value), ph.mu_hat, `μ̂ bar of sg-fast/${bar.phase}`);
+  });
+
+  await test('Delete removes a stored comparison from the page and the server, and the list follows', async () => {
+    const made = await rest('POST', '/comparisons', { strategies: ['po', 'es'], sequence: 'paper-sim', store_runs: false });
+    eq(made.status, 201, 'POST /comparisons');
+    const id = made.json.id;
+    await page.goto(`${base}/#compare?c=${id}`);
+    await page.waitForSelector(`#cmp-list tbody tr.open[data-id="${id}"]`, { timeout: 10000 });
+    const before = (await rest('GET', '/comparisons')).json.total;
+    await page.click(`#cmp-list tbody tr[data-id="${id}"] button.del`);   // the dialog is accepted
+    await page.waitForSelector('#cmp-list-result[data-kind="ok"]', { timeout: 5000 });
+    await waitFor(async () => (await page.locator(`#cmp-list tbody tr[data-id="${id}"]`).count()) === 0, 'the row to go', 5000);
+    eq((await rest('GET', `/comparisons/${id}`)).status, 404, 'GET of the deleted comparison');
+    eq((await rest('GET', '/comparisons')).json.total, before - 1, 'comparisons stored');
+    eq(await page.textContent('#cmp-stored-count'), `(${before - 1})`, 'count shown');
+    eq(await page.locator('#cmp-bars rect').count(), 0, 'bars of the deleted comparison still shown');
+    eq(await page.evaluate(() => location.hash), '#compare', 'URL after deleting the comparison on show');
+    await page.click('#cmp-back');
+  });
+
+  await test('with authentication on, an operator\'s Delete shows the server\'s refusal and an admin\'s deletes', async () => {
+    const db = path.join(tmp, 'auth.db');
+    for (const [name, role] of [['olga', 'operator'], ['ada', 'admin']]) {
+      const r = spawnSync(bin, ['user', 'add', name, '--role', role, '--db', db], { input: `pw-of-${name}\n`, encoding: 'utf8' });
+      eq(r.status, 0, `matbench user add ${name}: ${r.stderr}`);
+    }
+    const srv = spawn(bin, ['serve', '--port', '0', '--db', db, '--web', path.join(repo, 'web'), '--auth', 'on'], { stdio: ['ignore', 'pipe', 'pipe'] });
+    const p = await context.newPage();
+    p.on('dialog', (d) => d.accept());
+    try {
+      const b2 = await new Promise((resolve, reject) => {
+        let buf = '';
+        srv.on('exit', (c) => reject(new Error(`auth server exited (${c})`)));
+        srv.stdout.on('data', (d) => { buf += d; const m = buf.match(/listening on (http:\/\/127\.0\.0\.1:\d+)/); if (m) resolve(m[1]); });
+      });
+      const login = async (user) => eq((await p.request.post(`${b2}/api/v1/login`, { data: { user, password: `pw-of-${user}` } })).status(), 200, `login ${user}`);
+      await login('olga');
+      const made = await p.request.post(`${b2}/api/v1/comparisons`, { data: { strategies: ['po', 'sg'], sequence: 'paper-sim', store_runs: false } });
+      eq(made.status(), 201, 'POST /comparisons as an operator');
+      const id = (await made.json()).id;
+      const refusal = await p.request.delete(`${b2}/api/v1/comparisons/${id}`);
+      eq(refusal.status(), 403, 'DELETE /comparisons/{id} as an operator');
+      const msg = (await refusal.json()).error;
+      await p.goto(`${b2}/#compare`);
+      await p.waitForSelector(`#cmp-list tbody tr[data-id="${id}"]`, { timeout: 15000 });
+      check(/admin/.test(await p.getAttribute(`#cmp-list tbody tr[data-id="${id}"] button.del`, 'title') ?? ''), 'the Delete button does not say it needs the admin role');
+      await p.click(`#cmp-list tbody tr[data-id="${id}"] button.del`);
+      await p.waitForSelector('#cmp-list-result[data-kind="error"]', { timeout: 5000 });
+      const shown = await p.textContent('#cmp-list-result');
+      check(shown.includes(msg), `the page shows "${shown}", not the server's "${msg}"`);
+      eq((await p.request.get(`${b2}/api/v1/comparisons/${id}`)).status(), 200, 'the comparison after the refused delete');
+      await login('ada');
+      await p.reload();
+      await p.waitForSelector(`#cmp-list tbody tr[data-id="${id}"]`, { timeout: 15000 });
+      await p.click(`#cmp-list tbody tr[data-id="${id}"] button.del`);
+      await p.waitForSelector('#cmp-list-result[data-kind="ok"]', { timeout: 5000 });
+      eq((await p.request.get(`${b2}/api/v1/comparisons/${id}`)).status(), 404, 'the comparison after the admin\'s delete');
+      eq(await p.locator(`#cmp-list tbody tr[data-id="${id}"]`).count(), 0, 'row of the deleted comparison');
+    } finally {
+      await p.close();
+      srv.kill('SIGTERM');
+      await new Promise((r) => (srv.exitCode !== null ? r() : srv.once('exit', r)));
+    }
   });
 
   await test('runs selected in the history compare in the browser: bars equal their stored metrics, traces overlaid', async () => {

@@ -1,9 +1,11 @@
 // Who is logged in and who holds command authority over the rig (`matbench serve --auth on`).
 // With authentication off (the loopback default) the header shows nothing of it. A 401 from
 // the API sends the page to the login form (js/util.js); E-STOP never waits for a login.
-import { $, api, el, on } from './util.js';
+import { $, api, el, emit, on } from './util.js';
 
 let me = null;
+// GET /whoami as the page saw it ({auth, user, role}), null before or with authentication off.
+export const whoami = () => me;
 
 function render(control) {
   const box = $('#st-access');
@@ -34,6 +36,7 @@ export async function startAccess() {
   const r = await api('GET', '/whoami');
   if (!r.ok || !r.body?.auth) return;
   me = r.body;
+  emit('access', me);
   const c = await api('GET', '/control');
   render(c.ok ? c.body : null);
   on('live:event', (m) => { if (m.kind === 'control') render(m); });

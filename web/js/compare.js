@@ -2,13 +2,15 @@
 // `matbench compare --json` document) or runs selected in history, as the paper presents them:
 // bar charts of search time, torque ripple, steady μ and utilisation per strategy and phase,
 // overlaid traces of any channel (stored runs), the table of `matbench compare`, a shareable
-// URL (#compare?c=ID or #compare?runs=1,2,3) and the table as CSV.
+// URL (#compare?c=ID or #compare?runs=1,2,3) and the table as CSV. The stored comparisons are
+// listed above it (cmpstore.js).
 import uPlot from '/node_modules/uplot/dist/uPlot.esm.js';
-import { $, api, el, fmt, listOf, setText } from './util.js';
+import { $, api, el, fmt, listOf, on, setText } from './util.js';
 import { state } from './state.js';
 import { showView } from './views.js';
 import { bucketsToColumns } from './ring.js';
 import { PANELS } from './channels.js';
+import { startComparisonList, markOpen } from './cmpstore.js';
 
 const SVG = 'http://www.w3.org/2000/svg';
 const COLORS = ['#1c7ed6', '#d9480f', '#2b8a3e', '#ae3ec9', '#f08c00', '#495057', '#0ca678'];
@@ -131,6 +133,7 @@ async function traces() {
 }
 
 export async function openComparison(id) {
+  markOpen(id);
   showView('compare', `#compare?c=${id}`);
   cmp.runs = null;
   const r = await api('GET', `/comparisons/${encodeURIComponent(id)}`);
@@ -140,6 +143,7 @@ export async function openComparison(id) {
 }
 
 export async function openRunComparison(ids) {
+  markOpen(null);
   showView('compare', `#compare?runs=${ids.join(',')}`);
   const got = await Promise.all(ids.map((id) => api('GET', `/runs/${id}`)));
   const runs = got.filter((r) => r.ok).map((r) => r.body);
@@ -169,7 +173,20 @@ export function fillCompareForm() {
   $('#cmp-channel').value = 'mu_hat';
 }
 
+// The comparison on show was deleted: nothing of it stays on the page.
+function cleared(id) {
+  cmp.doc = null; cmp.runs = null;
+  cmp.trace?.destroy(); cmp.trace = null;
+  for (const sel of ['#cmp-bars', '#cmp-trace', '#cmp-table thead', '#cmp-table tbody']) $(sel).replaceChildren();
+  setText($('#cmp-meta'), `comparison #${id} deleted`);
+  markOpen(null);
+  showView('compare', '#compare');
+}
+
 export function startCompare() {
+  startComparisonList();
+  on('compare-open', (id) => openComparison(id));
+  on('compare-deleted', cleared);
   $('#cmp-form').addEventListener('submit', start);
   $('#cmp-csv').addEventListener('click', csv);
   $('#cmp-channel').addEventListener('change', traces);
