@@ -145,12 +145,25 @@ ALTER TABLE runs ADD COLUMN keep INTEGER NOT NULL DEFAULT 0 CHECK (keep IN (0, 1
 CREATE INDEX runs_created_at ON runs (created_at);
 )sql";
 
+// v6 (issue 11, a running sweep in the browser): `matbench sweep run --db` writes its sweep row
+// when it starts (status 'running') and updates the jobs done (`results`) and the ETA as jobs
+// finish; collect completes the same row ('done', or 'interrupted' after SIGINT/SIGTERM). Rows
+// of older builds were written by collect alone: 'done'.
+constexpr const char* kV6SweepProgress = R"sql(
+ALTER TABLE sweeps ADD COLUMN status TEXT NOT NULL DEFAULT 'done'
+  CHECK (status IN ('running', 'done', 'interrupted'));
+ALTER TABLE sweeps ADD COLUMN started_at TEXT;
+ALTER TABLE sweeps ADD COLUMN updated_at TEXT;
+ALTER TABLE sweeps ADD COLUMN eta_s REAL;
+)sql";
+
 constexpr Migration kMigrations[] = {
     {1, kV1},
     {2, kV2},
     {3, kV3},
     {4, kV4Sweeps},
     {5, kV5Keep},
+    {6, kV6SweepProgress},
 };
 
 int user_version(sqlite::Connection& c) {

@@ -523,16 +523,23 @@ std::optional<nlohmann::json> RunStore::get_comparison(std::int64_t id) const {
 }
 
 namespace {
-constexpr const char* kSweepColumns = "id, created_at, dir, spec, jobs, results, missing";
+constexpr const char* kSweepColumns =
+    "id, created_at, dir, spec, jobs, results, missing, status, started_at, updated_at, eta_s";
 nlohmann::json read_sweep(const sqlite::Statement& st) {
   const std::int64_t id = st.get_int(0);
+  const auto text_or_null = [&](int i) { return st.is_null(i) ? nlohmann::json(nullptr) : nlohmann::json(st.get_text(i)); };
   return {{"id", id},
           {"created_at", st.get_text(1)},
           {"dir", st.get_text(2)},
           {"spec", parse_json(st.get_text(3), "sweeps.spec", id)},
           {"jobs", st.get_int(4)},
           {"results", st.get_int(5)},
-          {"missing", st.get_int(6)}};
+          {"done", st.get_int(5)},
+          {"missing", st.get_int(6)},
+          {"status", st.get_text(7)},
+          {"started_at", text_or_null(8)},
+          {"updated_at", text_or_null(9)},
+          {"eta_s", st.is_null(10) ? nlohmann::json(nullptr) : nlohmann::json(st.get_double(10))}};
 }
 }  // namespace
 

@@ -20,6 +20,8 @@
 #include <fstream>
 #include <functional>
 #include <iostream>
+#include <memory>
+#include <optional>
 #include <thread>
 
 #include "control/params.h"
@@ -88,12 +90,14 @@ bool on_path(const std::string& prog) {
 }
 
 //! Progress (cli::Progress: a line in place on a terminal, periodic lines otherwise) of the
-//! results.jsonl lines against the job count, polled while the executor works.
+//! results.jsonl lines against the job count, polled while the executor works. With a
+//! RunningSweep (`--db`) the sweep's row gets the jobs done and the ETA as well, at most once a
+//! second and at least every 5 s (a server on the same database shows them in the browser).
 class SweepProgress {
  public:
-  SweepProgress(const fs::path& dir, std::size_t jobs, bool show)
-      : dir_(dir), base_(sweep::count_results(dir)), progress_("sweep", "jobs", jobs, !show) {
-    if (show) thread_ = std::thread([this] { loop(); });
+  SweepProgress(const fs::path& dir, std::size_t jobs, bool show, sweep::RunningSweep* row)
+      : dir_(dir), base_(sweep::count_results(dir)), jobs_(jobs), progress_("sweep", "jobs", jobs, !show), row_(row) {
+    if (show || row_) thread_ = std::thread([this] { loop(); });
   }
   ~SweepProgress() { stop(); }
   void stop() {
@@ -107,7 +111,25 @@ class SweepProgress {
  private:
   void poll() {
     const std::size_t now = sweep::count_results(dir_);
-    progress_.update(now > base_ ? now - base_ : 0);
+    const std::size_t done = now > base_ ? now - base_ : 0;
+    progress_.update(done);
+    if (row_) note(std::min(done, jobs_));
+  }
+  void note(std::size_t done) {
+    const auto t = std::chrono::steady_clock::now();
+    const double since = std::chrono::duration<double>(t - written_at_).count();
+    if (!(done != written_ && since >= 1.0) && since < 5.0) return;
+    std::optional<double> eta;
+    if (done > 0)
+      eta = std::chrono::duration<double>(t - start_).count() / static_cast<double>(done) *
+            static_cast<double>(jobs_ - done);
+    try {
+      row_->progress(static_cast<int>(done), eta);
+    } catch (const std::exception& e) {  // the sweep goes on; collect writes the row at the end
+      std::cerr << "matbench sweep: progress in the database: " << e.what() << "\n";
+    }
+    written_ = done;
+    written_at_ = t;
   }
   void loop() {
     while (!done_) {
@@ -116,8 +138,12 @@ class SweepProgress {
     }
   }
   fs::path dir_;
-  std::size_t base_;
+  std::size_t base_, jobs_;
   Progress progress_;
+  sweep::RunningSweep* row_;
+  const std::chrono::steady_clock::time_point start_ = std::chrono::steady_clock::now();
+  std::chrono::steady_clock::time_point written_at_ = start_;
+  std::size_t written_ = 0;
   std::atomic<bool> done_{false};
   std::thread thread_;
 };
@@ -378,8 +404,11 @@ int run_cmd(int argc, char** argv) {
     sigemptyset(&sa.sa_mask);
     ::sigaction(SIGINT, &sa, nullptr);
     ::sigaction(SIGTERM, &sa, nullptr);
+    // With --db the sweep is in the history from its start (status running), not only once collected.
+    std::unique_ptr<sweep::RunningSweep> row;
+    if (vm.count("db")) row = std::make_unique<sweep::RunningSweep>(dir, vm["db"].as<std::string>(), static_cast<int>(jobs.size()));
     {
-      SweepProgress progress(dir, jobs.size(), !vm["quiet"].as<bool>());
+      SweepProgress progress(dir, jobs.size(), !vm["quiet"].as<bool>(), row.get());
       if (ex == "local")
         status = run_local(dir, jobs, vm["jobs"].as<unsigned>());
       else if (ex == "parallel")
@@ -392,7 +421,8 @@ int run_cmd(int argc, char** argv) {
     }
     if (status == 2) return 2;
     const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const auto s = sweep::collect(dir, vm.count("db") ? vm["db"].as<std::string>() : "");
+    const auto s = sweep::collect(dir, vm.count("db") ? vm["db"].as<std::string>() : "", row ? row->id() : 0, g_interrupted);
+    if (row) row->collected();
     print_summary(s, dir);
     std::cout << "executor " << ex << ": " << jobs.size() << " jobs in " << wall << " s wall\n";
     if (g_interrupted) {

@@ -473,7 +473,7 @@ std::string now_iso() {
 
 }  // namespace
 
-CollectSummary collect(const fs::path& dir, const std::string& db_path) {
+CollectSummary collect(const fs::path& dir, const std::string& db_path, std::int64_t running, bool interrupted) {
   json plan;
   {
     std::ifstream f(dir / "plan.json");
@@ -572,12 +572,22 @@ CollectSummary collect(const fs::path& dir, const std::string& db_path) {
     conn.exec("PRAGMA foreign_keys = ON");
     conn.exec("PRAGMA busy_timeout = 5000");
     db::sqlite::Transaction tx(conn);
-    db::sqlite::Statement ins(conn,
-                          "INSERT INTO sweeps (created_at, dir, spec, jobs, results, missing) VALUES (?, ?, ?, ?, ?, ?)");
-    ins.bind(1, now_iso()).bind(2, fs::absolute(dir).string()).bind(3, plan["spec"].dump())
-        .bind(4, sum.jobs).bind(5, sum.results).bind(6, sum.missing);
-    ins.run();
-    sum.sweep_id = conn.last_insert_rowid();
+    const std::string now = now_iso(), status = interrupted ? "interrupted" : "done";
+    if (running > 0) {  // the row `sweep run` wrote when it started
+      db::sqlite::Statement up(conn, "UPDATE sweeps SET results = ?, missing = ?, status = ?, updated_at = ?, eta_s = NULL "
+                                     "WHERE id = ?");
+      up.bind(1, sum.results).bind(2, sum.missing).bind(3, status).bind(4, now).bind(5, running);
+      up.run();
+      if (conn.changes() == 1) sum.sweep_id = running;
+    }
+    if (!sum.sweep_id) {
+      db::sqlite::Statement ins(conn, "INSERT INTO sweeps (created_at, dir, spec, jobs, results, missing, status, updated_at) "
+                                      "VALUES (?, ?, ?, ?, ?, ?, ?, ?)");
+      ins.bind(1, now).bind(2, fs::absolute(dir).string()).bind(3, plan["spec"].dump())
+          .bind(4, sum.jobs).bind(5, sum.results).bind(6, sum.missing).bind(7, status).bind(8, now);
+      ins.run();
+      sum.sweep_id = conn.last_insert_rowid();
+    }
     db::sqlite::Statement linker(conn, "INSERT INTO sweep_results (sweep_id, job, run_id, status) VALUES (?, ?, ?, ?)");
     for (const auto& [job, run_id] : links) {
       linker.bind(1, sum.sweep_id).bind(2, job);
@@ -589,6 +599,55 @@ CollectSummary collect(const fs::path& dir, const std::string& db_path) {
     tx.commit();
   }
   return sum;
+}
+
+struct RunningSweep::Db {
+  explicit Db(const std::string& path) : conn(path) {
+    conn.exec("PRAGMA busy_timeout = 5000");  // the server may be writing a run's samples
+  }
+  db::sqlite::Connection conn;
+};
+
+RunningSweep::RunningSweep(const fs::path& dir, const std::string& db_path, int jobs) : jobs_(jobs) {
+  json plan;
+  {
+    std::ifstream f(dir / "plan.json");
+    if (!f) throw ParamError("DIR", "DIR: '" + dir.string() + "' has no plan.json (not a sweep directory)");
+    plan = json::parse(f);
+  }
+  const fs::path p = db_path;
+  if (p.has_parent_path()) fs::create_directories(p.parent_path());
+  { db::RunStore store(p.string(), db::StoreOpen::shared); }  // migrates the schema (v6: status, ETA)
+  db_ = std::make_unique<Db>(p.string());
+  const std::string now = now_iso();
+  db::sqlite::Statement ins(db_->conn,
+                            "INSERT INTO sweeps (created_at, dir, spec, jobs, results, missing, status, started_at, updated_at) "
+                            "VALUES (?, ?, ?, ?, 0, ?, 'running', ?, ?)");
+  ins.bind(1, now).bind(2, fs::absolute(dir).string()).bind(3, plan["spec"].dump()).bind(4, jobs).bind(5, jobs)
+      .bind(6, now).bind(7, now);
+  ins.run();
+  id_ = db_->conn.last_insert_rowid();
+}
+
+RunningSweep::~RunningSweep() {
+  if (collected_ || !db_) return;
+  try {
+    db::sqlite::Statement up(db_->conn, "UPDATE sweeps SET status = 'interrupted', updated_at = ?, eta_s = NULL "
+                                        "WHERE id = ? AND status = 'running'");
+    up.bind(1, now_iso()).bind(2, id_);
+    up.run();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "matbench sweep: sweep %lld stays 'running' in the database: %s\n", static_cast<long long>(id_), e.what());
+  }
+}
+
+void RunningSweep::progress(int done, std::optional<double> eta_s) {
+  db::sqlite::Statement up(db_->conn, "UPDATE sweeps SET results = ?, missing = ?, updated_at = ?, eta_s = ? "
+                                      "WHERE id = ? AND status = 'running'");
+  up.bind(1, done).bind(2, std::max(0, jobs_ - done)).bind(3, now_iso());
+  if (eta_s) up.bind(4, *eta_s); else up.bind_null(4);
+  up.bind(5, id_);
+  up.run();
 }
 
 }  // namespace matbench::sweep

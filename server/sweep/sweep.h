@@ -27,6 +27,8 @@
 #include <cstdint>
 #include <filesystem>
 #include <map>
+#include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -100,7 +102,36 @@ struct CollectSummary {
 
 //! Reads dir/results.jsonl (the last line of a job wins), writes dir/results.csv (one row per
 //! job and phase) and, with db_path, stores the sweep in the history: a `sweeps` row, one run
-//! per result (source "sweep") and a `sweep_results` row linking them.
-CollectSummary collect(const std::filesystem::path& dir, const std::string& db_path = {});
+//! per result (source "sweep") and a `sweep_results` row linking them. With `running` (the row
+//! `sweep run` wrote when it started: RunningSweep::id) that row is completed instead of a new
+//! one added: status "done", or "interrupted" when the run was.
+CollectSummary collect(const std::filesystem::path& dir, const std::string& db_path = {}, std::int64_t running = 0,
+                       bool interrupted = false);
+
+//! The `sweeps` row of a sweep `matbench sweep run --db` is running (schema v6): written when
+//! the run starts (status "running", no job done) so that a server on the same database (WAL,
+//! db::StoreOpen::shared) lists it at once, then updated as jobs finish; collect() completes it.
+class RunningSweep {
+ public:
+  //! dir: the planned sweep directory (its plan.json gives the spec); jobs: planned jobs.
+  RunningSweep(const std::filesystem::path& dir, const std::string& db_path, int jobs);
+  ~RunningSweep();
+  RunningSweep(const RunningSweep&) = delete;
+  RunningSweep& operator=(const RunningSweep&) = delete;
+  std::int64_t id() const { return id_; }
+  //! Jobs with a result so far and the estimated time until the last one [s] (nullopt: not
+  //! known yet, before the first job ends).
+  void progress(int done, std::optional<double> eta_s);
+  //! collect() has completed the row. A RunningSweep destroyed before (the executor failed,
+  //! an exception) marks its row "interrupted" rather than leave it "running" for ever.
+  void collected() { collected_ = true; }
+
+ private:
+  bool collected_ = false;
+  struct Db;
+  std::unique_ptr<Db> db_;
+  int jobs_ = 0;
+  std::int64_t id_ = 0;
+};
 
 }  // namespace matbench::sweep

@@ -76,7 +76,8 @@ foreach(t Report.test_report_is_self_contained_html_whose_metrics_equal_get_run_
           Report.test_report_errors_name_the_field
           Report.test_identify_and_notes_bodies_go_through_the_shared_parser
           Sweeps.test_the_stored_sweep_is_listed_and_each_job_links_its_run_and_metrics
-          Sweeps.test_sweep_errors_name_the_field_and_paging_is_bounded)
+          Sweeps.test_sweep_errors_name_the_field_and_paging_is_bounded
+          RunningSweep.test_a_running_sweep_is_listed_with_a_growing_done_count_and_an_eta_then_done)
   add_test(NAME server.${t}
            COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_rest_analysis.py
                    --matbench $<TARGET_FILE:matbench> ${t})

@@ -12,6 +12,7 @@ import re
 import subprocess
 import sys
 import tempfile
+import time
 import unittest
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -170,6 +171,56 @@ class Sweeps(unittest.TestCase):
         self.assertEqual((st, r["field"]), (404, "path"))
         st, r, _ = self.srv.request("DELETE", "/api/v1/sweeps/1")
         self.assertEqual((st, r["field"]), (405, "method"))
+
+
+# 5 strategies x 4 points x 6 seeds of the 75 s run: several seconds on one job slot here.
+RUNNING_SPEC = {"strategies": ["po", "sg", "es", "constant", "flc"], "params": {"kp": [6, 7, 8, 9]}, "sampling": "grid",
+                "sequences": ["paper-dry-wet"], "seeds": [1, 2, 3, 4, 5, 6]}
+
+
+class RunningSweep(unittest.TestCase):
+    """`sweep run --db` on the database a server serves (schema v6): the sweep is listed from its
+    start, status running, its jobs done growing and an ETA once a job is done; done when collected."""
+
+    def test_a_running_sweep_is_listed_with_a_growing_done_count_and_an_eta_then_done(self):
+        with tempfile.TemporaryDirectory() as tmp:
+            db = os.path.join(tmp, "r.db")
+            spec = os.path.join(tmp, "spec.json")
+            with open(spec, "w") as f:
+                json.dump(RUNNING_SPEC, f)
+            srv = test_server.Server(db)
+            try:
+                sweep = subprocess.Popen([MATBENCH, "sweep", "run", spec, "--out", os.path.join(tmp, "sw"), "--db", db,
+                                          "--jobs", "1", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                seen = []  # (status, done, eta_s) of each poll while the CLI runs
+                while sweep.poll() is None:
+                    st, lst, _ = srv.get("/api/v1/sweeps")
+                    self.assertEqual(st, 200, lst)
+                    if lst["sweeps"]:
+                        s = lst["sweeps"][0]
+                        seen.append((s["status"], s["done"], s["eta_s"]))
+                    time.sleep(0.05)
+                out, err = sweep.communicate()
+                self.assertEqual(sweep.returncode, 0, err)
+                running = [x for x in seen if x[0] == "running"]
+                self.assertTrue(running, f"never listed as running: {seen[:5]}")
+                dones = [d for _, d, _ in running]
+                self.assertEqual(dones, sorted(dones), "jobs done went back")
+                self.assertGreaterEqual(len(set(dones)), 2, f"done count did not grow while running: {sorted(set(dones))}")
+                self.assertTrue(all(0 <= d < 120 for d in dones), dones)
+                # ETA: null before the first job is done, a number of seconds after
+                self.assertTrue(all((eta is None) == (d == 0) for _, d, eta in running), running)
+                self.assertTrue(all(eta is None or eta >= 0 for _, _, eta in running), running)
+                st, lst, _ = srv.get("/api/v1/sweeps")
+                self.assertEqual(lst["total"], 1, "collect added a second row instead of completing the first")
+                s = lst["sweeps"][0]
+                self.assertEqual((s["status"], s["jobs"], s["done"], s["results"], s["missing"], s["eta_s"]),
+                                 ("done", 120, 120, 120, 0, None))
+                self.assertLessEqual(s["started_at"], s["updated_at"])
+                st, sw, _ = srv.get(f"/api/v1/sweeps/{s['id']}")
+                self.assertEqual((st, len(sw["points"])), (200, 120))
+            finally:
+                srv.stop()
 
 
 if __name__ == "__main__":

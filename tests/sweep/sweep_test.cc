@@ -279,6 +279,83 @@ TEST(SweepRoundTrip, ReplanningKeepsResultsOfTheSameSpecAndDropsThoseOfAnother) 
   fs::remove_all(dir);
 }
 
+//! Status, results, missing and eta_s (-1 for NULL) of sweep `id` in the database file.
+struct Row { std::string status; long long results = -1, missing = -1, rows = -1; double eta = -2; };
+Row sweep_row(const fs::path& db, long long id) {
+  sqlite3* h = nullptr;
+  Row r;
+  EXPECT_EQ(sqlite3_open(db.c_str(), &h), SQLITE_OK);
+  sqlite3_stmt* st = nullptr;
+  EXPECT_EQ(sqlite3_prepare_v2(h, "SELECT status, results, missing, eta_s, (SELECT count(*) FROM sweeps) FROM sweeps WHERE id = ?",
+                               -1, &st, nullptr), SQLITE_OK);
+  sqlite3_bind_int64(st, 1, id);
+  if (sqlite3_step(st) == SQLITE_ROW) {
+    r.status = reinterpret_cast<const char*>(sqlite3_column_text(st, 0));
+    r.results = sqlite3_column_int64(st, 1);
+    r.missing = sqlite3_column_int64(st, 2);
+    r.eta = sqlite3_column_type(st, 3) == SQLITE_NULL ? -1 : sqlite3_column_double(st, 3);
+    r.rows = sqlite3_column_int64(st, 4);
+  }
+  sqlite3_finalize(st);
+  sqlite3_close(h);
+  return r;
+}
+
+TEST(RunningSweep, ItsRowIsRunningFromTheStartFollowsProgressAndCollectCompletesIt) {
+  json spec = {{"strategies", {"constant"}}, {"sequences", {"paper-sim"}}, {"seeds", {1, 2, 3}}};
+  const fs::path dir = temp_dir("running");
+  const fs::path db = dir / "history.db";
+  const auto jobs = write_plan(spec, parse_spec(spec), dir);
+  RunningSweep row(dir, db.string(), static_cast<int>(jobs.size()));
+  ASSERT_GT(row.id(), 0);
+  Row r = sweep_row(db, row.id());
+  EXPECT_EQ(r.status, "running");
+  EXPECT_EQ(r.results, 0);
+  EXPECT_EQ(r.missing, 3);
+  EXPECT_EQ(r.eta, -1);  // not known before a job is done
+  append_result(dir, run_job(jobs[0]));
+  row.progress(1, 4.5);
+  r = sweep_row(db, row.id());
+  EXPECT_EQ(r.status, "running");
+  EXPECT_EQ(r.results, 1);
+  EXPECT_EQ(r.missing, 2);
+  EXPECT_DOUBLE_EQ(r.eta, 4.5);
+  append_result(dir, run_job(jobs[1]));
+  append_result(dir, run_job(jobs[2]));
+  const CollectSummary s = collect(dir, db.string(), row.id());
+  row.collected();
+  EXPECT_EQ(s.sweep_id, row.id());
+  r = sweep_row(db, row.id());
+  EXPECT_EQ(r.rows, 1);  // the same row, not a second one
+  EXPECT_EQ(r.status, "done");
+  EXPECT_EQ(r.results, 3);
+  EXPECT_EQ(r.missing, 0);
+  EXPECT_EQ(r.eta, -1);
+  fs::remove_all(dir);
+}
+
+TEST(RunningSweep, ARowLeftBeforeCollectIsInterruptedAndAnInterruptedCollectSaysSo) {
+  json spec = {{"strategies", {"constant"}}, {"sequences", {"paper-sim"}}, {"seeds", {1, 2}}};
+  const fs::path dir = temp_dir("interrupted");
+  const fs::path db = dir / "history.db";
+  const auto jobs = write_plan(spec, parse_spec(spec), dir);
+  long long first = 0;
+  {
+    RunningSweep row(dir, db.string(), 2);  // the executor failed: never collected
+    first = row.id();
+  }
+  EXPECT_EQ(sweep_row(db, first).status, "interrupted");
+  RunningSweep row(dir, db.string(), 2);
+  append_result(dir, run_job(jobs[0]));
+  collect(dir, db.string(), row.id(), /*interrupted=*/true);
+  row.collected();
+  const Row r = sweep_row(db, row.id());
+  EXPECT_EQ(r.status, "interrupted");
+  EXPECT_EQ(r.results, 1);
+  EXPECT_EQ(r.missing, 1);
+  fs::remove_all(dir);
+}
+
 TEST(SweepRoundTrip, AJobThatCannotRunIsRecordedAsAnError) {
   Job j;
   j.strategy = "constant";

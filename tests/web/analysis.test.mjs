@@ -396,6 +396,56 @@ async function main() {
     await page.waitForSelector(`#sweep-point[data-job="${target.job}"]:not([hidden])`);
   });
 
+  await test('a sweep running on the server\'s database shows a progress bar with a growing done count and an ETA, then its front', async () => {
+    // 5 strategies x 5 points x 8 seeds of the 75 s run on one job slot: several seconds.
+    const spec2 = path.join(tmp, 'running.json');
+    fs.writeFileSync(spec2, JSON.stringify({ strategies: ['po', 'sg', 'es', 'constant', 'flc'], params: { kp: [5, 6, 7, 8, 9] },
+      sampling: 'grid', sequences: ['paper-dry-wet'], seeds: [1, 2, 3, 4, 5, 6, 7, 8] }));
+    const before = (await rest('GET', '/sweeps')).json.total;
+    const cli = spawn(bin, ['sweep', 'run', spec2, '--out', path.join(tmp, 'sweep-running'), '--db', db, '--jobs', '1', '--quiet'],
+      { stdio: ['ignore', 'ignore', 'pipe'] });
+    let cliErr = '';
+    cli.stderr.on('data', (d) => { cliErr += d; });
+    const ended = new Promise((r) => cli.once('exit', (code) => r(code)));
+    try {
+      await page.click('#nav-sweeps');
+      const id = await waitFor(async () => {
+        const l = (await rest('GET', '/sweeps')).json;
+        return l.total > before ? l.sweeps[0].id : null;
+      }, 'the running sweep in GET /sweeps', 15000, 100);
+      const row = `#sweep-list tbody tr[data-id="${id}"]`;
+      await page.waitForSelector(`${row} td.sweep-status[data-status="running"] progress`, { timeout: 10000 });
+      await page.click(`${row} button`);
+      await page.waitForSelector('#sweep-progress[data-status="running"] progress', { timeout: 10000 });
+      let exited = false;
+      ended.then(() => { exited = true; });
+      const seen = [];   // [value, max, ETA text] of the list's progress bar while the CLI runs
+      while (!exited) {
+        const v = await page.$eval(`${row} td.sweep-status`, (td) => {
+          const p = td.querySelector('progress');
+          return p ? [Number(p.value), Number(p.max), td.querySelector('.sweep-eta')?.textContent ?? ''] : null;
+        }).catch(() => null);
+        if (v) seen.push(v);
+        await page.waitForTimeout(250);
+      }
+      eq(await ended, 0, `matbench sweep run: ${cliErr}`);
+      const values = seen.map((v) => v[0]);
+      console.log(`# running sweep: progress ${[...new Set(values)].join(' → ')} of ${seen[0]?.[1]}`);
+      check(seen.length > 0 && seen.every((v) => v[1] === 200), `progress max ${JSON.stringify(seen.slice(0, 3))}`);
+      eq(JSON.stringify(values), JSON.stringify([...values].sort((a, b) => a - b)), 'the done count never went back');
+      check(new Set(values).size >= 2, `the bar did not move while the sweep ran: ${JSON.stringify([...new Set(values)])}`);
+      check(seen.some((v) => v[0] > 0 && /ETA \d/.test(v[2])), `no ETA once jobs were done: ${JSON.stringify(seen.at(-1))}`);
+      // Collected: the page follows on its own, the open sweep shows its front.
+      await page.waitForSelector(`${row} td.sweep-status[data-status="done"]`, { timeout: 10000 });
+      await page.waitForSelector('#sweep-progress[data-status="done"]', { timeout: 10000 });
+      check(/200 of 200 jobs/.test(await page.textContent('#sweep-progress')), await page.textContent('#sweep-progress'));
+      await page.waitForFunction(() => Number(document.querySelector('#sweep-plot-0')?.dataset.points) > 0, null, { timeout: 10000 });
+      check(Number(await page.$eval('#sweep-plot-0', (c) => c.dataset.front)) > 0, 'no front drawn');
+    } finally {
+      if (cli.exitCode === null) { cli.kill('SIGTERM'); await ended; }
+    }
+  });
+
   await test('CAN rig: the drive link follows the nodes and a bus-off live, and a CAN run\'s page links its traffic log', async () => {
     const bus = path.join(tmp, 'bus.sock'), ctl = path.join(tmp, 'ctl.sock'), cfg = path.join(tmp, 'rig.json');
     // Limits for this shared 2-core machine (as tests/can/test_can_link.py sets them).

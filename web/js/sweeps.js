@@ -5,9 +5,12 @@
 // shortest search, least ripple: no other job of the strategy is at least as good in all
 // three and better in one) drawn solid and the dominated jobs hollow. A click on a point shows
 // its parameters, opens its run, or starts a new run with them (one click).
-// The store knows a sweep once it is collected: a sweep still running has no row yet, so there
-// is no progress or ETA here (`matbench sweep run` prints them on its terminal).
+// A sweep `matbench sweep run --db` is running is listed from its start (schema v6: status
+// "running", jobs done, ETA, updated as jobs finish): a progress bar with the ETA, refreshed
+// every 2 s while the page shows a running sweep (the list every 5 s otherwise), and its front
+// once it is collected.
 import { $, api, el, emit, fmt, fmtDate, listOf, on } from './util.js';
+import { current } from './views.js';
 
 const COLORS = { constant: '#868e96', po: '#1c7ed6', sg: '#2b8a3e', flc: '#d9480f', pso: '#ae3ec9', es: '#f08c00' };
 const QUALITY = [['utilisation', 'utilisation μ̂/μ peak'], ['tracking', 'tracking'], ['mu_hat', 'steady μ̂']];
@@ -110,7 +113,7 @@ function build() {
   root().append(
     el('table', { id: 'sweep-list' },
       el('caption', { class: 'sr', text: 'Stored sweeps, newest first' }),
-      el('thead', {}, el('tr', {}, ...['Id', 'Collected', 'Strategies', 'Sampling', 'Sequences', 'Jobs', 'Results', 'Missing']
+      el('thead', {}, el('tr', {}, ...['Id', 'Created', 'Status', 'Strategies', 'Sampling', 'Sequences', 'Jobs', 'Results', 'Missing']
         .map((h) => el('th', { scope: 'col', class: /Jobs|Results|Missing/.test(h) ? 'num' : undefined, text: h })))),
       el('tbody')),
     el('div', { id: 'sweep-detail', hidden: true },
@@ -141,12 +144,13 @@ export async function loadSweeps() {
   $('#sweep-list tbody').replaceChildren(...cur.list.map((s) => el('tr', { 'data-id': s.id, class: cur.sweep?.id === s.id ? 'active-run' : undefined },
     el('td', {}, el('button', { type: 'button', class: 'link', onclick: () => { history.replaceState(null, '', `#sweep/${s.id}`); openSweep(s.id); } }, `#${s.id}`)),
     el('td', { text: fmtDate(s.created_at) }),
+    el('td', { class: 'sweep-status', 'data-status': s.status ?? 'done' }, ...statusCell(s)),
     el('td', { text: (s.spec?.strategies ?? []).join(', ') }),
     el('td', { text: s.spec?.sampling ? `${s.spec.sampling}${s.spec.count ? ` × ${s.spec.count}` : ''}` : '–' }),
     el('td', { text: (s.spec?.sequences ?? []).map((q) => (typeof q === 'string' ? q : JSON.stringify(q))).join(', ') }),
     el('td', { class: 'num', text: String(s.jobs) }), el('td', { class: 'num', text: String(s.results) }),
     el('td', { class: `num${s.missing ? ' warn' : ''}`, text: String(s.missing) }))));
-  if (!cur.list.length) $('#sweep-list tbody').append(el('tr', {}, el('td', { colspan: 8, class: 'hint',
+  if (!cur.list.length) $('#sweep-list tbody').append(el('tr', {}, el('td', { colspan: 9, class: 'hint',
     text: r.ok ? 'No sweeps stored: matbench sweep run SPEC --out DIR --db FILE (or sweep collect DIR --db FILE) on this server\'s database.' : '' })));
 }
 
@@ -167,10 +171,14 @@ export async function openSweep(id) {
   $('#sweep-sequence').replaceChildren(...seqs.map((s) => el('option', { value: s, text: s, selected: s === cur.sequence ? true : undefined })));
   $('#sweep-quality').value = cur.quality;
   const s = cur.sweep;
-  $('#sweep-h').textContent = `Sweep #${s.id} · ${(s.spec?.strategies ?? []).join(', ')} · collected ${fmtDate(s.created_at)}`;
-  $('#sweep-progress').textContent = `${s.results} of ${s.jobs} jobs have a result` +
-    (s.missing ? `; ${s.missing} missing (sweep run-one them from ${s.dir}/jobs.txt, then sweep collect again)` : ' (complete)') +
-    '. A sweep appears here when it is collected; progress and ETA of a running one are on the terminal of matbench sweep run.';
+  const running = s.status === 'running';
+  $('#sweep-h').textContent = `Sweep #${s.id} · ${(s.spec?.strategies ?? []).join(', ')} · ${running ? 'started' : 'created'} ${fmtDate(s.started_at ?? s.created_at)}`;
+  $('#sweep-progress').replaceChildren(...(running
+    ? [...statusCell(s), ' · the Pareto front appears here when the sweep is collected.']
+    : [`${s.results} of ${s.jobs} jobs have a result` +
+       (s.missing ? `; ${s.missing} missing (sweep run-one them from ${s.dir}/jobs.txt, then sweep collect again)` : ' (complete)') +
+       (s.status === 'interrupted' ? ' — the sweep run was interrupted.' : '.')]));
+  $('#sweep-progress').dataset.status = s.status ?? 'done';
   for (const tr of $$rows()) tr.classList.toggle('active-run', Number(tr.dataset.id) === s.id);
   draw();
 }
@@ -260,7 +268,39 @@ export function sweepsState() {
     positions: (cur.drawn[0] ?? []).map((d) => ({ job: d.p.p.job, x: d.px, y: d.py })) };
 }
 
+// Status of a sweep: a progress bar of the jobs done with the ETA while it runs; its state after.
+function statusCell(s) {
+  if (s.status !== 'running') return [s.status ?? 'done'];
+  const stale = s.updated_at && Date.now() - Date.parse(s.updated_at) > 30000;
+  return [el('progress', { max: String(s.jobs), value: String(s.done ?? s.results), 'aria-label': `sweep ${s.id}: jobs done` }), ' ',
+    el('span', { class: 'sweep-eta', text: `${s.done ?? s.results} / ${s.jobs} jobs · ${eta(s.eta_s)}${stale ? ` · no progress since ${fmtDate(s.updated_at)}` : ''}` })];
+}
+
+function eta(sec) {
+  if (typeof sec !== 'number' || !Number.isFinite(sec)) return 'ETA –';
+  const t = Math.round(sec);
+  return `ETA ${t >= 3600 ? `${Math.floor(t / 3600)} h ${Math.floor((t % 3600) / 60)} min` : t >= 60 ? `${Math.floor(t / 60)} min ${t % 60} s` : `${t} s`}`;
+}
+
+// While the page is shown: the list again every 5 s (a sweep started on a terminal appears), every
+// 2 s and the open sweep too while one runs; the open one is reloaded once it is collected, so
+// its front appears.
+let polling = null;
+function follow() {
+  clearTimeout(polling);
+  polling = null;
+  if (current !== 'sweeps') return;
+  const running = cur.list.some((s) => s.status === 'running');
+  polling = setTimeout(async () => {
+    if (current !== 'sweeps') return;
+    const wasRunning = cur.sweep?.status === 'running' ? cur.sweep.id : null;
+    await loadSweeps();
+    if (wasRunning && cur.list.some((s) => s.id === wasRunning)) await openSweep(wasRunning);
+    follow();
+  }, running ? 2000 : 5000);
+}
+
 export function startSweeps() {
   build();
-  on('view', (v) => { if (v === 'sweeps') loadSweeps(); });
+  on('view', (v) => { if (v === 'sweeps') loadSweeps().then(follow); });
 }
