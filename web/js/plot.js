@@ -220,6 +220,7 @@ export class TimePlots {
       // The name only where it fits inside its band (a narrow band's name ran into the next one).
       const box = { x: x0 + 3 * dpr, y: bbox.top + 2 * dpr, w: textWidth(ctx, p.name), h };
       if (box.x + box.w > x1 - 2 * dpr || u.labels.some((b) => overlaps(b, box))) return;
+      halo(ctx, box);
       ctx.fillStyle = '#5c6370';
       ctx.fillText(p.name, box.x, box.y);
       u.labels.push(box);
@@ -262,6 +263,8 @@ export class TimePlots {
       const w = textWidth(ctx, text);
       const box = placeLabel(boxes, { x: right - w, w, h }, wish, bbox, h);
       if (!box) continue;   // no free lane left in a very small panel: nothing rather than an overlap
+      halo(ctx, box);
+      ctx.fillStyle = LIMIT_COLORS[L.level];
       ctx.fillText(text, box.x, box.y);
       boxes.push(box);
     }
@@ -293,6 +296,14 @@ function textWidth(ctx, text) {
   let w = widths.get(key);
   if (w === undefined) { w = ctx.measureText(text).width; if (widths.size > 500) widths.clear(); widths.set(key, w); }
   return w;
+}
+
+// A pale box behind a label, so that it reads over a trace or a grid line under it.
+function halo(ctx, b) {
+  const fill = ctx.fillStyle;
+  ctx.fillStyle = 'rgba(255,255,255,0.8)';
+  ctx.fillRect(b.x - 2, b.y, b.w + 4, b.h);
+  ctx.fillStyle = fill;
 }
 
 const overlaps = (a, b) => a.x < b.x + b.w && b.x < a.x + a.w && a.y < b.y + b.h && b.y < a.y + a.h;

@@ -126,18 +126,12 @@ export class MuSlipPlot {
     g.strokeStyle = 'rgba(43,138,62,1)'; g.stroke(paths.tnew);
     g.fillStyle = 'rgba(217,72,15,1)'; g.fill(paths.hnew);
 
-    // peak: the rig's truth when it reports it, else the drawn curve's
-    const vp = lastFinite(cols.v_peak), mp = lastFinite(cols.mu_peak);
-    const peak = vp !== null && mp !== null ? { v: vp, mu: mp } : inForce?.peak ?? null;
-    if (peak) {
-      const px = X(peak.v), py = Y(peak.mu);
-      g.fillStyle = '#343a40';
-      g.beginPath(); g.moveTo(px, py - 6); g.lineTo(px + 5, py); g.lineTo(px, py + 6); g.lineTo(px - 5, py); g.closePath(); g.fill();
-      g.fillText(`peak μ ${peak.mu.toFixed(3)} at ${peak.v.toFixed(2)} m/s`, Math.min(px + 8, W - 170), py - 8);
-    }
-    // legend
+    // legend (and the fitted peaks under it) on a pale box, so it reads over curves and points
     g.font = '11px system-ui';
     const lx = W - R - 150;
+    const legend = { x: (this.identified.length ? lx - 44 : lx - 8), y: T, w: 0, h: this.identified.length ? 62 + 13 * fits.length : 46 };
+    legend.w = W - R - legend.x;
+    g.fillStyle = 'rgba(255,255,255,0.8)'; g.fillRect(legend.x, legend.y, legend.w, legend.h);
     g.fillStyle = 'rgba(217,72,15,1)'; g.fillRect(lx, T + 4, 6, 6); g.fillStyle = '#495057'; g.fillText('μ̂ estimate', lx + 10, T + 11);
     g.strokeStyle = 'rgba(43,138,62,1)'; g.beginPath(); g.arc(lx + 3, T + 22, 3.5, 0, 2 * Math.PI); g.stroke(); g.fillText('μ true', lx + 10, T + 26);
     g.strokeStyle = '#343a40'; g.lineWidth = 2; g.beginPath(); g.moveTo(lx - 2, T + 37); g.lineTo(lx + 8, T + 37); g.stroke();
@@ -148,12 +142,32 @@ export class MuSlipPlot {
       g.fillStyle = '#495057'; g.fillText('identified (stored fit)', lx + 10, T + 56);
       fits.forEach((f, k) => { g.fillStyle = f.color; g.fillText(f.text, lx - 40, T + 71 + 13 * k); });
     }
+
+    // peak: the rig's truth when it reports it, else the drawn curve's; its label right of it,
+    // else under it, else left of it: wherever it does not run into the legend
+    const vp = lastFinite(cols.v_peak), mp = lastFinite(cols.mu_peak);
+    const peak = vp !== null && mp !== null ? { v: vp, mu: mp } : inForce?.peak ?? null;
+    if (peak) {
+      const px = X(peak.v), py = Y(peak.mu);
+      g.fillStyle = '#343a40';
+      g.beginPath(); g.moveTo(px, py - 6); g.lineTo(px + 5, py); g.lineTo(px, py + 6); g.lineTo(px - 5, py); g.closePath(); g.fill();
+      const text = `peak μ ${peak.mu.toFixed(3)} at ${peak.v.toFixed(2)} m/s`;
+      const w = g.measureText(text).width, h = 13;
+      const at = [[Math.min(px + 8, W - R - w), py - 8], [Math.min(px + 8, W - R - w), py + 20], [Math.max(L + 2, px - 8 - w), py - 8]]
+        .map(([x, y]) => ({ x, y: y - 10, w, h })).find((b) => !overlaps(b, legend) && b.y >= 0 && b.y + h <= H - B) ?? null;
+      if (at) {
+        g.fillStyle = 'rgba(255,255,255,0.8)'; g.fillRect(at.x - 2, at.y, at.w + 4, at.h);
+        g.fillStyle = '#343a40'; g.fillText(text, at.x, at.y + 10);
+      }
+    }
     this.drawn = { curves, points: count, peak };
-    this.canvas.dataset.curves = String(curves.length);
+    if (this.canvas.dataset) this.canvas.dataset.curves = String(curves.length);   // none on an OffscreenCanvas
   }
 }
 
 const IDENT_COLORS = ['#9c36b5', '#5f3dc4', '#c2255c'];
+
+const overlaps = (a, b) => a.x < b.x + b.w && b.x < a.x + a.w && a.y < b.y + b.h && b.y < a.y + a.h;
 
 function lastFinite(a) {
   if (!a) return null;
