@@ -397,10 +397,10 @@ async function main() {
   });
 
   await test('a sweep running on the server\'s database shows a progress bar with a growing done count and an ETA, then its front', async () => {
-    // 5 strategies x 5 points x 8 seeds of the 75 s run on one job slot: several seconds.
+    // 5 strategies x 5 points x 12 seeds of the 75 s run on one job slot: several seconds.
     const spec2 = path.join(tmp, 'running.json');
     fs.writeFileSync(spec2, JSON.stringify({ strategies: ['po', 'sg', 'es', 'constant', 'flc'], params: { kp: [5, 6, 7, 8, 9] },
-      sampling: 'grid', sequences: ['paper-dry-wet'], seeds: [1, 2, 3, 4, 5, 6, 7, 8] }));
+      sampling: 'grid', sequences: ['paper-dry-wet'], seeds: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12] }));
     const before = (await rest('GET', '/sweeps')).json.total;
     const cli = spawn(bin, ['sweep', 'run', spec2, '--out', path.join(tmp, 'sweep-running'), '--db', db, '--jobs', '1', '--quiet'],
       { stdio: ['ignore', 'ignore', 'pipe'] });
@@ -408,11 +408,12 @@ async function main() {
     cli.stderr.on('data', (d) => { cliErr += d; });
     const ended = new Promise((r) => cli.once('exit', (code) => r(code)));
     try {
-      await page.click('#nav-sweeps');
       const id = await waitFor(async () => {
         const l = (await rest('GET', '/sweeps')).json;
         return l.total > before ? l.sweeps[0].id : null;
       }, 'the running sweep in GET /sweeps', 15000, 100);
+      if (await page.isVisible('#sweeps-back')) await page.click('#sweeps-back');
+      await page.click('#nav-sweeps');   // the page lists it, then follows it every 2 s
       const row = `#sweep-list tbody tr[data-id="${id}"]`;
       await page.waitForSelector(`${row} td.sweep-status[data-status="running"] progress`, { timeout: 10000 });
       await page.click(`${row} button`);
@@ -431,14 +432,14 @@ async function main() {
       eq(await ended, 0, `matbench sweep run: ${cliErr}`);
       const values = seen.map((v) => v[0]);
       console.log(`# running sweep: progress ${[...new Set(values)].join(' → ')} of ${seen[0]?.[1]}`);
-      check(seen.length > 0 && seen.every((v) => v[1] === 200), `progress max ${JSON.stringify(seen.slice(0, 3))}`);
+      check(seen.length > 0 && seen.every((v) => v[1] === 300), `progress max ${JSON.stringify(seen.slice(0, 3))}`);
       eq(JSON.stringify(values), JSON.stringify([...values].sort((a, b) => a - b)), 'the done count never went back');
       check(new Set(values).size >= 2, `the bar did not move while the sweep ran: ${JSON.stringify([...new Set(values)])}`);
       check(seen.some((v) => v[0] > 0 && /ETA \d/.test(v[2])), `no ETA once jobs were done: ${JSON.stringify(seen.at(-1))}`);
       // Collected: the page follows on its own, the open sweep shows its front.
       await page.waitForSelector(`${row} td.sweep-status[data-status="done"]`, { timeout: 10000 });
       await page.waitForSelector('#sweep-progress[data-status="done"]', { timeout: 10000 });
-      check(/200 of 200 jobs/.test(await page.textContent('#sweep-progress')), await page.textContent('#sweep-progress'));
+      check(/300 of 300 jobs/.test(await page.textContent('#sweep-progress')), await page.textContent('#sweep-progress'));
       await page.waitForFunction(() => Number(document.querySelector('#sweep-plot-0')?.dataset.points) > 0, null, { timeout: 10000 });
       check(Number(await page.$eval('#sweep-plot-0', (c) => c.dataset.front)) > 0, 'no front drawn');
     } finally {

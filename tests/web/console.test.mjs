@@ -390,7 +390,7 @@ async function main() {
       console.log(`# screenshot ${screenshot} (realtime run in progress)`);
       // While it streams: the read-out under the plots is rewritten at most twice a second
       // (every redraw cost a page layout); each plot repaints at most at its cap (painter.js: about
-      // a pixel of scroll per repaint, 8–20 Hz), and no faster than the stream brings data.
+      // a pixel of scroll per repaint, 8–15 Hz), and no faster than the stream brings data.
       const rates = await page.evaluate(async () => {
         const cells = [...document.querySelectorAll('#live-plots .readout td')];
         const writes = new Map();
@@ -408,7 +408,7 @@ async function main() {
         return { writesPerCell: Math.max(0, ...writes.values()), draws, hz: window.matbench.live.painter.stats().targets.torque.hz };
       });
       console.log(`# live: ${rates.draws} torque-panel redraws, ${rates.writesPerCell.toFixed(1)} writes of the busiest read-out cell in 3 s`);
-      check(rates.hz >= 8 && rates.hz <= 20, `torque panel's repaint cap ${rates.hz} Hz`);
+      check(rates.hz >= 8 && rates.hz <= 15, `torque panel's repaint cap ${rates.hz} Hz`);
       check(rates.draws >= 1 && rates.draws <= Math.ceil(3 * rates.hz) + 2, `torque panel redrawn ${rates.draws} times in 3 s at a cap of ${rates.hz} Hz`);
       check(rates.writesPerCell <= 7, `a read-out cell rewritten ${rates.writesPerCell} times in 3 s`);
       await shoot(page, 'live');

@@ -5,7 +5,7 @@ import { live } from './live.js';
 import { state } from './state.js';
 import { Painter } from './painter.js';
 import { TimePlots, phasesOf } from './plot.js';
-import { MuSlipPlot } from './scatter.js';
+import { liveMuSlipPlot } from './scatteroff.js';
 import { PLOT_CHANNELS } from './channels.js';
 import { fitPlots } from './layout.js';
 import { selectedSequence } from './sequences.js';
@@ -31,10 +31,15 @@ function runSequence() {
 
 // Repaints are scheduled, not polled (painter.js): new data, a zoom, a resize or the window
 // selector mark the canvases dirty; each time panel is repainted about as often as its trace
-// moves by a pixel (plot width / window span, 8–20 Hz: at 20 s on a 338 px panel, 17 Hz), the
-// μ–slip view at about 10 Hz (a whole fraction of theirs), those due in one animation frame.
-// The decimated columns are computed once per frame that paints, from the ring's typed columns.
-const TIME_HZ = [8, 20], SCATTER_HZ = 10;
+// moves by a pixel (plot width / window span, 8–15 Hz: at 20 s on a 348 px panel, 15 Hz), the
+// μ–slip view at about 10 Hz (a whole fraction of theirs; drawn in a worker, scatteroff.js),
+// those due in one animation frame.
+// The decimated columns (a min/max pair per 2 px) are computed once per frame that paints, from
+// the ring's typed columns.
+// 15 Hz at most: at 1920×1080 the pixel rule asks for 20 Hz, measured at 34.5 % main-thread
+// busy; 15 Hz still scrolls in steps under 2 px there.
+const TIME_HZ = [8, 15], SCATTER_HZ = 10;
+const SCATTER_CHANNELS = ['t', 'v_slip', 'mu_hat', 'mu_true', 'wetness', 'mu_peak', 'v_peak'];   // what it draws
 let painter, cols = null, colsKey = '';
 let dataVersion = 0;
 
@@ -49,11 +54,13 @@ function liveView() {
 function prepare() {
   const view = liveView();
   const [a, b] = plots.zoom ?? view;
-  const w = Math.max(100, plots.panels[0].u.width);
-  const key = `${dataVersion}|${a}|${b}|${w}`;
+  // One min/max pair per two pixel columns: the envelope keeps every peak at 2 px resolution and
+  // the four panels paint in 2.6 ms instead of 3.8 (in-page, with raster).
+  const groups = Math.max(50, Math.round(plots.panels[0].u.width / 2));
+  const key = `${dataVersion}|${a}|${b}|${groups}`;
   if (key === colsKey && cols) return;
   colsKey = key;
-  cols = live.ring.decimated(PLOT_CHANNELS, a, b, w);
+  cols = live.ring.decimated(PLOT_CHANNELS, a, b, groups);
   cols.view = view;
 }
 
@@ -75,7 +82,7 @@ function startPainter() {
   painter.add({
     // A whole fraction of the time panels' rate, so that it is painted in their frames.
     name: 'scatter', el: $('#plot-scatter'), hz: () => timeHz(0) / Math.max(1, Math.round(timeHz(0) / SCATTER_HZ)),
-    paint: () => scatter.draw(Object.fromEntries(PLOT_CHANNELS.map((n, i) => [n, cols[i]]))),
+    paint: () => scatter.draw(Object.fromEntries(SCATTER_CHANNELS.map((n) => [n, cols[PLOT_CHANNELS.indexOf(n)]]))),
   });
   live.painter = painter;
 }
@@ -104,7 +111,7 @@ export function startLivePanel() {
   const scat = $('#plot-scatter');
   plots = new TimePlots(root, { syncKey: 'live', readoutHz: 2, onRange: (r) => { $('#live-unzoom').hidden = !r; schedule(); } });
   root.insertBefore(scat, $('#plot-readout', root));
-  scatter = new MuSlipPlot($('#scatter'));
+  scatter = liveMuSlipPlot($('#scatter'));
   live.plots = plots.panels;
   live.view = plots;
   live.scatter = scatter;

@@ -1,7 +1,8 @@
 // Paint scheduling for the live view's canvases (the four time panels and the μ–slip view).
 // Each target is repainted on its own clock: only when it has something new (invalidate()),
 // only while it is on screen (IntersectionObserver) and the view is enabled, at most hz() times
-// a second, and never in more than a quarter of the time its paints measured. The targets due
+// a second, and its frames never take more than a fifth of the time (the whole frame's cost up to
+// the next task: raster and commit included, so a loaded machine paints less). The targets due
 // are painted together in one animation frame, and one due by the next frame joins them
 // early: each frame that changes a canvas costs a commit of its own (measured with
 // tests/bench/web/mainthread.mjs at 10 Hz: 30–33 % main-thread busy with two canvases per
@@ -39,7 +40,7 @@ export class Painter {
     this.kick();
   }
 
-  interval(t) { return Math.max(1000 / t.hz(), 4 * t.cost); }
+  interval(t) { return Math.max(1000 / t.hz(), BUDGET * t.cost); }
   waiting(t) { return t.dirty && t.visible; }
   // When the target may paint next. `last` is its ideal paint time, advanced by one interval
   // per paint, so that frames landing a little early (up to half a frame) or a target joining
@@ -77,8 +78,8 @@ export class Painter {
       // The cost up to the next task includes this frame's canvas raster and commit: a slow
       // (or busy) machine paints less often rather than starve the socket.
       setTimeout(() => {
-        const share = (performance.now() - now) / due.length;
-        for (const t of due) t.cost = 0.7 * t.cost + 0.3 * share;
+        const cost = performance.now() - now;
+        for (const t of due) t.cost = 0.7 * t.cost + 0.3 * cost;
       }, 0);
     }
     this.kick();
@@ -94,3 +95,5 @@ export class Painter {
 }
 
 const FRAME_MS = 1000 / 60;
+// A target's repaints, with the frames they share, take at most 1/BUDGET of the main thread.
+const BUDGET = 5;
