@@ -39,13 +39,16 @@ nlohmann::json binary_layout(std::size_t channels) {
             {{"name", "channels"}, {"type", "u32"}, {"offset", 20}},
             {{"name", "t0"}, {"type", "f64"}, {"offset", 24}, {"unit", "s"}},
             {{"name", "pub_ns_oldest"}, {"type", "i64"}, {"offset", 32}, {"unit", "ns"}},
-            {{"name", "pub_ns_newest"}, {"type", "i64"}, {"offset", 40}, {"unit", "ns"}}}},
+            {{"name", "pub_ns_newest"}, {"type", "i64"}, {"offset", 40}, {"unit", "ns"}},
+            {{"name", "samples_in_batch"}, {"type", "u32"}, {"offset", 48},
+             {"what", "raw samples this frame stands for (the last bucket may be partial)"}},
+            {{"name", "reserved"}, {"type", "u32"}, {"offset", 52}}}},
           {"arrays",
            {{{"name", "dt"}, {"type", "f32"}, {"shape", {"n"}}, {"unit", "s"}, {"what", "t_k - t0"}},
             {{"name", "min"}, {"type", "f32"}, {"shape", {"channels", "n"}}},
             {{"name", "max"}, {"type", "f32"}, {"shape", {"channels", "n"}}}}},
           {"layout",
-           "48-byte header, then f32 dt[n], min[channels][n], max[channels][n] (channel c in hello order, "
+           "56-byte header, then f32 dt[n], min[channels][n], max[channels][n] (channel c in hello order, "
            "bucket k fastest); NaN stays NaN; ask for it with ?format=binary"}};
 }
 }  // namespace
@@ -164,7 +167,7 @@ void LiveHub::on_samples(std::span<const runtime::LiveSample> batch) {
   }
 }
 
-void LiveHub::build_json(std::string& s) const {
+void LiveHub::build_json(std::string& s, std::uint32_t samples) const {
   const std::size_t k = b_t_.size();
   s.clear();
   // The payload starts after '{': each session prepends {"dropped":N, itself.
@@ -174,6 +177,8 @@ void LiveHub::build_json(std::string& s) const {
   s += std::to_string(k);
   s += ",\"bucket_samples\":";
   s += std::to_string(opts_.bucket_samples);
+  s += ",\"samples_in_batch\":";
+  s += std::to_string(samples);
   s += ",\"t0\":";
   append_num(s, b_t_[0]);
   s += ",\"pub_ns\":[";
@@ -203,7 +208,7 @@ void LiveHub::build_json(std::string& s) const {
   s += "}}";
 }
 
-void LiveHub::build_binary(std::string& s) const {
+void LiveHub::build_binary(std::string& s, std::uint32_t samples) const {
   // Everything after the session's 8-byte prefix (magic, dropped): hub.h has the layout.
   const std::size_t k = b_t_.size();
   s.clear();
@@ -215,6 +220,8 @@ void LiveHub::build_binary(std::string& s) const {
   append_le<double>(s, b_t_[0]);
   append_le<std::int64_t>(s, b_pub_[0]);
   append_le<std::int64_t>(s, pub_last_);
+  append_le<std::uint32_t>(s, samples);
+  append_le<std::uint32_t>(s, 0);  // reserved: keeps the f32 arrays 8-byte aligned
   for (std::size_t i = 0; i < k; ++i) append_le<float>(s, static_cast<float>(b_t_[i] - b_t_[0]));
   for (int w = 0; w < 2; ++w) {
     const std::vector<double>& src = w == 0 ? b_min_ : b_max_;
@@ -235,8 +242,8 @@ void LiveHub::flush(bool include_partial) {
     auto& p = binary ? bin : json;
     if (!p) {
       std::string& s = binary ? scratch_bin_ : scratch_;
-      if (binary) build_binary(s);
-      else build_json(s);
+      if (binary) build_binary(s, n == 0 ? 1 : n);
+      else build_json(s, n == 0 ? 1 : n);
       p = std::make_shared<const std::string>(s);
     }
     c->send(p, n == 0 ? 1 : n);

@@ -5,7 +5,7 @@
 // queue. Broadcast copies the weak pointers under the lock, unlocks, then sends.
 //
 // Samples message (JSON text), bucket k of channel c (channel order of the hello):
-//   {"dropped": N, "type":"samples", "run": id, "n": K, "bucket_samples": D,
+//   {"dropped": N, "type":"samples", "run": id, "n": K, "bucket_samples": D, "samples_in_batch": N,
 //    "t": [t_0 .. t_K-1], "t0": t_0, "pub_ns": [oldest, newest],
 //    "columns": {"min": [[c0 b0 .. bK-1], ...], "max": [[...], ...]}}
 //   t_k: time of the first sample of bucket k [s]; pub_ns: CLOCK_MONOTONIC [ns] at which the
@@ -16,8 +16,9 @@
 //   offset  0 u32 magic 0x314C424D ("MBL1")   4 u32 dropped (this client, cumulative)
 //           8 u32 run    12 u32 n (buckets K)  16 u32 bucket_samples   20 u32 channels C
 //          24 f64 t0 [s] 32 i64 pub_ns oldest  40 i64 pub_ns newest
+//          48 u32 samples_in_batch (raw samples; the last bucket may be partial)  52 u32 0
 //   then f32 dt[K] (t_k - t0 [s]), f32 min[C][K], f32 max[C][K] (channel c in hello order,
-//   bucket k fastest); NaN stays NaN. 48 + 4 K (1 + 2 C) bytes.
+//   bucket k fastest); NaN stays NaN. 56 + 4 K (1 + 2 C) bytes.
 // Events: {"type":"event","event":"state"|"phase"|"alarm"|"run_end","run":id,"t":..,...}
 //   never dropped; a client whose event queue exceeds its bound is disconnected. Hello and
 //   events are JSON text frames in both formats.
@@ -44,7 +45,7 @@ const char* live_format_name(LiveFormat f);
 
 //! Binary samples frame layout (hub.h header comment): sizes and fixed values.
 inline constexpr std::uint32_t kBinaryMagic = 0x314C424D;  //!< "MBL1" read as little-endian u32
-inline constexpr std::size_t kBinaryHeaderBytes = 48;      //!< [bytes] before the f32 arrays
+inline constexpr std::size_t kBinaryHeaderBytes = 56;      //!< [bytes] before the f32 arrays
 inline constexpr std::size_t kBinaryPrefixBytes = 8;       //!< [bytes] magic + dropped, per session
 
 //! One live client as the hub sees it (implemented by the WebSocket session).
@@ -100,8 +101,9 @@ class LiveHub : public runtime::LiveListener {
   void flush(bool include_partial);
   void broadcast(std::shared_ptr<const std::string> payload, std::uint32_t samples);
   std::vector<std::shared_ptr<LiveClient>> clients() const;
-  void build_json(std::string& s) const;
-  void build_binary(std::string& s) const;
+  //! `samples`: raw samples this message stands for (its last bucket may be partial).
+  void build_json(std::string& s, std::uint32_t samples) const;
+  void build_binary(std::string& s, std::uint32_t samples) const;
 
   HubOptions opts_;
   std::string version_;

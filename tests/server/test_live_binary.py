@@ -24,7 +24,7 @@ import test_server  # noqa: E402
 from wsclient import HandshakeError, WsClient  # noqa: E402
 
 MAGIC = 0x314C424D  # "MBL1"
-HEADER = 48
+HEADER = 56
 
 
 def decode(frame):
@@ -32,13 +32,14 @@ def decode(frame):
     magic, dropped, run, n, bucket_samples, nc = struct.unpack_from("<6I", frame, 0)
     t0, = struct.unpack_from("<d", frame, 24)
     pub = list(struct.unpack_from("<2q", frame, 32))
+    samples, = struct.unpack_from("<I", frame, 48)
     assert magic == MAGIC, hex(magic)
     assert len(frame) == HEADER + 4 * n * (1 + 2 * nc), (len(frame), n, nc)
     f = struct.unpack_from(f"<{n * (1 + 2 * nc)}f", frame, HEADER)
     dt = f[:n]
     mins = [list(f[n * (1 + c):n * (2 + c)]) for c in range(nc)]
     maxs = [list(f[n * (1 + nc + c):n * (2 + nc + c)]) for c in range(nc)]
-    return {"dropped": dropped, "run": run, "n": n, "bucket_samples": bucket_samples, "t0": t0, "pub_ns": pub,
+    return {"dropped": dropped, "run": run, "n": n, "bucket_samples": bucket_samples, "samples_in_batch": samples, "t0": t0, "pub_ns": pub,
             "t": [t0 + d for d in dt], "columns": {"min": mins, "max": maxs}}
 
 
@@ -77,7 +78,7 @@ class LiveBinary(unittest.TestCase):
         self.assertEqual(lay["header_bytes"], HEADER)
         self.assertEqual(lay["channels"], nch)
         self.assertEqual(lay["endian"], "little")
-        self.assertEqual([h["offset"] for h in lay["header"]], [0, 4, 8, 12, 16, 20, 24, 32, 40])
+        self.assertEqual([h["offset"] for h in lay["header"]], [0, 4, 8, 12, 16, 20, 24, 32, 40, 48, 52])
         stop = threading.Event()
         got_j, got_b = [], []
         th = [threading.Thread(target=reader, args=(w, out, stop), daemon=True) for w, out in ((wj, got_j), (wb, got_b))]
@@ -109,8 +110,12 @@ class LiveBinary(unittest.TestCase):
             if j is None:
                 continue  # a batch one client dropped (counted in "dropped")
             matched += 1
-            for k in ("run", "n", "bucket_samples"):
+            for k in ("run", "n", "bucket_samples", "samples_in_batch"):
                 self.assertEqual(b[k], j[k], k)
+            # Every bucket but the last is full: the count says how much of the last one is.
+            d = b["bucket_samples"]
+            self.assertGreaterEqual(b["samples_in_batch"], (b["n"] - 1) * d + 1)
+            self.assertLessEqual(b["samples_in_batch"], b["n"] * d)
             # JSON prints 7 significant digits (relative 5e-7); the binary t0 is the float64 itself.
             self.assertAlmostEqual(b["t0"], j["t0"], delta=1e-6 * max(1.0, abs(j["t0"])))
             for tb, tj in zip(b["t"], j["t"]):

@@ -9,7 +9,7 @@ import { Ring } from './ring.js';
 
 const CAPACITY = 24000; // points kept (2 per bucket); at 50 msg/s of ~20 buckets that is > 80 s
 const BIN_MAGIC = 0x314C424D; // "MBL1", the first u32 of a binary samples frame
-const BIN_HEADER = 48;        // [bytes] before its f32 arrays
+const BIN_HEADER = 56;        // [bytes] before its f32 arrays
 const isColumn = (x) => Array.isArray(x) || ArrayBuffer.isView(x);
 
 export const live = {
@@ -134,9 +134,9 @@ export const live = {
   },
 
 
-  // Binary samples frame (the hello's "binary" layout, server/http/hub.h): a 48-byte little-
+  // Binary samples frame (the hello's "binary" layout, server/http/hub.h): a 56-byte little-
   // endian header (magic "MBL1", dropped, run, n, bucket_samples, channels: u32; t0: f64;
-  // pub_ns oldest/newest: i64), then f32 dt[n] (t_k - t0), min[channels][n], max[channels][n].
+  // pub_ns oldest/newest: i64; samples_in_batch, 0: u32), then f32 dt[n] (t_k - t0), min[channels][n], max[channels][n].
   // Decoded into the same column-major message as the JSON one, with views, not copies.
   onBinary(buf) {
     if (!this.ring || buf.byteLength < BIN_HEADER) return;
@@ -163,7 +163,7 @@ export const live = {
     }
     this.onSamples({
       type: 'samples', run: dv.getUint32(8, true), dropped: dv.getUint32(4, true), n,
-      bucket_samples: dv.getUint32(16, true), t, columns: { min, max },
+      bucket_samples: dv.getUint32(16, true), samples_in_batch: dv.getUint32(48, true), t, columns: { min, max },
     });
   },
   onSamples(msg) {
