@@ -300,7 +300,8 @@ async function main() {
     await page.evaluate(() => { location.hash = ''; });
     await openRun(flc.id);
     await page.waitForSelector('#identify-table tr[data-phase="dry"]');
-    check((await page.evaluate(() => window.__identified)).length > events.length, 'identified event on reopening');
+    // The table may still be the one drawn before: wait for the event itself, not for a row.
+    await waitFor(() => page.evaluate((n) => window.__identified.length > n, events.length), 'identified event on reopening', 10000);
   });
 
   await test('the run page links the HTML report, which opens with no network and no errors', async () => {
