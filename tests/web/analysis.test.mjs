@@ -237,7 +237,8 @@ async function main() {
     await page.fill('#rec-tags', 'wet, issue12 ,');
     await page.fill('#rec-notes', 'first notes');
     await page.click('#start');
-    const text = await waitFor(() => page.$eval('#start-result', (e) => (/Run #\d+ started/.test(e.textContent) ? e.textContent : null)), 'the start');
+    // A fast run may end (~30 ms) before a poll sees "started": its end line names it too.
+    const text = await waitFor(() => page.$eval('#start-result', (e) => (/Run #\d+ (started|ended)/.test(e.textContent) ? e.textContent : null)), 'the start');
     const id = Number(/#(\d+)/.exec(text)[1]);
     const run = await waitFinal(rest, id);
     eq(JSON.stringify([run.specimen, run.operator, run.notes, run.tags]), JSON.stringify(['W7/R2', 'Ana', 'first notes', ['wet', 'issue12']]), 'record stored');
