@@ -25,6 +25,12 @@
 namespace matbench::http {
 
 namespace {
+//! Gives back one slot of a bounded kind of work (comparisons, fits, reports, logins) when the
+//! work is over, however it ends.
+struct SlotRelease {
+  std::atomic<int>& n;
+  ~SlotRelease() { n.fetch_sub(1); }
+};
 
 using nlohmann::json;
 
@@ -267,10 +273,7 @@ ApiResponse Api::login(std::string_view body) {
   if (!j->contains("password") || !(*j)["password"].is_string()) return error(400, "password must be a string", "password");
   // A password check costs ~20-40 ms of argon2id on an I/O thread: one at a time, so that a
   // flood of logins can never hold every I/O thread while an E-STOP waits.
-  struct Slot {
-    std::atomic<int>& n;
-    ~Slot() { n.fetch_sub(1); }
-  } slot{*logging_in_};
+  const SlotRelease slot{*logging_in_};
   if (logging_in_->fetch_add(1) >= 1) return error(503, "another login is being checked: retry in a moment", "login");
   auto s = access_.login((*j)["user"].get<std::string>(), (*j)["password"].get<std::string>());
   if (!s) return error(401, "wrong user name or password", "password");
@@ -838,23 +841,11 @@ ApiResponse Api::create_comparison(std::string_view body) {
   // A comparison that stores its runs' samples needs the disk space of all of them.
   if (store_runs)
     if (auto full = check_storage(sim_s, req.base.period_s)) return *full;
-  // Bounded: at most max_comparisons queued or running; the rest are refused, not queued.
-  if (comparisons_->fetch_add(1) >= ctx_.quotas.max_comparisons) {
-    comparisons_->fetch_sub(1);
-    return error(503, "the server is already running " + std::to_string(ctx_.quotas.max_comparisons) +
-                          " comparisons: retry when one has finished",
-                 "comparisons");
-  }
   ApiResponse r;
   r.status = 201;
   db::RunStore* store = ctx_.store;
   json request = *j;
-  auto slots = comparisons_;
-  r.deferred = [store, req, request, slots, store_runs, n_entries]() {
-    struct Slot {
-      std::shared_ptr<std::atomic<int>> n;
-      ~Slot() { n->fetch_sub(1); }
-    } slot{slots};
+  r.deferred = [store, req, request, store_runs, n_entries]() {
     try {
       // Every run goes into the history with its samples (source "comparison").
       db::ComparisonRecorder recorder(store_runs ? store : nullptr, n_entries);
@@ -873,7 +864,9 @@ ApiResponse Api::create_comparison(std::string_view body) {
       return error(500, "the comparison failed", "server");
     }
   };
-  return r;
+  // At most max_comparisons queued or running; the rest are refused, not queued.
+  return bounded(std::move(r), comparisons_, ctx_.quotas.max_comparisons,
+                 "running " + std::to_string(ctx_.quotas.max_comparisons) + " comparisons", "comparisons");
 }
 
 ApiResponse Api::compare_stored_runs(const json& j) {
@@ -932,18 +925,15 @@ ApiResponse Api::patch_keep(std::int64_t id, std::string_view body, const Princi
 ApiResponse Api::bounded(ApiResponse r, const std::shared_ptr<std::atomic<int>>& slots, int max,
                          const std::string& what, const char* field) {
   if (!r.deferred) return r;  // refused before the work: no slot needed
-  // Work on a worker (a fit runs Ceres for up to 18 s, a report reads and draws every sample):
-  // bounded like comparisons, refused not queued.
+  // Work on a worker (a comparison simulates for minutes, a fit runs Ceres for up to 18 s, a
+  // report reads and draws every sample): refused, not queued, past the limit.
   if (slots->fetch_add(1) >= max) {
     slots->fetch_sub(1);
     return error(503, "the server is already " + what + ": retry when one has finished", field);
   }
   auto work = std::move(r.deferred);
   r.deferred = [slots, work = std::move(work)] {
-    struct Slot {
-      std::shared_ptr<std::atomic<int>> n;
-      ~Slot() { n->fetch_sub(1); }
-    } slot{slots};
+    const SlotRelease slot{*slots};
     return work();
   };
   return r;
