@@ -233,6 +233,7 @@ void LiveHub::build_binary(std::string& s, std::uint32_t samples) const {
 void LiveHub::flush(bool include_partial) {
   if (include_partial) close_bucket();
   if (b_t_.empty()) return;
+  // Raw samples in this message's closed buckets (at least 1: b_t_ is not empty).
   const std::uint32_t n = batch_samples_ > static_cast<std::uint32_t>(cur_n_) ? batch_samples_ - static_cast<std::uint32_t>(cur_n_) : 1;
   // Each format is built once per message and only when some client takes it.
   const auto v = clients();
@@ -242,11 +243,11 @@ void LiveHub::flush(bool include_partial) {
     auto& p = binary ? bin : json;
     if (!p) {
       std::string& s = binary ? scratch_bin_ : scratch_;
-      if (binary) build_binary(s, n == 0 ? 1 : n);
-      else build_json(s, n == 0 ? 1 : n);
+      if (binary) build_binary(s, n);
+      else build_json(s, n);
       p = std::make_shared<const std::string>(s);
     }
-    c->send(p, n == 0 ? 1 : n);
+    c->send(p, n);
   }
   messages_ += v.size();
   b_t_.clear();
