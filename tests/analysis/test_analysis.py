@@ -189,14 +189,7 @@ class Verdict(unittest.TestCase):
             self.assertIn("steps[0].criteria[0].min: must be a finite number", p.stderr)
 
 
-class Api(unittest.TestCase):
-    def setUp(self):
-        self.tmp = tempfile.TemporaryDirectory()
-        self.srv = test_server.Server(os.path.join(self.tmp.name, "s.db"))
-
-    def tearDown(self):
-        self.srv.stop()
-        self.tmp.cleanup()
+class Api(test_server.ServerCase):
 
     def fast_run(self, **body):
         req = {"strategy": "flc", "sequence": "paper-dry-wet", "pace": "fast", "seed": 1}

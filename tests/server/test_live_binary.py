@@ -13,7 +13,6 @@ import math
 import os
 import struct
 import sys
-import tempfile
 import threading
 import time
 import unittest
@@ -57,14 +56,7 @@ def reader(ws, out, stop):
         pass
 
 
-class LiveBinary(unittest.TestCase):
-    def setUp(self):
-        self.tmp = tempfile.TemporaryDirectory()
-        self.srv = test_server.Server(os.path.join(self.tmp.name, "s.db"))
-
-    def tearDown(self):
-        self.srv.stop()
-        self.tmp.cleanup()
+class LiveBinary(test_server.ServerCase):
 
     def test_binary_frames_carry_the_json_frames_values_as_float32_and_events_stay_json(self):
         import json
@@ -140,19 +132,12 @@ class LiveBinary(unittest.TestCase):
         self.assertIn("formatxmlisnotoneofjson,binary", body)
 
     def _body_of_refusal(self, fmt):
-        import socket
-        s = socket.create_connection(("127.0.0.1", self.srv.port), timeout=5)
-        s.sendall((f"GET /api/v1/live?format={fmt} HTTP/1.1\r\nHost: 127.0.0.1:{self.srv.port}\r\n"
-                   "Upgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
-                   "Sec-WebSocket-Version: 13\r\n\r\n").encode())
-        data = b""
-        while True:
-            c = s.recv(4096)
-            if not c:
-                break
-            data += c
-        s.close()
-        return data.decode(errors="replace").replace(" ", "")
+        st, body = self.srv.raw_request(
+            f"/api/v1/live?format={fmt}",
+            "Upgrade: websocket\r\nConnection: Upgrade\r\nSec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\n"
+            "Sec-WebSocket-Version: 13\r\n")
+        self.assertEqual(st, 400)
+        return body.decode(errors="replace").replace(" ", "")
 
 
 if __name__ == "__main__":

@@ -35,14 +35,7 @@ def criteria_sequence():
     return seq
 
 
-class Report(unittest.TestCase):
-    def setUp(self):
-        self.tmp = tempfile.TemporaryDirectory()
-        self.srv = test_server.Server(os.path.join(self.tmp.name, "s.db"))
-
-    def tearDown(self):
-        self.srv.stop()
-        self.tmp.cleanup()
+class Report(test_server.ServerCase):
 
     def test_report_is_self_contained_html_whose_metrics_equal_get_run_and_matbench_report(self):
         st, r, _ = self.srv.post("/api/v1/runs", {"strategy": "flc", "sequence": criteria_sequence(), "pace": "fast",

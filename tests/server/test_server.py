@@ -85,10 +85,11 @@ class Server:
             time.sleep(0.02)
         raise AssertionError(f"run {run_id} did not reach t >= {min_t} s")
 
-    def raw_get(self, target):
-        """GET with the target sent exactly as given (no client-side normalisation)."""
+    def raw_request(self, target, headers="Connection: close\r\n"):
+        """GET with the target and header lines sent exactly as given (no client-side
+        normalisation), read to the server's close: (status, body bytes)."""
         s = socket.create_connection(("127.0.0.1", self.port), timeout=10)
-        s.sendall(f"GET {target} HTTP/1.1\r\nHost: 127.0.0.1:{self.port}\r\nConnection: close\r\n\r\n".encode())
+        s.sendall(f"GET {target} HTTP/1.1\r\nHost: 127.0.0.1:{self.port}\r\n{headers}\r\n".encode())
         data = b""
         while True:
             c = s.recv(65536)
@@ -98,6 +99,9 @@ class Server:
         s.close()
         head, _, body = data.partition(b"\r\n\r\n")
         return int(head.split()[1]), body
+
+    def raw_get(self, target):
+        return self.raw_request(target)
 
     def stop(self):
         if self.proc.poll() is None:
@@ -109,6 +113,18 @@ class Server:
                 self.proc.wait()
         for f in (self.proc.stdout, self.proc.stderr):
             f.close()
+
+
+class ServerCase(unittest.TestCase):
+    """A test case with its own `matbench serve` on a fresh database: self.srv, self.tmp."""
+
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.srv = Server(os.path.join(self.tmp.name, "s.db"))
+
+    def tearDown(self):
+        self.srv.stop()
+        self.tmp.cleanup()
 
 
 def cli_json(*args):
