@@ -41,10 +41,11 @@ struct World {
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   static World* w = nullptr;
   static int inputs = 0;
-  if (!w || ++inputs % 10000 == 0) {  // now and then, so that stored state stays small
+  const auto fresh = [] {
     delete w;
     w = new World;
-  }
+  };
+  if (!w || ++inputs % 10000 == 0) fresh();  // now and then, so that stored state stays small
   bhttp::request_parser<bhttp::string_body> parser;
   parser.body_limit(1 << 20);
   parser.header_limit(16 * 1024);
@@ -62,9 +63,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   if (!http::Api::is_api_path(ar.target.substr(0, ar.target.find('?')))) return 0;
   http::ApiResponse r = w->api.handle(ar);
   if (r.status < 100 || r.status > 599) __builtin_trap();
-  if ((ar.method == "POST" && r.status == 201 && ar.target.starts_with("/api/v1/runs")) || w->runner.interlock().latched) {
-    delete w;
-    w = new World;
-  }
+  if ((ar.method == "POST" && r.status == 201 && ar.target.starts_with("/api/v1/runs")) || w->runner.interlock().latched)
+    fresh();
   return 0;
 }
