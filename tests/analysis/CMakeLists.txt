@@ -26,5 +26,5 @@ foreach(t ${MATBENCH_ANALYSIS_E2E})
   add_test(NAME analysis.${t}
            COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_analysis.py
                    --matbench $<TARGET_FILE:matbench> ${t})
-  set_tests_properties(analysis.${t} PROPERTIES TIMEOUT 300 LABELS analysis)
+  set_tests_properties(analysis.${t} PROPERTIES TIMEOUT ${TIMEOUT_300S} LABELS analysis)
 endforeach()

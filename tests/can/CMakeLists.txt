@@ -22,5 +22,5 @@ foreach(t ${MATBENCH_CAN_LINK_TESTS})
   add_test(NAME can.${t}
            COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_can_link.py
                    --matbench $<TARGET_FILE:matbench> ${t})
-  set_tests_properties(can.${t} PROPERTIES TIMEOUT 120 LABELS can RUN_SERIAL TRUE)  # realtime across processes: alone
+  set_tests_properties(can.${t} PROPERTIES TIMEOUT ${TIMEOUT_120S} LABELS can RUN_SERIAL TRUE)  # realtime across processes: alone
 endforeach()

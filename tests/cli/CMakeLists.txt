@@ -3,5 +3,5 @@ find_package(Python3 REQUIRED COMPONENTS Interpreter)
 foreach(t Run Compare CompareTables Completion Db)
   add_test(NAME cli.${t} COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_cli.py
            --matbench $<TARGET_FILE:matbench> ${t})
-  set_tests_properties(cli.${t} PROPERTIES TIMEOUT 300 LABELS cli)
+  set_tests_properties(cli.${t} PROPERTIES TIMEOUT ${TIMEOUT_300S} LABELS cli)
 endforeach()

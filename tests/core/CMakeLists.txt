@@ -21,7 +21,7 @@ target_link_libraries(battery PRIVATE matbench::core Threads::Threads matbench::
 # (well under 2 minutes on 2 cores; scripts/battery runs all five seeds).
 add_executable(battery_tests battery_test.cc)
 target_link_libraries(battery_tests PRIVATE matbench::core GTest::gtest_main Threads::Threads matbench::warnings)
-gtest_discover_tests(battery_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+gtest_discover_tests(battery_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${TIMEOUT_300S})
 # Own executable: it replaces the global operator new to count allocations in the period.
 add_executable(core_no_alloc_tests no_alloc_period_test.cc)
 target_link_libraries(core_no_alloc_tests PRIVATE matbench::core GTest::gtest_main matbench::warnings)

@@ -32,7 +32,7 @@ foreach(t ${MATBENCH_SERVER_TESTS})
   add_test(NAME server.${t}
            COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_server.py
                    --matbench $<TARGET_FILE:matbench> --mat-check $<TARGET_FILE:mat_check> ${t})
-  set_tests_properties(server.${t} PROPERTIES TIMEOUT 90 LABELS server)
+  set_tests_properties(server.${t} PROPERTIES TIMEOUT ${TIMEOUT_90S} LABELS server)
 endforeach()
 
 # Regressions of the reliability/security audit (issue 9): one CTest entry per finding.
@@ -54,7 +54,7 @@ foreach(t ${MATBENCH_SAFETY_TESTS})
   add_test(NAME server.Safety.${t}
            COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_safety.py
                    --matbench $<TARGET_FILE:matbench> Safety.${t})
-  set_tests_properties(server.Safety.${t} PROPERTIES TIMEOUT 120 LABELS server)
+  set_tests_properties(server.Safety.${t} PROPERTIES TIMEOUT ${TIMEOUT_120S} LABELS server)
 endforeach()
 
 # Access control (issue 9 items 2-4): users, roles, tokens, command authority, audit log.
@@ -69,7 +69,7 @@ foreach(t Auth.test_serve_refuses_auth_off_off_loopback_and_auth_on_without_user
   add_test(NAME server.${t}
            COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_safety.py
                    --matbench $<TARGET_FILE:matbench> ${t})
-  set_tests_properties(server.${t} PROPERTIES TIMEOUT 120 LABELS server)
+  set_tests_properties(server.${t} PROPERTIES TIMEOUT ${TIMEOUT_120S} LABELS server)
 endforeach()
 
 # REST the console's run page and sweep page use (issues 11, 12): the HTML report, the stored
@@ -83,7 +83,7 @@ foreach(t Report.test_report_is_self_contained_html_whose_metrics_equal_get_run_
   add_test(NAME server.${t}
            COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_rest_analysis.py
                    --matbench $<TARGET_FILE:matbench> ${t})
-  set_tests_properties(server.${t} PROPERTIES TIMEOUT 180 LABELS server)
+  set_tests_properties(server.${t} PROPERTIES TIMEOUT ${TIMEOUT_180S} LABELS server)
 endforeach()
 
 # The live stream's binary Float32 samples frames against the JSON ones of the same run (issue 11).
@@ -92,5 +92,5 @@ foreach(t LiveBinary.test_binary_frames_carry_the_json_frames_values_as_float32_
   add_test(NAME server.${t}
            COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_live_binary.py
                    --matbench $<TARGET_FILE:matbench> ${t})
-  set_tests_properties(server.${t} PROPERTIES TIMEOUT 90 LABELS server)
+  set_tests_properties(server.${t} PROPERTIES TIMEOUT ${TIMEOUT_90S} LABELS server)
 endforeach()

@@ -8,9 +8,9 @@ find_package(Python3 REQUIRED COMPONENTS Interpreter)
 add_test(NAME sweep_executors
          COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_sweep_executors.py
                  --matbench $<TARGET_FILE:matbench>)
-set_tests_properties(sweep_executors PROPERTIES TIMEOUT 300 SKIP_RETURN_CODE 77)
+set_tests_properties(sweep_executors PROPERTIES TIMEOUT ${TIMEOUT_300S} SKIP_RETURN_CODE 77)
 # scripts/report --sweep: Pareto filter and the generated tables/plots.
 add_test(NAME sweep_report
          COMMAND Python3::Interpreter ${CMAKE_CURRENT_SOURCE_DIR}/test_report_sweep.py
                  --matbench $<TARGET_FILE:matbench>)
-set_tests_properties(sweep_report PROPERTIES TIMEOUT 120)
+set_tests_properties(sweep_report PROPERTIES TIMEOUT ${TIMEOUT_120S})
