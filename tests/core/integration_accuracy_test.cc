@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "control/strategy.h"
 #include "server/core/run.h"
@@ -45,9 +46,10 @@ Deviation deviation(const RunResult& a, const RunResult& b) {
   return d;
 }
 
-RunResult run(const std::string& strategy, const std::string& sequence, bool reference) {
+RunResult run(const std::string& strategy, const std::string& sequence, bool reference, std::uint64_t seed = 1) {
   RunConfig c;
   c.strategy = strategy;
+  c.seed = seed;
   c.sequence = builtin_sequence(sequence);
   if (reference) {
     c.rig.integration_tol_mps = 0;  // the fixed scheme
@@ -85,6 +87,53 @@ TEST(IntegrationAccuracy, TheComparisonCanFail) {
   c.params.emplace_back("v_slip_ref", control::find_strategy("constant")->params.at(0).default_value + 0.02);
   const Deviation d = deviation(run_simulated(c), run("constant", "paper-sim", true));
   EXPECT_GT(d.slip, 0.01) << "mu " << d.mu << " slip " << d.slip;
+}
+
+// A searching strategy turns any perturbation into another path, so one run against one run
+// compares two samples of a distribution. What the integration must not do is move the
+// distribution: over kSeeds sensor-noise seeds, the mean of every phase's slip_mean and
+// slip_peak must agree with the reference's to 0.01 m/s, and mean mu to 0.002; the standard
+// error of the paired differences is printed beside each. PSO's own seed-to-seed spread on
+// paper-sim's flat wet top (sd 0.037 m/s) makes a kSeeds mean uncertain by about as much as the
+// tolerance, so its bound widens by twice that standard error: the resolution of this
+// experiment, not a tolerance of the integration (README, "Simulated rig").
+constexpr int kSeeds = 16;
+
+TEST_P(IntegrationAccuracy, OverManySeedsTheMeanSlipAgreesWithTheReferenceWithinTheTolerance) {
+  const char* seq = "paper-sim";
+  std::vector<RunResult> fast, ref;
+  for (int s = 1; s <= kSeeds; ++s) {
+    fast.push_back(run(GetParam(), seq, false, s));
+    ref.push_back(run(GetParam(), seq, true, s));
+    ASSERT_EQ(ref.back().state, RunState::completed) << "seed " << s;
+    ASSERT_EQ(fast.back().state, RunState::completed) << "seed " << s;
+  }
+  struct Field {
+    const char* name;
+    double PhaseMetrics::*m;
+    double tol;
+  };
+  for (std::size_t p = 0; p < ref[0].phases.size(); ++p) {
+    for (const Field f : {Field{"slip_mean", &PhaseMetrics::slip_mean, 0.01},
+                          Field{"slip_peak", &PhaseMetrics::slip_peak, 0.01},
+                          Field{"mu_true", &PhaseMetrics::mu_true, 0.002}}) {
+      double sum = 0, sum2 = 0;  // of the paired differences fast - reference
+      int n = 0;
+      for (int s = 0; s < kSeeds; ++s) {
+        const double a = fast[s].phases.at(p).*f.m, b = ref[s].phases.at(p).*f.m;
+        if (!std::isfinite(a) || !std::isfinite(b)) continue;
+        sum += a - b;
+        sum2 += (a - b) * (a - b);
+        ++n;
+      }
+      if (n < 2) continue;
+      const double d = sum / n, sd = std::sqrt(std::max(0.0, (sum2 - n * d * d) / (n - 1)));
+      const double se = sd / std::sqrt(n), bound = f.tol + (GetParam() == "pso" ? 2 * se : 0.0);
+      std::printf("%s %s %s: mean difference %+.4f, standard error %.4f, bound %.4f\n", GetParam().c_str(),
+                  ref[0].phases[p].name.c_str(), f.name, d, se, bound);
+      EXPECT_LT(std::abs(d), bound) << ref[0].phases[p].name << "." << f.name;
+    }
+  }
 }
 
 // Local error along each strategy's own closed-loop trajectory: the loop runs on the 5 us
@@ -153,7 +202,7 @@ TEST_P(IntegrationAccuracy, OnePeriodOfTheAdaptiveSchemeAgreesWithTheReferenceAl
 }
 
 INSTANTIATE_TEST_SUITE_P(EveryStrategy, IntegrationAccuracy,
-                         ::testing::Values("constant", "po", "sg", "flc", "pso"),
+                         ::testing::Values("constant", "po", "sg", "flc", "pso", "es"),
                          [](const ::testing::TestParamInfo<std::string>& p) { return p.param; });
 
 }  // namespace
