@@ -129,6 +129,27 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "change detection: slip change that starts a new search: the slip loop holds +-0.02 "
         "m/s, so 0.1 means it lost control"},
        &C::reset_slip_mps},
+      {{"refine", "-", 0, 0, 1,
+        "1: after a search converges, a pattern search in ln v around g_best re-measures the best "
+        "and its neighbours g_best e^(+-h) and moves to a better one (h doubles) or halves h, "
+        "until h < refine_min_rel; a stale best (measured in a transient, or on a curve that "
+        "moved) is forgotten and a flat top is climbed to its crest; 0 (default): hold g_best. Off "
+        "by default: on seed 1 of the battery it lifts the p10 of the after-change phases but the "
+        "extra windows lengthen recovery_s (median 1.6-1.9 s -> 2.7-3.7 s) and paper-sim P3's "
+        "search (1.59 -> 2.67 s)"},
+       &C::refine},
+      {{"refine_rel", "-", 0.1, 0.01, 2.0,
+        "first refinement step h in ln v: 0.2 = 22 % of the held slip, about the window's own "
+        "+-10 % perturbation, so the step is a share of the slip at any peak slip"},
+       &C::refine_rel},
+      {{"refine_min_rel", "-", 0.05, 0.001, 1.0,
+        "refinement ends when h falls below this (5 % of the slip): on a Polach or plateau top "
+        "that is < 0.5 % of the peak adhesion"},
+       &C::refine_min_rel},
+      {{"refine_gain_rel", "-", 0.003, 0.0, 0.2,
+        "a neighbour is better when its mean torque exceeds the centre's by this share: above the "
+        "torque noise of a window mean (~0.1 %), below the 0.5 % the strategy is meant to reach"},
+       &C::refine_gain_rel},
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip command before engagement: just above the 0.1 m/s detection"},
        &C::v_start},
@@ -159,6 +180,7 @@ ParticleSwarm::ParticleSwarm(const Config& cfg, std::uint64_t seed)
   whole("objective", cfg_.objective, true);
   whole("unimodal", cfg_.unimodal, true);
   whole("search_check", cfg_.search_check, true);
+  whole("refine", cfg_.refine, true);
   if (cfg_.reseed_span != 0 && cfg_.reseed_span < 1.1) {
     throw ParamError("reseed_span", "reseed_span = " + format_number(cfg_.reseed_span) +
                                         " must be 0 (the whole range) or at least 1.1");
@@ -364,9 +386,13 @@ void ParticleSwarm::finish_particle() {
   const bool narrow = cfg_.log_space != 0 ? std::log(*hi / *lo) < cfg_.eps_rel : (*hi - *lo) < cfg_.eps_spread;
   const bool converged = narrow || st_.iteration >= iter_limit_;
   if (converged && std::isfinite(st_.g_fit)) {
-    st_.phase = Phase::holding;
-    hold_t_ = 0;
-    ref_set_ = false;
+    if (cfg_.refine != 0) {
+      start_refine();
+    } else {
+      st_.phase = Phase::holding;
+      hold_t_ = 0;
+      ref_set_ = false;
+    }
     return;
   }
   if (converged) {  // nothing measurable (e.g. torque-limited throughout): search again
@@ -381,6 +407,76 @@ void ParticleSwarm::finish_particle() {
     st_.u[k] = m.u;
   }
   serpentine(st_.x, st_.iteration, st_.order);
+}
+
+void ParticleSwarm::start_refine() {
+  st_.phase = Phase::refining;
+  rc_ = st_.g_best;
+  rh_ = cfg_.refine_rel;
+  rstage_ = 0;  // re-measure the centre first: g_best's torque may be stale
+  rx_ = rc_;
+  begin_particle();
+}
+
+void ParticleSwarm::refine_go(int stage, double dir) {
+  rstage_ = stage;
+  rdir_ = dir;
+  rx_ = std::clamp(rc_ * std::exp(dir * rh_), cfg_.v_min, cfg_.v_max);
+  if (rx_ == rc_ && stage == 1) {  // at a bound: only the other side exists
+    rdir_ = -dir;
+    rx_ = std::clamp(rc_ * std::exp(-dir * rh_), cfg_.v_min, cfg_.v_max);
+  }
+  begin_particle();
+}
+
+void ParticleSwarm::finish_refine() {
+  const double dv = mv_[1] - 0.5 * (mv_[0] + mv_[2]);
+  const double dT = mt_[1] - 0.5 * (mt_[0] + mt_[2]);
+  const double t_mean = (mt_[0] + mt_[1] + mt_[2]) / 3.0;
+  const double slope = dT / dv;
+  const bool valid = !limited_ && std::abs(dv) >= 0.25 * delta_at(cfg_, rx_) && std::isfinite(t_mean);
+  if (cfg_.search_check != 0 && valid &&
+      std::abs(mt_[2] - mt_[0] - slope * (mv_[2] - mv_[0])) >
+          std::max(cfg_.search_check_rel * std::abs(t_mean), reset_threshold(t_mean))) {
+    start_search(true, rx_);
+    return;
+  }
+  auto hold = [&] {
+    st_.phase = Phase::holding;
+    st_.g_best = rc_;
+    hold_t_ = 0;
+    ref_set_ = false;
+  };
+  if (rstage_ == 0) {  // the centre, measured afresh
+    if (!valid) return hold();
+    st_.g_torque = t_mean;
+    st_.g_slope = slope;
+    rbest_ = t_mean;
+    const double e = std::abs(t_mean) > 0 ? slope * rc_ / std::abs(t_mean) : 0.0;
+    return refine_go(1, e >= 0 ? 1.0 : -1.0);  // uphill first
+  }
+  // Better: move there, and take longer steps the same way. On a flat top (a Polach plateau, a
+  // table's flat end) a lower slip that is no worse than the best seen is taken as well: the
+  // crest of a flat top is its low-slip end, and the best seen bounds the loss.
+  const double tol = cfg_.refine_gain_rel * std::abs(rbest_);
+  const bool better = valid && t_mean > rbest_ + tol;
+  const bool level_down = valid && rx_ < rc_ && t_mean >= rbest_ - tol;
+  if (better || level_down) {
+    rc_ = rx_;
+    st_.g_best = rc_;
+    st_.g_torque = t_mean;
+    st_.g_slope = slope;
+    rbest_ = std::max(rbest_, t_mean);
+    ++st_.refinements;
+    rh_ = std::min(2.0 * rh_, cfg_.u_max_rel);
+    return refine_go(1, rdir_);
+  }
+  // The other side only when the slope at the centre does not already say it is downhill.
+  const double e = std::abs(st_.g_torque) > 0 ? st_.g_slope * rc_ / std::abs(st_.g_torque) : 0.0;
+  if (rstage_ == 1 && !(std::abs(e) > cfg_.edge_slope && e * rdir_ > 0)) return refine_go(2, -rdir_);
+  rh_ *= 0.5;  // neither side better: a finer step, or done
+  if (rh_ < cfg_.refine_min_rel) return hold();
+  refine_go(1, st_.g_slope * rc_ >= 0 ? 1.0 : -1.0);
 }
 
 bool ParticleSwarm::shift_range(double lo, double hi) {
@@ -418,7 +514,7 @@ bool ParticleSwarm::shift_range(double lo, double hi) {
 }
 
 double ParticleSwarm::search_step(double dt, double tq, double vs, bool at_limit) {
-  const double x = st_.x[st_.order[st_.particle]];
+  const double x = st_.phase == Phase::refining ? rx_ : st_.x[st_.order[st_.particle]];
   const double half = 0.5 * delta_at(cfg_, x) * (sub_ == 1 ? 1.0 : -1.0);
   const double target = std::clamp(x + half, cfg_.v_min, cfg_.v_max);
   const double cmd = cfg_.rate_max > 0 ? cmd_.step(target, cfg_.rate_max, dt) : target;
@@ -439,7 +535,12 @@ double ParticleSwarm::search_step(double dt, double tq, double vs, bool at_limit
     sub_t_ = sum_t_ = sum_v_ = 0;
     n_ = 0;
     arrived_ = false;
-    if (++sub_ == 3) finish_particle();
+    if (++sub_ == 3) {
+      if (st_.phase == Phase::refining)
+        finish_refine();
+      else
+        finish_particle();
+    }
   }
   return cmd;
 }
@@ -481,7 +582,7 @@ StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
     start_search(false, cfg_.v_start);
   }
   double cmd = st_.g_best;
-  if (st_.phase == Phase::searching) {
+  if (st_.phase == Phase::searching || st_.phase == Phase::refining) {
     // The Min selector passes T* instead of the PI's torque: the slip is not under control.
     const bool at_limit = std::isfinite(in.torque_ref) && std::isfinite(in.torque_cmd) &&
                           in.torque_cmd >= in.torque_ref - 0.01 * std::max(1.0, std::abs(in.torque_ref));
@@ -506,7 +607,7 @@ ParamValues ParticleSwarm::Config::paper_preset() {
   // that re-initialises the whole range.
   return {{"log_space", 0},  {"u_max", 3.0},    {"objective", 0},    {"delta_rel", 0},
           {"rate_max", 0},   {"unimodal", 0},   {"search_check", 0}, {"reseed_span", 0},
-          {"max_iter_change", 3}};
+          {"max_iter_change", 3}, {"refine", 0}};
 }
 
 }  // namespace matbench::control

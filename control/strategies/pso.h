@@ -107,6 +107,10 @@ class ParticleSwarm final : public Strategy {
     double reset_torque_rel = 0.05;   //!< [-] ... or this share of the held torque, if smaller
     double reset_torque_min_Nm = 0.03;//!< [N*m] ... but never below this (noise)
     double reset_slip_mps = 0.1;   //!< [m/s] slip change that re-initialises the swarm
+    double refine = 0;             //!< [-] 1: pattern search around g_best after converging
+    double refine_rel = 0.1;       //!< [-] first refinement step in ln v
+    double refine_min_rel = 0.05;  //!< [-] refinement ends below this step
+    double refine_gain_rel = 0.003;  //!< [-] torque gain (share) that makes a neighbour better
     double v_start = 0.15;         //!< [m/s] slip command before engagement
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
@@ -114,7 +118,7 @@ class ParticleSwarm final : public Strategy {
     static ParamValues paper_preset();
   };
 
-  enum class Phase : int { idle = 0, searching = 1, holding = 2 };
+  enum class Phase : int { idle = 0, searching = 1, holding = 2, refining = 3 };
   struct Status {
     Phase phase = Phase::idle;
     int iteration = 0;   //!< completed sweeps of the current search
@@ -126,6 +130,7 @@ class ParticleSwarm final : public Strategy {
     double g_fit = 0;    //!< [N*m/(m/s)]
     double g_torque = 0; //!< [N*m] mean torque measured at g_best
     double g_slope = 0;  //!< [N*m/(m/s)] local slope measured at g_best
+    int refinements = 0; //!< refinement moves to a better neighbour since reset()
     int shifts = 0;      //!< swarm moved beyond its edge (unimodal) since reset()
     std::array<double, kParticles> x{}, u{}, p_best{}, p_fit{};
   };
@@ -160,6 +165,9 @@ class ParticleSwarm final : public Strategy {
   void probe_done(double x0, double f, double slope, double torque);  // directional re-seed
   bool shift_range(double lo, double hi);  // unimodal edge rule; true if the swarm was re-seeded
   void finish_particle();
+  void start_refine();
+  void refine_go(int stage, double dir);  // evaluate rc_ e^(dir h) next (stage 1: first side, 2: other)
+  void finish_refine();
   double search_step(double dt, double tq, double vs, bool at_limit);  // returns the command [m/s]
   void hold_step(double dt, double tf, double vf);
   Config cfg_;
@@ -176,6 +184,9 @@ class ParticleSwarm final : public Strategy {
   bool probing_ = false;
   int iter_limit_ = 3;  // sweeps allowed in this search (max_iter or max_iter_change)     // evaluating the one window at the current slip after a change  // unimodal: the rest of this sweep lies beyond the peak
   int n_ = 0;
+  // refinement (pattern search in ln v around g_best)
+  double rc_ = 0, rx_ = 0, rh_ = 0, rdir_ = 1, rbest_ = 0;  // rbest_: best torque seen [N*m]
+  int rstage_ = 0;
   std::array<double, 3> mt_{}, mv_{};
   // holding
   LowPass torque_f_, slip_f_;

@@ -267,6 +267,72 @@ TEST(Pso, RejectsASwitchThatIsNotZeroOrOneAndASpanBelowOnePointOne) {
   }
 }
 
+// A flat top: rising linearly to 0.5 at 0.3 m/s, then falling by only 0.02 per m/s (a Polach
+// plateau). Crest 0.5 at 0.3 m/s; 0.5 % below it lies anywhere in [0.297, 0.425] m/s.
+double mu_flat(double v) { return v < 0.3 ? 0.5 * v / 0.3 : 0.5 - 0.02 * (v - 0.3); }
+
+TEST(Pso, RefinementSettlesOnTheCrestOfAFlatTopAndEndsHolding) {
+  auto c = defaults();
+  c.refine = 1;
+  ParticleSwarm pso(c, 5);
+  const double v = run_quasi_static(pso, [](double, double v) { return mu_flat(v); }, 0, 12);
+  EXPECT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
+  // The pattern search takes a lower slip while its torque stays within refine_gain_rel (0.3 %)
+  // of the best seen, so it ends near the crest's low-slip end: mu >= 0.998 * 0.5 means
+  // v in [0.2994, 0.35] m/s. Without refinement (seed 5) the swarm held 0.416 m/s (mu 0.4977).
+  EXPECT_GT(mu_flat(v), 0.998 * 0.5) << "held " << v;
+  EXPECT_LT(v, 0.36) << "a level lower slip is preferred on a flat top";
+  ParticleSwarm plain(defaults(), 5);
+  const double v0 = run_quasi_static(plain, [](double, double v) { return mu_flat(v); }, 0, 12);
+  EXPECT_GT(v0, 0.36) << "the case no longer shows what refinement adds";
+}
+
+TEST(Pso, RefinementForgetsABestMeasuredOnAStaleCurve) {
+  // The search converges on the dry curve; while it refines, the curve drops to 0.5x the wet
+  // one (peak 0.125 at 0.35 m/s). The refinement re-measures its centre before it compares, so it
+  // climbs the new curve instead of holding the dry best (whose torque is 2.6x too high).
+  auto c = defaults();
+  c.refine = 1;
+  ParticleSwarm pso(c, 3);
+  double t_refine = -1;
+  StrategyInput in;
+  in.active = true;
+  in.v_roller = 1.571;
+  in.torque_ref = 30;
+  double cmd = 0.15;
+  for (double t = 0; t < 20 && t_refine < 0; t += 1e-3) {
+    in.v_slip = cmd;
+    in.torque_est = 15.0 * mu_dry(cmd);
+    in.torque_cmd = in.torque_est;
+    cmd = pso.step(in).v_slip_ref;
+    if (pso.status().phase == ParticleSwarm::Phase::refining) t_refine = t;
+  }
+  ASSERT_GT(t_refine, 0) << "never refined";
+  const int changes = pso.status().changes;
+  auto low = [](double, double v) { return 0.5 * mu_wet(v); };
+  cmd = run_quasi_static(pso, low, 0, 10, cmd);
+  (void)changes;
+  // The centre was measured again on the new curve: the best's torque is the new curve's at the
+  // best (within the +-10 % window dither: dmu/dv ~ 0 at the peak, <= 2 % here), not the dry one.
+  EXPECT_NEAR(pso.status().g_torque, 15.0 * 0.5 * mu_wet(pso.status().g_best),
+              0.02 * 15.0 * 0.125);
+  EXPECT_GT(0.5 * mu_wet(cmd), 0.97 * 0.125) << "held " << cmd;
+}
+
+TEST(Pso, ChangeDetectionWhileHoldingSeesAdhesionFallAsWellAsRise) {
+  // Dry peak (0.6 at 0.25 m/s) held, then the curve halves: at the held slip the torque falls
+  // by 50 %, far beyond max(5 % T, 0.03 N*m); a search starts and ends on the new peak.
+  ParticleSwarm pso(defaults(), 3);
+  auto mu = [](double t, double v) { return t < 10 ? mu_dry(v) : 0.5 * mu_dry(v); };
+  double cmd = run_quasi_static(pso, mu, 0, 9.99);
+  ASSERT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
+  ASSERT_EQ(pso.status().changes, 0);
+  cmd = run_quasi_static(pso, mu, 10, 0.3, cmd);
+  EXPECT_EQ(pso.status().changes, 1) << "a fall of adhesion was not detected within 0.3 s";
+  cmd = run_quasi_static(pso, mu, 10.3, 8, cmd);
+  EXPECT_GT(0.5 * mu_dry(cmd), 0.97 * 0.3) << "held " << cmd;
+}
+
 TEST(Pso, SameSeedReproducesTheSameSearch) {
   auto run = [](std::uint64_t seed) {
     ParticleSwarm pso(defaults(), seed);
