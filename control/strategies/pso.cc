@@ -129,7 +129,7 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "change detection: slip change that starts a new search: the slip loop holds +-0.02 "
         "m/s, so 0.1 means it lost control"},
        &C::reset_slip_mps},
-      {{"refine", "-", 0, 0, 1,
+      {{"refine", "-", 1, 0, 1,
         "1: after a search converges, a pattern search in ln v around g_best re-measures the best "
         "and its neighbours g_best e^(+-h) and moves to a better one (h doubles) or halves h, "
         "until h < refine_min_rel; a stale best (measured in a transient, or on a curve that "
@@ -142,14 +142,26 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "first refinement step h in ln v: 0.2 = 22 % of the held slip, about the window's own "
         "+-10 % perturbation, so the step is a share of the slip at any peak slip"},
        &C::refine_rel},
-      {{"refine_min_rel", "-", 0.05, 0.001, 1.0,
+      {{"refine_min_rel", "-", 0.08, 0.001, 1.0,
         "refinement ends when h falls below this (5 % of the slip): on a Polach or plateau top "
         "that is < 0.5 % of the peak adhesion"},
        &C::refine_min_rel},
-      {{"refine_gain_rel", "-", 0.003, 0.0, 0.2,
+      {{"refine_gain_rel", "-", 0.005, 0.0, 0.2,
         "a neighbour is better when its mean torque exceeds the centre's by this share: above the "
         "torque noise of a window mean (~0.1 %), below the 0.5 % the strategy is meant to reach"},
        &C::refine_gain_rel},
+      {{"refine_level_rel", "-", 0.001, 0.0, 0.2,
+        "a lower-slip neighbour is taken when its torque is within this share of the best seen "
+        "(a flat top's crest is its low-slip end); 0.1 %, about the torque noise of one window"},
+       &C::refine_level_rel},
+      {{"refine_centre", "-", 0, 0, 1,
+        "1: refinement re-measures its centre with the three-sub-window pattern (slope, in-window "
+        "change check); 0: as one plain sub-window, the direction from the swarm's slope"},
+       &C::refine_centre},
+      {{"probe_best", "-", 0, 0, 1,
+        "1: the window at the current slip after a change also counts as the swarm's first best "
+        "(as before); 0: only its slope is used (it is measured while the torque still settles)"},
+       &C::probe_best},
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip command before engagement: just above the 0.1 m/s detection"},
        &C::v_start},
@@ -181,6 +193,8 @@ ParticleSwarm::ParticleSwarm(const Config& cfg, std::uint64_t seed)
   whole("unimodal", cfg_.unimodal, true);
   whole("search_check", cfg_.search_check, true);
   whole("refine", cfg_.refine, true);
+  whole("probe_best", cfg_.probe_best, true);
+  whole("refine_centre", cfg_.refine_centre, true);
   if (cfg_.reseed_span != 0 && cfg_.reseed_span < 1.1) {
     throw ParamError("reseed_span", "reseed_span = " + format_number(cfg_.reseed_span) +
                                         " must be 0 (the whole range) or at least 1.1");
@@ -305,7 +319,9 @@ void ParticleSwarm::probe_done(double x0, double f, double slope, double torque)
   probing_ = false;
   const double span = cfg_.reseed_span;
   const double e = std::isfinite(f) && std::abs(torque) > 0 ? slope * x0 / std::abs(torque) : 0.0;
-  if (std::isfinite(f)) {
+  // The probe's slope picks the side; its torque is not a best: it is measured right after the
+  // change, while the torque still settles (a best from a transient outranks every particle).
+  if (std::isfinite(f) && cfg_.probe_best != 0) {
     st_.g_fit = f;
     st_.g_best = x0;
     st_.g_torque = torque;
@@ -318,9 +334,9 @@ void ParticleSwarm::probe_done(double x0, double f, double slope, double torque)
   } else if (std::isfinite(f) && e < -cfg_.edge_slope) {
     lo = x0 / span;
     hi = x0;
-  } else if (!std::isfinite(f)) {
+  } else if (!std::isfinite(f)) {  // no valid window at x0: the slip loop holds below it
     lo = x0 / span;
-    hi = x0 * span;
+    hi = x0;
   }
   seed(std::max(cfg_.v_min, lo), std::min(cfg_.v_max, hi));
 }
@@ -347,6 +363,10 @@ void ParticleSwarm::finish_particle() {
   if (cfg_.search_check != 0 && valid &&
       std::abs(mt_[2] - mt_[0] - slope * (mv_[2] - mv_[0])) >
           std::max(cfg_.search_check_rel * std::abs(t_mean), reset_threshold(t_mean))) {
+    // A probe that disagrees with itself is not a new change: the slip is not under control at
+    // x0 (a steep falling side) or still settling; searching again at x0 would repeat it
+    // forever. It counts as a failed probe instead.
+    if (probing_) return probe_done(st_.x[i], kInf, slope, t_mean);
     start_search(true, st_.x[i]);
     return;
   }
@@ -414,6 +434,10 @@ void ParticleSwarm::start_refine() {
   rc_ = st_.g_best;
   rh_ = cfg_.refine_rel;
   rstage_ = 0;  // re-measure the centre first: g_best's torque may be stale
+  // The swarm's three-sub-window slope at g_best says whether the curve still rises there; a
+  // level lower slip is only taken on a top that does not (one-window torques carry a bias of
+  // the step's direction that a slowly rising Polach curve does not outweigh).
+  rising_ = std::abs(st_.g_torque) > 0 && st_.g_slope * rc_ / std::abs(st_.g_torque) > 0;
   rx_ = rc_;
   begin_particle();
 }
@@ -430,45 +454,56 @@ void ParticleSwarm::refine_go(int stage, double dir) {
 }
 
 void ParticleSwarm::finish_refine() {
-  const double dv = mv_[1] - 0.5 * (mv_[0] + mv_[2]);
-  const double dT = mt_[1] - 0.5 * (mt_[0] + mt_[2]);
-  const double t_mean = (mt_[0] + mt_[1] + mt_[2]) / 3.0;
-  const double slope = dT / dv;
-  const bool valid = !limited_ && std::abs(dv) >= 0.25 * delta_at(cfg_, rx_) && std::isfinite(t_mean);
-  if (cfg_.search_check != 0 && valid &&
-      std::abs(mt_[2] - mt_[0] - slope * (mv_[2] - mv_[0])) >
-          std::max(cfg_.search_check_rel * std::abs(t_mean), reset_threshold(t_mean))) {
-    start_search(true, rx_);
-    return;
-  }
   auto hold = [&] {
     st_.phase = Phase::holding;
     st_.g_best = rc_;
     hold_t_ = 0;
     ref_set_ = false;
   };
-  if (rstage_ == 0) {  // the centre, measured afresh
+  if (rstage_ == 0 && cfg_.refine_centre == 0) {  // the centre as one plain sub-window
+    if (limited_ || !std::isfinite(mt_[0])) return hold();
+    st_.g_torque = rbest_ = mt_[0];
+    return refine_go(1, st_.g_slope >= 0 ? 1.0 : -1.0);  // uphill (the swarm's slope) first
+  }
+  if (rstage_ == 0) {  // the centre, measured afresh: g_best's torque may be stale
+    const double dv = mv_[1] - 0.5 * (mv_[0] + mv_[2]);
+    const double dT = mt_[1] - 0.5 * (mt_[0] + mt_[2]);
+    const double t_mean = (mt_[0] + mt_[1] + mt_[2]) / 3.0;
+    const double slope = dT / dv;
+    const bool valid = !limited_ && std::abs(dv) >= 0.25 * delta_at(cfg_, rx_) && std::isfinite(t_mean);
+    if (cfg_.search_check != 0 && valid &&
+        std::abs(mt_[2] - mt_[0] - slope * (mv_[2] - mv_[0])) >
+            std::max(cfg_.search_check_rel * std::abs(t_mean), reset_threshold(t_mean))) {
+      start_search(true, rx_);
+      return;
+    }
     if (!valid) return hold();
-    st_.g_torque = t_mean;
+    // The torque at the centre itself: T1, T3 were taken at c - delta/2, corrected by the slope.
+    const double t_c = 0.5 * (mt_[0] + mt_[2]) + slope * (rc_ - 0.5 * (mv_[0] + mv_[2]));
+    st_.g_torque = t_c;
     st_.g_slope = slope;
-    rbest_ = t_mean;
-    const double e = std::abs(t_mean) > 0 ? slope * rc_ / std::abs(t_mean) : 0.0;
+    rbest_ = t_c;
+    const double e = std::abs(t_c) > 0 ? slope * rc_ / std::abs(t_c) : 0.0;
     return refine_go(1, e >= 0 ? 1.0 : -1.0);  // uphill first
   }
+  const double t_x = mt_[0];
+  const bool valid = !limited_ && std::isfinite(t_x);
   // Better: move there, and take longer steps the same way. On a flat top (a Polach plateau, a
   // table's flat end) a lower slip that is no worse than the best seen is taken as well: the
   // crest of a flat top is its low-slip end, and the best seen bounds the loss.
   const double tol = cfg_.refine_gain_rel * std::abs(rbest_);
-  const bool better = valid && t_mean > rbest_ + tol;
-  const bool level_down = valid && rx_ < rc_ && t_mean >= rbest_ - tol;
+  const bool better = valid && t_x > rbest_ + tol;
+  const bool level_down = valid && rx_ < rc_ && !(rising_) && t_x >= rbest_ - cfg_.refine_level_rel * std::abs(rbest_);
   if (better || level_down) {
+    st_.g_slope = (t_x - st_.g_torque) / (rx_ - rc_);  // secant: the best estimate of the slope here
     rc_ = rx_;
     st_.g_best = rc_;
-    st_.g_torque = t_mean;
-    st_.g_slope = slope;
-    rbest_ = std::max(rbest_, t_mean);
+    st_.g_torque = t_x;
+    rbest_ = std::max(rbest_, t_x);
     ++st_.refinements;
-    rh_ = std::min(2.0 * rh_, cfg_.u_max_rel);
+    // A clear gain doubles the step (up to 2 refine_rel, so one window moves the slip by at
+    // most ~20 %); a level move keeps it: on a flat top the torque says little about distance.
+    if (better) rh_ = std::min(2.0 * rh_, 2.0 * cfg_.refine_rel);
     return refine_go(1, rdir_);
   }
   // The other side only when the slope at the centre does not already say it is downhill.
@@ -515,7 +550,10 @@ bool ParticleSwarm::shift_range(double lo, double hi) {
 
 double ParticleSwarm::search_step(double dt, double tq, double vs, bool at_limit) {
   const double x = st_.phase == Phase::refining ? rx_ : st_.x[st_.order[st_.particle]];
-  const double half = 0.5 * delta_at(cfg_, x) * (sub_ == 1 ? 1.0 : -1.0);
+  // A refinement neighbour is one plain sub-window at x (its torque is all it needs); the
+  // centre and every particle are the three-sub-window pattern.
+  const bool point = st_.phase == Phase::refining && (rstage_ != 0 || cfg_.refine_centre == 0);
+  const double half = point ? 0.0 : 0.5 * delta_at(cfg_, x) * (sub_ == 1 ? 1.0 : -1.0);
   const double target = std::clamp(x + half, cfg_.v_min, cfg_.v_max);
   const double cmd = cfg_.rate_max > 0 ? cmd_.step(target, cfg_.rate_max, dt) : target;
   if (cfg_.rate_max <= 0) cmd_.reset(cmd);
@@ -535,7 +573,7 @@ double ParticleSwarm::search_step(double dt, double tq, double vs, bool at_limit
     sub_t_ = sum_t_ = sum_v_ = 0;
     n_ = 0;
     arrived_ = false;
-    if (++sub_ == 3) {
+    if (++sub_ == (point ? 1 : 3)) {
       if (st_.phase == Phase::refining)
         finish_refine();
       else

@@ -107,10 +107,13 @@ class ParticleSwarm final : public Strategy {
     double reset_torque_rel = 0.05;   //!< [-] ... or this share of the held torque, if smaller
     double reset_torque_min_Nm = 0.03;//!< [N*m] ... but never below this (noise)
     double reset_slip_mps = 0.1;   //!< [m/s] slip change that re-initialises the swarm
-    double refine = 0;             //!< [-] 1: pattern search around g_best after converging
+    double refine = 1;             //!< [-] 1: pattern search around g_best after converging
     double refine_rel = 0.1;       //!< [-] first refinement step in ln v
-    double refine_min_rel = 0.05;  //!< [-] refinement ends below this step
-    double refine_gain_rel = 0.003;  //!< [-] torque gain (share) that makes a neighbour better
+    double refine_min_rel = 0.08;  //!< [-] refinement ends below this step
+    double refine_gain_rel = 0.005;  //!< [-] torque gain (share) that makes a neighbour better
+    double refine_level_rel = 0.001; //!< [-] ... or a lower slip within this share of the best
+    double refine_centre = 0;      //!< [-] 1: centre re-measured with slope; 0: one sub-window
+    double probe_best = 0;         //!< [-] 1: the after-change probe window may be g_best
     double v_start = 0.15;         //!< [m/s] slip command before engagement
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
@@ -187,6 +190,7 @@ class ParticleSwarm final : public Strategy {
   // refinement (pattern search in ln v around g_best)
   double rc_ = 0, rx_ = 0, rh_ = 0, rdir_ = 1, rbest_ = 0;  // rbest_: best torque seen [N*m]
   int rstage_ = 0;
+  bool rising_ = false;  // the swarm measured a rising slope at g_best
   std::array<double, 3> mt_{}, mv_{};
   // holding
   LowPass torque_f_, slip_f_;

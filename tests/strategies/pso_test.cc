@@ -282,7 +282,9 @@ TEST(Pso, RefinementSettlesOnTheCrestOfAFlatTopAndEndsHolding) {
   // v in [0.2994, 0.35] m/s. Without refinement (seed 5) the swarm held 0.416 m/s (mu 0.4977).
   EXPECT_GT(mu_flat(v), 0.998 * 0.5) << "held " << v;
   EXPECT_LT(v, 0.36) << "a level lower slip is preferred on a flat top";
-  ParticleSwarm plain(defaults(), 5);
+  auto off = defaults();
+  off.refine = 0;
+  ParticleSwarm plain(off, 5);
   const double v0 = run_quasi_static(plain, [](double, double v) { return mu_flat(v); }, 0, 12);
   EXPECT_GT(v0, 0.36) << "the case no longer shows what refinement adds";
 }
