@@ -133,22 +133,22 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "1: after a search converges, a pattern search in ln v around g_best re-measures the best "
         "and its neighbours g_best e^(+-h) and moves to a better one (h doubles) or halves h, "
         "until h < refine_min_rel; a stale best (measured in a transient, or on a curve that "
-        "moved) is forgotten and a flat top is climbed to its crest; 0 (default): hold g_best. Off "
-        "by default: on seed 1 of the battery it lifts the p10 of the after-change phases but the "
-        "extra windows lengthen recovery_s (median 1.6-1.9 s -> 2.7-3.7 s) and paper-sim P3's "
-        "search (1.59 -> 2.67 s)"},
+        "moved) is forgotten and a flat top is climbed to its crest (battery seed 1: p10 of the "
+        "down kinds 0.898/0.971 -> 0.947/0.996); 0: hold g_best (paper)"},
        &C::refine},
       {{"refine_rel", "-", 0.1, 0.01, 2.0,
-        "first refinement step h in ln v: 0.2 = 22 % of the held slip, about the window's own "
-        "+-10 % perturbation, so the step is a share of the slip at any peak slip"},
+        "first refinement step h in ln v: 0.1 = 10.5 % of the held slip, the window's own +-10 % "
+        "perturbation, so the step is a share of the slip at any peak slip (0.15: recovery "
+        "medians 1.78-2.34 s instead of 1.58-1.72 s, battery seed 1)"},
        &C::refine_rel},
       {{"refine_min_rel", "-", 0.08, 0.001, 1.0,
-        "refinement ends when h falls below this (5 % of the slip): on a Polach or plateau top "
-        "that is < 0.5 % of the peak adhesion"},
+        "refinement ends when h falls below this: 0.08 ends after the h = 0.1 round (a 0.05 "
+        "round lies inside the window's +-10 % dither and only lengthened the search)"},
        &C::refine_min_rel},
       {{"refine_gain_rel", "-", 0.005, 0.0, 0.2,
-        "a neighbour is better when its mean torque exceeds the centre's by this share: above the "
-        "torque noise of a window mean (~0.1 %), below the 0.5 % the strategy is meant to reach"},
+        "a neighbour is better (and h doubles) when its torque exceeds the best seen by this "
+        "share: 0.5 %, above the torque noise of one sub-window and within the 0.5 % of the peak "
+        "the strategy is meant to reach"},
        &C::refine_gain_rel},
       {{"refine_level_rel", "-", 0.001, 0.0, 0.2,
         "a lower-slip neighbour is taken when its torque is within this share of the best seen "
@@ -156,12 +156,20 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
        &C::refine_level_rel},
       {{"refine_centre", "-", 0, 0, 1,
         "1: refinement re-measures its centre with the three-sub-window pattern (slope, in-window "
-        "change check); 0: as one plain sub-window, the direction from the swarm's slope"},
+        "change check); 0 (default): as one plain sub-window, the direction from the swarm's "
+        "slope; 1 had the better battery tails but its +-10 % dither kept paper-sim P3's search "
+        "34 % longer"},
        &C::refine_centre},
       {{"probe_best", "-", 0, 0, 1,
-        "1: the window at the current slip after a change also counts as the swarm's first best "
-        "(as before); 0: only its slope is used (it is measured while the torque still settles)"},
+        "change detection: 1: the probe window at the current slip after a change also counts as "
+        "the swarm's first best; 0 (default): only its slope picks the side, since it is read "
+        "while the torque still settles and a transient best outranked every particle"},
        &C::probe_best},
+      {{"refine_period_s", "s", 0, 0.0, 60.0,
+        "change detection: while holding, refine again after this time (0: never, the default): "
+        "sees a change that leaves the torque at the held slip alone, at the cost of two or three "
+        "~0.1 s windows of +-10 % slip steps per period; 2 and 3 s did not pay on the battery"},
+       &C::refine_period_s},
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip command before engagement: just above the 0.1 m/s detection"},
        &C::v_start},
@@ -315,7 +323,7 @@ void ParticleSwarm::seed(double lo, double hi) {
   begin_particle();
 }
 
-void ParticleSwarm::probe_done(double x0, double f, double slope, double torque) {
+void ParticleSwarm::probe_done(double x0, double f, double slope, double torque, bool unsteady) {
   probing_ = false;
   const double span = cfg_.reseed_span;
   const double e = std::isfinite(f) && std::abs(torque) > 0 ? slope * x0 / std::abs(torque) : 0.0;
@@ -334,9 +342,12 @@ void ParticleSwarm::probe_done(double x0, double f, double slope, double torque)
   } else if (std::isfinite(f) && e < -cfg_.edge_slope) {
     lo = x0 / span;
     hi = x0;
-  } else if (!std::isfinite(f)) {  // no valid window at x0: the slip loop holds below it
+  } else if (unsteady) {  // the probe disagreed with itself: the slip loop holds below x0
     lo = x0 / span;
     hi = x0;
+  } else if (!std::isfinite(f)) {
+    lo = x0 / span;
+    hi = x0 * span;
   }
   seed(std::max(cfg_.v_min, lo), std::min(cfg_.v_max, hi));
 }
@@ -366,7 +377,7 @@ void ParticleSwarm::finish_particle() {
     // A probe that disagrees with itself is not a new change: the slip is not under control at
     // x0 (a steep falling side) or still settling; searching again at x0 would repeat it
     // forever. It counts as a failed probe instead.
-    if (probing_) return probe_done(st_.x[i], kInf, slope, t_mean);
+    if (probing_) return probe_done(st_.x[i], kInf, slope, t_mean, true);
     start_search(true, st_.x[i]);
     return;
   }
@@ -585,6 +596,13 @@ double ParticleSwarm::search_step(double dt, double tq, double vs, bool at_limit
 
 void ParticleSwarm::hold_step(double dt, double tf, double vf) {
   hold_t_ += dt;
+  // Keep refining: a change that leaves the torque at the held slip alone (a peak that moved to
+  // a larger slip while the held point's adhesion barely changed) is only seen by looking at the
+  // neighbours again.
+  if (cfg_.refine != 0 && cfg_.refine_period_s > 0 && hold_t_ >= cfg_.refine_period_s) {
+    start_refine();
+    return;
+  }
   if (!ref_set_ && hold_t_ >= cfg_.settle_s + cfg_.measure_s + 3 * cfg_.tau_monitor_s) {
     ref_t_ = tf;
     ref_v_ = vf;

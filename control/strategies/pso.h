@@ -58,7 +58,20 @@
 // the swarm around the current slip x0, so it searches again from where it is: with unimodal = 1
 // one window at x0 comes first and its relative slope picks the side, [x0, x0 span] (rising),
 // [x0 / span, x0] (falling) or [x0 / sqrt(span), x0 sqrt(span)] (near the peak); otherwise
-// [x0 / span, x0 span]. reseed_span = 0 re-initialises over the whole range as the paper does. The first search is stratified over [v_min, v_max]: x_i from stratum i of
+// [x0 / span, x0 span]. reseed_span = 0 re-initialises over the whole range as the paper does.
+// The probe's torque is not a best (probe_best = 0): it is read while the torque still settles
+// after the change. A probe whose two x0 - delta/2 torques disagree (the in-window test) means
+// the slip is not under control at x0, and the swarm is seeded on [x0 / span, x0] instead of
+// probing x0 again.
+// Refinement (refine = 1): after a search converges, a pattern search in ln v around c =
+// g_best: c is measured afresh (one sub-window; refine_centre = 1: the three-sub-window
+// pattern), then c e^(d h), d the sign of the measured slope, h = refine_rel. A neighbour whose
+// torque beats the best seen by refine_gain_rel becomes c and h doubles (<= 2 refine_rel); a
+// lower-slip neighbour within refine_level_rel of the best seen is taken too (a flat top's crest
+// is its low-slip end); otherwise the other side (unless the slope says it is downhill), then
+// h halves; below refine_min_rel v*_slip is held. With refine_period_s > 0 it runs again
+// periodically while holding.
+// The first search is stratified over [v_min, v_max]: x_i from stratum i of
 // four (in ln v with log_space = 1). Random numbers come from a std::mt19937_64 seeded by the run
 // seed, so runs reproduce.
 #include <array>
@@ -114,6 +127,7 @@ class ParticleSwarm final : public Strategy {
     double refine_level_rel = 0.001; //!< [-] ... or a lower slip within this share of the best
     double refine_centre = 0;      //!< [-] 1: centre re-measured with slope; 0: one sub-window
     double probe_best = 0;         //!< [-] 1: the after-change probe window may be g_best
+    double refine_period_s = 0;    //!< [s] while holding, refine again after this time (0: never)
     double v_start = 0.15;         //!< [m/s] slip command before engagement
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
@@ -165,7 +179,9 @@ class ParticleSwarm final : public Strategy {
   double reset_threshold(double torque) const;  // [N*m] change threshold at this torque (header)
   void begin_particle();
   void seed(double lo, double hi);  // stratified positions in [lo, hi], bests of the particles forgotten
-  void probe_done(double x0, double f, double slope, double torque);  // directional re-seed
+  // Directional re-seed after the probe window at x0; unsteady: its two x0 - delta/2 torques
+  // disagreed (the slip is not under control there), so the swarm is seeded below x0.
+  void probe_done(double x0, double f, double slope, double torque, bool unsteady = false);
   bool shift_range(double lo, double hi);  // unimodal edge rule; true if the swarm was re-seeded
   void finish_particle();
   void start_refine();

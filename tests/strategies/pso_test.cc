@@ -179,10 +179,12 @@ TEST(Pso, PaperPresetIsTheLinearUpdateWithThePlainObjectiveAndWholeRangeResets) 
   EXPECT_EQ(value("rate_max"), 0);
   EXPECT_EQ(value("delta_rel"), 0);
   EXPECT_EQ(value("u_max"), 3.0);  // the schema's maximum: no clamp inside the range
+  EXPECT_EQ(value("refine"), 0);  // the paper holds g_best
   const auto d = defaults();
   EXPECT_NE(d.log_space, 0);
   EXPECT_NE(d.objective, 0);
   EXPECT_GT(d.reseed_span, 0);
+  EXPECT_NE(d.refine, 0);
   EXPECT_NO_THROW(make_strategy("pso", p, 1));
 }
 
@@ -275,17 +277,18 @@ TEST(Pso, RefinementSettlesOnTheCrestOfAFlatTopAndEndsHolding) {
   auto c = defaults();
   c.refine = 1;
   ParticleSwarm pso(c, 5);
-  const double v = run_quasi_static(pso, [](double, double v) { return mu_flat(v); }, 0, 12);
+  const double v = run_quasi_static(pso, [](double, double x) { return mu_flat(x); }, 0, 12);
   EXPECT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
-  // The pattern search takes a lower slip while its torque stays within refine_gain_rel (0.3 %)
-  // of the best seen, so it ends near the crest's low-slip end: mu >= 0.998 * 0.5 means
-  // v in [0.2994, 0.35] m/s. Without refinement (seed 5) the swarm held 0.416 m/s (mu 0.4977).
+  // The pattern search takes a lower slip while its torque stays within refine_level_rel (0.1 %)
+  // of the best seen, and a higher one only for a gain of refine_gain_rel (0.5 %), so it ends
+  // near the crest's low-slip end: mu >= 0.998 * 0.5 means v in [0.2994, 0.35] m/s (measured:
+  // 0.308). Without refinement (seed 5) the swarm held 0.416 m/s (mu 0.4977).
   EXPECT_GT(mu_flat(v), 0.998 * 0.5) << "held " << v;
   EXPECT_LT(v, 0.36) << "a level lower slip is preferred on a flat top";
   auto off = defaults();
   off.refine = 0;
   ParticleSwarm plain(off, 5);
-  const double v0 = run_quasi_static(plain, [](double, double v) { return mu_flat(v); }, 0, 12);
+  const double v0 = run_quasi_static(plain, [](double, double x) { return mu_flat(x); }, 0, 12);
   EXPECT_GT(v0, 0.36) << "the case no longer shows what refinement adds";
 }
 
@@ -333,6 +336,38 @@ TEST(Pso, ChangeDetectionWhileHoldingSeesAdhesionFallAsWellAsRise) {
   EXPECT_EQ(pso.status().changes, 1) << "a fall of adhesion was not detected within 0.3 s";
   cmd = run_quasi_static(pso, mu, 10.3, 8, cmd);
   EXPECT_GT(0.5 * mu_dry(cmd), 0.97 * 0.3) << "held " << cmd;
+}
+
+TEST(Pso, AProbeThatDisagreesWithItselfSeedsTheSwarmBelowInsteadOfProbingAgain) {
+  // Dry peak held, then the torque drifts up by 200 %/s at any slip (the slip loop losing hold
+  // of a steep falling side looks like this to the strategy). The probe's two x0 - delta/2
+  // torques, ~0.15 s apart, differ by ~30 % (> search_check_rel 15 %): the probe fails and the
+  // four particles are seeded on [x0 / reseed_span, x0], the side where the slip loop holds.
+  // (Before, the failed probe started a new search at x0, whose probe failed the same way.)
+  auto c = defaults();
+  ParticleSwarm pso(c, 3);
+  auto mu = [](double t, double v) { return mu_dry(v) * (t < 10 ? 1.0 : 1.0 + 2.0 * (t - 10)); };
+  double cmd = run_quasi_static(pso, mu, 0, 9.99);
+  ASSERT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
+  const double x0 = pso.status().g_best;
+  StrategyInput in;
+  in.active = true;
+  in.v_roller = 1.571;
+  in.torque_ref = 1e3;
+  bool below = false;
+  for (double t = 10; t < 11 && !below; t += 1e-3) {
+    in.v_slip = cmd;
+    in.torque_est = 15.0 * mu(t, cmd);
+    in.torque_cmd = in.torque_est;
+    cmd = pso.step(in).v_slip_ref;
+    const auto& st = pso.status();
+    if (st.changes != 1) continue;
+    below = true;
+    for (int i = 0; i < ParticleSwarm::kParticles; ++i)
+      below = below && st.x[i] <= x0 + 1e-9 && st.x[i] >= x0 / c.reseed_span - 1e-9;
+  }
+  EXPECT_TRUE(below) << "the swarm was never seeded on [x0/3, x0] after the failed probe";
+  EXPECT_EQ(pso.status().changes, 1) << "the failed probe started another search";
 }
 
 TEST(Pso, SameSeedReproducesTheSameSearch) {
