@@ -129,6 +129,47 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "change detection: slip change that starts a new search: the slip loop holds +-0.02 "
         "m/s, so 0.1 means it lost control"},
        &C::reset_slip_mps},
+      {{"refine", "-", 1, 0, 1,
+        "1: after a search converges, a pattern search in ln v around g_best re-measures the best "
+        "and its neighbours g_best e^(+-h) and moves to a better one (h doubles) or halves h, "
+        "until h < refine_min_rel; a stale best (measured in a transient, or on a curve that "
+        "moved) is forgotten and a flat top is climbed to its crest (battery seed 1: p10 of the "
+        "down kinds 0.898/0.971 -> 0.947/0.996); 0: hold g_best (paper)"},
+       &C::refine},
+      {{"refine_rel", "-", 0.1, 0.01, 2.0,
+        "first refinement step h in ln v: 0.1 = 10.5 % of the held slip, the window's own +-10 % "
+        "perturbation, so the step is a share of the slip at any peak slip (0.15: recovery "
+        "medians 1.78-2.34 s instead of 1.58-1.72 s, battery seed 1)"},
+       &C::refine_rel},
+      {{"refine_min_rel", "-", 0.08, 0.001, 1.0,
+        "refinement ends when h falls below this: 0.08 ends after the h = 0.1 round (a 0.05 "
+        "round lies inside the window's +-10 % dither and only lengthened the search)"},
+       &C::refine_min_rel},
+      {{"refine_gain_rel", "-", 0.005, 0.0, 0.2,
+        "a neighbour is better (and h doubles) when its torque exceeds the best seen by this "
+        "share: 0.5 %, above the torque noise of one sub-window and within the 0.5 % of the peak "
+        "the strategy is meant to reach"},
+       &C::refine_gain_rel},
+      {{"refine_level_rel", "-", 0.001, 0.0, 0.2,
+        "a lower-slip neighbour is taken when its torque is within this share of the best seen "
+        "(a flat top's crest is its low-slip end); 0.1 %, about the torque noise of one window"},
+       &C::refine_level_rel},
+      {{"refine_centre", "-", 0, 0, 1,
+        "1: refinement re-measures its centre with the three-sub-window pattern (slope, in-window "
+        "change check); 0 (default): as one plain sub-window, the direction from the swarm's "
+        "slope; 1 had the better battery tails but its +-10 % dither kept paper-sim P3's search "
+        "34 % longer"},
+       &C::refine_centre},
+      {{"probe_best", "-", 0, 0, 1,
+        "change detection: 1: the probe window at the current slip after a change also counts as "
+        "the swarm's first best; 0 (default): only its slope picks the side, since it is read "
+        "while the torque still settles and a transient best outranked every particle"},
+       &C::probe_best},
+      {{"refine_period_s", "s", 0, 0.0, 60.0,
+        "change detection: while holding, refine again after this time (0: never, the default): "
+        "sees a change that leaves the torque at the held slip alone, at the cost of two or three "
+        "~0.1 s windows of +-10 % slip steps per period; 2 and 3 s did not pay on the battery"},
+       &C::refine_period_s},
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip command before engagement: just above the 0.1 m/s detection"},
        &C::v_start},
@@ -159,6 +200,9 @@ ParticleSwarm::ParticleSwarm(const Config& cfg, std::uint64_t seed)
   whole("objective", cfg_.objective, true);
   whole("unimodal", cfg_.unimodal, true);
   whole("search_check", cfg_.search_check, true);
+  whole("refine", cfg_.refine, true);
+  whole("probe_best", cfg_.probe_best, true);
+  whole("refine_centre", cfg_.refine_centre, true);
   if (cfg_.reseed_span != 0 && cfg_.reseed_span < 1.1) {
     throw ParamError("reseed_span", "reseed_span = " + format_number(cfg_.reseed_span) +
                                         " must be 0 (the whole range) or at least 1.1");
@@ -279,11 +323,13 @@ void ParticleSwarm::seed(double lo, double hi) {
   begin_particle();
 }
 
-void ParticleSwarm::probe_done(double x0, double f, double slope, double torque) {
+void ParticleSwarm::probe_done(double x0, double f, double slope, double torque, bool unsteady) {
   probing_ = false;
   const double span = cfg_.reseed_span;
   const double e = std::isfinite(f) && std::abs(torque) > 0 ? slope * x0 / std::abs(torque) : 0.0;
-  if (std::isfinite(f)) {
+  // The probe's slope picks the side; its torque is not a best: it is measured right after the
+  // change, while the torque still settles (a best from a transient outranks every particle).
+  if (std::isfinite(f) && cfg_.probe_best != 0) {
     st_.g_fit = f;
     st_.g_best = x0;
     st_.g_torque = torque;
@@ -294,6 +340,9 @@ void ParticleSwarm::probe_done(double x0, double f, double slope, double torque)
     lo = x0;
     hi = x0 * span;
   } else if (std::isfinite(f) && e < -cfg_.edge_slope) {
+    lo = x0 / span;
+    hi = x0;
+  } else if (unsteady) {  // the probe disagreed with itself: the slip loop holds below x0
     lo = x0 / span;
     hi = x0;
   } else if (!std::isfinite(f)) {
@@ -325,6 +374,10 @@ void ParticleSwarm::finish_particle() {
   if (cfg_.search_check != 0 && valid &&
       std::abs(mt_[2] - mt_[0] - slope * (mv_[2] - mv_[0])) >
           std::max(cfg_.search_check_rel * std::abs(t_mean), reset_threshold(t_mean))) {
+    // A probe that disagrees with itself is not a new change: the slip is not under control at
+    // x0 (a steep falling side) or still settling; searching again at x0 would repeat it
+    // forever. It counts as a failed probe instead.
+    if (probing_) return probe_done(st_.x[i], kInf, slope, t_mean, true);
     start_search(true, st_.x[i]);
     return;
   }
@@ -364,9 +417,13 @@ void ParticleSwarm::finish_particle() {
   const bool narrow = cfg_.log_space != 0 ? std::log(*hi / *lo) < cfg_.eps_rel : (*hi - *lo) < cfg_.eps_spread;
   const bool converged = narrow || st_.iteration >= iter_limit_;
   if (converged && std::isfinite(st_.g_fit)) {
-    st_.phase = Phase::holding;
-    hold_t_ = 0;
-    ref_set_ = false;
+    if (cfg_.refine != 0) {
+      start_refine();
+    } else {
+      st_.phase = Phase::holding;
+      hold_t_ = 0;
+      ref_set_ = false;
+    }
     return;
   }
   if (converged) {  // nothing measurable (e.g. torque-limited throughout): search again
@@ -381,6 +438,91 @@ void ParticleSwarm::finish_particle() {
     st_.u[k] = m.u;
   }
   serpentine(st_.x, st_.iteration, st_.order);
+}
+
+void ParticleSwarm::start_refine() {
+  st_.phase = Phase::refining;
+  rc_ = st_.g_best;
+  rh_ = cfg_.refine_rel;
+  rstage_ = 0;  // re-measure the centre first: g_best's torque may be stale
+  // The swarm's three-sub-window slope at g_best says whether the curve still rises there; a
+  // level lower slip is only taken on a top that does not (one-window torques carry a bias of
+  // the step's direction that a slowly rising Polach curve does not outweigh).
+  rising_ = std::abs(st_.g_torque) > 0 && st_.g_slope * rc_ / std::abs(st_.g_torque) > 0;
+  rx_ = rc_;
+  begin_particle();
+}
+
+void ParticleSwarm::refine_go(int stage, double dir) {
+  rstage_ = stage;
+  rdir_ = dir;
+  rx_ = std::clamp(rc_ * std::exp(dir * rh_), cfg_.v_min, cfg_.v_max);
+  if (rx_ == rc_ && stage == 1) {  // at a bound: only the other side exists
+    rdir_ = -dir;
+    rx_ = std::clamp(rc_ * std::exp(-dir * rh_), cfg_.v_min, cfg_.v_max);
+  }
+  begin_particle();
+}
+
+void ParticleSwarm::finish_refine() {
+  auto hold = [&] {
+    st_.phase = Phase::holding;
+    st_.g_best = rc_;
+    hold_t_ = 0;
+    ref_set_ = false;
+  };
+  if (rstage_ == 0 && cfg_.refine_centre == 0) {  // the centre as one plain sub-window
+    if (limited_ || !std::isfinite(mt_[0])) return hold();
+    st_.g_torque = rbest_ = mt_[0];
+    return refine_go(1, st_.g_slope >= 0 ? 1.0 : -1.0);  // uphill (the swarm's slope) first
+  }
+  if (rstage_ == 0) {  // the centre, measured afresh: g_best's torque may be stale
+    const double dv = mv_[1] - 0.5 * (mv_[0] + mv_[2]);
+    const double dT = mt_[1] - 0.5 * (mt_[0] + mt_[2]);
+    const double t_mean = (mt_[0] + mt_[1] + mt_[2]) / 3.0;
+    const double slope = dT / dv;
+    const bool valid = !limited_ && std::abs(dv) >= 0.25 * delta_at(cfg_, rx_) && std::isfinite(t_mean);
+    if (cfg_.search_check != 0 && valid &&
+        std::abs(mt_[2] - mt_[0] - slope * (mv_[2] - mv_[0])) >
+            std::max(cfg_.search_check_rel * std::abs(t_mean), reset_threshold(t_mean))) {
+      start_search(true, rx_);
+      return;
+    }
+    if (!valid) return hold();
+    // The torque at the centre itself: T1, T3 were taken at c - delta/2, corrected by the slope.
+    const double t_c = 0.5 * (mt_[0] + mt_[2]) + slope * (rc_ - 0.5 * (mv_[0] + mv_[2]));
+    st_.g_torque = t_c;
+    st_.g_slope = slope;
+    rbest_ = t_c;
+    const double e = std::abs(t_c) > 0 ? slope * rc_ / std::abs(t_c) : 0.0;
+    return refine_go(1, e >= 0 ? 1.0 : -1.0);  // uphill first
+  }
+  const double t_x = mt_[0];
+  const bool valid = !limited_ && std::isfinite(t_x);
+  // Better: move there, and take longer steps the same way. On a flat top (a Polach plateau, a
+  // table's flat end) a lower slip that is no worse than the best seen is taken as well: the
+  // crest of a flat top is its low-slip end, and the best seen bounds the loss.
+  const double tol = cfg_.refine_gain_rel * std::abs(rbest_);
+  const bool better = valid && t_x > rbest_ + tol;
+  const bool level_down = valid && rx_ < rc_ && !(rising_) && t_x >= rbest_ - cfg_.refine_level_rel * std::abs(rbest_);
+  if (better || level_down) {
+    st_.g_slope = (t_x - st_.g_torque) / (rx_ - rc_);  // secant: the best estimate of the slope here
+    rc_ = rx_;
+    st_.g_best = rc_;
+    st_.g_torque = t_x;
+    rbest_ = std::max(rbest_, t_x);
+    ++st_.refinements;
+    // A clear gain doubles the step (up to 2 refine_rel, so one window moves the slip by at
+    // most ~20 %); a level move keeps it: on a flat top the torque says little about distance.
+    if (better) rh_ = std::min(2.0 * rh_, 2.0 * cfg_.refine_rel);
+    return refine_go(1, rdir_);
+  }
+  // The other side only when the slope at the centre does not already say it is downhill.
+  const double e = std::abs(st_.g_torque) > 0 ? st_.g_slope * rc_ / std::abs(st_.g_torque) : 0.0;
+  if (rstage_ == 1 && !(std::abs(e) > cfg_.edge_slope && e * rdir_ > 0)) return refine_go(2, -rdir_);
+  rh_ *= 0.5;  // neither side better: a finer step, or done
+  if (rh_ < cfg_.refine_min_rel) return hold();
+  refine_go(1, st_.g_slope * rc_ >= 0 ? 1.0 : -1.0);
 }
 
 bool ParticleSwarm::shift_range(double lo, double hi) {
@@ -418,8 +560,11 @@ bool ParticleSwarm::shift_range(double lo, double hi) {
 }
 
 double ParticleSwarm::search_step(double dt, double tq, double vs, bool at_limit) {
-  const double x = st_.x[st_.order[st_.particle]];
-  const double half = 0.5 * delta_at(cfg_, x) * (sub_ == 1 ? 1.0 : -1.0);
+  const double x = st_.phase == Phase::refining ? rx_ : st_.x[st_.order[st_.particle]];
+  // A refinement neighbour is one plain sub-window at x (its torque is all it needs); the
+  // centre and every particle are the three-sub-window pattern.
+  const bool point = st_.phase == Phase::refining && (rstage_ != 0 || cfg_.refine_centre == 0);
+  const double half = point ? 0.0 : 0.5 * delta_at(cfg_, x) * (sub_ == 1 ? 1.0 : -1.0);
   const double target = std::clamp(x + half, cfg_.v_min, cfg_.v_max);
   const double cmd = cfg_.rate_max > 0 ? cmd_.step(target, cfg_.rate_max, dt) : target;
   if (cfg_.rate_max <= 0) cmd_.reset(cmd);
@@ -439,13 +584,25 @@ double ParticleSwarm::search_step(double dt, double tq, double vs, bool at_limit
     sub_t_ = sum_t_ = sum_v_ = 0;
     n_ = 0;
     arrived_ = false;
-    if (++sub_ == 3) finish_particle();
+    if (++sub_ == (point ? 1 : 3)) {
+      if (st_.phase == Phase::refining)
+        finish_refine();
+      else
+        finish_particle();
+    }
   }
   return cmd;
 }
 
 void ParticleSwarm::hold_step(double dt, double tf, double vf) {
   hold_t_ += dt;
+  // Keep refining: a change that leaves the torque at the held slip alone (a peak that moved to
+  // a larger slip while the held point's adhesion barely changed) is only seen by looking at the
+  // neighbours again.
+  if (cfg_.refine != 0 && cfg_.refine_period_s > 0 && hold_t_ >= cfg_.refine_period_s) {
+    start_refine();
+    return;
+  }
   if (!ref_set_ && hold_t_ >= cfg_.settle_s + cfg_.measure_s + 3 * cfg_.tau_monitor_s) {
     ref_t_ = tf;
     ref_v_ = vf;
@@ -481,7 +638,7 @@ StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
     start_search(false, cfg_.v_start);
   }
   double cmd = st_.g_best;
-  if (st_.phase == Phase::searching) {
+  if (st_.phase == Phase::searching || st_.phase == Phase::refining) {
     // The Min selector passes T* instead of the PI's torque: the slip is not under control.
     const bool at_limit = std::isfinite(in.torque_ref) && std::isfinite(in.torque_cmd) &&
                           in.torque_cmd >= in.torque_ref - 0.01 * std::max(1.0, std::abs(in.torque_ref));
@@ -506,7 +663,7 @@ ParamValues ParticleSwarm::Config::paper_preset() {
   // that re-initialises the whole range.
   return {{"log_space", 0},  {"u_max", 3.0},    {"objective", 0},    {"delta_rel", 0},
           {"rate_max", 0},   {"unimodal", 0},   {"search_check", 0}, {"reseed_span", 0},
-          {"max_iter_change", 3}};
+          {"max_iter_change", 3}, {"refine", 0}};
 }
 
 }  // namespace matbench::control

@@ -58,7 +58,20 @@
 // the swarm around the current slip x0, so it searches again from where it is: with unimodal = 1
 // one window at x0 comes first and its relative slope picks the side, [x0, x0 span] (rising),
 // [x0 / span, x0] (falling) or [x0 / sqrt(span), x0 sqrt(span)] (near the peak); otherwise
-// [x0 / span, x0 span]. reseed_span = 0 re-initialises over the whole range as the paper does. The first search is stratified over [v_min, v_max]: x_i from stratum i of
+// [x0 / span, x0 span]. reseed_span = 0 re-initialises over the whole range as the paper does.
+// The probe's torque is not a best (probe_best = 0): it is read while the torque still settles
+// after the change. A probe whose two x0 - delta/2 torques disagree (the in-window test) means
+// the slip is not under control at x0, and the swarm is seeded on [x0 / span, x0] instead of
+// probing x0 again.
+// Refinement (refine = 1): after a search converges, a pattern search in ln v around c =
+// g_best: c is measured afresh (one sub-window; refine_centre = 1: the three-sub-window
+// pattern), then c e^(d h), d the sign of the measured slope, h = refine_rel. A neighbour whose
+// torque beats the best seen by refine_gain_rel becomes c and h doubles (<= 2 refine_rel); a
+// lower-slip neighbour within refine_level_rel of the best seen is taken too (a flat top's crest
+// is its low-slip end); otherwise the other side (unless the slope says it is downhill), then
+// h halves; below refine_min_rel v*_slip is held. With refine_period_s > 0 it runs again
+// periodically while holding.
+// The first search is stratified over [v_min, v_max]: x_i from stratum i of
 // four (in ln v with log_space = 1). Random numbers come from a std::mt19937_64 seeded by the run
 // seed, so runs reproduce.
 #include <array>
@@ -107,6 +120,14 @@ class ParticleSwarm final : public Strategy {
     double reset_torque_rel = 0.05;   //!< [-] ... or this share of the held torque, if smaller
     double reset_torque_min_Nm = 0.03;//!< [N*m] ... but never below this (noise)
     double reset_slip_mps = 0.1;   //!< [m/s] slip change that re-initialises the swarm
+    double refine = 1;             //!< [-] 1: pattern search around g_best after converging
+    double refine_rel = 0.1;       //!< [-] first refinement step in ln v
+    double refine_min_rel = 0.08;  //!< [-] refinement ends below this step
+    double refine_gain_rel = 0.005;  //!< [-] torque gain (share) that makes a neighbour better
+    double refine_level_rel = 0.001; //!< [-] ... or a lower slip within this share of the best
+    double refine_centre = 0;      //!< [-] 1: centre re-measured with slope; 0: one sub-window
+    double probe_best = 0;         //!< [-] 1: the after-change probe window may be g_best
+    double refine_period_s = 0;    //!< [s] while holding, refine again after this time (0: never)
     double v_start = 0.15;         //!< [m/s] slip command before engagement
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
@@ -114,7 +135,7 @@ class ParticleSwarm final : public Strategy {
     static ParamValues paper_preset();
   };
 
-  enum class Phase : int { idle = 0, searching = 1, holding = 2 };
+  enum class Phase : int { idle = 0, searching = 1, holding = 2, refining = 3 };
   struct Status {
     Phase phase = Phase::idle;
     int iteration = 0;   //!< completed sweeps of the current search
@@ -126,6 +147,7 @@ class ParticleSwarm final : public Strategy {
     double g_fit = 0;    //!< [N*m/(m/s)]
     double g_torque = 0; //!< [N*m] mean torque measured at g_best
     double g_slope = 0;  //!< [N*m/(m/s)] local slope measured at g_best
+    int refinements = 0; //!< refinement moves to a better neighbour since reset()
     int shifts = 0;      //!< swarm moved beyond its edge (unimodal) since reset()
     std::array<double, kParticles> x{}, u{}, p_best{}, p_fit{};
   };
@@ -157,9 +179,14 @@ class ParticleSwarm final : public Strategy {
   double reset_threshold(double torque) const;  // [N*m] change threshold at this torque (header)
   void begin_particle();
   void seed(double lo, double hi);  // stratified positions in [lo, hi], bests of the particles forgotten
-  void probe_done(double x0, double f, double slope, double torque);  // directional re-seed
+  // Directional re-seed after the probe window at x0; unsteady: its two x0 - delta/2 torques
+  // disagreed (the slip is not under control there), so the swarm is seeded below x0.
+  void probe_done(double x0, double f, double slope, double torque, bool unsteady = false);
   bool shift_range(double lo, double hi);  // unimodal edge rule; true if the swarm was re-seeded
   void finish_particle();
+  void start_refine();
+  void refine_go(int stage, double dir);  // evaluate rc_ e^(dir h) next (stage 1: first side, 2: other)
+  void finish_refine();
   double search_step(double dt, double tq, double vs, bool at_limit);  // returns the command [m/s]
   void hold_step(double dt, double tf, double vf);
   Config cfg_;
@@ -176,6 +203,10 @@ class ParticleSwarm final : public Strategy {
   bool probing_ = false;
   int iter_limit_ = 3;  // sweeps allowed in this search (max_iter or max_iter_change)     // evaluating the one window at the current slip after a change  // unimodal: the rest of this sweep lies beyond the peak
   int n_ = 0;
+  // refinement (pattern search in ln v around g_best)
+  double rc_ = 0, rx_ = 0, rh_ = 0, rdir_ = 1, rbest_ = 0;  // rbest_: best torque seen [N*m]
+  int rstage_ = 0;
+  bool rising_ = false;  // the swarm measured a rising slope at g_best
   std::array<double, 3> mt_{}, mv_{};
   // holding
   LowPass torque_f_, slip_f_;
