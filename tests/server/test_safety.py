@@ -536,7 +536,7 @@ class Auth(unittest.TestCase):
             t.join(30)
         self.assertIn(503, codes, "concurrent checks were refused")
         self.assertIn(401, codes)
-        self.assertLess(worst, 0.25, f"slowest E-STOP answer during the flood: {worst:.3f} s")
+        self.assertLess(worst, 0.25 * test_server.TIME_SCALE, f"slowest E-STOP answer during the flood: {worst:.3f} s")
 
     def test_serve_refuses_auth_off_off_loopback_and_auth_on_without_users(self):
         for args, needle in ((["--bind", "0.0.0.0", "--auth", "off"], "only when bound to loopback"),

@@ -26,6 +26,10 @@ from wsclient import HandshakeError, WsClient  # noqa: E402
 
 MATBENCH = None
 MAT_CHECK = None
+# Latency bounds of the tests multiply by this: scripts/sanitize sets it, since an instrumented
+# server answers several times slower (the bounds catch a request held behind others, which
+# costs seconds, not a slow build).
+TIME_SCALE = float(os.environ.get("MATBENCH_TEST_TIME_SCALE", "1"))
 FINAL = {"completed", "aborted", "faulted", "interrupted"}
 # Realtime runs use the default simulated rig (its encoder window spans the measured periods).
 RT_RIG = {}
