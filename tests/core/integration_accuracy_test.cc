@@ -93,10 +93,8 @@ TEST(IntegrationAccuracy, TheComparisonCanFail) {
 // compares two samples of a distribution. What the integration must not do is move the
 // distribution: over kSeeds sensor-noise seeds, the mean of every phase's slip_mean and
 // slip_peak must agree with the reference's to 0.01 m/s, and mean mu to 0.002; the standard
-// error of the paired differences is printed beside each. PSO's own seed-to-seed spread on
-// paper-sim's flat wet top (sd 0.037 m/s) makes a kSeeds mean uncertain by about as much as the
-// tolerance, so its bound widens by twice that standard error: the resolution of this
-// experiment, not a tolerance of the integration (README, "Simulated rig").
+// error of the paired differences is printed beside each (measured <= 0.005 m/s, so the
+// experiment resolves the tolerance; README, "Simulated rig").
 constexpr int kSeeds = 16;
 
 TEST_P(IntegrationAccuracy, OverManySeedsTheMeanSlipAgreesWithTheReferenceWithinTheTolerance) {
@@ -128,7 +126,7 @@ TEST_P(IntegrationAccuracy, OverManySeedsTheMeanSlipAgreesWithTheReferenceWithin
       }
       if (n < 2) continue;
       const double d = sum / n, sd = std::sqrt(std::max(0.0, (sum2 - n * d * d) / (n - 1)));
-      const double se = sd / std::sqrt(n), bound = f.tol + (GetParam() == "pso" ? 2 * se : 0.0);
+      const double se = sd / std::sqrt(n), bound = f.tol;
       std::printf("%s %s %s: mean difference %+.4f, standard error %.4f, bound %.4f\n", GetParam().c_str(),
                   ref[0].phases[p].name.c_str(), f.name, d, se, bound);
       EXPECT_LT(std::abs(d), bound) << ref[0].phases[p].name << "." << f.name;
