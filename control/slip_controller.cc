@@ -21,6 +21,15 @@ const ParamTable<SlipControlConfig>& SlipControlConfig::table() {
       {{"release_mps", "m/s", 0.05, 0.0, 2.0,
         "once the torque reference is back to zero, release the slip controller below this"},
        &C::release_mps},
+      {{"accel_fb", "-", 2.0, 0.0, 10.0,
+        "slip-acceleration feedback against a runaway: the PI gives up this multiple of J_m a_slip / k_W, the measured torque that accelerates the wheel against the roller (0 = off; 2 chosen on battery seed 1, README)"},
+       &C::accel_fb},
+      {{"accel_band_rel", "-", 0.02, 0.0, 1.0,
+        "slip-acceleration feedback acts only on the accelerating torque beyond this share of |T*|: a search's slip steps and encoder quantisation stay below it (battery seed 1 sweep, README)"},
+       &C::accel_band_rel},
+      {{"accel_tau_s", "s", 0.005, 1e-4, 0.1,
+        "time constant of the slip acceleration a_slip = (v_slip - v_slip_f) / tau: half the encoder window, so a runaway shows within it"},
+       &C::accel_tau_s},
   });
   return t;
 }
@@ -56,7 +65,8 @@ void SlipControlConfig::validate() const {
 }
 
 SlipController::SlipController(const SlipControlConfig& cfg, std::unique_ptr<Strategy> strategy)
-    : cfg_(cfg), strategy_(std::move(strategy)), dob_((cfg.validate(), cfg.dob)), roller_f_(cfg.dob.tau_s) {
+    : cfg_(cfg), strategy_(std::move(strategy)), dob_((cfg.validate(), cfg.dob)), roller_f_(cfg.dob.tau_s),
+      slip_f_(cfg.accel_tau_s) {
   if (!strategy_) throw std::invalid_argument("SlipController needs a strategy");
 }
 
@@ -68,6 +78,7 @@ void SlipController::reset() {
   last_cmd_ = 0;
   sigma_ = 1;
   roller_f_.reset();
+  slip_f_.reset();
 }
 
 SlipControlOutput SlipController::step(const SlipControlInput& in) {
@@ -127,7 +138,18 @@ SlipControlOutput SlipController::step(const SlipControlInput& in) {
   integ = std::clamp(integ, lo - p, hi - p);
   if (!std::isfinite(integ)) integ = 0;
   integ_ = integ;
-  out.torque_pi = std::clamp(p + integ_, lo, hi);
+  // Slip-acceleration feedback (outside the integrator's clamp, so it cannot wind it up): the
+  // torque J_m a_slip / k_W that accelerates the wheel against the roller is what exceeds the
+  // adhesion, so taking it off follows a sudden drop within the speed estimate's delay instead
+  // of waiting for the slip error to build up kp * e (README "Slip-control block").
+  const double sf = slip_f_.step(out.v_slip, in.dt);
+  const double a_slip = (out.v_slip - sf) / cfg_.accel_tau_s;
+  // Only against a runaway: the slip accelerating away (sigma a_slip > 0) while above the
+  // reference (sigma e < 0), and only the part beyond accel_band_rel |T*|, so that the search's
+  // own slip steps and the encoder's quantisation are not fought.
+  const double excess = sg * e < 0 ? sg * cfg_.dob.J_m * a_slip / kw : 0.0;  // [N*m], >= 0 runs away
+  const double d = sg * cfg_.accel_fb * std::max(0.0, excess - cfg_.accel_band_rel * std::abs(t_ref));
+  out.torque_pi = std::clamp(p + integ_ - (std::isfinite(d) ? d : 0.0), lo, hi);
 
   // Min selector (in the direction of the reference).
   double cmd = t_ref;

@@ -35,6 +35,12 @@ struct SlipControlConfig {
   double ki = 200.0;          //!< [N*m/m] PI integral gain
   double detect_mps = 0.10;   //!< [m/s] slip above this engages the slip controller
   double release_mps = 0.05;  //!< [m/s] engaged controller releases below this once T* ~ 0
+  //! [-] slip-acceleration feedback against a runaway: while the slip is above its reference
+  //! and accelerating away, the PI output gives up accel_fb times the part of J_m a_slip / k_W
+  //! (the measured torque accelerating the wheel against the roller) beyond accel_band_rel |T*|
+  double accel_fb = 2.0;
+  double accel_band_rel = 0.02;  //!< [-] dead band of that feedback, a share of |T*|
+  double accel_tau_s = 0.005;  //!< [s] low-pass of the slip whose difference is a_slip
   double torque_limit_Nm = 28.1;  //!< [N*m] wheel motor rated torque: |T''| never exceeds it
   double r_W = 0.125;         //!< [m] wheel radius (controller's nominal copy)
   double Rg_W = 3.75;         //!< [-] wheel gear ratio (controller's nominal copy)
@@ -89,6 +95,7 @@ class SlipController {
   double last_cmd_ = 0;
   int sigma_ = 1;         // working direction: +1 traction, -1 braking
   LowPass roller_f_;      // roller speed low-pass for its acceleration a_R
+  LowPass slip_f_;        // slip low-pass for the slip acceleration a_slip
 };
 
 }  // namespace matbench::control

@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "control/slip_controller.h"
 #include "control/strategy.h"
 #include "server/cli/progress.h"
 #include "server/core/battery.h"
@@ -77,6 +78,12 @@ int main(int argc, char** argv) {
   // each name where the schema has it): refuse it instead.
   for (const auto& [name, v] : params) {
     bool known = false;
+    try {
+      known = control::SlipControlConfig{}.set(name, v);  // the slip block's parameters
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "battery: --set %s: %s\n", name.c_str(), e.what());
+      return 2;
+    }
     for (const auto& id : strategies)
       if (const auto* info = control::find_strategy(id))
         for (const auto& spec : info->params) known = known || spec.name == name;
