@@ -7,6 +7,7 @@ add_executable(core_tests
   mat_e2e_test.cc
   fault_campaign_test.cc
   slip_watchdog_test.cc
+  runaway_test.cc
   braking_test.cc
   integration_accuracy_test.cc
 )

@@ -114,3 +114,59 @@ TEST(LowPass, StepResponseReaches63PercentAfterOneTimeConstant) {
   for (int k = 0; k < 100; ++k) y = f.step(1.0, 1e-3);
   EXPECT_NEAR(y, 1.0 - std::exp(-1.0), 1e-9);
 }
+
+namespace {
+// Runs the block with constant slip 1.0 m/s at T* (sign = direction): 0.5 s at slip 0.9 (below
+// the reference: the integrator settles at its clamp), then the slip ramps away at a [m/s^2]
+// for 40 ms (crossing the reference after 10 ms). Returns the last PI output.
+double pi_after_slip_ramp(double accel_fb, double t_ref, double a) {
+  SlipControlConfig cfg;
+  cfg.accel_fb = accel_fb;
+  SlipController sc(cfg, constant(1.0));
+  const double sg = t_ref > 0 ? 1.0 : -1.0, v_r = 1.571;
+  SlipControlInput in;
+  in.torque_ref = t_ref;
+  in.roller_speed_rad_s = roller_omega(v_r);
+  in.wheel_speed_rad_s = wheel_omega(v_r + sg * 0.9);
+  for (int k = 0; k < 500; ++k) sc.step(in);
+  SlipControlOutput out;
+  for (int k = 1; k <= 40; ++k) {
+    in.wheel_speed_rad_s = wheel_omega(v_r + sg * (0.9 + a * k * 1e-3));
+    out = sc.step(in);
+  }
+  return out.torque_pi;
+}
+}  // namespace
+
+TEST(SlipController, GivesUpTheTorqueThatAcceleratesTheWheelAwayBeyondTheDeadBand) {
+  // Slip ramping at a = 10 m/s^2, 40 ms = 8 tau after the ramp began: the filtered difference
+  // (v - v_f)/tau has settled at a dt (1 - alpha)/(alpha tau), alpha = 1 - exp(-dt/tau) =
+  // 0.18127 (tau 5 ms, dt 1 ms), i.e. 0.90333 a = 9.0333 m/s^2. The accelerating torque is
+  // J_m a_slip / k_W = 0.002 * 9.0333 * 30 = 0.5420 N*m, the dead band 0.02 * 10 = 0.2 N*m, so
+  // with accel_fb = 0.8 the PI gives up 0.8 * 0.3420 = 0.2736 N*m more than without; the P and I parts
+  // are the same in both (the feedback stays outside the integrator's clamp), and neither output
+  // touches its limits [0, 10] (P = 8 * -0.3 and I settled at 9.2 less ~1.2 over the ramp).
+  const double with = pi_after_slip_ramp(0.8, 10.0, 10.0), without = pi_after_slip_ramp(0.0, 10.0, 10.0);
+  ASSERT_GT(with, 0.5);
+  ASSERT_LT(without, 9.5);
+  EXPECT_NEAR(without - with, 0.2736, 0.002);
+}
+
+TEST(SlipController, SlipAccelerationFeedbackMirrorsForBrakingAndIsOffBelowTheBand) {
+  // Braking (T* = -10, slip running away negative): the same 0.2736 N*m, given back toward zero.
+  EXPECT_NEAR(pi_after_slip_ramp(0.8, -10.0, 10.0) - pi_after_slip_ramp(0.0, -10.0, 10.0), 0.2736, 0.002);
+  // a = 3 m/s^2: 0.002 * 0.90333 * 3 * 30 = 0.1626 N*m < 0.2 N*m band: no feedback at all.
+  EXPECT_DOUBLE_EQ(pi_after_slip_ramp(0.8, 10.0, 3.0), pi_after_slip_ramp(0.0, 10.0, 3.0));
+  // Slip falling back toward the reference (a < 0): the feedback never adds torque.
+  EXPECT_DOUBLE_EQ(pi_after_slip_ramp(0.8, 10.0, -10.0), pi_after_slip_ramp(0.0, 10.0, -10.0));
+}
+
+TEST(SlipController, RejectsAnOutOfRangeSlipAccelerationFeedbackNamingTheField) {
+  SlipControlConfig cfg;
+  try {
+    cfg.set("accel_fb", 1.0);  // max 0.95: a gain of 1 on the delayed acceleration loop limit-cycles
+    FAIL() << "accel_fb = 1 accepted";
+  } catch (const ParamError& e) {
+    EXPECT_NE(std::string(e.what()).find("accel_fb"), std::string::npos) << e.what();
+  }
+}
