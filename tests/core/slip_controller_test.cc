@@ -122,6 +122,7 @@ namespace {
 double pi_after_slip_ramp(double accel_fb, double t_ref, double a) {
   SlipControlConfig cfg;
   cfg.accel_fb = accel_fb;
+  cfg.accel_band_rel = 0.02;  // dead band 0.02 |T*|
   SlipController sc(cfg, constant(1.0));
   const double sg = t_ref > 0 ? 1.0 : -1.0, v_r = 1.571;
   SlipControlInput in;
