@@ -39,7 +39,7 @@ struct SlipControlConfig {
   //! and accelerating away, the PI output gives up accel_fb times the part of J_m a_slip / k_W
   //! (the measured torque accelerating the wheel against the roller) beyond accel_band_rel |T*|;
   //! on the wheel's inertia this is the loop gain of a delayed loop, hence < 1
-  double accel_fb = 0.0;  // 0.8 recommended (README); off until the battery floors are re-measured
+  double accel_fb = 0.8;  // 0: off (the paper presets); README "Slip-control block"
   double accel_band_rel = 0.02;  //!< [-] dead band of that feedback, a share of |T*|
   double accel_tau_s = 0.005;  //!< [s] low-pass of the slip whose difference is a_slip
   double torque_limit_Nm = 28.1;  //!< [N*m] wheel motor rated torque: |T''| never exceeds it

@@ -2,6 +2,8 @@
 #include <stdexcept>
 #include <utility>
 
+#include "control/disturbance_observer.h"
+#include "control/slip_controller.h"
 #include "control/strategies/constant.h"
 #include "control/strategies/es.h"
 #include "control/strategies/flc.h"
@@ -40,7 +42,13 @@ struct Entry {
 std::vector<StrategyPreset> presets_of(const ParamValues* paper, std::string_view paper_description) {
   std::vector<StrategyPreset> out = {
       {"default", "the schema defaults: matbench's robust strategy (docs/strategies.md)", {}}};
-  if (paper) out.push_back({"paper", std::string(paper_description), *paper});
+  if (paper) {
+    // The paper's slip block has no slip-acceleration feedback (ours against a runaway after a
+    // drop, control/slip_controller.h): every paper preset turns it off.
+    ParamValues v = *paper;
+    v.emplace_back("accel_fb", 0.0);
+    out.push_back({"paper", std::string(paper_description), std::move(v)});
+  }
   return out;
 }
 
@@ -54,7 +62,7 @@ StrategyInfo info_of(std::string id, std::string title, std::string_view paper_d
 const std::vector<Entry>& entries() {
   static const std::vector<Entry> e = {
       {info_of<ConstantSlip>("constant", "Constant slip velocity",
-                             "constant slip is the paper's own (section III-A): same as default"),
+                             "constant slip is the paper's own (section III-A): as default, with the paper's slip block (no slip-acceleration feedback)"),
        [](const ParamValues& v, std::uint64_t, const StrategyExtras& x) -> std::unique_ptr<Strategy> {
          return std::make_unique<ConstantSlip>(config_of<ConstantSlip>(v, "constant"), x.v_slip_ref_table);
        }},
@@ -84,8 +92,14 @@ const std::vector<Entry>& entries() {
 
 std::unique_ptr<Strategy> make_strategy(std::string_view id, const ParamValues& values,
                                         std::uint64_t seed, const StrategyExtras& extras) {
+  // A run's values (a preset's too, e.g. the paper's accel_fb 0) also carry the slip block's and
+  // the observer's names; those are theirs, not the strategy's. Any other name is checked.
+  ParamValues own;
+  for (const auto& nv : values)
+    if (!SlipControlConfig::table().find(nv.first) && !DisturbanceObserverConfig::table().find(nv.first))
+      own.push_back(nv);
   for (const auto& e : entries())
-    if (e.info.id == id) return e.make(values, seed, extras);
+    if (e.info.id == id) return e.make(own, seed, extras);
   std::string known;
   for (const auto& e : entries()) known += (known.empty() ? "" : ", ") + e.info.id;
   throw ParamError("strategy", "unknown strategy '" + std::string(id) + "' (known: " + known + ")");

@@ -85,14 +85,14 @@ struct Floor {
   double median;  //!< lowest median
   int faulted;    //!< most runs that may end faulted (of 200)
 };
-// Measured on seed 1 after issue 8's second pass (README "Random battery": `battery --count 200
-// --seed 1`) on the adaptive plant, minus a margin of ~0.03 on p10, ~0.01-0.02 on the median and
-// three runs on faults: a regression guard, below the issue's 0.97 (not met everywhere).
-// Lowest p10 / median / faulted runs measured: po 0.913 / 0.996 / 4, sg 0.866 / 0.996 / 4,
-// flc 0.872 / 0.996 / 3, pso 0.894 / 0.998 / 4, es 0.872 / 0.991 / 4.
+// Measured on seed 1 at stop 9 (README "Random battery": `battery --count 200 --seed 1`, PSO
+// refinement and the slip block's accel_fb 0.8 in), minus a margin of ~0.03 on p10, ~0.01-0.02
+// on the median and three runs on faults: a regression guard, below the issue's 0.97 (not met
+// everywhere). Lowest p10 / median / faulted runs measured: po 0.914 / 0.996 / 5, sg 0.884 /
+// 0.996 / 2, flc 0.896 / 0.996 / 2, pso 0.885 / 0.999 / 2, es 0.925 / 0.991 / 2.
 constexpr Floor kFloors[] = {
-    {"po", 0.88, 0.98, 7},  {"sg", 0.83, 0.98, 7}, {"flc", 0.84, 0.98, 6},
-    {"pso", 0.86, 0.98, 7}, {"es", 0.84, 0.98, 7},
+    {"po", 0.88, 0.98, 8},  {"sg", 0.85, 0.98, 5}, {"flc", 0.86, 0.98, 5},
+    {"pso", 0.85, 0.98, 5}, {"es", 0.89, 0.98, 5},
 };
 }  // namespace
 

@@ -4,8 +4,8 @@
 // 0.52 m/s the new curve carries mu 0.376, i.e. 0.376 * 705.6 * 0.125 / 3.75 = 8.8 N*m against
 // the 16.3 N*m applied: 7.5 N*m of excess on J_W = 0.002 kg*m^2 accelerates the wheel at
 // ~125 m/s^2 at its surface, and the overspeed trip (130 rad/s = 4.33 m/s) is 1.6 m/s away.
-// Without the slip block's slip-acceleration feedback (accel_fb = 0, still the default) every
-// strategy faulted (overspeed) at 8.016 s; these tests run it at the recommended 0.8.
+// Without the slip block's slip-acceleration feedback (accel_fb = 0, the paper presets) every
+// strategy faulted (overspeed) at 8.016 s; these tests run it at the default 0.8.
 #include <gtest/gtest.h>
 
 #include <cmath>

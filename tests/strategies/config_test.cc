@@ -2,12 +2,15 @@
 // limit, both directly and through make_strategy; the registry lists the paper's order.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <string>
 
 #include "control/strategies/flc.h"
 #include "control/strategies/po.h"
 #include "control/strategies/pso.h"
 #include "control/strategies/sg.h"
+#include "control/slip_controller.h"
 #include "control/strategy.h"
 
 namespace matbench::control {
@@ -143,8 +146,25 @@ TEST(StrategyPresets, DefaultFirstPaperForThePapersFiveAndAClearErrorOtherwise) 
     const bool has_paper = info.presets.size() > 1 && info.presets[1].name == "paper";
     EXPECT_EQ(has_paper, info.id != "es") << info.id;
     for (const auto& p : info.presets) {
-      auto s = make_strategy(info.id, p.values, 1);  // every preset builds (values in range)
+      // Every preset builds (values in range); its slip-block values are the run's, not the
+      // strategy's (server/core/run.cc splits them the same way) and must be in that schema.
+      ParamValues own;
+      for (const auto& [name, v] : p.values) {
+        if (SlipControlConfig::table().find(name)) {
+          SlipControlConfig c;
+          EXPECT_NO_THROW(c.set(name, v)) << info.id << " " << name;
+        } else {
+          own.emplace_back(name, v);
+        }
+      }
+      auto s = make_strategy(info.id, own, 1);
       EXPECT_EQ(s->id(), info.id);
+    }
+    if (has_paper) {  // the paper's slip block: no slip-acceleration feedback
+      const auto& v = info.presets[1].values;
+      const auto it = std::find_if(v.begin(), v.end(), [](const auto& nv) { return nv.first == "accel_fb"; });
+      ASSERT_NE(it, v.end()) << info.id;
+      EXPECT_EQ(it->second, 0.0) << info.id;
     }
   }
   EXPECT_TRUE(preset_values("po", "default").empty());
