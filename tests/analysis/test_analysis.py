@@ -59,7 +59,11 @@ class Identify(unittest.TestCase):
             self.assertAlmostEqual(r["mu_peak"], mu, delta=0.01, msg=ph)
             self.assertAlmostEqual(r["v_peak"], v, delta=0.03, msg=ph)
             self.assertEqual(r["model"]["model"], "double_exponential")
-            self.assertEqual(r["warnings"], [], ph)  # FLC visits both sides of the peak
+            # FLC visits both sides of the peak (asserted below). With the slip block's
+            # accel_fb 0.8 its wet dither spans 0.332-0.387 m/s (0.332-0.395 without), and the
+            # identifier says so: the double exponential's far-side parameters rest on the prior.
+            # That note is the only warning allowed; the peak itself stays within tolerance.
+            self.assertEqual([w for w in r["warnings"] if "undetermined" not in w], [], ph)
             lo, hi = r["slip_range"]
             self.assertLess(lo, v)
             self.assertGreater(hi, v)
