@@ -200,7 +200,10 @@ class RunningSweep(unittest.TestCase):
                 dones = [d for _, d, _ in running]
                 self.assertEqual(dones, sorted(dones), "jobs done went back")
                 self.assertGreaterEqual(len(set(dones)), 2, f"done count did not grow while running: {sorted(set(dones))}")
-                self.assertTrue(all(0 <= d < 120 for d in dones), dones)
+                # The row stays "running" until collect has stored the results, so the last polls
+                # may see all 120 done while it still runs.
+                self.assertTrue(all(0 <= d <= 120 for d in dones), dones)
+                self.assertLess(dones[0], 120, "the first poll already saw every job done")
                 # ETA: null before the first job is done, a number of seconds after
                 self.assertTrue(all((eta is None) == (d == 0) for _, d, eta in running), running)
                 self.assertTrue(all(eta is None or eta >= 0 for _, _, eta in running), running)
