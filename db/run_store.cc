@@ -69,6 +69,11 @@ void require_status(const std::string& s) {
                                 "\" (queued, running, completed, aborted, faulted, interrupted)");
 }
 
+void require_verdict(const std::string& v) {
+  if (!v.empty() && v != kVerdictPass && v != kVerdictFail && v != kVerdictNotMeasured)
+    throw std::invalid_argument("run store: unknown verdict \"" + v + "\" (pass, fail, not_measured)");
+}
+
 nlohmann::json parse_json(const std::string& text, const char* column, std::int64_t id) {
   try {
     return nlohmann::json::parse(text);
@@ -342,9 +347,28 @@ std::optional<RunRecord> RunStore::get_run(std::int64_t id) const {
   return read_run(st);
 }
 
+void RunStore::end_run(std::int64_t id, const std::string& status, const std::string& reason,
+                       const nlohmann::json& metrics, const std::string& verdict, double t_timing,
+                       const nlohmann::json& timing, double t_end, const nlohmann::json& run_end) {
+  require_status(status);
+  require_verdict(verdict);
+  std::lock_guard lk(impl_->mu);
+  auto& c = impl_->conn;
+  sqlite::Transaction tx(c);
+  const std::string now = now_iso8601();
+  sqlite::Statement st(c,
+                       "UPDATE runs SET status = ?, reason = ?, metrics = ?, ended_at = ?, verdict = ? "
+                       "WHERE id = ?");
+  st.bind(1, status).bind(2, reason).bind(3, metrics.dump()).bind(4, now).bind(5, verdict).bind(6, id);
+  st.run();
+  if (c.changes() == 0) throw RunNotFound(id);
+  impl_->insert_event(id, t_timing, "timing", timing, now);
+  impl_->insert_event(id, t_end, "run_end", run_end, now);
+  tx.commit();
+}
+
 void RunStore::set_verdict(std::int64_t id, const std::string& verdict) {
-  if (!verdict.empty() && verdict != kVerdictPass && verdict != kVerdictFail && verdict != kVerdictNotMeasured)
-    throw std::invalid_argument("run store: unknown verdict \"" + verdict + "\" (pass, fail, not_measured)");
+  require_verdict(verdict);
   std::lock_guard lk(impl_->mu);
   sqlite::Statement st(impl_->conn, "UPDATE runs SET verdict = ? WHERE id = ?");
   st.bind(1, verdict).bind(2, id).run();

@@ -140,6 +140,12 @@ class RunStore {
 
   std::optional<RunRecord> get_run(std::int64_t id) const;
 
+  //! The end of a run in one transaction: final status, reason, metrics, verdict and end time,
+  //! then its `timing` event and its `run_end` event. A reader that sees the final status also
+  //! sees both events; a failure (full disk) leaves none of it, for the caller to retry.
+  void end_run(std::int64_t id, const std::string& status, const std::string& reason, const nlohmann::json& metrics,
+               const std::string& verdict, double t_timing, const nlohmann::json& timing, double t_end,
+               const nlohmann::json& run_end);
   //! Sets the overall verdict ("", pass, fail, not_measured; anything else throws).
   void set_verdict(std::int64_t id, const std::string& verdict);
   //! Replaces the notes and records the edit as a "notes_edited" event {"old", "new"}.

@@ -572,15 +572,12 @@ constexpr std::size_t kMaxUnstored = 100000;  // store writes kept for a retry (
 
 bool Runner::store_op(StoreOp& op) {
   try {
-    if (op.type.empty()) {
-      store_.finish_run(op.fin.id, op.fin.status, op.fin.reason, op.fin.metrics);
-      store_.set_verdict(op.fin.id, op.fin.verdict);
-      op.type = "timing";  // the run row is stored: what is left is its timing event
-      op.run = op.fin.id;
-      op.t = op.fin.t;
-      op.data = std::move(op.fin.timing);
+    if (op.type.empty()) {  // the run's end: row, timing and run_end in one transaction
+      const Finish& f = op.fin;
+      store_.end_run(f.id, f.status, f.reason, f.metrics, f.verdict, f.t, f.timing, op.t, op.data);
+    } else {
+      store_.add_event(op.run, op.t, op.type, op.data);
     }
-    store_.add_event(op.run, op.t, op.type, op.data);
     return true;
   } catch (const db::RunNotFound&) {
     return true;  // deleted meanwhile: nothing to keep
@@ -623,24 +620,18 @@ void Runner::publisher_main() {
   };
   const auto deliver = [&](const LoopEvent& ev) {
     nlohmann::json j = event_json(ev);
+    // The run's end is stored with its run_end, after every event it pushed before: the record
+    // reads state, alarm, ..., timing, run_end in that order, and the final status never shows
+    // without those two (one transaction, RunStore::end_run).
+    std::optional<Finish> fin;
     if (ev.kind == EventKind::run_end) {
-      // The run's end is stored here, after every event it pushed before and before its
-      // run_end: the record reads state, alarm, ..., timing, run_end in that order.
-      std::optional<Finish> fin;
-      {
-        std::lock_guard lk(fin_m_);
-        for (auto it = finishes_.begin(); it != finishes_.end(); ++it)
-          if (it->id == ev.run_id) {
-            fin = std::move(*it);
-            finishes_.erase(it);
-            break;
-          }
-      }
-      if (fin) {
-        StoreOp op;
-        op.fin = std::move(*fin);
-        store_or_keep(std::move(op));
-      }
+      std::lock_guard lk(fin_m_);
+      for (auto it = finishes_.begin(); it != finishes_.end(); ++it)
+        if (it->id == ev.run_id) {
+          fin = std::move(*it);
+          finishes_.erase(it);
+          break;
+        }
     }
     StoreOp op;
     op.run = ev.run_id;
@@ -648,6 +639,10 @@ void Runner::publisher_main() {
     op.type = event_kind_name(ev.kind);
     op.data = j;
     for (const char* k : {"type", "event", "run", "t"}) op.data.erase(k);
+    if (fin) {  // the finish carries its run_end: stored together (store_op)
+      op.type.clear();
+      op.fin = std::move(*fin);
+    }
     store_or_keep(std::move(op));
     tell(j);
   };

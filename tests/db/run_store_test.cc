@@ -88,6 +88,33 @@ TEST(RunStore, FinishRunStoresStatusReasonMetricsAndEndTime) {
   EXPECT_EQ(r->ended_at.size(), 24u);
 }
 
+// The end of a run is one transaction: whoever sees the final status sees the timing and
+// run_end events too (a client polling for the end read "completed" without them), and a
+// refused end (here: an unknown verdict; a full disk fails the same way) leaves the run as it was.
+TEST(RunStore, EndRunStoresStatusVerdictTimingAndRunEndTogetherOrNothing) {
+  RunStore store(":memory:");
+  const auto id = store.create_run(make_run("flc", kStatusRunning));
+  store.add_event(id, 0.0, "state", {{"state", "running"}});
+  EXPECT_THROW(store.end_run(id, kStatusCompleted, "", nlohmann::json::array(), "maybe", 75.0, {{"cycles", 1}}, 75.0,
+                             {{"status", "completed"}}),
+               std::invalid_argument);
+  EXPECT_EQ(store.get_run(id)->status, kStatusRunning);
+  EXPECT_EQ(store.events(id).size(), 1u);
+  store.end_run(id, kStatusCompleted, "", nlohmann::json::array(), kVerdictPass, 75.0, {{"cycles", 75001}}, 75.001,
+                {{"status", "completed"}, {"reason", ""}});
+  const auto r = store.get_run(id);
+  EXPECT_EQ(r->status, kStatusCompleted);
+  EXPECT_EQ(r->verdict, kVerdictPass);
+  EXPECT_EQ(r->ended_at.size(), 24u);
+  const auto ev = store.events(id);
+  ASSERT_EQ(ev.size(), 3u);
+  EXPECT_EQ(ev[1]["type"], "timing");
+  EXPECT_EQ(ev[1]["data"]["cycles"], 75001);
+  EXPECT_EQ(ev[2]["type"], "run_end");
+  EXPECT_DOUBLE_EQ(ev[2]["t"].get<double>(), 75.001);
+  EXPECT_THROW(store.end_run(id + 1, kStatusCompleted, "", nlohmann::json::array(), "", 0, {}, 0, {}), RunNotFound);
+}
+
 TEST(RunStore, ListsNewestFirstWithLimitOffsetAndFilters) {
   RunStore store(":memory:");
   std::vector<std::int64_t> ids;
