@@ -490,7 +490,10 @@ async function main() {
     // The health page lists this client's loss beside the server's cumulative counters.
     await page.click('#nav-health');
     await page.waitForSelector('#view-health:not([hidden]) #health-list dt');
-    const health = await page.$$eval('#health-list dt', (dts) => Object.fromEntries(dts.map((d) => [d.textContent, d.nextElementSibling.textContent])));
+    // Query and read in one evaluate: $$eval queries first and evaluates in a second round trip,
+    // and the page re-renders the list on every status poll, detaching the queried elements.
+    const health = await page.evaluate(() => Object.fromEntries([...document.querySelectorAll('#health-list dt')]
+      .map((d) => [d.textContent, d.nextElementSibling.textContent])));
     eq(health['live samples dropped for this client'], String(await page.evaluate(() => window.matbench.live.dropped)), 'health: this client\'s drops');
     check('recorder samples dropped (all runs)' in health, `health rows: ${Object.keys(health)}`);
     await page.click('#health-back');
