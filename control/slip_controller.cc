@@ -40,6 +40,10 @@ std::vector<ParamSpec> SlipControlConfig::all_specs() {
   return v;
 }
 
+bool SlipControlConfig::has(std::string_view name) {
+  return table().find(name) || DisturbanceObserverConfig::table().find(name);
+}
+
 bool SlipControlConfig::set(std::string_view name, double value) {
   if (table().find(name)) {
     table().set(*this, name, value);

@@ -56,6 +56,8 @@ struct SlipControlConfig {
   //! Applies one named value if it belongs to this block (or the observer); returns false if
   //! the name is not one of its parameters. Throws ParamError when out of range.
   bool set(std::string_view name, double value);
+  //! True when `name` is one of the block's or the observer's parameters (what `set` takes).
+  static bool has(std::string_view name);
   void validate() const;
 };
 

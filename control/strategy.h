@@ -106,6 +106,9 @@ struct StrategyExtras {
 //! parameter names and out-of-range values throw ParamError naming the field.
 std::unique_ptr<Strategy> make_strategy(std::string_view id, const ParamValues& values,
                                         std::uint64_t seed = 1, const StrategyExtras& extras = {});
+//! The values of `values` that strategy `id` or the slip block (with its observer) knows, in
+//! order: what a value shared by several strategies means to this one. Unknown id: none.
+ParamValues params_for(std::string_view id, const ParamValues& values);
 //! Every registered strategy, in the paper's order.
 const std::vector<StrategyInfo>& strategies();
 //! Info of one strategy or nullptr.

@@ -2,7 +2,6 @@
 #include <stdexcept>
 #include <utility>
 
-#include "control/disturbance_observer.h"
 #include "control/slip_controller.h"
 #include "control/strategies/constant.h"
 #include "control/strategies/es.h"
@@ -96,13 +95,24 @@ std::unique_ptr<Strategy> make_strategy(std::string_view id, const ParamValues& 
   // the observer's names; those are theirs, not the strategy's. Any other name is checked.
   ParamValues own;
   for (const auto& nv : values)
-    if (!SlipControlConfig::table().find(nv.first) && !DisturbanceObserverConfig::table().find(nv.first))
-      own.push_back(nv);
+    if (!SlipControlConfig::has(nv.first)) own.push_back(nv);
   for (const auto& e : entries())
     if (e.info.id == id) return e.make(own, seed, extras);
   std::string known;
   for (const auto& e : entries()) known += (known.empty() ? "" : ", ") + e.info.id;
   throw ParamError("strategy", "unknown strategy '" + std::string(id) + "' (known: " + known + ")");
+}
+
+ParamValues params_for(std::string_view id, const ParamValues& values) {
+  ParamValues out;
+  const StrategyInfo* info = find_strategy(id);
+  if (!info) return out;
+  for (const auto& [n, v] : values) {
+    bool own = SlipControlConfig::has(n);
+    for (const auto& p : info->params) own = own || p.name == n;
+    if (own) out.emplace_back(n, v);
+  }
+  return out;
 }
 
 const std::vector<StrategyInfo>& strategies() {

@@ -7,7 +7,6 @@
 #include <random>
 #include <thread>
 
-#include "control/slip_controller.h"
 #include "plant/adhesion.h"
 
 namespace matbench::core {
@@ -170,12 +169,7 @@ std::vector<BatteryResult> run_battery(const std::vector<BatteryCase>& cases,
         cfg.sequence = c.sequence;
         cfg.seed = run_seed + r.case_index;
         cfg.safety = limits;
-        if (const auto* info = control::find_strategy(r.strategy))
-          for (const auto& [name, v] : params) {
-            bool mine = control::SlipControlConfig{}.set(name, v);
-            for (const auto& spec : info->params) mine = mine || spec.name == name;
-            if (mine) cfg.params.emplace_back(name, v);
-          }
+        cfg.params = control::params_for(r.strategy, params);
         double v_peak_after = 0, slip_max = 0;
         const double from = c.t_change + 1.0, to = c.sequence.duration_s;
         const RunResult rr = run_simulated(cfg, [&](const Sample& s) {

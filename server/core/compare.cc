@@ -15,18 +15,6 @@ namespace {
 
 std::string index_field(const std::string& base, std::size_t i) { return base + "[" + std::to_string(i) + "]"; }
 
-//! The shared parameters that belong to strategy `id` or to the slip block.
-control::ParamValues shared_params_for(const control::ParamValues& shared, const control::StrategyInfo& info) {
-  control::ParamValues out;
-  for (const auto& [n, v] : shared) {
-    control::SlipControlConfig probe;
-    bool own = false;
-    for (const auto& p : info.params) own = own || p.name == n;
-    if (own || probe.set(n, v)) out.emplace_back(n, v);
-  }
-  return out;
-}
-
 //! Checks an entry's own parameters by building its run config (names and ranges against the
 //! strategy and the slip block); errors name "params.<label>.<name>".
 void validate_entry_params(const CompareEntry& e) {
@@ -83,7 +71,7 @@ RunConfig config_for(const CompareRequest& req, const std::string& label, std::u
   if (id != "constant") c.extras.v_slip_ref_table.reset();
   // The preset's values first, then the shared parameters that are its own, then the entry's.
   c.params = control::preset_values(id, req.preset);
-  for (auto& nv : shared_params_for(req.base.params, *info)) c.params.push_back(std::move(nv));
+  for (auto& nv : control::params_for(id, req.base.params)) c.params.push_back(std::move(nv));
   if (entry)
     for (const auto& nv : entry->params) c.params.push_back(nv);
   return c;

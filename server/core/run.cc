@@ -82,7 +82,7 @@ const ParamTable<SafetyConfig>& SafetyConfig::table() {
 struct Run::Impl {
   Impl(const RunConfig& cfg, Rig& r, bool validate_only)
       : rig(r),
-        slip(make_slip_config(cfg), control::make_strategy(cfg.strategy, strategy_values(cfg), cfg.seed,
+        slip(make_slip_config(cfg), control::make_strategy(cfg.strategy, cfg.params, cfg.seed,
                                                             cfg.extras)),
         phases(cfg.sequence.phases()),
         metrics(phases),
@@ -115,14 +115,6 @@ struct Run::Impl {
     c.dob.normal_force_N = cfg.sequence.normal_force_N;
     c.validate();
     return c;
-  }
-
-  static control::ParamValues strategy_values(const RunConfig& cfg) {
-    control::ParamValues out;
-    control::SlipControlConfig probe;
-    for (const auto& [name, v] : cfg.params)
-      if (!probe.set(name, v)) out.emplace_back(name, v);
-    return out;
   }
 
   Rig& rig;
