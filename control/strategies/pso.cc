@@ -360,20 +360,28 @@ void ParticleSwarm::begin_particle() {
   limited_ = false;
 }
 
-void ParticleSwarm::finish_particle() {
-  const int i = st_.order[st_.particle];
+ParticleSwarm::Window ParticleSwarm::read_window(double x) const {
+  Window w;
   const double dv = mv_[1] - 0.5 * (mv_[0] + mv_[2]);
   const double dT = mt_[1] - 0.5 * (mt_[0] + mt_[2]);
-  const double t_mean = (mt_[0] + mt_[1] + mt_[2]) / 3.0;
-  const double slope = dT / dv;
+  w.t_mean = (mt_[0] + mt_[1] + mt_[2]) / 3.0;
+  w.slope = dT / dv;
   // A window whose slip did not follow the command, or whose torque was held by the operator's
   // T* (the Min selector), says nothing about the curve.
-  const bool valid = !limited_ && std::abs(dv) >= 0.25 * delta_at(cfg_, st_.x[i]);
-  // The curve changed under this very window: its two x - delta/2 torques disagree by more than
-  // the slope explains.
-  if (cfg_.search_check != 0 && valid &&
-      std::abs(mt_[2] - mt_[0] - slope * (mv_[2] - mv_[0])) >
-          std::max(cfg_.search_check_rel * std::abs(t_mean), reset_threshold(t_mean))) {
+  w.valid = !limited_ && std::abs(dv) >= 0.25 * delta_at(cfg_, x);
+  w.changed = cfg_.search_check != 0 && w.valid &&
+              std::abs(mt_[2] - mt_[0] - w.slope * (mv_[2] - mv_[0])) >
+                  std::max(cfg_.search_check_rel * std::abs(w.t_mean), reset_threshold(w.t_mean));
+  return w;
+}
+
+void ParticleSwarm::finish_particle() {
+  const int i = st_.order[st_.particle];
+  const Window w = read_window(st_.x[i]);
+  const double slope = w.slope, t_mean = w.t_mean;
+  const bool valid = w.valid;
+  // The curve changed under this very window.
+  if (w.changed) {
     // A probe that disagrees with itself is not a new change: the slip is not under control at
     // x0 (a steep falling side) or still settling; searching again at x0 would repeat it
     // forever. It counts as a failed probe instead.
@@ -477,18 +485,13 @@ void ParticleSwarm::finish_refine() {
     return refine_go(1, st_.g_slope >= 0 ? 1.0 : -1.0);  // uphill (the swarm's slope) first
   }
   if (rstage_ == 0) {  // the centre, measured afresh: g_best's torque may be stale
-    const double dv = mv_[1] - 0.5 * (mv_[0] + mv_[2]);
-    const double dT = mt_[1] - 0.5 * (mt_[0] + mt_[2]);
-    const double t_mean = (mt_[0] + mt_[1] + mt_[2]) / 3.0;
-    const double slope = dT / dv;
-    const bool valid = !limited_ && std::abs(dv) >= 0.25 * delta_at(cfg_, rx_) && std::isfinite(t_mean);
-    if (cfg_.search_check != 0 && valid &&
-        std::abs(mt_[2] - mt_[0] - slope * (mv_[2] - mv_[0])) >
-            std::max(cfg_.search_check_rel * std::abs(t_mean), reset_threshold(t_mean))) {
+    const Window w = read_window(rx_);
+    const double slope = w.slope;
+    if (w.changed) {  // (a non-finite mean torque never compares as changed)
       start_search(true, rx_);
       return;
     }
-    if (!valid) return hold();
+    if (!w.valid || !std::isfinite(w.t_mean)) return hold();
     // The torque at the centre itself: T1, T3 were taken at c - delta/2, corrected by the slope.
     const double t_c = 0.5 * (mt_[0] + mt_[2]) + slope * (rc_ - 0.5 * (mv_[0] + mv_[2]));
     st_.g_torque = t_c;

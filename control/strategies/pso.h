@@ -183,6 +183,14 @@ class ParticleSwarm final : public Strategy {
   // disagreed (the slip is not under control there), so the swarm is seeded below x0.
   void probe_done(double x0, double f, double slope, double torque, bool unsteady = false);
   bool shift_range(double lo, double hi);  // unimodal edge rule; true if the swarm was re-seeded
+  //! The three-sub-window pattern just measured around x: slope, mean torque, whether it says
+  //! anything (valid) and whether the curve changed under it (its two x - delta/2 torques
+  //! disagree by more than the slope explains).
+  struct Window {
+    double slope, t_mean;
+    bool valid, changed;
+  };
+  Window read_window(double x) const;
   void finish_particle();
   void start_refine();
   void refine_go(int stage, double dir);  // evaluate rc_ e^(dir h) next (stage 1: first side, 2: other)
