@@ -54,8 +54,8 @@ core::CompareHooks ComparisonRecorder::hooks(std::function<void(std::size_t, std
     json ph = json::array();
     for (const auto& m : r.phases) ph.push_back(core::to_json(m));
     const std::string verdict = core::apply_criteria(c.sequence, ph, r.state == core::RunState::completed);
-    store_->finish_run(id, status_of(r.state), r.alarm == core::Alarm::none ? "" : core::alarm_name(r.alarm), ph);
-    store_->set_verdict(id, verdict);
+    store_->finish_run(id, status_of(r.state), r.alarm == core::Alarm::none ? "" : core::alarm_name(r.alarm), ph,
+                       verdict);
   };
   return h;
 }

@@ -325,17 +325,25 @@ nlohmann::json RunStore::events(std::int64_t id) const {
   return out;
 }
 
-void RunStore::finish_run(std::int64_t id, const std::string& status, const std::string& reason,
-                          const nlohmann::json& metrics) {
+namespace {
+//! The run row's end: status, reason, metrics, verdict, end time (one UPDATE).
+void update_end(sqlite::Connection& c, std::int64_t id, const std::string& status, const std::string& reason,
+                const nlohmann::json& metrics, const std::string& verdict, const std::string& now) {
   require_status(status);
-  std::lock_guard lk(impl_->mu);
-  auto& c = impl_->conn;
+  require_verdict(verdict);
   sqlite::Statement st(c,
-                       "UPDATE runs SET status = ?, reason = ?, metrics = ?, ended_at = ? "
+                       "UPDATE runs SET status = ?, reason = ?, metrics = ?, ended_at = ?, verdict = ? "
                        "WHERE id = ?");
-  st.bind(1, status).bind(2, reason).bind(3, metrics.dump()).bind(4, now_iso8601()).bind(5, id);
+  st.bind(1, status).bind(2, reason).bind(3, metrics.dump()).bind(4, now).bind(5, verdict).bind(6, id);
   st.run();
   if (c.changes() == 0) throw RunNotFound(id);
+}
+}  // namespace
+
+void RunStore::finish_run(std::int64_t id, const std::string& status, const std::string& reason,
+                          const nlohmann::json& metrics, const std::string& verdict) {
+  std::lock_guard lk(impl_->mu);
+  update_end(impl_->conn, id, status, reason, metrics, verdict, now_iso8601());
 }
 
 std::optional<RunRecord> RunStore::get_run(std::int64_t id) const {
@@ -350,18 +358,10 @@ std::optional<RunRecord> RunStore::get_run(std::int64_t id) const {
 void RunStore::end_run(std::int64_t id, const std::string& status, const std::string& reason,
                        const nlohmann::json& metrics, const std::string& verdict, double t_timing,
                        const nlohmann::json& timing, double t_end, const nlohmann::json& run_end) {
-  require_status(status);
-  require_verdict(verdict);
   std::lock_guard lk(impl_->mu);
-  auto& c = impl_->conn;
-  sqlite::Transaction tx(c);
+  sqlite::Transaction tx(impl_->conn);
   const std::string now = now_iso8601();
-  sqlite::Statement st(c,
-                       "UPDATE runs SET status = ?, reason = ?, metrics = ?, ended_at = ?, verdict = ? "
-                       "WHERE id = ?");
-  st.bind(1, status).bind(2, reason).bind(3, metrics.dump()).bind(4, now).bind(5, verdict).bind(6, id);
-  st.run();
-  if (c.changes() == 0) throw RunNotFound(id);
+  update_end(impl_->conn, id, status, reason, metrics, verdict, now);
   impl_->insert_event(id, t_timing, "timing", timing, now);
   impl_->insert_event(id, t_end, "run_end", run_end, now);
   tx.commit();

@@ -134,9 +134,10 @@ class RunStore {
   void add_event(std::int64_t id, double t, const std::string& type, const nlohmann::json& data);
   //! [{"id", "t", "type", "data", "created_at"}, ...] in insertion order.
   nlohmann::json events(std::int64_t id) const;
-  //! Final status, reason, metrics and end time.
+  //! Final status, reason, metrics, verdict ("", pass, fail, not_measured) and end time, in
+  //! one update.
   void finish_run(std::int64_t id, const std::string& status, const std::string& reason,
-                  const nlohmann::json& metrics);
+                  const nlohmann::json& metrics, const std::string& verdict = "");
 
   std::optional<RunRecord> get_run(std::int64_t id) const;
 

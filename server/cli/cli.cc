@@ -260,8 +260,7 @@ int run_main(int argc, char** argv) {
     if (store) {
       store->append_samples(run_id, pending);
       store->finish_run(run_id, final_status(result.state),
-                        result.alarm == core::Alarm::none ? "" : core::alarm_name(result.alarm), phases);
-      store->set_verdict(run_id, verdict);
+                        result.alarm == core::Alarm::none ? "" : core::alarm_name(result.alarm), phases, verdict);
     }
     if (vm["json"].as<bool>()) {
       json out = {{"strategy", cfg.strategy},
