@@ -67,7 +67,9 @@ TEST(Runaway, EveryMatStrategyRidesThroughTheDropWithTheRecommendedFeedback) {
   for (const char* s : {"po", "sg", "flc", "pso", "es"}) {
     const Outcome o = run_case(s, 0.8);
     EXPECT_EQ(o.result.state, RunState::completed) << s << ": " << alarm_name(o.result.alarm);
-    if (std::string(s) != "sg") EXPECT_LT(o.slip_max_after, 0.93) << s;
+    if (std::string(s) != "sg") {
+      EXPECT_LT(o.slip_max_after, 0.93) << s;
+    }
   }
 }
 

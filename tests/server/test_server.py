@@ -87,7 +87,9 @@ class Server:
             if r and r["id"] == run_id and r["state"] == "running" and r["t"] >= min_t:
                 return s
             time.sleep(0.02)
-        raise AssertionError(f"run {run_id} did not reach t >= {min_t} s")
+        st, run, _ = self.get(f"/api/v1/runs/{run_id}")
+        raise AssertionError(f"run {run_id} did not reach t >= {min_t} s: last status {json.dumps(s)[:600]}; "
+                             f"the run {json.dumps(run)[:600]}")
 
     def raw_request(self, target, headers="Connection: close\r\n"):
         """GET with the target and header lines sent exactly as given (no client-side
