@@ -39,6 +39,10 @@ const ParamTable<RigConfig>& RigConfig::table() {
       {{"torque_lag_s", "s", 0.0015, 0.0, 0.1,
         "wheel drive torque-loop time constant; 1.5 ms is typical of RFOC (domain.md: 1-2 ms)"},
        &C::torque_lag_s},
+      {{"speed_limit_gain_Nms_per_rad", "N*m*s/rad", 1.0, 0.0, 100.0,
+        "gain of the wheel drive's torque-mode speed limit (torque = gain x distance below the "
+        "band's edge): J_W/gain = 2 ms, with the torque lag a damping of ~0.6; 0 = no limit"},
+       &C::speed_limit_gain_Nms_per_rad},
       {{"r_R", "m", 0.25, 0.01, 2.0, "roller radius; Table 1: 0.25 m"}, &C::r_R},
       {{"Rg_R", "-", 192.0 / 26.0, 0.1, 100.0,
         "roller gear ratio motor speed / roller speed; Table 1: 192/26"},
@@ -197,6 +201,18 @@ void RollerRig::set_rolling(double roller_rpm) {
   restart_encoder_history();
 }
 
+double RollerRig::speed_limited(const RigInputs& in, double T_cmd) {
+  // The drive's torque-mode speed limit: a proportional speed loop that takes over only at the
+  // band's edges (ODrive's torque-mode velocity limit; CiA 402 max motor speed 0x6080).
+  const double g = cfg_.speed_limit_gain_Nms_per_rad;
+  if (!(g > 0.0)) return T_cmd;
+  double T = T_cmd;
+  if (std::isfinite(in.wheel_speed_max_rad_s)) T = std::min(T, g * (in.wheel_speed_max_rad_s - omega_W_));
+  if (std::isfinite(in.wheel_speed_min_rad_s)) T = std::max(T, g * (in.wheel_speed_min_rad_s - omega_W_));
+  if (T != T_cmd) speed_limit_active_ = true;
+  return std::clamp(T, -cfg_.T_rated_W, cfg_.T_rated_W);
+}
+
 void RollerRig::update_substep_constants(double h) {
   if (h == cached_h_) return;
   cached_h_ = h;
@@ -250,6 +266,7 @@ std::pair<double, double> RollerRig::blended_mu_cached(double v_slip, double s) 
 
 void RollerRig::step(const RigInputs& in, double dt) {
   if (!(dt > 0.0) || !std::isfinite(dt)) return;
+  speed_limit_active_ = false;
   if (cfg_.compliant())
     step_compliant(in, dt);
   else if (cfg_.integration_tol_mps > 0.0)
@@ -321,7 +338,8 @@ void RollerRig::step_adaptive(const RigInputs& in, double dt) {
     // Torque lag over this step: exact for the held command.
     double Tw_mean = 0.0, Tw_end = 0.0;
     if (in.wheel_enabled) {
-      const double dT0 = T_W_ - T_cmd;
+      const double Tc = speed_limited(in, T_cmd);
+      const double dT0 = T_W_ - Tc;
       if (cfg_.torque_lag_s > 0) {
         // Most periods take one whole-period step: cache the lag factors for that length.
         if (h != lag_h_) {
@@ -330,10 +348,10 @@ void RollerRig::step_adaptive(const RigInputs& in, double dt) {
           lag_em1_ = std::expm1(-lag_x_);
         }
         const double x = lag_x_, em1 = lag_em1_;
-        Tw_mean = T_cmd - dT0 * em1 / x;
-        Tw_end = T_cmd + dT0 * (1.0 + em1);
+        Tw_mean = Tc - dT0 * em1 / x;
+        Tw_end = Tc + dT0 * (1.0 + em1);
       } else {
-        Tw_mean = Tw_end = T_cmd;
+        Tw_mean = Tw_end = Tc;
       }
     }
     // Roller speed PI at the step start (reference ramped to the step start).
@@ -484,13 +502,14 @@ void RollerRig::step_compliant(const RigInputs& in, double dt) {
     // Torque lag over this step: exact for the held command.
     double Tw_mean = 0.0, Tw_end = 0.0;
     if (in.wheel_enabled) {
-      const double dT0 = T_W_ - T_cmd;
+      const double Tc = speed_limited(in, T_cmd);
+      const double dT0 = T_W_ - Tc;
       if (cfg_.torque_lag_s > 0) {
         const double x = h / cfg_.torque_lag_s, em1 = std::expm1(-x);
-        Tw_mean = T_cmd - dT0 * em1 / x;
-        Tw_end = T_cmd + dT0 * (1.0 + em1);
+        Tw_mean = Tc - dT0 * em1 / x;
+        Tw_end = Tc + dT0 * (1.0 + em1);
       } else {
-        Tw_mean = Tw_end = T_cmd;
+        Tw_mean = Tw_end = Tc;
       }
     }
     // Roller speed PI at the step start (reference ramped to the step start).
@@ -589,9 +608,10 @@ void RollerRig::step_fixed(const RigInputs& in, double dt) {
     // produces no torque at once.
     double Tw_mean = 0.0;
     if (in.wheel_enabled) {
-      const double dT0 = T_W_ - T_cmd;
-      Tw_mean = T_cmd + dT0 * lag_mean_;
-      T_W_ = T_cmd + dT0 * lag_decay_;
+      const double Tc = speed_limited(in, T_cmd);
+      const double dT0 = T_W_ - Tc;
+      Tw_mean = Tc + dT0 * lag_mean_;
+      T_W_ = Tc + dT0 * lag_decay_;
     } else {
       T_W_ = 0.0;
     }
@@ -699,6 +719,7 @@ RigSensors RollerRig::sample(double dt) {
   out.wheel_speed_rad_s = last_speed_W_;
   out.roller_speed_rad_s = last_speed_R_;
   out.wheel_torque_est_Nm = T_W_ + cfg_.torque_noise_Nm * unit_normal_(rng_);
+  out.speed_limit_active = speed_limit_active_;
   return out;
 }
 

@@ -11,6 +11,9 @@
 //   J_W d(omega_W)/dt = T_W - beta_W omega_W - mu(v_slip) F_N r_W / Rg_W
 //   J_R d(omega_R)/dt = T_R - beta_R omega_R + mu(v_slip) F_N r_R / Rg_R
 //   tau_T dT_W/dt     = sat(T_cmd, +-T_rated_W) - T_W            (RFOC torque loop, first-order lag)
+//   with the drive's torque-mode speed band [w_min, w_max] (RigInputs; none by default):
+//   T_cmd <- sat(clamp(T_cmd, g (w_min - omega_W), g (w_max - omega_W)), +-T_rated_W),
+//   g = speed_limit_gain_Nms_per_rad, taken at each (sub-)step start
 //   T_R = sat(Kp_R e + I_R, +-T_rated_R),  dI_R/dt = Ki_R e (clamped), e = omega_R_ref - omega_R,
 //         omega_R_ref slewed at roller_accel_rpm_per_s toward the commanded roller rpm
 //   ds/dt = (target - s) / tau,  target = 1, tau = tau_wet while spraying; target 0, tau_dry after
@@ -69,6 +72,7 @@
 //   wheel torque estimate T_hat = T_W + N(0, torque_noise_Nm) from a seeded generator.
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <random>
 #include <utility>
@@ -90,6 +94,7 @@ struct RigConfig {
   double beta_W = 0.001;         //!< [N*m*s/rad] wheel-side viscous friction at the motor shaft
   double T_rated_W = 28.1;       //!< [N*m] wheel motor rated torque (drive limit)
   double torque_lag_s = 0.0015;  //!< [s] wheel drive torque-loop time constant (RFOC)
+  double speed_limit_gain_Nms_per_rad = 1.0;  //!< [N*m*s/rad] wheel drive's torque-mode speed limit gain (0 = none)
   // Table 1, roller side
   double r_R = 0.25;             //!< [m] roller radius
   double Rg_R = 192.0 / 26.0;    //!< [-] roller gear ratio motor/roller
@@ -131,6 +136,10 @@ struct RigInputs {
   bool roller_enabled = false;     //!< roller drive speed loop on; off = zero torque
   double roller_speed_rpm = 0;     //!< [rpm] roller (not motor) speed command
   bool spray_on = false;           //!< water spray
+  //! [rad/s] the wheel drive's speed band in torque mode (motor side): outside it the drive's own
+  //! speed loop takes over (ODrive's torque-mode velocity limit; CiA 402 0x6080). Infinite = none.
+  double wheel_speed_min_rad_s = -std::numeric_limits<double>::infinity();
+  double wheel_speed_max_rad_s = std::numeric_limits<double>::infinity();
 };
 
 //! What the drives report, once per control period.
@@ -140,6 +149,9 @@ struct RigSensors {
   double wheel_torque_est_Nm = 0; //!< [N*m] drive's estimate of the wheel motor torque
   std::int64_t wheel_counts = 0;  //!< raw encoder counts (quadrature)
   std::int64_t roller_counts = 0;
+  //! The wheel drive's speed band limited its torque in the last period (CiA 402 statusword
+  //! bit 11, internal limit active): its torque then differs from the command by design.
+  bool speed_limit_active = false;
 };
 
 //! The simulation's ground truth (never given to a controller).
@@ -204,6 +216,9 @@ class RollerRig {
   std::pair<double, double> blended_mu(double v_slip) const;
   //! Recomputes the per-sub-step exponential factors when the sub-step length changes.
   void update_substep_constants(double h);
+  //! The torque command after the drive's speed band (RigInputs::wheel_speed_min/max_rad_s).
+  //! Sets speed_limit_active_ when the band changes the command.
+  double speed_limited(const RigInputs& in, double T_cmd);
   void step_fixed(const RigInputs& in, double dt);
   void step_adaptive(const RigInputs& in, double dt);
   //! The two-mass wheel side (drivetrain_compliant = 1), either scheme.
@@ -248,6 +263,7 @@ class RollerRig {
   double cached_dt_ = -1;
   double wet_half_ = 1, dry_half_ = 1;  // exp(-dt / (2 tau))
   double lag_h_ = -1, lag_x_ = 0, lag_em1_ = 0;  // torque lag: h, h / tau_T, expm1(-h / tau_T)
+  bool speed_limit_active_ = false;  // the drive's speed band changed the command this period
   // blended_mu_cached's entry: both curves' (mu, slope) at cache_v_.
   mutable bool cache_valid_ = false;
   mutable double cache_v_ = 0, cache_md_ = 0, cache_sd_ = 0, cache_mw_ = 0, cache_sw_ = 0;

@@ -3,6 +3,7 @@
 // simulated rig (sim_rig.h) implements it now; CAN drive links implement it later. The loop
 // never knows which.
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <string>
@@ -35,6 +36,8 @@ struct Feedback {
   double wheel_speed_rad_s = 0;    //!< [rad/s] wheel motor speed
   double roller_speed_rad_s = 0;   //!< [rad/s] roller motor speed
   double wheel_torque_est_Nm = 0;  //!< [N*m] wheel drive torque estimate
+  bool speed_limited = false;      //!< the wheel drive's speed band limits its torque (Command::
+                                   //!< wheel_speed_min/max_rad_s; CiA 402 statusword bit 11)
   // Ground truth, simulated rig only (NaN on hardware).
   double mu_true, mu_peak, v_peak, wetness;
 };
@@ -46,6 +49,10 @@ struct Command {
   bool roller_enable = false;
   double roller_speed_rpm = 0;  //!< [rpm] roller speed command (roller side)
   bool spray_on = false;
+  //! [rad/s] the wheel drive's speed band in torque mode (motor side): outside it the drive's
+  //! own speed loop limits the torque. Infinite = none. SafetyConfig::drive_slip_band_mps.
+  double wheel_speed_min_rad_s = -std::numeric_limits<double>::infinity();
+  double wheel_speed_max_rad_s = std::numeric_limits<double>::infinity();
 };
 
 class Rig {

@@ -75,6 +75,16 @@ const ParamTable<SafetyConfig>& SafetyConfig::table() {
         "slip watchdog time: |slip| above the limit for longer than this cuts the torque (run "
         "faulted, slip_watchdog); 2 s is twice the longest recovery a MAT strategy may take"},
        &C::slip_watchdog_s},
+      {{"drive_slip_band_mps", "m/s", 2.0, 0, 10,
+        "the wheel drive's torque-mode speed band, sent with every torque command: the roller's "
+        "surface speed +- this; beyond it the drive's own speed loop takes over within ~2 ms, "
+        "where the host sees a runaway ~5 ms late (10 ms encoder window). Between the watchdog's "
+        "1.5 m/s (which still times a held slip) and the 3 m/s trip; 0 = no band"},
+       &C::drive_slip_band_mps},
+      {{"drive_speed_limit_rad_s", "rad/s", 120, 1, 500,
+        "the band never reaches beyond this wheel motor speed: 10 rad/s under the overspeed trip, "
+        "the limiter's overshoot after a sudden loss of adhesion at full torque"},
+       &C::drive_speed_limit_rad_s},
   });
   return t;
 }
@@ -204,6 +214,21 @@ double Run::slip_activation_time() const { return impl_->activation_t; }
 
 std::vector<PhaseMetrics> Run::metrics() const { return impl_->metrics.compute(impl_->activation_t); }
 
+namespace {
+// The wheel drive's speed band for this period (SafetyConfig::drive_slip_band_mps): the measured
+// roller surface speed +- the band, as wheel motor speed, within +-drive_speed_limit_rad_s.
+void set_speed_band(Command& c, double v_roller, const SafetyConfig& s, const plant::RigConfig& rig) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  c.wheel_speed_min_rad_s = -kInf;
+  c.wheel_speed_max_rad_s = kInf;
+  if (!(s.drive_slip_band_mps > 0) || !std::isfinite(v_roller)) return;
+  const double to_motor = rig.Rg_W / rig.r_W;  // [rad/s per m/s]
+  const double lim = s.drive_speed_limit_rad_s;
+  c.wheel_speed_max_rad_s = std::clamp((v_roller + s.drive_slip_band_mps) * to_motor, -lim, lim);
+  c.wheel_speed_min_rad_s = std::clamp((v_roller - s.drive_slip_band_mps) * to_motor, -lim, lim);
+}
+}  // namespace
+
 const Sample& Run::step(double dt, StepEvents* events) {
   Impl& m = *impl_;
   StepEvents ev;
@@ -317,7 +342,8 @@ const Sample& Run::step(double dt, StepEvents* events) {
     // lags) while the drive is commanded.
     const bool driven = state_ == RunState::running || state_ == RunState::stopping;
     const double off = std::abs(fb.wheel_torque_est_Nm - m.last_cmd_Nm);
-    m.tracking_time = driven && std::isfinite(off) &&
+    // While the drive's speed band limits it, the torque is off its command by design.
+    m.tracking_time = driven && !fb.speed_limited && std::isfinite(off) &&
                               off > cfg_.safety.torque_tracking_Nm + cfg_.safety.torque_tracking_frac * std::abs(m.last_cmd_Nm)
                           ? m.tracking_time + dt
                           : 0;
@@ -368,6 +394,7 @@ const Sample& Run::step(double dt, StepEvents* events) {
   c.roller_enable = true;
   c.roller_speed_rpm = live ? m.roller_rpm : 0.0;
   c.spray_on = live && m.spray;
+  set_speed_band(c, co.v_roller, cfg_.safety, cfg_.rig);
   if (state_ == RunState::stopping && std::abs(t_ref) < 1e-9 && std::abs(c.wheel_torque_Nm) < 1e-9) {
     // Torque is down: disable the wheel drive and finish.
     state_ = alarm_ == Alarm::none              ? RunState::completed

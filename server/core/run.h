@@ -48,6 +48,8 @@ struct SafetyConfig {
                                        //!< (1 s = off by default; 0.02 in fault campaigns)
   double slip_watchdog_mps = 1.5;      //!< [m/s] WSP safety timer: |slip| above this ...
   double slip_watchdog_s = 2.0;        //!< [s] ... for longer than this cuts the torque: fault
+  double drive_slip_band_mps = 2.0;    //!< [m/s] wheel drive's speed band: roller speed +- this (0 = none)
+  double drive_speed_limit_rad_s = 120;  //!< [rad/s] ... and never beyond this wheel motor speed
   static const ParamTable<SafetyConfig>& table();
 };
 

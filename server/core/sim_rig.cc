@@ -41,6 +41,7 @@ Feedback SimRig::read() {
   fb.wheel_speed_rad_s = sensors_.wheel_speed_rad_s;
   fb.roller_speed_rad_s = sensors_.roller_speed_rad_s;
   fb.wheel_torque_est_Nm = sensors_.wheel_torque_est_Nm;
+  fb.speed_limited = sensors_.speed_limit_active;
   const auto tr = rig_.truth();
   fb.mu_true = tr.mu;
   fb.mu_peak = tr.mu_peak;
@@ -77,6 +78,8 @@ void SimRig::write(const Command& cmd) {
   in_.roller_enabled = cmd.roller_enable;
   in_.roller_speed_rpm = cmd.roller_speed_rpm;
   in_.spray_on = cmd.spray_on;
+  in_.wheel_speed_min_rad_s = cmd.wheel_speed_min_rad_s;
+  in_.wheel_speed_max_rad_s = cmd.wheel_speed_max_rad_s;
 }
 
 void SimRig::sync(double dt) {

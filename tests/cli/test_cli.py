@@ -227,12 +227,13 @@ class Compare(unittest.TestCase):
 
     def test_preset_paper_compares_the_papers_five_and_refuses_a_listed_es(self):
         # Exit 3: the paper's P&O, without the bounds matbench adds, runs the wheel away on our rig
-        # (docs/strategies.md, P&O): that is the documented finding, and the others complete.
+        # (docs/strategies.md, P&O): the drive's speed band holds it at 2 m/s of slip until the
+        # slip watchdog ends the run. That is the documented finding, and the others complete.
         out = json.loads(mb("compare", "--preset", "paper", "--sequence", "paper-sim", "--json", check=3).stdout)
         self.assertEqual(out["preset"], "paper")
         self.assertEqual([r["strategy"] for r in out["results"]], ["constant", "po", "sg", "flc", "pso"])
         status = {r["strategy"]: (r["status"], r["alarms"][0]) for r in out["results"]}
-        self.assertEqual(status.pop("po"), ("faulted", "overspeed"))
+        self.assertEqual(status.pop("po"), ("faulted", "slip_watchdog"))
         self.assertTrue(all(s == ("completed", "none") for s in status.values()), status)
         flc = next(r for r in out["results"] if r["strategy"] == "flc")
         run = json.loads(mb("run", "--strategy", "flc", "--preset", "paper", "--sequence", "paper-sim",
@@ -261,10 +262,11 @@ class Compare(unittest.TestCase):
             self.assertEqual(pc["mu_hat"], pr["mu_hat"])
 
     def test_a_faulted_strategy_is_named_in_the_table_and_the_exit_code(self):
-        p = mb("compare", "--strategies", "constant,sg", "--sequence", "paper-sim", "--set", "kp=0")
+        # 3 m/s of constant slip: the drive's band holds 2 m/s, and the slip watchdog trips.
+        p = mb("compare", "--strategies", "constant,sg", "--sequence", "paper-sim", "--set", "constant.v_slip_ref=3")
         self.assertEqual(p.returncode, 3)
         self.assertIn("faulted", p.stdout)
-        self.assertIn("overspeed", p.stdout)
+        self.assertIn("slip_watchdog", p.stdout)
 
     def test_csv_dash_writes_the_samples_to_stdout_and_the_table_to_stderr(self):
         with tempfile.TemporaryDirectory() as d:

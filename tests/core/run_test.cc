@@ -152,15 +152,47 @@ TEST(Run, AfterTheEndTheClockGoesOnWithTheDriveDisabledForThePostStopTail) {
 TEST(Run, RunSimulatedRecordsTheTailOfARunThatDidNotComplete) {
   RunConfig faulting;
   faulting.sequence = builtin_sequence("paper-sim");
-  faulting.params.push_back({"v_slip_ref", 3.0});  // 3 m/s of slip at 60 rpm: wheel overspeed
+  // 3 m/s of slip at 60 rpm: the drive's speed band holds the wheel at 2 m/s, above the slip
+  // watchdog's 1.5 m/s, which ends the run after 2 s.
+  faulting.params.push_back({"v_slip_ref", 3.0});
   faulting.safety.tail_record_s = 0.25;
   std::size_t n_final = 0;
   const RunResult r = run_simulated(faulting, [&](const Sample& s) {
     if (s.state == static_cast<double>(RunState::faulted)) ++n_final;
   });
   EXPECT_EQ(r.state, RunState::faulted);
-  EXPECT_EQ(r.alarm, Alarm::overspeed);
+  EXPECT_EQ(r.alarm, Alarm::slip_watchdog);
   EXPECT_EQ(n_final, 1u + 250u);  // the faulting sample and 0.25 s of tail
+}
+
+TEST(Run, TheDrivesSpeedBandIsTheRollerSpeedPlusMinusTheBandWithinTheSpeedLimit) {
+  // FakeRig reports the roller at its command: 60 rpm = 1.5708 m/s; the wheel side turns
+  // Rg_W / r_W = 30 rad/s per m/s. Band 2 m/s: max (1.5708 + 2) * 30 = 107.12 rad/s, min
+  // (1.5708 - 2) * 30 = -12.88 rad/s. A 0.5 m/s band on a 4 m/s roller would reach 135 rad/s:
+  // clamped at drive_speed_limit_rad_s (120).
+  FakeRig rig;
+  core::Run run(short_config(), rig);
+  while (run.t() < 1.0) run.step(1e-3);
+  ASSERT_EQ(run.state(), RunState::running);
+  EXPECT_NEAR(rig.cmd.wheel_speed_max_rad_s, (2 * M_PI * 0.25 + 2.0) * 30.0, 0.2);
+  EXPECT_NEAR(rig.cmd.wheel_speed_min_rad_s, (2 * M_PI * 0.25 - 2.0) * 30.0, 0.2);
+
+  RunConfig fast = short_config();
+  fast.sequence.roller_speed_rpm = 4.0 / (2 * M_PI * 0.25) * 60;  // 4 m/s
+  fast.safety.drive_slip_band_mps = 0.5;
+  FakeRig rig2;
+  core::Run run2(fast, rig2);
+  while (run2.t() < 1.0) run2.step(1e-3);
+  EXPECT_NEAR(rig2.cmd.wheel_speed_max_rad_s, 120.0, 1e-9);
+  EXPECT_NEAR(rig2.cmd.wheel_speed_min_rad_s, 3.5 * 30.0, 0.2);
+
+  RunConfig off = short_config();
+  off.safety.drive_slip_band_mps = 0;  // no band: the drive's own limits only
+  FakeRig rig3;
+  core::Run run3(off, rig3);
+  while (run3.t() < 1.0) run3.step(1e-3);
+  EXPECT_TRUE(std::isinf(rig3.cmd.wheel_speed_max_rad_s));
+  EXPECT_TRUE(std::isinf(rig3.cmd.wheel_speed_min_rad_s));
 }
 
 TEST(Run, EmergencyStopCutsTorqueAtOnce) {

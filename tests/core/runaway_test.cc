@@ -38,13 +38,14 @@ struct Outcome {
   double slip_max_after = 0;  // [m/s] max |v_slip| from 9 s (1 s after the change) to the end
 };
 
-Outcome run_case(const std::string& strategy, double accel_fb, bool braking = false) {
+Outcome run_case(const std::string& strategy, double accel_fb, bool braking = false, bool band = true) {
   auto j = nlohmann::json::parse(kCase132);
   if (braking) j["steps"][0]["target_Nm"] = -j["steps"][0]["target_Nm"].get<double>();
   RunConfig cfg;
   cfg.strategy = strategy;
   cfg.sequence = parse_sequence(j);
   cfg.params = {{"accel_fb", accel_fb}, {"accel_band_rel", 0.02}};
+  if (!band) cfg.safety.drive_slip_band_mps = 0;
   Outcome o;
   o.result = run_simulated(cfg, [&](const Sample& s) {
     if (s.t >= 9.0 && s.t <= 16.0 && std::isfinite(s.v_slip)) o.slip_max_after = std::max(o.slip_max_after, std::abs(s.v_slip));
@@ -53,10 +54,18 @@ Outcome run_case(const std::string& strategy, double accel_fb, bool braking = fa
 }
 }  // namespace
 
-TEST(Runaway, WithoutSlipAccelerationFeedbackTheDropTripsOverspeed) {
-  const Outcome o = run_case("po", 0.0);
+TEST(Runaway, WithoutSlipAccelerationFeedbackOrTheDrivesSpeedBandTheDropTripsOverspeed) {
+  const Outcome o = run_case("po", 0.0, false, /*band=*/false);
   EXPECT_EQ(o.result.state, RunState::faulted);
   EXPECT_EQ(o.result.alarm, Alarm::overspeed);
+}
+
+TEST(Runaway, TheDrivesSpeedBandAloneHoldsTheWheelUnderTheOverspeedTrip) {
+  // No slip-acceleration feedback: the host reacts late, but the drive's band (roller + 2 m/s,
+  // here at 85 rpm (2.23 m/s) 126 rad/s, clamped at 120) takes the torque within ~2 ms: the run
+  // completes, and the wheel never passes the 130 rad/s trip.
+  const Outcome o = run_case("po", 0.0);
+  EXPECT_EQ(o.result.state, RunState::completed) << alarm_name(o.result.alarm);
 }
 
 TEST(Runaway, EveryMatStrategyRidesThroughTheDropWithTheRecommendedFeedback) {

@@ -9,6 +9,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <random>
 #include <set>
@@ -113,6 +114,56 @@ TEST(RollerRig, WheelTorqueIsLimitedToRatedTorqueInBothDirections) {
   in.wheel_torque_cmd_Nm = -100.0;
   rig.step(in, 0.05);
   EXPECT_NEAR(rig.truth().torque_W, -28.1, 1e-9);
+}
+
+TEST(RollerRig, TheDrivesSpeedBandTakesOverAtItsEdgesInEveryIntegrationScheme) {
+  // No contact (F_N = 0): at the band's top the drive's speed loop balances the bearing loss,
+  // gain (w_max - w) = beta_W w, so w = w_max gain / (gain + beta_W) = 100 / 1.001 = 99.900 rad/s
+  // with gain 1 N*m*s/rad; at the bottom under a braking command w = 20 / 1.001 = 19.980 rad/s.
+  // Inside the band the command passes unchanged and the flag stays down.
+  for (int scheme = 0; scheme < 3; ++scheme) {
+    RigConfig c;
+    if (scheme == 1) c.integration_tol_mps = 0;  // fixed sub-steps
+    if (scheme == 2) c.drivetrain_compliant = 1;
+    RollerRig rig(c);
+    rig.set_normal_force(0.0);
+    RigInputs in;
+    in.wheel_enabled = true;
+    in.wheel_torque_cmd_Nm = 10.0;
+    in.wheel_speed_min_rad_s = 20.0;
+    in.wheel_speed_max_rad_s = 100.0;
+    rig.set_rolling(60.0);  // the wheel at 47.1 rad/s: inside the band
+    rig.step(in, kDt);
+    EXPECT_FALSE(rig.sample(kDt).speed_limit_active) << scheme;
+    EXPECT_NEAR(rig.truth().torque_W, 10.0 * (1 - std::exp(-kDt / c.torque_lag_s)), 1e-6) << scheme;
+    for (int k = 0; k < 1000; ++k) rig.step(in, kDt);
+    EXPECT_NEAR(rig.truth().omega_W, 100.0 / 1.001, 0.01) << scheme;
+    EXPECT_NEAR(rig.truth().torque_W, 0.001 * 100.0 / 1.001, 0.01) << scheme;
+    EXPECT_TRUE(rig.sample(kDt).speed_limit_active) << scheme;
+    in.wheel_torque_cmd_Nm = -10.0;
+    for (int k = 0; k < 1000; ++k) rig.step(in, kDt);
+    EXPECT_NEAR(rig.truth().omega_W, 20.0 / 1.001, 0.01) << scheme;
+    EXPECT_TRUE(rig.sample(kDt).speed_limit_active) << scheme;
+  }
+}
+
+TEST(RollerRig, ASpeedBandOfGainZeroOrInfiniteEdgesLeavesTheCommandAlone) {
+  RigConfig c;
+  c.speed_limit_gain_Nms_per_rad = 0;
+  RollerRig rig(c);
+  rig.set_normal_force(0.0);
+  RigInputs in;
+  in.wheel_enabled = true;
+  in.wheel_torque_cmd_Nm = 1.0;
+  in.wheel_speed_max_rad_s = 10.0;  // ignored at gain 0
+  for (int k = 0; k < 100; ++k) rig.step(in, kDt);
+  EXPECT_GT(rig.truth().omega_W, 40.0);  // 1 N*m on 0.002 kg*m^2 for 0.1 s: ~49 rad/s
+  EXPECT_FALSE(rig.sample(kDt).speed_limit_active);
+  RollerRig free_rig;  // default gain, default (infinite) band
+  free_rig.set_normal_force(0.0);
+  in.wheel_speed_max_rad_s = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < 100; ++k) free_rig.step(in, kDt);
+  EXPECT_NEAR(free_rig.truth().omega_W, rig.truth().omega_W, 1e-9);
 }
 
 TEST(RollerRig, DisabledWheelDriveProducesNoTorqueAtOnce) {

@@ -172,7 +172,8 @@ class Safety(unittest.TestCase):
                                               "params": {"v_slip_ref": 3.0}})
         self.assertEqual(st, 201, r)
         faulted = srv.wait_final(r["id"])
-        self.assertEqual(faulted["status"], "faulted")  # 3 m/s of slip at 60 rpm: overspeed
+        # 3 m/s of slip at 60 rpm: held at 2 m/s by the drive's band, the slip watchdog trips
+        self.assertEqual(faulted["status"], "faulted")
         st, s, _ = srv.get("/api/v1/status")
         self.assertEqual((s["interlock"]["latched"], s["interlock"]["reason"], s["interlock"]["run"]),
                          (True, faulted["reason"], faulted["id"]))

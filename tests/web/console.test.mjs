@@ -861,21 +861,21 @@ async function main() {
     eq(await page.locator('.alarm').count(), 0, 'banners after acknowledging');
   });
 
-  await test('a fault (overspeed) raises a banner with its reason, interlocks the rig with the alarm name, and Reset clears it', async () => {
-    // 100 N of normal force and 20 N·m: the wheel spins up past 130 rad/s before slip control
-    // engages at 2 m/s, and the supervisor trips on overspeed.
+  await test('a fault (slip_watchdog) raises a banner with its reason, interlocks the rig with the alarm name, and Reset clears it', async () => {
+    // 100 N of normal force and 20 N·m: the wheel spins up before slip control engages at 2 m/s,
+    // the drive's speed band holds it at 2 m/s of slip, and after 2 s the slip watchdog trips.
     const seq = (await rest('GET', '/sequences')).json.sequences.find((x) => x.name === 'paper-dry-wet');
     const bad = structuredClone(seq);
-    bad.name = 'overspeed'; bad.normal_force_N = 100;
+    bad.name = 'runaway'; bad.normal_force_N = 100;
     Object.assign(bad.steps[0], { target_Nm: 20, rate_Nm_per_s: 50 });
     const made = await rest('POST', '/runs', { strategy: 'constant', sequence: bad, pace: 'fast', params: { v_slip_ref: 3.0, detect_mps: 2.0 } });
     eq(made.status, 201, `POST /runs: ${made.text}`);
-    const banner = page.locator('.alarm[data-kind="fault"]', { hasText: 'overspeed' });
+    const banner = page.locator('.alarm[data-kind="fault"]', { hasText: 'slip_watchdog' });
     await banner.waitFor({ timeout: 15000 });
     check((await banner.textContent()).includes(`run #${made.json.id}`), `banner does not name the run: ${await banner.textContent()}`);
     eq((await rest('GET', `/runs/${made.json.id}`)).json.status, 'faulted', 'status of the run');
     await page.waitForSelector('#interlock:not([hidden])', { timeout: 5000 });
-    check(/overspeed/.test(await page.textContent('#interlock-text')), `interlock reason: ${await page.textContent('#interlock-text')}`);
+    check(/slip_watchdog/.test(await page.textContent('#interlock-text')), `interlock reason: ${await page.textContent('#interlock-text')}`);
     check(await page.isDisabled('#start'), 'Start enabled after a fault');
     await page.click('#reset');
     await page.waitForSelector('#interlock', { state: 'hidden', timeout: 5000 });
