@@ -26,6 +26,11 @@ const ParamTable<ExtremumSeeking::Config>& ExtremumSeeking::Config::table() {
         "demodulation phase: the loop and observer lag (~0.7 rad at 4 Hz) is offset by the high-"
         "pass's lead; the battery sweep (0, 0.3, 0.6, 0.9) was best at 0 (docs/strategies.md)"},
        &C::phase_rad},
+      {{"demod", "-", 1.0, 0.0, 1.0,
+        "1 = lock-in on the torque estimate against the measured slip (the wheel inertia's J a is "
+        "in quadrature with the slip, the observer's 20 ms leak is absent: battery seeds 1-5 "
+        "ES phases < 0.97 fall, docs/strategies.md); 0 = mu^ against the commanded dither"},
+       &C::demod},
       {{"tau_hp_s", "s", 0.15, 0.001, 10.0,
         "high-pass on mu^: corner ~1 Hz, a quarter of the dither, removes the adhesion level"},
        &C::tau_hp_s},
@@ -66,6 +71,9 @@ ExtremumSeeking::ExtremumSeeking(const Config& cfg) : cfg_(cfg) {
     throw ParamError("a_min", "a_min = " + format_number(cfg_.a_min) + " must not exceed a_max = " +
                                   format_number(cfg_.a_max) + " m/s");
   hp_base_.set_tau(cfg_.tau_hp_s);
+  t_hp_.set_tau(cfg_.tau_hp_s);
+  v_hp_.set_tau(cfg_.tau_hp_s);
+  for (LowPass* f : {&ti_, &tq_, &vi_, &vq_, &t_level_}) f->set_tau(cfg_.tau_lp_s);
   grad_f_.set_tau(cfg_.tau_lp_s);
   level_f_.set_tau(cfg_.tau_lp_s);
   reset();
@@ -77,7 +85,55 @@ void ExtremumSeeking::reset() {
   hp_base_.reset();
   grad_f_.reset();
   level_f_.reset();
+  for (LowPass* f : {&t_hp_, &v_hp_, &ti_, &tq_, &vi_, &vq_, &t_level_}) f->reset();
   engaged_ = false;
+}
+
+double ExtremumSeeking::command_slope(double mu, double level, double dt) {
+  const double mu_hp = mu - hp_base_.step(mu, dt);
+  st_.gradient = grad_f_.step(mu_hp * std::sin(st_.phase - cfg_.phase_rad), dt);
+  return st_.amplitude > 0 ? 2 * st_.gradient / (st_.amplitude * level) : 0.0;
+}
+
+// The torque balance of the wheel is T^_e = T_l + J a + beta omega. At the dither frequency the
+// J a term is 90 degrees ahead of the slip, so its projection on the measured slip's phasor is
+// zero whatever J, the plant's or the observer's: dT_l/dv = Re(T conj V) / |V|^2. Both signals
+// pass the same high-pass and demodulators, so their lags cancel in the ratio, as does the slip
+// loop's lag (no phase to tune). The relative slope divides by the torque level, which is mu^'s
+// level scaled (T_l = mu F_N r_W / Rg_W), floored at mu_floor as in the mu^ form.
+// Share of the commanded dither amplitude the measured slip must show for its phasor to be read.
+constexpr double follow_min_frac = 0.2;
+
+double ExtremumSeeking::lock_in_slope(const StrategyInput& in, double mu_level, double dt) {
+  const double t_e = finite_or(in.torque_est, t_level_.value());
+  const double v_s = finite_or(in.v_slip, v_hp_.value());
+  const double t_hp = t_e - t_hp_.step(t_e, dt);
+  const double v_hp = v_s - v_hp_.step(v_s, dt);
+  const double sn = std::sin(st_.phase - cfg_.phase_rad), cs = std::cos(st_.phase - cfg_.phase_rad);
+  const double ti = ti_.step(t_hp * sn, dt), tq = tq_.step(t_hp * cs, dt);
+  const double vi = vi_.step(v_hp * sn, dt), vq = vq_.step(v_hp * cs, dt);
+  const double t_lev = t_level_.step(t_e, dt);
+  // |V| is half the slip amplitude after the demodulator. A slip that stays short of the centre
+  // and does not follow the dither (torque-limited during a ramp below the peak: the PI is at T*)
+  // carries no slope, only the ramp: below follow_min of the commanded response the centre holds (it wound up to 0.87 m/s
+  // under a 20 N*m/s ramp and ran away at the peak, battery seed 1 case 94).
+  const double v_ref = follow_min_frac * 0.5 * st_.amplitude;
+  const double v2 = vi * vi + vq * vq;
+  const bool lagging = v_hp_.value() < st_.v_centre - 3 * st_.amplitude;  // the wheel is short of v^
+  if ((lagging && !(v2 >= v_ref * v_ref)) || !(v2 > 0)) {
+    st_.gradient = 0;
+    return 0.0;
+  }
+  double g_t = (ti * vi + tq * vq) / v2;  // [N*m/(m/s)]
+  // Nor does v^ climb after engagement until the wheel has once reached it: a slip rising
+  // through the engagement ramp leaks its trend into both demodulators (paper-dry-wet: v^ 0.55
+  // m/s against a 0.25 peak, search time 0.34 -> 1.7 s). Later (a change up or down) it may:
+  // the same rule throughout slowed the battery's recovery median 1.4 -> 1.8 s.
+  if (!lagging) reached_ = true;
+  if (lagging && !reached_) g_t = std::min(g_t, 0.0);
+  st_.gradient = g_t;
+  if (!(std::abs(t_lev) > 1e-9)) return 0.0;
+  return g_t / std::abs(t_lev) * std::min(1.0, std::abs(mu_level) / cfg_.mu_floor);
 }
 
 StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
@@ -91,7 +147,11 @@ StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
     st_.phase = 0;
     hp_base_.step(mu, dt);
     level_f_.step(mu, dt);
+    t_hp_.step(finite_or(in.torque_est, t_hp_.value()), dt);
+    v_hp_.step(finite_or(in.v_slip, v_hp_.value()), dt);
+    t_level_.step(finite_or(in.torque_est, t_level_.value()), dt);
     grad_f_.reset();
+    for (LowPass* f : {&ti_, &tq_, &vi_, &vq_}) f->reset();
     st_.gradient = st_.slope = 0;
     return {cfg_.v_start, v_r + cfg_.v_start};
   }
@@ -101,14 +161,17 @@ StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
     st_.phase = 0;
     grad_f_.reset(0);
     grad_f_.step(0, 0);
+    reached_ = false;
+    for (LowPass* f : {&ti_, &tq_, &vi_, &vq_}) {
+      f->reset(0);
+      f->step(0, 0);
+    }
   }
   const double two_pi = 2 * std::numbers::pi;
   st_.phase = std::fmod(st_.phase + two_pi * cfg_.freq_hz * dt, two_pi);
-  const double mu_hp = mu - hp_base_.step(mu, dt);
   const double level = std::max(std::abs(level_f_.step(mu, dt)), cfg_.mu_floor);
   st_.amplitude = std::clamp(cfg_.a_rel * st_.v_centre, cfg_.a_min, cfg_.a_max);
-  st_.gradient = grad_f_.step(mu_hp * std::sin(st_.phase - cfg_.phase_rad), dt);
-  st_.slope = st_.amplitude > 0 ? 2 * st_.gradient / (st_.amplitude * level) : 0.0;
+  st_.slope = cfg_.demod > 0.5 ? lock_in_slope(in, level_f_.value(), dt) : command_slope(mu, level, dt);
   double rate = cfg_.gain * st_.v_centre * st_.v_centre * st_.slope;
   rate = std::isfinite(rate) ? std::clamp(rate, -cfg_.rate_max, cfg_.rate_max) : 0.0;
   st_.v_centre = std::clamp(st_.v_centre + rate * dt, cfg_.v_min, cfg_.v_max);

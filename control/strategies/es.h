@@ -35,6 +35,7 @@ class ExtremumSeeking final : public Strategy {
     double a_min = 0.012;      //!< [m/s] smallest dither amplitude
     double a_max = 0.08;       //!< [m/s] largest dither amplitude
     double phase_rad = 0.0;    //!< [rad] demodulation phase phi (loop + observer lag)
+    double demod = 1.0;        //!< [-] 1 = torque estimate against the measured slip, 0 = mu^ against the command
     double tau_hp_s = 0.15;    //!< [s] high-pass time constant on mu^
     double tau_lp_s = 0.25;    //!< [s] low-pass time constant on the demodulated product
     double gain = 4.0;         //!< [1/s] integrator gain k on v^^2 s
@@ -49,7 +50,7 @@ class ExtremumSeeking final : public Strategy {
   struct Status {
     double v_centre = 0;   //!< [m/s] v^
     double amplitude = 0;  //!< [m/s] A
-    double gradient = 0;   //!< [-] g, the demodulated, low-passed product
+    double gradient = 0;   //!< g: [-] the demodulated mu^ product (demod 0), [N*m/(m/s)] dT_l/dv (demod 1)
     double slope = 0;      //!< [1/(m/s)] s, the relative slope estimate
     double phase = 0;      //!< [rad] w t modulo 2 pi
   };
@@ -65,7 +66,13 @@ class ExtremumSeeking final : public Strategy {
   Status st_;
   LowPass hp_base_;  // high-pass as x - LP(x)
   LowPass grad_f_, level_f_;
+  LowPass t_hp_, v_hp_;             // high-pass bases of T^_e and v_slip (lock-in form)
+  LowPass ti_, tq_, vi_, vq_;       // their in-phase and quadrature demodulators
+  LowPass t_level_;                 // torque level the slope is divided by
+  double command_slope(double mu, double level, double dt);
+  double lock_in_slope(const StrategyInput& in, double mu_level, double dt);
   bool engaged_ = false;
+  bool reached_ = false;  // the slip has reached v^ since engagement (lock-in form)
 };
 
 }  // namespace matbench::control

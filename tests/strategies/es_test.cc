@@ -11,16 +11,27 @@
 namespace matbench::control {
 namespace {
 
-//! Runs `seconds` of 1 ms periods on the map; returns the centre v^ at the end.
-double run_on(ExtremumSeeking& es, const std::function<double(double)>& mu, double seconds, double* v_cmd = nullptr) {
+// mu -> load torque at the motor, T_l = mu F_N r_W / Rg_W (843 N, 0.125 m, 3.75).
+constexpr double kTorquePerMu = 843 * 0.125 / 3.75;
+// Wheel-side inertia at the motor per wheel surface acceleration: J_m Rg_W / r_W = 0.002 * 30.
+constexpr double kInertiaNmPerMps2 = 0.002 * 3.75 / 0.125;
+
+//! Runs `seconds` of 1 ms periods on the map; returns the centre v^ at the end. With `inertia`
+//! the torque estimate carries the wheel's J a and mu^ the observer's 20 ms leak J (a - a_f).
+double run_on(ExtremumSeeking& es, const std::function<double(double)>& mu, double seconds, double* v_cmd = nullptr,
+              bool inertia = false) {
   StrategyInput in;
   in.active = true;
   in.v_roller = 1.5;
-  double v = es.status().v_centre;
+  double v = es.status().v_centre, v_prev = v, a_f = 0;
   for (int k = 0; k < static_cast<int>(seconds * 1000); ++k) {
+    const double a = inertia ? (v - v_prev) / 1e-3 : 0.0;
+    a_f += (1 - std::exp(-1e-3 / 0.02)) * (a - a_f);
     in.v_slip = v;
     in.v_wheel = 1.5 + v;
-    in.mu_hat = mu(v);
+    in.torque_est = kTorquePerMu * mu(v) + kInertiaNmPerMps2 * a;
+    in.mu_hat = (in.torque_est - kInertiaNmPerMps2 * a_f) / kTorquePerMu;
+    v_prev = v;
     const auto out = es.step(in);
     EXPECT_NEAR(out.v_wheel_ref, 1.5 + out.v_slip_ref, 1e-12);
     v = out.v_slip_ref;
@@ -55,6 +66,38 @@ TEST(ExtremumSeeking, FollowsTheCurveUpAndDownWithoutAReset) {
   EXPECT_NEAR(run_on(es, parabola(0.3, 0.2), 6.0), 0.2, 0.015);
   EXPECT_NEAR(run_on(es, parabola(0.6, 0.5), 6.0), 0.5, 0.03) << "adhesion up, peak at more slip";
   EXPECT_NEAR(run_on(es, parabola(0.1, 0.1), 6.0), 0.1, 0.01) << "adhesion down, peak at less slip";
+}
+
+TEST(ExtremumSeeking, TheLockInIgnoresTheWheelInertiaThatBiasesTheObserversMuHat) {
+  // A flat, low curve at low normal force: peak mu 0.05 at 0.6 m/s. The observer's 20 ms filter
+  // leaves J (a - a_f) in mu^, 153 degrees from the slip at 4 Hz (63 degrees of the filter's
+  // high-pass plus the derivative's 90): mostly anti-phase, a negative slope bias. The lock-in
+  // projects T^_e on the measured slip, to which J a is in quadrature.
+  auto cfg = ExtremumSeeking::Config::table().defaults();
+  ExtremumSeeking lock_in(cfg);
+  EXPECT_NEAR(run_on(lock_in, parabola(0.05, 0.6), 12.0, nullptr, true), 0.6, 0.03);
+  cfg.demod = 0;
+  ExtremumSeeking on_mu(cfg);
+  const double v_mu = run_on(on_mu, parabola(0.05, 0.6), 12.0, nullptr, true);
+  EXPECT_LT(v_mu, 0.6 - 0.03) << "mu^ against the command settles short of the peak";
+}
+
+TEST(ExtremumSeeking, HoldsWhileTheWheelNeitherReachesNorFollowsTheCommand) {
+  // Torque-limited below the peak (a ramp): the slip stays at 0.05 m/s, not 0.15 + dither, and the
+  // torque rises 20 N*m/s. Without a slip response there is no slope, so v^ stays at v_start.
+  auto cfg = ExtremumSeeking::Config::table().defaults();
+  ExtremumSeeking es(cfg);
+  StrategyInput in;
+  in.active = true;
+  in.v_roller = 1.5;
+  in.v_slip = 0.05;
+  in.v_wheel = 1.55;
+  for (int k = 0; k < 1000; ++k) {
+    in.torque_est = 5 + 20 * k * 1e-3;
+    in.mu_hat = in.torque_est / kTorquePerMu;
+    es.step(in);
+  }
+  EXPECT_DOUBLE_EQ(es.status().v_centre, cfg.v_start);
 }
 
 TEST(ExtremumSeeking, TheSlopeEstimateHasTheSignOfTheCurvesSlope) {
