@@ -95,15 +95,19 @@ double ExtremumSeeking::command_slope(double mu, double level, double dt) {
   return st_.amplitude > 0 ? 2 * st_.gradient / (st_.amplitude * level) : 0.0;
 }
 
+// Share of the commanded dither amplitude the measured slip must show for its phasor to be read.
+constexpr double follow_min_frac = 0.2;
+// Dither amplitudes the slip may be short of v^ before it counts as not reaching it: 3 lengthened
+// the paper-dry-wet dry search 0.34 -> 0.39 s, 5 overshot the dry peak (1.9 s), 4 gives 0.32 s
+// (seeds 1-5).
+constexpr double lag_amplitudes = 4;
+
 // The torque balance of the wheel is T^_e = T_l + J a + beta omega. At the dither frequency the
 // J a term is 90 degrees ahead of the slip, so its projection on the measured slip's phasor is
 // zero whatever J, the plant's or the observer's: dT_l/dv = Re(T conj V) / |V|^2. Both signals
 // pass the same high-pass and demodulators, so their lags cancel in the ratio, as does the slip
 // loop's lag (no phase to tune). The relative slope divides by the torque level, which is mu^'s
 // level scaled (T_l = mu F_N r_W / Rg_W), floored at mu_floor as in the mu^ form.
-// Share of the commanded dither amplitude the measured slip must show for its phasor to be read.
-constexpr double follow_min_frac = 0.2;
-
 double ExtremumSeeking::lock_in_slope(const StrategyInput& in, double mu_level, double dt) {
   const double t_e = finite_or(in.torque_est, t_level_.value());
   const double v_s = finite_or(in.v_slip, v_hp_.value());
@@ -115,11 +119,12 @@ double ExtremumSeeking::lock_in_slope(const StrategyInput& in, double mu_level, 
   const double t_lev = t_level_.step(t_e, dt);
   // |V| is half the slip amplitude after the demodulator. A slip that stays short of the centre
   // and does not follow the dither (torque-limited during a ramp below the peak: the PI is at T*)
-  // carries no slope, only the ramp: below follow_min of the commanded response the centre holds (it wound up to 0.87 m/s
-  // under a 20 N*m/s ramp and ran away at the peak, battery seed 1 case 94).
+  // carries no slope, only the ramp: below follow_min_frac of the commanded response the centre
+  // holds (it wound up to 0.87 m/s under a 20 N*m/s ramp and ran away at the peak, battery seed 1
+  // case 94).
   const double v_ref = follow_min_frac * 0.5 * st_.amplitude;
   const double v2 = vi * vi + vq * vq;
-  const bool lagging = v_hp_.value() < st_.v_centre - 3 * st_.amplitude;  // the wheel is short of v^
+  const bool lagging = v_hp_.value() < st_.v_centre - lag_amplitudes * st_.amplitude;  // short of v^
   if ((lagging && !(v2 >= v_ref * v_ref)) || !(v2 > 0)) {
     st_.gradient = 0;
     return 0.0;

@@ -16,6 +16,12 @@
 // derived from what the strategy measures rather than tuned on one curve. The dither amplitude is
 // relative to the slip for the same reason (and bounded below by what the encoder resolves).
 // phi compensates the lag of the slip loop and the observer at the dither frequency.
+// That is the `demod` = 0 form. The default (`demod` = 1) is a lock-in on the torque estimate:
+// g = Re(T conj V) / |V|^2 from the in-phase and quadrature demodulation of HP(T^_e) and of the
+// measured HP(v_slip), and s = g / LP(T^_e). The wheel inertia's J a is in quadrature with the
+// slip and drops out, where mu^ keeps the observer's 20 ms filter leak of it (a bias on low, flat
+// curves); the loop's lag cancels in the ratio. The centre holds while the wheel neither reaches
+// nor follows it (torque-limited), and does not climb after engagement before the slip reached it.
 //
 // Change detection: none is needed as a separate mechanism. The slope is estimated continuously
 // from the dither response, so a change of the curve up or down shows as a non-zero slope within
