@@ -34,9 +34,10 @@ const ParamTable<ExtremumSeeking::Config>& ExtremumSeeking::Config::table() {
       {{"tau_hp_s", "s", 0.15, 0.001, 10.0,
         "high-pass on mu^: corner ~1 Hz, a quarter of the dither, removes the adhesion level"},
        &C::tau_hp_s},
-      {{"tau_lp_s", "s", 0.25, 0.001, 10.0,
+      {{"tau_lp_s", "s", 0.15, 0.001, 10.0,
         "change detection (continuous gradient re-estimation): low-pass of the demodulated "
-        "product; one dither period, attenuates its 2w ripple 12x, a new slope shows within it"},
+        "products; 0.6 dither period. With the lock-in (demod 1) 0.15 rather than 0.25 s: battery "
+        "seeds 1-5 recovery medians 0.82-1.85 -> 0.70-1.13 s, phases < 0.97 92 -> 87"},
        &C::tau_lp_s},
       {{"gain", "1/s", 4.0, 0.0, 100.0,
         "integrator gain on v^^2 s: about 0.25 s to the peak of a double exponential, whose "

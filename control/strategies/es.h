@@ -43,7 +43,7 @@ class ExtremumSeeking final : public Strategy {
     double phase_rad = 0.0;    //!< [rad] demodulation phase phi (loop + observer lag)
     double demod = 1.0;        //!< [-] 1 = torque estimate against the measured slip, 0 = mu^ against the command
     double tau_hp_s = 0.15;    //!< [s] high-pass time constant on mu^
-    double tau_lp_s = 0.25;    //!< [s] low-pass time constant on the demodulated product
+    double tau_lp_s = 0.15;    //!< [s] low-pass time constant on the demodulated product
     double gain = 4.0;         //!< [1/s] integrator gain k on v^^2 s
     double rate_max = 1.5;     //!< [m/s^2] bound on |dv^/dt|
     double mu_floor = 0.02;    //!< [-] smallest mu level the slope is divided by
