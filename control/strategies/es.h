@@ -16,6 +16,12 @@
 // derived from what the strategy measures rather than tuned on one curve. The dither amplitude is
 // relative to the slip for the same reason (and bounded below by what the encoder resolves).
 // phi compensates the lag of the slip loop and the observer at the dither frequency.
+// That is the `demod` = 0 form. The default (`demod` = 1) is a lock-in on the torque estimate:
+// g = Re(T conj V) / |V|^2 from the in-phase and quadrature demodulation of HP(T^_e) and of the
+// measured HP(v_slip), and s = g / LP(T^_e). The wheel inertia's J a is in quadrature with the
+// slip and drops out, where mu^ keeps the observer's 20 ms filter leak of it (a bias on low, flat
+// curves); the loop's lag cancels in the ratio. The centre holds while the wheel neither reaches
+// nor follows it (torque-limited), and does not climb after engagement before the slip reached it.
 //
 // Change detection: none is needed as a separate mechanism. The slope is estimated continuously
 // from the dither response, so a change of the curve up or down shows as a non-zero slope within
@@ -35,8 +41,9 @@ class ExtremumSeeking final : public Strategy {
     double a_min = 0.012;      //!< [m/s] smallest dither amplitude
     double a_max = 0.08;       //!< [m/s] largest dither amplitude
     double phase_rad = 0.0;    //!< [rad] demodulation phase phi (loop + observer lag)
+    double demod = 1.0;        //!< [-] 1 = torque estimate against the measured slip, 0 = mu^ against the command
     double tau_hp_s = 0.15;    //!< [s] high-pass time constant on mu^
-    double tau_lp_s = 0.25;    //!< [s] low-pass time constant on the demodulated product
+    double tau_lp_s = 0.15;    //!< [s] low-pass time constant on the demodulated product
     double gain = 4.0;         //!< [1/s] integrator gain k on v^^2 s
     double rate_max = 1.5;     //!< [m/s^2] bound on |dv^/dt|
     double mu_floor = 0.02;    //!< [-] smallest mu level the slope is divided by
@@ -49,7 +56,7 @@ class ExtremumSeeking final : public Strategy {
   struct Status {
     double v_centre = 0;   //!< [m/s] v^
     double amplitude = 0;  //!< [m/s] A
-    double gradient = 0;   //!< [-] g, the demodulated, low-passed product
+    double gradient = 0;   //!< g: [-] the demodulated mu^ product (demod 0), [N*m/(m/s)] dT_l/dv (demod 1)
     double slope = 0;      //!< [1/(m/s)] s, the relative slope estimate
     double phase = 0;      //!< [rad] w t modulo 2 pi
   };
@@ -65,7 +72,13 @@ class ExtremumSeeking final : public Strategy {
   Status st_;
   LowPass hp_base_;  // high-pass as x - LP(x)
   LowPass grad_f_, level_f_;
+  LowPass t_hp_, v_hp_;             // high-pass bases of T^_e and v_slip (lock-in form)
+  LowPass ti_, tq_, vi_, vq_;       // their in-phase and quadrature demodulators
+  LowPass t_level_;                 // torque level the slope is divided by
+  double command_slope(double mu, double level, double dt);
+  double lock_in_slope(const StrategyInput& in, double mu_level, double dt);
   bool engaged_ = false;
+  bool reached_ = false;  // the slip has reached v^ since engagement (lock-in form)
 };
 
 }  // namespace matbench::control
