@@ -171,6 +171,27 @@ const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip command at engagement: just above the 0.1 m/s detection, on the stable side"},
        &C::v_start},
+      {{"drop_rel", "-", 0.1, 0.0, 0.9,
+        "change detection, best-point memory: the filtered torque estimate this fraction below the "
+        "best since the last change sends the command back to the best point's slip once (a peak "
+        "crossed, or a drop of the curve: the search restarts where the peak was); 10 %: at 5 % the "
+        "torque noise of wsp-very-low (mu 0.03) triggered it, 94.4 % there; 0 = off (paper)"},
+       &C::drop_rel},
+      {{"forget_s", "s", 0.25, 0.0, 10.0,
+        "the torque below the best by drop_rel for this long means the curve dropped: the memory "
+        "restarts from the present point; 5 updates: 0.5 s held paper-sim P3 at the old peak's "
+        "slip (search 0.97 s vs 0.80), 1 s raised the battery's recovery median 0.79 -> 1.09 s"},
+       &C::forget_s},
+      {{"restart_rel", "-", 0.5, 0.0, 1.0,
+        "change detection: after a detected drop (forget_s) the search restarts at this fraction "
+        "of the present slip, on the new curve's rising side, where the slope shows the peak (on "
+        "its flat far side it does not); 1 = stay"},
+       &C::restart_rel},
+      {{"restart_drop", "-", 0.3, 0.0, 1.0,
+        "the restart needs a drop of at least this fraction of the best (a sudden change); a "
+        "smaller or gradual one (wetting) is left to the search, which the restart slowed "
+        "(paper-sim P2 0.11 -> 0.64 s)"},
+       &C::restart_drop},
   });
   return t;
 }
@@ -246,6 +267,11 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
     if (st_.probe) ++counts_.probe_updates;
     st_.output = d;
     v_cmd_ = std::clamp(v_cmd_ + d, cfg_.v_min, cfg_.v_max);
+    const BestPoint::Action act = st_.best.update(vs, tq, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s, cfg_.restart_drop);
+    if (act != BestPoint::Action::none) {
+      const double to = act == BestPoint::Action::back_to_best ? st_.best.v_best() : cfg_.restart_rel * vs;
+      v_cmd_ = std::clamp(to, cfg_.v_min, cfg_.v_max);
+    }
     // Bound detection (as SG): a command resting on a limit turns the probe round.
     if (v_cmd_ <= cfg_.v_min && d < 0) st_.direction = 1;
     if (v_cmd_ >= cfg_.v_max && d > 0) st_.direction = -1;
@@ -260,7 +286,7 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
 // at the paper's x1 (the membership breakpoints are the paper's x1/x2/y1/y2 in every preset).
 // With our finer default gains even the paper's table reaches P3's peak (docs/strategies.md).
 ParamValues FuzzyMat::Config::paper_preset() {
-  return {{"probe_mps", 0.0}, {"rule_table", 0.0}, {"k_torque", 30.0}, {"k_slip", 25.0}, {"out_gain", 0.1}};
+  return {{"probe_mps", 0.0}, {"rule_table", 0.0}, {"k_torque", 30.0}, {"k_slip", 25.0}, {"out_gain", 0.1}, {"drop_rel", 0.0}};
 }
 
 }  // namespace matbench::control

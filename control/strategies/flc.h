@@ -35,12 +35,17 @@
 //
 // Bound detection (issue 8): the probe direction turns round when the command rests on v_min or
 // v_max (the peak lies inside).
+//
+// Best-point memory (issue 8, drop_rel > 0; control/strategies/best_point.h, as SG but on the
+// torque estimate): a torque drop of drop_rel below the best since the last detected change sends
+// the command back once to the best point's slip; forget_s below it restarts the memory.
 #include <array>
 #include <cstdint>
 #include <string_view>
 
 #include "control/filters.h"
 #include "control/params.h"
+#include "control/strategies/best_point.h"
 #include "control/strategies/search_cadence.h"
 #include "control/strategy.h"
 
@@ -100,6 +105,10 @@ class FuzzyMat final : public Strategy {
     double v_min = 0.05;      //!< [m/s] lowest slip command
     double v_max = 1.5;       //!< [m/s] highest slip command
     double v_start = 0.15;    //!< [m/s] slip command at engagement
+    double drop_rel = 0.1;    //!< [-] > 0: T^_f below (1 - drop_rel) x the best since the last change returns to its slip
+    double forget_s = 0.25;   //!< [s] T^_f that long below that: the curve changed, the best point is forgotten
+    double restart_rel = 0.5; //!< [-] after that detected drop the command restarts at restart_rel x v_slip,f
+    double restart_drop = 0.3; //!< [-] ... only when that drop is at least this fraction of the best
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -111,6 +120,7 @@ class FuzzyMat final : public Strategy {
     double output = 0;                //!< [m/s] last applied step
     int direction = 1;                //!< sign of the last clear FLC decision
     bool probe = false;               //!< the last step was the dead-zone probe
+    BestPoint best;                   //!< best-point memory on (v_slip,f, |T^_f|) (drop_rel > 0)
   };
 
   //! With the built-in rule table `cfg.rule_table` selects.

@@ -48,11 +48,12 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "eq. (8) uses the measured slip within this of the last command (10x the PI's tracking "
         "error), so a transient excursion after an adhesion drop is not adopted as the command"},
        &C::track_band},
-      {{"alpha_rel", "-", 0.0, 0.0, 10.0,
+      {{"alpha_rel", "-", 0.2, 0.0, 10.0,
         "gain relative to the operating point: alpha = max(alpha, alpha_rel s^2 / mu^), i.e. a step "
         "of at least alpha_rel s (K s / mu^), larger where the curve is flat and mu^ low; 0 (default) "
-        "= the constant alpha: 0.05-0.2 changed the battery's misses by < 5 % and raised the wet "
-        "ripple 10-35 %, 0.6 in place of alpha tripled it (sweep, docs/strategies.md)"},
+        "= the constant alpha; 0.2 with the best-point memory: battery misses 194 -> 148 (5 seeds), "
+        "but the torque ripple of paper-dry-wet wet 0.09 -> 0.18 and of wsp-very-low 1.2 -> 2.5 "
+        "(docs/strategies.md)"},
        &C::alpha_rel},
       {{"step_rel", "-", 0.6, 0.0, 10.0,
         "clamp of one step relative to the slip, |step| <= step_rel s (and step_max): on a 0.05 "
@@ -82,6 +83,26 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "v_slip(k-1) (the filtered signal eq. (10) differentiates); 2 = the raw measured slip at "
         "update k-1"},
        &C::base_mode},
+      {{"drop_rel", "-", 0.05, 0.0, 0.9,
+        "change detection, best-point memory: mu^_f this fraction below the best since the last "
+        "change sends the command back to the best point's slip once (a sharp peak crossed, or "
+        "a drop of the curve: the search restarts where the peak was); 5 %, 10x the mu^ noise; "
+        "0 = off (paper)"},
+       &C::drop_rel},
+      {{"forget_s", "s", 0.5, 0.0, 10.0,
+        "mu^_f below the best by drop_rel for this long means the curve dropped: the memory restarts "
+        "from the present point; 10 updates, longer than the slip loop's recovery from a crossing"},
+       &C::forget_s},
+      {{"restart_rel", "-", 0.5, 0.0, 1.0,
+        "change detection: after a detected drop (forget_s) the search restarts at this fraction "
+        "of the present slip, on the new curve's rising side, where the slope shows the peak (on "
+        "its flat far side it does not); 1 = stay"},
+       &C::restart_rel},
+      {{"restart_drop", "-", 0.3, 0.0, 1.0,
+        "the restart needs a drop of at least this fraction of the best (a sudden change); a "
+        "smaller or gradual one (wetting) is left to the search, which the restart slowed "
+        "(paper-sim P2 0.11 -> 0.64 s)"},
+       &C::restart_drop},
   });
   return t;
 }
@@ -163,6 +184,12 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
     if (cfg_.base_mode > 1.5) base = prev_raw_;
     else if (cfg_.base_mode > 0.5) base = prev_v_;
     v_cmd_ = std::clamp(base + step, cfg_.v_min, cfg_.v_max);  // (8)
+    const BestPoint::Action act = st_.best.update(vs, mu, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s, cfg_.restart_drop);
+    if (act != BestPoint::Action::none) {
+      const double to = act == BestPoint::Action::back_to_best ? st_.best.v_best() : cfg_.restart_rel * vs;
+      v_cmd_ = std::clamp(to, cfg_.v_min, cfg_.v_max);
+      st_.gain = 1;
+    }
     // Bound detection: a command resting on a limit means the peak is inside the range (e.g. the
     // curve rose after an ice patch while SG sat at v_min): the probe turns round.
     if (v_cmd_ <= cfg_.v_min && step < 0) st_.direction = 1;
@@ -179,7 +206,8 @@ ParamValues SteepestGradient::Config::paper_preset() {
   // without momentum, no guard (only an exact 0/0 is skipped, then the command holds) and no
   // probe; the constant alpha and the command limits [v_min, v_max] stay.
   return {{"base_mode", 1.0}, {"step_max", 0.0}, {"step_rel", 0.0}, {"eps_dv", 0.0},
-          {"probe_mps", 0.0}, {"probe_rel", 0.0}, {"alpha_rel", 0.0}, {"gain_grow", 1.0}};
+          {"probe_mps", 0.0}, {"probe_rel", 0.0}, {"alpha_rel", 0.0}, {"gain_grow", 1.0},
+          {"drop_rel", 0.0}};
 }
 
 }  // namespace matbench::control

@@ -34,12 +34,20 @@
 // up to gain_max, and back to 1 on a sign change (the peak was crossed), so the search speeds up
 // on flat curves without a larger gain at the peak, where the gradient is noise.
 //
+// Best-point memory (issue 8, drop_rel > 0): SG remembers the best (v_slip,f, mu^_f) since the last
+// detected change. When mu^_f falls below (1 - drop_rel) of it, the command goes back once to that
+// slip (the peak of a sharp curve is crossed in one step and the slip loop loses the wheel for a
+// moment: without the memory SG then walks down to v_min and climbs the whole rising side again);
+// when mu^_f stays below for forget_s, the curve itself has dropped and the memory restarts from
+// the present point (a rise needs no detection: a better point replaces the best at once).
+//
 // Change detection (issue 8): the guard-path probe (a still slip after a change is probed, so the
 // new slope is measured), the track band (an excursion after a drop is not adopted), and bound
 // detection: a step that ends on v_min (v_max) turns the probe up (down), since the peak lies
 // inside; before it SG stayed at v_min 0.05 m/s when adhesion rose again (issue 8: 60 %).
 #include "control/filters.h"
 #include "control/params.h"
+#include "control/strategies/best_point.h"
 #include "control/strategies/search_cadence.h"
 #include "control/strategy.h"
 
@@ -59,12 +67,16 @@ class SteepestGradient final : public Strategy {
     double v_max = 1.5;         //!< [m/s] highest slip command
     double v_start = 0.15;      //!< [m/s] slip command before/at engagement
     double track_band = 0.1;    //!< [m/s] measured slip is eq. (8)'s base within this of the command
-    double alpha_rel = 0.0;     //!< [-] > 0: alpha = max(alpha, alpha_rel s^2 / mu^), s = max(v_slip,f, v_min)
+    double alpha_rel = 0.2;     //!< [-] > 0: alpha = max(alpha, alpha_rel s^2 / mu^), s = max(v_slip,f, v_min)
     double step_rel = 0.6;      //!< [-] > 0: |step| also within step_rel s; 0 = step_max only
     double probe_rel = 0.02;    //!< [-] guard-path probe = max(probe_mps, probe_rel s)
     double gain_grow = 1.5;     //!< [-] alpha K multiplier grows by this per same-sign step (1 = off)
     double gain_max = 4.0;      //!< [-] ceiling of that multiplier
     double base_mode = 0;       //!< [-] eq. (8)'s base: 0 = banded v_slip,f(k), 1 = v_slip,f(k-1), 2 = raw v_slip(k-1)
+    double drop_rel = 0.05;     //!< [-] > 0: mu^_f below (1 - drop_rel) x the best since the last change returns to its slip
+    double forget_s = 0.5;      //!< [s] mu^_f that long below that: the curve changed, the best point is forgotten
+    double restart_rel = 0.5; //!< [-] after that detected drop the command restarts at restart_rel x v_slip,f
+    double restart_drop = 0.3; //!< [-] ... only when that drop is at least this fraction of the best
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -77,6 +89,7 @@ class SteepestGradient final : public Strategy {
     bool guarded = false;  //!< last update took the guard path
     int direction = 1;     //!< sign of the last valid step
     double gain = 1;       //!< [-] momentum multiplier of alpha K (grows while the sign repeats)
+    BestPoint best;        //!< best-point memory (drop_rel > 0)
   };
 
   explicit SteepestGradient(const Config& cfg);
@@ -89,6 +102,7 @@ class SteepestGradient final : public Strategy {
   const Status& status() const { return st_; }
 
  private:
+
   Config cfg_;
   Status st_;
   LowPass slip_f_, mu_f_;

@@ -148,7 +148,7 @@ TEST(FlcStep, ThePapersTableConcludesZeroThereSoOnlyTheProbeMoves) {
 TEST(FlcStep, ThePaperPresetIsThePureFlcThatStallsWhereTheIncrementsVanish) {
   auto values = FuzzyMat::Config::paper_preset();
   EXPECT_EQ(values, (ParamValues{{"probe_mps", 0.0}, {"rule_table", 0.0}, {"k_torque", 30.0}, {"k_slip", 25.0},
-                                  {"out_gain", 0.1}}));
+                                  {"out_gain", 0.1}, {"drop_rel", 0.0}}));
   FuzzyMat f(fast_config(values));
   for (int k = 0; k < 10; ++k) EXPECT_NEAR(f.step(engaged(5.0, 0.20)).v_slip_ref, 0.15, 1e-12) << k;
   EXPECT_NEAR(f.step(engaged(5.0, 0.22)).v_slip_ref, 0.15, 1e-12);  // Z: nothing

@@ -15,6 +15,7 @@ SteepestGradient::Config unfiltered() {
   c.tau_mu_s = 0;
   c.update_s = 0.01;
   c.gain_grow = 1;  // no momentum (it has its own test)
+  c.alpha_rel = 0;  // the constant alpha (the relative one has its own test)
   return c;
 }
 
@@ -118,6 +119,72 @@ TEST(SteepestGradient, MomentumGrowsTheStepWhileItsSignRepeatsAndResetsOnAFlip) 
   out = run_interval(sg, active(0.26, 0.51));
   EXPECT_NEAR(sg.status().gain, 1.0, 1e-12);
   EXPECT_NEAR(out.v_slip_ref, 0.25, 1e-9);
+}
+
+TEST(SteepestGradient, BestPointMemoryReturnsToTheBestSlipAndRestartsAfterALargeDrop) {
+  auto c = unfiltered();  // update every 10 ms
+  c.drop_rel = 0.05;
+  c.forget_s = 0.035;   // the fourth update below the best forgets it
+  c.restart_drop = 0.3;
+  c.restart_rel = 0.5;
+  SteepestGradient sg(c);
+  run_interval(sg, active(0.20, 0.50));  // best (0.20, 0.50); probe up to 0.21
+  auto out = run_interval(sg, active(0.22, 0.51));  // K = 0.5: 0.22 + 0.01; best (0.22, 0.51)
+  EXPECT_NEAR(out.v_slip_ref, 0.23, 1e-9);
+  EXPECT_NEAR(sg.status().best.mu_best(), 0.51, 1e-12);
+  // Peak crossed: mu^ 0.45 < 0.95 * 0.51 = 0.4845, but one update below is not enough: eq. 8,
+  // K = -0.06 / 0.08 = -0.75: 0.30 - 0.015.
+  out = run_interval(sg, active(0.30, 0.45));
+  EXPECT_NEAR(out.v_slip_ref, 0.285, 1e-9);
+  EXPECT_FALSE(sg.status().best.returned());
+  // Second update below: back to the best slip 0.22 (eq. 8 would hold 0.28: K = 0).
+  out = run_interval(sg, active(0.28, 0.45));
+  EXPECT_NEAR(out.v_slip_ref, 0.22, 1e-9);
+  EXPECT_TRUE(sg.status().best.returned());
+  // Third: no second return; eq. 8: K = 0.02 / -0.06 -> 0.22 - 0.02 / 3.
+  out = run_interval(sg, active(0.22, 0.47));
+  EXPECT_NEAR(out.v_slip_ref, 0.22 - 0.02 / 3, 1e-9);
+  // Fourth: 0.04 s >= forget_s: the curve dropped, but by 8 % < restart_drop: no restart, the
+  // memory holds the present point (K = 0: the command stays at 0.215).
+  out = run_interval(sg, active(0.215, 0.47));
+  EXPECT_NEAR(out.v_slip_ref, 0.215, 1e-9);
+  EXPECT_EQ(sg.status().best.forgets(), 1);
+  EXPECT_NEAR(sg.status().best.mu_best(), 0.47, 1e-12);
+  EXPECT_NEAR(sg.status().best.v_best(), 0.215, 1e-12);
+  // A large drop, 0.30 < 0.7 * 0.47 = 0.329: a return to 0.215 at the second update, and at the
+  // fourth the restart at restart_rel x 0.215 = 0.1075.
+  run_interval(sg, active(0.215, 0.30));
+  EXPECT_NEAR(run_interval(sg, active(0.215, 0.30)).v_slip_ref, 0.215, 1e-9);
+  run_interval(sg, active(0.215, 0.30));
+  out = run_interval(sg, active(0.215, 0.30));
+  EXPECT_EQ(sg.status().best.forgets(), 2);
+  EXPECT_NEAR(out.v_slip_ref, 0.1075, 1e-9);
+}
+
+TEST(BestPoint, OffAtZeroDropAndRemembersTheMagnitudeOfABrakingMu) {
+  BestPoint b;
+  EXPECT_EQ(b.update(0.2, 0.5, 0.05, 0.0, 0.5, 0.3), BestPoint::Action::none);
+  EXPECT_EQ(b.mu_best(), 0.0);  // off: nothing remembered
+  EXPECT_EQ(b.update(0.2, -0.4, 0.05, 0.05, 0.5, 0.3), BestPoint::Action::none);
+  EXPECT_NEAR(b.mu_best(), 0.4, 1e-12);
+  // The band is 0.95 * 0.4 = 0.38: 0.39 is inside it, 0.37 below; the return needs two updates below.
+  EXPECT_EQ(b.update(0.3, -0.39, 0.05, 0.05, 0.5, 0.3), BestPoint::Action::none);
+  EXPECT_EQ(b.update(0.3, -0.37, 0.05, 0.05, 0.5, 0.3), BestPoint::Action::none);  // first below
+  EXPECT_EQ(b.update(0.3, -0.37, 0.05, 0.05, 0.5, 0.3), BestPoint::Action::back_to_best);
+  EXPECT_NEAR(b.v_best(), 0.2, 1e-12);
+  // Back within the band: the episode ends; the next one may return again.
+  EXPECT_EQ(b.update(0.2, -0.395, 0.05, 0.05, 0.5, 0.3), BestPoint::Action::none);
+  EXPECT_FALSE(b.returned());
+}
+
+TEST(SteepestGradient, WithoutTheMemoryTheCrossingTakesTheEq8Step) {
+  auto c = unfiltered();
+  c.drop_rel = 0;  // as the paper preset
+  SteepestGradient sg(c);
+  run_interval(sg, active(0.20, 0.50));
+  run_interval(sg, active(0.22, 0.51));
+  EXPECT_NEAR(run_interval(sg, active(0.30, 0.45)).v_slip_ref, 0.285, 1e-9);
+  EXPECT_EQ(paper_unfiltered().drop_rel, 0.0);
 }
 
 TEST(SteepestGradient, RelativeAlphaRaisesTheGainBySlipSquaredOverMu) {
