@@ -48,12 +48,12 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "eq. (8) uses the measured slip within this of the last command (10x the PI's tracking "
         "error), so a transient excursion after an adhesion drop is not adopted as the command"},
        &C::track_band},
-      {{"alpha_rel", "-", 0.2, 0.0, 10.0,
+      {{"alpha_rel", "-", 0.1, 0.0, 10.0,
         "gain relative to the operating point: alpha = max(alpha, alpha_rel s^2 / mu^), i.e. a step "
         "of at least alpha_rel s (K s / mu^), larger where the curve is flat and mu^ low; 0 (default) "
-        "= the constant alpha; 0.2 with the best-point memory: battery misses 194 -> 148 (5 seeds), "
-        "but the torque ripple of paper-dry-wet wet 0.09 -> 0.18 and of wsp-very-low 1.2 -> 2.5 "
-        "(docs/strategies.md)"},
+        "= the constant alpha; 0.1 with the best-point memory: battery misses 194 -> 152 and "
+        "recovery median 1.39 -> 1.23 s (seeds 1-5), but torque ripple paper-dry-wet wet 9 -> 14 %, "
+        "wsp-very-low 118 -> 231 % (0.2: 148 misses, 1.60 s, 18 %, 253 %; docs/strategies.md)"},
        &C::alpha_rel},
       {{"step_rel", "-", 0.6, 0.0, 10.0,
         "clamp of one step relative to the slip, |step| <= step_rel s (and step_max): on a 0.05 "

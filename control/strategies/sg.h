@@ -28,8 +28,9 @@
 // gradient observable and costs a dither of about probe_mps (2 % of the slip above 0.5 m/s)
 // around the peak. The step clamp is relative to the slip as well (issue 8): the former
 // 0.05 m/s clamp was the whole width of a 0.05 m/s ice peak. alpha_rel > 0 raises alpha where the curve is flat and mu^ low
-// (max(alpha, alpha_rel s^2/mu^)); off by default (docs/strategies.md: it raised the ripple on
-// flat curves and gained little). Momentum instead: while consecutive valid steps keep their
+// (max(alpha, alpha_rel s^2/mu^)); 0.1 by default since the best-point memory below (alone it
+// gained little; with the memory it cut the battery's misses by a fifth, at a higher torque ripple
+// on low-adhesion curves: docs/strategies.md). Momentum too: while consecutive valid steps keep their
 // sign (the operating point is far from the peak), alpha K is multiplied by gain_grow per update
 // up to gain_max, and back to 1 on a sign change (the peak was crossed), so the search speeds up
 // on flat curves without a larger gain at the peak, where the gradient is noise.
@@ -67,7 +68,7 @@ class SteepestGradient final : public Strategy {
     double v_max = 1.5;         //!< [m/s] highest slip command
     double v_start = 0.15;      //!< [m/s] slip command before/at engagement
     double track_band = 0.1;    //!< [m/s] measured slip is eq. (8)'s base within this of the command
-    double alpha_rel = 0.2;     //!< [-] > 0: alpha = max(alpha, alpha_rel s^2 / mu^), s = max(v_slip,f, v_min)
+    double alpha_rel = 0.1;     //!< [-] > 0: alpha = max(alpha, alpha_rel s^2 / mu^), s = max(v_slip,f, v_min)
     double step_rel = 0.6;      //!< [-] > 0: |step| also within step_rel s; 0 = step_max only
     double probe_rel = 0.02;    //!< [-] guard-path probe = max(probe_mps, probe_rel s)
     double gain_grow = 1.5;     //!< [-] alpha K multiplier grows by this per same-sign step (1 = off)
