@@ -62,11 +62,12 @@ TEST(FlcPresets, OursSetsMostStepsByInferenceAndHoldsThePeakOnDryAndWet) {
 TEST(RunConfigPresets, PresetValuesComeFirstAndTheUsersOwnWin) {
   const RunConfig c = run_config_from_json({{"strategy", "flc"}, {"preset", "paper"}, {"params", {{"probe_mps", 0.002}}}});
   EXPECT_EQ(c.preset, "paper");
-  ASSERT_EQ(c.params.size(), 7u);  // 5 FLC values, the paper's slip block (accel_fb 0), the user's
+  ASSERT_EQ(c.params.size(), 8u);  // 6 FLC values, the paper's slip block (accel_fb 0), the user's
   EXPECT_EQ(c.params[0], (std::pair<std::string, double>{"probe_mps", 0.0}));
   EXPECT_EQ(c.params[1], (std::pair<std::string, double>{"rule_table", 0.0}));
-  EXPECT_EQ(c.params[5], (std::pair<std::string, double>{"accel_fb", 0.0}));
-  EXPECT_EQ(c.params[6], (std::pair<std::string, double>{"probe_mps", 0.002}));
+  EXPECT_EQ(c.params[5], (std::pair<std::string, double>{"drop_rel", 0.0}));
+  EXPECT_EQ(c.params[6], (std::pair<std::string, double>{"accel_fb", 0.0}));
+  EXPECT_EQ(c.params[7], (std::pair<std::string, double>{"probe_mps", 0.002}));
   const json eff = to_json(c);
   EXPECT_EQ(eff["preset"], "paper");
   EXPECT_EQ(eff["params"]["probe_mps"], 0.002);  // the user's value on top
@@ -91,8 +92,8 @@ TEST(ComparePresets, PaperWithoutAListComparesThePapersFiveAndAListedEsIsRefused
   EXPECT_EQ(flc.preset, "paper");
   EXPECT_EQ(flc.seed, 3u);
   EXPECT_EQ(flc.params, (control::ParamValues{{"probe_mps", 0.0}, {"rule_table", 0.0}, {"k_torque", 30.0},
-                                               {"k_slip", 25.0}, {"out_gain", 0.1}, {"accel_fb", 0.0},
-                                               {"kp", 9.0}}));
+                                               {"k_slip", 25.0}, {"out_gain", 0.1}, {"drop_rel", 0.0},
+                                               {"accel_fb", 0.0}, {"kp", 9.0}}));
   EXPECT_EQ(field_of([] { compare(compare_request_from_json({{"preset", "paper"}, {"strategies", {"flc", "es"}}})); }),
             "preset");
   EXPECT_EQ(field_of([] { compare_request_from_json({{"preset", "fast"}}); }), "preset");
