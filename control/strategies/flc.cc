@@ -141,10 +141,11 @@ const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
         "low-pass on torque estimate and slip; 10 ms averages encoder quantisation and torque "
         "noise, short against update_s"},
        &C::tau_s},
-      {{"k_torque", "-", 200.0, 0.0, 1e4,
-        "torque-increment gain: a 0.0375 N*m step (mu 0.0025 at 450 N) reaches the paper's x1 = "
-        "7.5 N*m, fine enough that the top of a flat curve still shows its slope (battery sweep; "
-        "the paper preset keeps 30)"},
+      {{"k_torque", "-", 300.0, 0.0, 1e4,
+        "torque-increment gain: a 0.025 N*m step (mu 0.0017 at 450 N) reaches the paper's x1 = "
+        "7.5 N*m, fine enough that the top of a flat curve still shows its slope; 300 rather than "
+        "200 with the best-point memory: battery misses 208 -> 189 (seeds 1-5), wsp-very-low "
+        "97.5 -> 99.4 %, paper-dry-wet wet search +0.7 %; 400: 182 but wet +2.7 % (the paper preset keeps 30)"},
        &C::k_torque},
       {{"k_slip", "-", 120.0, 0.0, 1e4,
         "slip-increment gain: a 4 mm/s step reaches the paper's x1 = 0.5 m/s, so the FLC's own "

@@ -97,7 +97,7 @@ class FuzzyMat final : public Strategy {
   struct Config {
     double update_s = 0.05;   //!< [s] increment interval
     double tau_s = 0.01;      //!< [s] low-pass on torque estimate and slip before the increments
-    double k_torque = 200.0;  //!< [-] gain on the torque increment (raw N*m -> universe N*m)
+    double k_torque = 300.0;  //!< [-] gain on the torque increment (raw N*m -> universe N*m)
     double k_slip = 120.0;    //!< [-] gain on the slip increment (raw m/s -> universe m/s)
     double out_gain = 0.05;   //!< [-] gain on the defuzzified output
     double probe_mps = 0.005; //!< [m/s] dead-zone step: where the output's strongest term is Z
