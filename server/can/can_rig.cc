@@ -96,7 +96,12 @@ core::Feedback CanRig::read() {
   const DriveFeedback& r = master_.roller();
   fb.fresh = w.count != last_wheel_count_;
   last_wheel_count_ = w.count;
-  fb.age_s = w.seen ? static_cast<double>(t - w.rx_time) * 1e-9 : 0.0;
+  // Age in SYNC periods, the link's own measure (master.h): the SYNCs sent since the one the
+  // last wheel TPDO answered. Wall time since it arrived would also count a stall of this loop
+  // (or of the whole host), during which no SYNC asked the drives for anything: the first read
+  // after it would be stale before the drives had a period to answer, and the run would fault
+  // `stale_feedback` ahead of the master's named TPDO timeout (feedback_timeout_periods).
+  fb.age_s = w.seen ? static_cast<double>(master_.cycles() - w.rx_cycle) * master_.config().period_s : 0.0;
   fb.wheel_enabled = w.state == cia402::State::operation_enabled;
   fb.roller_enabled = r.state == cia402::State::operation_enabled;
   fb.drive_fault = master_.faulted();

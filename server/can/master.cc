@@ -206,6 +206,7 @@ void Master::decode_tpdos(const Frame& f, TimeNs now) {
     wheel_.torque_Nm = decode(get_i16(f.data + 2), wheel_torque_scale_);
     wheel_.speed_rpm = decode(get_i32(f.data + 4), wheel_speed_scale_);
     wheel_.rx_time = now;
+    wheel_.rx_cycle = cycles_;
     wheel_.seen = true;
     ++wheel_.count;
     std::array<std::uint8_t, 8> b;
@@ -222,6 +223,7 @@ void Master::decode_tpdos(const Frame& f, TimeNs now) {
     roller_.state = cia402::decode_statusword(roller_.statusword);
     roller_.speed_rpm = decode(get_i16(f.data + 2), roller_speed_scale_);
     roller_.rx_time = now;
+    roller_.rx_cycle = cycles_;
     roller_.seen = true;
     ++roller_.count;
     if (!(roller_.statusword & 0x0008)) roller_.ready = true;

@@ -46,6 +46,7 @@ struct DriveFeedback {
   double torque_Nm = 0;          //!< [N*m] actual torque (wheel only)
   double speed_rpm = 0;          //!< [rpm] motor speed
   TimeNs rx_time = 0;            //!< [ns] master time of the last TPDO
+  std::uint64_t rx_cycle = 0;    //!< SYNCs sent when the last TPDO arrived (it answers the last of them)
   std::uint64_t count = 0;       //!< TPDOs received
   int missed = 0;                //!< consecutive periods without a TPDO
   bool ready = false;            //!< reported a state other than fault since start-up

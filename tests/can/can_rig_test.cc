@@ -300,6 +300,46 @@ TEST(CanRig, LostLinkFaultsTheRunAtTheNextPeriod) {
   EXPECT_EQ(b.rig->fault_detail(), "bus: link lost (the bus closed)");
 }
 
+// A stall of the whole host (this loop and the drives alike: a VM descheduled) sends no SYNC,
+// so the drives owe no TPDO: the first read after it finds one SYNC unanswered, an age of one
+// period, not the stall's 100 ms (which faulted the run `stale_feedback` before the drives had a
+// period to answer). Drives that really fall silent still fault it, named, by the master's
+// count of unanswered SYNCs.
+TEST(CanRig, AHostStallIsOnePeriodOfFeedbackAgeAndSilentDrivesStillFaultNamed) {
+  const Sequence seq = builtin_sequence("paper-dry-wet");
+  RigLinkConfig link;  // the limits of tests/can/test_can_link.py
+  link.feedback_timeout_periods = 20;
+  link.heartbeat_timeout_ms = 300;
+  Bench b(seq, link);
+  b.connect();
+  RunConfig cfg = config("constant", seq, link);
+  cfg.safety.max_feedback_age_s = (link.feedback_timeout_periods + 1) * kPeriod;  // as CanRigService::prepare
+  core::Run run(cfg, *b.rig);
+  while (!(run.state() == RunState::running && run.t() >= 0.5)) step(run, b);
+  // This period's SYNC goes out, then everything stops for 100 ms before the drives answer it.
+  run.step(kPeriod);
+  b.t += 1'000'000 + 100'000'000;
+  run.step(kPeriod);  // the loop runs first after the stall: the answer is not there yet
+  EXPECT_EQ(run.state(), RunState::running) << core::alarm_name(run.alarm());
+  EXPECT_NEAR(b.rig->read().age_s, 2 * kPeriod, 1e-12);  // two SYNCs unanswered, not 100 ms
+  b.t += 1'000'000;
+  b.pump();
+  for (int i = 0; i < 200; ++i) step(run, b);  // the drives answer; the run goes on
+  EXPECT_EQ(run.state(), RunState::running) << core::alarm_name(run.alarm());
+  EXPECT_NEAR(b.rig->read().age_s, 0.0, 1e-12);
+
+  b.emu->inject(parse_injection("drop-tpdo:1"));
+  int periods = 0;
+  while (!run.finished() && periods < 1000) {
+    step(run, b);
+    ++periods;
+  }
+  EXPECT_EQ(run.state(), RunState::faulted);
+  EXPECT_EQ(run.alarm(), Alarm::drive_fault);
+  EXPECT_EQ(b.rig->fault_detail(), "wheel (node 1): no TPDO for 20 periods");
+  EXPECT_LE(periods, link.feedback_timeout_periods + 2);
+}
+
 // Bus load at 1 kHz from the frames the master and the drives actually put on the bus in one
 // period (plus 3 heartbeats at 20 ms): SYNC (0 bytes) 47 bits, wheel RPDO1 (4) 79, roller RPDO2
 // (4) 79, spray RPDO1 (1) 55, wheel TPDO1 (8) 111, roller TPDO2 (4) 79 = 450 bits; worst-case
