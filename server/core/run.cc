@@ -254,8 +254,11 @@ const Sample& Run::step(double dt, StepEvents* events) {
   if (state_ == RunState::arming) {
     m.arming_elapsed += dt;
     const double target = m.roller_rpm * 2 * M_PI / 60 * cfg_.rig.Rg_R;  // motor rad/s
-    const bool at_speed = fb.fresh && std::abs(fb.roller_speed_rad_s - target) <= 0.02 * std::max(target, 1.0);
-    m.arming_settled = at_speed ? m.arming_settled + dt : 0;
+    // A period without fresh feedback holds the settle timer (a late frame is not the roller
+    // leaving its speed; stale feedback is the supervisor's to judge); a fresh off-speed one
+    // restarts it.
+    const bool at_speed = std::abs(fb.roller_speed_rad_s - target) <= 0.02 * std::max(target, 1.0);
+    if (fb.fresh) m.arming_settled = at_speed ? m.arming_settled + dt : 0;
     if (m.arming_settled >= 0.5) {
       state_ = RunState::running;
       t_ = 0;

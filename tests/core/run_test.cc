@@ -83,6 +83,23 @@ TEST(Run, GoesFromArmingThroughRunningAndStoppingToCompleted) {
   EXPECT_EQ(run.alarm(), Alarm::none);
 }
 
+TEST(Run, ALateFrameDuringArmingHoldsTheSettleTimeInsteadOfRestartingIt) {
+  // The roller is at speed from the first period (FakeRig); one report in 100 is late (not fresh,
+  // 1 ms: well under the 5 ms stale limit). Settling needs 0.5 s of fresh at-speed feedback, so
+  // running starts after 0.5 s + the late periods (5) + the arming period: at t <= 0.507 s.
+  // Before, every late frame restarted the 0.5 s and the run never left arming.
+  FakeRig rig;
+  core::Run run(short_config(), rig);
+  int k = 0;
+  while (run.state() != RunState::running && k < 2000) {
+    rig.fresh = (++k % 100) != 0;
+    run.step(1e-3);
+  }
+  ASSERT_EQ(run.state(), RunState::running) << alarm_name(run.alarm());
+  EXPECT_LE(k, 507);  // periods of arming
+  EXPECT_GE(k, 500);
+}
+
 TEST(Run, TheTorqueReferenceFollowsTheSequenceRamp) {
   FakeRig rig;
   core::Run run(short_config(), rig);
