@@ -24,8 +24,10 @@ import test_server  # noqa: E402
 
 MATBENCH = None
 # This shared 2-core VM stalls a process for up to ~5 ms now and then (non-preemptive kernel
-# under builds): the link's limits are set for it, not for the bench (defaults 3 periods, 100 ms).
-FEEDBACK_TIMEOUT_PERIODS = 20
+# under builds), and under full load (ctest -j2 beside the CAN loops) the emulator process was
+# seen stalled 20-100 ms while the server went on sending SYNCs, failing ~1 run in 17 at 20
+# periods: the link's limits are set for it, not for the bench (defaults 3 periods, 100 ms).
+FEEDBACK_TIMEOUT_PERIODS = 150
 RIG_CONFIG = {"feedback_timeout_periods": FEEDBACK_TIMEOUT_PERIODS, "heartbeat_timeout_ms": 300,
               "heartbeat_producer_ms": 20}
 # A short dry/wet sequence: 0.3 s dry at 10 N*m, spray at 1.5 s, end at 3 s.
@@ -191,7 +193,8 @@ class Link(unittest.TestCase):
     def test_each_injected_fault_faults_the_run_naming_node_and_reason(self):
         srv = self.serve()
         cases = [("fault:1", "wheel (node 1): EMCY 0x2310", 10),
-                 ("drop-tpdo:2", "roller (node 2): no TPDO for 20 periods", FEEDBACK_TIMEOUT_PERIODS + 10),
+                 ("drop-tpdo:2", f"roller (node 2): no TPDO for {FEEDBACK_TIMEOUT_PERIODS} periods",
+                  FEEDBACK_TIMEOUT_PERIODS + 10),
                  ("freeze:1", "wheel (node 1): feedback frozen", 50 + 10),
                  ("heartbeat-stop:3", "spray (node 3): heartbeat timeout (300 ms)", 300 + 40),
                  ("bus-off", "bus: bus-off", 10)]

@@ -85,14 +85,15 @@ struct Floor {
   double median;  //!< lowest median
   int faulted;    //!< most runs that may end faulted (of 200)
 };
-// Measured on seed 1 at stop 9 (README "Random battery": `battery --count 200 --seed 1`, PSO
-// refinement and the slip block's accel_fb 0.8 in), minus a margin of ~0.03 on p10, ~0.01-0.02
-// on the median and three runs on faults: a regression guard, below the 0.97 (not met
-// everywhere). Lowest p10 / median / faulted runs measured: po 0.914 / 0.996 / 5, sg 0.884 /
-// 0.996 / 2, flc 0.896 / 0.996 / 2, pso 0.885 / 0.999 / 2, es 0.925 / 0.991 / 2.
+// Measured on seed 1 at stop 10 (README "Random battery": `battery --count 200 --seed 1`; the
+// drive's speed band, ES's lock-in, SG's and FLC's best-point memory in), minus a margin of ~0.03
+// on p10, ~0.01-0.02 on the median and two runs on faults: a regression guard, below the
+// issue's 0.97 (not met everywhere). Lowest p10 / median / faulted runs measured: po 0.914 /
+// 0.997 / 0, sg 0.955 / 0.997 / 0, flc 0.928 / 0.998 / 0, pso 0.885 / 0.999 / 0, es 0.966 /
+// 0.997 / 0 (faults over seeds 1-5: 0 of 5000 runs, from 59 before the band).
 constexpr Floor kFloors[] = {
-    {"po", 0.88, 0.98, 8},  {"sg", 0.85, 0.98, 5}, {"flc", 0.86, 0.98, 5},
-    {"pso", 0.85, 0.98, 5}, {"es", 0.89, 0.98, 5},
+    {"po", 0.88, 0.98, 2},  {"sg", 0.92, 0.98, 2}, {"flc", 0.90, 0.98, 2},
+    {"pso", 0.85, 0.98, 2}, {"es", 0.93, 0.98, 2},
 };
 }  // namespace
 
