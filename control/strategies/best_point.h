@@ -15,6 +15,16 @@
 
 namespace matbench::control {
 
+//! Schema descriptions of the two restart parameters, the same for every strategy that uses it.
+inline constexpr const char* kRestartRelDoc =
+    "change detection: after a detected drop (forget_s) the search restarts at this fraction "
+    "of the present slip, on the new curve's rising side, where the slope shows the peak (on "
+    "its flat far side it does not); 1 = stay";
+inline constexpr const char* kRestartDropDoc =
+    "the restart needs a drop of at least this fraction of the best (a sudden change); a "
+    "smaller or gradual one (wetting) is left to the search, which the restart slowed "
+    "(paper-sim P2 0.11 -> 0.64 s)";
+
 class BestPoint {
  public:
   enum class Action { none, back_to_best, restart };

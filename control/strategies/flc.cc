@@ -183,16 +183,8 @@ const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
         "restarts from the present point; 5 updates: 0.5 s held paper-sim P3 at the old peak's "
         "slip (search 0.97 s vs 0.80), 1 s raised the battery's recovery median 0.79 -> 1.09 s"},
        &C::forget_s},
-      {{"restart_rel", "-", 0.5, 0.0, 1.0,
-        "change detection: after a detected drop (forget_s) the search restarts at this fraction "
-        "of the present slip, on the new curve's rising side, where the slope shows the peak (on "
-        "its flat far side it does not); 1 = stay"},
-       &C::restart_rel},
-      {{"restart_drop", "-", 0.3, 0.0, 1.0,
-        "the restart needs a drop of at least this fraction of the best (a sudden change); a "
-        "smaller or gradual one (wetting) is left to the search, which the restart slowed "
-        "(paper-sim P2 0.11 -> 0.64 s)"},
-       &C::restart_drop},
+      {{"restart_rel", "-", 0.5, 0.0, 1.0, kRestartRelDoc}, &C::restart_rel},
+      {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop},
   });
   return t;
 }

@@ -93,16 +93,8 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "mu^_f below the best by drop_rel for this long means the curve dropped: the memory restarts "
         "from the present point; 10 updates, longer than the slip loop's recovery from a crossing"},
        &C::forget_s},
-      {{"restart_rel", "-", 0.5, 0.0, 1.0,
-        "change detection: after a detected drop (forget_s) the search restarts at this fraction "
-        "of the present slip, on the new curve's rising side, where the slope shows the peak (on "
-        "its flat far side it does not); 1 = stay"},
-       &C::restart_rel},
-      {{"restart_drop", "-", 0.3, 0.0, 1.0,
-        "the restart needs a drop of at least this fraction of the best (a sudden change); a "
-        "smaller or gradual one (wetting) is left to the search, which the restart slowed "
-        "(paper-sim P2 0.11 -> 0.64 s)"},
-       &C::restart_drop},
+      {{"restart_rel", "-", 0.5, 0.0, 1.0, kRestartRelDoc}, &C::restart_rel},
+      {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop},
   });
   return t;
 }
