@@ -70,6 +70,19 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
         "to the paper: no integrator wind-up, no zero-slip stall); 0 = off, the paper's open "
         "integration of a_0/a_1"},
        &C::bounds},
+      {{"drop_rel", "-", 0.05, 0.0, 0.9,
+        "change detection, best-point memory: the filtered torque estimate this fraction below the "
+        "best since the last change sends v*_W back to v_R + the best point's slip once (past a "
+        "sharp low-slip peak P&O settled on the flat tail): battery seeds 1-5 misses 252 -> 171; "
+        "5 % as SG (3 %: 195, 10 %: 197 at forget_s 0.5); 0 = off (paper)"},
+       &C::drop_rel},
+      {{"forget_s", "s", 0.15, 0.0, 10.0,
+        "the torque below the best by drop_rel for this long means the curve dropped: the memory "
+        "restarts from the present point; 3 perturbation periods (battery seeds 1-5 misses: 0.1 s "
+        "244, 0.15 s 171, 0.2 s 188, 0.25 s 176, 0.5 s 193)"},
+       &C::forget_s},
+      {{"restart_rel", "-", 0.5, 0.0, 1.0, kRestartRelDoc}, &C::restart_rel},
+      {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop},
   });
   return t;
 }
@@ -160,16 +173,32 @@ StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   // braking transient) would hold the wheel at zero slip and zero torque.
   if (st_.accelerating && stalled) a_cmd = std::max(a_cmd, da);
   v_ref_ += a_cmd * dt;
+  apply_memory(in, v_r, dt);
   if (bounded) v_ref_ = std::clamp(v_ref_, v_w - cfg_.lag_max, v_w + cfg_.lead_max);
   if (!std::isfinite(v_ref_)) v_ref_ = v_w;
   return {v_ref_ - v_r, v_ref_};
+}
+
+void PerturbObserve::apply_memory(const StrategyInput& in, double v_r, double dt) {
+  if (cfg_.drop_rel <= 0) return;
+  st_.best_timer_s += dt;
+  if (st_.best_timer_s < cfg_.period_s - 1e-12) return;
+  st_.best_timer_s = 0;
+  const double vs = slip_f_.value();
+  const BestPoint::Action act =
+      st_.best.update(vs, st_.torque_now, cfg_.period_s, cfg_.drop_rel, cfg_.forget_s, cfg_.restart_drop);
+  if (act == BestPoint::Action::none || !std::isfinite(in.v_roller)) return;
+  const double to = act == BestPoint::Action::back_to_best ? st_.best.v_best() : cfg_.restart_rel * vs;
+  v_ref_ = v_r + to;
+  if (act == BestPoint::Action::restart) st_.accelerating = true;
+  restart_period();
 }
 
 ParamValues PerturbObserve::Config::paper_preset() {
   // The paper's eqs. 6-7 and its Fig. "PO" without what matbench added: a_W is the observer's
   // wheel acceleration as it comes (no 2 s low-pass, no clamp or outlier hold within the schema's
   // 10 m/s^2), a constant da, and no lead/lag bound or stall detection.
-  return {{"tau_accel_s", 0.0}, {"accel_max", 10.0}, {"delta_a_rel", 0.0}, {"bounds", 0.0}};
+  return {{"tau_accel_s", 0.0}, {"accel_max", 10.0}, {"delta_a_rel", 0.0}, {"bounds", 0.0}, {"drop_rel", 0.0}};
 }
 
 }  // namespace matbench::control

@@ -49,7 +49,14 @@
 // Inactive (slip control not engaged): v*_W = v_W + lead_idle so the PI rests at its dynamic
 // limit T*, and the search restarts from S_m = 1 at engagement.
 // v_slip_ref = v*_W - v_R is reported for plotting only.
+// Best-point memory (issue 8, drop_rel > 0; control/strategies/best_point.h, as SG and FLC, on
+// the filtered torque estimate, read once per perturbation period): the torque drop_rel below
+// the best since the last change sends v*_W back to v_R + the best point's slip once (P&O past a
+// sharp low-slip peak otherwise settles on its flat tail, where the torque barely falls); below it
+// for forget_s the memory restarts, and after a drop of restart_drop the search restarts at
+// restart_rel of the present slip under a_1.
 #include "control/filters.h"
+#include "control/strategies/best_point.h"
 #include "control/params.h"
 #include "control/strategy.h"
 
@@ -71,6 +78,10 @@ class PerturbObserve final : public Strategy {
     double delta_a_rel = 2.0;     //!< [1/s] da = delta_a_rel |v_slip| within [delta_a_min, delta_a]; 0 = constant da
     double delta_a_min = 0.2;     //!< [m/s^2] floor of the slip-relative da
     double bounds = 1;            //!< [-] 1 = the lead/lag safety bound around v_W, 0 = off (paper)
+    double drop_rel = 0.05;       //!< [-] best-point memory: torque this far below the best goes back (0 = off)
+    double forget_s = 0.15;       //!< [s] ... below it this long: the curve dropped, the memory restarts
+    double restart_drop = 0.3;    //!< [-] ... and a drop of at least this restarts the search lower
+    double restart_rel = 0.5;     //!< [-] ... at this fraction of the present slip
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -83,6 +94,8 @@ class PerturbObserve final : public Strategy {
     double torque_max = 0;     //!< [N*m] T_max held in this period
     double torque_now = 0;     //!< [N*m] filtered T^_eW
     double counter_s = 0;      //!< [s] time since the last counter reset
+    BestPoint best;            //!< best-point memory (drop_rel > 0), read once per period
+    double best_timer_s = 0;   //!< [s] time since the memory's last update
   };
 
   explicit PerturbObserve(const Config& cfg);
@@ -93,6 +106,8 @@ class PerturbObserve final : public Strategy {
 
  private:
   void restart_period();
+  //! Best-point memory, once per period: may move v_ref_ (back to the best, or a restart).
+  void apply_memory(const StrategyInput& in, double v_r, double dt);
   Config cfg_;
   Status st_;
   double current_delta_a() const;

@@ -3,6 +3,9 @@
 // a_W +- da within its bounds around the wheel speed.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <vector>
+
 #include "control/strategies/po.h"
 
 namespace matbench::control {
@@ -19,6 +22,7 @@ PerturbObserve::Config cfg() {
   c.lead_idle = 0.05;
   c.tau_accel_s = 0;  // a_W passes through
   c.delta_a_rel = 0;  // constant da (the relative step has its own tests)
+  c.drop_rel = 0;     // no best-point memory (it has its own test)
   return c;
 }
 
@@ -199,6 +203,69 @@ TEST(PerturbObserve, PaperPresetIntegratesWithoutBoundsAndTakesTheAccelerationAs
   def.step(in(5.0, false));
   for (int k = 0; k < 1000; ++k) out = def.step(in(5.0 + 0.001 * k));
   EXPECT_NEAR(out.v_wheel_ref, 2.0 + 0.2, 1e-12) << "default: bounded by lead_max";
+}
+
+TEST(PerturbObserve, BestPointMemoryGoesBackToTheBestSlipThenRestartsLowerAfterALargeDrop) {
+  // Period 0.1 s, the memory read once per period. 0.5 s at slip 0.2 m/s and 10 N*m: the best
+  // point is (|v_slip| over one period = 0.2, 10). Then slip 0.4 at 9 N*m (10 % below, past
+  // drop_rel 5 %): the second update below sends v*_W to v_R + 0.2 = 1.8 m/s (inside the bound
+  // [v_W - 0.3, v_W + 0.1] = [1.7, 2.1]) once. At forget_s = 0.3 s below, the drop of 10 % is
+  // under restart_drop 30 %: the memory restarts there without moving v*_W. Then 4 N*m (56 %
+  // below the new best of 9): back to 0.4 at the 2nd update (v*_W = 2.0), restart at the 3rd at
+  // restart_rel 0.5 x 0.4: v*_W = 1.6 + 0.2 = 1.8 under a_1.
+  auto c = cfg();
+  c.drop_rel = 0.05;
+  c.forget_s = 0.3;
+  c.restart_drop = 0.3;
+  c.restart_rel = 0.5;
+  c.accel_max = 0;  // a_W = 0
+  c.threshold_Nm = 10;  // the search never reverses (drops <= 6 N*m): only the memory moves v*_W
+  PerturbObserve po(c);
+  auto at = [](double slip, double torque) {
+    StrategyInput s = in(torque);
+    s.v_wheel = 1.6 + slip;
+    s.v_slip = slip;
+    return s;
+  };
+  for (int k = 0; k < 500; ++k) po.step(at(0.2, 10.0));
+  EXPECT_NEAR(po.status().best.mu_best(), 10.0, 1e-9);
+  EXPECT_NEAR(po.status().best.v_best(), 0.2, 1e-3);
+  std::vector<double> refs;
+  for (int k = 0; k < 300; ++k) refs.push_back(po.step(at(0.4, 9.0)).v_wheel_ref);
+  // Updates at 0.1 and 0.2 s after the change: the return is at the second (index 199 +- 1).
+  // (a_1 moves v*_W by 0.5e-3 m/s per period: a drop of more than 0.02 is the memory.)
+  auto drops = [](const std::vector<double>& r) {
+    std::vector<int> at;
+    for (int k = 1; k < static_cast<int>(r.size()); ++k)
+      if (r[k] < r[k - 1] - 0.02) at.push_back(k);
+    return at;
+  };
+  const auto d1 = drops(refs);
+  ASSERT_EQ(d1.size(), 1u);  // once
+  const int jump = d1[0];
+  ASSERT_GE(jump, 198);
+  ASSERT_LE(jump, 200);
+  EXPECT_NEAR(refs[jump], 1.6 + 0.2, 2e-3);
+  EXPECT_EQ(po.status().best.forgets(), 1);  // at 0.3 s: the memory restarted at (0.4, 9)
+  EXPECT_NEAR(po.status().best.mu_best(), 9.0, 1e-9);
+  std::vector<double> refs2;
+  for (int k = 0; k < 300; ++k) refs2.push_back(po.step(at(0.4, 4.0)).v_wheel_ref);
+  EXPECT_EQ(po.status().best.forgets(), 2);
+  EXPECT_TRUE(po.status().accelerating);
+  // Back to the best (0.39 m/s, where the memory restarted: v*_W = 1.99, a rise, not a
+  // drop), then the restart at the 3rd update below sets v*_W = 1.6 + 0.5 x 0.4 = 1.8.
+  const auto d2 = drops(refs2);
+  ASSERT_EQ(d2.size(), 1u);
+  EXPECT_NEAR(d2[0], 299, 1.5);
+  EXPECT_NEAR(refs2[d2[0]], 1.8, 2e-3);
+}
+
+TEST(PerturbObserve, ThePaperPresetHasNoMemory) {
+  PerturbObserve po(paper());
+  for (int k = 0; k < 500; ++k) po.step(in(10.0));
+  for (int k = 0; k < 500; ++k) po.step(in(5.0));
+  EXPECT_EQ(po.status().best.forgets(), 0);
+  EXPECT_EQ(po.status().best.mu_best(), 0.0);
 }
 
 }  // namespace matbench::control
