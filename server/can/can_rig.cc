@@ -66,7 +66,8 @@ void CanRig::connect(double timeout_s, const std::function<void()>& pump) {
   // Before the first SDO: every object the master will use exists in the drives' EDS files.
   const RigLinkConfig& c = master_.config();
   if (!c.wheel.eds.empty())
-    check_eds_file(c.wheel.eds, c.wheel.profile, "CAN start-up: wheel (node " + std::to_string(c.wheel.node) + ")");
+    check_eds_file(c.wheel.eds, c.wheel.profile, "CAN start-up: wheel (node " + std::to_string(c.wheel.node) + ")",
+                   c.wheel.max_motor_speed_rpm != 0);
   if (!c.roller.eds.empty())
     check_eds_file(c.roller.eds, c.roller.profile, "CAN start-up: roller (node " + std::to_string(c.roller.node) + ")");
   const TimeNs t0 = now();
@@ -108,6 +109,7 @@ core::Feedback CanRig::read() {
   fb.wheel_speed_rad_s = w.speed_rpm * kRpmToRadS;
   fb.roller_speed_rad_s = r.speed_rpm * kRpmToRadS;
   fb.wheel_torque_est_Nm = w.torque_Nm;
+  fb.speed_limited = w.internal_limit;  // statusword bit 11: the drive holds 0x6080 max motor speed
   fb.mu_true = fb.mu_peak = fb.v_peak = fb.wetness = std::nan("");  // no ground truth on hardware
   // frames/s, once a second
   const std::uint64_t frames = transport_->stats().rx + transport_->stats().tx;

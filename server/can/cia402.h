@@ -20,6 +20,12 @@ State decode_statusword(std::uint16_t sw);
 //! A statusword that decodes to `s` (for emulated drives; voltage-enabled bit 4 set when powered).
 std::uint16_t statusword_for(State s);
 
+namespace sw {
+//! Statusword bit 11, internal limit active: the drive limits its set-point (here: the wheel's
+//! torque, held under 0x6080 max motor speed).
+inline constexpr std::uint16_t internal_limit_active = 0x0800;
+}  // namespace sw
+
 namespace cw {
 inline constexpr std::uint16_t disable_voltage = 0x00;
 inline constexpr std::uint16_t quick_stop = 0x02;

@@ -90,14 +90,18 @@ std::map<std::uint32_t, EdsObject> parse_eds(const std::string& text) {
   return od;
 }
 
-std::vector<EdsNeed> eds_needs(const std::string& profile) {
-  if (profile == "cia402-cst")
-    return {{0x1017, 0, 0x0006, true, "producer heartbeat time"}, {0x6060, 0, 0x0002, true, "modes of operation"},
+std::vector<EdsNeed> eds_needs(const std::string& profile, bool max_motor_speed) {
+  if (profile == "cia402-cst") {
+    std::vector<EdsNeed> needs{{0x1017, 0, 0x0006, true, "producer heartbeat time"}, {0x6060, 0, 0x0002, true, "modes of operation"},
             {0x1800, 2, 0x0005, true, "TPDO1 transmission type"}, {0x1400, 2, 0x0005, true, "RPDO1 transmission type"},
             {0x6076, 0, 0x0007, false, "motor rated torque"}, {0x1008, 0, 0x0009, false, "device name"},
             {0x6040, 0, 0x0006, true, "controlword (RPDO1)"}, {0x6071, 0, 0x0003, true, "target torque (RPDO1)"},
             {0x6041, 0, 0x0006, false, "statusword (TPDO1)"}, {0x6077, 0, 0x0003, false, "torque actual (TPDO1)"},
             {0x606C, 0, 0x0004, false, "velocity actual (TPDO1)"}};
+    if (max_motor_speed)
+      needs.push_back({0x6080, 0, 0x0007, true, "max motor speed (wheel.max_motor_speed_rpm; 0 = not written)"});
+    return needs;
+  }
   return {{0x1017, 0, 0x0006, true, "producer heartbeat time"}, {0x6060, 0, 0x0002, true, "modes of operation"},
           {0x1801, 2, 0x0005, true, "TPDO2 transmission type"}, {0x1801, 3, 0x0006, true, "TPDO2 inhibit time"},
           {0x1401, 2, 0x0005, true, "RPDO2 transmission type"}, {0x6076, 0, 0x0007, false, "motor rated torque"},
@@ -225,13 +229,13 @@ std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObje
   return problems;
 }
 
-void check_eds_file(const std::string& path, const std::string& profile, const std::string& who) {
+void check_eds_file(const std::string& path, const std::string& profile, const std::string& who, bool max_motor_speed) {
   std::ifstream f(path);
   if (!f) throw std::runtime_error(who + ": EDS '" + path + "' is not a readable file");
   std::stringstream ss;
   ss << f.rdbuf();
   const auto od = parse_eds(ss.str());
-  auto problems = check_eds(od, eds_needs(profile));
+  auto problems = check_eds(od, eds_needs(profile, max_motor_speed));
   for (auto& p : check_pdo_mapping(od, pdo_layouts(profile))) problems.push_back(std::move(p));
   if (problems.empty()) return;
   std::string msg = who + ": EDS '" + path + "':";

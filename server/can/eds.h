@@ -30,8 +30,10 @@ struct EdsNeed {
   bool write;
   const char* what;
 };
-//! What the master uses of a drive of `profile` ("cia402-cst", "vacon-nxp-vl").
-std::vector<EdsNeed> eds_needs(const std::string& profile);
+//! What the master uses of a drive of `profile` ("cia402-cst", "vacon-nxp-vl"); with
+//! `max_motor_speed` (cia402-cst: wheel.max_motor_speed_rpm != 0) also 0x6080 max motor speed,
+//! so an EDS without it stops start-up naming it, and one without it still serves with 0.
+std::vector<EdsNeed> eds_needs(const std::string& profile, bool max_motor_speed = false);
 //! One line per problem ("0x6060:00 modes of operation: missing"); empty when all is there.
 std::vector<std::string> check_eds(const std::map<std::uint32_t, EdsObject>& od, const std::vector<EdsNeed>& needs);
 //! One object in a PDO: a mapping entry is index << 16 | sub << 8 | bits (CiA 301).
@@ -59,6 +61,7 @@ std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObje
                                            const std::vector<PdoLayout>& pdos);
 //! Reads `path` and checks it for `profile` (check_eds and check_pdo_mapping); throws std::runtime_error naming the file and
 //! every problem.
-void check_eds_file(const std::string& path, const std::string& profile, const std::string& who);
+void check_eds_file(const std::string& path, const std::string& profile, const std::string& who,
+                    bool max_motor_speed = false);
 
 }  // namespace matbench::can

@@ -1,6 +1,7 @@
 #include "server/can/emulator.h"
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace matbench::can {
@@ -92,6 +93,7 @@ void Emulator::setup_od() {
   wheel_.sdo.add({0x6076, 0, 4, true, false, false, 0, 0xFFFFFFFF, mnm(cfg_.rig.T_rated_W), ""});
   wheel_.sdo.add({0x6077, 0, 2, true, false, true, -32768, 32767, 0, ""});
   wheel_.sdo.add({0x606C, 0, 4, true, false, true, INT32_MIN, INT32_MAX, 0, ""});
+  wheel_.sdo.add({0x6080, 0, 4, true, true, false, 0, 0xFFFFFFFF, 0, ""});  // max motor speed [rpm], 0 = no limit
 
   common(roller_, 0x00010192, "VACON NXP OPT-C6 (emulated, CiA 402 VL)");
   for (std::uint8_t s : {1, 2, 3}) roller_.sdo.add({0x1401, s, static_cast<std::uint8_t>(s == 1 ? 4 : s == 2 ? 1 : 2), true, s != 1, false, 0, s == 2 ? 255 : 65535, s == 1 ? 0x300 + roller_.id : s == 2 ? 255 : 0, ""});
@@ -204,7 +206,7 @@ void Emulator::on_sync(TimeNs now) {
   // 1. TPDOs of the feedback sampled at this SYNC (only when operational).
   if (wheel_.nmt == NmtState::operational) {
     Frame t = make_frame(cob::tpdo(1, wheel_.id), {0, 0, 0, 0, 0, 0, 0, 0});
-    put_u16(t.data, cia402::statusword_for(wheel_.state));
+    put_u16(t.data, wheel_statusword());
     const Scale torque{cfg_.rig.T_rated_W / 1000.0, INT16_MIN, INT16_MAX};
     const Scale vel{cfg_.link.wheel.velocity_unit_rpm, INT32_MIN, INT32_MAX};
     put_u16(t.data + 2, static_cast<std::uint16_t>(static_cast<std::int16_t>(encode(sensors_.wheel_torque_est_Nm, torque))));
@@ -247,11 +249,12 @@ void Emulator::on_sync(TimeNs now) {
       }
       n->sdo.find(0x6040, 0)->value = n->cw;
     }
-    n->sdo.find(0x6041, 0)->value = cia402::statusword_for(n->state);
+    n->sdo.find(0x6041, 0)->value = n == &wheel_ ? wheel_statusword() : cia402::statusword_for(n->state);
   }
   const bool w_on = wheel_.state == cia402::State::operation_enabled;
   in_.wheel_enabled = w_on;
   in_.wheel_torque_cmd_Nm = w_on ? wheel_.target * cfg_.rig.T_rated_W / 1000.0 : 0.0;
+  set_wheel_speed_limit();
   const bool r_on = roller_.state == cia402::State::operation_enabled;
   const bool ramp_bits = (roller_.cw & 0x70) == 0x70;
   // VL: enabled with the ramp bits follows the target; enabled without them, or quick stop,
@@ -266,6 +269,27 @@ void Emulator::on_sync(TimeNs now) {
   wheel_.sdo.find(0x6077, 0)->value = encode(sensors_.wheel_torque_est_Nm, torque);
   wheel_.sdo.find(0x606C, 0)->value = encode(sensors_.wheel_speed_rad_s * 60.0 / (2 * M_PI), {cfg_.link.wheel.velocity_unit_rpm, INT32_MIN, INT32_MAX});
   roller_.sdo.find(0x6044, 0)->value = encode(sensors_.roller_speed_rad_s * 60.0 / (2 * M_PI), {cfg_.link.roller.velocity_unit_rpm, INT16_MIN, INT16_MAX});
+}
+
+std::uint16_t Emulator::wheel_statusword() const {
+  // Bit 11 (internal limit active) while the plant's speed band held the torque last period:
+  // the state in the TPDO of this SYNC and the band's effect are of the same sample.
+  const std::uint16_t limit = sensors_.speed_limit_active ? cia402::sw::internal_limit_active : 0;
+  return static_cast<std::uint16_t>(cia402::statusword_for(wheel_.state) | limit);
+}
+
+std::uint32_t Emulator::wheel_max_motor_speed_rpm() const {
+  return static_cast<std::uint32_t>(const_cast<Node&>(wheel_).sdo.find(0x6080, 0)->value);
+}
+
+std::int64_t Emulator::wheel_statusword_object() const { return const_cast<Node&>(wheel_).sdo.find(0x6041, 0)->value; }
+
+void Emulator::set_wheel_speed_limit() {
+  // 0x6080 max motor speed [rpm] as the plant's torque-mode speed band, motor side; 0 = none.
+  const auto rpm = static_cast<double>(wheel_.sdo.find(0x6080, 0)->value);
+  const double v = rpm > 0 ? rpm * 2 * M_PI / 60.0 : std::numeric_limits<double>::infinity();
+  in_.wheel_speed_max_rad_s = v;
+  in_.wheel_speed_min_rad_s = -v;
 }
 
 void Emulator::on_time(TimeNs now) {

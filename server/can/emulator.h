@@ -2,7 +2,10 @@
 // The rig emulator's CANopen side, I/O-free: three emulated nodes in front of the simulated
 // rig (plant::RollerRig), frames and time in, frames out.
 //   wheel  (node 1): CiA 402 drive in CST: RPDO1 [controlword, target torque per-mille of
-//                    0x6076], TPDO1 [statusword, torque actual, velocity actual INT32]
+//                    0x6076], TPDO1 [statusword, torque actual, velocity actual INT32];
+//                    0x6080 max motor speed [rpm] (0 = none) is the plant's speed band
+//                    +-0x6080 (RigInputs::wheel_speed_min/max_rad_s), and statusword bit 11
+//                    (internal limit active) is set while it holds the torque
 //   roller (node 2): VACON-like CiA 402 VL: RPDO2 0x300+n [controlword, VL target rpm],
 //                    TPDO2 0x280+n [statusword, VL actual rpm]; ramps to 0 when its ramp bits
 //                    (controlword bits 4..6) are not all set or it is not enabled
@@ -68,6 +71,10 @@ class Emulator {
   double wheel_torque_cmd() const { return in_.wheel_torque_cmd_Nm; }
   bool spray_on() const { return in_.spray_on; }
   cia402::State wheel_state() const { return wheel_.state; }
+  //! [rpm] the wheel's 0x6080 max motor speed (what the master wrote; 0 = no limit).
+  std::uint32_t wheel_max_motor_speed_rpm() const;
+  //! The wheel's 0x6041 statusword object as an SDO upload would read it.
+  std::int64_t wheel_statusword_object() const;
   cia402::State roller_state() const { return roller_.state; }
   canopen::NmtState nmt(std::uint8_t node) const;
   nlohmann::json status() const;
@@ -97,6 +104,8 @@ class Emulator {
   Node* node_by_id(std::uint8_t id);
   void on_sync(TimeNs now);
   void send_tpdo(Node& n, const Frame& f);
+  std::uint16_t wheel_statusword() const;
+  void set_wheel_speed_limit();
   void nmt_command(Node& n, std::uint8_t cs, TimeNs now);
   std::uint16_t hb_ms(Node& n);
 

@@ -83,6 +83,8 @@ void Master::start(TimeNs now) {
   // wheel: CiA 402 CST
   jobs_.push_back({w, true, 0x1017, 0, le(hb, 2), "heartbeat producer time"});
   jobs_.push_back({w, true, 0x6060, 0, le(10, 1), "mode of operation (10 = CST)"});
+  if (cfg_.wheel.max_motor_speed_rpm != 0)
+    jobs_.push_back({w, true, 0x6080, 0, le(cfg_.wheel.max_motor_speed_rpm, 4), "max motor speed (rpm)"});
   jobs_.push_back({w, true, 0x1800, 2, le(1, 1), "TPDO1 transmission type (1 = on SYNC)"});
   jobs_.push_back({w, true, 0x1400, 2, le(1, 1), "RPDO1 transmission type (1 = on SYNC)"});
   jobs_.push_back({w, false, 0x6076, 0, {}, "rated torque"});
@@ -203,6 +205,7 @@ void Master::decode_tpdos(const Frame& f, TimeNs now) {
   if (id == cob::tpdo(1, cfg_.wheel.node) && f.len >= 8) {
     wheel_.statusword = get_u16(f.data);
     wheel_.state = cia402::decode_statusword(wheel_.statusword);
+    wheel_.internal_limit = (wheel_.statusword & cia402::sw::internal_limit_active) != 0;
     wheel_.torque_Nm = decode(get_i16(f.data + 2), wheel_torque_scale_);
     wheel_.speed_rpm = decode(get_i32(f.data + 4), wheel_speed_scale_);
     wheel_.rx_time = now;

@@ -2,8 +2,10 @@
 // CANopen master of the rig, I/O-free (lely-core style): frames and time in, frames and the
 // next deadline out. Two phases:
 //  1. start-up configuration by SDO from the rig configuration (rig_config.h), node by node:
-//       wheel  (cia402-cst):   0x1017 heartbeat, 0x6060 = 10 (CST), 0x1800:02 = 1 and 0x1400:02 = 1
-//                              (TPDO1/RPDO1 on SYNC), read 0x6076 rated torque, read 0x1008 name
+//       wheel  (cia402-cst):   0x1017 heartbeat, 0x6060 = 10 (CST), 0x6080 = max_motor_speed_rpm
+//                              (the drive's torque-mode speed limit; not written when 0),
+//                              0x1800:02 = 1 and 0x1400:02 = 1 (TPDO1/RPDO1 on SYNC), read 0x6076
+//                              rated torque, read 0x1008 name
 //       roller (vacon-nxp-vl): 0x1017, 0x6060 = 2 (VL), 0x1801:02 = 1, 0x1801:03 = inhibit time
 //                              (VACON's 100 ms default lowered), 0x1401:02 = 1, read 0x6076
 //       spray  (CiA 401):      0x1017
@@ -50,6 +52,9 @@ struct DriveFeedback {
   std::uint64_t count = 0;       //!< TPDOs received
   int missed = 0;                //!< consecutive periods without a TPDO
   bool ready = false;            //!< reported a state other than fault since start-up
+  //! Statusword bit 11 (internal limit active) of the last TPDO: the wheel drive holds its
+  //! torque under 0x6080 max motor speed.
+  bool internal_limit = false;
 };
 
 enum class LinkFault : std::uint8_t { none, tpdo_timeout, heartbeat_timeout, nmt_state, emcy, drive_fault,

@@ -49,8 +49,13 @@ void only_keys(const json& j, const std::string& path, std::initializer_list<con
 }
 
 DriveConfig drive(const json& j, const std::string& path, DriveConfig d, const char* profile) {
-  only_keys(j, path, {"node", "profile", "rated_torque_Nm", "rated_speed_rpm", "gear_ratio", "radius_m",
-                      "velocity_unit_rpm", "tpdo_inhibit_100us", "eds"});
+  const bool wheel = std::string(profile) == "cia402-cst";
+  if (wheel)
+    only_keys(j, path, {"node", "profile", "rated_torque_Nm", "rated_speed_rpm", "gear_ratio", "radius_m",
+                        "velocity_unit_rpm", "tpdo_inhibit_100us", "eds", "max_motor_speed_rpm"});
+  else
+    only_keys(j, path, {"node", "profile", "rated_torque_Nm", "rated_speed_rpm", "gear_ratio", "radius_m",
+                        "velocity_unit_rpm", "tpdo_inhibit_100us", "eds"});
   d.node = static_cast<std::uint8_t>(integer(j, "node", path, d.node, 1, 127));
   d.profile = text(j, "profile", path, d.profile);
   if (d.profile != profile)
@@ -62,6 +67,10 @@ DriveConfig drive(const json& j, const std::string& path, DriveConfig d, const c
   d.velocity_unit_rpm = number(j, "velocity_unit_rpm", path, d.velocity_unit_rpm, 1e-6, 100);
   d.tpdo_inhibit_100us = integer(j, "tpdo_inhibit_100us", path, d.tpdo_inhibit_100us, 0, 65535);
   d.eds = text(j, "eds", path, d.eds);
+  if (wheel)
+    d.max_motor_speed_rpm = static_cast<std::uint32_t>(integer(j, "max_motor_speed_rpm", path,
+                                                               static_cast<int>(d.max_motor_speed_rpm), 0,
+                                                               static_cast<int>(kMaxMotorSpeedLimitRpm)));
   return d;
 }
 
@@ -115,11 +124,13 @@ json to_json(const RigLinkConfig& c) {
     if (!d.eds.empty()) j["eds"] = d.eds;
     return j;
   };
+  json wheel = drive_json(c.wheel);
+  wheel["max_motor_speed_rpm"] = c.wheel.max_motor_speed_rpm;
   return {{"bus", c.bus}, {"bitrate", c.bitrate}, {"period_s", c.period_s},
           {"feedback_timeout_periods", c.feedback_timeout_periods},
           {"frozen_feedback_periods", c.frozen_feedback_periods}, {"heartbeat_producer_ms", c.heartbeat_producer_ms},
           {"heartbeat_timeout_ms", c.heartbeat_timeout_ms}, {"sdo_timeout_ms", c.sdo_timeout_ms},
-          {"wheel", drive_json(c.wheel)}, {"roller", drive_json(c.roller)}, {"spray", {{"node", c.spray_node}}}};
+          {"wheel", wheel}, {"roller", drive_json(c.roller)}, {"spray", {{"node", c.spray_node}}}};
 }
 
 }  // namespace matbench::can

@@ -8,7 +8,8 @@
 //  "feedback_timeout_periods": 3, "frozen_feedback_periods": 50, "heartbeat_producer_ms": 20, "heartbeat_timeout_ms": 100,
 //  "sdo_timeout_ms": 200,
 //  "wheel":  {"node": 1, "profile": "cia402-cst", "rated_torque_Nm": 28.1, "rated_speed_rpm": 604.8,
-//             "gear_ratio": 3.75, "radius_m": 0.125, "velocity_unit_rpm": 0.001, "eds": "wheel.eds"},
+//             "gear_ratio": 3.75, "radius_m": 0.125, "velocity_unit_rpm": 0.001, "max_motor_speed_rpm": 1146,
+//             "eds": "wheel.eds"},
 //  "roller": {"node": 2, "profile": "vacon-nxp-vl", "rated_torque_Nm": 28.5, "rated_speed_rpm": 595.5,
 //             "gear_ratio": 7.3846, "radius_m": 0.25, "velocity_unit_rpm": 1, "tpdo_inhibit_100us": 0},
 //  "spray":  {"node": 3}}
@@ -18,6 +19,13 @@
 #include <string>
 
 namespace matbench::can {
+
+//! [rpm] default wheel 0x6080 max motor speed: 120 rad/s x 60 / (2 pi) = 1145.9 rpm, rounded; the
+//! drive's torque-mode speed limit, under the host's 130 rad/s overspeed trip (as
+//! SafetyConfig::drive_speed_limit_rad_s on the simulated rig).
+inline constexpr std::uint32_t kDefaultWheelMaxMotorSpeedRpm = 1146;
+//! [rpm] largest accepted max_motor_speed_rpm (as rated_speed_rpm).
+inline constexpr std::uint32_t kMaxMotorSpeedLimitRpm = 100000;
 
 struct DriveConfig {
   std::uint8_t node = 1;            //!< CANopen node id 1..127
@@ -29,6 +37,9 @@ struct DriveConfig {
   double velocity_unit_rpm = 0.001; //!< [rpm] motor speed per count of the velocity objects
   int tpdo_inhibit_100us = 0;       //!< [100 us] TPDO inhibit time written at start-up (VACON: 1000 = 100 ms default)
   std::string eds;                  //!< optional EDS file (CiA 306) to check the objects against
+  //! [rpm] wheel only: 0x6080 max motor speed written at start-up, the drive's torque-mode speed
+  //! limit (statusword bit 11 while it limits); 0 = not written (the drive keeps its own).
+  std::uint32_t max_motor_speed_rpm = 0;
 };
 
 struct RigLinkConfig {
@@ -40,8 +51,8 @@ struct RigLinkConfig {
   int heartbeat_producer_ms = 20;   //!< [ms] written to 0x1017 of every node
   int heartbeat_timeout_ms = 100;   //!< [ms] consumer timeout per node
   int sdo_timeout_ms = 200;         //!< [ms] per SDO request
-  DriveConfig wheel{1, "cia402-cst", 28.1, 604.8, 3.75, 0.125, 0.001, 0, ""};
-  DriveConfig roller{2, "vacon-nxp-vl", 28.5, 595.5, 192.0 / 26.0, 0.25, 1.0, 0, ""};
+  DriveConfig wheel{1, "cia402-cst", 28.1, 604.8, 3.75, 0.125, 0.001, 0, "", kDefaultWheelMaxMotorSpeedRpm};
+  DriveConfig roller{2, "vacon-nxp-vl", 28.5, 595.5, 192.0 / 26.0, 0.25, 1.0, 0, "", 0};
   std::uint8_t spray_node = 3;      //!< CiA 401 digital-output node (RPDO1 byte 0 bit 0 = valve open)
 };
 

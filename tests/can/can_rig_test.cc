@@ -42,7 +42,10 @@ struct Bench {
   void pump() {
     Frame f;
     std::int64_t ts;
-    while (emu_side->receive(f, ts)) emu->on_frame(f, t);
+    while (emu_side->receive(f, ts)) {
+      from_master.push_back(f);
+      emu->on_frame(f, t);
+    }
     emu->on_time(t);
     while (emu->pop_tx(f)) emu_side->send(f);
   }
@@ -57,7 +60,18 @@ struct Bench {
   std::unique_ptr<SeqpacketTransport> emu_side;
   std::unique_ptr<Emulator> emu;
   std::unique_ptr<CanRig> rig;
+  std::vector<Frame> from_master;  //!< every frame the master sent, in order
 };
+
+//! The SDO requests to `node` that write object `index`:00 (expedited download, any size).
+std::vector<Frame> sdo_writes(const std::vector<Frame>& frames, std::uint8_t node, std::uint16_t index) {
+  std::vector<Frame> out;
+  for (const Frame& f : frames)
+    if (frame_id(f) == 0x600u + node && f.len == 8 && (f.data[0] & 0xE0) == 0x20 && f.data[1] == (index & 0xFF) &&
+        f.data[2] == (index >> 8) && f.data[3] == 0)
+      out.push_back(f);
+  return out;
+}
 
 RunConfig config(const std::string& strategy, const Sequence& seq, const RigLinkConfig& link = {}) {
   RunConfig c;
@@ -90,6 +104,55 @@ TEST(CanRig, StartUpConfiguresEveryNodeBySdoAndStartsThem) {
   // The emulator holds what the master wrote.
   EXPECT_EQ(st["phase"], "running");
   EXPECT_EQ(st["bus_state"], "error-active");
+}
+
+// 0x6080 max motor speed: 1146 rpm by default (120 rad/s x 60 / 2 pi = 1145.9), expedited
+// 4-byte download (command 0x23) 0x601 [23 80 60 00 7A 04 00 00] after 0x6060; 0 = not written.
+TEST(CanRig, StartUpWritesTheWheelsMaxMotorSpeedOr0x6080IsLeftAlone) {
+  {
+    Bench b(builtin_sequence("paper-dry-wet"));
+    b.connect();
+    const auto w = sdo_writes(b.from_master, 1, 0x6080);
+    ASSERT_EQ(w.size(), 1u);
+    const std::uint8_t want[8] = {0x23, 0x80, 0x60, 0x00, 0x7A, 0x04, 0x00, 0x00};
+    for (int i = 0; i < 8; ++i) EXPECT_EQ(w[0].data[i], want[i]) << "byte " << i;
+    EXPECT_EQ(b.emu->wheel_max_motor_speed_rpm(), 1146u);
+    EXPECT_TRUE(sdo_writes(b.from_master, 2, 0x6080).empty()) << "the roller's speed is its own set-point";
+    // after the mode of operation, before the PDO setup
+    std::size_t at_6060 = 0, at_6080 = 0, at_1800 = 0;
+    for (std::size_t i = 0; i < b.from_master.size(); ++i) {
+      const Frame& f = b.from_master[i];
+      if (frame_id(f) != 0x601 || (f.data[0] & 0xE0) != 0x20) continue;
+      const unsigned idx = f.data[1] | f.data[2] << 8;
+      if (idx == 0x6060) at_6060 = i;
+      if (idx == 0x6080) at_6080 = i;
+      if (idx == 0x1800) at_1800 = i;
+    }
+    EXPECT_LT(at_6060, at_6080);
+    EXPECT_LT(at_6080, at_1800);
+  }
+  {
+    RigLinkConfig link;
+    link.wheel.max_motor_speed_rpm = 70000;  // 0x00011170: all four bytes
+    Bench b(builtin_sequence("paper-dry-wet"), link);
+    b.connect();
+    const auto w = sdo_writes(b.from_master, 1, 0x6080);
+    ASSERT_EQ(w.size(), 1u);
+    EXPECT_EQ(w[0].data[4], 0x70);
+    EXPECT_EQ(w[0].data[5], 0x11);
+    EXPECT_EQ(w[0].data[6], 0x01);
+    EXPECT_EQ(w[0].data[7], 0x00);
+    EXPECT_EQ(b.emu->wheel_max_motor_speed_rpm(), 70000u);
+  }
+  {
+    RigLinkConfig link;
+    link.wheel.max_motor_speed_rpm = 0;
+    Bench b(builtin_sequence("paper-dry-wet"), link);
+    b.connect();
+    EXPECT_EQ(b.rig->master().phase(), Master::Phase::running);
+    EXPECT_TRUE(sdo_writes(b.from_master, 1, 0x6080).empty());
+    EXPECT_EQ(b.emu->wheel_max_motor_speed_rpm(), 0u);
+  }
 }
 
 TEST(CanRig, StartUpErrorsNameTheNodeTheObjectAndTheAbortCode) {
@@ -152,6 +215,71 @@ TEST(CanRig, AnEdsWithoutAnObjectStopsStartUpBeforeTheFirstSdo) {
   }
   EXPECT_FALSE(b.emu_side->receive(f, ts)) << "no frame went out before the EDS check";
   std::remove(path.c_str());
+}
+
+namespace {
+struct FreeRun {
+  double truth_rpm = 0;     //!< [rpm] true wheel motor speed at the end
+  double reported_rpm = 0;  //!< [rpm] CanRig's wheel speed at the end (encoder estimate over CAN)
+  int limited_reads = 0;    //!< reads with Feedback::speed_limited
+  int first_limited = -1;   //!< period of the first of them
+  bool bit11_last = false;  //!< statusword bit 11 in the master's last wheel TPDO
+  std::int64_t emu_6041 = 0;
+};
+//! The wheel without normal force (free-running) under a constant torque command for `periods`.
+FreeRun free_run(std::uint32_t max_motor_speed_rpm, double torque_Nm, int periods) {
+  const Sequence seq = builtin_sequence("paper-dry-wet");
+  RigLinkConfig link;
+  link.wheel.max_motor_speed_rpm = max_motor_speed_rpm;
+  Bench b(seq, link);
+  b.emu->plant().set_normal_force(0);
+  b.connect();
+  FreeRun out;
+  core::Command cmd;
+  cmd.wheel_enable = true;
+  for (int i = 0; i < periods; ++i) {
+    const core::Feedback fb = b.rig->read();
+    if (fb.speed_limited && out.limited_reads++ == 0) out.first_limited = i;
+    cmd.wheel_torque_Nm = fb.wheel_enabled ? torque_Nm : 0.0;
+    b.rig->write(cmd);
+    b.rig->sync(kPeriod);
+    b.t += static_cast<TimeNs>(kPeriod * 1e9);
+    b.pump();
+  }
+  const core::Feedback fb = b.rig->read();
+  out.truth_rpm = b.emu->plant().truth().omega_W * 60 / (2 * M_PI);
+  out.reported_rpm = fb.wheel_speed_rad_s * 60 / (2 * M_PI);
+  out.bit11_last = (b.rig->master().wheel().statusword & 0x0800) != 0;
+  out.emu_6041 = b.emu->wheel_statusword_object();
+  return out;
+}
+}  // namespace
+
+// 0x6080 = 600 rpm = 62.832 rad/s as the plant's speed band: the drive's speed loop (gain
+// g = 1 N*m*s/rad) holds the free wheel where g (w_max - w) = beta_W w, w = w_max g / (g + beta_W)
+// = 62.832 / 1.001 = 62.769 rad/s = 599.40 rpm (torque 2 N*m would reach it in ~63 ms; 300 ms
+// settle the 2 ms speed loop). The encoder estimate over 10 ms resolves 3 rpm. Statusword bit 11
+// is set in TPDO1 and 0x6041 and CanRig reports it as speed_limited. Without 0x6080 (0) the same
+// torque accelerates the wheel past 2000 rpm (2/beta_W (1 - e^(-0.15)) = 278.6 rad/s = 2660 rpm at 0.3 s).
+TEST(CanRig, MaxMotorSpeedHoldsAFreeWheelAtItAndSetsStatuswordBit11) {
+  const FreeRun lim = free_run(600, 2.0, 300);
+  RecordProperty("limited_truth_rpm", std::to_string(lim.truth_rpm));
+  RecordProperty("limited_reported_rpm", std::to_string(lim.reported_rpm));
+  RecordProperty("limited_reads", lim.limited_reads);
+  RecordProperty("first_limited_period", lim.first_limited);
+  EXPECT_NEAR(lim.truth_rpm, 599.40, 0.5);
+  EXPECT_NEAR(lim.reported_rpm, 599.40, 3.5);
+  EXPECT_TRUE(lim.bit11_last);
+  EXPECT_EQ(lim.emu_6041 & 0x0800, 0x0800);
+  EXPECT_EQ(lim.emu_6041 & 0x006F, 0x0027) << "operation enabled besides the limit bit";
+  EXPECT_GT(lim.limited_reads, 150) << "held at the limit for the last ~230 periods";
+  EXPECT_GT(lim.first_limited, 40) << "not before the wheel reached ~600 rpm (~63 ms)";
+  const FreeRun free = free_run(0, 2.0, 300);
+  RecordProperty("unlimited_truth_rpm", std::to_string(free.truth_rpm));
+  EXPECT_GT(free.truth_rpm, 2000);
+  EXPECT_EQ(free.limited_reads, 0);
+  EXPECT_FALSE(free.bit11_last);
+  EXPECT_EQ(free.emu_6041 & 0x0800, 0);
 }
 
 TEST(CanRig, RefusesSetAdhesionStepsNamingTheStep) {

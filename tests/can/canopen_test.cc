@@ -399,3 +399,38 @@ TEST(RigLinkConfig, DefaultsAreTheBenchAndErrorsNameTheField) {
   const auto back = parse_rig_link_config(to_json(c));
   EXPECT_EQ(back.roller.node, 2);
 }
+
+// wheel.max_motor_speed_rpm: 0x6080 in rpm of the motor, default 120 rad/s = 1145.9 -> 1146,
+// 0 = not written, an integer in [0, 100000]; the wheel only (the roller is speed-controlled).
+TEST(RigLinkConfig, MaxMotorSpeedIsAnIntegerRpmOfTheWheelPrintedBack) {
+  const RigLinkConfig c = parse_rig_link_config(nlohmann::json::object());
+  EXPECT_EQ(c.wheel.max_motor_speed_rpm, 1146u);
+  EXPECT_EQ(c.roller.max_motor_speed_rpm, 0u);
+  EXPECT_EQ(to_json(c)["wheel"]["max_motor_speed_rpm"], 1146);
+  EXPECT_FALSE(to_json(c)["roller"].contains("max_motor_speed_rpm"));
+  EXPECT_EQ(parse_rig_link_config(nlohmann::json::parse(R"({"wheel":{"max_motor_speed_rpm":0}})")).wheel.max_motor_speed_rpm, 0u);
+  const auto set = parse_rig_link_config(nlohmann::json::parse(R"({"wheel":{"max_motor_speed_rpm":900}})"));
+  EXPECT_EQ(set.wheel.max_motor_speed_rpm, 900u);
+  EXPECT_EQ(parse_rig_link_config(to_json(set)).wheel.max_motor_speed_rpm, 900u) << "round trip";
+  const auto error_of = [](const char* text) {
+    try {
+      parse_rig_link_config(nlohmann::json::parse(text));
+    } catch (const matbench::ParamError& e) {
+      return e.field() + " | " + e.what();
+    }
+    return std::string("accepted");
+  };
+  EXPECT_EQ(error_of(R"({"wheel":{"max_motor_speed_rpm":-1}})"),
+            "wheel.max_motor_speed_rpm | wheel.max_motor_speed_rpm = -1 is below the minimum 0");
+  EXPECT_EQ(error_of(R"({"wheel":{"max_motor_speed_rpm":1146.5}})"),
+            "wheel.max_motor_speed_rpm | wheel.max_motor_speed_rpm = 1146.5 must be an integer");
+  EXPECT_EQ(error_of(R"({"wheel":{"max_motor_speed_rpm":100001}})"),
+            "wheel.max_motor_speed_rpm | wheel.max_motor_speed_rpm = 100001 is above the maximum 100000");
+  EXPECT_EQ(error_of(R"({"wheel":{"max_motor_speed_rpm":5e9}})"),
+            "wheel.max_motor_speed_rpm | wheel.max_motor_speed_rpm = 5e+09 is above the maximum 100000")
+      << "beyond UNSIGNED32";
+  EXPECT_EQ(error_of(R"({"wheel":{"max_motor_speed_rpm":"1146"}})"),
+            "wheel.max_motor_speed_rpm | wheel.max_motor_speed_rpm must be a number, got \"1146\"");
+  EXPECT_EQ(error_of(R"({"roller":{"max_motor_speed_rpm":1000}})"),
+            "roller.max_motor_speed_rpm | roller.max_motor_speed_rpm is not a known key");
+}

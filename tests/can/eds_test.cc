@@ -140,6 +140,36 @@ TEST(Eds, MissingObjectsWrongTypesAndAccessAreNamed) {
   EXPECT_EQ(p[2], "0x6076:00 motor rated torque: DataType 0x0006, the master uses 0x0007 UNSIGNED32");
 }
 
+// 0x6080 max motor speed is needed only when the master writes it (wheel.max_motor_speed_rpm != 0):
+// a drive whose EDS lacks it then stops start-up naming it; with 0 the same EDS serves.
+TEST(Eds, MaxMotorSpeedIsNeededOnlyWhenTheMasterWritesIt) {
+  const auto od = parse_eds(wheel_eds());  // no 0x6080
+  EXPECT_TRUE(check_eds(od, eds_needs("cia402-cst", false)).empty());
+  const auto p = check_eds(od, eds_needs("cia402-cst", true));
+  ASSERT_EQ(p.size(), 1u);
+  EXPECT_EQ(p[0], "0x6080:00 max motor speed (wheel.max_motor_speed_rpm; 0 = not written): missing");
+  EXPECT_TRUE(check_eds(parse_eds(wheel_eds() + object("6080", "0x0007", "rw")), eds_needs("cia402-cst", true)).empty());
+  const auto ro = check_eds(parse_eds(wheel_eds() + object("6080", "0x0007", "ro")), eds_needs("cia402-cst", true));
+  ASSERT_EQ(ro.size(), 1u);
+  EXPECT_EQ(ro[0], "0x6080:00 max motor speed (wheel.max_motor_speed_rpm; 0 = not written): AccessType ro, the master writes it");
+  EXPECT_EQ(eds_needs("vacon-nxp-vl", true).size(), eds_needs("vacon-nxp-vl", false).size()) << "the wheel only";
+
+  const std::string path = "/tmp/matbench-eds-6080-" + std::to_string(::getpid()) + ".eds";
+  {
+    std::ofstream f(path);
+    f << wheel_eds();
+  }
+  EXPECT_NO_THROW(check_eds_file(path, "cia402-cst", "wheel (node 1)", false));
+  try {
+    check_eds_file(path, "cia402-cst", "wheel (node 1)", true);
+    FAIL() << "an EDS without 0x6080 passed although the master writes it";
+  } catch (const std::runtime_error& e) {
+    EXPECT_EQ(std::string(e.what()), "wheel (node 1): EDS '" + path +
+                                         "': 0x6080:00 max motor speed (wheel.max_motor_speed_rpm; 0 = not written): missing");
+  }
+  std::remove(path.c_str());
+}
+
 TEST(Eds, FileCheckThrowsNamingTheDriveTheFileAndEveryProblem) {
   const std::string path = "/tmp/matbench-eds-test-" + std::to_string(::getpid()) + ".eds";
   {
