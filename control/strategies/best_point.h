@@ -53,6 +53,11 @@ class BestPoint {
     returned_ = true;
     return Action::back_to_best;
   }
+  //! The slip command an action asks for: the best point's slip, or restart_rel of the present
+  //! slip v after a restart.
+  double target(Action a, double v, double restart_rel) const {
+    return a == Action::back_to_best ? v_ : restart_rel * v;
+  }
   double mu_best() const { return mu_; }    //!< [-] best |mu^| since the last detected change
   double v_best() const { return v_; }      //!< [m/s] slip where it was measured
   bool returned() const { return returned_; }  //!< went back in the present episode below

@@ -262,8 +262,7 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
     v_cmd_ = std::clamp(v_cmd_ + d, cfg_.v_min, cfg_.v_max);
     const BestPoint::Action act = st_.best.update(vs, tq, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s, cfg_.restart_drop);
     if (act != BestPoint::Action::none) {
-      const double to = act == BestPoint::Action::back_to_best ? st_.best.v_best() : cfg_.restart_rel * vs;
-      v_cmd_ = std::clamp(to, cfg_.v_min, cfg_.v_max);
+      v_cmd_ = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
     }
     // Bound detection (as SG): a command resting on a limit turns the probe round.
     if (v_cmd_ <= cfg_.v_min && d < 0) st_.direction = 1;

@@ -105,6 +105,7 @@ void PerturbObserve::reset() {
   primed_ = false;
   accel_f_.reset();
   slip_f_.reset();
+  memory_cadence_.reset();
 }
 
 double PerturbObserve::current_delta_a() const {
@@ -173,23 +174,19 @@ StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   // braking transient) would hold the wheel at zero slip and zero torque.
   if (st_.accelerating && stalled) a_cmd = std::max(a_cmd, da);
   v_ref_ += a_cmd * dt;
-  apply_memory(in, v_r, dt);
+  apply_memory(in.v_roller, dt);
   if (bounded) v_ref_ = std::clamp(v_ref_, v_w - cfg_.lag_max, v_w + cfg_.lead_max);
   if (!std::isfinite(v_ref_)) v_ref_ = v_w;
   return {v_ref_ - v_r, v_ref_};
 }
 
-void PerturbObserve::apply_memory(const StrategyInput& in, double v_r, double dt) {
-  if (cfg_.drop_rel <= 0) return;
-  st_.best_timer_s += dt;
-  if (st_.best_timer_s < cfg_.period_s - 1e-12) return;
-  st_.best_timer_s = 0;
+void PerturbObserve::apply_memory(double v_roller, double dt) {
+  if (cfg_.drop_rel <= 0 || !memory_cadence_.step(true, dt, cfg_.period_s).update) return;
   const double vs = slip_f_.value();
   const BestPoint::Action act =
       st_.best.update(vs, st_.torque_now, cfg_.period_s, cfg_.drop_rel, cfg_.forget_s, cfg_.restart_drop);
-  if (act == BestPoint::Action::none || !std::isfinite(in.v_roller)) return;
-  const double to = act == BestPoint::Action::back_to_best ? st_.best.v_best() : cfg_.restart_rel * vs;
-  v_ref_ = v_r + to;
+  if (act == BestPoint::Action::none || !std::isfinite(v_roller)) return;
+  v_ref_ = v_roller + st_.best.target(act, vs, cfg_.restart_rel);
   if (act == BestPoint::Action::restart) st_.accelerating = true;
   restart_period();
 }

@@ -57,6 +57,7 @@
 // restart_rel of the present slip under a_1.
 #include "control/filters.h"
 #include "control/strategies/best_point.h"
+#include "control/strategies/search_cadence.h"
 #include "control/params.h"
 #include "control/strategy.h"
 
@@ -95,7 +96,6 @@ class PerturbObserve final : public Strategy {
     double torque_now = 0;     //!< [N*m] filtered T^_eW
     double counter_s = 0;      //!< [s] time since the last counter reset
     BestPoint best;            //!< best-point memory (drop_rel > 0), read once per period
-    double best_timer_s = 0;   //!< [s] time since the memory's last update
   };
 
   explicit PerturbObserve(const Config& cfg);
@@ -107,12 +107,14 @@ class PerturbObserve final : public Strategy {
  private:
   void restart_period();
   //! Best-point memory, once per period: may move v_ref_ (back to the best, or a restart).
-  void apply_memory(const StrategyInput& in, double v_r, double dt);
+  //! v_roller [m/s] as measured (NaN: the memory reads but does not move v*_W).
+  void apply_memory(double v_roller, double dt);
   Config cfg_;
   Status st_;
   double current_delta_a() const;
   double v_ref_ = 0;
   LowPass accel_f_;
+  SearchCadence memory_cadence_;  // the memory's once-per-period reading
   LowPass slip_f_;  // |v_slip| over one perturbation period: the base of the relative da
   bool engaged_ = false;
   bool primed_ = false;  // torque filter started

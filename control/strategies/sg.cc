@@ -178,8 +178,7 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
     v_cmd_ = std::clamp(base + step, cfg_.v_min, cfg_.v_max);  // (8)
     const BestPoint::Action act = st_.best.update(vs, mu, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s, cfg_.restart_drop);
     if (act != BestPoint::Action::none) {
-      const double to = act == BestPoint::Action::back_to_best ? st_.best.v_best() : cfg_.restart_rel * vs;
-      v_cmd_ = std::clamp(to, cfg_.v_min, cfg_.v_max);
+      v_cmd_ = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
       st_.gain = 1;
     }
     // Bound detection: a command resting on a limit means the peak is inside the range (e.g. the

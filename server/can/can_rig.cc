@@ -109,7 +109,8 @@ core::Feedback CanRig::read() {
   fb.wheel_speed_rad_s = w.speed_rpm * kRpmToRadS;
   fb.roller_speed_rad_s = r.speed_rpm * kRpmToRadS;
   fb.wheel_torque_est_Nm = w.torque_Nm;
-  fb.speed_limited = w.internal_limit;  // statusword bit 11: the drive holds 0x6080 max motor speed
+  // Statusword bit 11 (internal limit active): the drive holds 0x6080 max motor speed.
+  fb.speed_limited = (w.statusword & cia402::sw::internal_limit_active) != 0;
   fb.mu_true = fb.mu_peak = fb.v_peak = fb.wetness = std::nan("");  // no ground truth on hardware
   // frames/s, once a second
   const std::uint64_t frames = transport_->stats().rx + transport_->stats().tx;

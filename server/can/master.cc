@@ -205,7 +205,6 @@ void Master::decode_tpdos(const Frame& f, TimeNs now) {
   if (id == cob::tpdo(1, cfg_.wheel.node) && f.len >= 8) {
     wheel_.statusword = get_u16(f.data);
     wheel_.state = cia402::decode_statusword(wheel_.statusword);
-    wheel_.internal_limit = (wheel_.statusword & cia402::sw::internal_limit_active) != 0;
     wheel_.torque_Nm = decode(get_i16(f.data + 2), wheel_torque_scale_);
     wheel_.speed_rpm = decode(get_i32(f.data + 4), wheel_speed_scale_);
     wheel_.rx_time = now;

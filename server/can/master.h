@@ -52,9 +52,6 @@ struct DriveFeedback {
   std::uint64_t count = 0;       //!< TPDOs received
   int missed = 0;                //!< consecutive periods without a TPDO
   bool ready = false;            //!< reported a state other than fault since start-up
-  //! Statusword bit 11 (internal limit active) of the last TPDO: the wheel drive holds its
-  //! torque under 0x6080 max motor speed.
-  bool internal_limit = false;
 };
 
 enum class LinkFault : std::uint8_t { none, tpdo_timeout, heartbeat_timeout, nmt_state, emcy, drive_fault,
