@@ -243,11 +243,12 @@ class Safety(unittest.TestCase):
         rid = self.realtime_run(srv, "paper-dry-wet")
         srv.wait_running(rid, min_t=0.5)
         filler = os.path.join(mnt, "filler")
-        with open(filler, "wb") as f:  # fill the disk to the last block
+        # Fill the disk to the last block. Unbuffered: a buffered file kept the tail of a partial
+        # write and raised ENOSPC again when the `with` closed it (an intermittent test error).
+        with open(filler, "wb", buffering=0) as f:
             try:
                 while True:
                     f.write(b"\0" * 65536)
-                    f.flush()
             except OSError:
                 pass
         # The alarm goes live at once and the run ends faulted (ramped down), not `running` forever.
