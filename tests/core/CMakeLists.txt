@@ -17,6 +17,14 @@ gtest_discover_tests(core_tests DISCOVERY_TIMEOUT 60)
 # The seeded random battery (issue 8): the tool that prints the distribution (scripts/battery).
 add_executable(battery battery_main.cc ${PROJECT_SOURCE_DIR}/server/cli/progress.cc)  # its progress line
 target_link_libraries(battery PRIVATE matbench::core Threads::Threads matbench::warnings)
+# The tool's arguments: --dump takes the case name the tables print (or its index); a bad number
+# or an unknown case is refused by name, exit 2 (it threw std::invalid_argument).
+add_test(NAME battery.tool.DumpTakesTheNameTheTablesPrint COMMAND battery --count 3 --seed 1 --dump battery-1-2)
+set_tests_properties(battery.tool.DumpTakesTheNameTheTablesPrint PROPERTIES PASS_REGULAR_EXPRESSION "\"name\": \"battery-1-2\"")
+add_test(NAME battery.tool.UnknownCaseIsRefusedByName COMMAND battery --count 3 --seed 1 --dump battery-1-9)
+set_tests_properties(battery.tool.UnknownCaseIsRefusedByName PROPERTIES PASS_REGULAR_EXPRESSION "--dump battery-1-9: no such case \\(0..2")
+add_test(NAME battery.tool.BadNumberIsRefusedByName COMMAND battery --count abc)
+set_tests_properties(battery.tool.BadNumberIsRefusedByName PROPERTIES PASS_REGULAR_EXPRESSION "--count abc: not a number")
 
 # The battery with one seed: the generator's ranges and every MAT strategy's distribution
 # (well under 2 minutes on 2 cores; scripts/battery runs all five seeds).

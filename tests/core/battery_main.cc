@@ -31,10 +31,10 @@ int main(int argc, char** argv) {
   int count = 200, threads = 0, worst = 0, seeds = 1;
   std::uint64_t seed = 1;
   bool json = false, quiet = false;  // quiet: no progress line on stderr
-  int dump = -1;  // print case N's sequence as JSON and exit
+  std::string dump;  // print case N's (or the case named battery-S-N) sequence as JSON and exit
   std::vector<std::string> strategies;
   control::ParamValues params, safety;
-  for (int i = 1; i < argc; ++i) {
+  for (int i = 1; i < argc; ++i) try {
     const std::string a = argv[i];
     auto next = [&]() -> std::string {
       if (i + 1 >= argc) {
@@ -50,7 +50,7 @@ int main(int argc, char** argv) {
     else if (a == "--worst") worst = std::stoi(next());
     else if (a == "--json") json = true;
     else if (a == "--quiet") quiet = true;
-    else if (a == "--dump") dump = std::stoi(next());
+    else if (a == "--dump") dump = next();
     else if (a == "--set" || a == "--safety") {
       const std::string kv = next();
       const auto eq = kv.find('=');
@@ -68,9 +68,12 @@ int main(int argc, char** argv) {
         p = q + 1;
       }
     } else {
-      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--safety name=value]... [--dump CASE] [--json] [--quiet]\n");
+      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--safety name=value]... [--dump CASE (index or battery-S-N)] [--json] [--quiet]\n");
       return a == "--help" ? 0 : 2;
     }
+  } catch (const std::logic_error&) {  // std::stoi / stod: not a number, or out of range
+    std::fprintf(stderr, "battery: %s %s: not a number in range\n", argv[i - 1], argv[i]);
+    return 2;
   }
   if (strategies.empty())
     for (const auto& s : control::strategies()) strategies.push_back(s.id);
@@ -96,8 +99,18 @@ int main(int argc, char** argv) {
   std::vector<BatteryCase> cases;
   for (int k = 0; k < seeds; ++k)
     for (auto& c : make_battery(count, seed + static_cast<std::uint64_t>(k))) cases.push_back(std::move(c));
-  if (dump >= 0) {
-    std::printf("%s\n", to_json(cases.at(static_cast<std::size_t>(dump)).sequence).dump(1).c_str());
+  if (!dump.empty()) {  // by index into the cases, or by the sequence name the tables print
+    const BatteryCase* c = nullptr;
+    for (const auto& k : cases)
+      if (k.sequence.name == dump) c = &k;
+    if (!c && dump.find_first_not_of("0123456789") == std::string::npos && std::stoull(dump) < cases.size())
+      c = &cases[std::stoull(dump)];
+    if (!c) {
+      std::fprintf(stderr, "battery: --dump %s: no such case (0..%zu or a name such as %s)\n", dump.c_str(),
+                   cases.size() - 1, cases.empty() ? "battery-1-0" : cases.front().sequence.name.c_str());
+      return 2;
+    }
+    std::printf("%s\n", to_json(c->sequence).dump(1).c_str());
     return 0;
   }
   // Progress with an ETA on stderr (stdout carries the table or JSON): server/cli/progress.h.
