@@ -90,7 +90,7 @@ std::map<std::uint32_t, EdsObject> parse_eds(const std::string& text) {
   return od;
 }
 
-std::vector<EdsNeed> eds_needs(const std::string& profile, bool max_motor_speed) {
+std::vector<EdsNeed> eds_needs(const std::string& profile, bool max_motor_speed, std::uint16_t speed_band_object) {
   if (profile == "cia402-cst") {
     std::vector<EdsNeed> needs{{0x1017, 0, 0x0006, true, "producer heartbeat time"}, {0x6060, 0, 0x0002, true, "modes of operation"},
             {0x1800, 2, 0x0005, true, "TPDO1 transmission type"}, {0x1400, 2, 0x0005, true, "RPDO1 transmission type"},
@@ -100,6 +100,10 @@ std::vector<EdsNeed> eds_needs(const std::string& profile, bool max_motor_speed)
             {0x606C, 0, 0x0004, false, "velocity actual (TPDO1)"}};
     if (max_motor_speed)
       needs.push_back({0x6080, 0, 0x0007, true, "max motor speed (wheel.max_motor_speed_rpm; 0 = not written)"});
+    if (speed_band_object != 0) {
+      needs.push_back({speed_band_object, 1, 0x0003, true, "speed band min motor speed (RPDO1; wheel.speed_band_object)"});
+      needs.push_back({speed_band_object, 2, 0x0003, true, "speed band max motor speed (RPDO1; wheel.speed_band_object)"});
+    }
     return needs;
   }
   return {{0x1017, 0, 0x0006, true, "producer heartbeat time"}, {0x6060, 0, 0x0002, true, "modes of operation"},
@@ -136,11 +140,18 @@ std::vector<std::string> check_eds(const std::map<std::uint32_t, EdsObject>& od,
   return problems;
 }
 
-std::vector<PdoLayout> pdo_layouts(const std::string& profile) {
-  if (profile == "cia402-cst")
-    return {{"RPDO1", 0x1600, {{0x6040, 0, 16, "controlword"}, {0x6071, 0, 16, "target torque"}}},
-            {"TPDO1", 0x1A00,
-             {{0x6041, 0, 16, "statusword"}, {0x6077, 0, 16, "torque actual"}, {0x606C, 0, 32, "velocity actual"}}}};
+std::vector<PdoLayout> pdo_layouts(const std::string& profile, std::uint16_t speed_band_object) {
+  if (profile == "cia402-cst") {
+    std::vector<PdoLayout> out{
+        {"RPDO1", 0x1600, {{0x6040, 0, 16, "controlword"}, {0x6071, 0, 16, "target torque"}}},
+        {"TPDO1", 0x1A00,
+         {{0x6041, 0, 16, "statusword"}, {0x6077, 0, 16, "torque actual"}, {0x606C, 0, 32, "velocity actual"}}}};
+    if (speed_band_object != 0) {
+      out[0].entries.push_back({speed_band_object, 1, 16, "speed band min motor speed"});
+      out[0].entries.push_back({speed_band_object, 2, 16, "speed band max motor speed"});
+    }
+    return out;
+  }
   return {{"RPDO2", 0x1601, {{0x6040, 0, 16, "controlword"}, {0x6042, 0, 16, "vl target velocity"}}},
           {"TPDO2", 0x1A01, {{0x6041, 0, 16, "statusword"}, {0x6044, 0, 16, "vl velocity actual"}}}};
 }
@@ -229,14 +240,15 @@ std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObje
   return problems;
 }
 
-void check_eds_file(const std::string& path, const std::string& profile, const std::string& who, bool max_motor_speed) {
+void check_eds_file(const std::string& path, const std::string& profile, const std::string& who, bool max_motor_speed,
+                    std::uint16_t speed_band_object) {
   std::ifstream f(path);
   if (!f) throw std::runtime_error(who + ": EDS '" + path + "' is not a readable file");
   std::stringstream ss;
   ss << f.rdbuf();
   const auto od = parse_eds(ss.str());
-  auto problems = check_eds(od, eds_needs(profile, max_motor_speed));
-  for (auto& p : check_pdo_mapping(od, pdo_layouts(profile))) problems.push_back(std::move(p));
+  auto problems = check_eds(od, eds_needs(profile, max_motor_speed, speed_band_object));
+  for (auto& p : check_pdo_mapping(od, pdo_layouts(profile, speed_band_object))) problems.push_back(std::move(p));
   if (problems.empty()) return;
   std::string msg = who + ": EDS '" + path + "':";
   for (const auto& p : problems) msg += " " + p + ";";

@@ -32,8 +32,11 @@ struct EdsNeed {
 };
 //! What the master uses of a drive of `profile` ("cia402-cst", "vacon-nxp-vl"); with
 //! `max_motor_speed` (cia402-cst: wheel.max_motor_speed_rpm != 0) also 0x6080 max motor speed,
-//! so an EDS without it stops start-up naming it, and one without it still serves with 0.
-std::vector<EdsNeed> eds_needs(const std::string& profile, bool max_motor_speed = false);
+//! so an EDS without it stops start-up naming it, and one without it still serves with 0; with
+//! `speed_band_object` (cia402-cst: wheel.speed_band_object, 0 = off) also its sub 1 / sub 2 min /
+//! max motor speed (INTEGER16, written: the master maps them into RPDO1).
+std::vector<EdsNeed> eds_needs(const std::string& profile, bool max_motor_speed = false,
+                               std::uint16_t speed_band_object = 0);
 //! One line per problem ("0x6060:00 modes of operation: missing"); empty when all is there.
 std::vector<std::string> check_eds(const std::map<std::uint32_t, EdsObject>& od, const std::vector<EdsNeed>& needs);
 //! One object in a PDO: a mapping entry is index << 16 | sub << 8 | bits (CiA 301).
@@ -52,8 +55,10 @@ struct PdoLayout {
 };
 //! The PDOs of a drive of `profile` (domain.md section 5): cia402-cst RPDO1 [controlword,
 //! target torque], TPDO1 [statusword, torque actual, velocity actual]; vacon-nxp-vl RPDO2
-//! [controlword, vl target velocity], TPDO2 [statusword, vl velocity actual].
-std::vector<PdoLayout> pdo_layouts(const std::string& profile);
+//! [controlword, vl target velocity], TPDO2 [statusword, vl velocity actual]. With
+//! `speed_band_object` (cia402-cst only) RPDO1 is [controlword, target torque, band min, band max]
+//! (8 bytes; docs/can.md "Speed band").
+std::vector<PdoLayout> pdo_layouts(const std::string& profile, std::uint16_t speed_band_object = 0);
 //! One line per problem ("0x6071:00 target torque (RPDO1): not PDO-mappable (PDOMapping=0)",
 //! "0x1A00:03 TPDO1 mapping entry 3: DefaultValue 0x606C0010, the master decodes 0x606C0020
 //! (0x606C:00, 32 bits)"); objects missing from `od` are left to check_eds.
@@ -62,6 +67,6 @@ std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObje
 //! Reads `path` and checks it for `profile` (check_eds and check_pdo_mapping); throws std::runtime_error naming the file and
 //! every problem.
 void check_eds_file(const std::string& path, const std::string& profile, const std::string& who,
-                    bool max_motor_speed = false);
+                    bool max_motor_speed = false, std::uint16_t speed_band_object = 0);
 
 }  // namespace matbench::can

@@ -1,6 +1,8 @@
 #include "server/can/rig_config.h"
 
+#include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 
 #include "control/params.h"
@@ -37,6 +39,33 @@ std::string text(const json& j, const std::string& key, const std::string& path,
   return j.at(key).get<std::string>();
 }
 
+//! A manufacturer-specific object index written "0x2080" (0x2000..0x5FFF), or "" for none (0).
+std::uint16_t object_index(const json& j, const std::string& key, const std::string& path, std::uint16_t def) {
+  if (!j.contains(key)) return def;
+  const std::string field = path + key;
+  const std::string hint = " (sub 1 min, sub 2 max motor speed, INTEGER16 rpm), or \"\" for none";
+  const json& v = j.at(key);
+  if (!v.is_string())
+    throw ParamError(field, field + " must be a string naming an object index such as \"0x2080\"" + hint + ", got " + v.dump());
+  const std::string s = v.get<std::string>();
+  if (s.empty()) return 0;
+  bool hex = s.size() == 6 && (s.rfind("0x", 0) == 0 || s.rfind("0X", 0) == 0);
+  for (std::size_t i = 2; hex && i < s.size(); ++i) hex = std::isxdigit(static_cast<unsigned char>(s[i])) != 0;
+  if (!hex)
+    throw ParamError(field, field + " = '" + s + "' must be an object index of 4 hex digits such as \"0x2080\"" + hint);
+  const auto index = static_cast<std::uint16_t>(std::stoul(s.substr(2), nullptr, 16));
+  if (index < 0x2000 || index > 0x5FFF)
+    throw ParamError(field, field + " = '" + s + "' must be a manufacturer-specific index 0x2000..0x5FFF" + hint);
+  return index;
+}
+
+std::string index_text(std::uint16_t index) {
+  if (index == 0) return "";
+  char b[8];
+  std::snprintf(b, sizeof b, "0x%04X", index);
+  return b;
+}
+
 void only_keys(const json& j, const std::string& path, std::initializer_list<const char*> keys) {
   if (!j.is_object()) throw ParamError(path.empty() ? "rig_config" : path.substr(0, path.size() - 1),
                                        (path.empty() ? std::string("rig configuration") : path.substr(0, path.size() - 1)) +
@@ -52,7 +81,7 @@ DriveConfig drive(const json& j, const std::string& path, DriveConfig d, const c
   const bool wheel = std::string(profile) == "cia402-cst";
   if (wheel)
     only_keys(j, path, {"node", "profile", "rated_torque_Nm", "rated_speed_rpm", "gear_ratio", "radius_m",
-                        "velocity_unit_rpm", "tpdo_inhibit_100us", "eds", "max_motor_speed_rpm"});
+                        "velocity_unit_rpm", "tpdo_inhibit_100us", "eds", "max_motor_speed_rpm", "speed_band_object"});
   else
     only_keys(j, path, {"node", "profile", "rated_torque_Nm", "rated_speed_rpm", "gear_ratio", "radius_m",
                         "velocity_unit_rpm", "tpdo_inhibit_100us", "eds"});
@@ -71,6 +100,7 @@ DriveConfig drive(const json& j, const std::string& path, DriveConfig d, const c
     d.max_motor_speed_rpm = static_cast<std::uint32_t>(integer(j, "max_motor_speed_rpm", path,
                                                                static_cast<int>(d.max_motor_speed_rpm), 0,
                                                                static_cast<int>(kMaxMotorSpeedLimitRpm)));
+  if (wheel) d.speed_band_object = object_index(j, "speed_band_object", path, d.speed_band_object);
   return d;
 }
 
@@ -126,6 +156,7 @@ json to_json(const RigLinkConfig& c) {
   };
   json wheel = drive_json(c.wheel);
   wheel["max_motor_speed_rpm"] = c.wheel.max_motor_speed_rpm;
+  wheel["speed_band_object"] = index_text(c.wheel.speed_band_object);
   return {{"bus", c.bus}, {"bitrate", c.bitrate}, {"period_s", c.period_s},
           {"feedback_timeout_periods", c.feedback_timeout_periods},
           {"frozen_feedback_periods", c.frozen_feedback_periods}, {"heartbeat_producer_ms", c.heartbeat_producer_ms},

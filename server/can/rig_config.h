@@ -9,7 +9,7 @@
 //  "sdo_timeout_ms": 200,
 //  "wheel":  {"node": 1, "profile": "cia402-cst", "rated_torque_Nm": 28.1, "rated_speed_rpm": 604.8,
 //             "gear_ratio": 3.75, "radius_m": 0.125, "velocity_unit_rpm": 0.001, "max_motor_speed_rpm": 1146,
-//             "eds": "wheel.eds"},
+//             "speed_band_object": "", "eds": "wheel.eds"},
 //  "roller": {"node": 2, "profile": "vacon-nxp-vl", "rated_torque_Nm": 28.5, "rated_speed_rpm": 595.5,
 //             "gear_ratio": 7.3846, "radius_m": 0.25, "velocity_unit_rpm": 1, "tpdo_inhibit_100us": 0},
 //  "spray":  {"node": 3}}
@@ -26,6 +26,9 @@ namespace matbench::can {
 inline constexpr std::uint32_t kDefaultWheelMaxMotorSpeedRpm = 1146;
 //! [rpm] largest accepted max_motor_speed_rpm (as rated_speed_rpm).
 inline constexpr std::uint32_t kMaxMotorSpeedLimitRpm = 100000;
+//! The emulated wheel drive's manufacturer-specific speed-band object (sub 1 min, sub 2 max motor
+//! speed, INTEGER16 rpm), used when the configuration names none (docs/can.md "Speed band").
+inline constexpr std::uint16_t kDefaultSpeedBandObject = 0x2080;
 
 struct DriveConfig {
   std::uint8_t node = 1;            //!< CANopen node id 1..127
@@ -40,6 +43,11 @@ struct DriveConfig {
   //! [rpm] wheel only: 0x6080 max motor speed written at start-up, the drive's torque-mode speed
   //! limit (statusword bit 11 while it limits); 0 = not written (the drive keeps its own).
   std::uint32_t max_motor_speed_rpm = 0;
+  //! wheel only: manufacturer-specific object (0x2000..0x5FFF) whose sub 1 / sub 2 are the min /
+  //! max motor speed (INTEGER16 rpm) of the supervisor's dynamic speed band, mapped into RPDO1
+  //! bytes 4..7 after controlword and target torque and sent every SYNC; 0 = off (the default:
+  //! RPDO1 keeps domain.md section 5's 4-byte layout and only 0x6080 limits the speed).
+  std::uint16_t speed_band_object = 0;
 };
 
 struct RigLinkConfig {

@@ -434,3 +434,46 @@ TEST(RigLinkConfig, MaxMotorSpeedIsAnIntegerRpmOfTheWheelPrintedBack) {
   EXPECT_EQ(error_of(R"({"roller":{"max_motor_speed_rpm":1000}})"),
             "roller.max_motor_speed_rpm | roller.max_motor_speed_rpm is not a known key");
 }
+
+// wheel.speed_band_object: off ("", the default: domain.md section 5's RPDO1) or the
+// manufacturer-specific index (0x2000..0x5FFF) whose sub 1 / sub 2 carry the band in RPDO1;
+// printed back as "0x2080"; the wheel only.
+TEST(RigLinkConfig, SpeedBandObjectIsAManufacturerSpecificIndexOrOffPrintedBack) {
+  const RigLinkConfig c = parse_rig_link_config(nlohmann::json::object());
+  EXPECT_EQ(c.wheel.speed_band_object, 0u);
+  EXPECT_EQ(to_json(c)["wheel"]["speed_band_object"], "");
+  EXPECT_FALSE(to_json(c)["roller"].contains("speed_band_object"));
+  EXPECT_EQ(parse_rig_link_config(to_json(c)).wheel.speed_band_object, 0u) << "round trip, off";
+  const auto on = parse_rig_link_config(nlohmann::json::parse(R"({"wheel":{"speed_band_object":"0x2080"}})"));
+  EXPECT_EQ(on.wheel.speed_band_object, 0x2080u);
+  EXPECT_EQ(to_json(on)["wheel"]["speed_band_object"], "0x2080");
+  EXPECT_EQ(parse_rig_link_config(to_json(on)).wheel.speed_band_object, 0x2080u) << "round trip";
+  EXPECT_EQ(parse_rig_link_config(nlohmann::json::parse(R"({"wheel":{"speed_band_object":"0x5fff"}})")).wheel.speed_band_object,
+            0x5FFFu);
+  const auto error_of = [](const char* text) {
+    try {
+      parse_rig_link_config(nlohmann::json::parse(text));
+    } catch (const matbench::ParamError& e) {
+      return e.field() + " | " + e.what();
+    }
+    return std::string("accepted");
+  };
+  const std::string hint = " (sub 1 min, sub 2 max motor speed, INTEGER16 rpm), or \"\" for none";
+  EXPECT_EQ(error_of(R"({"wheel":{"speed_band_object":"0x6080"}})"),
+            "wheel.speed_band_object | wheel.speed_band_object = '0x6080' must be a manufacturer-specific index "
+            "0x2000..0x5FFF" + hint);
+  EXPECT_EQ(error_of(R"({"wheel":{"speed_band_object":"0x1FFF"}})"),
+            "wheel.speed_band_object | wheel.speed_band_object = '0x1FFF' must be a manufacturer-specific index "
+            "0x2000..0x5FFF" + hint);
+  EXPECT_EQ(error_of(R"({"wheel":{"speed_band_object":"2080"}})"),
+            "wheel.speed_band_object | wheel.speed_band_object = '2080' must be an object index of 4 hex digits such "
+            "as \"0x2080\"" + hint);
+  EXPECT_EQ(error_of(R"({"wheel":{"speed_band_object":"0x20g0"}})"),
+            "wheel.speed_band_object | wheel.speed_band_object = '0x20g0' must be an object index of 4 hex digits such "
+            "as \"0x2080\"" + hint);
+  EXPECT_EQ(error_of(R"({"wheel":{"speed_band_object":8320}})"),
+            "wheel.speed_band_object | wheel.speed_band_object must be a string naming an object index such as "
+            "\"0x2080\"" + hint + ", got 8320");
+  EXPECT_EQ(error_of(R"({"roller":{"speed_band_object":"0x2080"}})"),
+            "roller.speed_band_object | roller.speed_band_object is not a known key");
+}

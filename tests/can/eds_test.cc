@@ -189,3 +189,59 @@ TEST(Eds, FileCheckThrowsNamingTheDriveTheFileAndEveryProblem) {
   std::remove(path.c_str());
   EXPECT_THROW(check_eds_file("/nonexistent/x.eds", "cia402-cst", "wheel (node 1)"), std::runtime_error);
 }
+
+// wheel.speed_band_object (here 0x2080): the master writes sub 1 / sub 2 (INTEGER16 rpm) through
+// RPDO1, so they must exist, be writable and PDO-mappable, and the drive's RPDO1 mapping must be
+// [controlword, target torque, band min, band max] by default; with the band off the default
+// EDS serves unchanged.
+TEST(Eds, TheSpeedBandObjectsAreNeededMappedOnlyWhenTheBandIsOn) {
+  const auto od = parse_eds(wheel_eds());  // no 0x2080
+  EXPECT_EQ(eds_needs("cia402-cst", false, 0).size(), eds_needs("cia402-cst").size());
+  EXPECT_TRUE(check_pdo_mapping(od, pdo_layouts("cia402-cst", 0)).empty());
+  const auto p = check_eds(od, eds_needs("cia402-cst", false, 0x2080));
+  ASSERT_EQ(p.size(), 2u);
+  EXPECT_EQ(p[0], "0x2080:01 speed band min motor speed (RPDO1; wheel.speed_band_object): missing");
+  EXPECT_EQ(p[1], "0x2080:02 speed band max motor speed (RPDO1; wheel.speed_band_object): missing");
+  const auto m = check_pdo_mapping(od, pdo_layouts("cia402-cst", 0x2080));
+  ASSERT_EQ(m.size(), 3u) << m.front();
+  EXPECT_EQ(m[0], "0x1600:00 RPDO1 mapping count: DefaultValue 2, the master uses 4 entries (0x60400010, 0x60710010, "
+                  "0x20800110, 0x20800210)");
+  EXPECT_EQ(m[1], "0x1600:03 RPDO1 mapping entry 3: missing, the master encodes 0x20800110 (0x2080:01, 16 bits)");
+  EXPECT_EQ(eds_needs("vacon-nxp-vl", false, 0x2080).size(), eds_needs("vacon-nxp-vl").size()) << "the wheel only";
+  EXPECT_EQ(pdo_layouts("vacon-nxp-vl", 0x2080)[0].entries.size(), 2u);
+
+  // A drive whose EDS maps the band: everything checks; an unmappable sub 2 is named.
+  std::string text = wheel_eds();
+  replace_once(text, mapping("1600", {"0x60400010", "0x60710010"}),
+               mapping("1600", {"0x60400010", "0x60710010", "0x20800110", "0x20800210"}));
+  text += object("2080sub1", "0x0003", "rww", true) + object("2080sub2", "0x0003", "rww", true);
+  EXPECT_TRUE(check_eds(parse_eds(text), eds_needs("cia402-cst", true, 0x2080)).size() == 1u) << "0x6080 only";
+  EXPECT_TRUE(check_eds(parse_eds(text), eds_needs("cia402-cst", false, 0x2080)).empty());
+  EXPECT_TRUE(check_pdo_mapping(parse_eds(text), pdo_layouts("cia402-cst", 0x2080)).empty());
+  replace_once(text, object("2080sub2", "0x0003", "rww", true), object("2080sub2", "0x0003", "rww", false));
+  const auto u = check_pdo_mapping(parse_eds(text), pdo_layouts("cia402-cst", 0x2080));
+  ASSERT_EQ(u.size(), 1u);
+  EXPECT_EQ(u[0], "0x2080:02 speed band max motor speed (RPDO1): not PDO-mappable (PDOMapping=0), the master maps it "
+                  "into RPDO1");
+
+  // Through the file check start-up runs: the default wheel EDS with the band on names the objects.
+  const std::string path = "/tmp/matbench-eds-band-" + std::to_string(::getpid()) + ".eds";
+  {
+    std::ofstream f(path);
+    f << wheel_eds();
+  }
+  EXPECT_NO_THROW(check_eds_file(path, "cia402-cst", "wheel (node 1)", false, 0));
+  try {
+    check_eds_file(path, "cia402-cst", "wheel (node 1)", false, 0x2080);
+    FAIL() << "an EDS without the speed band objects passed with the band on";
+  } catch (const std::runtime_error& e) {
+    const std::string msg = e.what();
+    EXPECT_EQ(msg.rfind("wheel (node 1): EDS '" + path +
+                            "': 0x2080:01 speed band min motor speed (RPDO1; wheel.speed_band_object): missing; ",
+                        0),
+              0u)
+        << msg;
+    EXPECT_NE(msg.find("0x1600:00 RPDO1 mapping count: DefaultValue 2, the master uses 4 entries"), std::string::npos) << msg;
+  }
+  std::remove(path.c_str());
+}
