@@ -67,7 +67,7 @@ void CanRig::connect(double timeout_s, const std::function<void()>& pump) {
   const RigLinkConfig& c = master_.config();
   if (!c.wheel.eds.empty())
     check_eds_file(c.wheel.eds, c.wheel.profile, "CAN start-up: wheel (node " + std::to_string(c.wheel.node) + ")",
-                   c.wheel.max_motor_speed_rpm != 0);
+                   c.wheel.max_motor_speed_rpm != 0, c.wheel.speed_band_object);
   if (!c.roller.eds.empty())
     check_eds_file(c.roller.eds, c.roller.profile, "CAN start-up: roller (node " + std::to_string(c.roller.node) + ")");
   const TimeNs t0 = now();
@@ -216,6 +216,10 @@ void CanRig::write(const core::Command& cmd) {
   sp_.roller_enable = cmd.roller_enable;
   sp_.roller_motor_rpm = std::isfinite(cmd.roller_speed_rpm) ? cmd.roller_speed_rpm * roller_gear_ : 0.0;
   sp_.spray_on = cmd.spray_on;
+  // The supervisor's speed band (motor side, rad/s) in rpm of the motor; the master sends it in
+  // RPDO1 only with wheel.speed_band_object (infinite stays infinite: saturated there).
+  sp_.wheel_speed_min_rpm = cmd.wheel_speed_min_rad_s / kRpmToRadS;
+  sp_.wheel_speed_max_rpm = cmd.wheel_speed_max_rad_s / kRpmToRadS;
 }
 
 void CanRig::sync(double /*dt*/) {

@@ -3,7 +3,8 @@
 // simulated rig. It owns the transport and the I/O-free CANopen master (master.h):
 //   read():  drains the frames received since the last period into the master (TPDOs,
 //            heartbeats, EMCY, error frames) and converts units (rpm -> rad/s, per-mille -> N*m)
-//   write(): keeps the command (roller rpm -> roller motor rpm by the gear ratio)
+//   write(): keeps the command (roller rpm -> roller motor rpm by the gear ratio; the wheel's
+//            speed band rad/s -> rpm of the motor, sent with wheel.speed_band_object)
 //   sync():  the master's cycle: RPDOs then SYNC, sent at once (a full queue drops and counts)
 // Any link fault (master.h) reads as drive_fault, so the Run's safety supervisor faults the run
 // with torque zero; the master meanwhile sends only the safe state. No scenarios: a sequence

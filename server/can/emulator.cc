@@ -1,5 +1,6 @@
 #include "server/can/emulator.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -63,6 +64,7 @@ Injection parse_injection(const std::string& text) {
 }
 
 Emulator::Emulator(const EmulatorConfig& cfg) : cfg_(cfg), rig_(cfg.rig, cfg.seed) {
+  if (cfg.link.wheel.speed_band_object != 0) band_index_ = cfg.link.wheel.speed_band_object;
   wheel_.id = cfg.link.wheel.node;
   wheel_.name = "wheel";
   roller_.id = cfg.link.roller.node;
@@ -94,6 +96,11 @@ void Emulator::setup_od() {
   wheel_.sdo.add({0x6077, 0, 2, true, false, true, -32768, 32767, 0, ""});
   wheel_.sdo.add({0x606C, 0, 4, true, false, true, INT32_MIN, INT32_MAX, 0, ""});
   wheel_.sdo.add({0x6080, 0, 4, true, true, false, 0, 0xFFFFFFFF, 0, ""});  // max motor speed [rpm], 0 = no limit
+  // Manufacturer-specific speed band [rpm of the motor], PDO-mappable into RPDO1 bytes 4..7;
+  // the full INTEGER16 range until a master sets it (then only 0x6080 limits).
+  wheel_.sdo.add({band_index_, 0, 1, true, false, false, 0, 255, 2, ""});
+  wheel_.sdo.add({band_index_, 1, 2, true, true, true, INT16_MIN, INT16_MAX, INT16_MIN, ""});
+  wheel_.sdo.add({band_index_, 2, 2, true, true, true, INT16_MIN, INT16_MAX, INT16_MAX, ""});
 
   common(roller_, 0x00010192, "VACON NXP OPT-C6 (emulated, CiA 402 VL)");
   for (std::uint8_t s : {1, 2, 3}) roller_.sdo.add({0x1401, s, static_cast<std::uint8_t>(s == 1 ? 4 : s == 2 ? 1 : 2), true, s != 1, false, 0, s == 2 ? 255 : 65535, s == 1 ? 0x300 + roller_.id : s == 2 ? 255 : 0, ""});
@@ -172,11 +179,17 @@ void Emulator::on_frame(const Frame& f, TimeNs now) {
       return;
     }
   }
-  // RPDOs, taken only when operational (CiA 301), latched until the next SYNC.
+  // RPDOs, taken only when operational (CiA 301), latched until the next SYNC. The wheel's RPDO1
+  // is 4 bytes in the default layout, 8 with the speed band (its mapping follows the master's):
+  // without the band it is the full INT16 range, so a band left by an earlier run that sent one
+  // does not linger into a run that does not.
   if (wheel_.nmt == NmtState::operational && id == cob::rpdo(1, wheel_.id) && f.len >= 4) {
     wheel_.cw_latched = get_u16(f.data);
     wheel_.target_latched = get_i16(f.data + 2);
     wheel_.rpdo_new = true;
+    wheel_.band_new = true;
+    wheel_.band_min_latched = f.len >= 8 ? get_i16(f.data + 4) : std::int16_t{INT16_MIN};
+    wheel_.band_max_latched = f.len >= 8 ? get_i16(f.data + 6) : std::int16_t{INT16_MAX};
   } else if (roller_.nmt == NmtState::operational && id == cob::rpdo(2, roller_.id) && f.len >= 4) {
     roller_.cw_latched = get_u16(f.data);
     roller_.target_latched = get_i16(f.data + 2);
@@ -240,6 +253,11 @@ void Emulator::on_sync(TimeNs now) {
       n->cw = n->cw_latched;
       n->target = n->target_latched;
       n->rpdo_new = false;
+      if (n->band_new) {
+        n->sdo.find(band_index_, 1)->value = n->band_min_latched;
+        n->sdo.find(band_index_, 2)->value = n->band_max_latched;
+        n->band_new = false;
+      }
       if (n->state == cia402::State::quick_stop_active && (n->cw & 0x06) != 0x02) {
         n->state = cia402::next_state(n->state, n->cw, n->prev_cw);
       } else if (n->state == cia402::State::quick_stop_active) {
@@ -284,12 +302,23 @@ std::uint32_t Emulator::wheel_max_motor_speed_rpm() const {
 
 std::int64_t Emulator::wheel_statusword_object() const { return const_cast<Node&>(wheel_).sdo.find(0x6041, 0)->value; }
 
+std::int16_t Emulator::wheel_speed_band_min_rpm() const {
+  return static_cast<std::int16_t>(const_cast<Node&>(wheel_).sdo.find(band_index_, 1)->value);
+}
+std::int16_t Emulator::wheel_speed_band_max_rpm() const {
+  return static_cast<std::int16_t>(const_cast<Node&>(wheel_).sdo.find(band_index_, 2)->value);
+}
+
 void Emulator::set_wheel_speed_limit() {
-  // 0x6080 max motor speed [rpm] as the plant's torque-mode speed band, motor side; 0 = none.
+  // The plant's torque-mode speed band, motor side: 0x6080 max motor speed [rpm] (0 = none) as
+  // +-0x6080, within it the speed-band object's [min, max] (rpm; by default the full INT16 range).
+  constexpr double kRpmToRadS = 2 * M_PI / 60.0;
   const auto rpm = static_cast<double>(wheel_.sdo.find(0x6080, 0)->value);
-  const double v = rpm > 0 ? rpm * 2 * M_PI / 60.0 : std::numeric_limits<double>::infinity();
-  in_.wheel_speed_max_rad_s = v;
-  in_.wheel_speed_min_rad_s = -v;
+  const double v = rpm > 0 ? rpm * kRpmToRadS : std::numeric_limits<double>::infinity();
+  const double lo = static_cast<double>(wheel_speed_band_min_rpm()) * kRpmToRadS;
+  const double hi = static_cast<double>(wheel_speed_band_max_rpm()) * kRpmToRadS;
+  in_.wheel_speed_max_rad_s = std::min(v, hi);
+  in_.wheel_speed_min_rad_s = std::max(-v, lo);
 }
 
 void Emulator::on_time(TimeNs now) {
@@ -370,7 +399,8 @@ nlohmann::json Emulator::status() const {
                      {"cia402", n == &spray_ ? "" : cia402::state_name(n->state)}, {"drop_tpdo", n->drop_tpdo},
                      {"delay_periods", n->delay_periods}, {"frozen", n->frozen}, {"heartbeat_stopped", n->hb_stopped}});
   }
-  return {{"syncs", syncs_}, {"bus_off", bus_off_}, {"nodes", nodes}, {"spray_on", in_.spray_on}};
+  return {{"syncs", syncs_}, {"bus_off", bus_off_}, {"nodes", nodes}, {"spray_on", in_.spray_on},
+          {"wheel_speed_band_rpm", {wheel_speed_band_min_rpm(), wheel_speed_band_max_rpm()}}};
 }
 
 }  // namespace matbench::can

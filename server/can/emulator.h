@@ -5,7 +5,11 @@
 //                    0x6076], TPDO1 [statusword, torque actual, velocity actual INT32];
 //                    0x6080 max motor speed [rpm] (0 = none) is the plant's speed band
 //                    +-0x6080 (RigInputs::wheel_speed_min/max_rad_s), and statusword bit 11
-//                    (internal limit active) is set while it holds the torque
+//                    (internal limit active) is set while it holds the torque; the
+//                    manufacturer-specific speed band (wheel.speed_band_object, else 0x2080)
+//                    sub 1 / sub 2 min / max motor speed INTEGER16 rpm, narrows it further: an
+//                    8-byte RPDO1 carries them in bytes 4..7 each SYNC, a 4-byte one (the
+//                    default layout) sets the full INT16 range (only 0x6080 limits)
 //   roller (node 2): VACON-like CiA 402 VL: RPDO2 0x300+n [controlword, VL target rpm],
 //                    TPDO2 0x280+n [statusword, VL actual rpm]; ramps to 0 when its ramp bits
 //                    (controlword bits 4..6) are not all set or it is not enabled
@@ -73,6 +77,12 @@ class Emulator {
   cia402::State wheel_state() const { return wheel_.state; }
   //! [rpm] the wheel's 0x6080 max motor speed (what the master wrote; 0 = no limit).
   std::uint32_t wheel_max_motor_speed_rpm() const;
+  //! [rpm] the wheel's speed-band object, sub 1 (min) and sub 2 (max) motor speed.
+  std::int16_t wheel_speed_band_min_rpm() const;
+  std::int16_t wheel_speed_band_max_rpm() const;
+  //! [rad/s] the plant's speed band in force (motor side): 0x6080 and the speed-band object.
+  double wheel_speed_min_rad_s() const { return in_.wheel_speed_min_rad_s; }
+  double wheel_speed_max_rad_s() const { return in_.wheel_speed_max_rad_s; }
   //! The wheel's 0x6041 statusword object as an SDO upload would read it.
   std::int64_t wheel_statusword_object() const;
   cia402::State roller_state() const { return roller_.state; }
@@ -97,6 +107,8 @@ class Emulator {
     bool rpdo_new = false;
     std::uint16_t cw_latched = 0;
     std::int16_t target_latched = 0;
+    bool band_new = false;       //!< wheel: the RPDO carried the speed band (8 bytes)
+    std::int16_t band_min_latched = 0, band_max_latched = 0;
     bool frozen = false;
     std::array<std::uint8_t, 8> frozen_bytes{};
   };
@@ -114,6 +126,7 @@ class Emulator {
   plant::RigInputs in_;
   plant::RigSensors sensors_;
   Node wheel_, roller_, spray_;
+  std::uint16_t band_index_ = kDefaultSpeedBandObject;  //!< the wheel's speed-band object
   bool bus_off_ = false;
   std::uint64_t syncs_ = 0;
   std::vector<Frame> tx_;

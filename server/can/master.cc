@@ -36,6 +36,16 @@ std::string hex(unsigned v, int digits) {
 }
 }  // namespace
 
+SpeedBandRaw encode_speed_band(double min_rpm, double max_rpm) {
+  const auto one = [](double rpm, std::int16_t open) -> std::int16_t {
+    if (std::isnan(rpm)) return open;
+    if (rpm >= INT16_MAX) return INT16_MAX;  // +inf too: saturate, never wrap
+    if (rpm <= INT16_MIN) return INT16_MIN;
+    return static_cast<std::int16_t>(std::lround(rpm));
+  };
+  return {one(min_rpm, INT16_MIN), one(max_rpm, INT16_MAX)};
+}
+
 Master::Master(const RigLinkConfig& cfg) : cfg_(cfg), roller_drv_(0x70) {
   const TimeNs sdo_timeout = static_cast<TimeNs>(cfg.sdo_timeout_ms) * kMs;
   sdo_.emplace_back(cfg.wheel.node, sdo_timeout);
@@ -297,7 +307,7 @@ void Master::cycle(const Setpoints& in, TimeNs now) {
     sp.roller_motor_rpm = 0;  // the roller drive ramps down on its own ramp
     sp.spray_on = false;
   }
-  // wheel RPDO1 [controlword, target torque per-mille]
+  // wheel RPDO1 [controlword, target torque per-mille(, band min rpm, band max rpm)]
   const cia402::Target wt = safe ? cia402::Target::quick_stop
                                  : sp.wheel_enable ? cia402::Target::enabled : cia402::Target::disabled;
   const std::uint16_t wcw = wheel_drv_.step(wheel_.statusword, wt);
@@ -306,6 +316,11 @@ void Master::cycle(const Setpoints& in, TimeNs now) {
   Frame w = make_frame(cob::rpdo(1, cfg_.wheel.node), {0, 0, 0, 0});
   put_u16(w.data, wcw);
   put_u16(w.data + 2, static_cast<std::uint16_t>(static_cast<std::int16_t>(traw)));
+  if (cfg_.wheel.speed_band_object != 0) {
+    // The supervisor's band every SYNC, also in the safe state (it holds a wheel going to lock).
+    last_band_ = encode_speed_band(sp.wheel_speed_min_rpm, sp.wheel_speed_max_rpm);
+    put_band(w);
+  }
   push(w);
   // roller RPDO2 (VACON PDO6 Rx, 0x300+n) [controlword, VL target rpm]
   const cia402::Target rt = sp.roller_enable || safe ? cia402::Target::enabled : cia402::Target::disabled;
@@ -321,11 +336,18 @@ void Master::cycle(const Setpoints& in, TimeNs now) {
   ++cycles_;
 }
 
+void Master::put_band(Frame& w) const {
+  w.len = 8;
+  put_u16(w.data + 4, static_cast<std::uint16_t>(last_band_.min_rpm));
+  put_u16(w.data + 6, static_cast<std::uint16_t>(last_band_.max_rpm));
+}
+
 void Master::send_safe_state() {
   if (phase_ != Phase::running) return;
   const bool op = wheel_.state == cia402::State::operation_enabled || wheel_.state == cia402::State::quick_stop_active;
   Frame w = make_frame(cob::rpdo(1, cfg_.wheel.node), {0, 0, 0, 0});
   put_u16(w.data, op ? cia402::cw::quick_stop : cia402::cw::shutdown);
+  if (cfg_.wheel.speed_band_object != 0) put_band(w);  // the mapped length; the last band
   push(w);
   Frame r = make_frame(cob::rpdo(2, cfg_.roller.node), {0, 0, 0, 0});
   put_u16(r.data, roller_drv_.last_controlword());  // keep its state; target 0 rpm: it ramps down

@@ -10,7 +10,8 @@
 //                              (VACON's 100 ms default lowered), 0x1401:02 = 1, read 0x6076
 //       spray  (CiA 401):      0x1017
 //     then NMT start; an SDO abort or timeout ends start-up naming the node, object and code.
-//  2. cyclic: cycle() queues the RPDOs (wheel RPDO1 [controlword, target torque per-mille],
+//  2. cyclic: cycle() queues the RPDOs (wheel RPDO1 [controlword, target torque per-mille], with
+//     wheel.speed_band_object set also [.., band min rpm, band max rpm] (INTEGER16, 8 bytes),
 //     roller RPDO2 0x300+n [controlword, VL target rpm], spray RPDO1 [outputs]) and then SYNC;
 //     the TPDOs that answer SYNC k are read in cycle k+1 (the extra cycle of CAN delay, docs/can.md).
 // Faults (sticky, first one kept): a TPDO missing feedback_timeout_periods periods in a row, a
@@ -21,6 +22,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -38,7 +40,20 @@ struct Setpoints {
   bool roller_enable = false;
   double roller_motor_rpm = 0;  //!< [rpm] roller motor speed
   bool spray_on = false;
+  //! [rpm] the wheel drive's torque-mode speed band, motor side (core::Command::wheel_speed_min/
+  //! max_rad_s); sent in RPDO1 only with wheel.speed_band_object. Infinite = that side open.
+  double wheel_speed_min_rpm = -std::numeric_limits<double>::infinity();
+  double wheel_speed_max_rpm = std::numeric_limits<double>::infinity();
 };
+
+//! The speed band as RPDO1 bytes 4..7 (wheel.speed_band_object sub 1 / sub 2, INTEGER16 rpm of
+//! the motor). Each bound is rounded to the nearest rpm and saturated to [-32768, 32767], never
+//! wrapped: an infinite bound (no band) saturates to its side's limit, a NaN one opens its side.
+struct SpeedBandRaw {
+  std::int16_t min_rpm = INT16_MIN;
+  std::int16_t max_rpm = INT16_MAX;
+};
+SpeedBandRaw encode_speed_band(double min_rpm, double max_rpm);
 
 //! Latest feedback of one drive.
 struct DriveFeedback {
@@ -140,6 +155,7 @@ class Master {
   void set_fault(LinkFault k, std::uint8_t node, std::uint16_t code = 0, std::uint8_t reg = 0, std::uint16_t sw = 0);
   const char* node_name(std::uint8_t node) const;
   void decode_tpdos(const Frame& f, TimeNs now);
+  void put_band(Frame& w) const;  // RPDO1 bytes 4..7 = last_band_, length 8
 
   RigLinkConfig cfg_;
   Phase phase_ = Phase::idle;
@@ -163,6 +179,7 @@ class Master {
   double wheel_rated_Nm_ = 0, roller_rated_Nm_ = 0;
   canopen::Scale wheel_torque_scale_, wheel_speed_scale_, roller_speed_scale_;
   std::uint64_t cycles_ = 0;
+  SpeedBandRaw last_band_{};         // the band of the last RPDO1 (send_safe_state repeats it)
   std::uint64_t checked_cycle_ = 0;  // cycle count at the last check_feedback()
   // Outgoing frames: a fixed ring so cycle() never allocates.
   std::array<Frame, 64> tx_{};

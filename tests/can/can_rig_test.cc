@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 #include <cstdio>
 #include <unistd.h>
 
@@ -13,6 +14,7 @@
 #include "server/can/emulator.h"
 #include "server/can/unix_bus.h"
 #include "server/core/run.h"
+#include "server/core/sim_rig.h"
 
 using namespace matbench;
 using namespace matbench::can;
@@ -226,17 +228,20 @@ struct FreeRun {
   bool bit11_last = false;  //!< statusword bit 11 in the master's last wheel TPDO
   std::int64_t emu_6041 = 0;
 };
-//! The wheel without normal force (free-running) under a constant torque command for `periods`.
-FreeRun free_run(std::uint32_t max_motor_speed_rpm, double torque_Nm, int periods) {
+//! The wheel without normal force (free-running) under a constant torque command for `periods`,
+//! with the Command's speed band [band_min, band_max] rad/s of the motor (none by default).
+FreeRun free_run(const RigLinkConfig& link, double torque_Nm, int periods,
+                 double band_min_rad_s = -std::numeric_limits<double>::infinity(),
+                 double band_max_rad_s = std::numeric_limits<double>::infinity()) {
   const Sequence seq = builtin_sequence("paper-dry-wet");
-  RigLinkConfig link;
-  link.wheel.max_motor_speed_rpm = max_motor_speed_rpm;
   Bench b(seq, link);
   b.emu->plant().set_normal_force(0);
   b.connect();
   FreeRun out;
   core::Command cmd;
   cmd.wheel_enable = true;
+  cmd.wheel_speed_min_rad_s = band_min_rad_s;
+  cmd.wheel_speed_max_rad_s = band_max_rad_s;
   for (int i = 0; i < periods; ++i) {
     const core::Feedback fb = b.rig->read();
     if (fb.speed_limited && out.limited_reads++ == 0) out.first_limited = i;
@@ -252,6 +257,11 @@ FreeRun free_run(std::uint32_t max_motor_speed_rpm, double torque_Nm, int period
   out.bit11_last = (b.rig->master().wheel().statusword & 0x0800) != 0;
   out.emu_6041 = b.emu->wheel_statusword_object();
   return out;
+}
+FreeRun free_run(std::uint32_t max_motor_speed_rpm, double torque_Nm, int periods) {
+  RigLinkConfig link;
+  link.wheel.max_motor_speed_rpm = max_motor_speed_rpm;
+  return free_run(link, torque_Nm, periods);
 }
 }  // namespace
 
@@ -282,6 +292,284 @@ TEST(CanRig, MaxMotorSpeedHoldsAFreeWheelAtItAndSetsStatuswordBit11) {
   EXPECT_EQ(free.emu_6041 & 0x0800, 0);
 }
 
+// ---- The supervisor's dynamic speed band over CAN (wheel.speed_band_object, docs/can.md) ------
+
+namespace {
+constexpr double kVR = 2 * M_PI * 0.25;         // [m/s] roller surface speed at 60 rpm (r_R 0.25 m)
+constexpr double kToMotor = 3.75 / 0.125;       // [rad/s per m/s] Rg_W / r_W: wheel surface -> motor
+constexpr double kRadSPerRpm = 2 * M_PI / 60;
+
+RigLinkConfig band_on() {
+  RigLinkConfig link;
+  link.wheel.speed_band_object = 0x2080;
+  return link;
+}
+
+//! The wheel RPDO1 frames (0x201) the master sent, in order.
+std::vector<Frame> wheel_rpdos(const std::vector<Frame>& frames) {
+  std::vector<Frame> out;
+  for (const Frame& f : frames)
+    if (frame_id(f) == 0x201) out.push_back(f);
+  return out;
+}
+
+//! Command -> read, write, sync and the emulator's turn, `periods` times.
+void exchange(Bench& b, const core::Command& cmd, int periods) {
+  for (int i = 0; i < periods; ++i) {
+    b.rig->read();
+    b.rig->write(cmd);
+    b.rig->sync(kPeriod);
+    b.t += static_cast<TimeNs>(kPeriod * 1e9);
+    b.pump();
+  }
+}
+}  // namespace
+
+// Rounded to the nearest rpm, saturated at the INTEGER16 limits and never wrapped (40000 rpm
+// would wrap to -25536): an infinite bound (no band) is its side's limit, a NaN one opens it.
+TEST(SpeedBand, EncodesRoundedIntegerRpmAndSaturatesNeverWraps) {
+  // Roller 60 rpm: v_R = 1.5708 m/s; wheel motor 60 x (0.25 / 0.125) x 3.75 = 450 rpm; the band
+  // +-2 m/s = +-2 x 30 rad/s = +-572.96 rpm: [-122.96, 1022.96] rpm -> [-123, 1023].
+  const double lo = (kVR - 2.0) * kToMotor / kRadSPerRpm, hi = (kVR + 2.0) * kToMotor / kRadSPerRpm;
+  EXPECT_NEAR(lo, -122.958, 1e-3);
+  EXPECT_NEAR(hi, 1022.958, 1e-3);
+  const SpeedBandRaw b = encode_speed_band(lo, hi);
+  EXPECT_EQ(b.min_rpm, -123);
+  EXPECT_EQ(b.max_rpm, 1023);
+  const SpeedBandRaw big = encode_speed_band(-40000, 40000);
+  EXPECT_EQ(big.min_rpm, -32768);
+  EXPECT_EQ(big.max_rpm, 32767);
+  const double inf = std::numeric_limits<double>::infinity();
+  const SpeedBandRaw none = encode_speed_band(-inf, inf);
+  EXPECT_EQ(none.min_rpm, -32768);
+  EXPECT_EQ(none.max_rpm, 32767);
+  const SpeedBandRaw nan = encode_speed_band(std::nan(""), std::nan(""));
+  EXPECT_EQ(nan.min_rpm, -32768);
+  EXPECT_EQ(nan.max_rpm, 32767);
+  EXPECT_EQ(encode_speed_band(inf, -inf).min_rpm, 32767) << "saturated on the side it is, not opened";
+  EXPECT_EQ(encode_speed_band(-32767.6, 32766.6).min_rpm, -32768);
+  EXPECT_EQ(encode_speed_band(-32767.6, 32766.6).max_rpm, 32767);
+  EXPECT_EQ(encode_speed_band(-32767.4, 32766.4).min_rpm, -32767);
+  EXPECT_EQ(encode_speed_band(-32767.4, 32766.4).max_rpm, 32766);
+  EXPECT_EQ(encode_speed_band(0.4, -0.4).min_rpm, 0);
+  EXPECT_EQ(encode_speed_band(0.4, -0.4).max_rpm, 0);
+}
+
+// With wheel.speed_band_object every wheel RPDO1 is 8 bytes [controlword, target torque, band
+// min, band max], the band of that period's Command (rad/s of the motor -> rpm), INTEGER16 little
+// endian: -123 = 85 FF, 1023 = FF 03. The emulated drive takes it at the SYNC and the plant's
+// band in force is it, within +-0x6080 (1146 rpm).
+TEST(CanRig, SpeedBandGoesInRpdo1EverySyncAsIntegerRpmOfTheMotor) {
+  Bench b(builtin_sequence("paper-dry-wet"), band_on());
+  b.connect();
+  core::Command cmd;
+  cmd.wheel_enable = true;
+  for (int i = 0; i < 4; ++i) {  // a different band each period: 1000..1003 rpm
+    cmd.wheel_speed_min_rad_s = -(100.0 + i) * kRadSPerRpm;
+    cmd.wheel_speed_max_rad_s = (1000.0 + i) * kRadSPerRpm;
+    exchange(b, cmd, 1);
+  }
+  cmd.wheel_speed_min_rad_s = (kVR - 2.0) * kToMotor;  // -12.876 rad/s
+  cmd.wheel_speed_max_rad_s = (kVR + 2.0) * kToMotor;  // 107.124 rad/s
+  exchange(b, cmd, 1);
+  const auto w = wheel_rpdos(b.from_master);
+  ASSERT_EQ(w.size(), 5u);
+  std::size_t syncs = 0;
+  for (const Frame& f : b.from_master) syncs += frame_id(f) == 0x080;
+  EXPECT_EQ(syncs, w.size()) << "one RPDO1 per SYNC";
+  for (int i = 0; i < 4; ++i) {
+    ASSERT_EQ(w[i].len, 8) << i;
+    EXPECT_EQ(get_i16(w[i].data + 4), -100 - i) << i;
+    EXPECT_EQ(get_i16(w[i].data + 6), 1000 + i) << i;
+  }
+  const std::uint8_t band[4] = {0x85, 0xFF, 0xFF, 0x03};
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(w[4].data[4 + i], band[i]) << "byte " << 4 + i;
+  EXPECT_EQ(b.emu->wheel_speed_band_min_rpm(), -123);
+  EXPECT_EQ(b.emu->wheel_speed_band_max_rpm(), 1023);
+  EXPECT_NEAR(b.emu->wheel_speed_max_rad_s(), 1023 * kRadSPerRpm, 1e-12);   // 107.128 rad/s
+  EXPECT_NEAR(b.emu->wheel_speed_min_rad_s(), -123 * kRadSPerRpm, 1e-12);   // -12.881 rad/s
+  // No band (drive_slip_band_mps 0: infinite bounds): the INTEGER16 limits, 0x6080 alone holds.
+  cmd.wheel_speed_min_rad_s = -std::numeric_limits<double>::infinity();
+  cmd.wheel_speed_max_rad_s = std::numeric_limits<double>::infinity();
+  exchange(b, cmd, 1);
+  const Frame last = wheel_rpdos(b.from_master).back();
+  EXPECT_EQ(get_i16(last.data + 4), -32768);
+  EXPECT_EQ(get_i16(last.data + 6), 32767);
+  EXPECT_NEAR(b.emu->wheel_speed_max_rad_s(), 1146 * kRadSPerRpm, 1e-12);
+  EXPECT_NEAR(b.emu->wheel_speed_min_rad_s(), -1146 * kRadSPerRpm, 1e-12);
+  // The safe state keeps the mapped length and the last band.
+  b.rig->safe_stop();
+  const Frame safe = wheel_rpdos(b.from_master).back();
+  EXPECT_EQ(safe.len, 8);
+  EXPECT_EQ(get_i16(safe.data + 6), 32767);
+}
+
+// The band is asymmetric, which 0x6080 (a magnitude) cannot be: a free wheel under +2 N*m is held
+// at the upper bound and under -2 N*m (braking: a wheel going to lock) at the lower one, each at
+// w = w_band g / (g + beta_W) = w_band / 1.001: 1023 / 1.001 = 1021.98 rpm and -123 / 1.001 =
+// -122.88 rpm (0x6080 alone would let the braking wheel reach -1146 / 1.001 = -1144.86 rpm).
+TEST(CanRig, SpeedBandHoldsAFreeWheelAtEitherBoundAndSetsStatuswordBit11) {
+  const double lo = (kVR - 2.0) * kToMotor, hi = (kVR + 2.0) * kToMotor;
+  const FreeRun up = free_run(band_on(), 2.0, 300, lo, hi);
+  RecordProperty("up_truth_rpm", std::to_string(up.truth_rpm));
+  EXPECT_NEAR(up.truth_rpm, 1023 / 1.001, 0.5);
+  EXPECT_NEAR(up.reported_rpm, 1023 / 1.001, 3.5);
+  EXPECT_TRUE(up.bit11_last);
+  EXPECT_GT(up.limited_reads, 150);
+  const FreeRun down = free_run(band_on(), -2.0, 300, lo, hi);
+  RecordProperty("down_truth_rpm", std::to_string(down.truth_rpm));
+  EXPECT_NEAR(down.truth_rpm, -123 / 1.001, 0.5);
+  EXPECT_NEAR(down.reported_rpm, -123 / 1.001, 3.5);
+  EXPECT_TRUE(down.bit11_last);
+  EXPECT_EQ(down.emu_6041 & 0x0800, 0x0800);
+  EXPECT_GT(down.limited_reads, 250) << "from ~13 ms on";
+}
+
+// Band off (the default): RPDO1 keeps domain.md section 5's 4 bytes whatever band the Command
+// carries, the emulated drive's band objects stay at the full range and only 0x6080 holds the
+// wheel (1146 / 1.001 = 1144.86 rpm), as before the band existed. An emulator that served a
+// master sending the band returns to the full range on the first 4-byte RPDO1 (no stale band).
+TEST(CanRig, SpeedBandOffKeepsTheFourByteRpdo1AndOnly0x6080Limits) {
+  const double lo = (kVR - 2.0) * kToMotor, hi = (kVR + 2.0) * kToMotor;
+  {
+    Bench b(builtin_sequence("paper-dry-wet"));
+    b.connect();
+    core::Command cmd;
+    cmd.wheel_enable = true;
+    cmd.wheel_speed_min_rad_s = lo;
+    cmd.wheel_speed_max_rad_s = hi;
+    exchange(b, cmd, 5);
+    const auto w = wheel_rpdos(b.from_master);
+    ASSERT_EQ(w.size(), 5u);
+    for (const Frame& f : w) EXPECT_EQ(f.len, 4);
+    EXPECT_EQ(b.emu->wheel_speed_band_min_rpm(), -32768);
+    EXPECT_EQ(b.emu->wheel_speed_band_max_rpm(), 32767);
+    EXPECT_NEAR(b.emu->wheel_speed_max_rad_s(), 1146 * kRadSPerRpm, 1e-12);
+    EXPECT_NEAR(b.emu->wheel_speed_min_rad_s(), -1146 * kRadSPerRpm, 1e-12);
+  }
+  RigLinkConfig off;
+  const FreeRun fr = free_run(off, 2.0, 300, lo, hi);
+  EXPECT_NEAR(fr.truth_rpm, 1146 / 1.001, 0.5) << "the Command's band does not reach the drive";
+  EXPECT_TRUE(fr.bit11_last);
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), band_on());
+    b.connect();
+    core::Command cmd;
+    cmd.wheel_enable = true;
+    cmd.wheel_speed_min_rad_s = lo;
+    cmd.wheel_speed_max_rad_s = hi;
+    exchange(b, cmd, 3);
+    ASSERT_EQ(b.emu->wheel_speed_band_max_rpm(), 1023);
+    b.emu->on_frame(make_frame(0x201, {0x0F, 0x00, 0x00, 0x00}), b.t);  // a master with the default layout
+    b.emu->on_frame(canopen::sync_frame(), b.t);
+    EXPECT_EQ(b.emu->wheel_speed_band_min_rpm(), -32768);
+    EXPECT_EQ(b.emu->wheel_speed_band_max_rpm(), 32767);
+    EXPECT_NEAR(b.emu->wheel_speed_max_rad_s(), 1146 * kRadSPerRpm, 1e-12);
+  }
+}
+
+namespace {
+struct HeldRun {
+  RunState state = RunState::idle;
+  Alarm alarm = Alarm::none;
+  double t_end = 0;          //!< [s] run time at the end
+  double omega_held = 0;     //!< [rad/s] true wheel motor speed, mean of 0.6 .. 0.1 s before the end
+  double slip_held = 0;      //!< [m/s] measured slip, the same mean
+  int limited_periods = 0;   //!< CAN: periods with statusword bit 11 in the wheel TPDO
+};
+
+//! paper-dry-wet with the constant-slip strategy asking 3 m/s of slip; the contact's normal
+//! force is taken off when the torque ramp starts (5 s, the wheel rolling with the roller), so the
+//! wheel runs away free: the drive's band holds it, the slip watchdog (1.5 m/s for 2 s) ends the run.
+constexpr double kLiftAt = 5.0;  // [s]
+RunConfig runaway_config(const RigLinkConfig& link) {
+  RunConfig cfg = config("constant", builtin_sequence("paper-dry-wet"), link);
+  cfg.params.push_back({"v_slip_ref", 3.0});
+  return cfg;
+}
+
+//! Means over the last 0.5 s before the end (the last 0.1 s apart).
+void held_means(const std::vector<std::pair<double, double>>& hist, HeldRun& out) {
+  if (hist.size() < 600) return;
+  for (std::size_t i = hist.size() - 600; i < hist.size() - 100; ++i) {
+    out.omega_held += hist[i].first / 500;
+    out.slip_held += hist[i].second / 500;
+  }
+}
+
+HeldRun held_on_can(const RigLinkConfig& link) {
+  const RunConfig cfg = runaway_config(link);
+  Bench b(cfg.sequence, link);
+  b.connect();
+  core::Run run(cfg, *b.rig);
+  HeldRun out;
+  std::vector<std::pair<double, double>> hist;  // (omega_W, v_slip)
+  while (!run.finished() && hist.size() < 30'000) {
+    if (run.t() >= kLiftAt) b.emu->plant().set_normal_force(0);
+    const Sample& s = step(run, b);
+    hist.emplace_back(b.emu->plant().truth().omega_W, s.v_slip);
+    out.limited_periods += (b.rig->master().wheel().statusword & 0x0800) != 0;
+  }
+  out.state = run.state();
+  out.alarm = run.alarm();
+  out.t_end = run.t();
+  held_means(hist, out);
+  return out;
+}
+
+HeldRun held_on_sim(const RigLinkConfig& link) {
+  const RunConfig cfg = runaway_config(link);
+  SimRig sim(cfg.rig, cfg.seed);
+  core::Run run(cfg, sim);
+  HeldRun out;
+  std::vector<std::pair<double, double>> hist;
+  while (!run.finished() && hist.size() < 30'000) {
+    if (run.t() >= kLiftAt) sim.plant().set_normal_force(0);
+    const Sample& s = run.step(kPeriod);
+    hist.emplace_back(sim.plant().truth().omega_W, s.v_slip);
+  }
+  out.state = run.state();
+  out.alarm = run.alarm();
+  out.t_end = run.t();
+  held_means(hist, out);
+  return out;
+}
+}  // namespace
+
+// End to end in lockstep: the supervisor's band (measured roller speed + 2 m/s, as wheel motor
+// speed) holds a runaway free wheel (the contact's normal force taken off at 5 s, as the torque
+// ramp starts) over CAN where it holds it on the simulated rig. Roller 60
+// rpm: w_band = (1.5708 + 2) x 30 = 107.12 rad/s (1023 rpm over CAN = 107.13), the wheel held at
+// w_band / 1.001 = 107.02 rad/s (the speed loop's g = 1 N*m*s/rad against beta_W), a slip of
+// 107.02 / 30 - 1.5708 = 2.00 m/s; bit 11 keeps the supervisor's torque-tracking check off,
+// and the slip watchdog (1.5 m/s for 2 s) ends the run faulted, as on the simulated rig at the
+// same time. Band off, 0x6080 alone holds the wheel at 1146 rpm / 1.001 = 119.89 rad/s (slip
+// 2.43 m/s), and the run ends the same way (the watchdog starts counting before either limit).
+TEST(CanRig, TheDynamicBandHoldsARunawayFreeWheelAtRollerPlusBandAndTheRunEndsAsOnTheSimulatedRig) {
+  const HeldRun sim = held_on_sim(band_on());
+  const HeldRun can = held_on_can(band_on());
+  const HeldRun off = held_on_can(RigLinkConfig{});
+  std::printf("sim: %s %s at %.3f s, held %.3f rad/s slip %.3f m/s\n", run_state_name(sim.state), alarm_name(sim.alarm),
+              sim.t_end, sim.omega_held, sim.slip_held);
+  std::printf("can: %s %s at %.3f s, held %.3f rad/s slip %.3f m/s, bit 11 in %d periods\n", run_state_name(can.state),
+              alarm_name(can.alarm), can.t_end, can.omega_held, can.slip_held, can.limited_periods);
+  std::printf("off: %s %s at %.3f s, held %.3f rad/s slip %.3f m/s, bit 11 in %d periods\n", run_state_name(off.state),
+              alarm_name(off.alarm), off.t_end, off.omega_held, off.slip_held, off.limited_periods);
+  ASSERT_EQ(sim.state, RunState::faulted);
+  EXPECT_EQ(sim.alarm, Alarm::slip_watchdog);
+  EXPECT_NEAR(sim.omega_held, (kVR + 2.0) * kToMotor / 1.001, 0.02);
+  ASSERT_EQ(can.state, RunState::faulted);
+  EXPECT_EQ(can.alarm, Alarm::slip_watchdog);
+  EXPECT_NEAR(can.omega_held, 1023 * kRadSPerRpm / 1.001, 0.02);
+  EXPECT_NEAR(can.slip_held, 2.0, 0.02);
+  EXPECT_NEAR(can.t_end, sim.t_end, 0.02);
+  EXPECT_GT(can.limited_periods, 1500) << "held at the band for most of the watchdog's 2 s";
+  ASSERT_EQ(off.state, RunState::faulted);
+  EXPECT_EQ(off.alarm, Alarm::slip_watchdog);
+  EXPECT_NEAR(off.omega_held, 1146 * kRadSPerRpm / 1.001, 0.02);
+  EXPECT_NEAR(off.t_end, sim.t_end, 0.02);
+}
+
 TEST(CanRig, RefusesSetAdhesionStepsNamingTheStep) {
   Bench b(builtin_sequence("paper-sim"));
   try {
@@ -302,13 +590,14 @@ constexpr double kUtilisationTol = 0.01; // |utilisation(CAN) - utilisation(sim)
 
 class CanRigStrategies : public ::testing::TestWithParam<std::string> {};
 
-TEST_P(CanRigStrategies, PaperDryWetAgreesWithTheSimulatedRig) {
+namespace {
+void agrees_with_the_simulated_rig(const std::string& strategy, const RigLinkConfig& link) {
   const Sequence seq = builtin_sequence("paper-dry-wet");
-  const RunConfig cfg = config(GetParam(), seq);
+  const RunConfig cfg = config(strategy, seq, link);
   const RunResult sim = run_simulated(cfg);
   ASSERT_EQ(sim.state, RunState::completed);
 
-  Bench b(seq);
+  Bench b(seq, link);
   b.connect();
   core::Run run(cfg, *b.rig);
   // Truth from the emulated plant over each phase's steady window (the CAN rig has none).
@@ -337,7 +626,7 @@ TEST_P(CanRigStrategies, PaperDryWetAgreesWithTheSimulatedRig) {
     const auto& p = sim.phases[i];
     if (std::isnan(p.utilisation)) continue;  // coasting
     const double util = acc[i].mu / acc[i].peak;
-    std::printf("%-8s %-5s mu_hat sim %.4f can %.4f | utilisation sim %.4f can %.4f\n", GetParam().c_str(),
+    std::printf("%-8s %-5s mu_hat sim %.4f can %.4f | utilisation sim %.4f can %.4f\n", strategy.c_str(),
                 p.name.c_str(), p.mu_hat, can[i].mu_hat, p.utilisation, util);
     EXPECT_NEAR(can[i].mu_hat, p.mu_hat, kMuTol) << p.name;
     EXPECT_NEAR(util, p.utilisation, kUtilisationTol) << p.name;
@@ -345,6 +634,14 @@ TEST_P(CanRigStrategies, PaperDryWetAgreesWithTheSimulatedRig) {
   EXPECT_TRUE(std::isnan(can[0].mu_true)) << "no ground truth over CAN";
   EXPECT_EQ(b.rig->transport().stats().tx_dropped, 0u);
 }
+}  // namespace
+
+TEST_P(CanRigStrategies, PaperDryWetAgreesWithTheSimulatedRig) { agrees_with_the_simulated_rig(GetParam(), {}); }
+
+// With the supervisor's band over CAN, as the simulated rig always has it: the same agreement
+// (on paper-dry-wet the band does not bind, the slip stays far below 2 m/s: the five strategies
+// gave the same figures to 4 digits as without it, measured; one is kept as the test).
+TEST(CanRigSpeedBand, PaperDryWetWithTheBandAgreesWithTheSimulatedRig) { agrees_with_the_simulated_rig("flc", band_on()); }
 
 INSTANTIATE_TEST_SUITE_P(EveryStrategy, CanRigStrategies,
                          ::testing::Values("constant", "po", "sg", "flc", "pso"),
@@ -472,16 +769,20 @@ TEST(CanRig, AHostStallIsOnePeriodOfFeedbackAgeAndSilentDrivesStillFaultNamed) {
 // period (plus 3 heartbeats at 20 ms): SYNC (0 bytes) 47 bits, wheel RPDO1 (4) 79, roller RPDO2
 // (4) 79, spray RPDO1 (1) 55, wheel TPDO1 (8) 111, roller TPDO2 (4) 79 = 450 bits; worst-case
 // stuffing adds 8 + 16 + 16 + 10 + 24 + 16 = 90; heartbeats 150/s x 55 (+10) bits.
-TEST(CanRig, BusLoadAtOneKilohertzIsTheFramesOfOnePeriod) {
-  const Sequence seq = builtin_sequence("paper-dry-wet");
-  Bench b(seq);
-  b.connect();
-  core::Run run(config("constant", seq), *b.rig);
-  for (int i = 0; i < 50; ++i) step(run, b);  // into the cyclic exchange
-  // One period, counted on the emulator's side of the wire: what the master sent, what the
-  // drives answered.
-  run.step(kPeriod);
+namespace {
+struct PeriodBits {
   int bits = 0, worst = 0, frames = 0;
+};
+//! The frames of one period of the cyclic exchange (heartbeats apart), counted on the
+//! emulator's side of the wire: what the master sent, what the drives answered.
+PeriodBits one_period_on_the_wire(const RigLinkConfig& link) {
+  const Sequence seq = builtin_sequence("paper-dry-wet");
+  Bench b(seq, link);
+  b.connect();
+  core::Run run(config("constant", seq, link), *b.rig);
+  for (int i = 0; i < 50; ++i) step(run, b);  // into the cyclic exchange
+  run.step(kPeriod);
+  PeriodBits out;
   Frame f;
   std::int64_t ts;
   std::vector<Frame> seen;
@@ -489,11 +790,17 @@ TEST(CanRig, BusLoadAtOneKilohertzIsTheFramesOfOnePeriod) {
   for (const auto& x : seen) b.emu->on_frame(x, b.t);
   while (b.emu->pop_tx(f)) seen.push_back(f);
   for (const auto& x : seen) {
-    if (frame_id(x) >= 0x700) continue;  // heartbeats: counted per second below
-    bits += frame_bits(x, false);
-    worst += frame_bits(x, true);
-    ++frames;
+    if (frame_id(x) >= 0x700) continue;  // heartbeats: counted per second by the callers
+    out.bits += frame_bits(x, false);
+    out.worst += frame_bits(x, true);
+    ++out.frames;
   }
+  return out;
+}
+}  // namespace
+
+TEST(CanRig, BusLoadAtOneKilohertzIsTheFramesOfOnePeriod) {
+  const auto [bits, worst, frames] = one_period_on_the_wire(RigLinkConfig{});
   EXPECT_EQ(frames, 6);
   EXPECT_EQ(bits, 450);
   EXPECT_EQ(worst, 540);
@@ -505,6 +812,20 @@ TEST(CanRig, BusLoadAtOneKilohertzIsTheFramesOfOnePeriod) {
                 100 * load_worst);
   }
   EXPECT_NEAR((bits * 1000.0 + hb_bits_per_s) / 1e6, 0.458, 0.001);
+}
+
+// With the speed band the wheel RPDO1 is 8 bytes: 111 bits instead of 79 (135 instead of 95 with
+// worst-case stuffing), 482 bits a period: 49.0 % of 1 Mbit/s at 1 kHz (59.0 % worst case).
+TEST(CanRig, BusLoadWithTheSpeedBandIsThirtyTwoBitsMoreAPeriod) {
+  const auto [bits, worst, frames] = one_period_on_the_wire(band_on());
+  EXPECT_EQ(frames, 6);
+  EXPECT_EQ(bits, 450 + 32);
+  EXPECT_EQ(worst, 540 + 40);
+  const double hb_bits_per_s = 3 * 50 * 55.0, hb_worst_per_s = 3 * 50 * 65.0;
+  std::printf("bus load at 1 kHz with the speed band, 1 Mbit/s: %.1f %% (worst-case stuffing %.1f %%)\n",
+              (bits * 1000.0 + hb_bits_per_s) / 1e4, (worst * 1000.0 + hb_worst_per_s) / 1e4);
+  EXPECT_NEAR((bits * 1000.0 + hb_bits_per_s) / 1e6, 0.490, 0.001);
+  EXPECT_NEAR((worst * 1000.0 + hb_worst_per_s) / 1e6, 0.590, 0.001);
 }
 
 TEST(Emulator, FaultInjectionTextIsParsedOrRejectedNamingIt) {
