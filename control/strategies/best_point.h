@@ -10,7 +10,14 @@
 // detection: a better point replaces the best at once. A return needs two consecutive updates
 // below (one noisy sample of a low-adhesion torque must not move the command), a restart a drop of
 // at least restart_drop (a large, sudden change: a gradual one, such as wetting, is followed by the
-// search itself). drop_rel = 0 is off. Plain value type.
+// search itself). drop_rel = 0 is off.
+// Verification (Verify, off by default): a go-back (and optionally a restart) is a trial step,
+// and the pair (the slip command the search left, |mu^| there) against (the target, |mu^| one
+// update later) is a two-point gradient. When the target shows more than tol less than the point
+// the search left, the jump went the wrong way (a curve that dropped at the same slip and now
+// peaks at more slip, as paper-sim's P2 and P3 after P1's drop): the command goes back to where
+// the search was, the memory restarts there, and the search continues away from the target,
+// uphill by that gradient. Plain value type.
 #include <cmath>
 
 namespace matbench::control {
@@ -25,15 +32,69 @@ inline constexpr const char* kRestartDropDoc =
     "smaller or gradual one (wetting) is left to the search, which the restart slowed "
     "(paper-sim P2 0.11 -> 0.64 s)";
 
+inline constexpr const char* kVerifyDoc =
+    "change detection, verification: 1 = a go-back of the memory is a trial: when one update "
+    "later |mu^| there is lower by more than the tolerance than where the search was, the "
+    "command goes back there, the memory restarts there and the search heads away from the "
+    "best point's slip (after a drop at the same slip the new peak may lie at more slip: "
+    "paper-sim P2/P3); 0 = go-backs are final (default: paper-sim P&O P2 0.34 -> 0.20 s, SG P3 "
+    "0.30 -> 0.22 s with it, but the battery's misses and recovery medians move both ways by a "
+    "few, docs/strategies.md)";
+inline constexpr const char* kVerifyRestartDoc =
+    "with verify: 1 = a restart lower is verified the same way; 0 = only go-backs (a jump down "
+    "in slip reads low for a period while the wheel slows, so restarts after a fall to a lower "
+    "peak were undone: battery misses up)";
+
+//! The verification of BestPoint's jumps (off by default).
+struct BestPointVerify {
+  double tol = -1;        //!< [units of mu] |mu^| this much lower at the target undoes the jump; < 0 = off
+  bool restarts = false;  //!< verify restarts too, not only go-backs
+};
+
 class BestPoint {
  public:
-  enum class Action { none, back_to_best, restart };
+  enum class Action { none, back_to_best, restart, undo };
+  using Verify = BestPointVerify;
   //! One search update of interval dt [s] at filtered slip v [m/s] and mu^ mu: back_to_best when
   //! the command should go to v_best() (once per episode below the best), restart when the curve
-  //! dropped (the memory now holds the present point).
-  Action update(double v, double mu, double dt, double drop_rel, double forget_s, double restart_drop) {
+  //! dropped (the memory now holds the present point), undo (verification) when the last jump
+  //! found less than the point it left: the command goes back to v_from of that update.
+  //! v_from [m/s] is the slip command the search holds at this update without the memory.
+  Action update(double v, double mu, double dt, double drop_rel, double forget_s, double restart_drop,
+                Verify verify = {}, double v_from = 0) {
     if (drop_rel <= 0) return Action::none;
     const double m = std::abs(mu);
+    if (pending_) {  // the update after a verified jump
+      pending_ = false;
+      if (m < mu_from_ - verify.tol) {
+        remember(v_from_, mu_from_);  // the best point known on this curve is where the search was
+        below_s_ = 0;
+        returned_ = false;
+        ++undos_;
+        return Action::undo;
+      }
+    }
+    const Action a = decide(v, m, dt, drop_rel, forget_s, restart_drop);
+    if (verify.tol >= 0 && (a == Action::back_to_best || (a == Action::restart && verify.restarts))) {
+      pending_ = true;
+      v_from_ = v_from;
+      mu_from_ = m;
+    }
+    return a;
+  }
+  //! The slip command an action asks for: the best point's slip, restart_rel of the present
+  //! slip v after a restart, or the slip the search left at the last jump (undo).
+  double target(Action a, double v, double restart_rel) const {
+    return a == Action::back_to_best ? v_ : a == Action::undo ? v_from_ : restart_rel * v;
+  }
+  double mu_best() const { return mu_; }    //!< [-] best |mu^| since the last detected change
+  double v_best() const { return v_; }      //!< [m/s] slip where it was measured
+  bool returned() const { return returned_; }  //!< went back in the present episode below
+  int forgets() const { return forgets_; }  //!< detected changes (memory restarted)
+  int undos() const { return undos_; }      //!< jumps undone by the verification
+
+ private:
+  Action decide(double v, double m, double dt, double drop_rel, double forget_s, double restart_drop) {
     if (m >= mu_ || m >= (1 - drop_rel) * mu_) {
       if (m >= mu_) remember(v, m);
       below_s_ = 0;
@@ -53,17 +114,6 @@ class BestPoint {
     returned_ = true;
     return Action::back_to_best;
   }
-  //! The slip command an action asks for: the best point's slip, or restart_rel of the present
-  //! slip v after a restart.
-  double target(Action a, double v, double restart_rel) const {
-    return a == Action::back_to_best ? v_ : restart_rel * v;
-  }
-  double mu_best() const { return mu_; }    //!< [-] best |mu^| since the last detected change
-  double v_best() const { return v_; }      //!< [m/s] slip where it was measured
-  bool returned() const { return returned_; }  //!< went back in the present episode below
-  int forgets() const { return forgets_; }  //!< detected changes (memory restarted)
-
- private:
   void remember(double v, double m) {
     mu_ = m;
     v_ = v;
@@ -71,6 +121,9 @@ class BestPoint {
   double mu_ = 0, v_ = 0, below_s_ = 0;
   bool returned_ = false;
   int forgets_ = 0;
+  bool pending_ = false;             // a verified jump was made at the last update
+  double v_from_ = 0, mu_from_ = 0;  // the slip command it left, and |mu^| there
+  int undos_ = 0;
 };
 
 }  // namespace matbench::control

@@ -185,6 +185,13 @@ const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
        &C::forget_s},
       {{"restart_rel", "-", 0.5, 0.0, 1.0, kRestartRelDoc}, &C::restart_rel},
       {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop},
+      {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
+      {{"verify_tol", "N*m", 0.08, 0.0, 10.0,
+        "change detection, verification: how much lower the filtered torque estimate may be at the "
+        "best point's slip than where the FLC was before the go-back is undone; 0.08 N*m, P&O's "
+        "threshold_Nm"},
+       &C::verify_tol},
+      {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
   });
   return t;
 }
@@ -226,6 +233,10 @@ void FuzzyMat::reset() {
   cadence_.reset();
 }
 
+BestPoint::Verify FuzzyMat::verify() const {
+  return {cfg_.verify > 0.5 ? cfg_.verify_tol : -1.0, cfg_.verify_restart > 0.5};
+}
+
 StrategyOutput FuzzyMat::step(const StrategyInput& in) {
   const double dt = usable_dt(in);
   const double v_r = roller_or_wheel(in);
@@ -260,9 +271,12 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
     if (st_.probe) ++counts_.probe_updates;
     st_.output = d;
     v_cmd_ = std::clamp(v_cmd_ + d, cfg_.v_min, cfg_.v_max);
-    const BestPoint::Action act = st_.best.update(vs, tq, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s, cfg_.restart_drop);
+    const BestPoint::Action act = st_.best.update(vs, tq, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s,
+                                                  cfg_.restart_drop, verify(), v_cmd_);
     if (act != BestPoint::Action::none) {
-      v_cmd_ = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
+      const double target = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
+      if (act == BestPoint::Action::undo) st_.direction = target > v_cmd_ ? 1 : -1;  // away from the jump's target
+      v_cmd_ = target;
     }
     // Bound detection (as SG): a command resting on a limit turns the probe round.
     if (v_cmd_ <= cfg_.v_min && d < 0) st_.direction = 1;

@@ -109,6 +109,9 @@ class FuzzyMat final : public Strategy {
     double forget_s = 0.25;   //!< [s] T^_f that long below that: the curve changed, the best point is forgotten
     double restart_rel = 0.5; //!< [-] after that detected drop the command restarts at restart_rel x v_slip,f
     double restart_drop = 0.3; //!< [-] ... only when that drop is at least this fraction of the best
+    double verify = 0;         //!< [-] 1 = a go-back that finds verify_tol less than where the search was is undone
+    double verify_tol = 0.08;  //!< [N*m] ... by this much lower torque
+    double verify_restart = 0; //!< [-] 1 = restarts are verified too
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -135,6 +138,7 @@ class FuzzyMat final : public Strategy {
   const FlcRuleBase& rules() const { return rules_; }
 
  private:
+  BestPoint::Verify verify() const;  // the memory's verification from the Config
   Config cfg_;
   FlcRuleBase rules_;
   Status st_;

@@ -83,6 +83,8 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
        &C::forget_s},
       {{"restart_rel", "-", 0.5, 0.0, 1.0, kRestartRelDoc}, &C::restart_rel},
       {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop},
+      {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
+      {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
   });
   return t;
 }
@@ -180,14 +182,22 @@ StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   return {v_ref_ - v_r, v_ref_};
 }
 
+BestPoint::Verify PerturbObserve::verify() const {
+  // The torque drop that reverses S_m is also the drop that says a go-back went the wrong way.
+  return {cfg_.verify > 0.5 ? cfg_.threshold_Nm : -1.0, cfg_.verify_restart > 0.5};
+}
+
 void PerturbObserve::apply_memory(double v_roller, double dt) {
   if (cfg_.drop_rel <= 0 || !memory_cadence_.step(true, dt, cfg_.period_s).update) return;
   const double vs = slip_f_.value();
-  const BestPoint::Action act =
-      st_.best.update(vs, st_.torque_now, cfg_.period_s, cfg_.drop_rel, cfg_.forget_s, cfg_.restart_drop);
+  const double v_cmd = std::isfinite(v_roller) ? v_ref_ - v_roller : vs;  // the search's slip command
+  const BestPoint::Action act = st_.best.update(vs, st_.torque_now, cfg_.period_s, cfg_.drop_rel, cfg_.forget_s,
+                                                cfg_.restart_drop, verify(), v_cmd);
   if (act == BestPoint::Action::none || !std::isfinite(v_roller)) return;
-  v_ref_ = v_roller + st_.best.target(act, vs, cfg_.restart_rel);
+  const double target = st_.best.target(act, vs, cfg_.restart_rel);
+  v_ref_ = v_roller + target;
   if (act == BestPoint::Action::restart) st_.accelerating = true;
+  if (act == BestPoint::Action::undo) st_.accelerating = target > v_cmd;  // away from the jump's target
   restart_period();
 }
 

@@ -83,6 +83,8 @@ class PerturbObserve final : public Strategy {
     double forget_s = 0.15;       //!< [s] ... below it this long: the curve dropped, the memory restarts
     double restart_drop = 0.3;    //!< [-] ... and a drop of at least this restarts the search lower
     double restart_rel = 0.5;     //!< [-] ... at this fraction of the present slip
+    double verify = 0;            //!< [-] 1 = a go-back that finds threshold_Nm less than where P&O was is undone
+    double verify_restart = 0;    //!< [-] 1 = restarts are verified too
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -109,6 +111,7 @@ class PerturbObserve final : public Strategy {
   //! Best-point memory, once per period: may move v_ref_ (back to the best, or a restart).
   //! v_roller [m/s] as measured (NaN: the memory reads but does not move v*_W).
   void apply_memory(double v_roller, double dt);
+  BestPoint::Verify verify() const;  // the memory's verification from the Config
   Config cfg_;
   Status st_;
   double current_delta_a() const;

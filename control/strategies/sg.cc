@@ -95,6 +95,13 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
        &C::forget_s},
       {{"restart_rel", "-", 0.5, 0.0, 1.0, kRestartRelDoc}, &C::restart_rel},
       {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop},
+      {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
+      {{"verify_tol", "-", 0.003, 0.0, 0.5,
+        "change detection, verification: how much lower mu^_f may be at the best point's slip than "
+        "where SG was before the go-back is undone; 0.003, about two noise widths at mu 0.35 "
+        "(drop_rel's 5 % is 10x the mu^ noise)"},
+       &C::verify_tol},
+      {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
   });
   return t;
 }
@@ -131,6 +138,10 @@ double SteepestGradient::slope_step(double slope, double v_slip_f, double mu_f) 
   double limit = cfg_.step_max > 0 ? cfg_.step_max : INFINITY;
   if (cfg_.step_rel > 0) limit = std::min(limit, cfg_.step_rel * s);
   return std::clamp(alpha * slope, -limit, limit);
+}
+
+BestPoint::Verify SteepestGradient::verify() const {
+  return {cfg_.verify > 0.5 ? cfg_.verify_tol : -1.0, cfg_.verify_restart > 0.5};
 }
 
 StrategyOutput SteepestGradient::step(const StrategyInput& in) {
@@ -176,9 +187,12 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
     if (cfg_.base_mode > 1.5) base = prev_raw_;
     else if (cfg_.base_mode > 0.5) base = prev_v_;
     v_cmd_ = std::clamp(base + step, cfg_.v_min, cfg_.v_max);  // (8)
-    const BestPoint::Action act = st_.best.update(vs, mu, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s, cfg_.restart_drop);
+    const BestPoint::Action act = st_.best.update(vs, mu, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s,
+                                                  cfg_.restart_drop, verify(), v_cmd_);
     if (act != BestPoint::Action::none) {
-      v_cmd_ = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
+      const double target = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
+      if (act == BestPoint::Action::undo) st_.direction = target > v_cmd_ ? 1 : -1;  // away from the jump's target
+      v_cmd_ = target;
       st_.gain = 1;
     }
     // Bound detection: a command resting on a limit means the peak is inside the range (e.g. the

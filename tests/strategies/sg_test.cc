@@ -177,6 +177,54 @@ TEST(BestPoint, OffAtZeroDropAndRemembersTheMagnitudeOfABrakingMu) {
   EXPECT_FALSE(b.returned());
 }
 
+TEST(BestPoint, VerificationUndoesAGoBackThatFindsLessThanTheSlipTheSearchLeft) {
+  // Best (0.2, 0.40); band 0.95 * 0.40 = 0.38. The search holds 0.26 when, two updates below
+  // (0.37), the memory sends it back to 0.2. One update later 0.35 < 0.37 - 0.01 = 0.36: the
+  // curve dropped and rises towards more slip, so the command returns to 0.26 and the memory
+  // restarts there with 0.37.
+  const BestPoint::Verify v{0.01, false};
+  BestPoint b;
+  EXPECT_EQ(b.update(0.2, 0.40, 0.05, 0.05, 0.5, 0.3, v, 0.2), BestPoint::Action::none);
+  EXPECT_EQ(b.update(0.25, 0.37, 0.05, 0.05, 0.5, 0.3, v, 0.25), BestPoint::Action::none);
+  EXPECT_EQ(b.update(0.25, 0.37, 0.05, 0.05, 0.5, 0.3, v, 0.26), BestPoint::Action::back_to_best);
+  EXPECT_NEAR(b.target(BestPoint::Action::back_to_best, 0.25, 0.5), 0.2, 1e-12);
+  EXPECT_EQ(b.update(0.2, 0.35, 0.05, 0.05, 0.5, 0.3, v, 0.2), BestPoint::Action::undo);
+  EXPECT_NEAR(b.target(BestPoint::Action::undo, 0.2, 0.5), 0.26, 1e-12);
+  EXPECT_NEAR(b.v_best(), 0.26, 1e-12);
+  EXPECT_NEAR(b.mu_best(), 0.37, 1e-12);
+  EXPECT_EQ(b.undos(), 1);
+  EXPECT_FALSE(b.returned());
+
+  // Within the tolerance (0.365 >= 0.36) the go-back stands, as it does without verification.
+  for (const BestPoint::Verify w : {v, BestPoint::Verify{}}) {
+    BestPoint c;
+    c.update(0.2, 0.40, 0.05, 0.05, 0.5, 0.3, w, 0.2);
+    c.update(0.25, 0.37, 0.05, 0.05, 0.5, 0.3, w, 0.25);
+    ASSERT_EQ(c.update(0.25, 0.37, 0.05, 0.05, 0.5, 0.3, w, 0.26), BestPoint::Action::back_to_best);
+    EXPECT_EQ(c.update(0.2, w.tol < 0 ? 0.30 : 0.365, 0.05, 0.05, 0.5, 0.3, w, 0.2), BestPoint::Action::none);
+    EXPECT_EQ(c.undos(), 0);
+    EXPECT_NEAR(c.v_best(), 0.2, 1e-12);
+  }
+}
+
+TEST(BestPoint, RestartsAreVerifiedOnlyWhenAskedTo) {
+  // Best (0.3, 0.40); 0.2 is below 0.7 * 0.40 = 0.28, so after forget_s = 0.1 s (two 0.05 s
+  // updates) the memory restarts at (0.3, 0.2) and asks for a restart. One update later 0.15 at
+  // the restart target is more than 0.01 below 0.2: undone only with restarts = true.
+  for (const bool restarts : {false, true}) {
+    const BestPoint::Verify v{0.01, restarts};
+    BestPoint b;
+    b.update(0.3, 0.40, 0.05, 0.05, 0.1, 0.3, v, 0.3);
+    b.update(0.3, 0.20, 0.05, 0.05, 0.1, 0.3, v, 0.3);  // first below
+    ASSERT_EQ(b.update(0.3, 0.20, 0.05, 0.05, 0.1, 0.3, v, 0.31), BestPoint::Action::restart);
+    const BestPoint::Action next = b.update(0.15, 0.15, 0.05, 0.05, 0.1, 0.3, v, 0.15);
+    EXPECT_EQ(next, restarts ? BestPoint::Action::undo : BestPoint::Action::none);
+    if (restarts) {
+      EXPECT_NEAR(b.target(next, 0.15, 0.5), 0.31, 1e-12);
+    }
+  }
+}
+
 TEST(SteepestGradient, WithoutTheMemoryTheCrossingTakesTheEq8Step) {
   auto c = unfiltered();
   c.drop_rel = 0;  // as the paper preset
