@@ -170,6 +170,21 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "sees a change that leaves the torque at the held slip alone, at the cost of two or three "
         "~0.1 s windows of +-10 % slip steps per period; 2 and 3 s did not pay on the battery"},
        &C::refine_period_s},
+      {{"slope_z", "-", 2.0, 0.0, 10.0,
+        "a window's slope says rising or falling (the probe's side after a change, the unimodal "
+        "sweep stop) only when |s| exceeds slope_z times its standard error, "
+        "from the spread of the torque samples in each sub-window (se(T2 - (T1+T3)/2) / |dv|); "
+        "at a small torque on a flat falling side the slope is noise and a 1-sigma 'rise' sent "
+        "the swarm to 0.8 m/s past a peak at 0.07 (issue 8); 0: the plain sign (before)"},
+       &C::slope_z},
+      {{"change_below", "-", 1, 0, 1,
+        "change detection: 1 = after a change, a probe at x0 without a significant rise seeds "
+        "the swarm on [x0 / reseed_span, x0] and sweeps it from x0 down, so the rig leaves the "
+        "old slip downward within the first second (a flat probe seeded [x0/sqrt(span), "
+        "x0 sqrt(span)] and visited up to 0.8 m/s after a drop to a peak at 0.05-0.1 m/s); going "
+        "higher needs measured evidence (the edge shift); 0: [x0/sqrt(span), x0 sqrt(span)] "
+        "ascending (before)"},
+       &C::change_below},
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip command before engagement: just above the 0.1 m/s detection"},
        &C::v_start},
@@ -203,6 +218,7 @@ ParticleSwarm::ParticleSwarm(const Config& cfg, std::uint64_t seed)
   whole("refine", cfg_.refine, true);
   whole("probe_best", cfg_.probe_best, true);
   whole("refine_centre", cfg_.refine_centre, true);
+  whole("change_below", cfg_.change_below, true);
   if (cfg_.reseed_span != 0 && cfg_.reseed_span < 1.1) {
     throw ParamError("reseed_span", "reseed_span = " + format_number(cfg_.reseed_span) +
                                         " must be 0 (the whole range) or at least 1.1");
@@ -217,7 +233,8 @@ void ParticleSwarm::reset() {
   st_ = Status{};
   st_.g_best = cfg_.v_start;
   sub_ = 0;
-  sub_t_ = sum_t_ = sum_v_ = 0;
+  sub_t_ = sum_t_ = sum_v_ = sum_t2_ = 0;
+  sweep_offset_ = 0;
   n_ = 0;
   cmd_.reset(cfg_.v_start);
   arrived_ = false;
@@ -276,6 +293,7 @@ void ParticleSwarm::start_search(bool after_change, double around) {
   ++st_.searches;
   if (after_change) ++st_.changes;
   iter_limit_ = static_cast<int>(after_change ? cfg_.max_iter_change : cfg_.max_iter);
+  sweep_offset_ = 0;
   // Stratified seeding over [lo, hi]: the whole range, or around the current slip after a change.
   double lo = cfg_.v_min, hi = cfg_.v_max;
   if (after_change && cfg_.reseed_span > 0 && std::isfinite(around)) {
@@ -307,7 +325,7 @@ void ParticleSwarm::start_search(bool after_change, double around) {
   begin_particle();
 }
 
-void ParticleSwarm::seed(double lo, double hi) {
+void ParticleSwarm::seed(double lo, double hi, bool descending) {
   const bool logs = cfg_.log_space != 0;
   const double a = logs ? std::log(lo) : lo, b = logs ? std::log(hi) : hi;
   for (int i = 0; i < kParticles; ++i) {
@@ -319,11 +337,13 @@ void ParticleSwarm::seed(double lo, double hi) {
   }
   st_.iteration = 0;
   st_.particle = 0;
-  serpentine(st_.x, 0, st_.order);
+  sweep_offset_ = descending ? 1 : 0;
+  serpentine(st_.x, sweep_offset_, st_.order);
   begin_particle();
 }
 
-void ParticleSwarm::probe_done(double x0, double f, double slope, double torque, bool unsteady) {
+void ParticleSwarm::probe_done(double x0, double f, double slope, double torque, bool unsteady,
+                               bool significant) {
   probing_ = false;
   const double span = cfg_.reseed_span;
   const double e = std::isfinite(f) && std::abs(torque) > 0 ? slope * x0 / std::abs(torque) : 0.0;
@@ -336,9 +356,17 @@ void ParticleSwarm::probe_done(double x0, double f, double slope, double torque,
     st_.g_slope = slope;
   }
   double lo = x0 / std::sqrt(span), hi = x0 * std::sqrt(span);  // near the peak already
-  if (std::isfinite(f) && e > cfg_.edge_slope) {
+  bool down = false;  // sweep from x0 down
+  if (std::isfinite(f) && e > cfg_.edge_slope && significant) {
     lo = x0;
     hi = x0 * span;
+  } else if (std::isfinite(f) && cfg_.change_below != 0) {
+    // No measured rise: the new peak is at or below x0 as far as the rig can tell. Going
+    // higher costs slip (and on a steep falling side the slip loop's hold); the edge shift
+    // takes the swarm up again where a rise is measured.
+    lo = x0 / span;
+    hi = x0;
+    down = true;
   } else if (std::isfinite(f) && e < -cfg_.edge_slope) {
     lo = x0 / span;
     hi = x0;
@@ -349,12 +377,12 @@ void ParticleSwarm::probe_done(double x0, double f, double slope, double torque,
     lo = x0 / span;
     hi = x0 * span;
   }
-  seed(std::max(cfg_.v_min, lo), std::min(cfg_.v_max, hi));
+  seed(std::max(cfg_.v_min, lo), std::min(cfg_.v_max, hi), down);
 }
 
 void ParticleSwarm::begin_particle() {
   sub_ = 0;
-  sub_t_ = sum_t_ = sum_v_ = 0;
+  sub_t_ = sum_t_ = sum_v_ = sum_t2_ = 0;
   n_ = 0;
   arrived_ = false;
   limited_ = false;
@@ -369,6 +397,9 @@ ParticleSwarm::Window ParticleSwarm::read_window(double x) const {
   // A window whose slip did not follow the command, or whose torque was held by the operator's
   // T* (the Min selector), says nothing about the curve.
   w.valid = !limited_ && std::abs(dv) >= 0.25 * delta_at(cfg_, x);
+  // se(T2 - (T1 + T3)/2) from each sub-window's sample spread; the slope's is that / |dv|.
+  const double se_dT = std::sqrt(se_t_[1] * se_t_[1] + 0.25 * (se_t_[0] * se_t_[0] + se_t_[2] * se_t_[2]));
+  w.significant = cfg_.slope_z <= 0 || std::abs(dT) > cfg_.slope_z * se_dT;
   w.changed = cfg_.search_check != 0 && w.valid &&
               std::abs(mt_[2] - mt_[0] - w.slope * (mv_[2] - mv_[0])) >
                   std::max(cfg_.search_check_rel * std::abs(w.t_mean), reset_threshold(w.t_mean));
@@ -391,12 +422,18 @@ void ParticleSwarm::finish_particle() {
   }
   const double f = valid ? fitness(cfg_, st_.x[i], slope, t_mean) : kInf;
   if (probing_) {
-    probe_done(st_.x[i], f, slope, t_mean);
+    probe_done(st_.x[i], f, slope, t_mean, false, w.significant);
     return;
   }
   // Clearly past the best: its torque is below the best's by more than the change threshold
   // (a noisy slope sign near the peak, or at a few encoder counts of slip, does not end a sweep).
-  const bool worse = f >= st_.g_fit && t_mean < st_.g_torque - reset_threshold(st_.g_torque);
+  // Or no better and its slope points back significantly (slope_z > 0) and by more than
+  // edge_slope in relative terms: on a flat falling side the torque deficit stays under the
+  // threshold while the slope already says the peak lies behind.
+  const double e_rel = std::abs(t_mean) > 0 ? slope * st_.x[i] / std::abs(t_mean) : 0.0;
+  const bool worse = f >= st_.g_fit &&
+                     (t_mean < st_.g_torque - reset_threshold(st_.g_torque) ||
+                      (cfg_.slope_z > 0 && w.significant && std::abs(e_rel) > cfg_.edge_slope));
   if (f < st_.p_fit[i]) {
     st_.p_fit[i] = f;
     st_.p_best[i] = st_.x[i];
@@ -410,7 +447,7 @@ void ParticleSwarm::finish_particle() {
   // Unimodal: worse than the best and the slope points back along the sweep (ascending: s < 0,
   // descending: s > 0): the rest of this sweep lies further beyond the peak.
   if (cfg_.unimodal != 0 && worse && std::isfinite(f)) {
-    const bool ascending = st_.iteration % 2 == 0;
+    const bool ascending = (st_.iteration + sweep_offset_) % 2 == 0;
     if ((ascending && slope < 0) || (!ascending && slope > 0)) stop_sweep_ = true;
   }
   begin_particle();
@@ -445,7 +482,7 @@ void ParticleSwarm::finish_particle() {
     st_.x[k] = m.x;
     st_.u[k] = m.u;
   }
-  serpentine(st_.x, st_.iteration, st_.order);
+  serpentine(st_.x, st_.iteration + sweep_offset_, st_.order);
 }
 
 void ParticleSwarm::start_refine() {
@@ -578,13 +615,16 @@ double ParticleSwarm::search_step(double dt, double tq, double vs, bool at_limit
   if (sub_t_ > settle) {
     limited_ = limited_ || at_limit;
     sum_t_ += tq;
+    sum_t2_ += tq * tq;
     sum_v_ += vs;
     ++n_;
   }
   if (sub_t_ >= settle + cfg_.measure_s) {
     mt_[sub_] = n_ > 0 ? sum_t_ / n_ : tq;
     mv_[sub_] = n_ > 0 ? sum_v_ / n_ : vs;
-    sub_t_ = sum_t_ = sum_v_ = 0;
+    // Standard error of the mean torque (sample variance / n); none from fewer than 2 samples.
+    se_t_[sub_] = n_ > 1 ? std::sqrt(std::max(0.0, sum_t2_ - sum_t_ * sum_t_ / n_) / (n_ - 1) / n_) : 0.0;
+    sub_t_ = sum_t_ = sum_v_ = sum_t2_ = 0;
     n_ = 0;
     arrived_ = false;
     if (++sub_ == (point ? 1 : 3)) {
@@ -666,7 +706,7 @@ ParamValues ParticleSwarm::Config::paper_preset() {
   // that re-initialises the whole range.
   return {{"log_space", 0},  {"u_max", 3.0},    {"objective", 0},    {"delta_rel", 0},
           {"rate_max", 0},   {"unimodal", 0},   {"search_check", 0}, {"reseed_span", 0},
-          {"max_iter_change", 3}, {"refine", 0}};
+          {"max_iter_change", 3}, {"refine", 0},   {"slope_z", 0},    {"change_below", 0}};
 }
 
 }  // namespace matbench::control

@@ -63,6 +63,14 @@
 // after the change. A probe whose two x0 - delta/2 torques disagree (the in-window test) means
 // the slip is not under control at x0, and the swarm is seeded on [x0 / span, x0] instead of
 // probing x0 again.
+// With change_below = 1 (default) a probe without a significant rise seeds [x0 / span, x0] and
+// the first sweep runs from x0 down: after a change the rig leaves the old slip downward, and
+// goes higher only on a measured rise (the probe's, or the edge shift's later). With slope_z > 0
+// (default 2) a slope counts as rising or falling only when |T2 - (T1 + T3)/2| exceeds slope_z
+// standard errors, se^2 = se2^2 + (se1^2 + se3^2)/4 from each sub-window's torque sample
+// variance / n: a probe's rise, and the unimodal sweep stop, which then also ends a sweep at a
+// particle no better than the best whose slope points back significantly and by more than
+// edge_slope (a flat falling side, where the torque deficit stays under the threshold).
 // Refinement (refine = 1): after a search converges, a pattern search in ln v around c =
 // g_best: c is measured afresh (one sub-window; refine_centre = 1: the three-sub-window
 // pattern), then c e^(d h), d the sign of the measured slope, h = refine_rel. A neighbour whose
@@ -128,6 +136,8 @@ class ParticleSwarm final : public Strategy {
     double refine_centre = 0;      //!< [-] 1: centre re-measured with slope; 0: one sub-window
     double probe_best = 0;         //!< [-] 1: the after-change probe window may be g_best
     double refine_period_s = 0;    //!< [s] while holding, refine again after this time (0: never)
+    double slope_z = 2.0;          //!< [-] a slope verdict needs |s| > slope_z x its standard error (0: off)
+    double change_below = 1;       //!< [-] 1: after a change, no significant rise at x0 seeds below x0, swept down
     double v_start = 0.15;         //!< [m/s] slip command before engagement
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
@@ -178,10 +188,13 @@ class ParticleSwarm final : public Strategy {
   void start_search(bool after_change, double around);
   double reset_threshold(double torque) const;  // [N*m] change threshold at this torque (header)
   void begin_particle();
-  void seed(double lo, double hi);  // stratified positions in [lo, hi], bests of the particles forgotten
+  // Stratified positions in [lo, hi], bests of the particles forgotten; descending: the first
+  // sweep runs from hi down (the rig is at hi).
+  void seed(double lo, double hi, bool descending = false);
   // Directional re-seed after the probe window at x0; unsteady: its two x0 - delta/2 torques
   // disagreed (the slip is not under control there), so the swarm is seeded below x0.
-  void probe_done(double x0, double f, double slope, double torque, bool unsteady = false);
+  void probe_done(double x0, double f, double slope, double torque, bool unsteady = false,
+                  bool significant = true);
   bool shift_range(double lo, double hi);  // unimodal edge rule; true if the swarm was re-seeded
   //! The three-sub-window pattern just measured around x: slope, mean torque, whether it says
   //! anything (valid) and whether the curve changed under it (its two x - delta/2 torques
@@ -189,6 +202,7 @@ class ParticleSwarm final : public Strategy {
   struct Window {
     double slope, t_mean;
     bool valid, changed;
+    bool significant;  // |slope| > slope_z x its standard error (always true with slope_z = 0)
   };
   Window read_window(double x) const;
   void finish_particle();
@@ -203,7 +217,8 @@ class ParticleSwarm final : public Strategy {
   Status st_;
   // evaluation window
   int sub_ = 0;
-  double sub_t_ = 0, sum_t_ = 0, sum_v_ = 0;
+  double sub_t_ = 0, sum_t_ = 0, sum_v_ = 0, sum_t2_ = 0;
+  int sweep_offset_ = 0;  // 1: this search's first sweep runs descending (serpentine from there)
   RateLimiter cmd_;  // the slip command, slewed between sub-windows
   bool arrived_ = false;
   bool limited_ = false;  // the window's torque was held by T* at some measured sample
@@ -215,7 +230,7 @@ class ParticleSwarm final : public Strategy {
   double rc_ = 0, rx_ = 0, rh_ = 0, rdir_ = 1, rbest_ = 0;  // rbest_: best torque seen [N*m]
   int rstage_ = 0;
   bool rising_ = false;  // the swarm measured a rising slope at g_best
-  std::array<double, 3> mt_{}, mv_{};
+  std::array<double, 3> mt_{}, mv_{}, se_t_{};  // se_t_: standard error of each mt_ [N*m]
   // holding
   LowPass torque_f_, slip_f_;
   double hold_t_ = 0, ref_t_ = 0, ref_v_ = 0;

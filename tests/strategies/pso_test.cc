@@ -2,6 +2,8 @@
 // the search/hold/change-detection cycle on a synthetic torque-slip map, and the paper preset.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 
 #include "control/strategies/pso.h"
@@ -368,6 +370,123 @@ TEST(Pso, AProbeThatDisagreesWithItselfSeedsTheSwarmBelowInsteadOfProbingAgain) 
   }
   EXPECT_TRUE(below) << "the swarm was never seeded on [x0/3, x0] after the failed probe";
   EXPECT_EQ(pso.status().changes, 1) << "the failed probe started another search";
+}
+
+// Runs `pso` from t0 on the quasi-static rig until a change has been detected and the probe
+// has re-seeded the swarm (the positions differ from those start_search set); returns whether
+// that happened within `seconds`. `noise(k)` is added to the torque of sample k.
+template <class Mu, class Noise>
+bool run_until_probe_seeded(ParticleSwarm& pso, Mu mu, Noise noise, double t0, double seconds,
+                            double& cmd) {
+  StrategyInput in;
+  in.active = true;
+  in.v_roller = 1.571;
+  in.torque_ref = 30;
+  std::array<double, ParticleSwarm::kParticles> at_start{};
+  bool started = false;
+  int k = 0;
+  for (double t = t0; t < t0 + seconds; t += 1e-3, ++k) {
+    in.v_slip = cmd;
+    in.torque_est = 15.0 * mu(t, cmd) + noise(k);
+    in.torque_cmd = in.torque_est;
+    cmd = pso.step(in).v_slip_ref;
+    const auto& st = pso.status();
+    if (!started && st.changes == 1) {
+      started = true;
+      at_start = st.x;
+    } else if (started && st.x != at_start) {
+      return true;
+    }
+  }
+  return false;
+}
+
+// After the dry peak (0.25 m/s) is held, the curve becomes a sharp peak of 0.2 at 0.05 m/s with
+// a flat tail of 0.15 from 0.1 m/s on (a table plateau): the probe at the held x0 reads slope 0.
+double mu_low_peak_flat_tail(double v) {
+  if (v < 0.05) return 0.2 * v / 0.05;
+  if (v < 0.1) return 0.2 - 0.05 * (v - 0.05) / 0.05;
+  return 0.15;
+}
+
+TEST(Pso, AFlatProbeAfterAChangeSeedsTheSwarmBelowTheHeldSlipAndSweepsItDownward) {
+  // change_below = 1: no measured rise at x0, so the four particles are seeded on
+  // [x0 / reseed_span, x0] = [x0/3, x0] and the sweep starts at the highest of them (the rig is
+  // at x0). Before (change_below = 0) the "near the peak" seeding was [x0/sqrt 3, x0 sqrt 3],
+  // i.e. up to 1.73 x0 = 0.43 m/s on a curve whose peak is at 0.05 m/s.
+  for (double below : {1.0, 0.0}) {
+    auto c = defaults();
+    c.change_below = below;
+    ParticleSwarm pso(c, 3);
+    auto mu = [](double t, double v) { return t < 10 ? mu_dry(v) : mu_low_peak_flat_tail(v); };
+    double cmd = run_quasi_static(pso, mu, 0, 9.99);
+    ASSERT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
+    const double x0 = pso.status().g_best;
+    ASSERT_GT(x0, 0.15) << "the held slip must lie on the new curve's flat tail";
+    ASSERT_TRUE(run_until_probe_seeded(pso, mu, [](int) { return 0.0; }, 10, 1.0, cmd));
+    const auto& st = pso.status();
+    const auto [lo, hi] = std::minmax_element(st.x.begin(), st.x.end());
+    if (below != 0) {
+      EXPECT_GE(*lo, x0 / c.reseed_span - 1e-9);
+      EXPECT_LE(*hi, x0 + 1e-9);
+      EXPECT_EQ(st.x[st.order[0]], *hi) << "the first sweep runs from x0 down";
+      EXPECT_EQ(st.x[st.order[ParticleSwarm::kParticles - 1]], *lo);
+    } else {
+      EXPECT_GE(*lo, x0 / std::sqrt(c.reseed_span) - 1e-9);
+      EXPECT_LE(*hi, x0 * std::sqrt(c.reseed_span) + 1e-9);
+      EXPECT_GT(*hi, x0) << "before, the symmetric seeding put particles above x0 (seed 3)";
+    }
+  }
+}
+
+TEST(Pso, AProbeRiseWithinTheTorqueNoiseDoesNotSendTheSwarmUp) {
+  // The held dry peak x0 ~ 0.25 m/s; the new curve rises through x0 with a relative slope
+  // d ln mu / d ln v = 0.1 (> edge_slope 0.05): mu = 0.3 (v / 0.25)^0.1, T = 15 mu ~ 4.5 N*m.
+  // delta = clamp(0.2 x0, 0.012, 0.04) = 0.04 m/s, so T2 - (T1 + T3)/2 ~ 4.5 * 0.1 *
+  // ln(0.27 / 0.23) = 0.072 N*m. Torque noise +-a alternating each sample: each sub-window mean
+  // (45 samples) has se ~ a / sqrt(44) and the difference se_dT = sqrt(1 + 2/4) a / sqrt(44) =
+  // 0.185 a. With a = 0.5 N*m, se_dT = 0.092 and slope_z 2 asks for 0.18 > 0.072: the rise is
+  // not significant, and the swarm is seeded below x0. Without the noise (se = 0) it is, and the
+  // swarm is seeded on [x0, 3 x0] as before; with slope_z = 0 even the noisy rise counts.
+  auto rising = [](double v) { return 0.3 * std::pow(v / 0.25, 0.1); };
+  auto mu = [&](double t, double v) { return t < 10 ? mu_dry(v) : rising(v); };
+  struct Case {
+    double a, z;
+    bool up;
+  };
+  for (const Case k : {Case{0.5, 2.0, false}, Case{0.0, 2.0, true}, Case{0.5, 0.0, true}}) {
+    auto c = defaults();
+    c.slope_z = k.z;
+    ParticleSwarm pso(c, 3);
+    double cmd = run_quasi_static(pso, mu, 0, 9.99);
+    ASSERT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
+    const double x0 = pso.status().g_best;
+    auto noise = [&](int n) { return n % 2 == 0 ? k.a : -k.a; };
+    ASSERT_TRUE(run_until_probe_seeded(pso, mu, noise, 10, 1.0, cmd)) << "a " << k.a << " z " << k.z;
+    const auto& st = pso.status();
+    const auto [lo, hi] = std::minmax_element(st.x.begin(), st.x.end());
+    if (k.up) {
+      EXPECT_GE(*lo, x0 - 1e-9) << "a " << k.a << " z " << k.z;
+      EXPECT_LE(*hi, x0 * c.reseed_span + 1e-9);
+    } else {
+      EXPECT_GE(*lo, x0 / c.reseed_span - 1e-9) << "a " << k.a << " z " << k.z;
+      EXPECT_LE(*hi, x0 + 1e-9) << "a " << k.a << " z " << k.z;
+    }
+  }
+}
+
+TEST(Pso, TheNewSwitchesAreOffInThePaperPreset) {
+  const ParamValues& p = preset_values("pso", "paper");
+  auto value = [&](const std::string& name) {
+    for (const auto& [n, v] : p)
+      if (n == name) return v;
+    return static_cast<double>(NAN);
+  };
+  EXPECT_EQ(value("slope_z"), 0);
+  EXPECT_EQ(value("change_below"), 0);
+  auto c = defaults();
+  c.change_below = 0.5;
+  EXPECT_THROW(ParticleSwarm(c, 1), ParamError);
 }
 
 TEST(Pso, SameSeedReproducesTheSameSearch) {
