@@ -117,12 +117,9 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "change detection: upper bound of the torque change that starts a new search (mu 0.033 "
         "at 450 N, 10x the held torque's noise)"},
        &C::reset_torque_Nm},
-      {{"reset_torque_rel", "-", 0.03, 0.0, 1.0,
+      {{"reset_torque_rel", "-", 0.05, 0.0, 1.0,
         "change detection: a held torque that moves by this share starts a new search (if below "
-        "reset_torque_Nm); 3 %, 6x the held torque's noise at 1 N*m: a change that moved the "
-        "peak from 0.1 to 0.46 m/s left the held torque 3 % lower and went unseen at 5 % (the "
-        "paper preset's, the 0.5 N*m of the paper's 9-10 N*m; battery seeds 1-5 phases < 0.97 "
-        "93 -> 79, seeds 6-10 96 -> 93, paper-dry-wet wet search +7 %)"},
+        "reset_torque_Nm); 5 % is the 0.5 N*m of the paper's 9-10 N*m and scales to mu 0.05"},
        &C::reset_torque_rel},
       {{"reset_torque_min_Nm", "N*m", 0.03, 0.0, 30.0,
         "change detection: floor of the relative torque threshold, 20x the 100-ms filtered "
@@ -709,8 +706,7 @@ ParamValues ParticleSwarm::Config::paper_preset() {
   // that re-initialises the whole range.
   return {{"log_space", 0},  {"u_max", 3.0},    {"objective", 0},    {"delta_rel", 0},
           {"rate_max", 0},   {"unimodal", 0},   {"search_check", 0}, {"reseed_span", 0},
-          {"max_iter_change", 3}, {"refine", 0},   {"slope_z", 0},    {"change_below", 0},
-          {"reset_torque_rel", 0.05}};
+          {"max_iter_change", 3}, {"refine", 0},   {"slope_z", 0},    {"change_below", 0}};
 }
 
 }  // namespace matbench::control

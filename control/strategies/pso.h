@@ -125,7 +125,7 @@ class ParticleSwarm final : public Strategy {
     double reseed_span = 3.0;      //!< [-] re-seed around the current slip by this factor (0: whole range)
     double tau_monitor_s = 0.1;    //!< [s] low-pass of torque and slip while holding
     double reset_torque_Nm = 0.5;  //!< [N*m] torque change that re-initialises the swarm (upper bound)
-    double reset_torque_rel = 0.03;   //!< [-] ... or this share of the held torque, if smaller
+    double reset_torque_rel = 0.05;   //!< [-] ... or this share of the held torque, if smaller
     double reset_torque_min_Nm = 0.03;//!< [N*m] ... but never below this (noise)
     double reset_slip_mps = 0.1;   //!< [m/s] slip change that re-initialises the swarm
     double refine = 1;             //!< [-] 1: pattern search around g_best after converging

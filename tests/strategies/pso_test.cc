@@ -328,7 +328,7 @@ TEST(Pso, RefinementForgetsABestMeasuredOnAStaleCurve) {
 
 TEST(Pso, ChangeDetectionWhileHoldingSeesAdhesionFallAsWellAsRise) {
   // Dry peak (0.6 at 0.25 m/s) held, then the curve halves: at the held slip the torque falls
-  // by 50 %, far beyond max(3 % T, 0.03 N*m); a search starts and ends on the new peak.
+  // by 50 %, far beyond max(5 % T, 0.03 N*m); a search starts and ends on the new peak.
   ParticleSwarm pso(defaults(), 3);
   auto mu = [](double t, double v) { return t < 10 ? mu_dry(v) : 0.5 * mu_dry(v); };
   double cmd = run_quasi_static(pso, mu, 0, 9.99);
@@ -484,8 +484,6 @@ TEST(Pso, TheNewSwitchesAreOffInThePaperPreset) {
   };
   EXPECT_EQ(value("slope_z"), 0);
   EXPECT_EQ(value("change_below"), 0);
-  EXPECT_EQ(value("reset_torque_rel"), 0.05);  // the default's 3 % is ours
-  EXPECT_EQ(defaults().reset_torque_rel, 0.03);
   auto c = defaults();
   c.change_below = 0.5;
   EXPECT_THROW(ParticleSwarm(c, 1), ParamError);
