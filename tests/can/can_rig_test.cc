@@ -220,6 +220,16 @@ TEST(CanRig, AnEdsWithoutAnObjectStopsStartUpBeforeTheFirstSdo) {
 }
 
 namespace {
+
+//! A Command with the wheel enabled, no torque and the supervisor's speed band [lo, hi] (motor
+//! rad/s).
+core::Command enabled_with_band(double lo, double hi) {
+  core::Command cmd;
+  cmd.wheel_enable = true;
+  cmd.wheel_speed_min_rad_s = lo;
+  cmd.wheel_speed_max_rad_s = hi;
+  return cmd;
+}
 struct FreeRun {
   double truth_rpm = 0;     //!< [rpm] true wheel motor speed at the end
   double reported_rpm = 0;  //!< [rpm] CanRig's wheel speed at the end (encoder estimate over CAN)
@@ -238,10 +248,7 @@ FreeRun free_run(const RigLinkConfig& link, double torque_Nm, int periods,
   b.emu->plant().set_normal_force(0);
   b.connect();
   FreeRun out;
-  core::Command cmd;
-  cmd.wheel_enable = true;
-  cmd.wheel_speed_min_rad_s = band_min_rad_s;
-  cmd.wheel_speed_max_rad_s = band_max_rad_s;
+  core::Command cmd = enabled_with_band(band_min_rad_s, band_max_rad_s);
   for (int i = 0; i < periods; ++i) {
     const core::Feedback fb = b.rig->read();
     if (fb.speed_limited && out.limited_reads++ == 0) out.first_limited = i;
@@ -434,10 +441,7 @@ TEST(CanRig, SpeedBandOffKeepsTheFourByteRpdo1AndOnly0x6080Limits) {
   {
     Bench b(builtin_sequence("paper-dry-wet"));
     b.connect();
-    core::Command cmd;
-    cmd.wheel_enable = true;
-    cmd.wheel_speed_min_rad_s = lo;
-    cmd.wheel_speed_max_rad_s = hi;
+    const core::Command cmd = enabled_with_band(lo, hi);
     exchange(b, cmd, 5);
     const auto w = wheel_rpdos(b.from_master);
     ASSERT_EQ(w.size(), 5u);
@@ -454,10 +458,7 @@ TEST(CanRig, SpeedBandOffKeepsTheFourByteRpdo1AndOnly0x6080Limits) {
   {
     Bench b(builtin_sequence("paper-dry-wet"), band_on());
     b.connect();
-    core::Command cmd;
-    cmd.wheel_enable = true;
-    cmd.wheel_speed_min_rad_s = lo;
-    cmd.wheel_speed_max_rad_s = hi;
+    const core::Command cmd = enabled_with_band(lo, hi);
     exchange(b, cmd, 3);
     ASSERT_EQ(b.emu->wheel_speed_band_max_rpm(), 1023);
     b.emu->on_frame(make_frame(0x201, {0x0F, 0x00, 0x00, 0x00}), b.t);  // a master with the default layout

@@ -36,6 +36,15 @@ int exchange(SdoClient& c, SdoServer& s, TimeNs now) {
   return n;
 }
 
+//! "field | message" of the ParamError a rig configuration text raises, or "accepted".
+std::string config_error(const char* text) {
+  try {
+    parse_rig_link_config(nlohmann::json::parse(text));
+  } catch (const matbench::ParamError& e) {
+    return e.field() + " | " + e.what();
+  }
+  return std::string("accepted");
+}
 }  // namespace
 
 TEST(Nmt, CommandsAreTwoBytesOnCobIdZero) {
@@ -380,22 +389,14 @@ TEST(RigLinkConfig, DefaultsAreTheBenchAndErrorsNameTheField) {
   EXPECT_EQ(c.wheel.profile, "cia402-cst");
   EXPECT_EQ(c.roller.profile, "vacon-nxp-vl");
   EXPECT_DOUBLE_EQ(c.wheel.rated_torque_Nm, 28.1);
-  const auto field_of = [](const char* text) {
-    try {
-      parse_rig_link_config(nlohmann::json::parse(text));
-    } catch (const matbench::ParamError& e) {
-      return e.field() + " | " + e.what();
-    }
-    return std::string("accepted");
-  };
-  EXPECT_EQ(field_of(R"({"wheel":{"node":128}})"), "wheel.node | wheel.node = 128 is above the maximum 127");
-  EXPECT_EQ(field_of(R"({"roller":{"profile":"cia402-cst"}})"),
+  EXPECT_EQ(config_error(R"({"wheel":{"node":128}})"), "wheel.node | wheel.node = 128 is above the maximum 127");
+  EXPECT_EQ(config_error(R"({"roller":{"profile":"cia402-cst"}})"),
             "roller.profile | roller.profile = 'cia402-cst': this drive supports only 'vacon-nxp-vl'");
-  EXPECT_EQ(field_of(R"({"feedback_timeout_periods":0})"),
+  EXPECT_EQ(config_error(R"({"feedback_timeout_periods":0})"),
             "feedback_timeout_periods | feedback_timeout_periods = 0 is below the minimum 1");
-  EXPECT_EQ(field_of(R"({"spray":{"node":1}})"), "roller.node | node ids must differ: wheel 1, roller 2, spray 1");
-  EXPECT_EQ(field_of(R"({"wheel":{"nod":1}})"), "wheel.nod | wheel.nod is not a known key");
-  EXPECT_EQ(field_of(R"({"wheel":{"gear_ratio":"x"}})"), "wheel.gear_ratio | wheel.gear_ratio must be a number, got \"x\"");
+  EXPECT_EQ(config_error(R"({"spray":{"node":1}})"), "roller.node | node ids must differ: wheel 1, roller 2, spray 1");
+  EXPECT_EQ(config_error(R"({"wheel":{"nod":1}})"), "wheel.nod | wheel.nod is not a known key");
+  EXPECT_EQ(config_error(R"({"wheel":{"gear_ratio":"x"}})"), "wheel.gear_ratio | wheel.gear_ratio must be a number, got \"x\"");
   const auto back = parse_rig_link_config(to_json(c));
   EXPECT_EQ(back.roller.node, 2);
 }
@@ -412,26 +413,18 @@ TEST(RigLinkConfig, MaxMotorSpeedIsAnIntegerRpmOfTheWheelPrintedBack) {
   const auto set = parse_rig_link_config(nlohmann::json::parse(R"({"wheel":{"max_motor_speed_rpm":900}})"));
   EXPECT_EQ(set.wheel.max_motor_speed_rpm, 900u);
   EXPECT_EQ(parse_rig_link_config(to_json(set)).wheel.max_motor_speed_rpm, 900u) << "round trip";
-  const auto error_of = [](const char* text) {
-    try {
-      parse_rig_link_config(nlohmann::json::parse(text));
-    } catch (const matbench::ParamError& e) {
-      return e.field() + " | " + e.what();
-    }
-    return std::string("accepted");
-  };
-  EXPECT_EQ(error_of(R"({"wheel":{"max_motor_speed_rpm":-1}})"),
+  EXPECT_EQ(config_error(R"({"wheel":{"max_motor_speed_rpm":-1}})"),
             "wheel.max_motor_speed_rpm | wheel.max_motor_speed_rpm = -1 is below the minimum 0");
-  EXPECT_EQ(error_of(R"({"wheel":{"max_motor_speed_rpm":1146.5}})"),
+  EXPECT_EQ(config_error(R"({"wheel":{"max_motor_speed_rpm":1146.5}})"),
             "wheel.max_motor_speed_rpm | wheel.max_motor_speed_rpm = 1146.5 must be an integer");
-  EXPECT_EQ(error_of(R"({"wheel":{"max_motor_speed_rpm":100001}})"),
+  EXPECT_EQ(config_error(R"({"wheel":{"max_motor_speed_rpm":100001}})"),
             "wheel.max_motor_speed_rpm | wheel.max_motor_speed_rpm = 100001 is above the maximum 100000");
-  EXPECT_EQ(error_of(R"({"wheel":{"max_motor_speed_rpm":5e9}})"),
+  EXPECT_EQ(config_error(R"({"wheel":{"max_motor_speed_rpm":5e9}})"),
             "wheel.max_motor_speed_rpm | wheel.max_motor_speed_rpm = 5e+09 is above the maximum 100000")
       << "beyond UNSIGNED32";
-  EXPECT_EQ(error_of(R"({"wheel":{"max_motor_speed_rpm":"1146"}})"),
+  EXPECT_EQ(config_error(R"({"wheel":{"max_motor_speed_rpm":"1146"}})"),
             "wheel.max_motor_speed_rpm | wheel.max_motor_speed_rpm must be a number, got \"1146\"");
-  EXPECT_EQ(error_of(R"({"roller":{"max_motor_speed_rpm":1000}})"),
+  EXPECT_EQ(config_error(R"({"roller":{"max_motor_speed_rpm":1000}})"),
             "roller.max_motor_speed_rpm | roller.max_motor_speed_rpm is not a known key");
 }
 
@@ -450,30 +443,22 @@ TEST(RigLinkConfig, SpeedBandObjectIsAManufacturerSpecificIndexOrOffPrintedBack)
   EXPECT_EQ(parse_rig_link_config(to_json(on)).wheel.speed_band_object, 0x2080u) << "round trip";
   EXPECT_EQ(parse_rig_link_config(nlohmann::json::parse(R"({"wheel":{"speed_band_object":"0x5fff"}})")).wheel.speed_band_object,
             0x5FFFu);
-  const auto error_of = [](const char* text) {
-    try {
-      parse_rig_link_config(nlohmann::json::parse(text));
-    } catch (const matbench::ParamError& e) {
-      return e.field() + " | " + e.what();
-    }
-    return std::string("accepted");
-  };
   const std::string hint = " (sub 1 min, sub 2 max motor speed, INTEGER16 rpm), or \"\" for none";
-  EXPECT_EQ(error_of(R"({"wheel":{"speed_band_object":"0x6080"}})"),
+  EXPECT_EQ(config_error(R"({"wheel":{"speed_band_object":"0x6080"}})"),
             "wheel.speed_band_object | wheel.speed_band_object = '0x6080' must be a manufacturer-specific index "
             "0x2000..0x5FFF" + hint);
-  EXPECT_EQ(error_of(R"({"wheel":{"speed_band_object":"0x1FFF"}})"),
+  EXPECT_EQ(config_error(R"({"wheel":{"speed_band_object":"0x1FFF"}})"),
             "wheel.speed_band_object | wheel.speed_band_object = '0x1FFF' must be a manufacturer-specific index "
             "0x2000..0x5FFF" + hint);
-  EXPECT_EQ(error_of(R"({"wheel":{"speed_band_object":"2080"}})"),
+  EXPECT_EQ(config_error(R"({"wheel":{"speed_band_object":"2080"}})"),
             "wheel.speed_band_object | wheel.speed_band_object = '2080' must be an object index of 4 hex digits such "
             "as \"0x2080\"" + hint);
-  EXPECT_EQ(error_of(R"({"wheel":{"speed_band_object":"0x20g0"}})"),
+  EXPECT_EQ(config_error(R"({"wheel":{"speed_band_object":"0x20g0"}})"),
             "wheel.speed_band_object | wheel.speed_band_object = '0x20g0' must be an object index of 4 hex digits such "
             "as \"0x2080\"" + hint);
-  EXPECT_EQ(error_of(R"({"wheel":{"speed_band_object":8320}})"),
+  EXPECT_EQ(config_error(R"({"wheel":{"speed_band_object":8320}})"),
             "wheel.speed_band_object | wheel.speed_band_object must be a string naming an object index such as "
             "\"0x2080\"" + hint + ", got 8320");
-  EXPECT_EQ(error_of(R"({"roller":{"speed_band_object":"0x2080"}})"),
+  EXPECT_EQ(config_error(R"({"roller":{"speed_band_object":"0x2080"}})"),
             "roller.speed_band_object | roller.speed_band_object is not a known key");
 }
