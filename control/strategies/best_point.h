@@ -17,7 +17,17 @@
 // the search left, the jump went the wrong way (a curve that dropped at the same slip and now
 // peaks at more slip, as paper-sim's P2 and P3 after P1's drop): the command goes back to where
 // the search was, the memory restarts there, and the search continues away from the target,
-// uphill by that gradient. Plain value type.
+// uphill by that gradient.
+// Scan down after a rise (Scan, off by default): a curve that rises may now peak at much less
+// slip behind a flat tail (a table whose tail is flat from 0.29 m/s while its peak is at 0.06),
+// where the local gradient is zero and no local search finds the peak. Once the memory has
+// settled (its best point's slip has stayed within kScanSettleRel for settle_s), |mu^| above
+// (1 + rise_rel) of the best of two updates before, at nearly the best point's slip, is a rise of
+// the curve: the command steps down to scan_rel of the slip, and on at each update while |mu^|
+// stays within drop_rel of the best (the flat tail, or the rising peak), to v_floor; at the
+// first worse point, or at the floor, it goes back to the best point seen and the search takes
+// over. A rise whose peak is at the same or more slip costs one step down and back. Plain value
+// type.
 #include <cmath>
 
 namespace matbench::control {
@@ -45,6 +55,32 @@ inline constexpr const char* kVerifyRestartDoc =
     "in slip reads low for a period while the wheel slows, so restarts after a fall to a lower "
     "peak were undone: battery misses up)";
 
+inline constexpr const char* kScanRiseDoc =
+    "change detection, scan after a rise: |mu^| this fraction above the best of two updates "
+    "before, at nearly the same slip and once the best point has settled, is a rise of the "
+    "curve; the command then scans down in slip (its new peak may lie at much less slip behind "
+    "a flat tail, where the gradient is zero); 0 = off";
+inline constexpr const char* kScanRelDoc =
+    "scan after a rise: each scan step commands this fraction of the last; the scan goes on "
+    "while |mu^| stays within drop_rel of the best, and returns to the best point at the first "
+    "worse point or at the lowest slip";
+inline constexpr const char* kScanSettleDoc =
+    "scan after a rise: the best point's slip must have stayed within 20 % for this long before "
+    "a rise counts (the search's own climb after engagement or a restart is no change)";
+
+//! Slip band [-] relative to the best point's slip within which the memory counts as settled
+//! and a rise as at the same slip: wider than a search's dither about a peak (P&O 10 % per
+//! period), narrower than a climb.
+inline constexpr double kScanSettleRel = 0.2;
+
+//! The scan down after a rise of the curve (off by default).
+struct BestPointScan {
+  double rise_rel = 0;    //!< [-] rise over the best of two updates before that starts a scan; <= 0 = off
+  double scan_rel = 0.5;  //!< [-] each scan step commands this fraction of the last
+  double settle_s = 1.0;  //!< [s] the best point's slip settled this long before a rise counts
+  double v_floor = 0.05;  //!< [m/s] lowest slip the scan commands
+};
+
 //! The verification of BestPoint's jumps (off by default).
 struct BestPointVerify {
   double tol = -1;        //!< [units of mu] |mu^| this much lower at the target undoes the jump; < 0 = off
@@ -53,17 +89,24 @@ struct BestPointVerify {
 
 class BestPoint {
  public:
-  enum class Action { none, back_to_best, restart, undo };
+  enum class Action { none, back_to_best, restart, undo, scan };
   using Verify = BestPointVerify;
+  using Scan = BestPointScan;
   //! One search update of interval dt [s] at filtered slip v [m/s] and mu^ mu: back_to_best when
   //! the command should go to v_best() (once per episode below the best), restart when the curve
   //! dropped (the memory now holds the present point), undo (verification) when the last jump
   //! found less than the point it left: the command goes back to v_from of that update.
   //! v_from [m/s] is the slip command the search holds at this update without the memory.
+  //! scan (Scan): a rise of the curve starts a scan down, one step (Action::scan) per update,
+  //! which ends with back_to_best.
   Action update(double v, double mu, double dt, double drop_rel, double forget_s, double restart_drop,
-                Verify verify = {}, double v_from = 0) {
+                Verify verify = {}, double v_from = 0, Scan scan = {}) {
     if (drop_rel <= 0) return Action::none;
     const double m = std::abs(mu);
+    if (scan.rise_rel > 0) {
+      Action a = Action::none;
+      if (scan_update(v, m, dt, drop_rel, scan, a)) return a;
+    }
     if (pending_) {  // the update after a verified jump
       pending_ = false;
       if (m < mu_from_ - verify.tol) {
@@ -85,15 +128,79 @@ class BestPoint {
   //! The slip command an action asks for: the best point's slip, restart_rel of the present
   //! slip v after a restart, or the slip the search left at the last jump (undo).
   double target(Action a, double v, double restart_rel) const {
-    return a == Action::back_to_best ? v_ : a == Action::undo ? v_from_ : restart_rel * v;
+    return a == Action::back_to_best ? v_ : a == Action::undo ? v_from_ : a == Action::scan ? v_scan_ : restart_rel * v;
   }
   double mu_best() const { return mu_; }    //!< [-] best |mu^| since the last detected change
   double v_best() const { return v_; }      //!< [m/s] slip where it was measured
   bool returned() const { return returned_; }  //!< went back in the present episode below
   int forgets() const { return forgets_; }  //!< detected changes (memory restarted)
   int undos() const { return undos_; }      //!< jumps undone by the verification
+  int scans() const { return scans_; }      //!< scans started by a rise
+  bool scanning() const { return scanning_; }  //!< a scan is under way
 
  private:
+  // The scan's part of an update (scan.rise_rel > 0): Action::none leaves the update to the
+  // rest of the memory. The settling and the best of two updates before are tracked here.
+  // The scan's part of an update (scan.rise_rel > 0): true when it decided the update (action
+  // a), false to leave it to the rest of the memory. The settling and the memory of two updates
+  // before are tracked here.
+  bool scan_update(double v, double m, double dt, double drop_rel, const Scan& scan, Action& a) {
+    const Snapshot ref = before_;  // the memory before the previous update
+    before_ = last_;
+    if (scanning_) {
+      last_ = before_ = {};
+      if (fresh_) {  // one update after the rise: the new curve's memory starts here, the scan too
+        fresh_ = false;
+        remember(v, m);
+        a = Action::scan;
+        return true;
+      }
+      if (m >= (1 - drop_rel) * mu_ && v_scan_ > scan.v_floor) {  // no worse: scan on
+        if (m >= mu_) remember(v, m);
+        v_scan_ = std::max(scan.scan_rel * v_scan_, scan.v_floor);
+        a = Action::scan;
+        return true;
+      }
+      if (m >= mu_) remember(v, m);  // at the floor: the floor may be the best
+      scanning_ = false;
+      end_episode();
+      a = Action::back_to_best;
+      return true;
+    }
+    // A rise counts against the memory as it was two updates before: the change of the curve
+    // takes a filter time or two to show, and the slip meanwhile swings (the wheel is caught by
+    // the higher adhesion), moving the best point. The scan starts one update later, when the
+    // swing has settled, from the slip where the peak was.
+    if (ref.settled && m > (1 + scan.rise_rel) * ref.mu && ref.v > scan.v_floor) {
+      scanning_ = true;
+      fresh_ = true;
+      below_s_ = 0;
+      returned_ = false;
+      pending_ = false;
+      ++scans_;
+      v_scan_ = std::max(scan.scan_rel * ref.v, scan.v_floor);
+      last_ = before_ = {};
+      a = Action::none;
+      return true;
+    }
+    // Settling: the best point's slip (after this update) against the anchor.
+    const double v_after = m >= mu_ ? v : v_;
+    if (std::abs(v_after - v_anchor_) > kScanSettleRel * v_anchor_ || v_anchor_ <= 0) {
+      v_anchor_ = v_after;
+      settled_s_ = 0;
+    } else {
+      settled_s_ += dt;
+    }
+    last_ = {std::max(mu_, m), v_anchor_, settled_s_ >= scan.settle_s};
+    return false;
+  }
+  // After a scan: the search takes over from the best point, settling anew.
+  void end_episode() {
+    below_s_ = 0;
+    returned_ = true;
+    v_anchor_ = v_;
+    settled_s_ = 0;
+  }
   Action decide(double v, double m, double dt, double drop_rel, double forget_s, double restart_drop) {
     if (m >= mu_ || m >= (1 - drop_rel) * mu_) {
       if (m >= mu_) remember(v, m);
@@ -105,6 +212,8 @@ class BestPoint {
     if (below_s_ >= forget_s) {  // the curve itself dropped: restart the memory here
       const bool large = m < (1 - restart_drop) * mu_;
       remember(v, m);
+      last_ = before_ = {};  // the scan's rise is measured on the new curve
+      settled_s_ = 0;
       below_s_ = 0;
       returned_ = false;
       ++forgets_;
@@ -124,6 +233,17 @@ class BestPoint {
   bool pending_ = false;             // a verified jump was made at the last update
   double v_from_ = 0, mu_from_ = 0;  // the slip command it left, and |mu^| there
   int undos_ = 0;
+  // Scan after a rise.
+  bool scanning_ = false;
+  double v_scan_ = 0;                 // [m/s] the slip the scan commands
+  struct Snapshot {
+    double mu = 0, v = 0;  // the best |mu^| and the settled slip
+    bool settled = false;
+  };
+  Snapshot last_, before_;            // after the last update, and after the one before
+  bool fresh_ = false;                // the next scan point restarts the memory
+  double v_anchor_ = 0, settled_s_ = 0;  // the settled best point's slip, and since when [s]
+  int scans_ = 0;
 };
 
 }  // namespace matbench::control

@@ -192,6 +192,9 @@ const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
         "threshold_Nm"},
        &C::verify_tol},
       {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
+      {{"scan_rise", "-", 0.0, 0.0, 1.0, kScanRiseDoc}, &C::scan_rise},
+      {{"scan_rel", "-", 0.5, 0.05, 0.95, kScanRelDoc}, &C::scan_rel},
+      {{"scan_settle_s", "s", 1.0, 0.0, 10.0, kScanSettleDoc}, &C::scan_settle_s},
   });
   return t;
 }
@@ -237,6 +240,10 @@ BestPoint::Verify FuzzyMat::verify() const {
   return {cfg_.verify > 0.5 ? cfg_.verify_tol : -1.0, cfg_.verify_restart > 0.5};
 }
 
+BestPoint::Scan FuzzyMat::scan() const {
+  return {cfg_.scan_rise, cfg_.scan_rel, cfg_.scan_settle_s, cfg_.v_min};
+}
+
 StrategyOutput FuzzyMat::step(const StrategyInput& in) {
   const double dt = usable_dt(in);
   const double v_r = roller_or_wheel(in);
@@ -272,7 +279,7 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
     st_.output = d;
     v_cmd_ = std::clamp(v_cmd_ + d, cfg_.v_min, cfg_.v_max);
     const BestPoint::Action act = st_.best.update(vs, tq, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s,
-                                                  cfg_.restart_drop, verify(), v_cmd_);
+                                                  cfg_.restart_drop, verify(), v_cmd_, scan());
     if (act != BestPoint::Action::none) {
       const double target = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
       if (act == BestPoint::Action::undo) st_.direction = target > v_cmd_ ? 1 : -1;  // away from the jump's target

@@ -112,6 +112,9 @@ class FuzzyMat final : public Strategy {
     double verify = 0;         //!< [-] 1 = a go-back that finds verify_tol less than where the search was is undone
     double verify_tol = 0.08;  //!< [N*m] ... by this much lower torque
     double verify_restart = 0; //!< [-] 1 = restarts are verified too
+    double scan_rise = 0;      //!< [-] > 0: |mu^| this far above the best, settled, scans down (a rise of the curve)
+    double scan_rel = 0.5;     //!< [-] ... each scan step commands this fraction of the last
+    double scan_settle_s = 1.0; //!< [s] ... the best point settled this long before a rise counts
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -139,6 +142,7 @@ class FuzzyMat final : public Strategy {
 
  private:
   BestPoint::Verify verify() const;  // the memory's verification from the Config
+  BestPoint::Scan scan() const;      // its scan after a rise from the Config
   Config cfg_;
   FlcRuleBase rules_;
   Status st_;

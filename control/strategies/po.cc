@@ -85,6 +85,13 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
       {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop},
       {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
       {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
+      {{"scan_rise", "-", 0.0, 0.0, 1.0, kScanRiseDoc}, &C::scan_rise},
+      {{"scan_rel", "-", 0.5, 0.05, 0.95, kScanRelDoc}, &C::scan_rel},
+      {{"scan_settle_s", "s", 1.0, 0.0, 10.0, kScanSettleDoc}, &C::scan_settle_s},
+      {{"scan_v_min", "m/s", 0.05, 0.0, 3.0,
+        "scan after a rise: lowest slip the scan commands (P&O has no v_min of its own); 0.05 m/s, "
+        "the lowest peak the rig shows"},
+       &C::scan_v_min},
   });
   return t;
 }
@@ -187,16 +194,21 @@ BestPoint::Verify PerturbObserve::verify() const {
   return {cfg_.verify > 0.5 ? cfg_.threshold_Nm : -1.0, cfg_.verify_restart > 0.5};
 }
 
+BestPoint::Scan PerturbObserve::scan() const {
+  return {cfg_.scan_rise, cfg_.scan_rel, cfg_.scan_settle_s, cfg_.scan_v_min};
+}
+
 void PerturbObserve::apply_memory(double v_roller, double dt) {
   if (cfg_.drop_rel <= 0 || !memory_cadence_.step(true, dt, cfg_.period_s).update) return;
   const double vs = slip_f_.value();
   const double v_cmd = std::isfinite(v_roller) ? v_ref_ - v_roller : vs;  // the search's slip command
   const BestPoint::Action act = st_.best.update(vs, st_.torque_now, cfg_.period_s, cfg_.drop_rel, cfg_.forget_s,
-                                                cfg_.restart_drop, verify(), v_cmd);
+                                                cfg_.restart_drop, verify(), v_cmd, scan());
   if (act == BestPoint::Action::none || !std::isfinite(v_roller)) return;
   const double target = st_.best.target(act, vs, cfg_.restart_rel);
   v_ref_ = v_roller + target;
   if (act == BestPoint::Action::restart) st_.accelerating = true;
+  if (act == BestPoint::Action::scan) st_.accelerating = false;  // on down between the scan's steps
   if (act == BestPoint::Action::undo) st_.accelerating = target > v_cmd;  // away from the jump's target
   restart_period();
 }

@@ -85,6 +85,10 @@ class PerturbObserve final : public Strategy {
     double restart_rel = 0.5;     //!< [-] ... at this fraction of the present slip
     double verify = 0;            //!< [-] 1 = a go-back that finds threshold_Nm less than where P&O was is undone
     double verify_restart = 0;    //!< [-] 1 = restarts are verified too
+    double scan_rise = 0;         //!< [-] > 0: torque this far above the best, settled, scans down (a rise of the curve)
+    double scan_rel = 0.5;        //!< [-] ... each scan step commands this fraction of the last
+    double scan_settle_s = 1.0;   //!< [s] ... the best point settled this long before a rise counts
+    double scan_v_min = 0.05;     //!< [m/s] ... down to this slip
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -112,6 +116,7 @@ class PerturbObserve final : public Strategy {
   //! v_roller [m/s] as measured (NaN: the memory reads but does not move v*_W).
   void apply_memory(double v_roller, double dt);
   BestPoint::Verify verify() const;  // the memory's verification from the Config
+  BestPoint::Scan scan() const;      // its scan after a rise from the Config
   Config cfg_;
   Status st_;
   double current_delta_a() const;

@@ -102,6 +102,9 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "(drop_rel's 5 % is 10x the mu^ noise)"},
        &C::verify_tol},
       {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
+      {{"scan_rise", "-", 0.0, 0.0, 1.0, kScanRiseDoc}, &C::scan_rise},
+      {{"scan_rel", "-", 0.5, 0.05, 0.95, kScanRelDoc}, &C::scan_rel},
+      {{"scan_settle_s", "s", 1.0, 0.0, 10.0, kScanSettleDoc}, &C::scan_settle_s},
   });
   return t;
 }
@@ -142,6 +145,10 @@ double SteepestGradient::slope_step(double slope, double v_slip_f, double mu_f) 
 
 BestPoint::Verify SteepestGradient::verify() const {
   return {cfg_.verify > 0.5 ? cfg_.verify_tol : -1.0, cfg_.verify_restart > 0.5};
+}
+
+BestPoint::Scan SteepestGradient::scan() const {
+  return {cfg_.scan_rise, cfg_.scan_rel, cfg_.scan_settle_s, cfg_.v_min};
 }
 
 StrategyOutput SteepestGradient::step(const StrategyInput& in) {
@@ -188,7 +195,7 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
     else if (cfg_.base_mode > 0.5) base = prev_v_;
     v_cmd_ = std::clamp(base + step, cfg_.v_min, cfg_.v_max);  // (8)
     const BestPoint::Action act = st_.best.update(vs, mu, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s,
-                                                  cfg_.restart_drop, verify(), v_cmd_);
+                                                  cfg_.restart_drop, verify(), v_cmd_, scan());
     if (act != BestPoint::Action::none) {
       const double target = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
       if (act == BestPoint::Action::undo) st_.direction = target > v_cmd_ ? 1 : -1;  // away from the jump's target
