@@ -72,6 +72,9 @@ inline constexpr const char* kScanSettleDoc =
 //! and a rise as at the same slip: wider than a search's dither about a peak (P&O 10 % per
 //! period), narrower than a climb.
 inline constexpr double kScanSettleRel = 0.2;
+//! [s] longest a scan holds its command for the slip to reach it (within kScanSettleRel) before
+//! it reads the point anyway; the slip's collapse after a rise lasted 0.1-0.3 s in the battery.
+inline constexpr double kScanWaitS = 0.5;
 
 //! The scan down after a rise of the curve (off by default).
 struct BestPointScan {
@@ -149,9 +152,24 @@ class BestPoint {
     before_ = last_;
     if (scanning_) {
       last_ = before_ = {};
-      if (fresh_) {  // one update after the rise: the new curve's memory starts here, the scan too
+      // A scan point is read once the slip has reached the command (after a rise the wheel is
+      // caught by the higher adhesion and its slip collapses for a few hundred ms).
+      waited_s_ += dt;
+      const bool arrived = std::abs(v - v_scan_) <= kScanSettleRel * v_scan_;
+      if (!arrived && waited_s_ < kScanWaitS - 1e-9) {  // (a sum of dt may fall a hair short)
+        a = Action::scan;  // hold the command
+        return true;
+      }
+      waited_s_ = 0;
+      if (fresh_) {  // the new curve's memory starts here, where the peak was, and the scan too
         fresh_ = false;
         remember(v, m);
+        if (!arrived) {  // the slip never came back: no scan, the search goes on from here
+          scanning_ = false;
+          end_episode();
+          return false;
+        }
+        v_scan_ = std::max(scan.scan_rel * v_scan_, scan.v_floor);
         a = Action::scan;
         return true;
       }
@@ -178,9 +196,10 @@ class BestPoint {
       returned_ = false;
       pending_ = false;
       ++scans_;
-      v_scan_ = std::max(scan.scan_rel * ref.v, scan.v_floor);
+      v_scan_ = ref.v;  // first back to where the peak was, for the new curve's first point
+      waited_s_ = 0;
       last_ = before_ = {};
-      a = Action::none;
+      a = Action::scan;
       return true;
     }
     // Settling: the best point's slip (after this update) against the anchor.
@@ -242,6 +261,7 @@ class BestPoint {
   };
   Snapshot last_, before_;            // after the last update, and after the one before
   bool fresh_ = false;                // the next scan point restarts the memory
+  double waited_s_ = 0;               // [s] the scan has held its command this long
   double v_anchor_ = 0, settled_s_ = 0;  // the settled best point's slip, and since when [s]
   int scans_ = 0;
 };

@@ -192,7 +192,15 @@ const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
         "threshold_Nm"},
        &C::verify_tol},
       {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
-      {{"scan_rise", "-", 0.0, 0.0, 1.0, kScanRiseDoc}, &C::scan_rise},
+      {{"scan_rise", "-", 0.2, 0.0, 1.0,
+        "change detection, scan after a rise: the filtered torque estimate this fraction above "
+        "the best of two updates before, once the best point has settled, is a rise of the curve: "
+        "the command scans down in slip (the new peak may lie at much less slip behind a flat "
+        "tail, where the gradient is zero) and goes back to the best point seen; 20 %: battery "
+        "seeds 1-5 phases < 0.97 175 -> 158, recovery medians after a rise 0.72/0.69 -> 0.77/0.73 s "
+        "(traction/braking), paper sequences unchanged (0.1: 158, 0.78/0.82 s); 0 = off (paper: "
+        "drop_rel 0 turns the whole memory off)"},
+       &C::scan_rise},
       {{"scan_rel", "-", 0.5, 0.05, 0.95, kScanRelDoc}, &C::scan_rel},
       {{"scan_settle_s", "s", 1.0, 0.0, 10.0, kScanSettleDoc}, &C::scan_settle_s},
   });

@@ -102,7 +102,14 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
         "(drop_rel's 5 % is 10x the mu^ noise)"},
        &C::verify_tol},
       {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
-      {{"scan_rise", "-", 0.0, 0.0, 1.0, kScanRiseDoc}, &C::scan_rise},
+      {{"scan_rise", "-", 0.1, 0.0, 1.0,
+        "change detection, scan after a rise: mu^_f this fraction above the best of two updates "
+        "before, once the best point has settled, is a rise of the curve: the command scans down "
+        "in slip (the new peak may lie at much less slip behind a flat tail, where the gradient "
+        "is zero) and goes back to the best point seen; 10 %: battery seeds 1-5 phases < 0.97 "
+        "148 -> 143, recovery medians after a rise 1.00/1.07 -> 0.77/0.84 s (traction/braking), "
+        "paper sequences unchanged (0.2: 147); 0 = off (paper: drop_rel 0 turns the whole memory off)"},
+       &C::scan_rise},
       {{"scan_rel", "-", 0.5, 0.05, 0.95, kScanRelDoc}, &C::scan_rel},
       {{"scan_settle_s", "s", 1.0, 0.0, 10.0, kScanSettleDoc}, &C::scan_settle_s},
   });

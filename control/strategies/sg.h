@@ -81,7 +81,7 @@ class SteepestGradient final : public Strategy {
     double verify = 0;         //!< [-] 1 = a go-back that finds verify_tol less than where the search was is undone
     double verify_tol = 0.003;  //!< [-] ... by this much lower mu^_f
     double verify_restart = 0; //!< [-] 1 = restarts are verified too
-    double scan_rise = 0;      //!< [-] > 0: |mu^| this far above the best, settled, scans down (a rise of the curve)
+    double scan_rise = 0.1;    //!< [-] > 0: |mu^| this far above the best, settled, scans down (a rise of the curve)
     double scan_rel = 0.5;     //!< [-] ... each scan step commands this fraction of the last
     double scan_settle_s = 1.0; //!< [s] ... the best point settled this long before a rise counts
     static const ParamTable<Config>& table();

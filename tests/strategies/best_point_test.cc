@@ -27,11 +27,13 @@ BestPoint settled_at_old_peak() {
 
 TEST(BestPoint, ARiseOnASettledMemoryScansDownWhileTheCurveIsFlatAndReturnsFromTheFloor) {
   BestPoint b = settled_at_old_peak();
-  // 0.40 > 1.1 x 0.14 (the best two updates before, settled): a rise. The scan waits one update.
-  EXPECT_EQ(step(b, 0.6, 0.40), A::none);
+  // 0.40 > 1.1 x 0.14 (the best two updates before, settled): a rise. The scan first holds the
+  // slip where the peak was, 0.6 m/s.
+  EXPECT_EQ(step(b, 0.6, 0.40), A::scan);
+  EXPECT_NEAR(b.target(A::scan, 0.6, 0.5), 0.6, 1e-12);
   EXPECT_TRUE(b.scanning());
   EXPECT_EQ(b.scans(), 1);
-  // The memory restarts at this update's point, and the first step is 0.5 x 0.6.
+  // The slip is there: the memory restarts at this update's point, and the first step is 0.5 x 0.6.
   EXPECT_EQ(step(b, 0.6, 0.416), A::scan);
   EXPECT_NEAR(b.target(A::scan, 0.6, 0.5), 0.3, 1e-12);
   EXPECT_NEAR(b.mu_best(), 0.416, 1e-12);
@@ -56,7 +58,7 @@ TEST(BestPoint, ARiseOnASettledMemoryScansDownWhileTheCurveIsFlatAndReturnsFromT
 
 TEST(BestPoint, AScanStopsAtTheFirstWorsePointAndGoesBackToTheBest) {
   BestPoint b = settled_at_old_peak();
-  EXPECT_EQ(step(b, 0.6, 0.40), A::none);
+  EXPECT_EQ(step(b, 0.6, 0.40), A::scan);  // hold 0.6
   EXPECT_EQ(step(b, 0.6, 0.42), A::scan);  // restart at (0.6, 0.42), step to 0.3
   // The new peak is at this slip or more: 0.30 < 0.95 x 0.42 = 0.399 ends the scan at once.
   EXPECT_EQ(step(b, 0.3, 0.30), A::back_to_best);
@@ -64,6 +66,28 @@ TEST(BestPoint, AScanStopsAtTheFirstWorsePointAndGoesBackToTheBest) {
   EXPECT_FALSE(b.scanning());
   EXPECT_TRUE(b.returned());  // the episode below the best is already answered
   EXPECT_EQ(step(b, 0.3, 0.30), A::none);
+}
+
+TEST(BestPoint, AScanReadsAPointOnlyOnceTheSlipHasReachedTheCommand) {
+  // After the rise the wheel's slip has collapsed (0.1 m/s against the 0.6 the scan holds): it is
+  // not read until it is within 20 % of 0.6 (0.48 is, 0.47 would not be).
+  BestPoint b = settled_at_old_peak();
+  EXPECT_EQ(step(b, 0.6, 0.40), A::scan);
+  EXPECT_EQ(step(b, 0.1, 0.50), A::scan);
+  EXPECT_NEAR(b.target(A::scan, 0.1, 0.5), 0.6, 1e-12);  // still holding
+  EXPECT_EQ(step(b, 0.3, 0.45), A::scan);
+  EXPECT_NEAR(b.target(A::scan, 0.3, 0.5), 0.6, 1e-12);
+  EXPECT_EQ(step(b, 0.48, 0.42), A::scan);  // read: (0.48, 0.42), step to 0.3
+  EXPECT_NEAR(b.v_best(), 0.48, 1e-12);
+  EXPECT_NEAR(b.target(A::scan, 0.48, 0.5), 0.3, 1e-12);
+  // A slip that never comes back: after kScanWaitS (10 updates) the point is read where it is,
+  // the scan ends and the search goes on from there.
+  BestPoint c = settled_at_old_peak();
+  EXPECT_EQ(step(c, 0.6, 0.40), A::scan);
+  for (int i = 0; i < 9; ++i) EXPECT_EQ(step(c, 0.1, 0.30), A::scan) << i;
+  EXPECT_EQ(step(c, 0.1, 0.30), A::none);
+  EXPECT_FALSE(c.scanning());
+  EXPECT_NEAR(c.v_best(), 0.1, 1e-12);
 }
 
 TEST(BestPoint, TheInitialClimbIsNoRiseOfTheCurve) {

@@ -161,6 +161,26 @@ TEST(SteepestGradient, BestPointMemoryReturnsToTheBestSlipAndRestartsAfterALarge
   EXPECT_NEAR(out.v_slip_ref, 0.1075, 1e-9);
 }
 
+TEST(SteepestGradient, ARiseOfTheCurveScansDownFromTheSettledPeakAndGoesBackToTheBest) {
+  auto c = unfiltered();  // update every 10 ms
+  c.drop_rel = 0.05;
+  c.scan_rise = 0.1;
+  c.scan_rel = 0.5;
+  c.scan_settle_s = 0.02;  // settled from the third update at one slip
+  SteepestGradient sg(c);
+  for (int i = 0; i < 4; ++i) run_interval(sg, active(0.6, 0.14));
+  EXPECT_EQ(sg.status().best.scans(), 0);
+  // 0.40 > 1.1 x 0.14: the command holds 0.6, where the peak was, until the slip is there ...
+  EXPECT_NEAR(run_interval(sg, active(0.6, 0.40)).v_slip_ref, 0.6, 1e-9);
+  EXPECT_EQ(sg.status().best.scans(), 1);
+  // ... which it is: the new curve's first point, and the first step down to 0.3.
+  EXPECT_NEAR(run_interval(sg, active(0.6, 0.416)).v_slip_ref, 0.3, 1e-9);
+  // Flat: on to 0.15; worse there (0.30 < 0.95 x 0.416): back to the best, (0.3, 0.416).
+  EXPECT_NEAR(run_interval(sg, active(0.3, 0.416)).v_slip_ref, 0.15, 1e-9);
+  EXPECT_NEAR(run_interval(sg, active(0.15, 0.30)).v_slip_ref, 0.3, 1e-9);
+  EXPECT_FALSE(sg.status().best.scanning());
+}
+
 TEST(BestPoint, OffAtZeroDropAndRemembersTheMagnitudeOfABrakingMu) {
   BestPoint b;
   EXPECT_EQ(b.update(0.2, 0.5, 0.05, 0.0, 0.5, 0.3), BestPoint::Action::none);
