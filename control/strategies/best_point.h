@@ -6,8 +6,8 @@
 // was instead of walking down the falling side or to v_min). When |mu^| stays below for forget_s,
 // the curve itself has dropped: the memory restarts from the present point and the strategy is
 // told to restart its search at restart_rel of the present slip (on the flat far side of the new
-// curve the slope is too small to find its peak; the rising side shows it). A rise needs no
-// detection: a better point replaces the best at once. A return needs two consecutive updates
+// curve the slope is too small to find its peak; the rising side shows it). A rise replaces the
+// best at once (and may start a scan, below). A return needs two consecutive updates
 // below (one noisy sample of a low-adhesion torque must not move the command), a restart a drop of
 // at least restart_drop (a large, sudden change: a gradual one, such as wetting, is followed by the
 // search itself). drop_rel = 0 is off.
@@ -23,10 +23,13 @@
 // where the local gradient is zero and no local search finds the peak. Once the memory has
 // settled (its best point's slip has stayed within kScanSettleRel for settle_s), |mu^| above
 // (1 + rise_rel) of the best of two updates before, at nearly the best point's slip, is a rise of
-// the curve: the command steps down to scan_rel of the slip, and on at each update while |mu^|
-// stays within drop_rel of the best (the flat tail, or the rising peak), to v_floor; at the
-// first worse point, or at the floor, it goes back to the best point seen and the search takes
-// over. A rise whose peak is at the same or more slip costs one step down and back. Plain value
+// the curve. The wheel, caught by the higher adhesion, loses most of its slip for 0.1-0.3 s, so
+// the command first holds the best point's slip until the slip is back within kScanSettleRel
+// (at most kScanWaitS); there the memory restarts with the new curve's first point, and the
+// command steps down to scan_rel of that slip, and on at each update while |mu^| stays within
+// drop_rel of the best (the flat tail, or the rising peak), to v_floor; at the first worse point,
+// or at the floor, it goes back to the best point seen and the search takes over. A rise whose
+// peak is at the same or more slip costs the hold and one step down and back. Plain value
 // type.
 #include <cmath>
 
@@ -187,8 +190,8 @@ class BestPoint {
     }
     // A rise counts against the memory as it was two updates before: the change of the curve
     // takes a filter time or two to show, and the slip meanwhile swings (the wheel is caught by
-    // the higher adhesion), moving the best point. The scan starts one update later, when the
-    // swing has settled, from the slip where the peak was.
+    // the higher adhesion), moving the best point. The scan first holds the slip where the peak
+    // was until the wheel is back there, then reads the new curve's first point.
     if (ref.settled && m > (1 + scan.rise_rel) * ref.mu && ref.v > scan.v_floor) {
       scanning_ = true;
       fresh_ = true;

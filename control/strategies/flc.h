@@ -38,7 +38,8 @@
 //
 // Best-point memory (issue 8, drop_rel > 0; control/strategies/best_point.h, as SG but on the
 // torque estimate): a torque drop of drop_rel below the best since the last detected change sends
-// the command back once to the best point's slip; forget_s below it restarts the memory.
+// the command back once to the best point's slip; forget_s below it restarts the memory; a
+// sudden rise by scan_rise starts a scan down in slip, back to the best point seen.
 #include <array>
 #include <cstdint>
 #include <string_view>

@@ -85,7 +85,11 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
       {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop},
       {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
       {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
-      {{"scan_rise", "-", 0.0, 0.0, 1.0, kScanRiseDoc}, &C::scan_rise},
+      {{"scan_rise", "-", 0.0, 0.0, 1.0,
+        "change detection, scan after a rise (as SG and FLC, on the filtered torque): 0 = off "
+        "(default: at 0.1 battery seeds 1-5 phases < 0.97 182 -> 182, recovery medians after a rise "
+        "0.60/0.64 -> 0.81/0.86 s, traction/braking; docs/strategies.md)"},
+       &C::scan_rise},
       {{"scan_rel", "-", 0.5, 0.05, 0.95, kScanRelDoc}, &C::scan_rel},
       {{"scan_settle_s", "s", 1.0, 0.0, 10.0, kScanSettleDoc}, &C::scan_settle_s},
       {{"scan_v_min", "m/s", 0.05, 0.0, 3.0,

@@ -40,7 +40,9 @@
 // slip (the peak of a sharp curve is crossed in one step and the slip loop loses the wheel for a
 // moment: without the memory SG then walks down to v_min and climbs the whole rising side again);
 // when mu^_f stays below for forget_s, the curve itself has dropped and the memory restarts from
-// the present point (a rise needs no detection: a better point replaces the best at once).
+// the present point (a better point replaces the best at once). A sudden rise of the settled
+// memory's mu^_f by scan_rise starts a scan down in slip (best_point.h: the new peak may lie at
+// much less slip behind a flat tail, where the gradient is zero), back to the best point seen.
 //
 // Change detection (issue 8): the guard-path probe (a still slip after a change is probed, so the
 // new slope is measured), the track band (an excursion after a drop is not adopted), and bound
