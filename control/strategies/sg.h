@@ -40,7 +40,9 @@
 // slip (the peak of a sharp curve is crossed in one step and the slip loop loses the wheel for a
 // moment: without the memory SG then walks down to v_min and climbs the whole rising side again);
 // when mu^_f stays below for forget_s, the curve itself has dropped and the memory restarts from
-// the present point (a rise needs no detection: a better point replaces the best at once).
+// the present point (a better point replaces the best at once). A sudden rise of the settled
+// memory's mu^_f by scan_rise starts a scan down in slip (best_point.h: the new peak may lie at
+// much less slip behind a flat tail, where the gradient is zero), back to the best point seen.
 //
 // Change detection (issue 8): the guard-path probe (a still slip after a change is probed, so the
 // new slope is measured), the track band (an excursion after a drop is not adopted), and bound
@@ -81,6 +83,9 @@ class SteepestGradient final : public Strategy {
     double verify = 0;         //!< [-] 1 = a go-back that finds verify_tol less than where the search was is undone
     double verify_tol = 0.003;  //!< [-] ... by this much lower mu^_f
     double verify_restart = 0; //!< [-] 1 = restarts are verified too
+    double scan_rise = 0.1;    //!< [-] > 0: |mu^| this far above the best, settled, scans down (a rise of the curve)
+    double scan_rel = 0.5;     //!< [-] ... each scan step commands this fraction of the last
+    double scan_settle_s = 1.0; //!< [s] ... the best point settled this long before a rise counts
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -108,6 +113,7 @@ class SteepestGradient final : public Strategy {
  private:
 
   BestPoint::Verify verify() const;  // the memory's verification from the Config
+  BestPoint::Scan scan() const;      // its scan after a rise from the Config
   Config cfg_;
   Status st_;
   LowPass slip_f_, mu_f_;
