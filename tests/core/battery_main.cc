@@ -1,6 +1,6 @@
 // `battery`: every strategy over the seeded random battery (server/core/battery.h), printing the
 // distribution per strategy and kind of phase as a Markdown table (or JSON lines with --json).
-//   battery [--count N] [--seed S] [--seeds K (S..S+K-1, one distribution)] [--strategies a,b,...] [--threads K] [--worst K] [--json]
+//   battery [--count N] [--seed S] [--seeds K (S..S+K-1, one distribution)] [--strategies a,b,...] [--threads K] [--worst K] [--violations] [--json]
 //           [--set name=value]... (strategy parameters)  [--safety name=value]... (supervisor limits, e.g. max_speed_step_rad_s)
 #include <chrono>
 #include <cstdio>
@@ -29,6 +29,7 @@ std::string fmt(double v, const char* f = "%.3f") {
 
 int main(int argc, char** argv) {
   int count = 200, threads = 0, worst = 0, seeds = 1;
+  bool violations = false;  // list every run whose slip after the change broke the bound
   std::uint64_t seed = 1;
   bool json = false, quiet = false;  // quiet: no progress line on stderr
   std::string dump;  // print case N's (or the case named battery-S-N) sequence as JSON and exit
@@ -49,6 +50,7 @@ int main(int argc, char** argv) {
     else if (a == "--seeds") seeds = std::stoi(next());
     else if (a == "--worst") worst = std::stoi(next());
     else if (a == "--json") json = true;
+    else if (a == "--violations") violations = true;
     else if (a == "--quiet") quiet = true;
     else if (a == "--dump") dump = next();
     else if (a == "--set" || a == "--safety") {
@@ -68,7 +70,7 @@ int main(int argc, char** argv) {
         p = q + 1;
       }
     } else {
-      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--set name=value]... [--safety name=value]... [--dump CASE (index or battery-S-N)] [--json] [--quiet]\n");
+      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--violations] [--set name=value]... [--safety name=value]... [--dump CASE (index or battery-S-N)] [--json] [--quiet]\n");
       return a == "--help" ? 0 : 2;
     }
   } catch (const std::logic_error&) {  // std::stoi / stod: not a number, or out of range
@@ -167,6 +169,18 @@ int main(int argc, char** argv) {
                   r.strategy.c_str(), r.case_index, m.name.c_str(), c.sequence.name.c_str(), w[i].first, m.mu_peak,
                   m.slip_mean, m.slip_peak, c.sequence.normal_force_N, c.sequence.roller_speed_rpm,
                   run_state_name(r.state), alarm_name(r.alarm));
+    }
+  }
+  if (violations) {  // every run over the slip bound 3 v_peak + 0.3, by name for --dump
+    std::printf("\nslip-bound violations (max |v_slip| from 1 s after the change > 3 v_peak + 0.3):\n");
+    for (const auto& r : results) {
+      if (!(r.slip_max_after > r.slip_limit)) continue;
+      const auto& c = cases[r.case_index];
+      const PhaseMetrics* m = r.phases.size() > 1 ? &r.phases[1] : nullptr;
+      std::printf("  %-8s %-14s %s/%s max slip %.3f limit %.3f (%.2f) mu_peak %.3f peak slip %.3f util %.3f %s\n",
+                  r.strategy.c_str(), c.sequence.name.c_str(), c.braking ? "braking" : "traction",
+                  c.change_up ? "up" : "down", r.slip_max_after, r.slip_limit, r.slip_max_after / r.slip_limit,
+                  m ? m->mu_peak : kNaN, m ? m->slip_peak : kNaN, m ? m->utilisation : kNaN, run_state_name(r.state));
     }
   }
   return 0;
