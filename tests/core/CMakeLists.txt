@@ -23,6 +23,9 @@ add_test(NAME battery.tool.DumpTakesTheNameTheTablesPrint COMMAND battery --coun
 set_tests_properties(battery.tool.DumpTakesTheNameTheTablesPrint PROPERTIES PASS_REGULAR_EXPRESSION "\"name\": \"battery-1-2\"")
 add_test(NAME battery.tool.UnknownCaseIsRefusedByName COMMAND battery --count 3 --seed 1 --dump battery-1-9)
 set_tests_properties(battery.tool.UnknownCaseIsRefusedByName PROPERTIES PASS_REGULAR_EXPRESSION "--dump battery-1-9: no such case \\(0..2")
+# Every listed run names the sensor-noise seed that `matbench run --seed` needs to repeat it.
+add_test(NAME battery.tool.ListedRunsNameTheirRunSeed COMMAND battery --count 2 --seed 3 --strategies sg --worst 1 --violations --quiet)
+set_tests_properties(battery.tool.ListedRunsNameTheirRunSeed PROPERTIES PASS_REGULAR_EXPRESSION "battery-3-[01] util [0-9.]+ .* run seed [12]\n")
 add_test(NAME battery.tool.BadNumberIsRefusedByName COMMAND battery --count abc)
 set_tests_properties(battery.tool.BadNumberIsRefusedByName PROPERTIES PASS_REGULAR_EXPRESSION "--count abc: not a number")
 

@@ -97,6 +97,12 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  // The sensor-noise seed of each run (run_battery's run_seed 1 + the case's index over all the
+  // cases of this call): what `matbench run --seed` needs to repeat that run exactly.
+  constexpr std::uint64_t kRunSeed = 1;
+  const auto run_seed = [](const BatteryResult& r) {
+    return static_cast<unsigned long long>(kRunSeed + r.case_index);
+  };
   const auto t0 = std::chrono::steady_clock::now();
   std::vector<BatteryCase> cases;
   for (int k = 0; k < seeds; ++k)
@@ -119,7 +125,7 @@ int main(int argc, char** argv) {
   matbench::cli::Progress progress("battery", "runs", cases.size() * strategies.size(), quiet);
   std::vector<BatteryResult> results;
   try {
-    results = run_battery(cases, strategies, threads, 1, params, safety,
+    results = run_battery(cases, strategies, threads, kRunSeed, params, safety,
                           [&](std::size_t done, std::size_t) { progress.update(done); });
   } catch (const std::exception& e) {
     std::fprintf(stderr, "battery: %s\n", e.what());
@@ -165,10 +171,10 @@ int main(int argc, char** argv) {
       const auto& r = results[w[i].second / 2];
       const auto& c = cases[r.case_index];
       const auto& m = r.phases[w[i].second % 2];
-      std::printf("  %-8s case %3zu %-6s %s util %.3f mu_peak %.3f slip %.3f (peak %.3f) F_N %.0f rpm %.0f %s %s\n",
+      std::printf("  %-8s case %3zu %-6s %s util %.3f mu_peak %.3f slip %.3f (peak %.3f) F_N %.0f rpm %.0f %s %s run seed %llu\n",
                   r.strategy.c_str(), r.case_index, m.name.c_str(), c.sequence.name.c_str(), w[i].first, m.mu_peak,
                   m.slip_mean, m.slip_peak, c.sequence.normal_force_N, c.sequence.roller_speed_rpm,
-                  run_state_name(r.state), alarm_name(r.alarm));
+                  run_state_name(r.state), alarm_name(r.alarm), run_seed(r));
     }
   }
   if (violations) {  // every run over the slip bound 3 v_peak + 0.3, by name for --dump
@@ -177,10 +183,10 @@ int main(int argc, char** argv) {
       if (!(r.slip_max_after > r.slip_limit)) continue;
       const auto& c = cases[r.case_index];
       const PhaseMetrics* m = r.phases.size() > 1 ? &r.phases[1] : nullptr;
-      std::printf("  %-8s %-14s %s/%s max slip %.3f limit %.3f (%.2f) mu_peak %.3f peak slip %.3f util %.3f %s\n",
+      std::printf("  %-8s %-14s %s/%s max slip %.3f limit %.3f (%.2f) mu_peak %.3f peak slip %.3f util %.3f %s run seed %llu\n",
                   r.strategy.c_str(), c.sequence.name.c_str(), c.braking ? "braking" : "traction",
                   c.change_up ? "up" : "down", r.slip_max_after, r.slip_limit, r.slip_max_after / r.slip_limit,
-                  m ? m->mu_peak : kNaN, m ? m->slip_peak : kNaN, m ? m->utilisation : kNaN, run_state_name(r.state));
+                  m ? m->mu_peak : kNaN, m ? m->slip_peak : kNaN, m ? m->utilisation : kNaN, run_state_name(r.state), run_seed(r));
     }
   }
   return 0;
