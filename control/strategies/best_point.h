@@ -22,8 +22,8 @@
 // slip behind a flat tail (a table whose tail is flat from 0.29 m/s while its peak is at 0.06),
 // where the local gradient is zero and no local search finds the peak. Once the memory has
 // settled (its best point's slip has stayed within kScanSettleRel for settle_s), |mu^| above
-// (1 + rise_rel) of the best of two updates before, at nearly the best point's slip, is a rise of
-// the curve. The wheel, caught by the higher adhesion, loses most of its slip for 0.1-0.3 s, so
+// (1 + rise_rel) of the best of two updates before is a rise of the curve (whatever the slip
+// does meanwhile: it collapses as the wheel is caught). The wheel, caught by the higher adhesion, loses most of its slip for 0.1-0.3 s, so
 // the command first holds the best point's slip until the slip is back within kScanSettleRel
 // (at most kScanWaitS); there the memory restarts with the new curve's first point, and the
 // command steps down to scan_rel of that slip, and on at each update while |mu^| stays within
@@ -145,8 +145,6 @@ class BestPoint {
   bool scanning() const { return scanning_; }  //!< a scan is under way
 
  private:
-  // The scan's part of an update (scan.rise_rel > 0): Action::none leaves the update to the
-  // rest of the memory. The settling and the best of two updates before are tracked here.
   // The scan's part of an update (scan.rise_rel > 0): true when it decided the update (action
   // a), false to leave it to the rest of the memory. The settling and the memory of two updates
   // before are tracked here.
