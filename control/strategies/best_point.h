@@ -18,13 +18,13 @@
 // peaks at more slip, as paper-sim's P2 and P3 after P1's drop): the command goes back to where
 // the search was, the memory restarts there, and the search continues away from the target,
 // uphill by that gradient.
-// Scan down after a rise (Scan, off by default): a curve that rises may now peak at much less
-// slip behind a flat tail (a table whose tail is flat from 0.29 m/s while its peak is at 0.06),
-// where the local gradient is zero and no local search finds the peak. Once the memory has
-// settled (its best point's slip has stayed within kScanSettleRel for settle_s), |mu^| above
-// (1 + rise_rel) of the best of two updates before is a rise of the curve (whatever the slip
-// does meanwhile: it collapses as the wheel is caught). The wheel, caught by the higher adhesion, loses most of its slip for 0.1-0.3 s, so
-// the command first holds the best point's slip until the slip is back within kScanSettleRel
+// Scan down after a rise (Scan; off at rise_rel 0, on by default in SG and FLC): a curve that
+// rises may now peak at much less slip behind a flat tail (a table whose tail is flat from
+// 0.29 m/s while its peak is at 0.06), where the local gradient is zero and no local search
+// finds the peak. Once the memory has settled (its best point's slip has stayed within
+// kScanSettleRel for settle_s), |mu^| above (1 + rise_rel) of the best of two updates before is
+// a rise of the curve, whatever the slip does meanwhile: the wheel, caught by the higher
+// adhesion, loses most of its slip for 0.1-0.3 s, so the command first holds the best point's slip until the slip is back within kScanSettleRel
 // (at most kScanWaitS); there the memory restarts with the new curve's first point, and the
 // command steps down to scan_rel of that slip, and on at each update while |mu^| stays within
 // drop_rel of the best (the flat tail, or the rising peak), to v_floor; at the first worse point,
