@@ -185,6 +185,15 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
         "higher needs measured evidence (the edge shift); 0: [x0/sqrt(span), x0 sqrt(span)] "
         "ascending (before)"},
        &C::change_below},
+      {{"probe_both", "-", 1, 0, 1,
+        "change detection: 1 = the probe at x0 after a change counts as rising only when its "
+        "x0 + delta/2 torque beats both x0 - delta/2 torques by slope_z standard errors: the "
+        "torque settling after a fall rises monotonically through the window and read as a rise "
+        "on the flat tail past a new low-slip peak (PSO commanded 0.77 m/s against a 0.09 m/s "
+        "peak); and a probe whose slips are not ordered as commanded is no reading (seeded "
+        "[x0/span, x0 span]). Battery seeds 1-5: commanded slip-bound violations 11 -> 7, all "
+        "42 -> 40; 0: the pattern's slope alone (before)"},
+       &C::probe_both},
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip command before engagement: just above the 0.1 m/s detection"},
        &C::v_start},
@@ -219,6 +228,7 @@ ParticleSwarm::ParticleSwarm(const Config& cfg, std::uint64_t seed)
   whole("probe_best", cfg_.probe_best, true);
   whole("refine_centre", cfg_.refine_centre, true);
   whole("change_below", cfg_.change_below, true);
+  whole("probe_both", cfg_.probe_both, true);
   if (cfg_.reseed_span != 0 && cfg_.reseed_span < 1.1) {
     throw ParamError("reseed_span", "reseed_span = " + format_number(cfg_.reseed_span) +
                                         " must be 0 (the whole range) or at least 1.1");
@@ -422,7 +432,26 @@ void ParticleSwarm::finish_particle() {
   }
   const double f = valid ? fitness(cfg_, st_.x[i], slope, t_mean) : kInf;
   if (probing_) {
-    probe_done(st_.x[i], f, slope, t_mean, false, w.significant);
+    // probe_both: a rise at x0 is x0 + delta/2 beating BOTH x0 - delta/2 sub-windows (by slope_z
+    // standard errors). Right after a change the torque still settles towards its new level,
+    // monotonically over the window (T1 < T2 <= T3 after a fall, the slip spike subsiding): the
+    // symmetric pattern cancels only a linear drift, and the rest of a settling exponential
+    // reads T2 - (T1 + T3)/2 > 0, up to half of T3 - T1. A real rise survives the harder test:
+    // with a linear drift d per sub-window, T2 - T1 = s delta/2 + d and T2 - T3 = s delta/2 - d.
+    // A probe whose slips are not ordered as commanded (x0 + delta/2 above both x0 - delta/2
+    // sub-windows) was taken while the slip still subsided from the change's spike: its slope is
+    // the settling, not the curve, and it reads as no reading (seeded on [x0 / span, x0 span]).
+    if (cfg_.probe_both != 0 && !(mv_[1] > mv_[0] && mv_[1] > mv_[2])) {
+      probe_done(st_.x[i], kInf, slope, t_mean, false, false);
+      return;
+    }
+    bool rise = w.significant;
+    if (cfg_.probe_both != 0) {
+      const double z = cfg_.slope_z;
+      rise = rise && mt_[1] - mt_[0] > z * std::hypot(se_t_[0], se_t_[1]) &&
+             mt_[1] - mt_[2] > z * std::hypot(se_t_[1], se_t_[2]);
+    }
+    probe_done(st_.x[i], f, slope, t_mean, false, rise);
     return;
   }
   // Clearly past the best: its torque is below the best's by more than the change threshold
@@ -706,7 +735,8 @@ ParamValues ParticleSwarm::Config::paper_preset() {
   // that re-initialises the whole range.
   return {{"log_space", 0},  {"u_max", 3.0},    {"objective", 0},    {"delta_rel", 0},
           {"rate_max", 0},   {"unimodal", 0},   {"search_check", 0}, {"reseed_span", 0},
-          {"max_iter_change", 3}, {"refine", 0},   {"slope_z", 0},    {"change_below", 0}};
+          {"max_iter_change", 3}, {"refine", 0},   {"slope_z", 0},    {"change_below", 0},
+          {"probe_both", 0}};
 }
 
 }  // namespace matbench::control

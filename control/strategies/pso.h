@@ -138,6 +138,7 @@ class ParticleSwarm final : public Strategy {
     double refine_period_s = 0;    //!< [s] while holding, refine again after this time (0: never)
     double slope_z = 2.0;          //!< [-] a slope verdict needs |s| > slope_z x its standard error (0: off)
     double change_below = 1;       //!< [-] 1: after a change, no significant rise at x0 seeds below x0, swept down
+    double probe_both = 1;         //!< [-] 1: a probe's rise needs x0 + delta/2 above both x0 - delta/2 torques
     double v_start = 0.15;         //!< [m/s] slip command before engagement
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the

@@ -475,6 +475,40 @@ TEST(Pso, AProbeRiseWithinTheTorqueNoiseDoesNotSendTheSwarmUp) {
   }
 }
 
+TEST(Pso, TheTorqueSettlingAfterAChangeIsNotReadAsARiseOnAFlatTail) {
+  // The held dry peak x0 ~ 0.25 m/s; the new curve has a flat tail (0.15) there, and the torque
+  // settles to it as T = 15 (0.15) - D e^(-(t - 10)/tau), D = 0.8 N*m, tau = 0.15 s. The three
+  // sub-windows of the probe, h ~ 0.08 s apart from t1 ~ 0.11 s, see T1 < T2 < T3 with
+  // T2 - (T1 + T3)/2 = D e^(-t1/tau) (1 - q)^2 / 2 ~ 0.03 N*m, q = e^(-h/tau) ~ 0.59: without
+  // noise a significant rise of relative slope 0.03 / 0.04 * 0.25 / 1.9 ~ 0.1 > edge_slope 0.05
+  // (T3 - T1 ~ 0.25 N*m stays under the in-window change test's 15 % of 1.9 N*m), and
+  // probe_both = 0 seeds the swarm on [x0, 3 x0] (up to 0.75 m/s on a curve whose peak is at
+  // 0.05). probe_both = 1 asks for T2 above T3 as well, which a monotonic settling never gives
+  // (T3 > T2): no rise, seeded on [x0/3, x0].
+  auto mu = [](double t, double v) {
+    return t < 10 ? mu_dry(v) : mu_low_peak_flat_tail(v) - 0.8 * std::exp(-(t - 10) / 0.15) / 15.0;
+  };
+  for (double both : {1.0, 0.0}) {
+    auto c = defaults();
+    c.probe_both = both;
+    ParticleSwarm pso(c, 3);
+    double cmd = run_quasi_static(pso, mu, 0, 9.99);
+    ASSERT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
+    const double x0 = pso.status().g_best;
+    ASSERT_GT(x0, 0.15) << "the held slip must lie on the new curve's flat tail";
+    ASSERT_TRUE(run_until_probe_seeded(pso, mu, [](int) { return 0.0; }, 10, 1.0, cmd));
+    const auto& st = pso.status();
+    const auto [lo, hi] = std::minmax_element(st.x.begin(), st.x.end());
+    if (both != 0) {
+      EXPECT_GE(*lo, x0 / c.reseed_span - 1e-9);
+      EXPECT_LE(*hi, x0 + 1e-9) << "the settling was read as a rise";
+    } else {
+      EXPECT_GE(*lo, x0 - 1e-9) << "before, the settling read as a rise (seeded [x0, 3 x0])";
+      EXPECT_LE(*hi, x0 * c.reseed_span + 1e-9);
+    }
+  }
+}
+
 TEST(Pso, TheNewSwitchesAreOffInThePaperPreset) {
   const ParamValues& p = preset_values("pso", "paper");
   auto value = [&](const std::string& name) {
@@ -484,6 +518,7 @@ TEST(Pso, TheNewSwitchesAreOffInThePaperPreset) {
   };
   EXPECT_EQ(value("slope_z"), 0);
   EXPECT_EQ(value("change_below"), 0);
+  EXPECT_EQ(value("probe_both"), 0);
   auto c = defaults();
   c.change_below = 0.5;
   EXPECT_THROW(ParticleSwarm(c, 1), ParamError);
