@@ -203,6 +203,10 @@ const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
        &C::scan_rise},
       {{"scan_rel", "-", 0.5, 0.05, 0.95, kScanRelDoc}, &C::scan_rel},
       {{"scan_settle_s", "s", 1.0, 0.0, 10.0, kScanSettleDoc}, &C::scan_settle_s},
+      {{"ceiling_hold_s", "s", 5.0, 0.0, 60.0, kCeilingHoldDoc}, &C::ceiling_hold_s},
+      {{"ceiling_margin", "-", 0.1, 0.0, 0.9, kCeilingMarginDoc}, &C::ceiling_margin},
+      {{"ceiling_jump_mps", "m/s", 0.05, 0.001, 5.0, kCeilingJumpDoc}, &C::ceiling_jump_mps},
+      {{"ceiling_jump_rel", "-", 0.25, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel},
   });
   return t;
 }
@@ -237,6 +241,7 @@ FuzzyMat::FuzzyMat(const Config& cfg, const FlcRuleBase& rules) : cfg_(checked(c
 
 void FuzzyMat::reset() {
   st_ = Status{};
+  ceiling_ = RunawayCeiling{};
   torque_f_.reset();
   slip_f_.reset();
   v_cmd_ = cfg_.v_start;
@@ -262,6 +267,7 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
   if (tick.idle) {
     st_ = Status{};
     v_cmd_ = cfg_.v_start;
+    ceiling_.untrack();
     return {v_cmd_, v_r + v_cmd_};
   }
   if (tick.first) {
@@ -291,6 +297,7 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
     if (act != BestPoint::Action::none) {
       const double target = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
       if (act == BestPoint::Action::undo) st_.direction = target > v_cmd_ ? 1 : -1;  // away from the jump's target
+      if (act == BestPoint::Action::restart) ceiling_.release();  // a large drop: the old curve's ceiling is gone
       v_cmd_ = target;
     }
     // Bound detection (as SG): a command resting on a limit turns the probe round.
@@ -298,6 +305,11 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
     if (v_cmd_ >= cfg_.v_max && d > 0) st_.direction = -1;
     prev_t_ = tq;
     prev_v_ = vs;
+  }
+  if (cfg_.ceiling_hold_s > 0 && cfg_.drop_rel > 0) {  // learned ceiling (runaway_ceiling.h), with the memory
+    const double cap = ceiling_.step(in.v_slip, v_cmd_, dt, cfg_.ceiling_hold_s, cfg_.ceiling_margin,
+                                     cfg_.ceiling_jump_mps, cfg_.ceiling_jump_rel);
+    v_cmd_ = std::max(std::min(v_cmd_, cap), cfg_.v_min);
   }
   return {v_cmd_, v_r + v_cmd_};
 }

@@ -47,6 +47,7 @@
 #include "control/filters.h"
 #include "control/params.h"
 #include "control/strategies/best_point.h"
+#include "control/strategies/runaway_ceiling.h"
 #include "control/strategies/search_cadence.h"
 #include "control/strategy.h"
 
@@ -116,6 +117,10 @@ class FuzzyMat final : public Strategy {
     double scan_rise = 0.2;    //!< [-] > 0: |mu^| this far above the best, settled, scans down (a rise of the curve)
     double scan_rel = 0.5;     //!< [-] ... each scan step commands this fraction of the last
     double scan_settle_s = 1.0; //!< [s] ... the best point settled this long before a rise counts
+    double ceiling_hold_s = 5.0;  //!< [s] learned ceiling after a runaway held this long (0 = off)
+    double ceiling_margin = 0.1;  //!< [-] ... this fraction below the command where it started
+    double ceiling_jump_mps = 0.05; //!< [m/s] ... a runaway: slip this far above the tracked command
+    double ceiling_jump_rel = 0.25; //!< [-] ... and this fraction of it
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -150,6 +155,7 @@ class FuzzyMat final : public Strategy {
   LowPass torque_f_, slip_f_;
   double v_cmd_ = 0, prev_t_ = 0, prev_v_ = 0;
   SearchCadence cadence_;
+  RunawayCeiling ceiling_;  // learned slip ceiling after a runaway (ceiling_hold_s > 0)
   StrategyCounters counts_;
 };
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace matbench::control {
 
@@ -96,6 +97,10 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
         "scan after a rise: lowest slip the scan commands (P&O has no v_min of its own); 0.05 m/s, "
         "the lowest peak the rig shows"},
        &C::scan_v_min},
+      {{"ceiling_hold_s", "s", 5.0, 0.0, 60.0, kCeilingHoldDoc}, &C::ceiling_hold_s},
+      {{"ceiling_margin", "-", 0.1, 0.0, 0.9, kCeilingMarginDoc}, &C::ceiling_margin},
+      {{"ceiling_jump_mps", "m/s", 0.05, 0.001, 5.0, kCeilingJumpDoc}, &C::ceiling_jump_mps},
+      {{"ceiling_jump_rel", "-", 0.25, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel},
   });
   return t;
 }
@@ -119,6 +124,7 @@ void PerturbObserve::reset() {
   accel_f_.reset();
   slip_f_.reset();
   memory_cadence_.reset();
+  ceiling_ = RunawayCeiling{};
 }
 
 double PerturbObserve::current_delta_a() const {
@@ -156,6 +162,7 @@ StrategyOutput PerturbObserve::step(const StrategyInput& in) {
     engaged_ = false;
     st_.accelerating = true;
     v_ref_ = v_w + cfg_.lead_idle;
+    ceiling_.untrack();
     restart_period();
     return {v_ref_ - v_r, v_ref_};
   }
@@ -188,9 +195,18 @@ StrategyOutput PerturbObserve::step(const StrategyInput& in) {
   if (st_.accelerating && stalled) a_cmd = std::max(a_cmd, da);
   v_ref_ += a_cmd * dt;
   apply_memory(in.v_roller, dt);
+  apply_ceiling(in.v_slip, in.v_roller, dt);
   if (bounded) v_ref_ = std::clamp(v_ref_, v_w - cfg_.lag_max, v_w + cfg_.lead_max);
   if (!std::isfinite(v_ref_)) v_ref_ = v_w;
   return {v_ref_ - v_r, v_ref_};
+}
+
+void PerturbObserve::apply_ceiling(double v_slip, double v_roller, double dt) {
+  if (cfg_.ceiling_hold_s <= 0 || cfg_.drop_rel <= 0) return;  // with the memory only
+  const double v_cmd = std::isfinite(v_roller) ? v_ref_ - v_roller : std::numeric_limits<double>::quiet_NaN();
+  const double cap = ceiling_.step(v_slip, v_cmd, dt, cfg_.ceiling_hold_s, cfg_.ceiling_margin,
+                                   cfg_.ceiling_jump_mps, cfg_.ceiling_jump_rel);
+  if (std::isfinite(cap) && std::isfinite(v_roller)) v_ref_ = std::min(v_ref_, v_roller + cap);
 }
 
 BestPoint::Verify PerturbObserve::verify() const {
@@ -211,7 +227,10 @@ void PerturbObserve::apply_memory(double v_roller, double dt) {
   if (act == BestPoint::Action::none || !std::isfinite(v_roller)) return;
   const double target = st_.best.target(act, vs, cfg_.restart_rel);
   v_ref_ = v_roller + target;
-  if (act == BestPoint::Action::restart) st_.accelerating = true;
+  if (act == BestPoint::Action::restart) {
+    st_.accelerating = true;
+    ceiling_.release();  // a large drop of the curve: the ceiling learned on the old one is gone
+  }
   if (act == BestPoint::Action::scan) st_.accelerating = false;  // on down between the scan's steps
   if (act == BestPoint::Action::undo) st_.accelerating = target > v_cmd;  // away from the jump's target
   restart_period();

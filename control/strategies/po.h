@@ -57,6 +57,7 @@
 // restart_rel of the present slip under a_1.
 #include "control/filters.h"
 #include "control/strategies/best_point.h"
+#include "control/strategies/runaway_ceiling.h"
 #include "control/strategies/search_cadence.h"
 #include "control/params.h"
 #include "control/strategy.h"
@@ -89,6 +90,10 @@ class PerturbObserve final : public Strategy {
     double scan_rel = 0.5;        //!< [-] ... each scan step commands this fraction of the last
     double scan_settle_s = 1.0;   //!< [s] ... the best point settled this long before a rise counts
     double scan_v_min = 0.05;     //!< [m/s] ... down to this slip
+    double ceiling_hold_s = 5.0;  //!< [s] learned ceiling after a runaway held this long (0 = off)
+    double ceiling_margin = 0.1;  //!< [-] ... this fraction below the command where it started
+    double ceiling_jump_mps = 0.05;  //!< [m/s] ... a runaway: slip this far above the tracked command
+    double ceiling_jump_rel = 0.25;  //!< [-] ... and this fraction of it
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.
@@ -115,12 +120,15 @@ class PerturbObserve final : public Strategy {
   //! Best-point memory, once per period: may move v_ref_ (back to the best, or a restart).
   //! v_roller [m/s] as measured (NaN: the memory reads but does not move v*_W).
   void apply_memory(double v_roller, double dt);
+  //! Learned ceiling (ceiling_hold_s > 0): may cap v_ref_ at v_R + the cap after a runaway.
+  void apply_ceiling(double v_slip, double v_roller, double dt);
   BestPoint::Verify verify() const;  // the memory's verification from the Config
   BestPoint::Scan scan() const;      // its scan after a rise from the Config
   Config cfg_;
   Status st_;
   double current_delta_a() const;
   double v_ref_ = 0;
+  RunawayCeiling ceiling_;  // learned slip ceiling after a runaway (ceiling_hold_s > 0)
   LowPass accel_f_;
   SearchCadence memory_cadence_;  // the memory's once-per-period reading
   LowPass slip_f_;  // |v_slip| over one perturbation period: the base of the relative da

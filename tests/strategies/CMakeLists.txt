@@ -1,6 +1,7 @@
 # Unit tests of the MAT strategies (control/strategies/), hand-derived values and seeded NaN checks.
 add_executable(strategies_tests
   best_point_test.cc
+  runaway_ceiling_test.cc
   flc_test.cc
   constant_test.cc
   pso_test.cc
