@@ -55,6 +55,9 @@
 // sharp low-slip peak otherwise settles on its flat tail, where the torque barely falls); below it
 // for forget_s the memory restarts, and after a drop of restart_drop the search restarts at
 // restart_rel of the present slip under a_1.
+// Learned ceiling (ceiling_hold_s > 0 with the memory; control/strategies/runaway_ceiling.h, as
+// SG and FLC): two runaways of the wheel at one slip cap v*_W at v_R + just below it for
+// ceiling_hold_s, since past a sharp low-slip peak the PI cannot hold the wheel (needs v_R).
 #include "control/filters.h"
 #include "control/strategies/best_point.h"
 #include "control/strategies/runaway_ceiling.h"

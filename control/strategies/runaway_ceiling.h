@@ -35,16 +35,17 @@ namespace matbench::control {
 
 inline constexpr const char* kCeilingHoldDoc =
     "learned ceiling (runaway_ceiling.h): after a runaway (the measured slip jumping far above "
-    "the command, past a sharp peak) the slip command is capped at (1 - ceiling_margin) of the "
-    "command where it started (once a second runaway there confirms it), for this long after "
+    "the command, past a sharp peak) the slip command is capped at (1 - ceiling_margin) of "
+    "where it started (once a second runaway there confirms it), for this long after "
     "the last runaway or until the best-point memory restarts after a large drop; 0 = off, and "
     "off with the memory (drop_rel = 0, the paper preset)";
 inline constexpr const char* kCeilingMarginDoc =
-    "learned ceiling: the cap is this fraction below the command at which the runaway started "
-    "(the loop runs away a little past the peak)";
+    "learned ceiling: the cap is this fraction below where the runaway started (the lower of the "
+    "slip command and the slip there; the loop runs away a little past the peak)";
 inline constexpr const char* kCeilingJumpDoc =
-    "learned ceiling: a runaway is the measured slip this far above the last tracked command "
-    "(a sharp peak's runaway reaches ~0.5 m/s; tracking error is a few mm/s)";
+    "learned ceiling: a runaway is the measured slip this far above where it last tracked the "
+    "command (a sharp peak's runaway reaches ~0.5 m/s; a tracking slip is at most a few mm/s "
+    "above its command)";
 inline constexpr const char* kCeilingJumpRelDoc =
     "learned ceiling: ... and at least this fraction of that command above it (the wide "
     "plateaus' slip wanders more in absolute terms)";
