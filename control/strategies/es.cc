@@ -56,6 +56,10 @@ const ParamTable<ExtremumSeeking::Config>& ExtremumSeeking::Config::table() {
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip centre at engagement: just above the 0.1 m/s detection, on the stable side"},
        &C::v_start},
+      {{"ceiling_hold_s", "s", 5.0, 0.0, 60.0, kCeilingHoldDoc}, &C::ceiling_hold_s},
+      {{"ceiling_margin", "-", 0.1, 0.0, 0.9, kCeilingMarginDoc}, &C::ceiling_margin},
+      {{"ceiling_jump_mps", "m/s", 0.05, 0.001, 5.0, kCeilingJumpDoc}, &C::ceiling_jump_mps},
+      {{"ceiling_jump_rel", "-", 0.5, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel},
   });
   return t;
 }
@@ -88,6 +92,9 @@ void ExtremumSeeking::reset() {
   level_f_.reset();
   for (LowPass* f : {&t_hp_, &v_hp_, &ti_, &tq_, &vi_, &vq_, &t_level_}) f->reset();
   engaged_ = false;
+  ceiling_ = RunawayCeiling{};
+  ceiling_level_ = 0;
+  ceiling_runaways_ = 0;
 }
 
 double ExtremumSeeking::command_slope(double mu, double level, double dt) {
@@ -142,6 +149,15 @@ double ExtremumSeeking::lock_in_slope(const StrategyInput& in, double mu_level, 
   return g_t / std::abs(t_lev) * std::min(1.0, std::abs(mu_level) / cfg_.mu_floor);
 }
 
+// ES has no best-point memory whose restart releases the ceiling after a large drop of the curve
+// (runaway_ceiling.h): it releases when the mu level falls below this share of the level at the
+// last runaway. A drop runs the wheel away at the old peak's slip (the level is still the old
+// one, the 0.15 s low-pass) and again while the centre is still there, which confirmed a ceiling
+// below the new curve's peak (battery seeds 1-5, ES phases < 0.97 in the down phases: 7
+// without the ceiling, 22 with it alone, 3 with this release; keep 0.5: 8, 0.85: 3, 0.95: 7;
+// all phases 81 -> 50 -> 28).
+constexpr double ceiling_drop_keep = 0.7;
+
 StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
   const double dt = usable_dt(in);
   const double v_r = roller_or_wheel(in);
@@ -159,6 +175,7 @@ StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
     grad_f_.reset();
     for (LowPass* f : {&ti_, &tq_, &vi_, &vq_}) f->reset();
     st_.gradient = st_.slope = 0;
+    ceiling_.untrack();
     return {cfg_.v_start, v_r + cfg_.v_start};
   }
   if (!engaged_) {
@@ -181,7 +198,23 @@ StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
   double rate = cfg_.gain * st_.v_centre * st_.v_centre * st_.slope;
   rate = std::isfinite(rate) ? std::clamp(rate, -cfg_.rate_max, cfg_.rate_max) : 0.0;
   st_.v_centre = std::clamp(st_.v_centre + rate * dt, cfg_.v_min, cfg_.v_max);
-  const double v_cmd = st_.v_centre + st_.amplitude * std::sin(st_.phase);
+  double v_cmd = st_.v_centre + st_.amplitude * std::sin(st_.phase);
+  if (cfg_.ceiling_hold_s > 0) {  // learned ceiling (runaway_ceiling.h)
+    if (ceiling_.runaways() > 0 && std::abs(level_f_.value()) < ceiling_drop_keep * ceiling_level_) ceiling_.release();
+    const double cap = ceiling_.step(in.v_slip, v_cmd, dt, cfg_.ceiling_hold_s, cfg_.ceiling_margin,
+                                     cfg_.ceiling_jump_mps, cfg_.ceiling_jump_rel);
+    if (ceiling_.runaways() != ceiling_runaways_) {
+      ceiling_runaways_ = ceiling_.runaways();
+      ceiling_level_ = std::abs(level_f_.value());
+    }
+    if (std::isfinite(cap)) {
+      // The centre is held at the cap (so the integrator does not wind up against it) and the
+      // dither's top clipped there: with the dither kept wholly below the cap (centre at cap - A)
+      // battery seeds 1-5 ES phases < 0.97 were 50 rather than 28.
+      st_.v_centre = std::max(std::min(st_.v_centre, cap), cfg_.v_min);
+      v_cmd = std::max(std::min(v_cmd, cap), cfg_.v_min);
+    }
+  }
   return {v_cmd, v_r + v_cmd};
 }
 

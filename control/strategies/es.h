@@ -29,6 +29,7 @@
 // "continuous gradient re-estimation"). Engagement starts v^ at v_start; no outside reset.
 #include "control/filters.h"
 #include "control/params.h"
+#include "control/strategies/runaway_ceiling.h"
 #include "control/strategy.h"
 
 namespace matbench::control {
@@ -50,6 +51,10 @@ class ExtremumSeeking final : public Strategy {
     double v_min = 0.03;       //!< [m/s] lowest slip command centre
     double v_max = 1.5;        //!< [m/s] highest slip command centre
     double v_start = 0.15;     //!< [m/s] centre at engagement
+    double ceiling_hold_s = 5.0;    //!< [s] learned ceiling after a runaway held this long (0 = off)
+    double ceiling_margin = 0.1;    //!< [-] ... this fraction below the command where it started
+    double ceiling_jump_mps = 0.05; //!< [m/s] ... a runaway: slip this far above the tracked command
+    double ceiling_jump_rel = 0.5;  //!< [-] ... and this fraction of it
     static const ParamTable<Config>& table();
   };
 
@@ -77,6 +82,9 @@ class ExtremumSeeking final : public Strategy {
   LowPass t_level_;                 // torque level the slope is divided by
   double command_slope(double mu, double level, double dt);
   double lock_in_slope(const StrategyInput& in, double mu_level, double dt);
+  RunawayCeiling ceiling_;  // learned slip ceiling after a runaway (ceiling_hold_s > 0)
+  double ceiling_level_ = 0;  // mu level at the last runaway (a drop of the curve releases the ceiling)
+  int ceiling_runaways_ = 0;
   bool engaged_ = false;
   bool reached_ = false;  // the slip has reached v^ since engagement (lock-in form)
 };
