@@ -157,3 +157,83 @@ TEST(ExtremumSeeking, RejectsInconsistentLimitsNamingTheField) {
 }
 
 }  // namespace matbench::control
+
+namespace matbench::control {
+namespace {
+
+// Without dither (a_rel = a_min = a_max = 0) and on a constant torque the slope is zero, so the
+// centre rests at v_start = 0.15 m/s and the command is the centre: the ceiling's action is
+// all that moves it. One period of each input at 1 ms.
+struct CeilingRig {
+  ExtremumSeeking es;
+  explicit CeilingRig(double demod, double hold_s = 5.0) : es(config(demod, hold_s)) {}
+  static ExtremumSeeking::Config config(double demod, double hold_s) {
+    auto c = ExtremumSeeking::Config::table().defaults();
+    c.a_rel = c.a_min = c.a_max = 0;
+    c.demod = demod;
+    c.ceiling_hold_s = hold_s;
+    return c;
+  }
+  double step(double v_slip, double mu) {
+    StrategyInput in;
+    in.active = true;
+    in.v_roller = 1.5;
+    in.v_slip = v_slip;
+    in.v_wheel = 1.5 + v_slip;
+    in.mu_hat = mu;
+    in.torque_est = kTorquePerMu * mu;  // constant while mu is: no slope
+    return es.step(in).v_slip_ref;
+  }
+  //! `seconds` of the wheel tracking the command; returns the last command.
+  double track(double seconds, double mu = 0.5) {
+    double v = es.status().v_centre;
+    for (int k = 0; k < static_cast<int>(seconds * 1000); ++k) v = step(v, mu);
+    return v;
+  }
+  //! One period of the wheel at 0.5 m/s: 0.35 above the tracked 0.15 > max(0.05, 0.5 x 0.15).
+  double run_away(double mu = 0.5) { return step(0.5, mu); }
+};
+
+}  // namespace
+
+TEST(ExtremumSeeking, TwoRunawaysAtTheCentreCapItAtNinetyPercentWithoutWindUp) {
+  for (double demod : {1.0, 0.0}) {
+    CeilingRig r(demod);
+    EXPECT_DOUBLE_EQ(r.track(1.0), 0.15);
+    EXPECT_DOUBLE_EQ(r.run_away(), 0.15) << "a first runaway is a candidate only";
+    EXPECT_DOUBLE_EQ(r.track(0.5), 0.15);
+    // The second at the same command confirms it: cap (1 - 0.1) x min(0.15, 0.15) = 0.135.
+    EXPECT_NEAR(r.run_away(), 0.135, 1e-12) << "demod " << demod;
+    EXPECT_NEAR(r.es.status().v_centre, 0.135, 1e-12) << "the centre itself is clamped";
+    EXPECT_NEAR(r.track(4.0), 0.135, 1e-12);
+    // Released 5 s after the last runaway; the centre stays where the cap put it (no slope).
+    r.track(1.1);
+    EXPECT_NEAR(r.run_away(), 0.135, 1e-12) << "after the release a runaway is a candidate again";
+  }
+}
+
+TEST(ExtremumSeeking, ADropOfTheMuLevelReleasesTheCeilingsCandidate) {
+  // demod 0: with no dither its slope is exactly zero, where the lock-in reads one from the
+  // torque step against the runaway's slip and moves the centre.
+  CeilingRig r(0.0);
+  r.track(1.0, 0.5);
+  r.run_away(0.5);  // candidate at 0.15, mu level 0.5
+  // The curve drops to mu 0.2: the 0.15 s low-pass level passes 0.7 x 0.5 = 0.35 after
+  // 0.15 ln(0.3 / 0.15) ~ 0.1 s, which forgets the candidate ...
+  r.track(0.5, 0.2);
+  // ... so the wheel running away again at the same command is a first runaway, not a ceiling.
+  EXPECT_DOUBLE_EQ(r.run_away(0.2), 0.15);
+  EXPECT_DOUBLE_EQ(r.track(0.1, 0.2), 0.15);
+  EXPECT_NEAR(r.run_away(0.2), 0.135, 1e-12) << "a second one at the new level confirms it";
+}
+
+TEST(ExtremumSeeking, CeilingHoldZeroIsOff) {
+  CeilingRig r(1.0, 0.0);
+  r.track(1.0);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_DOUBLE_EQ(r.run_away(), 0.15);
+    r.track(0.2);
+  }
+}
+
+}  // namespace matbench::control
