@@ -197,9 +197,17 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
       {{"v_start", "m/s", 0.15, 0.0, 3.0,
         "slip command before engagement: just above the 0.1 m/s detection"},
        &C::v_start},
+      {{"ceiling_hold_s", "s", 10.0, 0.0, 60.0, kCeilingHoldDoc}, &C::ceiling_hold_s},
+      {{"ceiling_margin", "-", 0.1, 0.0, 0.9, kCeilingMarginDoc}, &C::ceiling_margin},
+      {{"ceiling_jump_mps", "m/s", 0.05, 0.001, 5.0, kCeilingJumpDoc}, &C::ceiling_jump_mps},
+      {{"ceiling_jump_rel", "-", 1.0, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel},
   });
   return t;
 }
+
+// Share of the torque level at the last runaway below which the learned ceiling is released (a
+// drop of the curve): battery seeds 1-5, PSO phases < 0.97 0.7: 65, 0.85: 65, 0.9 (hold 5 s): 91.
+constexpr double ceiling_drop_keep = 0.7;
 
 double ParticleSwarm::reset_threshold(double torque) const {
   return std::min(cfg_.reset_torque_Nm,
@@ -239,6 +247,9 @@ ParticleSwarm::ParticleSwarm(const Config& cfg, std::uint64_t seed)
 }
 
 void ParticleSwarm::reset() {
+  ceiling_ = RunawayCeiling{};
+  ceiling_level_ = 0;
+  ceiling_runaways_ = 0;
   rng_.seed(seed_);
   st_ = Status{};
   st_.g_best = cfg_.v_start;
@@ -703,6 +714,7 @@ StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
   if (!in.active) {
     st_.phase = Phase::idle;
     cmd_.reset(cfg_.v_start);
+    ceiling_.untrack();
     return {cfg_.v_start, v_r + cfg_.v_start};
   }
   if (st_.phase == Phase::idle) {
@@ -724,11 +736,31 @@ StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
     cmd = cfg_.v_start;
     cmd_.reset(cmd);
   }
+  if (cfg_.ceiling_hold_s > 0) {  // learned ceiling (runaway_ceiling.h) on the command
+    // PSO has no best-point memory whose restart releases it: a drop of the filtered torque below
+    // ceiling_drop_keep of its value at the last runaway does (as in ES). Without it the down
+    // phases' misses rose 10 -> 56 (battery seeds 1-5, hold 5 s): a drop runs the wheel away twice
+    // at the old peak's slip and the cap sat below the new peak.
+    if (ceiling_.runaways() > 0 && std::abs(tf) < ceiling_drop_keep * ceiling_level_) ceiling_.release();
+    const double cap = ceiling_.step(in.v_slip, cmd, dt, cfg_.ceiling_hold_s, cfg_.ceiling_margin,
+                                     cfg_.ceiling_jump_mps, cfg_.ceiling_jump_rel);
+    if (ceiling_.runaways() != ceiling_runaways_) {
+      ceiling_runaways_ = ceiling_.runaways();
+      ceiling_level_ = std::abs(tf);
+    }
+    // The particle (or the held g_best) above the cap is measured at the cap; clamping g_best as
+    // well while holding changed nothing on the battery.
+    if (std::isfinite(cap) && cmd > cap) {
+      cmd = std::max(cap, cfg_.v_min);
+      cmd_.reset(cmd);
+    }
+  }
   if (cfg_.rate_max <= 0) cmd_.reset(cmd);
   return {cmd, v_r + cmd};
 }
 
 ParamValues ParticleSwarm::Config::paper_preset() {
+  // (The learned ceiling is not the paper's either: off.)
   // The paper's algorithm: eqs. 15-16 on v_slip without a velocity clamp (u_max at its maximum
   // exceeds any move inside the range), the plain |dT/dv| objective, a fixed perturbation, the
   // command stepped, every particle visited, the reset function only while holding and a reset
@@ -736,7 +768,7 @@ ParamValues ParticleSwarm::Config::paper_preset() {
   return {{"log_space", 0},  {"u_max", 3.0},    {"objective", 0},    {"delta_rel", 0},
           {"rate_max", 0},   {"unimodal", 0},   {"search_check", 0}, {"reseed_span", 0},
           {"max_iter_change", 3}, {"refine", 0},   {"slope_z", 0},    {"change_below", 0},
-          {"probe_both", 0}};
+          {"probe_both", 0}, {"ceiling_hold_s", 0}};
 }
 
 }  // namespace matbench::control

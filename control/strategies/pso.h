@@ -89,6 +89,7 @@
 #include "control/filters.h"
 #include "control/params.h"
 #include "control/strategy.h"
+#include "control/strategies/runaway_ceiling.h"
 
 namespace matbench::control {
 
@@ -140,6 +141,10 @@ class ParticleSwarm final : public Strategy {
     double change_below = 1;       //!< [-] 1: after a change, no significant rise at x0 seeds below x0, swept down
     double probe_both = 1;         //!< [-] 1: a probe's rise needs x0 + delta/2 above both x0 - delta/2 torques
     double v_start = 0.15;         //!< [m/s] slip command before engagement
+    double ceiling_hold_s = 10.0;  //!< [s] learned ceiling after a runaway held this long (0 = off)
+    double ceiling_margin = 0.1;   //!< [-] ... this fraction below the command where it started
+    double ceiling_jump_mps = 0.05;//!< [m/s] ... a runaway: slip this far above the tracked command
+    double ceiling_jump_rel = 1.0; //!< [-] ... and this fraction of it
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, PSO); applied before any `--set`.
@@ -221,6 +226,9 @@ class ParticleSwarm final : public Strategy {
   double sub_t_ = 0, sum_t_ = 0, sum_v_ = 0, sum_t2_ = 0;
   int sweep_offset_ = 0;  // 1: this search's first sweep runs descending (serpentine from there)
   RateLimiter cmd_;  // the slip command, slewed between sub-windows
+  RunawayCeiling ceiling_;     // learned slip ceiling after a runaway (ceiling_hold_s > 0)
+  double ceiling_level_ = 0;   // |filtered torque| at the last runaway (a drop releases the ceiling)
+  int ceiling_runaways_ = 0;
   bool arrived_ = false;
   bool limited_ = false;  // the window's torque was held by T* at some measured sample
   bool stop_sweep_ = false;
