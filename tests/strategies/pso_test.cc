@@ -546,3 +546,51 @@ TEST(Pso, SameSeedReproducesTheSameSearch) {
 
 }  // namespace
 }  // namespace matbench::control
+
+namespace matbench::control {
+
+// The learned ceiling (runaway_ceiling.h) on PSO's command: held at g_best on the dry curve, the
+// wheel runs away twice (one period at g_best + 1 m/s: more than max(0.05, 1.0 x g_best) above
+// it, too short for the 0.1 s monitor filter to read as a change); the command is then capped at
+// (1 - 0.1) x g_best while g_best itself is kept. With ceiling_hold_s 0 nothing changes.
+TEST(Pso, TwoRunawaysWhileHoldingCapTheCommandAtNinetyPercentOfGBest) {
+  for (double hold : {10.0, 0.0}) {
+    auto c = ParticleSwarm::Config::table().defaults();
+    c.ceiling_hold_s = hold;
+    ParticleSwarm pso(c, 7);
+    double cmd = run_quasi_static(pso, [](double, double v) { return mu_dry(v); }, 0, 11.9);
+    ASSERT_EQ(pso.status().phase, ParticleSwarm::Phase::holding);
+    const double g = pso.status().g_best;
+    ASSERT_NEAR(cmd, g, 1e-9);
+    StrategyInput in;
+    in.active = true;
+    in.v_roller = 1.571;
+    in.torque_ref = 30;
+    auto period = [&](double v_slip) {
+      in.v_slip = v_slip;
+      in.v_wheel = in.v_roller + v_slip;
+      in.torque_est = in.torque_cmd = 15.0 * mu_dry(g);
+      return pso.step(in).v_slip_ref;
+    };
+    for (int k = 0; k < 2; ++k) {
+      for (int i = 0; i < 200; ++i) cmd = period(cmd);  // tracking
+      cmd = period(g + 1.0);                             // a runaway
+    }
+    for (int i = 0; i < 10; ++i) cmd = period(cmd);
+    EXPECT_EQ(pso.status().phase, ParticleSwarm::Phase::holding) << "hold " << hold;
+    EXPECT_NEAR(pso.status().g_best, g, 1e-12);
+    EXPECT_NEAR(cmd, hold > 0 ? 0.9 * g : g, 1e-9) << "hold " << hold;
+  }
+}
+
+TEST(Pso, TheLearnedCeilingIsOffInThePaperPreset) {
+  int found = 0;
+  for (const auto& [n, v] : preset_values("pso", "paper"))
+    if (n == "ceiling_hold_s") {
+      EXPECT_EQ(v, 0);
+      ++found;
+    }
+  EXPECT_EQ(found, 1);
+}
+
+}  // namespace matbench::control
