@@ -60,6 +60,7 @@ const ParamTable<ExtremumSeeking::Config>& ExtremumSeeking::Config::table() {
       {{"ceiling_margin", "-", 0.1, 0.0, 0.9, kCeilingMarginDoc}, &C::ceiling_margin},
       {{"ceiling_jump_mps", "m/s", 0.05, 0.001, 5.0, kCeilingJumpDoc}, &C::ceiling_jump_mps},
       {{"ceiling_jump_rel", "-", 0.5, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel},
+      {{"ceiling_release_rel", "-", 0.7, 0.0, 1.0, kCeilingReleaseRelDoc}, &C::ceiling_release_rel},
   });
   return t;
 }
@@ -150,13 +151,12 @@ double ExtremumSeeking::lock_in_slope(const StrategyInput& in, double mu_level, 
 }
 
 // ES has no best-point memory whose restart releases the ceiling after a large drop of the curve
-// (runaway_ceiling.h): it releases when the mu level falls below this share of the level at the
-// last runaway. A drop runs the wheel away at the old peak's slip (the level is still the old
+// (runaway_ceiling.h): it releases when the mu level falls below ceiling_release_rel (0.7) of the
+// level at the last runaway. A drop runs the wheel away at the old peak's slip (the level is still the old
 // one, the 0.15 s low-pass) and again while the centre is still there, which confirmed a ceiling
 // below the new curve's peak (battery seeds 1-5, ES phases < 0.97 in the down phases: 7
 // without the ceiling, 22 with it alone, 3 with this release; keep 0.5: 8, 0.85: 3, 0.95: 7;
 // all phases 81 -> 50 -> 28).
-constexpr double ceiling_drop_keep = 0.7;
 
 StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
   const double dt = usable_dt(in);
@@ -200,7 +200,7 @@ StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
   st_.v_centre = std::clamp(st_.v_centre + rate * dt, cfg_.v_min, cfg_.v_max);
   double v_cmd = st_.v_centre + st_.amplitude * std::sin(st_.phase);
   if (cfg_.ceiling_hold_s > 0) {  // learned ceiling (runaway_ceiling.h)
-    if (ceiling_.runaways() > 0 && std::abs(level_f_.value()) < ceiling_drop_keep * ceiling_level_) ceiling_.release();
+    if (ceiling_.runaways() > 0 && std::abs(level_f_.value()) < cfg_.ceiling_release_rel * ceiling_level_) ceiling_.release();
     const double cap = ceiling_.step(in.v_slip, v_cmd, dt, cfg_.ceiling_hold_s, cfg_.ceiling_margin,
                                      cfg_.ceiling_jump_mps, cfg_.ceiling_jump_rel);
     if (ceiling_.runaways() != ceiling_runaways_) {

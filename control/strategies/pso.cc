@@ -201,13 +201,14 @@ const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
       {{"ceiling_margin", "-", 0.1, 0.0, 0.9, kCeilingMarginDoc}, &C::ceiling_margin},
       {{"ceiling_jump_mps", "m/s", 0.05, 0.001, 5.0, kCeilingJumpDoc}, &C::ceiling_jump_mps},
       {{"ceiling_jump_rel", "-", 1.0, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel},
+      {{"ceiling_release_rel", "-", 0.7, 0.0, 1.0, kCeilingReleaseRelDoc}, &C::ceiling_release_rel},
   });
   return t;
 }
 
-// Share of the torque level at the last runaway below which the learned ceiling is released (a
-// drop of the curve): battery seeds 1-5, PSO phases < 0.97 0.7: 65, 0.85: 65, 0.9 (hold 5 s): 91.
-constexpr double ceiling_drop_keep = 0.7;
+// ceiling_release_rel: the share of the torque level at the last runaway below which the learned
+// ceiling is released (a drop of the curve): battery seeds 1-5, PSO phases < 0.97 0.7: 65, 0.85:
+// 65, 0.9 (hold 5 s): 91.
 
 double ParticleSwarm::reset_threshold(double torque) const {
   return std::min(cfg_.reset_torque_Nm,
@@ -738,10 +739,10 @@ StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
   }
   if (cfg_.ceiling_hold_s > 0) {  // learned ceiling (runaway_ceiling.h) on the command
     // PSO has no best-point memory whose restart releases it: a drop of the filtered torque below
-    // ceiling_drop_keep of its value at the last runaway does (as in ES). Without it the down
+    // ceiling_release_rel of its value at the last runaway does (as in ES). Without it the down
     // phases' misses rose 10 -> 56 (battery seeds 1-5, hold 5 s): a drop runs the wheel away twice
     // at the old peak's slip and the cap sat below the new peak.
-    if (ceiling_.runaways() > 0 && std::abs(tf) < ceiling_drop_keep * ceiling_level_) ceiling_.release();
+    if (ceiling_.runaways() > 0 && std::abs(tf) < cfg_.ceiling_release_rel * ceiling_level_) ceiling_.release();
     const double cap = ceiling_.step(in.v_slip, cmd, dt, cfg_.ceiling_hold_s, cfg_.ceiling_margin,
                                      cfg_.ceiling_jump_mps, cfg_.ceiling_jump_rel);
     if (ceiling_.runaways() != ceiling_runaways_) {

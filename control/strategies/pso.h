@@ -145,6 +145,7 @@ class ParticleSwarm final : public Strategy {
     double ceiling_margin = 0.1;   //!< [-] ... this fraction below the command where it started
     double ceiling_jump_mps = 0.05;//!< [m/s] ... a runaway: slip this far above the tracked command
     double ceiling_jump_rel = 1.0; //!< [-] ... and this fraction of it
+    double ceiling_release_rel = 0.7;  //!< [-] a torque level below this share of the last runaway's releases the cap
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, PSO); applied before any `--set`.

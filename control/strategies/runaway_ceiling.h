@@ -50,6 +50,12 @@ inline constexpr const char* kCeilingJumpRelDoc =
     "learned ceiling: ... and at least this fraction of that command above it (the wide "
     "plateaus' slip wanders more in absolute terms)";
 
+inline constexpr const char* kCeilingReleaseRelDoc =
+    "learned ceiling, for a strategy without the best-point memory (whose restart releases it): "
+    "the cap is released when the strategy's adhesion level falls below this share of its value "
+    "at the last runaway (a drop of the curve runs the wheel away at the old peak's slip, which "
+    "would otherwise confirm a cap below the new peak); 0 = never released by a drop";
+
 //! A second runaway within this fraction of the first one's command confirms the ceiling: a
 //! sharp peak runs away again and again at the same command, a drop of the curve once.
 inline constexpr double kCeilingConfirmRel = 0.25;

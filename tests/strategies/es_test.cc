@@ -166,12 +166,14 @@ namespace {
 // all that moves it. One period of each input at 1 ms.
 struct CeilingRig {
   ExtremumSeeking es;
-  explicit CeilingRig(double demod, double hold_s = 5.0) : es(config(demod, hold_s)) {}
-  static ExtremumSeeking::Config config(double demod, double hold_s) {
+  explicit CeilingRig(double demod, double hold_s = 5.0, double release_rel = 0.7)
+      : es(config(demod, hold_s, release_rel)) {}
+  static ExtremumSeeking::Config config(double demod, double hold_s, double release_rel) {
     auto c = ExtremumSeeking::Config::table().defaults();
     c.a_rel = c.a_min = c.a_max = 0;
     c.demod = demod;
     c.ceiling_hold_s = hold_s;
+    c.ceiling_release_rel = release_rel;
     return c;
   }
   double step(double v_slip, double mu) {
@@ -225,6 +227,19 @@ TEST(ExtremumSeeking, ADropOfTheMuLevelReleasesTheCeilingsCandidate) {
   EXPECT_DOUBLE_EQ(r.run_away(0.2), 0.15);
   EXPECT_DOUBLE_EQ(r.track(0.1, 0.2), 0.15);
   EXPECT_NEAR(r.run_away(0.2), 0.135, 1e-12) << "a second one at the new level confirms it";
+  // ceiling_release_rel 0: a drop releases nothing, so the same second runaway confirms the
+  // candidate of the old level at once.
+  CeilingRig keep(0.0, 5.0, 0.0);
+  keep.track(1.0, 0.5);
+  keep.run_away(0.5);
+  keep.track(0.5, 0.2);
+  EXPECT_NEAR(keep.run_away(0.2), 0.135, 1e-12) << "release_rel 0: the old candidate confirms";
+  // 0.25 x 0.5 = 0.125 < the level 0.2 at the drop's end: not released either.
+  CeilingRig low(0.0, 5.0, 0.25);
+  low.track(1.0, 0.5);
+  low.run_away(0.5);
+  low.track(0.5, 0.2);
+  EXPECT_NEAR(low.run_away(0.2), 0.135, 1e-12) << "a drop to 0.4 of the level is above 0.25 of it";
 }
 
 TEST(ExtremumSeeking, CeilingHoldZeroIsOff) {
