@@ -85,15 +85,15 @@ struct Floor {
   double median;  //!< lowest median
   int faulted;    //!< most runs that may end faulted (of 200)
 };
-// Measured on seed 1 at stop 10 (README "Random battery": `battery --count 200 --seed 1`; the
-// drive's speed band, ES's lock-in, the best-point memory of P&O, SG and FLC in), minus ~0.03
-// on p10, ~0.01-0.02 on the median and two runs on faults: a regression guard, below the
-// issue's 0.97 (not met everywhere). Lowest p10 / median / faulted runs measured: po 0.941 /
-// 0.996 / 0, sg 0.955 / 0.997 / 0, flc 0.928 / 0.998 / 0, pso 0.885 / 0.999 / 0, es 0.966 /
-// 0.997 / 0 (faults over seeds 1-5: 0 of 5000 runs, from 50 before the band).
+// Measured on seed 1 at stop 11 (README "Random battery": `battery --count 200 --seed 1`; the
+// learned runaway ceiling in all five, the scan after a rise in SG and FLC, PSO's slope_z /
+// change_below / probe_both in), minus ~0.03 on p10, ~0.006 on the median and two runs on
+// faults: a regression guard, below the 0.97 (not met everywhere). Lowest p10 / median /
+// faulted runs measured: po 0.981 / 0.996 / 0, sg 0.984 / 0.997 / 0, flc 0.984 / 0.998 / 0, pso
+// 0.977 / 0.999 / 0, es 0.985 / 0.997 / 0 (faults over seeds 1-5: 0 of 5000 runs).
 constexpr Floor kFloors[] = {
-    {"po", 0.91, 0.98, 2},  {"sg", 0.92, 0.98, 2}, {"flc", 0.90, 0.98, 2},
-    {"pso", 0.85, 0.98, 2}, {"es", 0.93, 0.98, 2},
+    {"po", 0.95, 0.99, 2},  {"sg", 0.95, 0.99, 2}, {"flc", 0.95, 0.99, 2},
+    {"pso", 0.94, 0.99, 2}, {"es", 0.95, 0.99, 2},
 };
 }  // namespace
 
