@@ -14,6 +14,7 @@
 #include <optional>
 #include <sstream>
 
+#include "control/strategy.h"
 #include "db/comparison_recorder.h"
 #include "db/run_store.h"
 #include "server/analysis/replay.h"
@@ -174,8 +175,10 @@ int run_main(int argc, char** argv) {
       "metrics per phase, and the verdicts of the sequence's criteria.\n"
       "Exit: 0 completed (verdict pass, not_measured or none), 1 error, 2 bad options,\n"
       "3 not completed (aborted/faulted), 4 completed with verdict fail.\n\nOptions");
+  std::string ids;  // from the registry, so a new strategy cannot be missing from the help
+  for (const auto& s : control::strategies()) ids += (ids.empty() ? "" : " | ") + s.id;
   d.add_options()("strategy", po::value<std::string>()->default_value("constant"),
-                  "slip-velocity mode: constant | po | sg | flc | pso")(
+                  ("slip-velocity mode: " + ids).c_str())(
       "csv", po::value<std::string>(), "FILE: write every control-period sample as CSV ('-': stdout, the table "
       "then goes to stderr; '#' metadata lines first, see docs/data.md)")(
       "specimen", po::value<std::string>(), "ID: wheel/roller pair under test (test record)")(

@@ -143,6 +143,11 @@ class Run(unittest.TestCase):
             p = mb(*cmd, check=0)
             self.assertIn("usage", (p.stdout + p.stderr).lower(), cmd)
 
+    def test_run_help_names_every_strategy(self):
+        # The list comes from the registry: es was missing while the help was a literal.
+        helptext = " ".join(mb("run", "--help", check=0).stdout.split())
+        self.assertIn("slip-velocity mode: constant | po | sg | flc | pso | es", helptext)
+
     def test_flc_rules_file_is_used_and_validated_naming_the_rule(self):
         here = os.path.dirname(os.path.abspath(__file__))
         with open(os.path.join(here, "..", "..", "control", "strategies", "flc_default.json")) as fh:
