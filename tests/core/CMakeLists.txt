@@ -26,6 +26,10 @@ set_tests_properties(battery.tool.UnknownCaseIsRefusedByName PROPERTIES PASS_REG
 # Every listed run names the sensor-noise seed that `matbench run --seed` needs to repeat it.
 add_test(NAME battery.tool.ListedRunsNameTheirRunSeed COMMAND battery --count 2 --seed 3 --strategies sg --worst 1 --violations --quiet)
 set_tests_properties(battery.tool.ListedRunsNameTheirRunSeed PROPERTIES PASS_REGULAR_EXPRESSION "battery-3-[01] util [0-9.]+ .* run seed [12]\n")
+# --runs: one JSON line per run and phase, with the case, its kind, every metric and the run seed.
+add_test(NAME battery.tool.RunsListsEveryPhaseWithItsMetrics COMMAND battery --count 2 --seed 3 --strategies sg --runs --quiet)
+set_tests_properties(battery.tool.RunsListsEveryPhaseWithItsMetrics PROPERTIES PASS_REGULAR_EXPRESSION
+  "\"case\":\"battery-3-1\",\"family\":\"[a-z_]+\",\"kind\":\"(traction|braking)/(up|down)\".*\"recovery_s\":([0-9.]+|null),.*\"run_seed\":2,.*\"strategy\":\"sg\"")
 add_test(NAME battery.tool.BadNumberIsRefusedByName COMMAND battery --count abc)
 set_tests_properties(battery.tool.BadNumberIsRefusedByName PROPERTIES PASS_REGULAR_EXPRESSION "--count abc: not a number")
 

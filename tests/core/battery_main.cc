@@ -31,7 +31,7 @@ int main(int argc, char** argv) {
   int count = 200, threads = 0, worst = 0, seeds = 1;
   bool violations = false;  // list every run whose slip after the change broke the bound
   std::uint64_t seed = 1;
-  bool json = false, quiet = false;  // quiet: no progress line on stderr
+  bool json = false, quiet = false, runs = false;  // runs: one JSON line per run and phase  // quiet: no progress line on stderr
   std::string dump;  // print case N's (or the case named battery-S-N) sequence as JSON and exit
   std::vector<std::string> strategies;
   control::ParamValues params, safety;
@@ -50,6 +50,7 @@ int main(int argc, char** argv) {
     else if (a == "--seeds") seeds = std::stoi(next());
     else if (a == "--worst") worst = std::stoi(next());
     else if (a == "--json") json = true;
+    else if (a == "--runs") runs = true;
     else if (a == "--violations") violations = true;
     else if (a == "--quiet") quiet = true;
     else if (a == "--dump") dump = next();
@@ -70,7 +71,7 @@ int main(int argc, char** argv) {
         p = q + 1;
       }
     } else {
-      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--violations] [--set name=value]... [--safety name=value]... [--dump CASE (index or battery-S-N)] [--json] [--quiet]\n");
+      std::fprintf(stderr, "usage: battery [--count N] [--seed S] [--seeds K] [--strategies a,b] [--threads K] [--worst K] [--violations] [--runs] [--set name=value]... [--safety name=value]... [--dump CASE (index or battery-S-N)] [--json] [--quiet]\n");
       return a == "--help" ? 0 : 2;
     }
   } catch (const std::logic_error&) {  // std::stoi / stod: not a number, or out of range
@@ -133,6 +134,23 @@ int main(int argc, char** argv) {
   }
   progress.finish();
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (runs) {  // every run's phases, for analysis beyond the summary (e.g. the recovery distribution)
+    for (const auto& r : results) {
+      const auto& c = cases[r.case_index];
+      for (const auto& m : r.phases) {
+        nlohmann::json j = {{"case", c.sequence.name}, {"strategy", r.strategy},
+                            {"kind", std::string(c.braking ? "braking/" : "traction/") +
+                                         (m.name == "before" ? "before" : c.change_up ? "up" : "down")},
+                            {"family", m.name == "before" ? c.family_before : c.family_after},
+                            {"state", run_state_name(r.state)}, {"alarm", alarm_name(r.alarm)},
+                            {"F_N", c.sequence.normal_force_N}, {"roller_rpm", c.sequence.roller_speed_rpm},
+                            {"run_seed", run_seed(r)}};
+        j.update(to_json(m));  // the fields of `matbench run --json` (NaN as null)
+        std::printf("%s\n", j.dump().c_str());
+      }
+    }
+    return 0;
+  }
   const auto rows = summarize(cases, results);
   if (json) {
     for (const auto& r : rows)
