@@ -4,64 +4,65 @@
 #include <cmath>
 #include <numbers>
 
+#include "control/strategies/memory_params.h"
+
 namespace matbench::control {
 
 const ParamTable<ExtremumSeeking::Config>& ExtremumSeeking::Config::table() {
   using C = Config;
-  static const ParamTable<C> t({
-      {{"freq_hz", "Hz", 4.0, 0.2, 50.0,
-        "dither frequency: well below the slip loop (~20 Hz) and the observer (8 Hz corner) so "
-        "mu^ follows the dither, yet 16 dither periods in the 4 s the search may take (sweep)"},
-       &C::freq_hz},
-      {{"a_rel", "-", 0.1, 0.0, 1.0,
-        "dither amplitude relative to the slip centre: costs ~0.5 % of the peak on a dry curve "
-        "(mu ~ mu_p (1 - ((v - v_p)/v_p)^2)), the same share at any peak slip (sweep)"},
-       &C::a_rel},
-      {{"a_min", "m/s", 0.012, 0.0, 0.5,
-        "smallest dither amplitude: just above the 0.0105 m/s encoder resolution"},
-       &C::a_min},
-      {{"a_max", "m/s", 0.08, 0.0, 1.0, "largest dither amplitude: bounds the torque ripple at large slip"},
-       &C::a_max},
-      {{"phase_rad", "rad", 0.0, -3.2, 3.2,
-        "demodulation phase: the loop and observer lag (~0.7 rad at 4 Hz) is offset by the high-"
-        "pass's lead; the battery sweep (0, 0.3, 0.6, 0.9) was best at 0 (docs/strategies.md)"},
-       &C::phase_rad},
-      {{"demod", "-", 1.0, 0.0, 1.0,
-        "1 = lock-in on the torque estimate against the measured slip (the wheel inertia's J a is "
-        "in quadrature with the slip, the observer's 20 ms leak is absent: battery seeds 1-5 "
-        "ES phases < 0.97 fall, docs/strategies.md); 0 = mu^ against the commanded dither"},
-       &C::demod},
-      {{"tau_hp_s", "s", 0.15, 0.001, 10.0,
-        "high-pass on mu^: corner ~1 Hz, a quarter of the dither, removes the adhesion level"},
-       &C::tau_hp_s},
-      {{"tau_lp_s", "s", 0.15, 0.001, 10.0,
-        "change detection (continuous gradient re-estimation): low-pass of the demodulated "
-        "products; 0.6 dither period. With the lock-in (demod 1) 0.15 rather than 0.25 s: battery "
-        "seeds 1-5 recovery medians 0.82-1.85 -> 0.70-1.13 s, phases < 0.97 92 -> 87"},
-       &C::tau_lp_s},
-      {{"gain", "1/s", 4.0, 0.0, 100.0,
-        "integrator gain on v^^2 s: about 0.25 s to the peak of a double exponential, whose "
-        "relative curvature is ~1 (sweep)"},
-       &C::gain},
-      {{"rate_max", "m/s^2", 1.5, 0.01, 50.0,
-        "bound on the centre's rate: 0.8 m/s of peak slip range in ~0.5 s, slow enough for the "
-        "dither demodulation to keep up"},
-       &C::rate_max},
-      {{"mu_floor", "-", 0.02, 1e-4, 1.0,
-        "lowest mu level the slope is normalised by (below the 0.03 of the very-low braking tests)"},
-       &C::mu_floor},
-      {{"v_min", "m/s", 0.03, 0.0, 3.0, "lowest slip centre: below every peak the rig shows (0.05 m/s)"},
-       &C::v_min},
-      {{"v_max", "m/s", 1.5, 0.0, 3.0, "highest slip centre: the slip watchdog limit"}, &C::v_max},
-      {{"v_start", "m/s", 0.15, 0.0, 3.0,
-        "slip centre at engagement: just above the 0.1 m/s detection, on the stable side"},
-       &C::v_start},
-      {{"ceiling_hold_s", "s", 5.0, 0.0, 60.0, kCeilingHoldDoc}, &C::ceiling_hold_s},
-      {{"ceiling_margin", "-", 0.1, 0.0, 0.9, kCeilingMarginDoc}, &C::ceiling_margin},
-      {{"ceiling_jump_mps", "m/s", 0.05, 0.001, 5.0, kCeilingJumpDoc}, &C::ceiling_jump_mps},
-      {{"ceiling_jump_rel", "-", 0.5, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel},
-      {{"ceiling_release_rel", "-", 0.7, 0.0, 1.0, kCeilingReleaseRelDoc}, &C::ceiling_release_rel},
-  });
+  static const ParamTable<C> t(join_rows<C>({
+      ParamRows<C>{
+        {{"freq_hz", "Hz", 4.0, 0.2, 50.0,
+          "dither frequency: well below the slip loop (~20 Hz) and the observer (8 Hz corner) so "
+          "mu^ follows the dither, yet 16 dither periods in the 4 s the search may take (sweep)"},
+         &C::freq_hz},
+        {{"a_rel", "-", 0.1, 0.0, 1.0,
+          "dither amplitude relative to the slip centre: costs ~0.5 % of the peak on a dry curve "
+          "(mu ~ mu_p (1 - ((v - v_p)/v_p)^2)), the same share at any peak slip (sweep)"},
+         &C::a_rel},
+        {{"a_min", "m/s", 0.012, 0.0, 0.5,
+          "smallest dither amplitude: just above the 0.0105 m/s encoder resolution"},
+         &C::a_min},
+        {{"a_max", "m/s", 0.08, 0.0, 1.0, "largest dither amplitude: bounds the torque ripple at large slip"},
+         &C::a_max},
+        {{"phase_rad", "rad", 0.0, -3.2, 3.2,
+          "demodulation phase: the loop and observer lag (~0.7 rad at 4 Hz) is offset by the high-"
+          "pass's lead; the battery sweep (0, 0.3, 0.6, 0.9) was best at 0 (docs/strategies.md)"},
+         &C::phase_rad},
+        {{"demod", "-", 1.0, 0.0, 1.0,
+          "1 = lock-in on the torque estimate against the measured slip (the wheel inertia's J a is "
+          "in quadrature with the slip, the observer's 20 ms leak is absent: battery seeds 1-5 "
+          "ES phases < 0.97 fall, docs/strategies.md); 0 = mu^ against the commanded dither"},
+         &C::demod},
+        {{"tau_hp_s", "s", 0.15, 0.001, 10.0,
+          "high-pass on mu^: corner ~1 Hz, a quarter of the dither, removes the adhesion level"},
+         &C::tau_hp_s},
+        {{"tau_lp_s", "s", 0.15, 0.001, 10.0,
+          "change detection (continuous gradient re-estimation): low-pass of the demodulated "
+          "products; 0.6 dither period. With the lock-in (demod 1) 0.15 rather than 0.25 s: battery "
+          "seeds 1-5 recovery medians 0.82-1.85 -> 0.70-1.13 s, phases < 0.97 92 -> 87"},
+         &C::tau_lp_s},
+        {{"gain", "1/s", 4.0, 0.0, 100.0,
+          "integrator gain on v^^2 s: about 0.25 s to the peak of a double exponential, whose "
+          "relative curvature is ~1 (sweep)"},
+         &C::gain},
+        {{"rate_max", "m/s^2", 1.5, 0.01, 50.0,
+          "bound on the centre's rate: 0.8 m/s of peak slip range in ~0.5 s, slow enough for the "
+          "dither demodulation to keep up"},
+         &C::rate_max},
+        {{"mu_floor", "-", 0.02, 1e-4, 1.0,
+          "lowest mu level the slope is normalised by (below the 0.03 of the very-low braking tests)"},
+         &C::mu_floor},
+        {{"v_min", "m/s", 0.03, 0.0, 3.0, "lowest slip centre: below every peak the rig shows (0.05 m/s)"},
+         &C::v_min},
+        {{"v_max", "m/s", 1.5, 0.0, 3.0, "highest slip centre: the slip watchdog limit"}, &C::v_max},
+        {{"v_start", "m/s", 0.15, 0.0, 3.0,
+          "slip centre at engagement: just above the 0.1 m/s detection, on the stable side"},
+         &C::v_start},
+      },
+      ceiling_rows<C>(5.0, 0.5),
+      ceiling_release_rows<C>(),
+  }));
   return t;
 }
 

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <string>
 
+#include "control/strategies/memory_params.h"
+
 namespace matbench::control {
 
 FlcRuleBase FlcRuleBase::paper_default() {
@@ -133,81 +135,80 @@ bool flc_in_dead_zone(const std::array<double, 5>& alpha) {
 
 const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
   using C = Config;
-  static const ParamTable<C> t({
-      {{"update_s", "s", 0.05, 0.002, 2.0,
-        "increment interval; 50 ms lets the slip loop (~15 ms) settle after each step (sweep)"},
-       &C::update_s},
-      {{"tau_s", "s", 0.01, 0.0, 1.0,
-        "low-pass on torque estimate and slip; 10 ms averages encoder quantisation and torque "
-        "noise, short against update_s"},
-       &C::tau_s},
-      {{"k_torque", "-", 300.0, 0.0, 1e4,
-        "torque-increment gain: a 0.025 N*m step (mu 0.0017 at 450 N) reaches the paper's x1 = "
-        "7.5 N*m, fine enough that the top of a flat curve still shows its slope; 300 rather than "
-        "200 with the best-point memory: battery misses 208 -> 189 (seeds 1-5), wsp-very-low "
-        "97.5 -> 99.4 %, paper-dry-wet wet search +0.7 %; 400: 182 but wet +2.7 % (the paper preset keeps 30)"},
-       &C::k_torque},
-      {{"k_slip", "-", 120.0, 0.0, 1e4,
-        "slip-increment gain: a 4 mm/s step reaches the paper's x1 = 0.5 m/s, so the FLC's own "
-        "steps leave the zero term and it dithers about the peak by inference (sweep; paper preset 25)"},
-       &C::k_slip},
-      {{"out_gain", "-", 0.05, 0.0, 10.0,
-        "output gain: PB (centroid 0.42 m/s) becomes 21 mm/s per update, NS 12 mm/s: the dither "
-        "about the peak (sweep; paper preset 0.1)"},
-       &C::out_gain},
-      {{"probe_mps", "m/s", 0.005, 0.0, 0.5,
-        "change detection: dead-zone step, taken only where Z is the strongest-fired output term "
-        "(nothing moved enough to show a slope), so a still slip stays observable; turned round at "
-        "v_min/v_max (bound detection); 0 = pure FLC"},
-       &C::probe_mps},
-      {{"rule_table", "-", 1.0, 0.0, 1.0,
-        "built-in rule table: 0 the paper's as inferred (dT in Z -> Z), 1 matbench's (dT in Z "
-        "answers a slip increment with a step back, so the FLC dithers about the peak by itself); "
-        "not used with flc_rules"},
-       &C::rule_table},
-      {{"v_min", "m/s", 0.05, 0.0, 3.0, "lowest slip command; keeps the slip loop engaged"},
-       &C::v_min},
-      {{"v_max", "m/s", 1.5, 0.0, 3.0, "highest slip command; 1.5x the constant-slip set point"},
-       &C::v_max},
-      {{"v_start", "m/s", 0.15, 0.0, 3.0,
-        "slip command at engagement: just above the 0.1 m/s detection, on the stable side"},
-       &C::v_start},
-      {{"drop_rel", "-", 0.1, 0.0, 0.9,
-        "change detection, best-point memory: the filtered torque estimate this fraction below the "
-        "best since the last change sends the command back to the best point's slip once (a peak "
-        "crossed, or a drop of the curve: the search restarts where the peak was); 10 %: at 5 % the "
-        "torque noise of wsp-very-low (mu 0.03) triggered it, 94.4 % there; 0 = off (paper)"},
-       &C::drop_rel},
-      {{"forget_s", "s", 0.25, 0.0, 10.0,
-        "the torque below the best by drop_rel for this long means the curve dropped: the memory "
-        "restarts from the present point; 5 updates: 0.5 s held paper-sim P3 at the old peak's "
-        "slip (search 0.97 s vs 0.80), 1 s raised the battery's recovery median 0.79 -> 1.09 s"},
-       &C::forget_s},
-      {{"restart_rel", "-", 0.5, 0.0, 1.0, kRestartRelDoc}, &C::restart_rel},
-      {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop},
-      {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
-      {{"verify_tol", "N*m", 0.08, 0.0, 10.0,
-        "change detection, verification: how much lower the filtered torque estimate may be at the "
-        "best point's slip than where the FLC was before the go-back is undone; 0.08 N*m, P&O's "
-        "threshold_Nm"},
-       &C::verify_tol},
-      {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
-      {{"scan_rise", "-", 0.2, 0.0, 1.0,
-        "change detection, scan after a rise: the filtered torque estimate this fraction above "
-        "the best of two updates before, once the best point has settled, is a rise of the curve: "
-        "the command scans down in slip (the new peak may lie at much less slip behind a flat "
-        "tail, where the gradient is zero) and goes back to the best point seen; 20 %: battery "
-        "seeds 1-5 phases < 0.97 175 -> 158, recovery medians after a rise 0.72/0.69 -> 0.77/0.73 s "
-        "(traction/braking), paper sequences unchanged (0.1: 158, 0.78/0.82 s); 0 = off (paper: "
-        "drop_rel 0 turns the whole memory off)"},
-       &C::scan_rise},
-      {{"scan_rel", "-", 0.5, 0.05, 0.95, kScanRelDoc}, &C::scan_rel},
-      {{"scan_settle_s", "s", 1.0, 0.0, 10.0, kScanSettleDoc}, &C::scan_settle_s},
-      {{"ceiling_hold_s", "s", 5.0, 0.0, 60.0, kCeilingHoldDoc}, &C::ceiling_hold_s},
-      {{"ceiling_margin", "-", 0.1, 0.0, 0.9, kCeilingMarginDoc}, &C::ceiling_margin},
-      {{"ceiling_jump_mps", "m/s", 0.05, 0.001, 5.0, kCeilingJumpDoc}, &C::ceiling_jump_mps},
-      {{"ceiling_jump_rel", "-", 0.25, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel},
-  });
+  static const ParamTable<C> t(join_rows<C>({
+      ParamRows<C>{
+        {{"update_s", "s", 0.05, 0.002, 2.0,
+          "increment interval; 50 ms lets the slip loop (~15 ms) settle after each step (sweep)"},
+         &C::update_s},
+        {{"tau_s", "s", 0.01, 0.0, 1.0,
+          "low-pass on torque estimate and slip; 10 ms averages encoder quantisation and torque "
+          "noise, short against update_s"},
+         &C::tau_s},
+        {{"k_torque", "-", 300.0, 0.0, 1e4,
+          "torque-increment gain: a 0.025 N*m step (mu 0.0017 at 450 N) reaches the paper's x1 = "
+          "7.5 N*m, fine enough that the top of a flat curve still shows its slope; 300 rather than "
+          "200 with the best-point memory: battery misses 208 -> 189 (seeds 1-5), wsp-very-low "
+          "97.5 -> 99.4 %, paper-dry-wet wet search +0.7 %; 400: 182 but wet +2.7 % (the paper preset keeps 30)"},
+         &C::k_torque},
+        {{"k_slip", "-", 120.0, 0.0, 1e4,
+          "slip-increment gain: a 4 mm/s step reaches the paper's x1 = 0.5 m/s, so the FLC's own "
+          "steps leave the zero term and it dithers about the peak by inference (sweep; paper preset 25)"},
+         &C::k_slip},
+        {{"out_gain", "-", 0.05, 0.0, 10.0,
+          "output gain: PB (centroid 0.42 m/s) becomes 21 mm/s per update, NS 12 mm/s: the dither "
+          "about the peak (sweep; paper preset 0.1)"},
+         &C::out_gain},
+        {{"probe_mps", "m/s", 0.005, 0.0, 0.5,
+          "change detection: dead-zone step, taken only where Z is the strongest-fired output term "
+          "(nothing moved enough to show a slope), so a still slip stays observable; turned round at "
+          "v_min/v_max (bound detection); 0 = pure FLC"},
+         &C::probe_mps},
+        {{"rule_table", "-", 1.0, 0.0, 1.0,
+          "built-in rule table: 0 the paper's as inferred (dT in Z -> Z), 1 matbench's (dT in Z "
+          "answers a slip increment with a step back, so the FLC dithers about the peak by itself); "
+          "not used with flc_rules"},
+         &C::rule_table},
+        {{"v_min", "m/s", 0.05, 0.0, 3.0, "lowest slip command; keeps the slip loop engaged"},
+         &C::v_min},
+        {{"v_max", "m/s", 1.5, 0.0, 3.0, "highest slip command; 1.5x the constant-slip set point"},
+         &C::v_max},
+        {{"v_start", "m/s", 0.15, 0.0, 3.0,
+          "slip command at engagement: just above the 0.1 m/s detection, on the stable side"},
+         &C::v_start},
+        {{"drop_rel", "-", 0.1, 0.0, 0.9,
+          "change detection, best-point memory: the filtered torque estimate this fraction below the "
+          "best since the last change sends the command back to the best point's slip once (a peak "
+          "crossed, or a drop of the curve: the search restarts where the peak was); 10 %: at 5 % the "
+          "torque noise of wsp-very-low (mu 0.03) triggered it, 94.4 % there; 0 = off (paper)"},
+         &C::drop_rel},
+        {{"forget_s", "s", 0.25, 0.0, 10.0,
+          "the torque below the best by drop_rel for this long means the curve dropped: the memory "
+          "restarts from the present point; 5 updates: 0.5 s held paper-sim P3 at the old peak's "
+          "slip (search 0.97 s vs 0.80), 1 s raised the battery's recovery median 0.79 -> 1.09 s"},
+         &C::forget_s},
+      },
+      memory_restart_rows<C>(),
+      ParamRows<C>{
+        {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
+        {{"verify_tol", "N*m", 0.08, 0.0, 10.0,
+          "change detection, verification: how much lower the filtered torque estimate may be at the "
+          "best point's slip than where the FLC was before the go-back is undone; 0.08 N*m, P&O's "
+          "threshold_Nm"},
+         &C::verify_tol},
+        {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
+        {{"scan_rise", "-", 0.2, 0.0, 1.0,
+          "change detection, scan after a rise: the filtered torque estimate this fraction above "
+          "the best of two updates before, once the best point has settled, is a rise of the curve: "
+          "the command scans down in slip (the new peak may lie at much less slip behind a flat "
+          "tail, where the gradient is zero) and goes back to the best point seen; 20 %: battery "
+          "seeds 1-5 phases < 0.97 175 -> 158, recovery medians after a rise 0.72/0.69 -> 0.77/0.73 s "
+          "(traction/braking), paper sequences unchanged (0.1: 158, 0.78/0.82 s); 0 = off (paper: "
+          "drop_rel 0 turns the whole memory off)"},
+         &C::scan_rise},
+      },
+      scan_step_rows<C>(),
+      ceiling_rows<C>(5.0, 0.25),
+  }));
   return t;
 }
 

@@ -4,104 +4,107 @@
 #include <cmath>
 #include <limits>
 
+#include "control/strategies/memory_params.h"
+
 namespace matbench::control {
 
 const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
   using C = Config;
-  static const ParamTable<C> t({
-      {{"delta_a", "m/s^2", 0.5, 0.01, 20.0,
-        "acceleration perturbation: the ceiling of the slip-relative da (the constant da when "
-        "delta_a_rel = 0); 0.5 m/s^2 moves the PI error 0.025 m/s per 0.05 s period, about 0.2 N*m "
-        "of torque, well above the 0.02 N*m estimate noise (sweep)"},
-       &C::delta_a},
-      {{"tau_accel_s", "s", 2.0, 0.0, 60.0,
-        "low-pass making in.a_wheel the vehicle's acceleration: 40x the perturbation period, "
-        "so the wheel's own +-da ramps average out"},
-       &C::tau_accel_s},
-      {{"accel_max", "m/s^2", 0.1, 0.0, 10.0,
-        "clamp of the current acceleration a_W, below delta_a_min so that a_0 always slows the "
-        "wheel: a_W is the wheel's own acceleration filtered, and the former 1 m/s^2 let a slow "
-        "runaway feed itself (battery seed 1 faults 15 -> 5); the rig's roller holds its speed"},
-       &C::accel_max},
-      {{"period_s", "s", 0.05, 0.005, 5.0,
-        "perturbation period; 0.05 s spans three slip-loop time constants (~15 ms) so the "
-        "torque response is observed before the next decision; with the relative step 0.05 "
-        "rather than 0.1 (battery seeds 1-5 misses 284 -> 256, recovery median 1.06 -> 0.95 s; "
-        "paper-sim P2 search 0.37 -> 0.24 s over 20 seeds)"},
-       &C::period_s},
-      {{"threshold_Nm", "N*m", 0.08, 0.0, 10.0,
-        "change detection: torque drop that means 'past the peak' (either side, so a curve that "
-        "moved is found again); 4x the estimate noise std after the filter, "
-        "about 0.005 of mu at F_N = 450 N (sweep)"},
-       &C::threshold_Nm},
-      {{"tau_torque_s", "s", 0.005, 0.0, 1.0,
-        "low-pass on the torque estimate before the max search; 5 ms removes sample noise yet "
-        "is faster than the slip loop"},
-       &C::tau_torque_s},
-      {{"lead_max", "m/s", 0.2, 0.001, 2.0,
-        "bound on v*_W - v_W (P&O has no roller speed): keeps the PI integrator from winding up "
-        "while torque-limited; above lead_idle"},
-       &C::lead_max},
-      {{"lag_max", "m/s", 2.0, 0.001, 5.0,
-        "bound on v_W - v*_W: wide, so the PI can pull back a wheel accelerating past the peak "
-        "(kp*2 = 16 N*m at once: battery 5 seeds faults 31 -> 17 and slip violations 64 -> 47 "
-        "against 1.0; no effect on normal tracking); bounded so the integrator cannot wind far"},
-       &C::lag_max},
-      {{"lead_idle", "m/s", 0.15, 0.0, 2.0,
-        "lead of v*_W over v_W before engagement: ki*0.15 = 6 N*m/s > the 5 N*m/s torque ramp, so "
-        "the PI integrator keeps up with T* and engages without a torque dip"},
-       &C::lead_idle},
-      {{"stall_slip_mps", "m/s", 0.03, 0.0, 1.0,
-        "change detection (stall): a_0 that has brought the slip below this reverses to a_1, since "
-        "no peak lies there; 3x the encoder resolution, below every peak the rig shows (0.05 m/s)"},
-       &C::stall_slip_mps},
-      {{"delta_a_rel", "1/s", 2.0, 0.0, 100.0,
-        "slip-relative step: da = delta_a_rel |v_slip| (|v_slip| over one period), within "
-        "[delta_a_min, delta_a], so one period moves the slip by delta_a_rel*period = 10 % of itself "
-        "on every curve, sharp low-slip peaks and flat high-slip ones alike; 0 = the constant da of "
-        "the paper (battery sweep, docs/strategies.md)"},
-       &C::delta_a_rel},
-      {{"delta_a_min", "m/s^2", 0.2, 0.0, 20.0,
-        "floor of the slip-relative da: 0.2 m/s^2 moves the slip 0.02 m/s per period, two encoder "
-        "speed steps, so a decision still sees a torque change (battery recovery median 1.03 s at "
-        "0.1, 0.86 s at 0.2)"},
-       &C::delta_a_min},
-      {{"bounds", "-", 1.0, 0.0, 1.0,
-        "1 = v*_W kept within [v_W - lag_max, v_W + lead_max] and the stall detection on (added "
-        "to the paper: no integrator wind-up, no zero-slip stall); 0 = off, the paper's open "
-        "integration of a_0/a_1"},
-       &C::bounds},
-      {{"drop_rel", "-", 0.05, 0.0, 0.9,
-        "change detection, best-point memory: the filtered torque estimate this fraction below the "
-        "best since the last change sends v*_W back to v_R + the best point's slip once (past a "
-        "sharp low-slip peak P&O settled on the flat tail): battery seeds 1-5 misses 252 -> 171; "
-        "5 % as SG (3 %: 195, 10 %: 197 at forget_s 0.5); 0 = off (paper)"},
-       &C::drop_rel},
-      {{"forget_s", "s", 0.15, 0.0, 10.0,
-        "the torque below the best by drop_rel for this long means the curve dropped: the memory "
-        "restarts from the present point; 3 perturbation periods (battery seeds 1-5 misses: 0.1 s "
-        "244, 0.15 s 171, 0.2 s 188, 0.25 s 176, 0.5 s 193)"},
-       &C::forget_s},
-      {{"restart_rel", "-", 0.5, 0.0, 1.0, kRestartRelDoc}, &C::restart_rel},
-      {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop},
-      {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
-      {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
-      {{"scan_rise", "-", 0.0, 0.0, 1.0,
-        "change detection, scan after a rise (as SG and FLC, on the filtered torque): 0 = off "
-        "(default: at 0.1 battery seeds 1-5 phases < 0.97 182 -> 182, recovery medians after a rise "
-        "0.60/0.64 -> 0.81/0.86 s, traction/braking; docs/strategies.md)"},
-       &C::scan_rise},
-      {{"scan_rel", "-", 0.5, 0.05, 0.95, kScanRelDoc}, &C::scan_rel},
-      {{"scan_settle_s", "s", 1.0, 0.0, 10.0, kScanSettleDoc}, &C::scan_settle_s},
-      {{"scan_v_min", "m/s", 0.05, 0.0, 3.0,
-        "scan after a rise: lowest slip the scan commands (P&O has no v_min of its own); 0.05 m/s, "
-        "the lowest peak the rig shows"},
-       &C::scan_v_min},
-      {{"ceiling_hold_s", "s", 5.0, 0.0, 60.0, kCeilingHoldDoc}, &C::ceiling_hold_s},
-      {{"ceiling_margin", "-", 0.1, 0.0, 0.9, kCeilingMarginDoc}, &C::ceiling_margin},
-      {{"ceiling_jump_mps", "m/s", 0.05, 0.001, 5.0, kCeilingJumpDoc}, &C::ceiling_jump_mps},
-      {{"ceiling_jump_rel", "-", 0.25, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel},
-  });
+  static const ParamTable<C> t(join_rows<C>({
+      ParamRows<C>{
+        {{"delta_a", "m/s^2", 0.5, 0.01, 20.0,
+          "acceleration perturbation: the ceiling of the slip-relative da (the constant da when "
+          "delta_a_rel = 0); 0.5 m/s^2 moves the PI error 0.025 m/s per 0.05 s period, about 0.2 N*m "
+          "of torque, well above the 0.02 N*m estimate noise (sweep)"},
+         &C::delta_a},
+        {{"tau_accel_s", "s", 2.0, 0.0, 60.0,
+          "low-pass making in.a_wheel the vehicle's acceleration: 40x the perturbation period, "
+          "so the wheel's own +-da ramps average out"},
+         &C::tau_accel_s},
+        {{"accel_max", "m/s^2", 0.1, 0.0, 10.0,
+          "clamp of the current acceleration a_W, below delta_a_min so that a_0 always slows the "
+          "wheel: a_W is the wheel's own acceleration filtered, and the former 1 m/s^2 let a slow "
+          "runaway feed itself (battery seed 1 faults 15 -> 5); the rig's roller holds its speed"},
+         &C::accel_max},
+        {{"period_s", "s", 0.05, 0.005, 5.0,
+          "perturbation period; 0.05 s spans three slip-loop time constants (~15 ms) so the "
+          "torque response is observed before the next decision; with the relative step 0.05 "
+          "rather than 0.1 (battery seeds 1-5 misses 284 -> 256, recovery median 1.06 -> 0.95 s; "
+          "paper-sim P2 search 0.37 -> 0.24 s over 20 seeds)"},
+         &C::period_s},
+        {{"threshold_Nm", "N*m", 0.08, 0.0, 10.0,
+          "change detection: torque drop that means 'past the peak' (either side, so a curve that "
+          "moved is found again); 4x the estimate noise std after the filter, "
+          "about 0.005 of mu at F_N = 450 N (sweep)"},
+         &C::threshold_Nm},
+        {{"tau_torque_s", "s", 0.005, 0.0, 1.0,
+          "low-pass on the torque estimate before the max search; 5 ms removes sample noise yet "
+          "is faster than the slip loop"},
+         &C::tau_torque_s},
+        {{"lead_max", "m/s", 0.2, 0.001, 2.0,
+          "bound on v*_W - v_W (P&O has no roller speed): keeps the PI integrator from winding up "
+          "while torque-limited; above lead_idle"},
+         &C::lead_max},
+        {{"lag_max", "m/s", 2.0, 0.001, 5.0,
+          "bound on v_W - v*_W: wide, so the PI can pull back a wheel accelerating past the peak "
+          "(kp*2 = 16 N*m at once: battery 5 seeds faults 31 -> 17 and slip violations 64 -> 47 "
+          "against 1.0; no effect on normal tracking); bounded so the integrator cannot wind far"},
+         &C::lag_max},
+        {{"lead_idle", "m/s", 0.15, 0.0, 2.0,
+          "lead of v*_W over v_W before engagement: ki*0.15 = 6 N*m/s > the 5 N*m/s torque ramp, so "
+          "the PI integrator keeps up with T* and engages without a torque dip"},
+         &C::lead_idle},
+        {{"stall_slip_mps", "m/s", 0.03, 0.0, 1.0,
+          "change detection (stall): a_0 that has brought the slip below this reverses to a_1, since "
+          "no peak lies there; 3x the encoder resolution, below every peak the rig shows (0.05 m/s)"},
+         &C::stall_slip_mps},
+        {{"delta_a_rel", "1/s", 2.0, 0.0, 100.0,
+          "slip-relative step: da = delta_a_rel |v_slip| (|v_slip| over one period), within "
+          "[delta_a_min, delta_a], so one period moves the slip by delta_a_rel*period = 10 % of itself "
+          "on every curve, sharp low-slip peaks and flat high-slip ones alike; 0 = the constant da of "
+          "the paper (battery sweep, docs/strategies.md)"},
+         &C::delta_a_rel},
+        {{"delta_a_min", "m/s^2", 0.2, 0.0, 20.0,
+          "floor of the slip-relative da: 0.2 m/s^2 moves the slip 0.02 m/s per period, two encoder "
+          "speed steps, so a decision still sees a torque change (battery recovery median 1.03 s at "
+          "0.1, 0.86 s at 0.2)"},
+         &C::delta_a_min},
+        {{"bounds", "-", 1.0, 0.0, 1.0,
+          "1 = v*_W kept within [v_W - lag_max, v_W + lead_max] and the stall detection on (added "
+          "to the paper: no integrator wind-up, no zero-slip stall); 0 = off, the paper's open "
+          "integration of a_0/a_1"},
+         &C::bounds},
+        {{"drop_rel", "-", 0.05, 0.0, 0.9,
+          "change detection, best-point memory: the filtered torque estimate this fraction below the "
+          "best since the last change sends v*_W back to v_R + the best point's slip once (past a "
+          "sharp low-slip peak P&O settled on the flat tail): battery seeds 1-5 misses 252 -> 171; "
+          "5 % as SG (3 %: 195, 10 %: 197 at forget_s 0.5); 0 = off (paper)"},
+         &C::drop_rel},
+        {{"forget_s", "s", 0.15, 0.0, 10.0,
+          "the torque below the best by drop_rel for this long means the curve dropped: the memory "
+          "restarts from the present point; 3 perturbation periods (battery seeds 1-5 misses: 0.1 s "
+          "244, 0.15 s 171, 0.2 s 188, 0.25 s 176, 0.5 s 193)"},
+         &C::forget_s},
+      },
+      memory_restart_rows<C>(),
+      ParamRows<C>{
+        {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
+        {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
+        {{"scan_rise", "-", 0.0, 0.0, 1.0,
+          "change detection, scan after a rise (as SG and FLC, on the filtered torque): 0 = off "
+          "(default: at 0.1 battery seeds 1-5 phases < 0.97 182 -> 182, recovery medians after a rise "
+          "0.60/0.64 -> 0.81/0.86 s, traction/braking; docs/strategies.md)"},
+         &C::scan_rise},
+      },
+      scan_step_rows<C>(),
+      ParamRows<C>{
+        {{"scan_v_min", "m/s", 0.05, 0.0, 3.0,
+          "scan after a rise: lowest slip the scan commands (P&O has no v_min of its own); 0.05 m/s, "
+          "the lowest peak the rig shows"},
+         &C::scan_v_min},
+      },
+      ceiling_rows<C>(5.0, 0.25),
+  }));
   return t;
 }
 

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include "control/strategies/memory_params.h"
+
 namespace matbench::control {
 
 namespace {
@@ -12,197 +14,196 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 
 const ParamTable<ParticleSwarm::Config>& ParticleSwarm::Config::table() {
   using C = Config;
-  static const ParamTable<C> t({
-      {{"v_min", "m/s", 0.03, 0.001, 3.0,
-        "search range low end: below the lowest peak slip the rig shows (0.05 m/s), above zero so "
-        "the slip loop stays engaged and ln v exists"},
-       &C::v_min},
-      {{"v_max", "m/s", 0.8, 0.001, 3.0,
-        "search range high end: the highest peak slip the rig shows (0.8 m/s; 2x the built-in "
-        "sequences' 0.45) and below the 1.0 m/s constant-slip set point"},
-       &C::v_max},
-      {{"log_space", "-", 1, 0, 1,
-        "1: eqs. 15-16 move ln v_slip, so every step is a share of the slip and one swarm serves "
-        "peaks from 0.05 to 0.8 m/s; 0: they move v_slip itself, as the paper writes them"},
-       &C::log_space},
-      {{"delta_mps", "m/s", 0.04, 0.001, 0.5,
-        "slip perturbation per window (the upper bound when delta_rel > 0): 0.04 m/s moves mu by "
-        "~0.01 on the flat side (0.1 N*m at 450 N), 30x the torque noise of a window mean (sweep)"},
-       &C::delta_mps},
-      {{"delta_rel", "-", 0.2, 0.0, 1.0,
-        "perturbation as a share of the particle's slip (0: the fixed delta_mps): the same share "
-        "of the curve at any peak slip; 0.2 of 0.2 m/s is the 0.04 chosen on the paper's curve"},
-       &C::delta_rel},
-      {{"delta_min_mps", "m/s", 0.012, 0.0, 0.5,
-        "smallest relative perturbation: just above the 0.0105 m/s encoder resolution"},
-       &C::delta_min_mps},
-      {{"settle_s", "s", 0.03, 0.0, 2.0,
-        "unmeasured start of a sub-window after the command has arrived: 2 slip-loop time "
-        "constants (~15 ms); the slew already lets the loop follow (battery sweep)"},
-       &C::settle_s},
-      {{"measure_s", "s", 0.045, 0.001, 2.0,
-        "averaged end of a sub-window: 4-5 encoder windows, torque noise / 7 (battery sweep)"},
-       &C::measure_s},
-      {{"rate_max", "m/s^2", 4.0, 0.0, 1000.0,
-        "slew of the slip command between sub-windows (0: a step, as before): a 0.5 m/s jump "
-        "takes 0.125 s, so the slip PI follows instead of overshooting into the unstable side"},
-       &C::rate_max},
-      {{"w", "-", 0.5, 0.0, 1.0, "inertia weight; <= 1 for safety (paper), 0.5 damps the swarm in ~4 sweeps"},
-       &C::w},
-      {{"c1", "-", 0.8, 0.0, 1.0, "cognitive coefficient; <= 1 for safety (paper) (sweep)"}, &C::c1},
-      {{"c2", "-", 1.0, 0.0, 1.0,
-        "social coefficient; <= 1 for safety (paper), at the limit for fast convergence to g_best (sweep)"},
-       &C::c2},
-      {{"u_max", "m/s", 0.3, 0.001, 3.0,
-        "velocity clamp in linear space (log_space = 0): a third of the search range per sweep"},
-       &C::u_max},
-      {{"u_max_rel", "-", 0.7, 0.001, 5.0,
-        "velocity clamp in log space: ln 2, at most a doubling or halving of the slip per sweep"},
-       &C::u_max_rel},
-      {{"eps_spread", "m/s", 0.03, 0.0, 1.0,
-        "convergence in linear space: the swarm narrower than this (below the ~0.1 m/s width of "
-        "the 1 % band around the dry peak)"},
-       &C::eps_spread},
-      {{"eps_rel", "-", 0.15, 0.0, 5.0,
-        "convergence in log space: ln(max/min) below this, i.e. every particle within ~15 % of "
-        "the others (a parabola-like peak loses < 1 % of mu 7 % off its slip) (sweep)"},
-       &C::eps_rel},
-      {{"max_iter", "-", 3, 1, 100,
-        "converged after this many sweeps (~0.3 s per particle, ~1.1 s per sweep): 6 left the "
-        "search running through half the battery's 7.5 s phases (battery sweep)"},
-       &C::max_iter},
-      {{"max_iter_change", "-", 1, 1, 100,
-        "change detection: at most this many sweeps in a search after a change; one, since the "
-        "probe already put the swarm on the new peak's side (recovery median 3 -> 1.6 s on the "
-        "battery at the same utilisation; battery sweep)"},
-       &C::max_iter_change},
-      {{"objective", "-", 1, 0, 1,
-        "fitness: 0 = |dT/dv| alone (the paper's plain objective); 1 = w_slope |dT/dv| x - T, "
-        "the window's torque ranked first, so a flat unstable region cannot win"},
-       &C::objective},
-      {{"w_slope", "-", 0.2, 0.0, 100.0,
-        "objective 1: weight of |dT/d ln v| against the window's torque (both N*m); small, the "
-        "torque does the ranking and the slope only breaks near-ties on a flat top (battery sweep)"},
-       &C::w_slope},
-      {{"k_unstable", "-", 1.0, 0.0, 100.0,
-        "objective 1: extra cost of a negative slope, biasing ties towards the stable side"},
-       &C::k_unstable},
-      {{"unimodal", "-", 1, 0, 1,
-        "1: a sweep ends at a particle worse than the best whose slope points back, since on one "
-        "peak everything beyond is worse (and deeper in the unstable side); 0: every particle"},
-       &C::unimodal},
-      {{"edge_slope", "-", 0.05, 0.0, 10.0,
-        "unimodal: a best at the swarm's edge whose relative slope d ln T / d ln v points out "
-        "by more than this moves the swarm beyond it by reseed_span (the peak lies outside; "
-        "0.05 is a 0.5 % torque rise over a 10 % slip step, 5x a window's noise) (battery sweep)"},
-       &C::edge_slope},
-      {{"search_check", "-", 1, 0, 1,
-        "change detection during the search: 1 = a particle's two x - delta/2 torques must agree, "
-        "and the held torque the one measured at g_best, else the swarm searches again; 0: only "
-        "while holding (the paper)"},
-       &C::search_check},
-      {{"search_check_rel", "-", 0.15, 0.0, 1.0,
-        "change detection during the search: the share of the window's torque by which its two "
-        "x - delta/2 sub-windows must disagree (beyond what the slope explains); an instant "
-        "change moves it by 30 % or more, noise at a few encoder counts of slip by up to 10 %"},
-       &C::search_check_rel},
-      {{"reseed_span", "-", 3.0, 0.0, 100.0,
-        "change detection: a new search after a change seeds the swarm over [x/span, x span] "
-        "around the current slip x, forgetting every best (0: the whole range, as the paper) (sweep)"},
-       &C::reseed_span},
-      {{"tau_monitor_s", "s", 0.1, 0.0, 5.0,
-        "low-pass of torque and slip while holding: ignores noise, passes a wetting in ~0.3 s"},
-       &C::tau_monitor_s},
-      {{"reset_torque_Nm", "N*m", 0.5, 0.0, 30.0,
-        "change detection: upper bound of the torque change that starts a new search (mu 0.033 "
-        "at 450 N, 10x the held torque's noise)"},
-       &C::reset_torque_Nm},
-      {{"reset_torque_rel", "-", 0.05, 0.0, 1.0,
-        "change detection: a held torque that moves by this share starts a new search (if below "
-        "reset_torque_Nm); 5 % is the 0.5 N*m of the paper's 9-10 N*m and scales to mu 0.05"},
-       &C::reset_torque_rel},
-      {{"reset_torque_min_Nm", "N*m", 0.03, 0.0, 30.0,
-        "change detection: floor of the relative torque threshold, 20x the 100-ms filtered "
-        "estimate's noise"},
-       &C::reset_torque_min_Nm},
-      {{"reset_slip_mps", "m/s", 0.1, 0.0, 3.0,
-        "change detection: slip change that starts a new search: the slip loop holds +-0.02 "
-        "m/s, so 0.1 means it lost control"},
-       &C::reset_slip_mps},
-      {{"refine", "-", 1, 0, 1,
-        "1: after a search converges, a pattern search in ln v around g_best re-measures the best "
-        "and its neighbours g_best e^(+-h) and moves to a better one (h doubles) or halves h, "
-        "until h < refine_min_rel; a stale best (measured in a transient, or on a curve that "
-        "moved) is forgotten and a flat top is climbed to its crest (battery seed 1: p10 of the "
-        "down kinds 0.898/0.971 -> 0.947/0.996); 0: hold g_best (paper)"},
-       &C::refine},
-      {{"refine_rel", "-", 0.1, 0.01, 2.0,
-        "first refinement step h in ln v: 0.1 = 10.5 % of the held slip, the window's own +-10 % "
-        "perturbation, so the step is a share of the slip at any peak slip (0.15: recovery "
-        "medians 1.78-2.34 s instead of 1.58-1.72 s, battery seed 1)"},
-       &C::refine_rel},
-      {{"refine_min_rel", "-", 0.08, 0.001, 1.0,
-        "refinement ends when h falls below this: 0.08 ends after the h = 0.1 round (a 0.05 "
-        "round lies inside the window's +-10 % dither and only lengthened the search)"},
-       &C::refine_min_rel},
-      {{"refine_gain_rel", "-", 0.005, 0.0, 0.2,
-        "a neighbour is better (and h doubles) when its torque exceeds the best seen by this "
-        "share: 0.5 %, above the torque noise of one sub-window and within the 0.5 % of the peak "
-        "the strategy is meant to reach"},
-       &C::refine_gain_rel},
-      {{"refine_level_rel", "-", 0.001, 0.0, 0.2,
-        "a lower-slip neighbour is taken when its torque is within this share of the best seen "
-        "(a flat top's crest is its low-slip end); 0.1 %, about the torque noise of one window"},
-       &C::refine_level_rel},
-      {{"refine_centre", "-", 0, 0, 1,
-        "1: refinement re-measures its centre with the three-sub-window pattern (slope, in-window "
-        "change check); 0 (default): as one plain sub-window, the direction from the swarm's "
-        "slope; 1 had the better battery tails but its +-10 % dither kept paper-sim P3's search "
-        "34 % longer"},
-       &C::refine_centre},
-      {{"probe_best", "-", 0, 0, 1,
-        "change detection: 1: the probe window at the current slip after a change also counts as "
-        "the swarm's first best; 0 (default): only its slope picks the side, since it is read "
-        "while the torque still settles and a transient best outranked every particle"},
-       &C::probe_best},
-      {{"refine_period_s", "s", 0, 0.0, 60.0,
-        "change detection: while holding, refine again after this time (0: never, the default): "
-        "sees a change that leaves the torque at the held slip alone, at the cost of two or three "
-        "~0.1 s windows of +-10 % slip steps per period; 2 and 3 s did not pay on the battery"},
-       &C::refine_period_s},
-      {{"slope_z", "-", 2.0, 0.0, 10.0,
-        "a window's slope says rising or falling (the probe's side after a change, the unimodal "
-        "sweep stop) only when |s| exceeds slope_z times its standard error, "
-        "from the spread of the torque samples in each sub-window (se(T2 - (T1+T3)/2) / |dv|); "
-        "at a small torque on a flat falling side the slope is noise and a 1-sigma 'rise' sent "
-        "the swarm to 0.8 m/s past a peak at 0.07 (issue 8); 0: the plain sign (before)"},
-       &C::slope_z},
-      {{"change_below", "-", 1, 0, 1,
-        "change detection: 1 = after a change, a probe at x0 without a significant rise seeds "
-        "the swarm on [x0 / reseed_span, x0] and sweeps it from x0 down, so the rig leaves the "
-        "old slip downward within the first second (a flat probe seeded [x0/sqrt(span), "
-        "x0 sqrt(span)] and visited up to 0.8 m/s after a drop to a peak at 0.05-0.1 m/s); going "
-        "higher needs measured evidence (the edge shift); 0: [x0/sqrt(span), x0 sqrt(span)] "
-        "ascending (before)"},
-       &C::change_below},
-      {{"probe_both", "-", 1, 0, 1,
-        "change detection: 1 = the probe at x0 after a change counts as rising only when its "
-        "x0 + delta/2 torque beats both x0 - delta/2 torques by slope_z standard errors: the "
-        "torque settling after a fall rises monotonically through the window and read as a rise "
-        "on the flat tail past a new low-slip peak (PSO commanded 0.77 m/s against a 0.09 m/s "
-        "peak); and a probe whose slips are not ordered as commanded is no reading (seeded "
-        "[x0/span, x0 span]). Battery seeds 1-5: commanded slip-bound violations 11 -> 7, all "
-        "42 -> 40; 0: the pattern's slope alone (before)"},
-       &C::probe_both},
-      {{"v_start", "m/s", 0.15, 0.0, 3.0,
-        "slip command before engagement: just above the 0.1 m/s detection"},
-       &C::v_start},
-      {{"ceiling_hold_s", "s", 10.0, 0.0, 60.0, kCeilingHoldDoc}, &C::ceiling_hold_s},
-      {{"ceiling_margin", "-", 0.1, 0.0, 0.9, kCeilingMarginDoc}, &C::ceiling_margin},
-      {{"ceiling_jump_mps", "m/s", 0.05, 0.001, 5.0, kCeilingJumpDoc}, &C::ceiling_jump_mps},
-      {{"ceiling_jump_rel", "-", 1.0, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel},
-      {{"ceiling_release_rel", "-", 0.7, 0.0, 1.0, kCeilingReleaseRelDoc}, &C::ceiling_release_rel},
-  });
+  static const ParamTable<C> t(join_rows<C>({
+      ParamRows<C>{
+        {{"v_min", "m/s", 0.03, 0.001, 3.0,
+          "search range low end: below the lowest peak slip the rig shows (0.05 m/s), above zero so "
+          "the slip loop stays engaged and ln v exists"},
+         &C::v_min},
+        {{"v_max", "m/s", 0.8, 0.001, 3.0,
+          "search range high end: the highest peak slip the rig shows (0.8 m/s; 2x the built-in "
+          "sequences' 0.45) and below the 1.0 m/s constant-slip set point"},
+         &C::v_max},
+        {{"log_space", "-", 1, 0, 1,
+          "1: eqs. 15-16 move ln v_slip, so every step is a share of the slip and one swarm serves "
+          "peaks from 0.05 to 0.8 m/s; 0: they move v_slip itself, as the paper writes them"},
+         &C::log_space},
+        {{"delta_mps", "m/s", 0.04, 0.001, 0.5,
+          "slip perturbation per window (the upper bound when delta_rel > 0): 0.04 m/s moves mu by "
+          "~0.01 on the flat side (0.1 N*m at 450 N), 30x the torque noise of a window mean (sweep)"},
+         &C::delta_mps},
+        {{"delta_rel", "-", 0.2, 0.0, 1.0,
+          "perturbation as a share of the particle's slip (0: the fixed delta_mps): the same share "
+          "of the curve at any peak slip; 0.2 of 0.2 m/s is the 0.04 chosen on the paper's curve"},
+         &C::delta_rel},
+        {{"delta_min_mps", "m/s", 0.012, 0.0, 0.5,
+          "smallest relative perturbation: just above the 0.0105 m/s encoder resolution"},
+         &C::delta_min_mps},
+        {{"settle_s", "s", 0.03, 0.0, 2.0,
+          "unmeasured start of a sub-window after the command has arrived: 2 slip-loop time "
+          "constants (~15 ms); the slew already lets the loop follow (battery sweep)"},
+         &C::settle_s},
+        {{"measure_s", "s", 0.045, 0.001, 2.0,
+          "averaged end of a sub-window: 4-5 encoder windows, torque noise / 7 (battery sweep)"},
+         &C::measure_s},
+        {{"rate_max", "m/s^2", 4.0, 0.0, 1000.0,
+          "slew of the slip command between sub-windows (0: a step, as before): a 0.5 m/s jump "
+          "takes 0.125 s, so the slip PI follows instead of overshooting into the unstable side"},
+         &C::rate_max},
+        {{"w", "-", 0.5, 0.0, 1.0, "inertia weight; <= 1 for safety (paper), 0.5 damps the swarm in ~4 sweeps"},
+         &C::w},
+        {{"c1", "-", 0.8, 0.0, 1.0, "cognitive coefficient; <= 1 for safety (paper) (sweep)"}, &C::c1},
+        {{"c2", "-", 1.0, 0.0, 1.0,
+          "social coefficient; <= 1 for safety (paper), at the limit for fast convergence to g_best (sweep)"},
+         &C::c2},
+        {{"u_max", "m/s", 0.3, 0.001, 3.0,
+          "velocity clamp in linear space (log_space = 0): a third of the search range per sweep"},
+         &C::u_max},
+        {{"u_max_rel", "-", 0.7, 0.001, 5.0,
+          "velocity clamp in log space: ln 2, at most a doubling or halving of the slip per sweep"},
+         &C::u_max_rel},
+        {{"eps_spread", "m/s", 0.03, 0.0, 1.0,
+          "convergence in linear space: the swarm narrower than this (below the ~0.1 m/s width of "
+          "the 1 % band around the dry peak)"},
+         &C::eps_spread},
+        {{"eps_rel", "-", 0.15, 0.0, 5.0,
+          "convergence in log space: ln(max/min) below this, i.e. every particle within ~15 % of "
+          "the others (a parabola-like peak loses < 1 % of mu 7 % off its slip) (sweep)"},
+         &C::eps_rel},
+        {{"max_iter", "-", 3, 1, 100,
+          "converged after this many sweeps (~0.3 s per particle, ~1.1 s per sweep): 6 left the "
+          "search running through half the battery's 7.5 s phases (battery sweep)"},
+         &C::max_iter},
+        {{"max_iter_change", "-", 1, 1, 100,
+          "change detection: at most this many sweeps in a search after a change; one, since the "
+          "probe already put the swarm on the new peak's side (recovery median 3 -> 1.6 s on the "
+          "battery at the same utilisation; battery sweep)"},
+         &C::max_iter_change},
+        {{"objective", "-", 1, 0, 1,
+          "fitness: 0 = |dT/dv| alone (the paper's plain objective); 1 = w_slope |dT/dv| x - T, "
+          "the window's torque ranked first, so a flat unstable region cannot win"},
+         &C::objective},
+        {{"w_slope", "-", 0.2, 0.0, 100.0,
+          "objective 1: weight of |dT/d ln v| against the window's torque (both N*m); small, the "
+          "torque does the ranking and the slope only breaks near-ties on a flat top (battery sweep)"},
+         &C::w_slope},
+        {{"k_unstable", "-", 1.0, 0.0, 100.0,
+          "objective 1: extra cost of a negative slope, biasing ties towards the stable side"},
+         &C::k_unstable},
+        {{"unimodal", "-", 1, 0, 1,
+          "1: a sweep ends at a particle worse than the best whose slope points back, since on one "
+          "peak everything beyond is worse (and deeper in the unstable side); 0: every particle"},
+         &C::unimodal},
+        {{"edge_slope", "-", 0.05, 0.0, 10.0,
+          "unimodal: a best at the swarm's edge whose relative slope d ln T / d ln v points out "
+          "by more than this moves the swarm beyond it by reseed_span (the peak lies outside; "
+          "0.05 is a 0.5 % torque rise over a 10 % slip step, 5x a window's noise) (battery sweep)"},
+         &C::edge_slope},
+        {{"search_check", "-", 1, 0, 1,
+          "change detection during the search: 1 = a particle's two x - delta/2 torques must agree, "
+          "and the held torque the one measured at g_best, else the swarm searches again; 0: only "
+          "while holding (the paper)"},
+         &C::search_check},
+        {{"search_check_rel", "-", 0.15, 0.0, 1.0,
+          "change detection during the search: the share of the window's torque by which its two "
+          "x - delta/2 sub-windows must disagree (beyond what the slope explains); an instant "
+          "change moves it by 30 % or more, noise at a few encoder counts of slip by up to 10 %"},
+         &C::search_check_rel},
+        {{"reseed_span", "-", 3.0, 0.0, 100.0,
+          "change detection: a new search after a change seeds the swarm over [x/span, x span] "
+          "around the current slip x, forgetting every best (0: the whole range, as the paper) (sweep)"},
+         &C::reseed_span},
+        {{"tau_monitor_s", "s", 0.1, 0.0, 5.0,
+          "low-pass of torque and slip while holding: ignores noise, passes a wetting in ~0.3 s"},
+         &C::tau_monitor_s},
+        {{"reset_torque_Nm", "N*m", 0.5, 0.0, 30.0,
+          "change detection: upper bound of the torque change that starts a new search (mu 0.033 "
+          "at 450 N, 10x the held torque's noise)"},
+         &C::reset_torque_Nm},
+        {{"reset_torque_rel", "-", 0.05, 0.0, 1.0,
+          "change detection: a held torque that moves by this share starts a new search (if below "
+          "reset_torque_Nm); 5 % is the 0.5 N*m of the paper's 9-10 N*m and scales to mu 0.05"},
+         &C::reset_torque_rel},
+        {{"reset_torque_min_Nm", "N*m", 0.03, 0.0, 30.0,
+          "change detection: floor of the relative torque threshold, 20x the 100-ms filtered "
+          "estimate's noise"},
+         &C::reset_torque_min_Nm},
+        {{"reset_slip_mps", "m/s", 0.1, 0.0, 3.0,
+          "change detection: slip change that starts a new search: the slip loop holds +-0.02 "
+          "m/s, so 0.1 means it lost control"},
+         &C::reset_slip_mps},
+        {{"refine", "-", 1, 0, 1,
+          "1: after a search converges, a pattern search in ln v around g_best re-measures the best "
+          "and its neighbours g_best e^(+-h) and moves to a better one (h doubles) or halves h, "
+          "until h < refine_min_rel; a stale best (measured in a transient, or on a curve that "
+          "moved) is forgotten and a flat top is climbed to its crest (battery seed 1: p10 of the "
+          "down kinds 0.898/0.971 -> 0.947/0.996); 0: hold g_best (paper)"},
+         &C::refine},
+        {{"refine_rel", "-", 0.1, 0.01, 2.0,
+          "first refinement step h in ln v: 0.1 = 10.5 % of the held slip, the window's own +-10 % "
+          "perturbation, so the step is a share of the slip at any peak slip (0.15: recovery "
+          "medians 1.78-2.34 s instead of 1.58-1.72 s, battery seed 1)"},
+         &C::refine_rel},
+        {{"refine_min_rel", "-", 0.08, 0.001, 1.0,
+          "refinement ends when h falls below this: 0.08 ends after the h = 0.1 round (a 0.05 "
+          "round lies inside the window's +-10 % dither and only lengthened the search)"},
+         &C::refine_min_rel},
+        {{"refine_gain_rel", "-", 0.005, 0.0, 0.2,
+          "a neighbour is better (and h doubles) when its torque exceeds the best seen by this "
+          "share: 0.5 %, above the torque noise of one sub-window and within the 0.5 % of the peak "
+          "the strategy is meant to reach"},
+         &C::refine_gain_rel},
+        {{"refine_level_rel", "-", 0.001, 0.0, 0.2,
+          "a lower-slip neighbour is taken when its torque is within this share of the best seen "
+          "(a flat top's crest is its low-slip end); 0.1 %, about the torque noise of one window"},
+         &C::refine_level_rel},
+        {{"refine_centre", "-", 0, 0, 1,
+          "1: refinement re-measures its centre with the three-sub-window pattern (slope, in-window "
+          "change check); 0 (default): as one plain sub-window, the direction from the swarm's "
+          "slope; 1 had the better battery tails but its +-10 % dither kept paper-sim P3's search "
+          "34 % longer"},
+         &C::refine_centre},
+        {{"probe_best", "-", 0, 0, 1,
+          "change detection: 1: the probe window at the current slip after a change also counts as "
+          "the swarm's first best; 0 (default): only its slope picks the side, since it is read "
+          "while the torque still settles and a transient best outranked every particle"},
+         &C::probe_best},
+        {{"refine_period_s", "s", 0, 0.0, 60.0,
+          "change detection: while holding, refine again after this time (0: never, the default): "
+          "sees a change that leaves the torque at the held slip alone, at the cost of two or three "
+          "~0.1 s windows of +-10 % slip steps per period; 2 and 3 s did not pay on the battery"},
+         &C::refine_period_s},
+        {{"slope_z", "-", 2.0, 0.0, 10.0,
+          "a window's slope says rising or falling (the probe's side after a change, the unimodal "
+          "sweep stop) only when |s| exceeds slope_z times its standard error, "
+          "from the spread of the torque samples in each sub-window (se(T2 - (T1+T3)/2) / |dv|); "
+          "at a small torque on a flat falling side the slope is noise and a 1-sigma 'rise' sent "
+          "the swarm to 0.8 m/s past a peak at 0.07 (issue 8); 0: the plain sign (before)"},
+         &C::slope_z},
+        {{"change_below", "-", 1, 0, 1,
+          "change detection: 1 = after a change, a probe at x0 without a significant rise seeds "
+          "the swarm on [x0 / reseed_span, x0] and sweeps it from x0 down, so the rig leaves the "
+          "old slip downward within the first second (a flat probe seeded [x0/sqrt(span), "
+          "x0 sqrt(span)] and visited up to 0.8 m/s after a drop to a peak at 0.05-0.1 m/s); going "
+          "higher needs measured evidence (the edge shift); 0: [x0/sqrt(span), x0 sqrt(span)] "
+          "ascending (before)"},
+         &C::change_below},
+        {{"probe_both", "-", 1, 0, 1,
+          "change detection: 1 = the probe at x0 after a change counts as rising only when its "
+          "x0 + delta/2 torque beats both x0 - delta/2 torques by slope_z standard errors: the "
+          "torque settling after a fall rises monotonically through the window and read as a rise "
+          "on the flat tail past a new low-slip peak (PSO commanded 0.77 m/s against a 0.09 m/s "
+          "peak); and a probe whose slips are not ordered as commanded is no reading (seeded "
+          "[x0/span, x0 span]). Battery seeds 1-5: commanded slip-bound violations 11 -> 7, all "
+          "42 -> 40; 0: the pattern's slope alone (before)"},
+         &C::probe_both},
+        {{"v_start", "m/s", 0.15, 0.0, 3.0,
+          "slip command before engagement: just above the 0.1 m/s detection"},
+         &C::v_start},
+      },
+      ceiling_rows<C>(10.0, 1.0),
+      ceiling_release_rows<C>(),
+  }));
   return t;
 }
 

@@ -3,120 +3,121 @@
 #include <algorithm>
 #include <cmath>
 
+#include "control/strategies/memory_params.h"
+
 namespace matbench::control {
 
 const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
   using C = Config;
-  static const ParamTable<C> t({
-      {{"alpha", "(m/s)^2", 0.02, 0.0, 10.0,
-        "adaptation constant: on the dry curve's 0.7 /(m/s) slope at 0.15 m/s it steps 0.014 m/s "
-        "per update, on the flat far side (-0.15) 0.003 m/s (sweep)"},
-       &C::alpha},
-      {{"update_s", "s", 0.05, 0.002, 2.0,
-        "difference interval; 50 ms lets the slip loop (~15 ms) settle after each step, so the "
-        "differences see the curve, not the transient (sweep)"},
-       &C::update_s},
-      {{"tau_slip_s", "s", 0.02, 0.0, 1.0,
-        "slip low-pass; 20 ms averages the 0.01 m/s encoder quantisation, equal to the mu filter "
-        "so both differences have the same lag"},
-       &C::tau_slip_s},
-      {{"tau_mu_s", "s", 0.02, 0.0, 1.0,
-        "mu^ low-pass; 20 ms, the same lag as the slip filter"},
-       &C::tau_mu_s},
-      {{"eps_dv", "m/s", 0.004, 0.0, 1.0,
-        "slip differences below this are noise (filtered quantisation ~0.002 m/s): guard path; "
-        "0 = no guard (paper): only an exactly zero difference skips the update"},
-       &C::eps_dv},
-      {{"probe_mps", "m/s", 0.01, 0.0, 0.5,
-        "change detection: floor of the guard-path probing step (turned round at v_min/v_max: "
-        "bound detection); above eps_dv so the next difference is measurable; 0 with "
-        "probe_rel = 0 = hold (paper)"},
-       &C::probe_mps},
-      {{"step_max", "m/s", 0.05, 0.0, 1.0,
-        "clamp of one update's step; bounds the paper's large corrections on steep curves; "
-        "0 = no clamp (paper)"},
-       &C::step_max},
-      {{"v_min", "m/s", 0.05, 0.0, 3.0, "lowest slip command; keeps the slip loop engaged"},
-       &C::v_min},
-      {{"v_max", "m/s", 1.5, 0.0, 3.0,
-        "highest slip command; 1.5x the constant-slip set point, bounds the flat-curve drift"},
-       &C::v_max},
-      {{"v_start", "m/s", 0.15, 0.0, 3.0,
-        "slip command at engagement: just above the 0.1 m/s detection, on the stable side"},
-       &C::v_start},
-      {{"track_band", "m/s", 0.1, 0.0, 3.0,
-        "eq. (8) uses the measured slip within this of the last command (10x the PI's tracking "
-        "error), so a transient excursion after an adhesion drop is not adopted as the command"},
-       &C::track_band},
-      {{"alpha_rel", "-", 0.1, 0.0, 10.0,
-        "gain relative to the operating point: alpha = max(alpha, alpha_rel s^2 / mu^), i.e. a step "
-        "of at least alpha_rel s (K s / mu^), larger where the curve is flat and mu^ low; 0 (default) "
-        "= the constant alpha; 0.1 with the best-point memory: battery misses 194 -> 152 and "
-        "recovery median 1.39 -> 1.23 s (seeds 1-5), but torque ripple paper-dry-wet wet 9 -> 14 %, "
-        "wsp-very-low 118 -> 231 % (0.2: 148 misses, 1.60 s, 18 %, 253 %; docs/strategies.md)"},
-       &C::alpha_rel},
-      {{"step_rel", "-", 0.6, 0.0, 10.0,
-        "clamp of one step relative to the slip, |step| <= step_rel s (and step_max): on a 0.05 "
-        "m/s peak 0.03 m/s instead of 0.05; 0.6 rather than 0.3 because a slip that collapsed "
-        "after a change must climb back fast (battery recovery 1.74 vs 2.23 s); 0 = step_max only"},
-       &C::step_rel},
-      {{"probe_rel", "-", 0.02, 0.0, 1.0,
-        "change detection: guard-path probe relative to the slip, max(probe_mps, probe_rel s), so "
-        "it grows above 0.5 m/s of slip; 0.05 halved the battery's misses below the peak but "
-        "tripled the torque ripple on the low-adhesion braking curves (wsp-change very_low 94.7 %) "
-        "(sweep, docs/strategies.md)"},
-       &C::probe_rel},
-      {{"gain_grow", "-", 1.5, 1.0, 10.0,
-        "momentum: while consecutive valid steps keep their sign (far from the peak) the "
-        "multiplier of alpha K grows by this factor per update, back to 1 on a sign change (the "
-        "peak crossed); with gain_max 4 the battery's median recovery fell 2.07 -> 1.98 s and the "
-        "dry search 0.86 -> 0.52 s; 2/8 recovered in 1.46 s but slowed paper-sim P3 by 58 %; "
-        "1 = off (paper)"},
-       &C::gain_grow},
-      {{"gain_max", "-", 4.0, 1.0, 100.0,
-        "ceiling of the momentum multiplier; the step stays within the clamp min(step_max, "
-        "step_rel s) whatever the multiplier"},
-       &C::gain_max},
-      {{"base_mode", "-", 0.0, 0.0, 2.0,
-        "base of eq. (8): 0 = the filtered slip v_slip,f(k) within track_band of the last command "
-        "(default: no adopted excursion, no filter lag); 1 = v_slip,f(k-1), the paper's "
-        "v_slip(k-1) (the filtered signal eq. (10) differentiates); 2 = the raw measured slip at "
-        "update k-1"},
-       &C::base_mode},
-      {{"drop_rel", "-", 0.05, 0.0, 0.9,
-        "change detection, best-point memory: mu^_f this fraction below the best since the last "
-        "change sends the command back to the best point's slip once (a sharp peak crossed, or "
-        "a drop of the curve: the search restarts where the peak was); 5 %, 10x the mu^ noise; "
-        "0 = off (paper)"},
-       &C::drop_rel},
-      {{"forget_s", "s", 0.5, 0.0, 10.0,
-        "mu^_f below the best by drop_rel for this long means the curve dropped: the memory restarts "
-        "from the present point; 10 updates, longer than the slip loop's recovery from a crossing"},
-       &C::forget_s},
-      {{"restart_rel", "-", 0.5, 0.0, 1.0, kRestartRelDoc}, &C::restart_rel},
-      {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop},
-      {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
-      {{"verify_tol", "-", 0.003, 0.0, 0.5,
-        "change detection, verification: how much lower mu^_f may be at the best point's slip than "
-        "where SG was before the go-back is undone; 0.003, about two noise widths at mu 0.35 "
-        "(drop_rel's 5 % is 10x the mu^ noise)"},
-       &C::verify_tol},
-      {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
-      {{"scan_rise", "-", 0.1, 0.0, 1.0,
-        "change detection, scan after a rise: mu^_f this fraction above the best of two updates "
-        "before, once the best point has settled, is a rise of the curve: the command scans down "
-        "in slip (the new peak may lie at much less slip behind a flat tail, where the gradient "
-        "is zero) and goes back to the best point seen; 10 %: battery seeds 1-5 phases < 0.97 "
-        "148 -> 143, recovery medians after a rise 1.00/1.07 -> 0.77/0.84 s (traction/braking), "
-        "paper sequences unchanged (0.2: 147); 0 = off (paper: drop_rel 0 turns the whole memory off)"},
-       &C::scan_rise},
-      {{"scan_rel", "-", 0.5, 0.05, 0.95, kScanRelDoc}, &C::scan_rel},
-      {{"scan_settle_s", "s", 1.0, 0.0, 10.0, kScanSettleDoc}, &C::scan_settle_s},
-      {{"ceiling_hold_s", "s", 5.0, 0.0, 60.0, kCeilingHoldDoc}, &C::ceiling_hold_s},
-      {{"ceiling_margin", "-", 0.1, 0.0, 0.9, kCeilingMarginDoc}, &C::ceiling_margin},
-      {{"ceiling_jump_mps", "m/s", 0.05, 0.001, 5.0, kCeilingJumpDoc}, &C::ceiling_jump_mps},
-      {{"ceiling_jump_rel", "-", 0.5, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel},
-  });
+  static const ParamTable<C> t(join_rows<C>({
+      ParamRows<C>{
+        {{"alpha", "(m/s)^2", 0.02, 0.0, 10.0,
+          "adaptation constant: on the dry curve's 0.7 /(m/s) slope at 0.15 m/s it steps 0.014 m/s "
+          "per update, on the flat far side (-0.15) 0.003 m/s (sweep)"},
+         &C::alpha},
+        {{"update_s", "s", 0.05, 0.002, 2.0,
+          "difference interval; 50 ms lets the slip loop (~15 ms) settle after each step, so the "
+          "differences see the curve, not the transient (sweep)"},
+         &C::update_s},
+        {{"tau_slip_s", "s", 0.02, 0.0, 1.0,
+          "slip low-pass; 20 ms averages the 0.01 m/s encoder quantisation, equal to the mu filter "
+          "so both differences have the same lag"},
+         &C::tau_slip_s},
+        {{"tau_mu_s", "s", 0.02, 0.0, 1.0,
+          "mu^ low-pass; 20 ms, the same lag as the slip filter"},
+         &C::tau_mu_s},
+        {{"eps_dv", "m/s", 0.004, 0.0, 1.0,
+          "slip differences below this are noise (filtered quantisation ~0.002 m/s): guard path; "
+          "0 = no guard (paper): only an exactly zero difference skips the update"},
+         &C::eps_dv},
+        {{"probe_mps", "m/s", 0.01, 0.0, 0.5,
+          "change detection: floor of the guard-path probing step (turned round at v_min/v_max: "
+          "bound detection); above eps_dv so the next difference is measurable; 0 with "
+          "probe_rel = 0 = hold (paper)"},
+         &C::probe_mps},
+        {{"step_max", "m/s", 0.05, 0.0, 1.0,
+          "clamp of one update's step; bounds the paper's large corrections on steep curves; "
+          "0 = no clamp (paper)"},
+         &C::step_max},
+        {{"v_min", "m/s", 0.05, 0.0, 3.0, "lowest slip command; keeps the slip loop engaged"},
+         &C::v_min},
+        {{"v_max", "m/s", 1.5, 0.0, 3.0,
+          "highest slip command; 1.5x the constant-slip set point, bounds the flat-curve drift"},
+         &C::v_max},
+        {{"v_start", "m/s", 0.15, 0.0, 3.0,
+          "slip command at engagement: just above the 0.1 m/s detection, on the stable side"},
+         &C::v_start},
+        {{"track_band", "m/s", 0.1, 0.0, 3.0,
+          "eq. (8) uses the measured slip within this of the last command (10x the PI's tracking "
+          "error), so a transient excursion after an adhesion drop is not adopted as the command"},
+         &C::track_band},
+        {{"alpha_rel", "-", 0.1, 0.0, 10.0,
+          "gain relative to the operating point: alpha = max(alpha, alpha_rel s^2 / mu^), i.e. a step "
+          "of at least alpha_rel s (K s / mu^), larger where the curve is flat and mu^ low; 0 (default) "
+          "= the constant alpha; 0.1 with the best-point memory: battery misses 194 -> 152 and "
+          "recovery median 1.39 -> 1.23 s (seeds 1-5), but torque ripple paper-dry-wet wet 9 -> 14 %, "
+          "wsp-very-low 118 -> 231 % (0.2: 148 misses, 1.60 s, 18 %, 253 %; docs/strategies.md)"},
+         &C::alpha_rel},
+        {{"step_rel", "-", 0.6, 0.0, 10.0,
+          "clamp of one step relative to the slip, |step| <= step_rel s (and step_max): on a 0.05 "
+          "m/s peak 0.03 m/s instead of 0.05; 0.6 rather than 0.3 because a slip that collapsed "
+          "after a change must climb back fast (battery recovery 1.74 vs 2.23 s); 0 = step_max only"},
+         &C::step_rel},
+        {{"probe_rel", "-", 0.02, 0.0, 1.0,
+          "change detection: guard-path probe relative to the slip, max(probe_mps, probe_rel s), so "
+          "it grows above 0.5 m/s of slip; 0.05 halved the battery's misses below the peak but "
+          "tripled the torque ripple on the low-adhesion braking curves (wsp-change very_low 94.7 %) "
+          "(sweep, docs/strategies.md)"},
+         &C::probe_rel},
+        {{"gain_grow", "-", 1.5, 1.0, 10.0,
+          "momentum: while consecutive valid steps keep their sign (far from the peak) the "
+          "multiplier of alpha K grows by this factor per update, back to 1 on a sign change (the "
+          "peak crossed); with gain_max 4 the battery's median recovery fell 2.07 -> 1.98 s and the "
+          "dry search 0.86 -> 0.52 s; 2/8 recovered in 1.46 s but slowed paper-sim P3 by 58 %; "
+          "1 = off (paper)"},
+         &C::gain_grow},
+        {{"gain_max", "-", 4.0, 1.0, 100.0,
+          "ceiling of the momentum multiplier; the step stays within the clamp min(step_max, "
+          "step_rel s) whatever the multiplier"},
+         &C::gain_max},
+        {{"base_mode", "-", 0.0, 0.0, 2.0,
+          "base of eq. (8): 0 = the filtered slip v_slip,f(k) within track_band of the last command "
+          "(default: no adopted excursion, no filter lag); 1 = v_slip,f(k-1), the paper's "
+          "v_slip(k-1) (the filtered signal eq. (10) differentiates); 2 = the raw measured slip at "
+          "update k-1"},
+         &C::base_mode},
+        {{"drop_rel", "-", 0.05, 0.0, 0.9,
+          "change detection, best-point memory: mu^_f this fraction below the best since the last "
+          "change sends the command back to the best point's slip once (a sharp peak crossed, or "
+          "a drop of the curve: the search restarts where the peak was); 5 %, 10x the mu^ noise; "
+          "0 = off (paper)"},
+         &C::drop_rel},
+        {{"forget_s", "s", 0.5, 0.0, 10.0,
+          "mu^_f below the best by drop_rel for this long means the curve dropped: the memory restarts "
+          "from the present point; 10 updates, longer than the slip loop's recovery from a crossing"},
+         &C::forget_s},
+      },
+      memory_restart_rows<C>(),
+      ParamRows<C>{
+        {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
+        {{"verify_tol", "-", 0.003, 0.0, 0.5,
+          "change detection, verification: how much lower mu^_f may be at the best point's slip than "
+          "where SG was before the go-back is undone; 0.003, about two noise widths at mu 0.35 "
+          "(drop_rel's 5 % is 10x the mu^ noise)"},
+         &C::verify_tol},
+        {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
+        {{"scan_rise", "-", 0.1, 0.0, 1.0,
+          "change detection, scan after a rise: mu^_f this fraction above the best of two updates "
+          "before, once the best point has settled, is a rise of the curve: the command scans down "
+          "in slip (the new peak may lie at much less slip behind a flat tail, where the gradient "
+          "is zero) and goes back to the best point seen; 10 %: battery seeds 1-5 phases < 0.97 "
+          "148 -> 143, recovery medians after a rise 1.00/1.07 -> 0.77/0.84 s (traction/braking), "
+          "paper sequences unchanged (0.2: 147); 0 = off (paper: drop_rel 0 turns the whole memory off)"},
+         &C::scan_rise},
+      },
+      scan_step_rows<C>(),
+      ceiling_rows<C>(5.0, 0.5),
+  }));
   return t;
 }
 
