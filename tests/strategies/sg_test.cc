@@ -296,6 +296,33 @@ TEST(SteepestGradient, GuardPathProbesInTheDirectionOfTheLastValidStep) {
   EXPECT_NEAR(out.v_slip_ref, 0.45 - 0.05 * 0.45, 1e-9);  // max(0.01, probe_rel 0.05 * 0.45)
 }
 
+// A stiff curve: the torque, not the curve, holds the slip at 0.30 m/s while mu^ rises 0.005 per
+// update; every update is guarded (dv = 0). probe 0.01 m/s (probe_rel 0), track_band 0.1.
+TEST(SteepestGradient, AGuardedProbeTheSlipHasNotFollowedBuildsOnTheLastCommandWhileMuRises) {
+  for (const double lead : {0.0, 0.002}) {
+    auto c = unfiltered();
+    c.probe_mps = 0.01;
+    c.probe_rel = 0;
+    c.probe_lead = lead;
+    SteepestGradient sg(c);
+    run_interval(sg, active(0.30, 0.50));  // first update: the command is the start slip
+    double mu = 0.50, cmd = 0;
+    for (int k = 1; k <= 14; ++k) {
+      mu += 0.005;
+      cmd = run_interval(sg, active(0.30, mu)).v_slip_ref;
+      ASSERT_TRUE(sg.status().guarded);
+      // off: 0.30 + 0.01 each time; on: the last command + 0.01, from 0.31 (the start slip
+      // 0.15 is below the slip: not behind it), up to the slip + track_band + probe = 0.41
+      const double expected = lead > 0 ? std::min(0.30 + 0.01 * k, 0.41) : 0.31;
+      EXPECT_NEAR(cmd, expected, 1e-9) << "probe_lead " << lead << " update " << k;
+    }
+    // mu^ stops rising (the peak): the base is the measured slip again, within track_band of
+    // the last command: on, clamp(0.30, 0.41 - 0.1, 0.41 + 0.1) + 0.01 = 0.32; off, 0.31.
+    cmd = run_interval(sg, active(0.30, mu)).v_slip_ref;
+    EXPECT_NEAR(cmd, lead > 0 ? 0.32 : 0.31, 1e-9) << "probe_lead " << lead;
+  }
+}
+
 TEST(SteepestGradient, CommandStaysInsideItsLimits) {
   auto c = unfiltered();
   c.alpha = 10.0;
