@@ -59,6 +59,20 @@ std::uint16_t object_index(const json& j, const std::string& key, const std::str
   return index;
 }
 
+//! "check" | "write" | "off" (PdoMapping).
+PdoMapping pdo_mapping(const json& j, const std::string& path, PdoMapping def) {
+  const std::string field = path + "pdo_mapping";
+  const std::string allowed = "'check' (read the PDO mappings back and compare), 'write' (write them, then check) or "
+                              "'off' (neither)";
+  if (!j.contains("pdo_mapping")) return def;
+  const json& v = j.at("pdo_mapping");
+  if (!v.is_string()) throw ParamError(field, field + " must be one of " + allowed + ", got " + v.dump());
+  const std::string s = v.get<std::string>();
+  for (PdoMapping m : {PdoMapping::check, PdoMapping::write, PdoMapping::off})
+    if (s == pdo_mapping_name(m)) return m;
+  throw ParamError(field, field + " = '" + s + "' must be one of " + allowed);
+}
+
 std::string index_text(std::uint16_t index) {
   if (index == 0) return "";
   char b[8];
@@ -81,10 +95,11 @@ DriveConfig drive(const json& j, const std::string& path, DriveConfig d, const c
   const bool wheel = std::string(profile) == "cia402-cst";
   if (wheel)
     only_keys(j, path, {"node", "profile", "rated_torque_Nm", "rated_speed_rpm", "gear_ratio", "radius_m",
-                        "velocity_unit_rpm", "tpdo_inhibit_100us", "eds", "max_motor_speed_rpm", "speed_band_object"});
+                        "velocity_unit_rpm", "tpdo_inhibit_100us", "eds", "max_motor_speed_rpm", "speed_band_object",
+                        "pdo_mapping"});
   else
     only_keys(j, path, {"node", "profile", "rated_torque_Nm", "rated_speed_rpm", "gear_ratio", "radius_m",
-                        "velocity_unit_rpm", "tpdo_inhibit_100us", "eds"});
+                        "velocity_unit_rpm", "tpdo_inhibit_100us", "eds", "pdo_mapping"});
   d.node = static_cast<std::uint8_t>(integer(j, "node", path, d.node, 1, 127));
   d.profile = text(j, "profile", path, d.profile);
   if (d.profile != profile)
@@ -96,6 +111,7 @@ DriveConfig drive(const json& j, const std::string& path, DriveConfig d, const c
   d.velocity_unit_rpm = number(j, "velocity_unit_rpm", path, d.velocity_unit_rpm, 1e-6, 100);
   d.tpdo_inhibit_100us = integer(j, "tpdo_inhibit_100us", path, d.tpdo_inhibit_100us, 0, 65535);
   d.eds = text(j, "eds", path, d.eds);
+  d.pdo_mapping = pdo_mapping(j, path, d.pdo_mapping);
   if (wheel)
     d.max_motor_speed_rpm = static_cast<std::uint32_t>(integer(j, "max_motor_speed_rpm", path,
                                                                static_cast<int>(d.max_motor_speed_rpm), 0,
@@ -105,6 +121,15 @@ DriveConfig drive(const json& j, const std::string& path, DriveConfig d, const c
 }
 
 }  // namespace
+
+const char* pdo_mapping_name(PdoMapping m) {
+  switch (m) {
+    case PdoMapping::check: return "check";
+    case PdoMapping::write: return "write";
+    case PdoMapping::off: return "off";
+  }
+  return "check";
+}
 
 RigLinkConfig parse_rig_link_config(const json& j) {
   RigLinkConfig c;
@@ -125,8 +150,9 @@ RigLinkConfig parse_rig_link_config(const json& j) {
   if (j.contains("wheel")) c.wheel = drive(j.at("wheel"), "wheel.", c.wheel, "cia402-cst");
   if (j.contains("roller")) c.roller = drive(j.at("roller"), "roller.", c.roller, "vacon-nxp-vl");
   if (j.contains("spray")) {
-    only_keys(j.at("spray"), "spray.", {"node"});
+    only_keys(j.at("spray"), "spray.", {"node", "pdo_mapping"});
     c.spray_node = static_cast<std::uint8_t>(integer(j.at("spray"), "node", "spray.", c.spray_node, 1, 127));
+    c.spray_pdo_mapping = pdo_mapping(j.at("spray"), "spray.", c.spray_pdo_mapping);
   }
   if (c.wheel.node == c.roller.node || c.wheel.node == c.spray_node || c.roller.node == c.spray_node)
     throw ParamError("roller.node", "node ids must differ: wheel " + std::to_string(c.wheel.node) + ", roller " +
@@ -152,6 +178,7 @@ json to_json(const RigLinkConfig& c) {
               {"rated_speed_rpm", d.rated_speed_rpm}, {"gear_ratio", d.gear_ratio}, {"radius_m", d.radius_m},
               {"velocity_unit_rpm", d.velocity_unit_rpm}, {"tpdo_inhibit_100us", d.tpdo_inhibit_100us}};
     if (!d.eds.empty()) j["eds"] = d.eds;
+    j["pdo_mapping"] = pdo_mapping_name(d.pdo_mapping);
     return j;
   };
   json wheel = drive_json(c.wheel);
@@ -161,7 +188,7 @@ json to_json(const RigLinkConfig& c) {
           {"feedback_timeout_periods", c.feedback_timeout_periods},
           {"frozen_feedback_periods", c.frozen_feedback_periods}, {"heartbeat_producer_ms", c.heartbeat_producer_ms},
           {"heartbeat_timeout_ms", c.heartbeat_timeout_ms}, {"sdo_timeout_ms", c.sdo_timeout_ms},
-          {"wheel", wheel}, {"roller", drive_json(c.roller)}, {"spray", {{"node", c.spray_node}}}};
+          {"wheel", wheel}, {"roller", drive_json(c.roller)}, {"spray", {{"node", c.spray_node}, {"pdo_mapping", pdo_mapping_name(c.spray_pdo_mapping)}}}};
 }
 
 }  // namespace matbench::can

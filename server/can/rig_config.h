@@ -9,10 +9,11 @@
 //  "sdo_timeout_ms": 200,
 //  "wheel":  {"node": 1, "profile": "cia402-cst", "rated_torque_Nm": 28.1, "rated_speed_rpm": 604.8,
 //             "gear_ratio": 3.75, "radius_m": 0.125, "velocity_unit_rpm": 0.001, "max_motor_speed_rpm": 1146,
-//             "speed_band_object": "", "eds": "wheel.eds"},
+//             "speed_band_object": "", "eds": "wheel.eds", "pdo_mapping": "check"},
 //  "roller": {"node": 2, "profile": "vacon-nxp-vl", "rated_torque_Nm": 28.5, "rated_speed_rpm": 595.5,
-//             "gear_ratio": 7.3846, "radius_m": 0.25, "velocity_unit_rpm": 1, "tpdo_inhibit_100us": 0},
-//  "spray":  {"node": 3}}
+//             "gear_ratio": 7.3846, "radius_m": 0.25, "velocity_unit_rpm": 1, "tpdo_inhibit_100us": 0,
+//             "pdo_mapping": "check"},
+//  "spray":  {"node": 3, "pdo_mapping": "check"}}
 #include <nlohmann/json.hpp>
 
 #include <cstdint>
@@ -29,6 +30,15 @@ inline constexpr std::uint32_t kMaxMotorSpeedLimitRpm = 100000;
 //! The emulated wheel drive's manufacturer-specific speed-band object (sub 1 min, sub 2 max motor
 //! speed, INTEGER16 rpm), used when the configuration names none (docs/can.md "Speed band").
 inline constexpr std::uint16_t kDefaultSpeedBandObject = 0x2080;
+
+//! What start-up does with a node's PDO mappings (the `pdo_mapping` field of each node).
+enum class PdoMapping : std::uint8_t {
+  check,  //!< read every mapping the master uses back by SDO and compare (the default)
+  write,  //!< write them by SDO (CiA 301: COB-ID bit 31 set, count 0, entries, count, bit 31 clear), then check
+  off,    //!< neither: trust the drive (and its EDS, when named)
+};
+//! "check", "write", "off".
+const char* pdo_mapping_name(PdoMapping m);
 
 struct DriveConfig {
   std::uint8_t node = 1;            //!< CANopen node id 1..127
@@ -48,6 +58,7 @@ struct DriveConfig {
   //! bytes 4..7 after controlword and target torque and sent every SYNC; 0 = off (the default:
   //! RPDO1 keeps domain.md section 5's 4-byte layout and only 0x6080 limits the speed).
   std::uint16_t speed_band_object = 0;
+  PdoMapping pdo_mapping = PdoMapping::check;  //!< start-up check / write of its PDO mappings
 };
 
 struct RigLinkConfig {
@@ -62,6 +73,7 @@ struct RigLinkConfig {
   DriveConfig wheel{1, "cia402-cst", 28.1, 604.8, 3.75, 0.125, 0.001, 0, "", kDefaultWheelMaxMotorSpeedRpm};
   DriveConfig roller{2, "vacon-nxp-vl", 28.5, 595.5, 192.0 / 26.0, 0.25, 1.0, 0, "", 0};
   std::uint8_t spray_node = 3;      //!< CiA 401 digital-output node (RPDO1 byte 0 bit 0 = valve open)
+  PdoMapping spray_pdo_mapping = PdoMapping::check;  //!< spray.pdo_mapping
 };
 
 //! Parses and validates (unknown keys are rejected, naming them). Throws ParamError.

@@ -462,3 +462,31 @@ TEST(RigLinkConfig, SpeedBandObjectIsAManufacturerSpecificIndexOrOffPrintedBack)
   EXPECT_EQ(config_error(R"({"roller":{"speed_band_object":"0x2080"}})"),
             "roller.speed_band_object | roller.speed_band_object is not a known key");
 }
+
+// pdo_mapping per node: "check" (the default: read the mappings back), "write" (write them in
+// the CiA 301 sequence, then check) or "off"; printed back; anything else refused naming field,
+// value and the allowed values.
+TEST(RigLinkConfig, PdoMappingIsCheckWriteOrOffPerNodePrintedBack) {
+  const RigLinkConfig c = parse_rig_link_config(nlohmann::json::object());
+  EXPECT_EQ(c.wheel.pdo_mapping, PdoMapping::check);
+  EXPECT_EQ(c.roller.pdo_mapping, PdoMapping::check);
+  EXPECT_EQ(c.spray_pdo_mapping, PdoMapping::check);
+  EXPECT_EQ(to_json(c)["wheel"]["pdo_mapping"], "check");
+  EXPECT_EQ(to_json(c)["spray"]["pdo_mapping"], "check");
+  const auto w = parse_rig_link_config(nlohmann::json::parse(
+      R"({"wheel":{"pdo_mapping":"write"},"roller":{"pdo_mapping":"off"},"spray":{"pdo_mapping":"write"}})"));
+  EXPECT_EQ(w.wheel.pdo_mapping, PdoMapping::write);
+  EXPECT_EQ(w.roller.pdo_mapping, PdoMapping::off);
+  EXPECT_EQ(w.spray_pdo_mapping, PdoMapping::write);
+  const auto back = parse_rig_link_config(to_json(w));
+  EXPECT_EQ(back.wheel.pdo_mapping, PdoMapping::write) << "round trip";
+  EXPECT_EQ(back.roller.pdo_mapping, PdoMapping::off);
+  EXPECT_EQ(back.spray_pdo_mapping, PdoMapping::write);
+  const std::string allowed = "must be one of 'check' (read the PDO mappings back and compare), 'write' (write them, "
+                              "then check) or 'off' (neither)";
+  EXPECT_EQ(config_error(R"({"wheel":{"pdo_mapping":"rewrite"}})"),
+            "wheel.pdo_mapping | wheel.pdo_mapping = 'rewrite' " + allowed);
+  EXPECT_EQ(config_error(R"({"spray":{"pdo_mapping":""}})"), "spray.pdo_mapping | spray.pdo_mapping = '' " + allowed);
+  EXPECT_EQ(config_error(R"({"roller":{"pdo_mapping":true}})"),
+            "roller.pdo_mapping | roller.pdo_mapping " + allowed + ", got true");
+}
