@@ -395,6 +395,10 @@ bool SdoServer::on_frame(const Frame& f, Frame& out) {
         out = sdo_abort_frame(tx, e.index, e.sub, abort::out_of_range);
         return false;
       }
+      if (const std::uint32_t code = validate ? validate(e, v) : 0; code != 0) {
+        out = sdo_abort_frame(tx, e.index, e.sub, code);
+        return false;
+      }
       e.value = v;
     }
     if (on_write) on_write(e);

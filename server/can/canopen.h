@@ -191,6 +191,9 @@ class SdoServer {
   bool on_frame(const Frame& f, Frame& out);
   //! Called after a successful write of an entry (the node applies it).
   std::function<void(OdEntry&)> on_write;
+  //! Called before a write of `value` that fits the entry's size and range: 0 accepts it, any
+  //! other value refuses it with that abort code (the node's own rules, e.g. PDO mapping).
+  std::function<std::uint32_t(const OdEntry&, std::int64_t value)> validate;
 
  private:
   std::uint8_t node_;

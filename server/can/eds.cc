@@ -152,6 +152,7 @@ std::vector<PdoLayout> pdo_layouts(const std::string& profile, std::uint16_t spe
     }
     return out;
   }
+  if (profile == "cia401-do") return {{"RPDO1", 0x1600, {{0x6200, 1, 8, "write outputs 1..8"}}}};
   return {{"RPDO2", 0x1601, {{0x6040, 0, 16, "controlword"}, {0x6042, 0, 16, "vl target velocity"}}},
           {"TPDO2", 0x1A01, {{0x6041, 0, 16, "statusword"}, {0x6044, 0, 16, "vl velocity actual"}}}};
 }

@@ -57,7 +57,7 @@ struct PdoLayout {
 //! target torque], TPDO1 [statusword, torque actual, velocity actual]; vacon-nxp-vl RPDO2
 //! [controlword, vl target velocity], TPDO2 [statusword, vl velocity actual]. With
 //! `speed_band_object` (cia402-cst only) RPDO1 is [controlword, target torque, band min, band max]
-//! (8 bytes; docs/can.md "Speed band").
+//! (8 bytes; docs/can.md "Speed band"). "cia401-do" (the spray valve): RPDO1 [write outputs 1..8].
 std::vector<PdoLayout> pdo_layouts(const std::string& profile, std::uint16_t speed_band_object = 0);
 //! One line per problem ("0x6071:00 target torque (RPDO1): not PDO-mappable (PDOMapping=0)",
 //! "0x1A00:03 TPDO1 mapping entry 3: DefaultValue 0x606C0010, the master decodes 0x606C0020

@@ -2,8 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <stdexcept>
+
+#include "server/can/eds.h"
 
 namespace matbench::can {
 
@@ -85,8 +88,6 @@ void Emulator::setup_od() {
   };
   const auto mnm = [](double nm) { return static_cast<std::int64_t>(std::llround(nm * 1000)); };
   common(wheel_, 0x00020192, "matbench emulated wheel drive (CiA 402 CST)");
-  for (std::uint8_t s : {1, 2, 3}) wheel_.sdo.add({0x1400, s, static_cast<std::uint8_t>(s == 1 ? 4 : s == 2 ? 1 : 2), true, s != 1, false, 0, s == 2 ? 255 : 65535, s == 1 ? 0x200 + wheel_.id : s == 2 ? 255 : 0, ""});
-  for (std::uint8_t s : {1, 2, 3}) wheel_.sdo.add({0x1800, s, static_cast<std::uint8_t>(s == 1 ? 4 : s == 2 ? 1 : 2), true, s != 1, false, 0, s == 2 ? 255 : 65535, s == 1 ? 0x180 + wheel_.id : s == 2 ? 255 : 0, ""});
   wheel_.sdo.add({0x6040, 0, 2, true, true, false, 0, 0xFFFF, 0, ""});
   wheel_.sdo.add({0x6041, 0, 2, true, false, false, 0, 0xFFFF, 0x40, ""});
   wheel_.sdo.add({0x6060, 0, 1, true, true, true, 1, 10, 0, ""});  // modes 1..10; the master wants 10 (CST)
@@ -103,9 +104,6 @@ void Emulator::setup_od() {
   wheel_.sdo.add({band_index_, 2, 2, true, true, true, INT16_MIN, INT16_MAX, INT16_MAX, ""});
 
   common(roller_, 0x00010192, "VACON NXP OPT-C6 (emulated, CiA 402 VL)");
-  for (std::uint8_t s : {1, 2, 3}) roller_.sdo.add({0x1401, s, static_cast<std::uint8_t>(s == 1 ? 4 : s == 2 ? 1 : 2), true, s != 1, false, 0, s == 2 ? 255 : 65535, s == 1 ? 0x300 + roller_.id : s == 2 ? 255 : 0, ""});
-  // VACON's TPDOs default to event-driven (255) with a 100 ms inhibit time (1000 x 100 us).
-  for (std::uint8_t s : {1, 2, 3}) roller_.sdo.add({0x1801, s, static_cast<std::uint8_t>(s == 1 ? 4 : s == 2 ? 1 : 2), true, s != 1, false, 0, s == 2 ? 255 : 10000, s == 1 ? 0x280 + roller_.id : s == 2 ? 255 : 1000, ""});
   roller_.sdo.add({0x6040, 0, 2, true, true, false, 0, 0xFFFF, 0, ""});
   roller_.sdo.add({0x6041, 0, 2, true, false, false, 0, 0xFFFF, 0x40, ""});
   roller_.sdo.add({0x6060, 0, 1, true, true, true, 2, 2, 0, ""});  // VL only
@@ -116,6 +114,138 @@ void Emulator::setup_od() {
   common(spray_, 0x000F0191, "matbench emulated spray valve (CiA 401)");
   spray_.sdo.add({0x6200, 0, 1, true, false, false, 0, 255, 1, ""});
   spray_.sdo.add({0x6200, 1, 1, true, true, false, 0, 255, 0, ""});
+  setup_pdos();
+}
+
+namespace {
+std::vector<std::uint32_t> entries_of(const PdoLayout& p) {
+  std::vector<std::uint32_t> out;
+  for (const auto& e : p.entries) out.push_back(e.entry());
+  return out;
+}
+}  // namespace
+
+void Emulator::setup_pdos() {
+  pdos_.clear();
+  pdos_.reserve(5);
+  const auto wheel = pdo_layouts("cia402-cst", cfg_.link.wheel.speed_band_object);
+  const std::uint32_t band = static_cast<std::uint32_t>(band_index_) << 16;
+  add_pdo(wheel_, 0x1400, cob::rpdo(1, wheel_.id), entries_of(wheel[0]),
+          {0x60400010, 0x60710010, band | 0x0110, band | 0x0210}, 0, 65535);
+  add_pdo(wheel_, 0x1800, cob::tpdo(1, wheel_.id), entries_of(wheel[1]), {}, 0, 65535);
+  const auto roller = pdo_layouts("vacon-nxp-vl");
+  add_pdo(roller_, 0x1401, cob::rpdo(2, roller_.id), entries_of(roller[0]), {}, 0, 65535);
+  // VACON's TPDOs default to event-driven (255) with a 100 ms inhibit time (1000 x 100 us).
+  add_pdo(roller_, 0x1801, cob::tpdo(2, roller_.id), entries_of(roller[1]), {}, 1000, 10000);
+  add_pdo(spray_, 0x1400, cob::rpdo(1, spray_.id), entries_of(pdo_layouts("cia401-do")[0]), {}, 0, 65535);
+  for (Node* n : {&wheel_, &roller_, &spray_})
+    n->sdo.validate = [this, n](const OdEntry& e, std::int64_t v) { return check_pdo_write(*n, e, v); };
+  for (const SavedMapping& m : cfg_.saved_mappings) {
+    Node* n = node_by_id(m.node);
+    OdEntry* count = n ? n->sdo.find(m.map_index, 0) : nullptr;
+    if (!count || m.entries.size() > 8) {
+      char b[96];
+      std::snprintf(b, sizeof b, "saved mapping: node %u has no PDO mapping parameter 0x%04X of up to 8 entries",
+                    static_cast<unsigned>(m.node), static_cast<unsigned>(m.map_index));
+      throw std::invalid_argument(b);
+    }
+    count->value = static_cast<std::int64_t>(m.entries.size());
+    for (std::uint8_t i = 1; i <= 8; ++i) n->sdo.find(m.map_index, i)->value = i <= m.entries.size() ? m.entries[i - 1] : 0;
+  }
+}
+
+void Emulator::add_pdo(Node& n, std::uint16_t comm, std::uint32_t cob, std::vector<std::uint32_t> layout,
+                       std::vector<std::uint32_t> mappable, std::int64_t inhibit, std::int64_t inhibit_max) {
+  const auto map = static_cast<std::uint16_t>(comm + 0x200);
+  n.sdo.add({comm, 1, 4, true, true, false, 0, 0xFFFFFFFF, cob, ""});       // COB-ID, bit 31 = PDO off
+  n.sdo.add({comm, 2, 1, true, true, false, 0, 255, 255, ""});              // transmission type
+  n.sdo.add({comm, 3, 2, true, true, false, 0, inhibit_max, inhibit, ""});  // inhibit time [100 us]
+  bool absent = false;
+  for (const SavedMapping& m : cfg_.absent_mappings) absent |= m.node == n.id && m.map_index == map;
+  if (!absent) {
+    n.sdo.add({map, 0, 1, true, true, false, 0, 64, static_cast<std::int64_t>(layout.size()), ""});
+    for (std::uint8_t i = 1; i <= 8; ++i)
+      n.sdo.add({map, i, 4, true, true, false, 0, 0xFFFFFFFF, i <= layout.size() ? layout[i - 1] : 0, ""});
+  }
+  pdos_.push_back({&n, comm, map, cob, std::move(layout), std::move(mappable)});
+}
+
+bool Emulator::can_map(const Pdo& p, std::uint8_t sub, std::int64_t entry) {
+  if (!p.mappable.empty()) return std::find(p.mappable.begin(), p.mappable.end(), entry) != p.mappable.end();
+  return sub >= 1 && sub <= p.layout.size() && entry == p.layout[sub - 1];
+}
+
+std::uint32_t Emulator::check_pdo_count(const Pdo& p, std::int64_t count) {
+  if (count > 8) return 0x06040042;  // 8 entries of at least 8 bits fill a frame
+  if (p.mappable.empty() && static_cast<std::size_t>(count) != p.layout.size()) return 0x06040043;
+  unsigned bits = 0;
+  for (std::uint8_t i = 1; i <= count; ++i) {
+    const std::int64_t e = p.node->sdo.find(p.map, i)->value;
+    if (!can_map(p, i, e)) return abort::not_mappable;
+    bits += static_cast<unsigned>(e & 0xFF);
+  }
+  return bits > 64 ? 0x06040042 : 0;
+}
+
+std::uint32_t Emulator::check_pdo_write(Node& n, const OdEntry& e, std::int64_t v) {
+  for (const Pdo& p : pdos_) {
+    if (p.node != &n) continue;
+    if (e.index == p.comm && e.sub == 1) return (v & 0x3FFFFFFF) == p.cob ? 0 : abort::out_of_range;
+    if (e.index != p.map) continue;
+    // CiA 301: the mapping changes only with the PDO off (COB-ID bit 31) and, here, in pre-operational.
+    if (n.nmt == NmtState::operational || !(n.sdo.find(p.comm, 1)->value & 0x80000000)) return abort::device_state;
+    if (e.sub == 0) return v == 0 ? 0 : check_pdo_count(p, v);
+    if (n.sdo.find(p.map, 0)->value != 0) return abort::device_state;  // entries only while the count is 0
+    return can_map(p, e.sub, v) ? 0 : abort::not_mappable;
+  }
+  return 0;
+}
+
+bool Emulator::active(const Pdo& p) const {
+  SdoServer& sdo = p.node->sdo;
+  if (sdo.find(p.comm, 1)->value & 0x80000000) return false;
+  const OdEntry* count = sdo.find(p.map, 0);
+  if (!count) return true;  // no mapping parameter: a static PDO
+  if (count->value == 0) return false;
+  if (!p.mappable.empty()) return true;
+  if (static_cast<std::size_t>(count->value) != p.layout.size()) return false;
+  for (std::uint8_t i = 1; i <= count->value; ++i)
+    if (sdo.find(p.map, i)->value != p.layout[i - 1]) return false;
+  return true;
+}
+
+std::vector<std::uint32_t> Emulator::mapping(std::uint8_t node, std::uint16_t map_index) const {
+  Node* n = const_cast<Emulator*>(this)->node_by_id(node);
+  const OdEntry* count = n ? n->sdo.find(map_index, 0) : nullptr;
+  std::vector<std::uint32_t> out;
+  for (std::uint8_t i = 1; count && i <= count->value; ++i)
+    out.push_back(static_cast<std::uint32_t>(n->sdo.find(map_index, i)->value));
+  return out;
+}
+
+void Emulator::take_wheel_rpdo1(const Frame& f) {
+  // What the mapping says, entry by entry (all of them 16 bits); an entry past the frame's end
+  // is not set (a master with a shorter RPDO1), and a band bound not set is its side's limit,
+  // so a band left from a run that sent one does not linger into one that does not.
+  const Pdo& p = pdos_[kWheelRpdo1];
+  const OdEntry* count = wheel_.sdo.find(p.map, 0);
+  const std::uint32_t band = static_cast<std::uint32_t>(band_index_) << 16;
+  wheel_.band_min_latched = INT16_MIN;
+  wheel_.band_max_latched = INT16_MAX;
+  const std::size_t n = count ? static_cast<std::size_t>(count->value) : p.layout.size();
+  unsigned byte = 0;
+  for (std::uint8_t i = 1; i <= n; ++i) {
+    const auto e = count ? static_cast<std::uint32_t>(wheel_.sdo.find(p.map, i)->value) : p.layout[i - 1];
+    if (byte + 2 > f.len) break;
+    const std::int16_t v = get_i16(f.data + byte);
+    if (e == 0x60400010) wheel_.cw_latched = static_cast<std::uint16_t>(v);
+    if (e == 0x60710010) wheel_.target_latched = v;
+    if (e == (band | 0x0110)) wheel_.band_min_latched = v;
+    if (e == (band | 0x0210)) wheel_.band_max_latched = v;
+    byte += (e & 0xFF) / 8;
+  }
+  wheel_.rpdo_new = true;
+  wheel_.band_new = true;
 }
 
 Emulator::Node* Emulator::node_by_id(std::uint8_t id) {
@@ -179,22 +309,17 @@ void Emulator::on_frame(const Frame& f, TimeNs now) {
       return;
     }
   }
-  // RPDOs, taken only when operational (CiA 301), latched until the next SYNC. The wheel's RPDO1
-  // is 4 bytes in the default layout, 8 with the speed band (its mapping follows the master's):
-  // without the band it is the full INT16 range, so a band left by an earlier run that sent one
-  // does not linger into a run that does not.
-  if (wheel_.nmt == NmtState::operational && id == cob::rpdo(1, wheel_.id) && f.len >= 4) {
-    wheel_.cw_latched = get_u16(f.data);
-    wheel_.target_latched = get_i16(f.data + 2);
-    wheel_.rpdo_new = true;
-    wheel_.band_new = true;
-    wheel_.band_min_latched = f.len >= 8 ? get_i16(f.data + 4) : std::int16_t{INT16_MIN};
-    wheel_.band_max_latched = f.len >= 8 ? get_i16(f.data + 6) : std::int16_t{INT16_MAX};
-  } else if (roller_.nmt == NmtState::operational && id == cob::rpdo(2, roller_.id) && f.len >= 4) {
+  // RPDOs, taken only when operational (CiA 301) and on (COB-ID valid, mapped), latched until
+  // the next SYNC. The wheel's RPDO1 follows its mapping (take_wheel_rpdo1).
+  if (wheel_.nmt == NmtState::operational && id == cob::rpdo(1, wheel_.id) && f.len >= 2 && active(pdos_[kWheelRpdo1])) {
+    take_wheel_rpdo1(f);
+  } else if (roller_.nmt == NmtState::operational && id == cob::rpdo(2, roller_.id) && f.len >= 4 &&
+             active(pdos_[kRollerRpdo2])) {
     roller_.cw_latched = get_u16(f.data);
     roller_.target_latched = get_i16(f.data + 2);
     roller_.rpdo_new = true;
-  } else if (spray_.nmt == NmtState::operational && id == cob::rpdo(1, spray_.id) && f.len >= 1) {
+  } else if (spray_.nmt == NmtState::operational && id == cob::rpdo(1, spray_.id) && f.len >= 1 &&
+             active(pdos_[kSprayRpdo1])) {
     spray_.sdo.find(0x6200, 1)->value = f.data[0];
   }
 }
@@ -217,7 +342,7 @@ void Emulator::on_sync(TimeNs now) {
   ++syncs_;
   const double dt = cfg_.link.period_s;
   // 1. TPDOs of the feedback sampled at this SYNC (only when operational).
-  if (wheel_.nmt == NmtState::operational) {
+  if (wheel_.nmt == NmtState::operational && active(pdos_[kWheelTpdo1])) {
     Frame t = make_frame(cob::tpdo(1, wheel_.id), {0, 0, 0, 0, 0, 0, 0, 0});
     put_u16(t.data, wheel_statusword());
     const Scale torque{cfg_.rig.T_rated_W / 1000.0, INT16_MIN, INT16_MAX};
@@ -229,7 +354,7 @@ void Emulator::on_sync(TimeNs now) {
     else std::copy(t.data, t.data + 8, wheel_.frozen_bytes.begin());
     send_tpdo(wheel_, t);
   }
-  if (roller_.nmt == NmtState::operational) {
+  if (roller_.nmt == NmtState::operational && active(pdos_[kRollerTpdo2])) {
     Frame t = make_frame(cob::tpdo(2, roller_.id), {0, 0, 0, 0});
     put_u16(t.data, cia402::statusword_for(roller_.state));
     const Scale vl{cfg_.link.roller.velocity_unit_rpm, INT16_MIN, INT16_MAX};

@@ -20,6 +20,16 @@
 // the feedback sampled at SYNC k, then takes the RPDO received before SYNC k as its set-point,
 // and the plant advances one period: a command sent with SYNC k acts after it, so the master
 // reads its effect in the TPDO of SYNC k+1, received in its cycle k+2.
+// PDO mapping (CiA 301): every PDO has its communication parameter (0x1400.. / 0x1800.., sub 1
+// COB-ID with bit 31 = PDO off) and mapping parameter (0x1600.. / 0x1A00.., sub 0 count, subs
+// 1..8 entries index << 16 | sub << 8 | bits), readable and writable in the CiA 301 sequence:
+// entries and count only while the PDO is off (COB-ID bit 31) and in pre-operational, entries
+// only while the count is 0 (else abort 0x08000022, the present device state), an entry the node
+// cannot map 0x06040041, a count whose entries do not fit 8 bytes 0x06040042, the COB-ID only
+// with its own CAN-ID (0x06090030). The wheel's RPDO1 maps any of controlword, target torque and
+// the speed band's sub 1 / sub 2 in any order and decodes what its mapping says (the default: the
+// layout of its configuration, with or without the band); every other PDO implements one layout
+// (eds.h pdo_layouts) and is off (neither sent nor taken) while its mapping is another one.
 // Fault injection: drop or delay a node's TPDOs, freeze the wheel's feedback, a drive fault
 // with EMCY, heartbeat stop, bus-off.
 #include <nlohmann/json.hpp>
@@ -37,10 +47,24 @@
 
 namespace matbench::can {
 
+//! A node's PDO mapping parameter (0x1600.. / 0x1A00..) and what it holds.
+struct SavedMapping {
+  std::uint8_t node = 0;
+  std::uint16_t map_index = 0;
+  std::vector<std::uint32_t> entries;  //!< CiA 301 entries, index << 16 | sub << 8 | bits
+};
+
 struct EmulatorConfig {
   RigLinkConfig link;
   plant::RigConfig rig;                //!< the simulated rig (normal force, curves set by the caller)
   std::uint64_t seed = 1;
+  //! Test hook: mappings held at boot instead of the layouts the nodes implement by default, as a
+  //! drive whose saved mapping differs from its EDS (e.g. the wheel's RPDO1 with the band's
+  //! entries swapped, or 2 entries where the master wants 4). Unknown node or index: invalid_argument.
+  std::vector<SavedMapping> saved_mappings;
+  //! Test hook: mapping parameters a node lacks (a drive with static PDOs; SDO abort 0x06020000),
+  //! as SavedMapping without entries.
+  std::vector<SavedMapping> absent_mappings;
 };
 
 //! What to inject, per node (node id as in the rig configuration).
@@ -58,6 +82,8 @@ Injection parse_injection(const std::string& text);
 class Emulator {
  public:
   explicit Emulator(const EmulatorConfig& cfg);
+  Emulator(const Emulator&) = delete;  // the SDO servers' validate hooks hold `this`
+  Emulator& operator=(const Emulator&) = delete;
 
   //! Boot-up: every node sends its boot-up heartbeat and enters pre-operational.
   void boot(TimeNs now);
@@ -86,6 +112,8 @@ class Emulator {
   //! The wheel's 0x6041 statusword object as an SDO upload would read it.
   std::int64_t wheel_statusword_object() const;
   cia402::State roller_state() const { return roller_.state; }
+  //! The entries `node`'s mapping parameter `map_index` holds (sub 1..count); empty when none.
+  std::vector<std::uint32_t> mapping(std::uint8_t node, std::uint16_t map_index) const;
   canopen::NmtState nmt(std::uint8_t node) const;
   nlohmann::json status() const;
 
@@ -112,7 +140,27 @@ class Emulator {
     bool frozen = false;
     std::array<std::uint8_t, 8> frozen_bytes{};
   };
+  //! A PDO of a node: communication and mapping parameter, COB-ID, the layout it implements and
+  //! (the wheel's RPDO1 only) the entries it maps in any order.
+  struct Pdo {
+    Node* node;
+    std::uint16_t comm, map;
+    std::uint32_t cob;
+    std::vector<std::uint32_t> layout;
+    std::vector<std::uint32_t> mappable;  // empty: exactly `layout`
+  };
+  enum PdoId : std::size_t { kWheelRpdo1, kWheelTpdo1, kRollerRpdo2, kRollerTpdo2, kSprayRpdo1 };
   void setup_od();
+  void setup_pdos();
+  void add_pdo(Node& n, std::uint16_t comm, std::uint32_t cob, std::vector<std::uint32_t> layout,
+               std::vector<std::uint32_t> mappable, std::int64_t inhibit, std::int64_t inhibit_max);
+  //! 0 or the abort code refusing a write of `v` to a PDO parameter of `n` (SdoServer::validate).
+  std::uint32_t check_pdo_write(Node& n, const canopen::OdEntry& e, std::int64_t v);
+  std::uint32_t check_pdo_count(const Pdo& p, std::int64_t count);
+  static bool can_map(const Pdo& p, std::uint8_t sub, std::int64_t entry);
+  //! The PDO is on: COB-ID valid, a count > 0 and (a fixed one) the layout it implements.
+  bool active(const Pdo& p) const;
+  void take_wheel_rpdo1(const Frame& f);
   Node* node_by_id(std::uint8_t id);
   void on_sync(TimeNs now);
   void send_tpdo(Node& n, const Frame& f);
@@ -127,6 +175,7 @@ class Emulator {
   plant::RigSensors sensors_;
   Node wheel_, roller_, spray_;
   std::uint16_t band_index_ = kDefaultSpeedBandObject;  //!< the wheel's speed-band object
+  std::vector<Pdo> pdos_;                                //!< indexed by PdoId
   bool bus_off_ = false;
   std::uint64_t syncs_ = 0;
   std::vector<Frame> tx_;

@@ -873,3 +873,57 @@ TEST(CanRig, TheLinkBoardShowsHeartbeatAgesErrorCountersAndTheBusOff) {
   EXPECT_EQ(j["error_frames"], 1);
   EXPECT_EQ(j["fault"]["reason"], "bus_off");
 }
+
+// ---- PDO mapping parameters of the emulated drives (CiA 301) ---------------------------------
+
+namespace {
+//! One expedited SDO download straight to the emulator: 0 when it answered 0x60, else the abort code.
+std::uint32_t emu_write(Emulator& e, std::uint8_t node, std::uint16_t index, std::uint8_t sub, std::uint32_t v, int bytes) {
+  Frame f = make_frame(0x600u + node, {static_cast<std::uint8_t>(0x23 | (4 - bytes) << 2), 0, 0, sub, 0, 0, 0, 0});
+  put_u16(f.data + 1, index);
+  put_u32(f.data + 4, v);
+  e.on_frame(f, 0);
+  Frame out;
+  std::uint32_t code = 0xFFFFFFFF;
+  while (e.pop_tx(out))
+    if (frame_id(out) == 0x580u + node) code = out.data[0] == 0x60 ? 0 : get_u32(out.data + 4);
+  return code;
+}
+}  // namespace
+
+// The emulated drives refuse a mapping written out of the CiA 301 sequence: entries or count
+// while the PDO is on (COB-ID bit 31 clear) or in operational, entries while the count is not 0
+// (0x08000022, the present device state, as drive manuals citing CiA 301 give it), an entry
+// they cannot map (0x06040041), a count whose entries are not a mapping they implement
+// (0x06040041 for an unmappable entry, 0x06040043 for a fixed PDO's other count), and a COB-ID
+// with another CAN-ID (0x06090030).
+TEST(Emulator, RefusesPdoMappingWritesOutOfTheCiA301Sequence) {
+  EmulatorConfig ec;
+  Emulator e(ec);
+  e.boot(0);
+  Frame out;
+  while (e.pop_tx(out)) {
+  }
+  EXPECT_EQ(emu_write(e, 1, 0x1600, 0, 0, 1), 0x08000022u) << "the PDO is on";
+  EXPECT_EQ(emu_write(e, 1, 0x1400, 1, 0x80000202, 4), 0x06090030u) << "another CAN-ID";
+  EXPECT_EQ(emu_write(e, 1, 0x1400, 1, 0x80000201, 4), 0u);
+  EXPECT_EQ(emu_write(e, 1, 0x1600, 1, 0x60400010, 4), 0x08000022u) << "the count is 2";
+  EXPECT_EQ(emu_write(e, 1, 0x1600, 0, 0, 1), 0u);
+  EXPECT_EQ(emu_write(e, 1, 0x1600, 1, 0x60770010, 4), 0x06040041u) << "torque actual in the RPDO";
+  EXPECT_EQ(emu_write(e, 1, 0x1600, 1, 0x20800210, 4), 0u) << "the band's max first: this RPDO maps in any order";
+  EXPECT_EQ(emu_write(e, 1, 0x1600, 0, 3, 1), 0x06040041u) << "sub 3 holds no mappable entry";
+  EXPECT_EQ(emu_write(e, 1, 0x1600, 0, 9, 1), 0x06040042u);
+  EXPECT_EQ(emu_write(e, 1, 0x1600, 0, 2, 1), 0u);
+  EXPECT_EQ(e.mapping(1, 0x1600), (std::vector<std::uint32_t>{0x20800210, 0x60710010}));
+  EXPECT_EQ(emu_write(e, 1, 0x1400, 1, 0x201, 4), 0u);
+  // TPDO1 implements one layout: the same entries in the same places, all three.
+  EXPECT_EQ(emu_write(e, 1, 0x1800, 1, 0x80000181, 4), 0u);
+  EXPECT_EQ(emu_write(e, 1, 0x1A00, 0, 0, 1), 0u);
+  EXPECT_EQ(emu_write(e, 1, 0x1A00, 3, 0x606C0010, 4), 0x06040041u) << "velocity actual is 32 bits here";
+  EXPECT_EQ(emu_write(e, 1, 0x1A00, 3, 0x606C0020, 4), 0u);
+  EXPECT_EQ(emu_write(e, 1, 0x1A00, 0, 2, 1), 0x06040043u);
+  EXPECT_EQ(emu_write(e, 1, 0x1A00, 0, 3, 1), 0u);
+  // In operational the mapping is fixed (CiA 301 allows it only in pre-operational here).
+  e.on_frame(canopen::nmt_frame(canopen::NmtCommand::start, 0), 0);
+  EXPECT_EQ(emu_write(e, 1, 0x1A00, 0, 0, 1), 0x08000022u);
+}
