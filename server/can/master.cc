@@ -34,6 +34,13 @@ std::string hex(unsigned v, int digits) {
   std::snprintf(buf, sizeof buf, "0x%0*X", digits, v);
   return buf;
 }
+//! "0x2080:01"
+std::string object_id(unsigned index, unsigned sub) { return hex(index, 4) + ":" + hex(sub, 2).substr(2); }
+//! A CiA 301 mapping entry spelt out: "0x20800110 (0x2080:01, 16 bits)", with `what` after the object.
+std::string entry_text(std::uint32_t e, const char* what = nullptr) {
+  return hex(e, 8) + " (" + object_id(e >> 16, (e >> 8) & 0xFF) + (what ? std::string(" ") + what : "") + ", " +
+         std::to_string(e & 0xFF) + " bits)";
+}
 }  // namespace
 
 SpeedBandRaw encode_speed_band(double min_rpm, double max_rpm) {
@@ -97,6 +104,7 @@ void Master::start(TimeNs now) {
     jobs_.push_back({w, true, 0x6080, 0, le(cfg_.wheel.max_motor_speed_rpm, 4), "max motor speed (rpm)"});
   jobs_.push_back({w, true, 0x1800, 2, le(1, 1), "TPDO1 transmission type (1 = on SYNC)"});
   jobs_.push_back({w, true, 0x1400, 2, le(1, 1), "RPDO1 transmission type (1 = on SYNC)"});
+  add_pdo_jobs(w, cfg_.wheel.pdo_mapping, pdo_layouts(cfg_.wheel.profile, cfg_.wheel.speed_band_object));
   jobs_.push_back({w, false, 0x6076, 0, {}, "rated torque"});
   jobs_.push_back({w, false, 0x1008, 0, {}, "device name"});
   // roller: VACON NXP, CiA 402 drive profile VL
@@ -106,9 +114,11 @@ void Master::start(TimeNs now) {
   jobs_.push_back({r, true, 0x1801, 3, le(static_cast<std::uint32_t>(cfg_.roller.tpdo_inhibit_100us), 2),
                    "TPDO2 inhibit time (100 us)"});
   jobs_.push_back({r, true, 0x1401, 2, le(1, 1), "RPDO2 transmission type (1 = on SYNC)"});
+  add_pdo_jobs(r, cfg_.roller.pdo_mapping, pdo_layouts(cfg_.roller.profile));
   jobs_.push_back({r, false, 0x6076, 0, {}, "rated torque"});
   // spray valve: CiA 401 I/O
   jobs_.push_back({s, true, 0x1017, 0, le(hb, 2), "heartbeat producer time"});
+  add_pdo_jobs(s, cfg_.spray_pdo_mapping, pdo_layouts("cia401-do"));
   push(nmt_frame(NmtCommand::enter_preop, 0));
   wheel_drv_.request_fault_reset();  // a drive left in fault by a previous run is reset once
   roller_drv_.request_fault_reset();
@@ -119,6 +129,70 @@ void Master::start(TimeNs now) {
   hb_.watch(s, hb_timeout + static_cast<TimeNs>(cfg_.sdo_timeout_ms) * kMs * 20, now);
   phase_ = Phase::configuring;
   next_job(now);
+}
+
+void Master::add_pdo_jobs(std::uint8_t node, PdoMapping mode, const std::vector<PdoLayout>& pdos) {
+  if (mode == PdoMapping::off) return;
+  for (const PdoLayout& p : pdos) {
+    if (mode == PdoMapping::write) add_pdo_write_jobs(node, p);
+    add_pdo_check_jobs(node, p);
+  }
+}
+
+void Master::add_pdo_write_jobs(std::uint8_t node, const PdoLayout& p) {
+  // CiA 301: the PDO off (COB-ID bit 31), the mapping off (count 0), the entries, count n, the
+  // PDO on again with the COB-ID the master sends or listens on.
+  const std::string name = p.name;
+  const auto n = static_cast<std::uint8_t>(p.entries.size());
+  const unsigned number = (p.map_index & 0x1FFu) + 1;
+  const std::uint32_t cob = p.map_index < 0x1A00 ? cob::rpdo(number, node) : cob::tpdo(number, node);
+  const auto comm = static_cast<std::uint16_t>(p.map_index - 0x200);  // 0x1600 -> 0x1400, 0x1A00 -> 0x1800
+  jobs_.push_back({node, true, comm, 1, le(cob | 0x80000000u, 4),
+                   name + " COB-ID = " + hex(cob | 0x80000000u, 8) + " (bit 31: PDO off while it is mapped)"});
+  jobs_.push_back({node, true, p.map_index, 0, le(0, 1), name + " mapping count = 0 (mapping off)"});
+  for (std::uint8_t i = 1; i <= n; ++i) {
+    const PdoEntry& e = p.entries[i - 1];
+    jobs_.push_back({node, true, p.map_index, i, le(e.entry(), 4),
+                     name + " mapping entry " + std::to_string(i) + " = " + entry_text(e.entry(), e.what)});
+  }
+  jobs_.push_back({node, true, p.map_index, 0, le(n, 1), name + " mapping count = " + std::to_string(n)});
+  jobs_.push_back({node, true, comm, 1, le(cob, 4), name + " COB-ID = " + hex(cob, 8) + " (PDO on)"});
+}
+
+void Master::add_pdo_check_jobs(std::uint8_t node, const PdoLayout& p) {
+  const std::string name = p.name;
+  const auto n = static_cast<std::uint8_t>(p.entries.size());
+  std::string all;
+  for (const PdoEntry& e : p.entries) all += (all.empty() ? "" : ", ") + hex(e.entry(), 8);
+  jobs_.push_back({node, false, p.map_index, 0, {}, name + " mapping count", Check::count, n, name,
+                   std::to_string(n) + " entries (" + all + ")"});
+  for (std::uint8_t i = 1; i <= n; ++i) {
+    const PdoEntry& e = p.entries[i - 1];
+    jobs_.push_back({node, false, p.map_index, i, {}, name + " mapping entry " + std::to_string(i), Check::entry,
+                     e.entry(), name + " entry " + std::to_string(i), entry_text(e.entry(), e.what)});
+  }
+}
+
+bool Master::check_mapping(const Job& j, const std::vector<std::uint8_t>& data) {
+  std::uint32_t got = 0;
+  for (std::size_t i = 0; i < data.size() && i < 4; ++i) got |= static_cast<std::uint32_t>(data[i]) << (8 * i);
+  if (got == j.expected && data.size() <= 4) return true;
+  const PdoMapping mode = j.node == cfg_.wheel.node    ? cfg_.wheel.pdo_mapping
+                          : j.node == cfg_.roller.node ? cfg_.roller.pdo_mapping
+                                                       : cfg_.spray_pdo_mapping;
+  const std::string is = j.check == Check::count ? std::to_string(got) + " entries" : entry_text(got);
+  const std::string hint = mode == PdoMapping::write
+                               ? "; read back after the master wrote it"
+                               : std::string("; ") + node_name(j.node) + ".pdo_mapping \"write\" makes the master write it";
+  fail_startup(j.node, object_id(j.index, j.sub) + " " + j.label + " maps " + is + ", the master needs " + j.need + hint);
+  return false;
+}
+
+void Master::fail_startup(std::uint8_t node, const std::string& text) {
+  error_ = std::string(node_name(node)) + " (node " + std::to_string(node) + "): " + text;
+  phase_ = Phase::failed;
+  fault_.kind = LinkFault::config;
+  fault_.node = node;
 }
 
 void Master::next_job(TimeNs now) {
@@ -157,34 +231,7 @@ void Master::on_frame(const Frame& f, TimeNs now) {
       const bool was_busy = c.busy();
       if (!c.on_frame(f, now)) continue;
       if (was_busy && !c.busy()) {
-        const Job& j = jobs_[job_];
-        if (c.status() != SdoStatus::done) {
-          char buf[64];
-          std::snprintf(buf, sizeof buf, "abort 0x%08X ", c.abort_code());
-          error_ = std::string(node_name(j.node)) + " (node " + std::to_string(j.node) + "): " +
-                   (j.write ? "write " : "read ") + hex(j.index, 4) + ":" + hex(j.sub, 2).substr(2) + " " + j.what +
-                   ": " + buf + sdo_abort_text(c.abort_code());
-          phase_ = Phase::failed;
-          fault_.kind = LinkFault::config;
-          fault_.node = j.node;
-          return;
-        }
-        if (!j.write && j.index == 0x6076 && c.data().size() == 4) {
-          const double rated = get_u32(c.data().data()) * 1e-3;  // mN*m
-          const DriveConfig& d = j.node == cfg_.wheel.node ? cfg_.wheel : cfg_.roller;
-          if (std::abs(rated - d.rated_torque_Nm) > 0.01 * d.rated_torque_Nm) {
-            error_ = std::string(node_name(j.node)) + " (node " + std::to_string(j.node) + "): 0x6076 rated torque " +
-                     std::to_string(get_u32(c.data().data())) + " mN*m differs from the configuration's " +
-                     std::to_string(d.rated_torque_Nm) + " N*m by more than 1 %";
-            phase_ = Phase::failed;
-            fault_.kind = LinkFault::config;
-            fault_.node = j.node;
-            return;
-          }
-          (j.node == cfg_.wheel.node ? wheel_rated_Nm_ : roller_rated_Nm_) = rated;
-          if (j.node == cfg_.wheel.node) wheel_torque_scale_.unit = rated / 1000.0;
-        }
-        if (!j.write && j.index == 0x1008) device_name_.assign(c.data().begin(), c.data().end());
+        if (!on_job_done(jobs_[job_], c)) return;
         ++job_;
         next_job(now);
       }
@@ -207,6 +254,31 @@ void Master::on_frame(const Frame& f, TimeNs now) {
     return;
   }
   decode_tpdos(f, now);
+}
+
+bool Master::on_job_done(const Job& j, const SdoClient& c) {
+  if (c.status() != SdoStatus::done) {
+    char buf[64];
+    std::snprintf(buf, sizeof buf, "abort 0x%08X ", c.abort_code());
+    fail_startup(j.node, std::string(j.write ? "write " : "read ") + object_id(j.index, j.sub) + " " + j.what + ": " + buf +
+                             sdo_abort_text(c.abort_code()));
+    return false;
+  }
+  if (j.check != Check::none) return check_mapping(j, c.data());
+  if (!j.write && j.index == 0x6076 && c.data().size() == 4) {
+    const double rated = get_u32(c.data().data()) * 1e-3;  // mN*m
+    const DriveConfig& d = j.node == cfg_.wheel.node ? cfg_.wheel : cfg_.roller;
+    if (std::abs(rated - d.rated_torque_Nm) > 0.01 * d.rated_torque_Nm) {
+      fail_startup(j.node, "0x6076 rated torque " + std::to_string(get_u32(c.data().data())) +
+                               " mN*m differs from the configuration's " + std::to_string(d.rated_torque_Nm) +
+                               " N*m by more than 1 %");
+      return false;
+    }
+    (j.node == cfg_.wheel.node ? wheel_rated_Nm_ : roller_rated_Nm_) = rated;
+    if (j.node == cfg_.wheel.node) wheel_torque_scale_.unit = rated / 1000.0;
+  }
+  if (!j.write && j.index == 0x1008) device_name_.assign(c.data().begin(), c.data().end());
+  return true;
 }
 
 void Master::decode_tpdos(const Frame& f, TimeNs now) {
@@ -250,12 +322,9 @@ void Master::on_time(TimeNs now) {
     c.on_time(now);
     if (was_busy && !c.busy() && phase_ == Phase::configuring) {
       const Job& j = jobs_[job_];
-      error_ = std::string(node_name(j.node)) + " (node " + std::to_string(j.node) + "): " + (j.write ? "write " : "read ") +
-               hex(j.index, 4) + ":" + hex(j.sub, 2).substr(2) + " " + j.what + ": no answer within " +
-               std::to_string(cfg_.sdo_timeout_ms) + " ms (abort 0x05040000 SDO protocol timed out)";
-      phase_ = Phase::failed;
-      fault_.kind = LinkFault::config;
-      fault_.node = j.node;
+      fail_startup(j.node, std::string(j.write ? "write " : "read ") + object_id(j.index, j.sub) + " " + j.what +
+                               ": no answer within " + std::to_string(cfg_.sdo_timeout_ms) +
+                               " ms (abort 0x05040000 SDO protocol timed out)");
     }
   }
   if (hb_.on_time(now) > 0 && phase_ == Phase::running) {

@@ -9,7 +9,14 @@
 //       roller (vacon-nxp-vl): 0x1017, 0x6060 = 2 (VL), 0x1801:02 = 1, 0x1801:03 = inhibit time
 //                              (VACON's 100 ms default lowered), 0x1401:02 = 1, read 0x6076
 //       spray  (CiA 401):      0x1017
-//     then NMT start; an SDO abort or timeout ends start-up naming the node, object and code.
+//     and per node, after its transmission types, its PDO mappings (`pdo_mapping`, rig_config.h):
+//       "check" reads each mapping parameter the master uses (wheel 0x1600 RPDO1, 0x1A00 TPDO1;
+//       roller 0x1601 RPDO2, 0x1A01 TPDO2; spray 0x1600 RPDO1): sub 0 (count) and every entry
+//       (index << 16 | sub << 8 | bits), against the layout it encodes / decodes (eds.h
+//       pdo_layouts); "write" first writes them (CiA 301: COB-ID bit 31 set, count 0, the
+//       entries, count n, COB-ID bit 31 clear), then reads them back; "off" does neither.
+//     then NMT start; an SDO abort or timeout ends start-up naming the node, object and code, a
+//     mapping that differs names the object:sub, the value read and the value the master needs.
 //  2. cyclic: cycle() queues the RPDOs (wheel RPDO1 [controlword, target torque per-mille], with
 //     wheel.speed_band_object set also [.., band min rpm, band max rpm] (INTEGER16, 8 bytes),
 //     roller RPDO2 0x300+n [controlword, VL target rpm], spray RPDO1 [outputs]) and then SYNC;
@@ -28,6 +35,7 @@
 
 #include "server/can/canopen.h"
 #include "server/can/cia402.h"
+#include "server/can/eds.h"
 #include "server/can/rig_config.h"
 #include "server/can/socketcan.h"
 
@@ -142,6 +150,8 @@ class Master {
   const canopen::Emcy* last_emcy() const { return have_emcy_ ? &last_emcy_ : nullptr; }
 
  private:
+  //! A read whose value is compared: none, a mapping count (sub 0) or a mapping entry.
+  enum class Check : std::uint8_t { none, count, entry };
   struct Job {
     std::uint8_t node;
     bool write;
@@ -149,9 +159,23 @@ class Master {
     std::uint8_t sub;
     std::vector<std::uint8_t> data;
     std::string what;  // for errors
+    Check check = Check::none;
+    std::uint32_t expected = 0;  // the value the master needs (Check::count / entry)
+    std::string label;           // "RPDO1", "RPDO1 entry 3" (for a mismatch)
+    std::string need;            // "4 (0x60400010, ...)", "0x20800110 (0x2080:01 ..., 16 bits)"
   };
   void push(const Frame& f);
   void next_job(TimeNs now);
+  //! The jobs that write (PdoMapping::write) and read back (check, write) `node`'s PDO mappings.
+  void add_pdo_jobs(std::uint8_t node, PdoMapping mode, const std::vector<PdoLayout>& pdos);
+  void add_pdo_write_jobs(std::uint8_t node, const PdoLayout& p);  // the CiA 301 sequence
+  void add_pdo_check_jobs(std::uint8_t node, const PdoLayout& p);  // count, then every entry
+  //! A finished read or write: false when it ended start-up (error_ set).
+  bool on_job_done(const Job& j, const canopen::SdoClient& c);
+  //! A mapping read back against what the master needs: false (and start-up failed) when it differs.
+  bool check_mapping(const Job& j, const std::vector<std::uint8_t>& data);
+  //! Start-up ends: error_ = "<node> (node n): <text>", phase failed, fault config.
+  void fail_startup(std::uint8_t node, const std::string& text);
   void set_fault(LinkFault k, std::uint8_t node, std::uint16_t code = 0, std::uint8_t reg = 0, std::uint16_t sw = 0);
   const char* node_name(std::uint8_t node) const;
   void decode_tpdos(const Frame& f, TimeNs now);

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <cstdio>
 #include <unistd.h>
@@ -26,12 +27,15 @@ constexpr double kPeriod = 1e-3;
 
 //! Master and emulator on a socketpair, one simulated clock [ns].
 struct Bench {
-  explicit Bench(const Sequence& seq, RigLinkConfig link = {}, std::uint64_t seed = 1) {
+  //! `emu_cfg` changes the emulator's configuration (by default the master's) before it starts.
+  explicit Bench(const Sequence& seq, RigLinkConfig link = {}, std::uint64_t seed = 1,
+                 const std::function<void(EmulatorConfig&)>& emu_cfg = {}) {
     auto [a, b] = socketpair_bus();
     emu_side = std::move(b);
     EmulatorConfig ec;
     ec.link = link;
     ec.seed = seed;
+    if (emu_cfg) emu_cfg(ec);
     emu = std::make_unique<Emulator>(ec);
     emu->plant().set_normal_force(seq.normal_force_N);
     emu->plant().set_dry_curve(plant::AdhesionCurve(seq.dry));
@@ -874,7 +878,204 @@ TEST(CanRig, TheLinkBoardShowsHeartbeatAgesErrorCountersAndTheBusOff) {
   EXPECT_EQ(j["fault"]["reason"], "bus_off");
 }
 
-// ---- PDO mapping parameters of the emulated drives (CiA 301) ---------------------------------
+// ---- PDO mappings read back (and written) by SDO at start-up (rig config pdo_mapping) ---------
+
+namespace {
+//! The expedited upload requests (command 0x40) to `node` of object `index`, as sub-indices in order.
+std::vector<int> sdo_read_subs(const std::vector<Frame>& frames, std::uint8_t node, std::uint16_t index) {
+  std::vector<int> out;
+  for (const Frame& f : frames)
+    if (frame_id(f) == 0x600u + node && f.len == 8 && f.data[0] == 0x40 && get_u16(f.data + 1) == index)
+      out.push_back(f.data[3]);
+  return out;
+}
+
+//! Every SDO request the master sent to any node (0x601..0x67F).
+std::size_t sdo_requests(const std::vector<Frame>& frames) {
+  std::size_t n = 0;
+  for (const Frame& f : frames) n += frame_id(f) > 0x600 && frame_id(f) < 0x680;
+  return n;
+}
+
+//! The expedited downloads to `node` of PDO COB-IDs (0x1400.. / 0x1800.. sub 1) and mapping
+//! parameters (0x1600.. / 0x1A00..), in order, as "1400:01=80000201".
+std::vector<std::string> pdo_writes(const std::vector<Frame>& frames, std::uint8_t node) {
+  std::vector<std::string> out;
+  for (const Frame& f : frames) {
+    const unsigned index = get_u16(f.data + 1);
+    const bool comm = (index >= 0x1400 && index < 0x1600) || (index >= 0x1800 && index < 0x1A00);
+    const bool map = (index >= 0x1600 && index < 0x1800) || (index >= 0x1A00 && index < 0x1C00);
+    if (frame_id(f) != 0x600u + node || f.len != 8 || (f.data[0] & 0xE3) != 0x23 || !((comm && f.data[3] == 1) || map))
+      continue;
+    const int bytes = 4 - ((f.data[0] >> 2) & 3);
+    const std::uint32_t mask = bytes == 4 ? ~0u : (1u << (8 * bytes)) - 1;
+    char b[32];
+    std::snprintf(b, sizeof b, "%04X:%02X=%X", index, f.data[3], get_u32(f.data + 4) & mask);
+    out.push_back(b);
+  }
+  return out;
+}
+
+//! Start-up's error text, "" when it succeeded.
+std::string startup_error(Bench& b) {
+  try {
+    b.connect();
+  } catch (const std::runtime_error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+using Mapping = std::vector<std::uint32_t>;
+const Mapping kBandSwapped{0x60400010, 0x60710010, 0x20800210, 0x20800110};  // sub 2 before sub 1
+}  // namespace
+
+// "check" (the default): after its transmission types each node's mapping parameters are read,
+// sub 0 then every entry, and agree with the layouts of domain.md section 5 (CiA 301 entries
+// index << 16 | sub << 8 | bits): wheel RPDO1 0x60400010 0x60710010, TPDO1 0x60410010 0x60770010
+// 0x606C0020; roller RPDO2 0x60400010 0x60420010, TPDO2 0x60410010 0x60440010; spray RPDO1
+// 0x62000108 (0x6200:01 write outputs, 8 bits). Nothing is written to them.
+TEST(CanRigPdoMapping, CheckReadsEveryMappingTheMasterUsesAndPassesOnTheDefaultLayout) {
+  Bench b(builtin_sequence("paper-dry-wet"));
+  b.connect();
+  EXPECT_EQ(b.rig->master().phase(), Master::Phase::running);
+  EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1600), (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1A00), (std::vector<int>{0, 1, 2, 3}));
+  EXPECT_EQ(sdo_read_subs(b.from_master, 2, 0x1601), (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(sdo_read_subs(b.from_master, 2, 0x1A01), (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(sdo_read_subs(b.from_master, 3, 0x1600), (std::vector<int>{0, 1}));
+  EXPECT_EQ(b.emu->mapping(1, 0x1600), (Mapping{0x60400010, 0x60710010}));
+  EXPECT_EQ(b.emu->mapping(1, 0x1A00), (Mapping{0x60410010, 0x60770010, 0x606C0020}));
+  EXPECT_EQ(b.emu->mapping(2, 0x1601), (Mapping{0x60400010, 0x60420010}));
+  EXPECT_EQ(b.emu->mapping(2, 0x1A01), (Mapping{0x60410010, 0x60440010}));
+  EXPECT_EQ(b.emu->mapping(3, 0x1600), (Mapping{0x62000108}));
+  for (std::uint8_t n : {1, 2, 3}) EXPECT_TRUE(pdo_writes(b.from_master, n).empty()) << int(n);
+}
+
+TEST(CanRigPdoMapping, CheckPassesOnTheBandLayoutOfFourEntries) {
+  Bench b(builtin_sequence("paper-dry-wet"), band_on());
+  b.connect();
+  EXPECT_EQ(b.rig->master().phase(), Master::Phase::running);
+  EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1600), (std::vector<int>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(b.emu->mapping(1, 0x1600), (Mapping{0x60400010, 0x60710010, 0x20800110, 0x20800210}));
+}
+
+// A drive whose saved mapping is not the one the master encodes or decodes stops start-up at
+// the first entry that differs, naming node, object:sub, the value read and the one needed.
+TEST(CanRigPdoMapping, CheckEndsStartUpNamingTheEntryOfASavedMappingThatDiffers) {
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), band_on(), 1,
+            [](EmulatorConfig& ec) { ec.saved_mappings = {{1, 0x1600, kBandSwapped}}; });
+    EXPECT_EQ(startup_error(b),
+              "CAN start-up: wheel (node 1): 0x1600:03 RPDO1 entry 3 maps 0x20800210 (0x2080:02, 16 bits), the master "
+              "needs 0x20800110 (0x2080:01 speed band min motor speed, 16 bits); wheel.pdo_mapping \"write\" makes the "
+              "master write it");
+    EXPECT_EQ(b.rig->master().phase(), Master::Phase::failed);
+    for (std::uint8_t n : {1, 2, 3}) EXPECT_NE(b.emu->nmt(n), canopen::NmtState::operational) << "no NMT start";
+  }
+  {
+    // The band on at the master, a drive saved with domain.md's two entries: caught at the count.
+    Bench b(builtin_sequence("paper-dry-wet"), band_on(), 1,
+            [](EmulatorConfig& ec) { ec.link.wheel.speed_band_object = 0; });
+    EXPECT_EQ(startup_error(b),
+              "CAN start-up: wheel (node 1): 0x1600:00 RPDO1 maps 2 entries, the master needs 4 entries (0x60400010, "
+              "0x60710010, 0x20800110, 0x20800210); wheel.pdo_mapping \"write\" makes the master write it");
+  }
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), {}, 1,
+            [](EmulatorConfig& ec) { ec.saved_mappings = {{2, 0x1A01, {0x60410010, 0x606C0020}}}; });
+    EXPECT_EQ(startup_error(b),
+              "CAN start-up: roller (node 2): 0x1A01:02 TPDO2 entry 2 maps 0x606C0020 (0x606C:00, 32 bits), the master "
+              "needs 0x60440010 (0x6044:00 vl velocity actual, 16 bits); roller.pdo_mapping \"write\" makes the master "
+              "write it");
+  }
+}
+
+// The existing start-up error path: an abort of the read names object and code (a drive with
+// static PDOs has no 0x1A00; "off" is the way to run it).
+TEST(CanRigPdoMapping, AnSdoAbortOnAMappingReadEndsStartUpNamingTheObjectAndTheCode) {
+  const auto no_1a00 = [](EmulatorConfig& ec) { ec.absent_mappings = {{1, 0x1A00, {}}}; };
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), {}, 1, no_1a00);
+    EXPECT_EQ(startup_error(b), "CAN start-up: wheel (node 1): read 0x1A00:00 TPDO1 mapping count: abort 0x06020000 "
+                                "object does not exist in the object dictionary");
+  }
+  RigLinkConfig off;
+  off.wheel.pdo_mapping = PdoMapping::off;
+  Bench b(builtin_sequence("paper-dry-wet"), off, 1, no_1a00);
+  EXPECT_EQ(startup_error(b), "");
+  EXPECT_TRUE(sdo_read_subs(b.from_master, 1, 0x1A00).empty());
+}
+
+// "write": per PDO the CiA 301 sequence (COB-ID bit 31 set, count 0, the entries, count n,
+// COB-ID 0x201 again), then the read-back. It repairs the swapped band, and the band then
+// arrives in the right objects: [-123, 1023] rpm (bytes 85 FF FF 03). Control: the same drive
+// with "off" takes byte 4..5 as its max and 6..7 as its min.
+TEST(CanRigPdoMapping, WriteRepairsASwappedBandAndTheBandThenArrivesDecodedRight) {
+  const double lo = (kVR - 2.0) * kToMotor, hi = (kVR + 2.0) * kToMotor;
+  const auto swapped = [](EmulatorConfig& ec) { ec.saved_mappings = {{1, 0x1600, kBandSwapped}}; };
+  RigLinkConfig link = band_on();
+  link.wheel.pdo_mapping = PdoMapping::write;
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), link, 1, swapped);
+    ASSERT_EQ(startup_error(b), "");
+    const std::vector<std::string> want{"1400:01=80000201", "1600:00=0",        "1600:01=60400010", "1600:02=60710010",
+                                        "1600:03=20800110", "1600:04=20800210", "1600:00=4",        "1400:01=201",
+                                        "1800:01=80000181", "1A00:00=0",        "1A00:01=60410010", "1A00:02=60770010",
+                                        "1A00:03=606C0020", "1A00:00=3",        "1800:01=181"};
+    EXPECT_EQ(pdo_writes(b.from_master, 1), want);
+    EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1600), (std::vector<int>{0, 1, 2, 3, 4})) << "read back after";
+    EXPECT_EQ(b.emu->mapping(1, 0x1600), (Mapping{0x60400010, 0x60710010, 0x20800110, 0x20800210}));
+    exchange(b, enabled_with_band(lo, hi), 3);
+    EXPECT_EQ(b.emu->wheel_speed_band_min_rpm(), -123);
+    EXPECT_EQ(b.emu->wheel_speed_band_max_rpm(), 1023);
+    EXPECT_TRUE(pdo_writes(b.from_master, 2).empty()) << "the roller's pdo_mapping is check";
+  }
+  {
+    RigLinkConfig off = band_on();
+    off.wheel.pdo_mapping = PdoMapping::off;
+    Bench b(builtin_sequence("paper-dry-wet"), off, 1, swapped);
+    ASSERT_EQ(startup_error(b), "");
+    exchange(b, enabled_with_band(lo, hi), 3);
+    EXPECT_EQ(b.emu->wheel_speed_band_min_rpm(), 1023) << "the swapped saved mapping is in force";
+    EXPECT_EQ(b.emu->wheel_speed_band_max_rpm(), -123);
+  }
+  {
+    // Saved with 2 entries, the master wants 4: written, the band arrives.
+    Bench b(builtin_sequence("paper-dry-wet"), link, 1, [](EmulatorConfig& ec) { ec.link.wheel.speed_band_object = 0; });
+    ASSERT_EQ(startup_error(b), "");
+    EXPECT_EQ(b.emu->mapping(1, 0x1600), (Mapping{0x60400010, 0x60710010, 0x20800110, 0x20800210}));
+    exchange(b, enabled_with_band(lo, hi), 3);
+    EXPECT_EQ(b.emu->wheel_speed_band_max_rpm(), 1023);
+  }
+}
+
+// A layout the drive cannot implement: the write of the entry is refused (0x06040041) and
+// start-up ends naming it.
+TEST(CanRigPdoMapping, WriteEndsStartUpNamingAnEntryTheDriveCannotMap) {
+  RigLinkConfig link;
+  link.wheel.speed_band_object = 0x2090;  // the drive's band object is 0x2080
+  link.wheel.pdo_mapping = PdoMapping::write;
+  Bench b(builtin_sequence("paper-dry-wet"), link, 1, [](EmulatorConfig& ec) { ec.link.wheel.speed_band_object = 0x2080; });
+  EXPECT_EQ(startup_error(b), "CAN start-up: wheel (node 1): write 0x1600:03 RPDO1 mapping entry 3 = 0x20900110 "
+                              "(0x2090:01 speed band min motor speed, 16 bits): abort 0x06040041 object cannot be mapped "
+                              "to the PDO");
+}
+
+// "off" on every node: no mapping parameter is read. The check costs 15 uploads: wheel 3 + 4,
+// roller 3 + 3, spray 2 (count and entries of each PDO).
+TEST(CanRigPdoMapping, OffReadsNoMappingParameterAndCheckCostsFifteenUploads) {
+  RigLinkConfig off;
+  off.wheel.pdo_mapping = off.roller.pdo_mapping = off.spray_pdo_mapping = PdoMapping::off;
+  Bench a(builtin_sequence("paper-dry-wet"), off);
+  a.connect();
+  Bench c(builtin_sequence("paper-dry-wet"));
+  c.connect();
+  for (std::uint16_t index : {0x1600, 0x1A00, 0x1601, 0x1A01})
+    for (std::uint8_t n : {1, 2, 3}) EXPECT_TRUE(sdo_read_subs(a.from_master, n, index).empty()) << int(n) << " " << index;
+  EXPECT_EQ(sdo_requests(c.from_master) - sdo_requests(a.from_master), 15u);
+  EXPECT_EQ(a.rig->master().phase(), Master::Phase::running);
+}
 
 namespace {
 //! One expedited SDO download straight to the emulator: 0 when it answered 0x60, else the abort code.
