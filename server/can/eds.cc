@@ -220,10 +220,32 @@ void check_mapping_parameter(const std::map<std::uint32_t, EdsObject>& od, const
                          ", the master " + (p.name[0] == 'R' ? "encodes " : "decodes ") + want);
   }
 }
+bool writable(const std::string& access) {
+  return access == "rw" || access == "wo" || access == "rwr" || access == "rww";
+}
+
+//! The master writes the mapping (pdo_mapping "write"): the COB-ID (communication parameter sub
+//! 1), the count and the entries must be there and writable; their DefaultValues do not matter.
+void check_mapping_writable(const std::map<std::uint32_t, EdsObject>& od, const PdoLayout& p,
+                            std::vector<std::string>& problems) {
+  const auto comm = static_cast<std::uint16_t>(p.map_index - 0x200);
+  const auto need = [&](std::uint16_t index, std::uint8_t sub, const std::string& what) {
+    const auto it = od.find(static_cast<std::uint32_t>(index) << 8 | sub);
+    const std::string head = object_id(index, sub) + " " + p.name + " " + what + ": ";
+    if (it == od.end())
+      problems.push_back(head + "missing, the master writes it (pdo_mapping \"write\")");
+    else if (!writable(it->second.access))
+      problems.push_back(head + "AccessType " + it->second.access + ", the master writes it (pdo_mapping \"write\")");
+  };
+  need(comm, 1, "COB-ID");
+  need(p.map_index, 0, "mapping count");
+  for (std::size_t i = 1; i <= p.entries.size(); ++i)
+    need(p.map_index, static_cast<std::uint8_t>(i), "mapping entry " + std::to_string(i));
+}
 }  // namespace
 
 std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObject>& od,
-                                           const std::vector<PdoLayout>& pdos) {
+                                           const std::vector<PdoLayout>& pdos, bool writes_mapping) {
   std::vector<std::string> problems;
   for (const auto& p : pdos) {
     unsigned bits = 0;
@@ -236,20 +258,23 @@ std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObje
                            "): not PDO-mappable (PDOMapping=0), the master maps it into " + p.name);
     }
     if (bits > 64) problems.push_back(std::string(p.name) + ": " + std::to_string(bits) + " bits mapped, a CAN frame has 64");
-    check_mapping_parameter(od, p, problems);
+    if (writes_mapping)
+      check_mapping_writable(od, p, problems);
+    else
+      check_mapping_parameter(od, p, problems);
   }
   return problems;
 }
 
 void check_eds_file(const std::string& path, const std::string& profile, const std::string& who, bool max_motor_speed,
-                    std::uint16_t speed_band_object) {
+                    std::uint16_t speed_band_object, bool writes_mapping) {
   std::ifstream f(path);
   if (!f) throw std::runtime_error(who + ": EDS '" + path + "' is not a readable file");
   std::stringstream ss;
   ss << f.rdbuf();
   const auto od = parse_eds(ss.str());
   auto problems = check_eds(od, eds_needs(profile, max_motor_speed, speed_band_object));
-  for (auto& p : check_pdo_mapping(od, pdo_layouts(profile, speed_band_object))) problems.push_back(std::move(p));
+  for (auto& p : check_pdo_mapping(od, pdo_layouts(profile, speed_band_object), writes_mapping)) problems.push_back(std::move(p));
   if (problems.empty()) return;
   std::string msg = who + ": EDS '" + path + "':";
   for (const auto& p : problems) msg += " " + p + ";";

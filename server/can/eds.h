@@ -61,12 +61,15 @@ struct PdoLayout {
 std::vector<PdoLayout> pdo_layouts(const std::string& profile, std::uint16_t speed_band_object = 0);
 //! One line per problem ("0x6071:00 target torque (RPDO1): not PDO-mappable (PDOMapping=0)",
 //! "0x1A00:03 TPDO1 mapping entry 3: DefaultValue 0x606C0010, the master decodes 0x606C0020
-//! (0x606C:00, 32 bits)"); objects missing from `od` are left to check_eds.
+//! (0x606C:00, 32 bits)"); objects missing from `od` are left to check_eds. With
+//! `writes_mapping` (pdo_mapping "write": the master maps the PDOs itself) the DefaultValues do
+//! not matter; the COB-ID (0x1400.. / 0x1800.. sub 1), the count and the entries must be
+//! writable instead ("0x1400:01 RPDO1 COB-ID: AccessType ro, the master writes it ...").
 std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObject>& od,
-                                           const std::vector<PdoLayout>& pdos);
+                                           const std::vector<PdoLayout>& pdos, bool writes_mapping = false);
 //! Reads `path` and checks it for `profile` (check_eds and check_pdo_mapping); throws std::runtime_error naming the file and
 //! every problem.
 void check_eds_file(const std::string& path, const std::string& profile, const std::string& who,
-                    bool max_motor_speed = false, std::uint16_t speed_band_object = 0);
+                    bool max_motor_speed = false, std::uint16_t speed_band_object = 0, bool writes_mapping = false);
 
 }  // namespace matbench::can

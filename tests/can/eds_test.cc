@@ -245,3 +245,27 @@ TEST(Eds, TheSpeedBandObjectsAreNeededMappedOnlyWhenTheBandIsOn) {
   }
   std::remove(path.c_str());
 }
+
+// With pdo_mapping "write" the master maps the PDOs itself, so the EDS's default mapping does
+// not matter (the band on over an EDS whose RPDO1 defaults to 2 entries passes); the COB-IDs
+// (0x1400:01, 0x1800:01), the counts and the entries it writes must be writable instead.
+TEST(Eds, WithPdoMappingWriteTheDefaultsDoNotMatterButTheMappingMustBeWritable) {
+  std::string text = wheel_eds() + object("2080sub1", "0x0003", "rww", true) + object("2080sub2", "0x0003", "rww", true);
+  const auto layouts = pdo_layouts("cia402-cst", 0x2080);
+  const auto checked = check_pdo_mapping(parse_eds(text), layouts);
+  ASSERT_FALSE(checked.empty());
+  EXPECT_EQ(checked[0].rfind("0x1600:00 RPDO1 mapping count: DefaultValue 2, the master uses 4 entries", 0), 0u);
+  const auto w = check_pdo_mapping(parse_eds(text), layouts, true);
+  ASSERT_EQ(w.size(), 4u);
+  EXPECT_EQ(w[0], "0x1400:01 RPDO1 COB-ID: missing, the master writes it (pdo_mapping \"write\")");
+  EXPECT_EQ(w[1], "0x1600:03 RPDO1 mapping entry 3: missing, the master writes it (pdo_mapping \"write\")");
+  EXPECT_EQ(w[2], "0x1600:04 RPDO1 mapping entry 4: missing, the master writes it (pdo_mapping \"write\")");
+  EXPECT_EQ(w[3], "0x1800:01 TPDO1 COB-ID: missing, the master writes it (pdo_mapping \"write\")");
+  text += object("1400sub1", "0x0007", "rw", false, "0x201") + object("1800sub1", "0x0007", "ro", false, "0x181") +
+          object("1600sub3", "0x0007", "rw", false, "0") + object("1600sub4", "0x0007", "rw", false, "0");
+  const auto w2 = check_pdo_mapping(parse_eds(text), layouts, true);
+  ASSERT_EQ(w2.size(), 1u);
+  EXPECT_EQ(w2[0], "0x1800:01 TPDO1 COB-ID: AccessType ro, the master writes it (pdo_mapping \"write\")");
+  replace_once(text, object("1800sub1", "0x0007", "ro", false, "0x181"), object("1800sub1", "0x0007", "rw", false, "0x181"));
+  EXPECT_TRUE(check_pdo_mapping(parse_eds(text), layouts, true).empty());
+}
