@@ -208,6 +208,7 @@ const ParamTable<FuzzyMat::Config>& FuzzyMat::Config::table() {
       },
       scan_step_rows<C>(),
       ceiling_rows<C>(5.0, 0.25),
+      ceiling_drop_rows<C>(),
   }));
   return t;
 }
@@ -293,8 +294,11 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
     if (st_.probe) ++counts_.probe_updates;
     st_.output = d;
     v_cmd_ = std::clamp(v_cmd_ + d, cfg_.v_min, cfg_.v_max);
+    const int forgets = st_.best.forgets();
     const BestPoint::Action act = st_.best.update(vs, tq, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s,
                                                   cfg_.restart_drop, verify(), v_cmd_, scan());
+    if (st_.best.forgets() != forgets && cfg_.ceiling_drop_release > 0.5 && cfg_.ceiling_hold_s > 0)
+      ceiling_.release_below(tq, 1 - cfg_.restart_drop);  // a drop in steps (runaway_ceiling.h)
     if (act != BestPoint::Action::none) {
       const double target = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
       if (act == BestPoint::Action::undo) st_.direction = target > v_cmd_ ? 1 : -1;  // away from the jump's target
@@ -310,6 +314,7 @@ StrategyOutput FuzzyMat::step(const StrategyInput& in) {
   if (cfg_.ceiling_hold_s > 0 && cfg_.drop_rel > 0) {  // learned ceiling (runaway_ceiling.h), with the memory
     const double cap = ceiling_.step(in.v_slip, v_cmd_, dt, cfg_.ceiling_hold_s, cfg_.ceiling_margin,
                                      cfg_.ceiling_jump_mps, cfg_.ceiling_jump_rel);
+    ceiling_.track_level(tq);
     v_cmd_ = std::max(std::min(v_cmd_, cap), cfg_.v_min);
   }
   return {v_cmd_, v_r + v_cmd_};

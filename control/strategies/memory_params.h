@@ -48,6 +48,12 @@ ParamRows<C> ceiling_rows(double hold_s, double jump_rel) {
           {{"ceiling_jump_rel", "-", jump_rel, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel}};
 }
 
+//! ceiling_drop_release, for a strategy with the memory (P&O, SG, FLC).
+template <class C>
+ParamRows<C> ceiling_drop_rows() {
+  return {{{"ceiling_drop_release", "-", 1.0, 0.0, 1.0, kCeilingDropReleaseDoc}, &C::ceiling_drop_release}};
+}
+
 //! ceiling_release_rel, for a strategy without the memory (ES, PSO).
 template <class C>
 ParamRows<C> ceiling_release_rows() {

@@ -104,6 +104,7 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
          &C::scan_v_min},
       },
       ceiling_rows<C>(5.0, 0.25),
+      ceiling_drop_rows<C>(),
   }));
   return t;
 }
@@ -209,6 +210,7 @@ void PerturbObserve::apply_ceiling(double v_slip, double v_roller, double dt) {
   const double v_cmd = std::isfinite(v_roller) ? v_ref_ - v_roller : std::numeric_limits<double>::quiet_NaN();
   const double cap = ceiling_.step(v_slip, v_cmd, dt, cfg_.ceiling_hold_s, cfg_.ceiling_margin,
                                    cfg_.ceiling_jump_mps, cfg_.ceiling_jump_rel);
+  ceiling_.track_level(st_.torque_now);
   if (std::isfinite(cap) && std::isfinite(v_roller)) v_ref_ = std::min(v_ref_, v_roller + cap);
 }
 
@@ -225,8 +227,10 @@ void PerturbObserve::apply_memory(double v_roller, double dt) {
   if (cfg_.drop_rel <= 0 || !memory_cadence_.step(true, dt, cfg_.period_s).update) return;
   const double vs = slip_f_.value();
   const double v_cmd = std::isfinite(v_roller) ? v_ref_ - v_roller : vs;  // the search's slip command
+  const int forgets = st_.best.forgets();
   const BestPoint::Action act = st_.best.update(vs, st_.torque_now, cfg_.period_s, cfg_.drop_rel, cfg_.forget_s,
                                                 cfg_.restart_drop, verify(), v_cmd, scan());
+  if (st_.best.forgets() != forgets && cfg_.ceiling_drop_release > 0.5) ceiling_.release_below(st_.torque_now, 1 - cfg_.restart_drop);
   if (act == BestPoint::Action::none || !std::isfinite(v_roller)) return;
   const double target = st_.best.target(act, vs, cfg_.restart_rel);
   v_ref_ = v_roller + target;

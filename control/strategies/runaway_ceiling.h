@@ -26,7 +26,10 @@
 // the command, 93.0 % with the lower of the two; battery phases < 0.97 P&O 101 -> 99).
 // Release: hold_s after the last runaway, or a restart of the memory (a large drop of the
 // curve); the memory's smaller changes (forgets) do not release it, since every runaway on a
-// sharp peak is itself one (releasing there left battery-1-56 at 86 %). Plain value type.
+// sharp peak is itself one (releasing there left battery-1-56 at 86 %), unless the level has
+// fallen below (1 - restart_drop) of the level at the last runaway (ceiling_drop_release: a drop
+// in steps, each below a restart's; battery-5-32, an up-change to a peak at 0.46 m/s that read
+// as a drop at the capped 0.08 m/s, P&O 70 -> 99.9 %). Plain value type.
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -50,6 +53,12 @@ inline constexpr const char* kCeilingJumpRelDoc =
     "learned ceiling: ... and at least this fraction of that command above it (the wide "
     "plateaus' slip wanders more in absolute terms)";
 
+inline constexpr const char* kCeilingDropReleaseDoc =
+    "learned ceiling, with the best-point memory: 1 = a detected change of the curve (a forget of "
+    "the memory) with the level below (1 - restart_drop) of the level at the last runaway "
+    "releases the cap, as a restart does, for a drop that came in steps each smaller than a "
+    "restart's (an up-change to a peak at more slip reads as a drop at the capped slip); 0 = only "
+    "a restart or the hold releases it";
 inline constexpr const char* kCeilingReleaseRelDoc =
     "learned ceiling, for a strategy without the best-point memory (whose restart releases it): "
     "the cap is released when the strategy's adhesion level falls below this share of its value "
@@ -96,6 +105,20 @@ struct RunawayCeiling {
     candidate_ = std::numeric_limits<double>::quiet_NaN();
     held_s_ = 0;
   }
+  //! The strategy's adhesion level (|torque| or |mu^|, as its memory reads it) this period: kept
+  //! as the level of a runaway when step() has just counted one.
+  void track_level(double level) {
+    if (runaways_ == level_runaways_) return;
+    level_runaways_ = runaways_;
+    level_ = std::abs(level);
+  }
+  //! A detected change of the curve with the level below rel x the level at the last runaway
+  //! releases the ceiling (a drop that came in steps, each smaller than a restart's): true if so.
+  bool release_below(double level, double rel) {
+    if (runaways_ == 0 || !(std::abs(level) < rel * level_)) return false;
+    release();
+    return true;
+  }
   //! Inactive (slip control not engaged): no command is tracked; the cap keeps aging.
   void untrack() { tracked_ = std::numeric_limits<double>::quiet_NaN(); }
   double cap() const { return cap_; }
@@ -108,6 +131,8 @@ struct RunawayCeiling {
   double held_s_ = 0;
   double tracked_ = std::numeric_limits<double>::quiet_NaN();
   int runaways_ = 0;
+  double level_ = 0;        // adhesion level at the last runaway (track_level)
+  int level_runaways_ = 0;  // runaways_ when it was taken
 };
 
 }  // namespace matbench::control

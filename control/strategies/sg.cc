@@ -126,6 +126,7 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
       },
       scan_step_rows<C>(),
       ceiling_rows<C>(5.0, 0.5),
+      ceiling_drop_rows<C>(),
   }));
   return t;
 }
@@ -220,8 +221,11 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
     if (cfg_.probe_lead > 0 && st_.guarded && lagging && dmu * st_.direction > cfg_.probe_lead)
       base = std::clamp(v_cmd_, vs - cfg_.track_band, vs + cfg_.track_band);
     v_cmd_ = std::clamp(base + step, cfg_.v_min, cfg_.v_max);  // (8)
+    const int forgets = st_.best.forgets();
     const BestPoint::Action act = st_.best.update(vs, mu, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s,
                                                   cfg_.restart_drop, verify(), v_cmd_, scan());
+    if (st_.best.forgets() != forgets && cfg_.ceiling_drop_release > 0.5 && cfg_.ceiling_hold_s > 0)
+      ceiling_.release_below(mu, 1 - cfg_.restart_drop);  // a drop in steps (runaway_ceiling.h)
     if (act != BestPoint::Action::none) {
       const double target = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
       if (act == BestPoint::Action::undo) st_.direction = target > v_cmd_ ? 1 : -1;  // away from the jump's target
@@ -240,6 +244,7 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
   if (cfg_.ceiling_hold_s > 0 && cfg_.drop_rel > 0) {  // learned ceiling (runaway_ceiling.h), with the memory
     const double cap = ceiling_.step(in.v_slip, v_cmd_, dt, cfg_.ceiling_hold_s, cfg_.ceiling_margin,
                                      cfg_.ceiling_jump_mps, cfg_.ceiling_jump_rel);
+    ceiling_.track_level(mu);
     v_cmd_ = std::max(std::min(v_cmd_, cap), cfg_.v_min);
   }
   return {v_cmd_, v_r + v_cmd_};

@@ -127,3 +127,26 @@ TEST(Battery, EveryMatStrategyKeepsItsMeasuredDistributionOnSeedOne) {
     }
   }
 }
+
+namespace matbench::core {
+namespace {
+
+// battery-5-32 (seed 5, case 32; run seed 833 as the 5-seed battery numbers it): traction, a sharp
+// peak of 0.405 at 0.083 m/s, then up to a table peak of 0.70 at 0.457 m/s. P&O's runaways on the
+// first curve cap its command at ~0.08 m/s; at that slip the new curve reads 35 % of its peak, a
+// drop of the torque in steps each below the restart's 30 %. Released on such a drop the search
+// climbs to the new peak; held, it stays capped until ceiling_hold_s after the last runaway.
+TEST(Battery, AnUpChangeThatReadsAsADropAtTheCappedSlipReleasesTheCeiling) {
+  const auto all = make_battery(200, 5);
+  ASSERT_EQ(all[32].sequence.name, "battery-5-32");
+  const std::vector<BatteryCase> one = {all[32]};
+  const auto on = run_battery(one, {"po"}, 1, 833);
+  const auto off = run_battery(one, {"po"}, 1, 833, {{"ceiling_drop_release", 0.0}});
+  ASSERT_EQ(on[0].state, RunState::completed);
+  ASSERT_EQ(off[0].state, RunState::completed);
+  EXPECT_GE(on[0].phases[1].utilisation, 0.99);   // measured 0.999
+  EXPECT_LT(off[0].phases[1].utilisation, 0.80);  // measured 0.702
+}
+
+}  // namespace
+}  // namespace matbench::core

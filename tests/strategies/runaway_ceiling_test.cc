@@ -77,6 +77,22 @@ TEST(RunawayCeiling, TheLowerOfCommandAndSlipIsRememberedAndAReleaseForgetsIt) {
   EXPECT_TRUE(std::isinf(c.cap()));
 }
 
+// The level at the last runaway (track_level after each step) against a detected change's level.
+TEST(RunawayCeiling, ADropBelowTheShareOfTheLastRunawaysLevelReleasesItAndASmallerOneDoesNot) {
+  RunawayCeiling c;
+  EXPECT_FALSE(c.release_below(0.0, 0.7));  // no runaway yet: nothing to release
+  run_away_at(c, 0.06);
+  c.track_level(10.0);  // the runaway's period: its level is kept
+  run_away_at(c, 0.06);
+  c.track_level(-9.5);  // braking reads |level|: the second runaway's 9.5
+  c.track_level(6.0);   // later periods do not move it (no new runaway)
+  ASSERT_NEAR(c.cap(), 0.054, 1e-12);
+  EXPECT_FALSE(c.release_below(6.7, 0.7));  // 6.7 >= 0.7 x 9.5 = 6.65: the cap stays
+  EXPECT_NEAR(c.cap(), 0.054, 1e-12);
+  EXPECT_TRUE(c.release_below(-6.6, 0.7));  // |-6.6| < 6.65: released
+  EXPECT_TRUE(std::isinf(c.cap()));
+}
+
 TEST(RunawayCeiling, HoldZeroIsOff) {
   RunawayCeiling c;
   for (int i = 0; i < 3; ++i) {
