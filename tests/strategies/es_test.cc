@@ -7,6 +7,7 @@
 
 #include "control/strategies/es.h"
 #include "control/strategy.h"
+#include "tests/strategies/inputs.h"
 
 namespace matbench::control {
 namespace {
@@ -177,12 +178,7 @@ struct CeilingRig {
     return c;
   }
   double step(double v_slip, double mu) {
-    StrategyInput in;
-    in.active = true;
-    in.v_roller = 1.5;
-    in.v_slip = v_slip;
-    in.v_wheel = 1.5 + v_slip;
-    in.mu_hat = mu;
+    StrategyInput in = test::active_input(v_slip, mu);
     in.torque_est = kTorquePerMu * mu;  // constant while mu is: no slope
     return es.step(in).v_slip_ref;
   }

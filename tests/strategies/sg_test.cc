@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "control/strategies/sg.h"
+#include "tests/strategies/inputs.h"
 
 namespace matbench::control {
 namespace {
@@ -25,15 +26,7 @@ SteepestGradient::Config paper_unfiltered() {
   return c;
 }
 
-StrategyInput active(double v_slip, double mu) {
-  StrategyInput in;
-  in.active = true;
-  in.v_roller = 1.5;
-  in.v_slip = v_slip;
-  in.v_wheel = 1.5 + v_slip;
-  in.mu_hat = mu;
-  return in;
-}
+StrategyInput active(double v_slip, double mu) { return test::active_input(v_slip, mu); }
 
 // Runs one update interval (10 periods of 1 ms) at constant inputs.
 StrategyOutput run_interval(SteepestGradient& sg, const StrategyInput& in) {
