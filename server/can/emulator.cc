@@ -142,7 +142,8 @@ void Emulator::setup_pdos() {
     n->sdo.validate = [this, n](const OdEntry& e, std::int64_t v) { return check_pdo_write(*n, e, v); };
   for (const SavedMapping& m : cfg_.saved_mappings) {
     Node* n = node_by_id(m.node);
-    OdEntry* count = n ? n->sdo.find(m.map_index, 0) : nullptr;
+    const bool is_mapping = (m.map_index >= 0x1600 && m.map_index <= 0x17FF) || (m.map_index >= 0x1A00 && m.map_index <= 0x1BFF);
+    OdEntry* count = n && is_mapping ? n->sdo.find(m.map_index, 0) : nullptr;
     if (!count || m.entries.size() > 8) {
       char b[96];
       std::snprintf(b, sizeof b, "saved mapping: node %u has no PDO mapping parameter 0x%04X of up to 8 entries",

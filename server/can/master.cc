@@ -145,7 +145,9 @@ void Master::add_pdo_write_jobs(std::uint8_t node, const PdoLayout& p) {
   const std::string name = p.name;
   const auto n = static_cast<std::uint8_t>(p.entries.size());
   const unsigned number = (p.map_index & 0x1FFu) + 1;
-  const std::uint32_t cob = p.map_index < 0x1A00 ? cob::rpdo(number, node) : cob::tpdo(number, node);
+  // A TPDO's COB-ID keeps bit 30 set (no remote request: the master never sends one), since
+  // drives refuse or default it that way; an RPDO's bit 30 is reserved and written 0.
+  const std::uint32_t cob = p.map_index < 0x1A00 ? cob::rpdo(number, node) : cob::tpdo(number, node) | 0x40000000u;
   const auto comm = static_cast<std::uint16_t>(p.map_index - 0x200);  // 0x1600 -> 0x1400, 0x1A00 -> 0x1800
   jobs_.push_back({node, true, comm, 1, le(cob | 0x80000000u, 4),
                    name + " COB-ID = " + hex(cob | 0x80000000u, 8) + " (bit 31: PDO off while it is mapped)"});
@@ -260,8 +262,17 @@ bool Master::on_job_done(const Job& j, const SdoClient& c) {
   if (c.status() != SdoStatus::done) {
     char buf[64];
     std::snprintf(buf, sizeof buf, "abort 0x%08X ", c.abort_code());
+    std::string hint;
+    if (j.check != Check::none)
+      hint = std::string("; ") + node_name(j.node) + ".pdo_mapping \"off\" skips the mapping check";
+    // The mapping sequence's writes (add_pdo_write_jobs): a mapping parameter, or a COB-ID (sub 1).
+    const bool mapping = (j.index >= 0x1600 && j.index <= 0x17FF) || (j.index >= 0x1A00 && j.index <= 0x1BFF);
+    const bool pdo_write = j.write && (mapping || j.sub == 1) && j.index >= 0x1400 && j.index <= 0x1BFF;
+    const bool disabling = pdo_write && j.sub == 1 && j.data.size() == 4 && (j.data[3] & 0x80u);
+    if (pdo_write && !disabling)
+      hint = "; that PDO is left off (COB-ID bit 31 set) until a start-up maps it again";
     fail_startup(j.node, std::string(j.write ? "write " : "read ") + object_id(j.index, j.sub) + " " + j.what + ": " + buf +
-                             sdo_abort_text(c.abort_code()));
+                             sdo_abort_text(c.abort_code()) + hint);
     return false;
   }
   if (j.check != Check::none) return check_mapping(j, c.data());

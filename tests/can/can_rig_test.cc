@@ -998,7 +998,8 @@ TEST(CanRigPdoMapping, AnSdoAbortOnAMappingReadEndsStartUpNamingTheObjectAndTheC
   {
     Bench b(builtin_sequence("paper-dry-wet"), {}, 1, no_1a00);
     EXPECT_EQ(startup_error(b), "CAN start-up: wheel (node 1): read 0x1A00:00 TPDO1 mapping count: abort 0x06020000 "
-                                "object does not exist in the object dictionary");
+                                "object does not exist in the object dictionary; wheel.pdo_mapping \"off\" skips the "
+                                "mapping check");
   }
   RigLinkConfig off;
   off.wheel.pdo_mapping = PdoMapping::off;
@@ -1008,7 +1009,7 @@ TEST(CanRigPdoMapping, AnSdoAbortOnAMappingReadEndsStartUpNamingTheObjectAndTheC
 }
 
 // "write": per PDO the CiA 301 sequence (COB-ID bit 31 set, count 0, the entries, count n,
-// COB-ID 0x201 again), then the read-back. It repairs the swapped band, and the band then
+// COB-ID 0x201 again; a TPDO's with bit 30 set, no remote request), then the read-back. It repairs the swapped band, and the band then
 // arrives in the right objects: [-123, 1023] rpm (bytes 85 FF FF 03). Control: the same drive
 // with "off" takes byte 4..5 as its max and 6..7 as its min.
 TEST(CanRigPdoMapping, WriteRepairsASwappedBandAndTheBandThenArrivesDecodedRight) {
@@ -1021,8 +1022,8 @@ TEST(CanRigPdoMapping, WriteRepairsASwappedBandAndTheBandThenArrivesDecodedRight
     ASSERT_EQ(startup_error(b), "");
     const std::vector<std::string> want{"1400:01=80000201", "1600:00=0",        "1600:01=60400010", "1600:02=60710010",
                                         "1600:03=20800110", "1600:04=20800210", "1600:00=4",        "1400:01=201",
-                                        "1800:01=80000181", "1A00:00=0",        "1A00:01=60410010", "1A00:02=60770010",
-                                        "1A00:03=606C0020", "1A00:00=3",        "1800:01=181"};
+                                        "1800:01=C0000181", "1A00:00=0",        "1A00:01=60410010", "1A00:02=60770010",
+                                        "1A00:03=606C0020", "1A00:00=3",        "1800:01=40000181"};
     EXPECT_EQ(pdo_writes(b.from_master, 1), want);
     EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1600), (std::vector<int>{0, 1, 2, 3, 4})) << "read back after";
     EXPECT_EQ(b.emu->mapping(1, 0x1600), (Mapping{0x60400010, 0x60710010, 0x20800110, 0x20800210}));
@@ -1059,7 +1060,7 @@ TEST(CanRigPdoMapping, WriteEndsStartUpNamingAnEntryTheDriveCannotMap) {
   Bench b(builtin_sequence("paper-dry-wet"), link, 1, [](EmulatorConfig& ec) { ec.link.wheel.speed_band_object = 0x2080; });
   EXPECT_EQ(startup_error(b), "CAN start-up: wheel (node 1): write 0x1600:03 RPDO1 mapping entry 3 = 0x20900110 "
                               "(0x2090:01 speed band min motor speed, 16 bits): abort 0x06040041 object cannot be mapped "
-                              "to the PDO");
+                              "to the PDO; that PDO is left off (COB-ID bit 31 set) until a start-up maps it again");
 }
 
 // "off" on every node: no mapping parameter is read. The check costs 15 uploads: wheel 3 + 4,
