@@ -230,7 +230,8 @@ void PerturbObserve::apply_memory(double v_roller, double dt) {
   const int forgets = st_.best.forgets();
   const BestPoint::Action act = st_.best.update(vs, st_.torque_now, cfg_.period_s, cfg_.drop_rel, cfg_.forget_s,
                                                 cfg_.restart_drop, verify(), v_cmd, scan());
-  if (st_.best.forgets() != forgets && cfg_.ceiling_drop_release > 0.5) ceiling_.release_below(st_.torque_now, 1 - cfg_.restart_drop);
+  if (st_.best.forgets() != forgets && cfg_.ceiling_drop_release > 0.5 && cfg_.ceiling_hold_s > 0)
+    ceiling_.release_below(st_.torque_now, 1 - cfg_.restart_drop);  // a drop in steps (runaway_ceiling.h)
   if (act == BestPoint::Action::none || !std::isfinite(v_roller)) return;
   const double target = st_.best.target(act, vs, cfg_.restart_rel);
   v_ref_ = v_roller + target;

@@ -71,12 +71,13 @@ const ParamTable<SteepestGradient::Config>& SteepestGradient::Config::table() {
          &C::probe_rel},
         {{"probe_lead", "-", 0.002, 0.0, 1.0,
           "change detection, stiff curves: a guarded probe whose slip is still behind the last "
-          "command while mu^_f rose by more than this per update builds on that command (within "
+          "command while mu^_f moved with the probe by more than this per update (rose probing up, "
+          "fell probing down) builds on that command (within "
           "track_band of the slip), not on the measured slip, so the PI's error and the torque's "
           "rate grow until the slip moves (slope x F_N x r up to ~90 N*m/(m/s), 10x kp: the "
           "measured base climbed 0.03 m/s per second, battery-2-28 at 79 %); at the peak mu^_f "
           "does not rise. 0.002, ~1.3x the mu^_f noise: battery seeds 1-5 phases < 0.97 55 -> 28, "
-          "6-10 45 -> 32, 11-15 61 -> 44 (1 = any rise: 33, 32); 0 = off (paper)"},
+          "6-10 45 -> 32, 11-15 61 -> 44 (without the mu^_f condition: 33, 32); 0 = off (paper)"},
          &C::probe_lead},
         {{"gain_grow", "-", 1.5, 1.0, 10.0,
           "momentum: while consecutive valid steps keep their sign (far from the peak) the "
@@ -218,8 +219,12 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
     if (cfg_.base_mode > 1.5) base = prev_raw_;
     else if (cfg_.base_mode > 0.5) base = prev_v_;
     const bool lagging = st_.direction > 0 ? vs < v_cmd_ : vs > v_cmd_;  // the slip behind the command
+    // probe_lead: the command builds on itself, within track_band of the slip, but only ever
+    // further in the probe's direction than the base above (a gap over 2 track_band, e.g. after
+    // a go-back below a runaway, must not pull the command towards the slip).
     if (cfg_.probe_lead > 0 && st_.guarded && lagging && dmu * st_.direction > cfg_.probe_lead)
-      base = std::clamp(v_cmd_, vs - cfg_.track_band, vs + cfg_.track_band);
+      base = st_.direction > 0 ? std::max(base, std::min(v_cmd_, vs + cfg_.track_band))
+                               : std::min(base, std::max(v_cmd_, vs - cfg_.track_band));
     v_cmd_ = std::clamp(base + step, cfg_.v_min, cfg_.v_max);  // (8)
     const int forgets = st_.best.forgets();
     const BestPoint::Action act = st_.best.update(vs, mu, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s,

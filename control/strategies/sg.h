@@ -30,9 +30,10 @@
 // not the curve, holds the slip: the PI's integrator raises it at ki x (command - slip) and a
 // command one probe above the measured slip climbed 0.03 m/s per second (battery-2-28: 79 % of
 // the peak after 7 s). With probe_lead > 0 a guarded probe whose slip is still behind the last
-// command while mu^_f rose by more than probe_lead builds on that command (within track_band of
-// the slip), so the lead and with it the torque's rate grow until the slip moves; at the peak
-// mu^_f does not rise and the base is the measured slip again. The step clamp is relative to the slip as well (issue 8): the former
+// command while mu^_f moved with the probe by more than probe_lead (rose probing up, fell probing
+// down) builds on that command (within track_band of the slip, never less far than the base
+// above), so the lead and with it the torque's rate grow until the slip moves; at the peak
+// mu^_f does not move and the base is the measured slip again. The step clamp is relative to the slip as well (issue 8): the former
 // 0.05 m/s clamp was the whole width of a 0.05 m/s ice peak. alpha_rel > 0 raises alpha where the curve is flat and mu^ low
 // (max(alpha, alpha_rel s^2/mu^)); 0.1 by default since the best-point memory below (alone it
 // gained little; with the memory it cut the battery's misses by a fifth, at a higher torque ripple
@@ -80,7 +81,7 @@ class SteepestGradient final : public Strategy {
     double alpha_rel = 0.1;     //!< [-] > 0: alpha = max(alpha, alpha_rel s^2 / mu^), s = max(v_slip,f, v_min)
     double step_rel = 0.6;      //!< [-] > 0: |step| also within step_rel s; 0 = step_max only
     double probe_rel = 0.02;    //!< [-] guard-path probe = max(probe_mps, probe_rel s)
-    double probe_lead = 0.002;  //!< [-] mu^_f rise per update above which a guarded probe the slip has not followed builds on the last command (0 = off)
+    double probe_lead = 0.002;  //!< [-] mu^_f change with the probe per update above which a guarded probe the slip has not followed builds on the last command (0 = off)
     double gain_grow = 1.5;     //!< [-] alpha K multiplier grows by this per same-sign step (1 = off)
     double gain_max = 4.0;      //!< [-] ceiling of that multiplier
     double base_mode = 0;       //!< [-] eq. (8)'s base: 0 = banded v_slip,f(k), 1 = v_slip,f(k-1), 2 = raw v_slip(k-1)

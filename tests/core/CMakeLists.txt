@@ -30,6 +30,9 @@ set_tests_properties(battery.tool.ListedRunsNameTheirRunSeed PROPERTIES PASS_REG
 add_test(NAME battery.tool.RunsListsEveryPhaseWithItsMetrics COMMAND battery --count 2 --seed 3 --strategies sg --runs --quiet)
 set_tests_properties(battery.tool.RunsListsEveryPhaseWithItsMetrics PROPERTIES PASS_REGULAR_EXPRESSION
   "\"case\":\"battery-3-1\",\"family\":\"[a-z_]+\",\"kind\":\"(traction|braking)/(up|down)\".*\"recovery_s\":([0-9.]+|null),.*\"run_seed\":2,.*\"strategy\":\"sg\"")
+add_test(NAME battery.tool.RunsDoesNotCombineWithTheSummarysOptions COMMAND battery --count 2 --runs --worst 3)
+set_tests_properties(battery.tool.RunsDoesNotCombineWithTheSummarysOptions PROPERTIES PASS_REGULAR_EXPRESSION
+  "--runs lists every run; it does not combine with --json, --worst or --violations")
 add_test(NAME battery.tool.BadNumberIsRefusedByName COMMAND battery --count abc)
 set_tests_properties(battery.tool.BadNumberIsRefusedByName PROPERTIES PASS_REGULAR_EXPRESSION "--count abc: not a number")
 

@@ -1,6 +1,6 @@
 // `battery`: every strategy over the seeded random battery (server/core/battery.h), printing the
 // distribution per strategy and kind of phase as a Markdown table (or JSON lines with --json).
-//   battery [--count N] [--seed S] [--seeds K (S..S+K-1, one distribution)] [--strategies a,b,...] [--threads K] [--worst K] [--violations] [--json]
+//   battery [--count N] [--seed S] [--seeds K (S..S+K-1, one distribution)] [--strategies a,b,...] [--threads K] [--worst K] [--violations] [--json | --runs]
 //           [--set name=value]... (strategy parameters)  [--safety name=value]... (supervisor limits, e.g. max_speed_step_rad_s)
 #include <chrono>
 #include <cstdio>
@@ -31,7 +31,8 @@ int main(int argc, char** argv) {
   int count = 200, threads = 0, worst = 0, seeds = 1;
   bool violations = false;  // list every run whose slip after the change broke the bound
   std::uint64_t seed = 1;
-  bool json = false, quiet = false, runs = false;  // runs: one JSON line per run and phase  // quiet: no progress line on stderr
+  bool json = false, quiet = false;  // quiet: no progress line on stderr
+  bool runs = false;                 // one JSON line per run and phase instead of the summary
   std::string dump;  // print case N's (or the case named battery-S-N) sequence as JSON and exit
   std::vector<std::string> strategies;
   control::ParamValues params, safety;
@@ -76,6 +77,10 @@ int main(int argc, char** argv) {
     }
   } catch (const std::logic_error&) {  // std::stoi / stod: not a number, or out of range
     std::fprintf(stderr, "battery: %s %s: not a number in range\n", argv[i - 1], argv[i]);
+    return 2;
+  }
+  if (runs && (json || worst > 0 || violations)) {  // --runs replaces the summary and its listings
+    std::fprintf(stderr, "battery: --runs lists every run; it does not combine with --json, --worst or --violations\n");
     return 2;
   }
   if (strategies.empty())

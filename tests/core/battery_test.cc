@@ -144,6 +144,8 @@ TEST(Battery, AnUpChangeThatReadsAsADropAtTheCappedSlipReleasesTheCeiling) {
   const auto off = run_battery(one, {"po"}, 1, 833, {{"ceiling_drop_release", 0.0}});
   ASSERT_EQ(on[0].state, RunState::completed);
   ASSERT_EQ(off[0].state, RunState::completed);
+  ASSERT_EQ(on[0].phases.size(), 2u);
+  ASSERT_EQ(off[0].phases.size(), 2u);
   EXPECT_GE(on[0].phases[1].utilisation, 0.99);   // measured 0.999
   EXPECT_LT(off[0].phases[1].utilisation, 0.80);  // measured 0.702
 }
