@@ -229,18 +229,20 @@ bool writable(const std::string& access) {
 void check_mapping_writable(const std::map<std::uint32_t, EdsObject>& od, const PdoLayout& p,
                             std::vector<std::string>& problems) {
   const auto comm = static_cast<std::uint16_t>(p.map_index - 0x200);
-  const auto need = [&](std::uint16_t index, std::uint8_t sub, const std::string& what) {
+  // The count and the entries are read back after the write ("check"), so write-only will not do.
+  const auto need = [&](std::uint16_t index, std::uint8_t sub, const std::string& what, bool read_back) {
     const auto it = od.find(static_cast<std::uint32_t>(index) << 8 | sub);
     const std::string head = object_id(index, sub) + " " + p.name + " " + what + ": ";
+    const std::string does = read_back ? "the master writes it and reads it back" : "the master writes it";
     if (it == od.end())
-      problems.push_back(head + "missing, the master writes it (pdo_mapping \"write\")");
-    else if (!writable(it->second.access))
-      problems.push_back(head + "AccessType " + it->second.access + ", the master writes it (pdo_mapping \"write\")");
+      problems.push_back(head + "missing, " + does + " (pdo_mapping \"write\")");
+    else if (!writable(it->second.access) || (read_back && it->second.access == "wo"))
+      problems.push_back(head + "AccessType " + it->second.access + ", " + does + " (pdo_mapping \"write\")");
   };
-  need(comm, 1, "COB-ID");
-  need(p.map_index, 0, "mapping count");
+  need(comm, 1, "COB-ID", false);
+  need(p.map_index, 0, "mapping count", true);
   for (std::size_t i = 1; i <= p.entries.size(); ++i)
-    need(p.map_index, static_cast<std::uint8_t>(i), "mapping entry " + std::to_string(i));
+    need(p.map_index, static_cast<std::uint8_t>(i), "mapping entry " + std::to_string(i), true);
 }
 }  // namespace
 

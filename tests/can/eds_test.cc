@@ -248,7 +248,8 @@ TEST(Eds, TheSpeedBandObjectsAreNeededMappedOnlyWhenTheBandIsOn) {
 
 // With pdo_mapping "write" the master maps the PDOs itself, so the EDS's default mapping does
 // not matter (the band on over an EDS whose RPDO1 defaults to 2 entries passes); the COB-IDs
-// (0x1400:01, 0x1800:01), the counts and the entries it writes must be writable instead.
+// (0x1400:01, 0x1800:01), the counts and the entries it writes must be writable instead, and the
+// counts and entries readable too (it reads them back).
 TEST(Eds, WithPdoMappingWriteTheDefaultsDoNotMatterButTheMappingMustBeWritable) {
   std::string text = wheel_eds() + object("2080sub1", "0x0003", "rww", true) + object("2080sub2", "0x0003", "rww", true);
   const auto layouts = pdo_layouts("cia402-cst", 0x2080);
@@ -258,14 +259,19 @@ TEST(Eds, WithPdoMappingWriteTheDefaultsDoNotMatterButTheMappingMustBeWritable) 
   const auto w = check_pdo_mapping(parse_eds(text), layouts, true);
   ASSERT_EQ(w.size(), 4u);
   EXPECT_EQ(w[0], "0x1400:01 RPDO1 COB-ID: missing, the master writes it (pdo_mapping \"write\")");
-  EXPECT_EQ(w[1], "0x1600:03 RPDO1 mapping entry 3: missing, the master writes it (pdo_mapping \"write\")");
-  EXPECT_EQ(w[2], "0x1600:04 RPDO1 mapping entry 4: missing, the master writes it (pdo_mapping \"write\")");
+  EXPECT_EQ(w[1], "0x1600:03 RPDO1 mapping entry 3: missing, the master writes it and reads it back (pdo_mapping \"write\")");
+  EXPECT_EQ(w[2], "0x1600:04 RPDO1 mapping entry 4: missing, the master writes it and reads it back (pdo_mapping \"write\")");
   EXPECT_EQ(w[3], "0x1800:01 TPDO1 COB-ID: missing, the master writes it (pdo_mapping \"write\")");
   text += object("1400sub1", "0x0007", "rw", false, "0x201") + object("1800sub1", "0x0007", "ro", false, "0x181") +
           object("1600sub3", "0x0007", "rw", false, "0") + object("1600sub4", "0x0007", "rw", false, "0");
   const auto w2 = check_pdo_mapping(parse_eds(text), layouts, true);
   ASSERT_EQ(w2.size(), 1u);
   EXPECT_EQ(w2[0], "0x1800:01 TPDO1 COB-ID: AccessType ro, the master writes it (pdo_mapping \"write\")");
-  replace_once(text, object("1800sub1", "0x0007", "ro", false, "0x181"), object("1800sub1", "0x0007", "rw", false, "0x181"));
-  EXPECT_TRUE(check_pdo_mapping(parse_eds(text), layouts, true).empty());
+  replace_once(text, object("1800sub1", "0x0007", "ro", false, "0x181"), object("1800sub1", "0x0007", "wo", false, "0x181"));
+  EXPECT_TRUE(check_pdo_mapping(parse_eds(text), layouts, true).empty()) << "a COB-ID is only written";
+  // An entry the master reads back after writing it cannot be write-only.
+  replace_once(text, object("1600sub4", "0x0007", "rw", false, "0"), object("1600sub4", "0x0007", "wo", false, "0"));
+  const auto w3 = check_pdo_mapping(parse_eds(text), layouts, true);
+  ASSERT_EQ(w3.size(), 1u);
+  EXPECT_EQ(w3[0], "0x1600:04 RPDO1 mapping entry 4: AccessType wo, the master writes it and reads it back (pdo_mapping \"write\")");
 }
