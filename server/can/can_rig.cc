@@ -5,6 +5,7 @@
 #include <time.h>
 
 #include <cmath>
+#include <cstdio>
 #include <stdexcept>
 #include <thread>
 
@@ -81,8 +82,13 @@ void CanRig::connect(double timeout_s, const std::function<void()>& pump) {
     drain(t);
     flush();
     if (!transport_->link_up()) throw std::runtime_error("CAN start-up: the bus closed (" + transport_->name() + ")");
-    if (static_cast<double>(t - t0) * 1e-9 > timeout_s)
-      throw std::runtime_error("CAN start-up did not finish within " + std::to_string(timeout_s) + " s");
+    if (static_cast<double>(t - t0) * 1e-9 > timeout_s) {
+      char limit[32];
+      std::snprintf(limit, sizeof limit, "%g", timeout_s);
+      const std::string at = master_.pending();
+      throw std::runtime_error("CAN start-up did not finish within " + std::string(limit) + " s" +
+                               (at.empty() ? std::string() : "; waiting for " + at));
+    }
   }
   if (board_) publish();  // GET /status and the live `link` event show the configured nodes before a run
   if (master_.phase() == Master::Phase::failed) throw std::runtime_error("CAN start-up: " + master_.error());

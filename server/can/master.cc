@@ -190,6 +190,14 @@ bool Master::check_mapping(const Job& j, const std::vector<std::uint8_t>& data) 
   return false;
 }
 
+std::string Master::pending() const {
+  if (phase_ != Phase::configuring || job_ >= jobs_.size()) return {};
+  const Job& j = jobs_[job_];
+  return std::string(node_name(j.node)) + " (node " + std::to_string(j.node) + "): " + (j.write ? "write " : "read ") +
+         object_id(j.index, j.sub) + " " + j.what + ", transfer " + std::to_string(job_ + 1) + " of " +
+         std::to_string(jobs_.size());
+}
+
 void Master::fail_startup(std::uint8_t node, const std::string& text) {
   error_ = std::string(node_name(node)) + " (node " + std::to_string(node) + "): " + text;
   phase_ = Phase::failed;

@@ -1063,6 +1063,29 @@ TEST(CanRigPdoMapping, WriteEndsStartUpNamingAnEntryTheDriveCannotMap) {
                               "to the PDO; that PDO is left off (COB-ID bit 31 set) until a start-up maps it again");
 }
 
+// A start-up that outlasts its limit names the SDO transfer it was waiting for. At 0.1 ms per
+// round trip, 2 ms is about 20 of the 41 transfers ("check" on every node): still configuring.
+TEST(CanRigPdoMapping, AStartUpOverItsTimeLimitNamesTheTransferItWaitedFor) {
+  Bench b(builtin_sequence("paper-dry-wet"));
+  try {
+    b.rig->connect(0.002, [&b] {
+      b.t += 100'000;
+      b.pump();
+    });
+    FAIL() << "start-up finished within 2 ms";
+  } catch (const std::runtime_error& e) {
+    const std::string what = e.what();
+    EXPECT_EQ(what.rfind("CAN start-up did not finish within 0.002 s; waiting for ", 0), 0u) << what;
+    EXPECT_NE(what.find(" (node "), std::string::npos) << what;
+    EXPECT_NE(what.find(", transfer "), std::string::npos) << what;
+    const auto of = what.find(" of ");
+    ASSERT_NE(of, std::string::npos) << what;
+    const int k = std::stoi(what.substr(what.find(", transfer ") + 11)), n = std::stoi(what.substr(of + 4));
+    EXPECT_GT(k, 1);
+    EXPECT_LT(k, n);
+  }
+}
+
 // "off" on every node: no mapping parameter is read. The check costs 15 uploads: wheel 3 + 4,
 // roller 3 + 3, spray 2 (count and entries of each PDO).
 TEST(CanRigPdoMapping, OffReadsNoMappingParameterAndCheckCostsFifteenUploads) {
