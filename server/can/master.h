@@ -104,8 +104,8 @@ class Master {
   Phase phase() const { return phase_; }
   //! Why start-up failed: "wheel (node 1): write 0x6060:00 = 10: abort 0x06090030 invalid value..."
   const std::string& error() const { return error_; }
-  //! While configuring: the SDO transfer start-up waits for ("wheel (node 1): read 0x1A00:03
-  //! TPDO1 mapping entry 3, transfer 23 of 41"); empty otherwise.
+  //! While configuring: the SDO transfer start-up waits for ("roller (node 2): write 0x1017:00
+  //! heartbeat producer time, transfer 15 of 29"); empty otherwise.
   std::string pending() const;
 
   //! Feed one received frame (data or error frame).

@@ -1063,8 +1063,9 @@ TEST(CanRigPdoMapping, WriteEndsStartUpNamingAnEntryTheDriveCannotMap) {
                               "to the PDO; that PDO is left off (COB-ID bit 31 set) until a start-up maps it again");
 }
 
-// A start-up that outlasts its limit names the SDO transfer it was waiting for. At 0.1 ms per
-// round trip, 2 ms is about 20 of the 41 transfers ("check" on every node): still configuring.
+// A start-up that outlasts its limit names the SDO transfer it was waiting for. The default
+// configuration is 29 transfers (15 of them the mapping reads of "check"); at 0.1 ms of simulated
+// time per round trip, 2 ms end while the master waits for the 15th.
 TEST(CanRigPdoMapping, AStartUpOverItsTimeLimitNamesTheTransferItWaitedFor) {
   Bench b(builtin_sequence("paper-dry-wet"));
   try {
@@ -1074,15 +1075,8 @@ TEST(CanRigPdoMapping, AStartUpOverItsTimeLimitNamesTheTransferItWaitedFor) {
     });
     FAIL() << "start-up finished within 2 ms";
   } catch (const std::runtime_error& e) {
-    const std::string what = e.what();
-    EXPECT_EQ(what.rfind("CAN start-up did not finish within 0.002 s; waiting for ", 0), 0u) << what;
-    EXPECT_NE(what.find(" (node "), std::string::npos) << what;
-    EXPECT_NE(what.find(", transfer "), std::string::npos) << what;
-    const auto of = what.find(" of ");
-    ASSERT_NE(of, std::string::npos) << what;
-    const int k = std::stoi(what.substr(what.find(", transfer ") + 11)), n = std::stoi(what.substr(of + 4));
-    EXPECT_GT(k, 1);
-    EXPECT_LT(k, n);
+    EXPECT_STREQ(e.what(), "CAN start-up did not finish within 0.002 s; waiting for roller (node 2): write 0x1017:00 "
+                           "heartbeat producer time, transfer 15 of 29");
   }
 }
 
