@@ -95,8 +95,6 @@ void ExtremumSeeking::reset() {
   for (LowPass* f : {&t_hp_, &v_hp_, &ti_, &tq_, &vi_, &vq_, &t_level_}) f->reset();
   engaged_ = false;
   ceiling_ = RunawayCeiling{};
-  ceiling_level_ = 0;
-  ceiling_runaways_ = 0;
 }
 
 double ExtremumSeeking::command_slope(double mu, double level, double dt) {
@@ -201,13 +199,10 @@ StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
   st_.v_centre = std::clamp(st_.v_centre + rate * dt, cfg_.v_min, cfg_.v_max);
   double v_cmd = st_.v_centre + st_.amplitude * std::sin(st_.phase);
   if (cfg_.ceiling_hold_s > 0) {  // learned ceiling (runaway_ceiling.h)
-    if (ceiling_.runaways() > 0 && std::abs(level_f_.value()) < cfg_.ceiling_release_rel * ceiling_level_) ceiling_.release();
+    ceiling_.release_below(level_f_.value(), cfg_.ceiling_release_rel);
     const double cap = ceiling_.step(in.v_slip, v_cmd, dt, cfg_.ceiling_hold_s, cfg_.ceiling_margin,
                                      cfg_.ceiling_jump_mps, cfg_.ceiling_jump_rel);
-    if (ceiling_.runaways() != ceiling_runaways_) {
-      ceiling_runaways_ = ceiling_.runaways();
-      ceiling_level_ = std::abs(level_f_.value());
-    }
+    ceiling_.track_level(level_f_.value());
     if (std::isfinite(cap)) {
       // The centre is held at the cap (so the integrator does not wind up against it) and the
       // dither's top clipped there: with the dither kept wholly below the cap (centre at cap - A)

@@ -84,8 +84,6 @@ class ExtremumSeeking final : public Strategy {
   double command_slope(double mu, double level, double dt);
   double lock_in_slope(const StrategyInput& in, double mu_level, double dt);
   RunawayCeiling ceiling_;  // learned slip ceiling after a runaway (ceiling_hold_s > 0)
-  double ceiling_level_ = 0;  // mu level at the last runaway (a drop of the curve releases the ceiling)
-  int ceiling_runaways_ = 0;
   bool engaged_ = false;
   bool reached_ = false;  // the slip has reached v^ since engagement (lock-in form)
 };

@@ -250,8 +250,6 @@ ParticleSwarm::ParticleSwarm(const Config& cfg, std::uint64_t seed)
 
 void ParticleSwarm::reset() {
   ceiling_ = RunawayCeiling{};
-  ceiling_level_ = 0;
-  ceiling_runaways_ = 0;
   rng_.seed(seed_);
   st_ = Status{};
   st_.g_best = cfg_.v_start;
@@ -743,13 +741,10 @@ StrategyOutput ParticleSwarm::step(const StrategyInput& in) {
     // ceiling_release_rel of its value at the last runaway does (as in ES). Without it the down
     // phases' misses rose 10 -> 56 (battery seeds 1-5, hold 5 s): a drop runs the wheel away twice
     // at the old peak's slip and the cap sat below the new peak.
-    if (ceiling_.runaways() > 0 && std::abs(tf) < cfg_.ceiling_release_rel * ceiling_level_) ceiling_.release();
+    ceiling_.release_below(tf, cfg_.ceiling_release_rel);
     const double cap = ceiling_.step(in.v_slip, cmd, dt, cfg_.ceiling_hold_s, cfg_.ceiling_margin,
                                      cfg_.ceiling_jump_mps, cfg_.ceiling_jump_rel);
-    if (ceiling_.runaways() != ceiling_runaways_) {
-      ceiling_runaways_ = ceiling_.runaways();
-      ceiling_level_ = std::abs(tf);
-    }
+    ceiling_.track_level(tf);
     // The particle (or the held g_best) above the cap is measured at the cap; clamping g_best as
     // well while holding changed nothing on the battery.
     if (std::isfinite(cap) && cmd > cap) {

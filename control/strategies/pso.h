@@ -228,8 +228,6 @@ class ParticleSwarm final : public Strategy {
   int sweep_offset_ = 0;  // 1: this search's first sweep runs descending (serpentine from there)
   RateLimiter cmd_;  // the slip command, slewed between sub-windows
   RunawayCeiling ceiling_;     // learned slip ceiling after a runaway (ceiling_hold_s > 0)
-  double ceiling_level_ = 0;   // |filtered torque| at the last runaway (a drop releases the ceiling)
-  int ceiling_runaways_ = 0;
   bool arrived_ = false;
   bool limited_ = false;  // the window's torque was held by T* at some measured sample
   bool stop_sweep_ = false;

@@ -112,8 +112,9 @@ struct RunawayCeiling {
     level_runaways_ = runaways_;
     level_ = std::abs(level);
   }
-  //! A detected change of the curve with the level below rel x the level at the last runaway
-  //! releases the ceiling (a drop that came in steps, each smaller than a restart's): true if so.
+  //! A level below rel x the level at the last runaway releases the ceiling: true if so. ES and
+  //! PSO test it every period (a drop of the curve); P&O, SG and FLC at a forget of their memory
+  //! (a drop that came in steps, each smaller than a restart's).
   bool release_below(double level, double rel) {
     if (runaways_ == 0 || !(std::abs(level) < rel * level_)) return false;
     release();
