@@ -151,6 +151,7 @@ void Master::add_pdo_write_jobs(std::uint8_t node, const PdoLayout& p) {
   const auto comm = static_cast<std::uint16_t>(p.map_index - 0x200);  // 0x1600 -> 0x1400, 0x1A00 -> 0x1800
   jobs_.push_back({node, true, comm, 1, le(cob | 0x80000000u, 4),
                    name + " COB-ID = " + hex(cob | 0x80000000u, 8) + " (bit 31: PDO off while it is mapped)"});
+  const std::size_t first_off = jobs_.size();  // every step from here on has the PDO off
   jobs_.push_back({node, true, p.map_index, 0, le(0, 1), name + " mapping count = 0 (mapping off)"});
   for (std::uint8_t i = 1; i <= n; ++i) {
     const PdoEntry& e = p.entries[i - 1];
@@ -159,6 +160,7 @@ void Master::add_pdo_write_jobs(std::uint8_t node, const PdoLayout& p) {
   }
   jobs_.push_back({node, true, p.map_index, 0, le(n, 1), name + " mapping count = " + std::to_string(n)});
   jobs_.push_back({node, true, comm, 1, le(cob, 4), name + " COB-ID = " + hex(cob, 8) + " (PDO on)"});
+  for (std::size_t k = first_off; k < jobs_.size(); ++k) jobs_[k].leaves_pdo_off = true;
 }
 
 void Master::add_pdo_check_jobs(std::uint8_t node, const PdoLayout& p) {
@@ -273,12 +275,7 @@ bool Master::on_job_done(const Job& j, const SdoClient& c) {
     std::string hint;
     if (j.check != Check::none)
       hint = std::string("; ") + node_name(j.node) + ".pdo_mapping \"off\" skips the mapping check";
-    // The mapping sequence's writes (add_pdo_write_jobs): a mapping parameter, or a COB-ID (sub 1).
-    const bool mapping = (j.index >= 0x1600 && j.index <= 0x17FF) || (j.index >= 0x1A00 && j.index <= 0x1BFF);
-    const bool pdo_write = j.write && (mapping || j.sub == 1) && j.index >= 0x1400 && j.index <= 0x1BFF;
-    const bool disabling = pdo_write && j.sub == 1 && j.data.size() == 4 && (j.data[3] & 0x80u);
-    if (pdo_write && !disabling)
-      hint = "; that PDO is left off (COB-ID bit 31 set) until a start-up maps it again";
+    if (j.leaves_pdo_off) hint = "; that PDO is left off (COB-ID bit 31 set) until a start-up maps it again";
     fail_startup(j.node, std::string(j.write ? "write " : "read ") + object_id(j.index, j.sub) + " " + j.what + ": " + buf +
                              sdo_abort_text(c.abort_code()) + hint);
     return false;

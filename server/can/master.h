@@ -166,6 +166,7 @@ class Master {
     std::uint32_t expected = 0;  // the value the master needs (Check::count / entry)
     std::string label;           // "RPDO1", "RPDO1 entry 3" (for a mismatch)
     std::string need;            // "4 (0x60400010, ...)", "0x20800110 (0x2080:01 ..., 16 bits)"
+    bool leaves_pdo_off = false; // a step of the mapping write after the PDO was turned off
   };
   void push(const Frame& f);
   void next_job(TimeNs now);
