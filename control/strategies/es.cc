@@ -62,6 +62,28 @@ const ParamTable<ExtremumSeeking::Config>& ExtremumSeeking::Config::table() {
       },
       ceiling_rows<C>(5.0, 0.5),
       ceiling_release_rows<C>(),
+      ParamRows<C>{
+        {{"scan_rise", "-", 0.0, 0.0, 1.0,
+          "change detection, scan after a rise: the mean |mu^| over a dither period this fraction "
+          "above the best of two periods before, once the best point has settled, is a rise of the "
+          "curve (its new peak may lie at much less slip behind a flat tail, where the gradient the "
+          "dither measures is zero): the centre scans down in slip, the integrator frozen; 0 = off "
+          "(default: each scan step takes a dither period, so at 0.1 the battery's recovery median "
+          "after a rise was 1.38 s rather than 0.91 s for the same phases < 0.97, docs/strategies.md)"},
+         &C::scan_rise},
+      },
+      scan_step_rows<C>(),
+      ParamRows<C>{
+        {{"drop_rel", "-", 0.05, 0.001, 0.9,
+          "scan after a rise: the scan steps on while the period-mean |mu^| stays within this "
+          "fraction of the best; the memory the scan uses is only for it (no go-back on a drop: "
+          "the gradient walk follows drops)"},
+         &C::drop_rel},
+        {{"forget_s", "s", 0.5, 0.0, 10.0,
+          "scan after a rise: a level below the best by drop_rel this long (two dither periods) "
+          "restarts the memory, so a later rise is measured on the present curve"},
+         &C::forget_s},
+      },
   }));
   return t;
 }
@@ -95,6 +117,7 @@ void ExtremumSeeking::reset() {
   for (LowPass* f : {&t_hp_, &v_hp_, &ti_, &tq_, &vi_, &vq_, &t_level_}) f->reset();
   engaged_ = false;
   ceiling_ = RunawayCeiling{};
+  period_s_ = sum_mu_ = sum_v_ = 0;
 }
 
 double ExtremumSeeking::command_slope(double mu, double level, double dt) {
@@ -157,6 +180,35 @@ double ExtremumSeeking::lock_in_slope(const StrategyInput& in, double mu_level, 
 // without the ceiling, 22 with it alone, 3 with this release; keep 0.5: 8, 0.85: 3, 0.95: 7;
 // all phases 81 -> 50 -> 28).
 
+// The scan after a rise (scan_rise > 0): the memory is updated once per dither period with the
+// period's means of |mu^| and of the measured slip, in which the dither cancels. While a scan is
+// under way the centre is the scan's command (held between updates; the integrator frozen); the
+// memory's return to the best point ends it and the gradient walk resumes there. True when the
+// scan set the centre at this step.
+bool ExtremumSeeking::scan_update(const StrategyInput& in, double mu, double dt) {
+  if (!(cfg_.scan_rise > 0)) return false;
+  period_s_ += dt;
+  sum_mu_ += std::abs(mu) * dt;
+  sum_v_ += finite_or(in.v_slip, st_.v_centre) * dt;
+  const double period = 1.0 / cfg_.freq_hz;
+  bool held = st_.best.scanning();
+  if (period_s_ >= period - 1e-9) {
+    const bool was_scanning = st_.best.scanning();
+    const double v_mean = sum_v_ / period_s_, mu_mean = sum_mu_ / period_s_;
+    const BestPoint::Scan scan{cfg_.scan_rise, cfg_.scan_rel, cfg_.scan_settle_s, cfg_.v_min};
+    // restart_drop 1: the memory never asks for a restart (ES follows a drop by its gradient).
+    const BestPoint::Action act = st_.best.update(v_mean, mu_mean, period_s_, cfg_.drop_rel, cfg_.forget_s,
+                                                  1.0, {}, st_.v_centre, scan);
+    period_s_ = sum_mu_ = sum_v_ = 0;
+    if (act == BestPoint::Action::scan || (was_scanning && act == BestPoint::Action::back_to_best)) {
+      st_.v_centre = std::clamp(st_.best.target(act, v_mean, 1.0), cfg_.v_min, cfg_.v_max);
+      return true;
+    }
+    held = st_.best.scanning();
+  }
+  return held;
+}
+
 StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
   const double dt = usable_dt(in);
   const double v_r = roller_or_wheel(in);
@@ -174,6 +226,8 @@ StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
     grad_f_.reset();
     for (LowPass* f : {&ti_, &tq_, &vi_, &vq_}) f->reset();
     st_.gradient = st_.slope = 0;
+    st_.best = BestPoint{};
+    period_s_ = sum_mu_ = sum_v_ = 0;
     ceiling_.untrack();
     return {cfg_.v_start, v_r + cfg_.v_start};
   }
@@ -196,7 +250,8 @@ StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
   st_.slope = cfg_.demod > 0.5 ? lock_in_slope(in, level_f_.value(), dt) : command_slope(mu, level, dt);
   double rate = cfg_.gain * st_.v_centre * st_.v_centre * st_.slope;
   rate = std::isfinite(rate) ? std::clamp(rate, -cfg_.rate_max, cfg_.rate_max) : 0.0;
-  st_.v_centre = std::clamp(st_.v_centre + rate * dt, cfg_.v_min, cfg_.v_max);
+  if (!scan_update(in, mu, dt))  // a scan sets the centre itself
+    st_.v_centre = std::clamp(st_.v_centre + rate * dt, cfg_.v_min, cfg_.v_max);
   double v_cmd = st_.v_centre + st_.amplitude * std::sin(st_.phase);
   if (cfg_.ceiling_hold_s > 0) {  // learned ceiling (runaway_ceiling.h)
     ceiling_.release_below(level_f_.value(), cfg_.ceiling_release_rel);

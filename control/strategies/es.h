@@ -27,8 +27,18 @@
 // from the dither response, so a change of the curve up or down shows as a non-zero slope within
 // one LP time constant and the integrator walks to the new peak from where it is (schema:
 // "continuous gradient re-estimation"). Engagement starts v^ at v_start; no outside reset.
+// One change the gradient cannot see: a curve that rises to a peak at much less slip behind a
+// flat tail, where the slope under the centre is zero. For it ES keeps the best-point memory of
+// SG and FLC (best_point.h) on the means of mu^ and the slip over each dither period, only for
+// its scan after a rise (scan_rise): a sudden rise of the settled memory's level steps the centre
+// down in slip (integrator frozen, dither on) while the level holds, and returns it to the best
+// point seen, where the gradient walk resumes. The memory's go-backs and restarts are not used.
+// Off by default: each scan step needs a dither period, so the scan costs ~0.5 s of recovery after
+// every rise whose peak did not move to less slip (battery seeds 1-5: recovery after a rise
+// 0.91 -> 1.38 s at scan_rise 0.1; phases < 0.97 unchanged; docs/strategies.md).
 #include "control/filters.h"
 #include "control/params.h"
+#include "control/strategies/best_point.h"
 #include "control/strategies/runaway_ceiling.h"
 #include "control/strategy.h"
 
@@ -56,6 +66,11 @@ class ExtremumSeeking final : public Strategy {
     double ceiling_jump_mps = 0.05; //!< [m/s] ... a runaway: slip this far above the tracked command
     double ceiling_jump_rel = 0.5;  //!< [-] ... and this fraction of it
     double ceiling_release_rel = 0.7;  //!< [-] a mu level below this share of the last runaway's releases the cap
+    double scan_rise = 0;       //!< [-] rise of the period-mean |mu^| over the settled best that starts a scan (0 = off, default)
+    double scan_rel = 0.5;      //!< [-] each scan step commands this fraction of the last centre
+    double scan_settle_s = 1.0; //!< [s] the best point settled this long before a rise counts
+    double drop_rel = 0.05;     //!< [-] the scan goes on while the level stays within this of the best
+    double forget_s = 0.5;      //!< [s] a level below the best by drop_rel this long restarts the memory
     static const ParamTable<Config>& table();
   };
 
@@ -65,6 +80,7 @@ class ExtremumSeeking final : public Strategy {
     double gradient = 0;   //!< g: [-] the demodulated mu^ product (demod 0), [N*m/(m/s)] dT_l/dv (demod 1)
     double slope = 0;      //!< [1/(m/s)] s, the relative slope estimate
     double phase = 0;      //!< [rad] w t modulo 2 pi
+    BestPoint best;        //!< best-point memory over dither periods (scan after a rise only)
   };
 
   explicit ExtremumSeeking(const Config& cfg);
@@ -86,6 +102,9 @@ class ExtremumSeeking final : public Strategy {
   RunawayCeiling ceiling_;  // learned slip ceiling after a runaway (ceiling_hold_s > 0)
   bool engaged_ = false;
   bool reached_ = false;  // the slip has reached v^ since engagement (lock-in form)
+  // Means over the present dither period for the memory (scan after a rise).
+  double period_s_ = 0, sum_mu_ = 0, sum_v_ = 0;
+  bool scan_update(const StrategyInput& in, double mu, double dt);
 };
 
 }  // namespace matbench::control

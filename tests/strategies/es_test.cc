@@ -69,6 +69,33 @@ TEST(ExtremumSeeking, FollowsTheCurveUpAndDownWithoutAReset) {
   EXPECT_NEAR(run_on(es, parabola(0.1, 0.1), 6.0), 0.1, 0.01) << "adhesion down, peak at less slip";
 }
 
+TEST(ExtremumSeeking, ARiseToAPeakBehindAFlatTailIsFoundByTheScanAndMissedWithout) {
+  // Settled at the old peak (0.45 m/s, mu 0.3); the curve then rises to a table with its peak mu
+  // 0.49 at 0.058 m/s and a tail flat at 0.416 from 0.29 m/s on (battery-1-34's shape). At 0.45
+  // the dither (+-0.045) sees no slope: the gradient walk stays on the tail; the scan (0.416 >
+  // 1.1 x 0.3) steps the centre down 0.45 -> 0.225 -> 0.1125 -> 0.056 -> 0.03 while the period
+  // means stay within drop_rel of the best, then back to the best point, by the peak.
+  const auto table = [](double v) {
+    if (v <= 0.058) return 0.49 * v / 0.058;
+    if (v <= 0.29) return 0.49 + (0.416 - 0.49) * (v - 0.058) / (0.29 - 0.058);
+    return 0.416;
+  };
+  for (const double rise : {0.0, 0.1}) {
+    auto c = ExtremumSeeking::Config::table().defaults();
+    c.scan_rise = rise;
+    ExtremumSeeking es(c);
+    EXPECT_NEAR(run_on(es, parabola(0.3, 0.45), 8.0), 0.45, 0.03);
+    const double v = run_on(es, table, 6.0);
+    if (rise > 0) {
+      EXPECT_EQ(es.status().best.scans(), 1);
+      EXPECT_NEAR(v, 0.058, 0.015) << "scan on";
+    } else {
+      EXPECT_EQ(es.status().best.scans(), 0);
+      EXPECT_GT(v, 0.28) << "scan off: on the flat tail";
+    }
+  }
+}
+
 TEST(ExtremumSeeking, TheLockInIgnoresTheWheelInertiaThatBiasesTheObserversMuHat) {
   // A flat, low curve at low normal force: peak mu 0.05 at 0.6 m/s. The observer's 20 ms filter
   // leaves J (a - a_f) in mu^, 153 degrees from the slip at 4 Hz (63 degrees of the filter's
