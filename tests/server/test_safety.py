@@ -880,11 +880,13 @@ class Retention(unittest.TestCase):
         self.assertEqual((st, r["keep"]), (200, False), r)
 
         # Both workers busy with comparisons: the first identification waits in its slot, so a
-        # second is refused at once, naming the limit; the first then completes.
+        # second is refused at once, naming the limit; the first then completes. 10 seeds keep
+        # the workers busy for seconds (~0.4 s a seed here): with 2 an idle machine had finished
+        # them before the second report was asked for, and it was built instead of refused.
         for _ in range(2):
             threading.Thread(target=send, daemon=True,
                              args=(port, "POST", "/api/v1/comparisons",
-                                   json.dumps({"sequence": "paper-dry-wet", "seeds": 2}), tok["ops"], 300)).start()
+                                   json.dumps({"sequence": "paper-dry-wet", "seeds": 10}), tok["ops"], 300)).start()
         time.sleep(0.5)
         first = {}
         t = threading.Thread(target=lambda: first.update(r=send(port, "POST", f"/api/v1/runs/{rid}/identify", "{}",
