@@ -85,6 +85,18 @@ const ParamTable<SafetyConfig>& SafetyConfig::table() {
         "the band never reaches beyond this wheel motor speed: 10 rad/s under the overspeed trip, "
         "the limiter's overshoot after a sudden loss of adhesion at full torque"},
        &C::drive_speed_limit_rad_s},
+      {{"drive_runaway_mps", "m/s", 0.05, 0, 2,
+        "runaway edge of the drive's band: while slip control is engaged, the band's side in the "
+        "slip's direction comes in to (1 + drive_runaway_rel) |v*_slip| + |T''|/g + this, g the "
+        "drive's speed-limit gain at the wheel surface (rig speed_limit_gain_Nms_per_rad), so the "
+        "drive never limits the torque command near the reference but catches a runaway past a "
+        "sharp peak within ~2 ms instead of at roller + drive_slip_band_mps (battery seeds 1-5: "
+        "slip-bound violations 120 -> 42 runs, phases < 0.97 262 -> 247; README \"Safety\"); 0 = off"},
+       &C::drive_runaway_mps},
+      {{"drive_runaway_rel", "-", 1.0, 0, 10,
+        "runaway edge: the share of |v*_slip| it lies beyond the reference (1: twice the reference "
+        "plus the torque's headroom; 0.5 and 2 measured, README \"Safety\")"},
+       &C::drive_runaway_rel},
   });
   return t;
 }
@@ -217,15 +229,28 @@ std::vector<PhaseMetrics> Run::metrics() const { return impl_->metrics.compute(i
 namespace {
 // The wheel drive's speed band for this period (SafetyConfig::drive_slip_band_mps): the measured
 // roller surface speed +- the band, as wheel motor speed, within +-drive_speed_limit_rad_s.
-void set_speed_band(Command& c, double v_roller, const SafetyConfig& s, const plant::RigConfig& rig) {
+// While slip control is engaged (co.active) the side in the slip's direction (co.direction)
+// comes in to the runaway edge: (1 + drive_runaway_rel) |v*_slip| + drive_runaway_mps plus the
+// headroom |T''| / g the drive's proportional speed limit (torque <= g x distance below the
+// edge) needs to pass the commanded torque T'' untouched at up to that distance.
+void set_speed_band(Command& c, const control::SlipControlOutput& co, const SafetyConfig& s,
+                    const plant::RigConfig& rig) {
   constexpr double kInf = std::numeric_limits<double>::infinity();
   c.wheel_speed_min_rad_s = -kInf;
   c.wheel_speed_max_rad_s = kInf;
-  if (!(s.drive_slip_band_mps > 0) || !std::isfinite(v_roller)) return;
+  if (!(s.drive_slip_band_mps > 0) || !std::isfinite(co.v_roller)) return;
   const double to_motor = rig.Rg_W / rig.r_W;  // [rad/s per m/s]
   const double lim = s.drive_speed_limit_rad_s;
-  c.wheel_speed_max_rad_s = std::clamp((v_roller + s.drive_slip_band_mps) * to_motor, -lim, lim);
-  c.wheel_speed_min_rad_s = std::clamp((v_roller - s.drive_slip_band_mps) * to_motor, -lim, lim);
+  double above = s.drive_slip_band_mps, below = s.drive_slip_band_mps;  // [m/s] of slip
+  const double g = rig.speed_limit_gain_Nms_per_rad * to_motor;      // [N*m per m/s of slip]
+  const double ref = co.direction * co.v_slip_ref;                     // [m/s], >= 0 in the slip's direction
+  if (s.drive_runaway_mps > 0 && co.active && g > 0 && std::isfinite(ref) && std::isfinite(c.wheel_torque_Nm)) {
+    const double edge = (1 + s.drive_runaway_rel) * std::max(ref, 0.0) + std::abs(c.wheel_torque_Nm) / g +
+                        s.drive_runaway_mps;
+    (co.direction > 0 ? above : below) = std::min(s.drive_slip_band_mps, edge);
+  }
+  c.wheel_speed_max_rad_s = std::clamp((co.v_roller + above) * to_motor, -lim, lim);
+  c.wheel_speed_min_rad_s = std::clamp((co.v_roller - below) * to_motor, -lim, lim);
 }
 }  // namespace
 
@@ -397,7 +422,7 @@ const Sample& Run::step(double dt, StepEvents* events) {
   c.roller_enable = true;
   c.roller_speed_rpm = live ? m.roller_rpm : 0.0;
   c.spray_on = live && m.spray;
-  set_speed_band(c, co.v_roller, cfg_.safety, cfg_.rig);
+  set_speed_band(c, co, cfg_.safety, cfg_.rig);
   if (state_ == RunState::stopping && std::abs(t_ref) < 1e-9 && std::abs(c.wheel_torque_Nm) < 1e-9) {
     // Torque is down: disable the wheel drive and finish.
     state_ = alarm_ == Alarm::none              ? RunState::completed

@@ -50,6 +50,14 @@ struct SafetyConfig {
   double slip_watchdog_s = 2.0;        //!< [s] ... for longer than this cuts the torque: fault
   double drive_slip_band_mps = 2.0;    //!< [m/s] wheel drive's speed band: roller speed +- this (0 = none)
   double drive_speed_limit_rad_s = 120;  //!< [rad/s] ... and never beyond this wheel motor speed
+  //! While slip control is engaged, the band's edge in the slip's direction comes in to
+  //! (1 + drive_runaway_rel) |v*_slip| + |T''| / g + drive_runaway_mps of slip (g the drive's
+  //! speed-limit gain at the wheel surface, RigConfig::speed_limit_gain_Nms_per_rad): the torque
+  //! command is never limited while the slip is within drive_runaway_rel |v*_slip| +
+  //! drive_runaway_mps of its reference, and a runaway past a sharp peak is caught by the
+  //! drive's own speed loop there rather than at the roller + drive_slip_band_mps (README "Safety").
+  double drive_runaway_mps = 0.05;     //!< [m/s] ... margin of that edge (0 = the runaway edge is off)
+  double drive_runaway_rel = 1.0;      //!< [-] ... share of |v*_slip| beyond the reference
   static const ParamTable<SafetyConfig>& table();
 };
 
