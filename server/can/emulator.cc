@@ -153,12 +153,26 @@ void Emulator::setup_pdos() {
     count->value = static_cast<std::int64_t>(m.entries.size());
     for (std::uint8_t i = 1; i <= 8; ++i) n->sdo.find(m.map_index, i)->value = i <= m.entries.size() ? m.entries[i - 1] : 0;
   }
+  for (const SavedCobId& c : cfg_.saved_cob_ids) {
+    Node* n = node_by_id(c.node);
+    const bool is_comm = (c.comm_index >= 0x1400 && c.comm_index <= 0x15FF) || (c.comm_index >= 0x1800 && c.comm_index <= 0x19FF);
+    OdEntry* e = n && is_comm ? n->sdo.find(c.comm_index, 1) : nullptr;
+    if (!e) {
+      char b[96];
+      std::snprintf(b, sizeof b, "saved COB-ID: node %u has no PDO communication parameter 0x%04X",
+                    static_cast<unsigned>(c.node), static_cast<unsigned>(c.comm_index));
+      throw std::invalid_argument(b);
+    }
+    e->value = c.cob_id;
+  }
 }
 
 void Emulator::add_pdo(Node& n, std::uint16_t comm, std::uint32_t cob, std::vector<std::uint32_t> layout,
                        std::vector<std::uint32_t> mappable, std::int64_t inhibit, std::int64_t inhibit_max) {
   const auto map = static_cast<std::uint16_t>(comm + 0x200);
-  n.sdo.add({comm, 1, 4, true, true, false, 0, 0xFFFFFFFF, cob, ""});       // COB-ID, bit 31 = PDO off
+  // COB-ID, bit 31 = PDO off; a TPDO's with bit 30 set (no remote request), as drives default it.
+  const std::int64_t cob_default = comm >= 0x1800 ? (cob | 0x40000000u) : cob;
+  n.sdo.add({comm, 1, 4, true, true, false, 0, 0xFFFFFFFF, cob_default, ""});
   n.sdo.add({comm, 2, 1, true, true, false, 0, 255, 255, ""});              // transmission type
   n.sdo.add({comm, 3, 2, true, true, false, 0, inhibit_max, inhibit, ""});  // inhibit time [100 us]
   bool absent = false;
@@ -204,7 +218,10 @@ std::uint32_t Emulator::check_pdo_write(Node& n, const OdEntry& e, std::int64_t 
 
 bool Emulator::active(const Pdo& p) const {
   SdoServer& sdo = p.node->sdo;
-  if (sdo.find(p.comm, 1)->value & 0x80000000) return false;
+  // Off while invalid (bit 31), and on a 29-bit (bit 29) or another CAN-ID, which this node
+  // does not implement (it refuses to be written one; a saved one leaves the PDO off).
+  const std::int64_t cob_id = sdo.find(p.comm, 1)->value;
+  if ((cob_id & 0x80000000) || (cob_id & 0x3FFFFFFF) != p.cob) return false;
   const OdEntry* count = sdo.find(p.map, 0);
   if (!count) return true;  // no mapping parameter: a static PDO
   if (count->value == 0) return false;

@@ -54,6 +54,13 @@ struct SavedMapping {
   std::vector<std::uint32_t> entries;  //!< CiA 301 entries, index << 16 | sub << 8 | bits
 };
 
+//! A node's PDO COB-ID (communication parameter 0x1400.. / 0x1800.. sub 1) and what it holds.
+struct SavedCobId {
+  std::uint8_t node = 0;
+  std::uint16_t comm_index = 0;
+  std::uint32_t cob_id = 0;
+};
+
 struct EmulatorConfig {
   RigLinkConfig link;
   plant::RigConfig rig;                //!< the simulated rig (normal force, curves set by the caller)
@@ -65,6 +72,11 @@ struct EmulatorConfig {
   //! Test hook: mapping parameters a node lacks (a drive with static PDOs; SDO abort 0x06020000),
   //! as SavedMapping without entries.
   std::vector<SavedMapping> absent_mappings;
+  //! Test hook: COB-IDs (communication parameter sub 1, 0x1400.. / 0x1800..) held at boot instead
+  //! of the default (RPDO 0x200 / 0x300 + node, TPDO 0x40000180 / 0x40000280 + node: bit 30 set,
+  //! no remote request), e.g. a PDO left invalid (bit 31) or on another CAN-ID. A PDO whose COB-ID
+  //! is invalid or not its own CAN-ID (11-bit) is off. Unknown node or index: invalid_argument.
+  std::vector<SavedCobId> saved_cob_ids;
 };
 
 //! What to inject, per node (node id as in the rig configuration).

@@ -139,18 +139,50 @@ void Master::add_pdo_jobs(std::uint8_t node, PdoMapping mode, const std::vector<
   }
 }
 
+namespace {
+//! The COB-ID of PDO `p` the master sends (RPDO) or listens (TPDO) on: bit 31 and 30 clear, an
+//! 11-bit CAN-ID (CiA 301 pre-defined connection set, 0x180 / 0x200 / 0x280 / 0x300 + node).
+std::uint32_t master_cob(const PdoLayout& p, std::uint8_t node) {
+  const unsigned number = (p.map_index & 0x1FFu) + 1;
+  return p.map_index < 0x1A00 ? cob::rpdo(number, node) : cob::tpdo(number, node);
+}
+//! "RPDO1 COB-ID = 0x80000201 (bit 31: PDO off while it is mapped)" / "... = 0x00000201 (PDO on)"
+std::string cob_write_what(const std::string& name, std::uint32_t v) {
+  return name + " COB-ID = " + hex(v, 8) + (v & 0x80000000u ? " (bit 31: PDO off while it is mapped)" : " (PDO on)");
+}
+//! A COB-ID spelt out: "0x80000201 (PDO invalid: bit 31 set; 11-bit CAN-ID 0x201)",
+//! "0x20000201 (29-bit CAN-ID 0x00000201)", "0x40000191 (11-bit CAN-ID 0x191)".
+std::string cob_text(std::uint32_t v) {
+  const bool eff = v & 0x20000000u;
+  std::string s = hex(v, 8) + " (";
+  if (v & 0x80000000u) s += "PDO invalid: bit 31 set; ";
+  s += eff ? "29-bit CAN-ID " + hex(v & 0x1FFFFFFFu, 8) : "11-bit CAN-ID " + hex(v & 0x1FFFFFFFu, 3);
+  return s + ")";
+}
+}  // namespace
+
+PdoMapping Master::pdo_mode(std::uint8_t node) const {
+  return node == cfg_.wheel.node ? cfg_.wheel.pdo_mapping : node == cfg_.roller.node ? cfg_.roller.pdo_mapping
+                                                                                     : cfg_.spray_pdo_mapping;
+}
+
 void Master::add_pdo_write_jobs(std::uint8_t node, const PdoLayout& p) {
   // CiA 301: the PDO off (COB-ID bit 31), the mapping off (count 0), the entries, count n, the
-  // PDO on again with the COB-ID the master sends or listens on.
+  // PDO on again with the COB-ID the master sends or listens on. The COB-ID is read first: the
+  // master owns bit 31 (valid), bit 29 (0: 11-bit frames, the only ones it sends and takes) and
+  // bits 28..0 (the CAN-ID, bits 28..11 0); bit 30 (a TPDO's "no remote request", an RPDO's
+  // reserved bit) is the drive's, kept as read (keep_cob_bits), since the master never sends a
+  // remote request and drives default it and refuse it either way.
   const std::string name = p.name;
   const auto n = static_cast<std::uint8_t>(p.entries.size());
-  const unsigned number = (p.map_index & 0x1FFu) + 1;
-  // A TPDO's COB-ID keeps bit 30 set (no remote request: the master never sends one), since
-  // drives refuse or default it that way; an RPDO's bit 30 is reserved and written 0.
-  const std::uint32_t cob = p.map_index < 0x1A00 ? cob::rpdo(number, node) : cob::tpdo(number, node) | 0x40000000u;
+  const std::uint32_t cob = master_cob(p, node);
   const auto comm = static_cast<std::uint16_t>(p.map_index - 0x200);  // 0x1600 -> 0x1400, 0x1A00 -> 0x1800
-  jobs_.push_back({node, true, comm, 1, le(cob | 0x80000000u, 4),
-                   name + " COB-ID = " + hex(cob | 0x80000000u, 8) + " (bit 31: PDO off while it is mapped)"});
+  Job keep{node, false, comm, 1, {}, name + " COB-ID (before the mapping write)", Check::cob_keep};
+  keep.label = name;
+  jobs_.push_back(keep);
+  Job off{node, true, comm, 1, le(cob | 0x80000000u, 4), cob_write_what(name, cob | 0x80000000u)};
+  off.expected = cob | 0x80000000u;
+  jobs_.push_back(off);
   const std::size_t first_off = jobs_.size();  // every step from here on has the PDO off
   jobs_.push_back({node, true, p.map_index, 0, le(0, 1), name + " mapping count = 0 (mapping off)"});
   for (std::uint8_t i = 1; i <= n; ++i) {
@@ -159,13 +191,32 @@ void Master::add_pdo_write_jobs(std::uint8_t node, const PdoLayout& p) {
                      name + " mapping entry " + std::to_string(i) + " = " + entry_text(e.entry(), e.what)});
   }
   jobs_.push_back({node, true, p.map_index, 0, le(n, 1), name + " mapping count = " + std::to_string(n)});
-  jobs_.push_back({node, true, comm, 1, le(cob, 4), name + " COB-ID = " + hex(cob, 8) + " (PDO on)"});
+  Job on{node, true, comm, 1, le(cob, 4), cob_write_what(name, cob)};
+  on.expected = cob;
+  jobs_.push_back(on);
   for (std::size_t k = first_off; k < jobs_.size(); ++k) jobs_[k].leaves_pdo_off = true;
+}
+
+void Master::keep_cob_bits(const Job& j, std::uint32_t got) {
+  int patched = 0;
+  for (std::size_t k = job_ + 1; k < jobs_.size() && patched < 2; ++k) {
+    Job& w = jobs_[k];
+    if (!w.write || w.node != j.node || w.index != j.index || w.sub != 1) continue;
+    const std::uint32_t v = w.expected | (got & 0x40000000u);
+    w.data = le(v, 4);
+    w.what = cob_write_what(j.label, v);
+    ++patched;
+  }
 }
 
 void Master::add_pdo_check_jobs(std::uint8_t node, const PdoLayout& p) {
   const std::string name = p.name;
   const auto n = static_cast<std::uint8_t>(p.entries.size());
+  const std::uint32_t cob = master_cob(p, node);
+  const auto comm = static_cast<std::uint16_t>(p.map_index - 0x200);
+  jobs_.push_back({node, false, comm, 1, {}, name + " COB-ID", Check::cob_id, cob, name,
+                   hex(cob, 8) + " or " + hex(cob | 0x40000000u, 8) + " (PDO valid, 11-bit CAN-ID " + hex(cob, 3) +
+                       ", bit 30 either)"});
   std::string all;
   for (const PdoEntry& e : p.entries) all += (all.empty() ? "" : ", ") + hex(e.entry(), 8);
   jobs_.push_back({node, false, p.map_index, 0, {}, name + " mapping count", Check::count, n, name,
@@ -177,13 +228,22 @@ void Master::add_pdo_check_jobs(std::uint8_t node, const PdoLayout& p) {
   }
 }
 
+bool Master::check_cob_id(const Job& j, std::uint32_t got) {
+  if ((got & ~0x40000000u) == j.expected) return true;
+  const bool tpdo = j.index >= 0x1800;
+  const std::string hint = pdo_mode(j.node) == PdoMapping::write
+                               ? "; read back after the master wrote it"
+                               : std::string("; ") + node_name(j.node) + ".pdo_mapping \"write\" makes the master write it";
+  fail_startup(j.node, object_id(j.index, j.sub) + " " + j.label + " COB-ID is " + cob_text(got) + ", the master " +
+                           (tpdo ? "listens on " : "sends on ") + hex(j.expected, 3) + ": it needs " + j.need + hint);
+  return false;
+}
+
 bool Master::check_mapping(const Job& j, const std::vector<std::uint8_t>& data) {
   std::uint32_t got = 0;
   for (std::size_t i = 0; i < data.size() && i < 4; ++i) got |= static_cast<std::uint32_t>(data[i]) << (8 * i);
   if (got == j.expected && data.size() <= 4) return true;
-  const PdoMapping mode = j.node == cfg_.wheel.node    ? cfg_.wheel.pdo_mapping
-                          : j.node == cfg_.roller.node ? cfg_.roller.pdo_mapping
-                                                       : cfg_.spray_pdo_mapping;
+  const PdoMapping mode = pdo_mode(j.node);
   const std::string is = j.check == Check::count ? std::to_string(got) + " entries" : entry_text(got);
   const std::string hint = mode == PdoMapping::write
                                ? "; read back after the master wrote it"
@@ -279,6 +339,13 @@ bool Master::on_job_done(const Job& j, const SdoClient& c) {
     fail_startup(j.node, std::string(j.write ? "write " : "read ") + object_id(j.index, j.sub) + " " + j.what + ": " + buf +
                              sdo_abort_text(c.abort_code()) + hint);
     return false;
+  }
+  if (j.check == Check::cob_id || j.check == Check::cob_keep) {
+    std::uint32_t got = 0;
+    for (std::size_t i = 0; i < c.data().size() && i < 4; ++i) got |= static_cast<std::uint32_t>(c.data()[i]) << (8 * i);
+    if (j.check == Check::cob_id) return check_cob_id(j, got);
+    keep_cob_bits(j, got);
+    return true;
   }
   if (j.check != Check::none) return check_mapping(j, c.data());
   if (!j.write && j.index == 0x6076 && c.data().size() == 4) {

@@ -13,8 +13,11 @@
 //       "check" reads each mapping parameter the master uses (wheel 0x1600 RPDO1, 0x1A00 TPDO1;
 //       roller 0x1601 RPDO2, 0x1A01 TPDO2; spray 0x1600 RPDO1): sub 0 (count) and every entry
 //       (index << 16 | sub << 8 | bits), against the layout it encodes / decodes (eds.h
-//       pdo_layouts); "write" first writes them (CiA 301: COB-ID bit 31 set, count 0, the
-//       entries, count n, COB-ID bit 31 clear), then reads them back; "off" does neither.
+//       pdo_layouts), after the PDO's COB-ID (communication parameter sub 1: bit 31 clear = valid,
+//       bit 29 clear = 11-bit, the CAN-ID the master listens / sends on; bit 30 either); "write"
+//       first reads the COB-ID, then writes them (CiA 301: COB-ID bit 31 set, count 0, the
+//       entries, count n, COB-ID bit 31 clear, both COB-IDs keeping the drive's bit 30), then
+//       reads them back; "off" does neither.
 //     then NMT start; an SDO abort or timeout ends start-up naming the node, object and code, a
 //     mapping that differs names the object:sub, the value read and the value the master needs.
 //  2. cyclic: cycle() queues the RPDOs (wheel RPDO1 [controlword, target torque per-mille], with
@@ -104,8 +107,8 @@ class Master {
   Phase phase() const { return phase_; }
   //! Why start-up failed: "wheel (node 1): write 0x6060:00 = 10: abort 0x06090030 invalid value..."
   const std::string& error() const { return error_; }
-  //! While configuring: the SDO transfer start-up waits for ("roller (node 2): write 0x1017:00
-  //! heartbeat producer time, transfer 15 of 29"); empty otherwise.
+  //! While configuring: the SDO transfer start-up waits for ("wheel (node 1): read 0x1008:00
+  //! device name, transfer 16 of 34"); empty otherwise.
   std::string pending() const;
 
   //! Feed one received frame (data or error frame).
@@ -153,8 +156,10 @@ class Master {
   const canopen::Emcy* last_emcy() const { return have_emcy_ ? &last_emcy_ : nullptr; }
 
  private:
-  //! A read whose value is compared: none, a mapping count (sub 0) or a mapping entry.
-  enum class Check : std::uint8_t { none, count, entry };
+  //! A read whose value is compared: none, a mapping count (sub 0), a mapping entry, a PDO's
+  //! COB-ID (sub 1 of 0x1400.. / 0x1800..: valid, 11-bit, the CAN-ID the master uses), or (keep)
+  //! the COB-ID read before "write" writes it, whose bit 30 the two COB-ID writes that follow keep.
+  enum class Check : std::uint8_t { none, count, entry, cob_id, cob_keep };
   struct Job {
     std::uint8_t node;
     bool write;
@@ -163,7 +168,8 @@ class Master {
     std::vector<std::uint8_t> data;
     std::string what;  // for errors
     Check check = Check::none;
-    std::uint32_t expected = 0;  // the value the master needs (Check::count / entry)
+    std::uint32_t expected = 0;  // the value the master needs (Check::count / entry / cob_id; a
+                                 // COB-ID write: the value before the drive's bit 30 is added)
     std::string label;           // "RPDO1", "RPDO1 entry 3" (for a mismatch)
     std::string need;            // "4 (0x60400010, ...)", "0x20800110 (0x2080:01 ..., 16 bits)"
     bool leaves_pdo_off = false; // a step of the mapping write after the PDO was turned off
@@ -178,6 +184,12 @@ class Master {
   bool on_job_done(const Job& j, const canopen::SdoClient& c);
   //! A mapping read back against what the master needs: false (and start-up failed) when it differs.
   bool check_mapping(const Job& j, const std::vector<std::uint8_t>& data);
+  //! A COB-ID read back (Check::cob_id): false (and start-up failed) when the PDO is invalid
+  //! (bit 31), 29-bit (bit 29) or on another CAN-ID than the master's; bit 30 is not compared.
+  bool check_cob_id(const Job& j, std::uint32_t got);
+  //! Check::cob_keep: the drive's bit 30 of `got` into the COB-ID writes of that PDO after job_.
+  void keep_cob_bits(const Job& j, std::uint32_t got);
+  PdoMapping pdo_mode(std::uint8_t node) const;
   //! Start-up ends: error_ = "<node> (node n): <text>", phase failed, fault config.
   void fail_startup(std::uint8_t node, const std::string& text);
   void set_fault(LinkFault k, std::uint8_t node, std::uint16_t code = 0, std::uint8_t reg = 0, std::uint16_t sw = 0);

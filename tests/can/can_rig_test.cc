@@ -1064,8 +1064,10 @@ TEST(CanRigPdoMapping, WriteEndsStartUpNamingAnEntryTheDriveCannotMap) {
 }
 
 // A start-up that outlasts its limit names the SDO transfer it was waiting for. The default
-// configuration is 29 transfers (15 of them the mapping reads of "check"); at 0.1 ms of simulated
-// time per round trip, 2 ms end while the master waits for the 15th.
+// configuration is 34 transfers (20 of them the COB-ID and mapping reads of "check"); at 0.1 ms
+// of simulated time per round trip the limit is passed after 21 round trips: the wheel's 5 writes
+// and 9 reads (COB-ID, count and entries of RPDO1 and TPDO1) and 0x6076 take 15, 0x1008's 43-byte
+// name 8 (initiate + 7 segments of 7 bytes), so the master is in the 16th transfer.
 TEST(CanRigPdoMapping, AStartUpOverItsTimeLimitNamesTheTransferItWaitedFor) {
   Bench b(builtin_sequence("paper-dry-wet"));
   try {
@@ -1075,24 +1077,128 @@ TEST(CanRigPdoMapping, AStartUpOverItsTimeLimitNamesTheTransferItWaitedFor) {
     });
     FAIL() << "start-up finished within 2 ms";
   } catch (const std::runtime_error& e) {
-    EXPECT_STREQ(e.what(), "CAN start-up did not finish within 0.002 s; waiting for roller (node 2): write 0x1017:00 "
-                           "heartbeat producer time, transfer 15 of 29");
+    EXPECT_STREQ(e.what(), "CAN start-up did not finish within 0.002 s; waiting for wheel (node 1): read 0x1008:00 "
+                           "device name, transfer 16 of 34");
   }
 }
 
-// "off" on every node: no mapping parameter is read. The check costs 15 uploads: wheel 3 + 4,
-// roller 3 + 3, spray 2 (count and entries of each PDO).
-TEST(CanRigPdoMapping, OffReadsNoMappingParameterAndCheckCostsFifteenUploads) {
+// "off" on every node: no mapping parameter nor COB-ID is read. The check costs 20 uploads: per
+// PDO its COB-ID, count and entries: wheel (1 + 1 + 2) + (1 + 1 + 3), roller (1 + 1 + 2) +
+// (1 + 1 + 2), spray 1 + 1 + 1 = 9 + 8 + 3 (15 before the COB-IDs were read).
+TEST(CanRigPdoMapping, OffReadsNoMappingParameterAndCheckCostsTwentyUploads) {
   RigLinkConfig off;
   off.wheel.pdo_mapping = off.roller.pdo_mapping = off.spray_pdo_mapping = PdoMapping::off;
   Bench a(builtin_sequence("paper-dry-wet"), off);
   a.connect();
   Bench c(builtin_sequence("paper-dry-wet"));
   c.connect();
-  for (std::uint16_t index : {0x1600, 0x1A00, 0x1601, 0x1A01})
+  for (std::uint16_t index : {0x1600, 0x1A00, 0x1601, 0x1A01, 0x1400, 0x1800, 0x1401, 0x1801})
     for (std::uint8_t n : {1, 2, 3}) EXPECT_TRUE(sdo_read_subs(a.from_master, n, index).empty()) << int(n) << " " << index;
-  EXPECT_EQ(sdo_requests(c.from_master) - sdo_requests(a.from_master), 15u);
+  EXPECT_EQ(sdo_requests(c.from_master) - sdo_requests(a.from_master), 20u);
+  // "write" everywhere: one upload more per PDO (its COB-ID before the write), 25.
+  RigLinkConfig write;
+  write.wheel.pdo_mapping = write.roller.pdo_mapping = write.spray_pdo_mapping = PdoMapping::write;
+  Bench w(builtin_sequence("paper-dry-wet"), write);
+  w.connect();
+  const auto uploads = [](const std::vector<Frame>& frames) {
+    std::size_t n = 0;
+    for (const Frame& f : frames) n += frame_id(f) > 0x600 && frame_id(f) < 0x680 && f.data[0] == 0x40;
+    return n;
+  };
+  EXPECT_EQ(uploads(w.from_master) - uploads(a.from_master), 25u);
+  EXPECT_EQ(uploads(c.from_master) - uploads(a.from_master), 20u);
   EXPECT_EQ(a.rig->master().phase(), Master::Phase::running);
+}
+
+// "check" reads each PDO's COB-ID (sub 1 of 0x1400.. / 0x1800..) before its mapping, and ends
+// start-up when the PDO is invalid (bit 31), 29-bit (bit 29) or on a CAN-ID other than the one
+// the master sends or listens on, naming node, object:sub, the value read and the values it
+// needs. Bit 30 (no remote request / reserved) is the drive's: either passes.
+TEST(CanRigPdoMapping, CheckReadsEveryCobIdAndEndsStartUpNamingAnInvalidOrForeignOne) {
+  {
+    Bench b(builtin_sequence("paper-dry-wet"));
+    ASSERT_EQ(startup_error(b), "");
+    for (std::uint16_t index : {0x1400, 0x1800}) EXPECT_EQ(sdo_read_subs(b.from_master, 1, index), std::vector<int>{1});
+    for (std::uint16_t index : {0x1401, 0x1801}) EXPECT_EQ(sdo_read_subs(b.from_master, 2, index), std::vector<int>{1});
+    EXPECT_EQ(sdo_read_subs(b.from_master, 3, 0x1400), std::vector<int>{1});
+  }
+  const auto with = [](std::uint8_t node, std::uint16_t comm, std::uint32_t v) {
+    return [=](EmulatorConfig& ec) { ec.saved_cob_ids = {{node, comm, v}}; };
+  };
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), {}, 1, with(1, 0x1400, 0x80000201));
+    EXPECT_EQ(startup_error(b),
+              "CAN start-up: wheel (node 1): 0x1400:01 RPDO1 COB-ID is 0x80000201 (PDO invalid: bit 31 set; 11-bit "
+              "CAN-ID 0x201), the master sends on 0x201: it needs 0x00000201 or 0x40000201 (PDO valid, 11-bit CAN-ID "
+              "0x201, bit 30 either); wheel.pdo_mapping \"write\" makes the master write it");
+    EXPECT_TRUE(sdo_read_subs(b.from_master, 1, 0x1600).empty()) << "the COB-ID is read before the mapping";
+    for (std::uint8_t n : {1, 2, 3}) EXPECT_NE(b.emu->nmt(n), canopen::NmtState::operational) << "no NMT start";
+  }
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), {}, 1, with(2, 0x1801, 0x40000292));
+    EXPECT_EQ(startup_error(b),
+              "CAN start-up: roller (node 2): 0x1801:01 TPDO2 COB-ID is 0x40000292 (11-bit CAN-ID 0x292), the master "
+              "listens on 0x282: it needs 0x00000282 or 0x40000282 (PDO valid, 11-bit CAN-ID 0x282, bit 30 either); "
+              "roller.pdo_mapping \"write\" makes the master write it");
+  }
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), {}, 1, with(3, 0x1400, 0x20000203));
+    EXPECT_EQ(startup_error(b),
+              "CAN start-up: spray (node 3): 0x1400:01 RPDO1 COB-ID is 0x20000203 (29-bit CAN-ID 0x00000203), the "
+              "master sends on 0x203: it needs 0x00000203 or 0x40000203 (PDO valid, 11-bit CAN-ID 0x203, bit 30 "
+              "either); spray.pdo_mapping \"write\" makes the master write it");
+  }
+  {
+    // Bit 30 clear on the wheel's TPDO1 (remote requests allowed): the master does not care.
+    Bench b(builtin_sequence("paper-dry-wet"), {}, 1, with(1, 0x1800, 0x181));
+    EXPECT_EQ(startup_error(b), "");
+  }
+  {
+    // "off" does not read it: the invalid TPDO then stays silent and the run faults on its absence.
+    RigLinkConfig off;
+    off.wheel.pdo_mapping = PdoMapping::off;
+    Bench b(builtin_sequence("paper-dry-wet"), off, 1, with(1, 0x1800, 0xC0000181));
+    EXPECT_EQ(startup_error(b), "");
+    EXPECT_TRUE(sdo_read_subs(b.from_master, 1, 0x1800).empty());
+    exchange(b, enabled_with_band(0, 0), 6);
+    EXPECT_EQ(b.rig->master().wheel().count, 0u);
+    EXPECT_EQ(b.rig->master().fault_text(), "wheel (node 1): no TPDO for 3 periods");
+  }
+  EXPECT_THROW(Emulator({.saved_cob_ids = {{1, 0x1600, 0x201}}}), std::invalid_argument) << "a mapping parameter";
+}
+
+// "write" reads each COB-ID before it writes it and keeps the drive's bit 30 (an RPDO's reserved
+// bit, a TPDO's no-remote-request) in both writes; bit 31 is the sequence's, bit 29 and the
+// CAN-ID the master's (11-bit 0x200 / 0x180 + node), so an invalid 29-bit COB-ID is repaired.
+// Per PDO one upload more than "check": the COB-ID before and after the write.
+TEST(CanRigPdoMapping, WriteReadsTheCobIdFirstKeepsItsBit30AndRepairsAnInvalidOne) {
+  RigLinkConfig link;
+  link.wheel.pdo_mapping = link.roller.pdo_mapping = PdoMapping::write;
+  Bench b(builtin_sequence("paper-dry-wet"), link, 1, [](EmulatorConfig& ec) {
+    ec.saved_cob_ids = {{1, 0x1400, 0x40000201}, {1, 0x1800, 0x181}, {2, 0x1401, 0xA0000302}};
+  });
+  ASSERT_EQ(startup_error(b), "");
+  EXPECT_EQ(pdo_writes(b.from_master, 1),
+            (std::vector<std::string>{"1400:01=C0000201", "1600:00=0", "1600:01=60400010", "1600:02=60710010",
+                                      "1600:00=2", "1400:01=40000201", "1800:01=80000181", "1A00:00=0",
+                                      "1A00:01=60410010", "1A00:02=60770010", "1A00:03=606C0020", "1A00:00=3",
+                                      "1800:01=181"}));
+  const std::vector<std::string> roller = pdo_writes(b.from_master, 2);
+  ASSERT_GE(roller.size(), 5u);
+  EXPECT_EQ(roller.front(), "1401:01=80000302") << "bit 29 cleared: the master sends 11-bit frames";
+  EXPECT_EQ(roller[5], "1401:01=302");
+  EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1400), (std::vector<int>{1, 1})) << "before and after the write";
+  EXPECT_EQ(sdo_read_subs(b.from_master, 2, 0x1801), (std::vector<int>{1, 1}));
+  // The read comes first: the first request to 0x1400:01 is an upload (0x40), not a download.
+  const auto first = std::find_if(b.from_master.begin(), b.from_master.end(), [](const Frame& f) {
+    return frame_id(f) == 0x601 && get_u16(f.data + 1) == 0x1400 && f.data[3] == 1;
+  });
+  ASSERT_NE(first, b.from_master.end());
+  EXPECT_EQ(first->data[0], 0x40);
+  exchange(b, enabled_with_band(0, 0), 4);  // the TPDOs of the first 3 SYNCs read
+  EXPECT_EQ(b.rig->master().wheel().count, 3u) << "TPDO1 on, 0x181";
+  EXPECT_EQ(b.rig->master().roller().count, 3u) << "TPDO2 on, 0x282";
+  EXPECT_FALSE(b.rig->master().faulted()) << b.rig->master().fault_text();
 }
 
 namespace {
