@@ -241,10 +241,39 @@ std::vector<std::uint32_t> Emulator::mapping(std::uint8_t node, std::uint16_t ma
   return out;
 }
 
+std::size_t Emulator::mapped_bytes(const Pdo& p) const {
+  SdoServer& sdo = p.node->sdo;
+  const OdEntry* count = sdo.find(p.map, 0);
+  unsigned bits = 0;
+  if (!count)
+    for (std::uint32_t e : p.layout) bits += e & 0xFF;
+  for (std::uint8_t i = 1; count && i <= count->value; ++i) bits += static_cast<unsigned>(sdo.find(p.map, i)->value & 0xFF);
+  return (bits + 7) / 8;
+}
+
+bool Emulator::rpdo_length_ok(const Pdo& p, std::uint8_t len) {
+  Node& n = *p.node;
+  OdEntry* reg = n.sdo.find(0x1001, 0);
+  if (len < mapped_bytes(p)) {
+    if (!n.pdo_length_error) {
+      n.pdo_length_error = true;
+      reg->value |= 0x11;  // generic + communication error
+      if (!bus_off_) tx_.push_back(emcy_frame(n.id, 0x8210, static_cast<std::uint8_t>(reg->value)));
+    }
+    return false;
+  }
+  if (n.pdo_length_error) {
+    n.pdo_length_error = false;
+    reg->value &= ~std::int64_t{0x11};
+    if (!bus_off_) tx_.push_back(emcy_frame(n.id, 0x0000, static_cast<std::uint8_t>(reg->value)));
+  }
+  return true;
+}
+
 void Emulator::take_wheel_rpdo1(const Frame& f) {
-  // What the mapping says, entry by entry (all of them 16 bits); an entry past the frame's end
-  // is not set (a master with a shorter RPDO1), and a band bound not set is its side's limit,
-  // so a band left from a run that sent one does not linger into one that does not.
+  // What the mapping says, entry by entry (all of them 16 bits; the frame holds them all,
+  // rpdo_length_ok); a band bound not mapped is its side's limit, so a band left from a run
+  // that sent one does not linger into one whose mapping has no band.
   const Pdo& p = pdos_[kWheelRpdo1];
   const OdEntry* count = wheel_.sdo.find(p.map, 0);
   const std::uint32_t band = static_cast<std::uint32_t>(band_index_) << 16;
@@ -329,15 +358,16 @@ void Emulator::on_frame(const Frame& f, TimeNs now) {
   }
   // RPDOs, taken only when operational (CiA 301) and on (COB-ID valid, mapped), latched until
   // the next SYNC. The wheel's RPDO1 follows its mapping (take_wheel_rpdo1).
-  if (wheel_.nmt == NmtState::operational && id == cob::rpdo(1, wheel_.id) && f.len >= 2 && active(pdos_[kWheelRpdo1])) {
-    take_wheel_rpdo1(f);
-  } else if (roller_.nmt == NmtState::operational && id == cob::rpdo(2, roller_.id) && f.len >= 4 &&
-             active(pdos_[kRollerRpdo2])) {
+  // One shorter than its mapping is not processed (rpdo_length_ok: EMCY 0x8210).
+  if (wheel_.nmt == NmtState::operational && id == cob::rpdo(1, wheel_.id) && active(pdos_[kWheelRpdo1])) {
+    if (rpdo_length_ok(pdos_[kWheelRpdo1], f.len)) take_wheel_rpdo1(f);
+  } else if (roller_.nmt == NmtState::operational && id == cob::rpdo(2, roller_.id) && active(pdos_[kRollerRpdo2])) {
+    if (!rpdo_length_ok(pdos_[kRollerRpdo2], f.len)) return;
     roller_.cw_latched = get_u16(f.data);
     roller_.target_latched = get_i16(f.data + 2);
     roller_.rpdo_new = true;
-  } else if (spray_.nmt == NmtState::operational && id == cob::rpdo(1, spray_.id) && f.len >= 1 &&
-             active(pdos_[kSprayRpdo1])) {
+  } else if (spray_.nmt == NmtState::operational && id == cob::rpdo(1, spray_.id) && active(pdos_[kSprayRpdo1])) {
+    if (!rpdo_length_ok(pdos_[kSprayRpdo1], f.len)) return;
     spray_.sdo.find(0x6200, 1)->value = f.data[0];
   }
 }

@@ -8,8 +8,9 @@
 //                    (internal limit active) is set while it holds the torque; the
 //                    manufacturer-specific speed band (wheel.speed_band_object, else 0x2080)
 //                    sub 1 / sub 2 min / max motor speed INTEGER16 rpm, narrows it further: an
-//                    8-byte RPDO1 carries them in bytes 4..7 each SYNC, a 4-byte one (the
-//                    default layout) sets the full INT16 range (only 0x6080 limits)
+//                    8-byte RPDO1 carries them in bytes 4..7 each SYNC; with the default
+//                    2-entry mapping (4 bytes) the band is the full INT16 range (only 0x6080
+//                    limits), and a 4-byte RPDO1 against the band's 4 entries is not processed
 //   roller (node 2): VACON-like CiA 402 VL: RPDO2 0x300+n [controlword, VL target rpm],
 //                    TPDO2 0x280+n [statusword, VL actual rpm]; ramps to 0 when its ramp bits
 //                    (controlword bits 4..6) are not all set or it is not enabled
@@ -30,6 +31,9 @@
 // the speed band's sub 1 / sub 2 in any order and decodes what its mapping says (the default: the
 // layout of its configuration, with or without the band); every other PDO implements one layout
 // (eds.h pdo_layouts) and is off (neither sent nor taken) while its mapping is another one.
+// An RPDO with fewer data bytes than its mapping is not processed (CiA 301) and the node sends
+// EMCY 0x8210 "PDO not processed due to length error" (register 0x11) once, then EMCY 0x0000 on
+// the first RPDO long enough again; a longer one is processed (the bytes past the mapping unused).
 // Fault injection: drop or delay a node's TPDOs, freeze the wheel's feedback, a drive fault
 // with EMCY, heartbeat stop, bus-off.
 #include <nlohmann/json.hpp>
@@ -151,6 +155,7 @@ class Emulator {
     std::int16_t band_min_latched = 0, band_max_latched = 0;
     bool frozen = false;
     std::array<std::uint8_t, 8> frozen_bytes{};
+    bool pdo_length_error = false;  //!< the last RPDO was shorter than its mapping (EMCY 0x8210 sent)
   };
   //! A PDO of a node: communication and mapping parameter, COB-ID, the layout it implements and
   //! (the wheel's RPDO1 only) the entries it maps in any order.
@@ -172,6 +177,12 @@ class Emulator {
   static bool can_map(const Pdo& p, std::uint8_t sub, std::int64_t entry);
   //! The PDO is on: COB-ID valid, a count > 0 and (a fixed one) the layout it implements.
   bool active(const Pdo& p) const;
+  //! The data bytes the PDO's mapping holds (its entries' bits / 8, rounded up).
+  std::size_t mapped_bytes(const Pdo& p) const;
+  //! An RPDO of `len` bytes for `p`: true to process it; false (shorter than its mapping, CiA
+  //! 301: not processed) after an EMCY 0x8210 on the first of a run of them; the first one long
+  //! enough again sends EMCY 0x0000 (error reset). 0x1001 carries bit 4 (communication) meanwhile.
+  bool rpdo_length_ok(const Pdo& p, std::uint8_t len);
   void take_wheel_rpdo1(const Frame& f);
   Node* node_by_id(std::uint8_t id);
   void on_sync(TimeNs now);

@@ -53,7 +53,18 @@ struct Bench {
       emu->on_frame(f, t);
     }
     emu->on_time(t);
-    while (emu->pop_tx(f)) emu_side->send(f);
+    while (emu->pop_tx(f)) {
+      to_master.push_back(f);
+      emu_side->send(f);
+    }
+  }
+  //! A new master on the same emulator (as `serve` starts one per run), not yet connected.
+  void restart_master(const RigLinkConfig& link) {
+    auto [a, b2] = socketpair_bus();
+    emu_side = std::move(b2);
+    rig = std::make_unique<CanRig>(link, std::move(a), [this] { return t; });
+    from_master.clear();
+    to_master.clear();
   }
   void connect() {
     rig->connect(5.0, [this] {
@@ -67,7 +78,20 @@ struct Bench {
   std::unique_ptr<Emulator> emu;
   std::unique_ptr<CanRig> rig;
   std::vector<Frame> from_master;  //!< every frame the master sent, in order
+  std::vector<Frame> to_master;    //!< every frame the emulator sent, in order
 };
+
+//! The EMCYs (0x080 + node) the emulator sent, as "node:code", in order.
+std::vector<std::string> emcys(const std::vector<Frame>& frames) {
+  std::vector<std::string> out;
+  for (const Frame& f : frames)
+    if (frame_id(f) > 0x080 && frame_id(f) < 0x100 && f.len == 8) {
+      char b[16];
+      std::snprintf(b, sizeof b, "%u:%04X", frame_id(f) - 0x080, get_u16(f.data));
+      out.push_back(b);
+    }
+  return out;
+}
 
 //! The SDO requests to `node` that write object `index`:00 (expedited download, any size).
 std::vector<Frame> sdo_writes(const std::vector<Frame>& frames, std::uint8_t node, std::uint16_t index) {
@@ -465,8 +489,19 @@ TEST(CanRig, SpeedBandOffKeepsTheFourByteRpdo1AndOnly0x6080Limits) {
     const core::Command cmd = enabled_with_band(lo, hi);
     exchange(b, cmd, 3);
     ASSERT_EQ(b.emu->wheel_speed_band_max_rpm(), 1023);
-    b.emu->on_frame(make_frame(0x201, {0x0F, 0x00, 0x00, 0x00}), b.t);  // a master with the default layout
+    // A master with the default layout against the band's mapping: its 4-byte RPDO1 is shorter
+    // than the 8 bytes mapped, so it is not processed (CiA 301) and the band stays.
+    b.emu->on_frame(make_frame(0x201, {0x0F, 0x00, 0x00, 0x00}), b.t);
     b.emu->on_frame(canopen::sync_frame(), b.t);
+    EXPECT_EQ(b.emu->wheel_speed_band_max_rpm(), 1023);
+    // The next run's master writes its own 2-entry mapping: the band is no longer mapped and
+    // returns to the full range on its first RPDO1 (no stale band), only 0x6080 limits.
+    RigLinkConfig plain;
+    plain.wheel.pdo_mapping = PdoMapping::write;
+    b.restart_master(plain);
+    b.connect();
+    exchange(b, cmd, 3);
+    EXPECT_EQ(b.emu->mapping(1, 0x1600), (std::vector<std::uint32_t>{0x60400010, 0x60710010}));
     EXPECT_EQ(b.emu->wheel_speed_band_min_rpm(), -32768);
     EXPECT_EQ(b.emu->wheel_speed_band_max_rpm(), 32767);
     EXPECT_NEAR(b.emu->wheel_speed_max_rad_s(), 1146 * kRadSPerRpm, 1e-12);
@@ -1201,6 +1236,42 @@ TEST(CanRigPdoMapping, WriteReadsTheCobIdFirstKeepsItsBit30AndRepairsAnInvalidOn
   EXPECT_FALSE(b.rig->master().faulted()) << b.rig->master().fault_text();
 }
 
+// CiA 301: an RPDO with fewer data bytes than its mapping is not processed, and the drive says
+// so with EMCY 0x8210 (register 0x11: generic + communication), once. A master without the band
+// ("off", so nothing checks) against a drive mapping it: its 4-byte RPDO1s never reach the drive
+// (it stays switch-on disabled, no torque), and the master faults the run on the EMCY, naming it.
+TEST(CanRig, AnRpdoShorterThanTheDrivesMappingIsNotProcessedAndItsEmcy8210FaultsTheRun) {
+  RigLinkConfig off;
+  off.wheel.pdo_mapping = PdoMapping::off;
+  Bench b(builtin_sequence("paper-dry-wet"), off, 1, [](EmulatorConfig& ec) { ec.link.wheel.speed_band_object = 0x2080; });
+  ASSERT_EQ(startup_error(b), "");
+  core::Command cmd = enabled_with_band(0, 0);
+  cmd.wheel_torque_Nm = 5;
+  exchange(b, cmd, 1);  // the first RPDO1 and SYNC; the EMCY answers the RPDO1
+  EXPECT_FALSE(b.rig->master().faulted());
+  exchange(b, cmd, 1);  // read at the start of the next period
+  EXPECT_TRUE(b.rig->master().faulted());
+  exchange(b, cmd, 8);
+  ASSERT_EQ(wheel_rpdos(b.from_master).size(), 10u);
+  EXPECT_EQ(wheel_rpdos(b.from_master)[0].len, 4);
+  EXPECT_EQ(emcys(b.to_master), std::vector<std::string>{"1:8210"}) << "one EMCY for 10 short RPDOs";
+  EXPECT_EQ(b.emu->wheel_state(), cia402::State::switch_on_disabled);
+  EXPECT_EQ(b.emu->wheel_torque_cmd(), 0.0);
+  EXPECT_EQ(b.rig->master().fault().kind, LinkFault::emcy);
+  EXPECT_EQ(b.rig->master().fault_text(), "wheel (node 1): EMCY 0x8210 PDO not processed due to length error (register 0x11)");
+  EXPECT_EQ(b.rig->master().status(b.t)["last_emcy"],
+            "0x8210 PDO not processed due to length error (register 0x11) from node 1");
+  // Control: the same drive with the master's mapping written takes the same RPDO1s.
+  RigLinkConfig write = off;
+  write.wheel.pdo_mapping = PdoMapping::write;
+  Bench w(builtin_sequence("paper-dry-wet"), write, 1, [](EmulatorConfig& ec) { ec.link.wheel.speed_band_object = 0x2080; });
+  ASSERT_EQ(startup_error(w), "");
+  exchange(w, cmd, 10);
+  EXPECT_TRUE(emcys(w.to_master).empty());
+  EXPECT_EQ(w.emu->wheel_state(), cia402::State::operation_enabled);
+  EXPECT_FALSE(w.rig->master().faulted()) << w.rig->master().fault_text();
+}
+
 namespace {
 //! One expedited SDO download straight to the emulator: 0 when it answered 0x60, else the abort code.
 std::uint32_t emu_write(Emulator& e, std::uint8_t node, std::uint16_t index, std::uint8_t sub, std::uint32_t v, int bytes) {
@@ -1251,4 +1322,63 @@ TEST(Emulator, RefusesPdoMappingWritesOutOfTheCiA301Sequence) {
   // In operational the mapping is fixed (CiA 301 allows it only in pre-operational here).
   e.on_frame(canopen::nmt_frame(canopen::NmtCommand::start, 0), 0);
   EXPECT_EQ(emu_write(e, 1, 0x1A00, 0, 0, 1), 0x08000022u);
+}
+
+namespace {
+//! An expedited upload straight to the emulator: the value answered (up to 4 bytes), or -1.
+std::int64_t emu_read(Emulator& e, std::uint8_t node, std::uint16_t index, std::uint8_t sub) {
+  Frame f = make_frame(0x600u + node, {0x40, 0, 0, sub, 0, 0, 0, 0});
+  put_u16(f.data + 1, index);
+  e.on_frame(f, 0);
+  Frame out;
+  std::int64_t v = -1;
+  while (e.pop_tx(out))
+    if (frame_id(out) == 0x580u + node && (out.data[0] & 0xE0) == 0x40) v = get_u32(out.data + 4);
+  return v;
+}
+//! Feeds `f` to the emulator and returns the EMCYs it sent ("node:code").
+std::vector<std::string> emu_emcys(Emulator& e, const Frame& f) {
+  e.on_frame(f, 0);
+  std::vector<Frame> out;
+  Frame o;
+  while (e.pop_tx(o)) out.push_back(o);
+  return emcys(out);
+}
+}  // namespace
+
+// Each emulated node: an RPDO shorter than its mapping (wheel RPDO1 2 entries = 4 bytes, roller
+// RPDO2 4 bytes, spray RPDO1 1 byte) is not processed; the first of a run of them sends EMCY
+// 0x8210 with 0x1001 = 0x11, the next ones nothing; the first long enough again is processed and
+// sends EMCY 0x0000 (error reset) with 0x1001 back to 0. A longer one is processed (CiA 301).
+TEST(Emulator, AnRpdoShorterThanItsMappingIsNotProcessedWithOneEmcy8210UntilALongEnoughOne) {
+  EmulatorConfig ec;
+  Emulator e(ec);
+  e.boot(0);
+  e.on_frame(canopen::nmt_frame(canopen::NmtCommand::start, 0), 0);
+  Frame o;
+  while (e.pop_tx(o)) {
+  }
+  EXPECT_EQ(emu_emcys(e, make_frame(0x302, {0x06, 0x00, 0x10})), std::vector<std::string>{"2:8210"});
+  EXPECT_EQ(emu_read(e, 2, 0x1001, 0), 0x11);
+  EXPECT_TRUE(emu_emcys(e, make_frame(0x302, {0x06, 0x00, 0x10})).empty()) << "once per run of short RPDOs";
+  e.on_frame(canopen::sync_frame(), 0);
+  EXPECT_EQ(e.roller_state(), cia402::State::switch_on_disabled) << "not processed";
+  EXPECT_EQ(emu_emcys(e, make_frame(0x302, {0x06, 0x00, 0x10, 0x00})), std::vector<std::string>{"2:0000"});
+  EXPECT_EQ(emu_read(e, 2, 0x1001, 0), 0);
+  e.on_frame(canopen::sync_frame(), 0);
+  EXPECT_EQ(e.roller_state(), cia402::State::ready_to_switch_on) << "controlword 0x06 taken";
+  // Spray: an empty RPDO1 is short, a 2-byte one is taken (byte 0 bit 0 = valve open).
+  EXPECT_EQ(emu_emcys(e, make_frame(0x203, {})), std::vector<std::string>{"3:8210"});
+  e.on_frame(canopen::sync_frame(), 0);
+  EXPECT_FALSE(e.spray_on());
+  EXPECT_EQ(emu_emcys(e, make_frame(0x203, {0x01, 0x00})), std::vector<std::string>{"3:0000"});
+  e.on_frame(canopen::sync_frame(), 0);
+  EXPECT_TRUE(e.spray_on());
+  // Wheel: 3 bytes for its 4 mapped is short; 8 bytes for 4 mapped is taken, bytes 4..7 unused.
+  EXPECT_EQ(emu_emcys(e, make_frame(0x201, {0x06, 0x00, 0x00})), std::vector<std::string>{"1:8210"});
+  EXPECT_EQ(emu_emcys(e, make_frame(0x201, {0x06, 0x00, 0x00, 0x00, 0x10, 0x00, 0x20, 0x00})),
+            std::vector<std::string>{"1:0000"});
+  e.on_frame(canopen::sync_frame(), 0);
+  EXPECT_EQ(e.wheel_state(), cia402::State::ready_to_switch_on);
+  EXPECT_EQ(e.wheel_speed_band_min_rpm(), -32768) << "the band is not mapped";
 }
