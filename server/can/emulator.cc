@@ -1,6 +1,7 @@
 #include "server/can/emulator.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -64,6 +65,80 @@ Injection parse_injection(const std::string& text) {
                                 "heartbeat-stop:N, bus-off or clear");
   }
   return inj;
+}
+
+namespace {
+//! "NODE:INDEX[=VALUE]" -> node id, index, value text (npos when there is no '=').
+struct HookText {
+  std::uint8_t node = 0;
+  std::uint16_t index = 0;
+  bool has_value = false;
+  std::string value;
+};
+std::uint32_t parse_u32(const std::string& v, const std::string& what) {
+  std::size_t used = 0;
+  unsigned long long n = 0;
+  try {
+    if (!v.empty() && v[0] != '-' && v[0] != '+') n = std::stoull(v, &used, 0);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (v.empty() || used != v.size() || n > 0xFFFFFFFFull)
+    throw std::invalid_argument(what + ": '" + v + "' is not an unsigned 32-bit integer (hex 0x.. or decimal)");
+  return static_cast<std::uint32_t>(n);
+}
+HookText parse_hook(const std::string& text, const RigLinkConfig& link, const char* kind, bool value, const char* form) {
+  const std::string what = std::string(kind) + " '" + text + "'";
+  const auto colon = text.find(':');
+  const auto eq = text.find('=');
+  if (colon == std::string::npos || (value && (eq == std::string::npos || eq < colon)) || (!value && eq != std::string::npos))
+    throw std::invalid_argument(what + ": expected " + form);
+  HookText h;
+  const std::string node = text.substr(0, colon);
+  if (node == "wheel") h.node = link.wheel.node;
+  else if (node == "roller") h.node = link.roller.node;
+  else if (node == "spray") h.node = link.spray_node;
+  else {
+    const std::uint32_t n = node.empty() || !std::isdigit(static_cast<unsigned char>(node[0])) ? 0 : parse_u32(node, what);
+    if (n != link.wheel.node && n != link.roller.node && n != link.spray_node)
+      throw std::invalid_argument(what + ": node '" + node + "' is none of wheel (" + std::to_string(link.wheel.node) +
+                                  "), roller (" + std::to_string(link.roller.node) + ") or spray (" +
+                                  std::to_string(link.spray_node) + ")");
+    h.node = static_cast<std::uint8_t>(n);
+  }
+  const std::string index = text.substr(colon + 1, value ? eq - colon - 1 : std::string::npos);
+  const std::uint32_t i = parse_u32(index, what);
+  if (i > 0xFFFF) throw std::invalid_argument(what + ": index '" + index + "' is not a 16-bit object index");
+  h.index = static_cast<std::uint16_t>(i);
+  if (value) {
+    h.has_value = true;
+    h.value = text.substr(eq + 1);
+  }
+  return h;
+}
+}  // namespace
+
+SavedMapping parse_saved_mapping(const std::string& text, const RigLinkConfig& link) {
+  const HookText h = parse_hook(text, link, "saved mapping", true, "NODE:INDEX=ENTRY[,ENTRY...], e.g. wheel:0x1600=0x60710010,0x60400010");
+  SavedMapping m{h.node, h.index, {}};
+  for (std::size_t start = 0; !h.value.empty();) {  // "" = no entries (a count of 0)
+    const auto comma = h.value.find(',', start);
+    m.entries.push_back(parse_u32(h.value.substr(start, comma == std::string::npos ? std::string::npos : comma - start),
+                                  "saved mapping '" + text + "'"));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return m;
+}
+
+SavedMapping parse_absent_mapping(const std::string& text, const RigLinkConfig& link) {
+  const HookText h = parse_hook(text, link, "absent mapping", false, "NODE:INDEX, e.g. wheel:0x1A00");
+  return {h.node, h.index, {}};
+}
+
+SavedCobId parse_saved_cob_id(const std::string& text, const RigLinkConfig& link) {
+  const HookText h = parse_hook(text, link, "saved COB-ID", true, "NODE:INDEX=COBID, e.g. roller:0x1801=0x80000282");
+  return {h.node, h.index, parse_u32(h.value, "saved COB-ID '" + text + "'")};
 }
 
 Emulator::Emulator(const EmulatorConfig& cfg) : cfg_(cfg), rig_(cfg.rig, cfg.seed) {
@@ -140,6 +215,16 @@ void Emulator::setup_pdos() {
   add_pdo(spray_, 0x1400, cob::rpdo(1, spray_.id), entries_of(pdo_layouts("cia401-do")[0]), {}, 0, 65535);
   for (Node* n : {&wheel_, &roller_, &spray_})
     n->sdo.validate = [this, n](const OdEntry& e, std::int64_t v) { return check_pdo_write(*n, e, v); };
+  for (const SavedMapping& m : cfg_.absent_mappings) {
+    bool known = false;
+    for (const Pdo& p : pdos_) known |= p.node->id == m.node && p.map == m.map_index;
+    if (!known) {
+      char b[96];
+      std::snprintf(b, sizeof b, "absent mapping: node %u has no PDO mapping parameter 0x%04X",
+                    static_cast<unsigned>(m.node), static_cast<unsigned>(m.map_index));
+      throw std::invalid_argument(b);
+    }
+  }
   for (const SavedMapping& m : cfg_.saved_mappings) {
     Node* n = node_by_id(m.node);
     const bool is_mapping = (m.map_index >= 0x1600 && m.map_index <= 0x17FF) || (m.map_index >= 0x1A00 && m.map_index <= 0x1BFF);

@@ -83,6 +83,17 @@ struct EmulatorConfig {
   std::vector<SavedCobId> saved_cob_ids;
 };
 
+//! `matbench emulate` flags for the test hooks above, nodes named as in `link` (wheel, roller,
+//! spray) or by id, indices and values hex (0x..) or decimal; std::invalid_argument naming the text:
+//!   --saved-mapping NODE:INDEX=ENTRY[,ENTRY...]  "wheel:0x1600=0x60710010,0x60400010" (or
+//!                                                "wheel:0x1600=" for a count of 0)
+//!   --absent-mapping NODE:INDEX                  "wheel:0x1A00"
+//!   --saved-cob-id NODE:INDEX=COBID              "roller:0x1801=0x80000282"
+//! Whether the node has that parameter is checked when the Emulator is built (invalid_argument).
+SavedMapping parse_saved_mapping(const std::string& text, const RigLinkConfig& link);
+SavedMapping parse_absent_mapping(const std::string& text, const RigLinkConfig& link);
+SavedCobId parse_saved_cob_id(const std::string& text, const RigLinkConfig& link);
+
 //! What to inject, per node (node id as in the rig configuration).
 struct Injection {
   enum class Kind { drop_tpdo, delay_tpdo, freeze_feedback, drive_fault, heartbeat_stop, bus_off, clear };

@@ -48,6 +48,8 @@ void log_frame(can::TrafficLog* log, const can::Frame& fr) {
 const char* kEmulateHelp =
     "usage: matbench emulate --can unix:PATH|IFACE [--rig-config FILE] [--sequence NAME|FILE] [--seed N]\n"
     "                        [--inject SPEC]... [--inject-after-syncs N] [--control PATH] [--log FILE]\n"
+    "                        [--saved-mapping NODE:INDEX=ENTRY,...]... [--absent-mapping NODE:INDEX]...\n"
+    "                        [--saved-cob-id NODE:INDEX=COBID]...\n"
     "Runs the simulated rig behind three emulated CANopen nodes (CiA 402 CST wheel drive, VACON-like\n"
     "VL roller drive, CiA 401 spray valve). For unix:PATH it creates the local bus at PATH.\n"
     "  --can SPEC             unix:PATH (local bus, created here) or a SocketCAN interface\n"
@@ -59,7 +61,17 @@ const char* kEmulateHelp =
     "                         fault:N[:CODE], heartbeat-stop:N, bus-off, clear (repeatable)\n"
     "  --inject-after-syncs N apply the --inject faults after N SYNCs (default 0: at once)\n"
     "  --control PATH         unix datagram socket: each datagram is one SPEC, answered 'ok' or the error\n"
-    "  --log FILE             record every frame in candump -L format\n";
+    "  --log FILE             record every frame in candump -L format\n"
+    "  --saved-mapping NODE:INDEX=ENTRY,...\n"
+    "                         boot NODE (wheel, roller, spray or its id) with these CiA 301 entries\n"
+    "                         (index << 16 | sub << 8 | bits) in mapping parameter INDEX, as a drive\n"
+    "                         whose saved mapping differs, e.g. wheel:0x1600=0x60710010,0x60400010\n"
+    "                         (controlword and target torque swapped); '=' alone: count 0 (repeatable)\n"
+    "  --absent-mapping NODE:INDEX\n"
+    "                         NODE has no mapping parameter INDEX (static PDO: abort 0x06020000)\n"
+    "  --saved-cob-id NODE:INDEX=COBID\n"
+    "                         boot with COB-ID COBID in communication parameter INDEX sub 1, e.g.\n"
+    "                         wheel:0x1400=0x80000201 (RPDO1 invalid) (repeatable)\n";
 
 }  // namespace
 
@@ -67,6 +79,7 @@ int emulate_main(int argc, char** argv) {
   std::string spec, rig_config, sequence = "paper-dry-wet", control, log_path;
   long long seed = 1, inject_after = 0;
   std::vector<can::Injection> injections;
+  std::vector<std::string> saved_mappings, absent_mappings, saved_cob_ids;  // parsed once the nodes are known
   const auto bad = [](const std::string& m) {
     std::cerr << "matbench emulate: " << m << "\n(see 'matbench emulate --help')\n";
     return 2;
@@ -91,6 +104,9 @@ int emulate_main(int argc, char** argv) {
         if (used != v.size() || n < 0) return bad(a + " = " + v + " must be an integer >= 0");
         (a == "--seed" ? seed : inject_after) = n;
       } else if (a == "--inject") injections.push_back(can::parse_injection(v));
+      else if (a == "--saved-mapping") saved_mappings.push_back(v);
+      else if (a == "--absent-mapping") absent_mappings.push_back(v);
+      else if (a == "--saved-cob-id") saved_cob_ids.push_back(v);
       else return bad("unknown option " + a);
     } catch (const std::invalid_argument& e) {
       return bad(e.what());
@@ -102,6 +118,14 @@ int emulate_main(int argc, char** argv) {
   try {
     can::EmulatorConfig ec;
     if (!rig_config.empty()) ec.link = can::load_rig_link_config(rig_config);
+    try {
+      for (const auto& t : saved_mappings) ec.saved_mappings.push_back(can::parse_saved_mapping(t, ec.link));
+      for (const auto& t : absent_mappings) ec.absent_mappings.push_back(can::parse_absent_mapping(t, ec.link));
+      for (const auto& t : saved_cob_ids) ec.saved_cob_ids.push_back(can::parse_saved_cob_id(t, ec.link));
+      can::Emulator probe(ec);  // a node without that parameter: named before the bus is created
+    } catch (const std::invalid_argument& e) {
+      return bad(e.what());
+    }
     ec.seed = static_cast<std::uint64_t>(seed);
     ec.rig.T_rated_W = ec.link.wheel.rated_torque_Nm;
     ec.rig.T_rated_R = ec.link.roller.rated_torque_Nm;

@@ -1382,3 +1382,44 @@ TEST(Emulator, AnRpdoShorterThanItsMappingIsNotProcessedWithOneEmcy8210UntilALon
   EXPECT_EQ(e.wheel_state(), cia402::State::ready_to_switch_on);
   EXPECT_EQ(e.wheel_speed_band_min_rpm(), -32768) << "the band is not mapped";
 }
+
+// `matbench emulate --saved-mapping / --absent-mapping / --saved-cob-id`: nodes by name (as the
+// rig configuration numbers them) or id, hex or decimal; every malformed text is named.
+TEST(Emulator, SavedMappingAndCobIdFlagsAreParsedOrRejectedNamingTheText) {
+  RigLinkConfig link;
+  link.roller.node = 5;
+  const SavedMapping m = parse_saved_mapping("wheel:0x1600=0x60710010,1614807056", link);
+  EXPECT_EQ(m.node, 1);
+  EXPECT_EQ(m.map_index, 0x1600);
+  EXPECT_EQ(m.entries, (std::vector<std::uint32_t>{0x60710010, 0x60400010}));
+  EXPECT_TRUE(parse_saved_mapping("3:0x1600=", link).entries.empty()) << "a count of 0";
+  EXPECT_EQ(parse_absent_mapping("roller:0x1A01", link).node, 5);
+  const SavedCobId c = parse_saved_cob_id("roller:6145=0x80000285", link);
+  EXPECT_EQ(c.node, 5);
+  EXPECT_EQ(c.comm_index, 0x1801);
+  EXPECT_EQ(c.cob_id, 0x80000285u);
+  const auto error = [&](const std::function<void()>& f) -> std::string {
+    try {
+      f();
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_EQ(error([&] { parse_saved_mapping("wheel=0x1600", link); }),
+            "saved mapping 'wheel=0x1600': expected NODE:INDEX=ENTRY[,ENTRY...], e.g. wheel:0x1600=0x60710010,0x60400010");
+  EXPECT_EQ(error([&] { parse_saved_mapping("2:0x1601=1", link); }),
+            "saved mapping '2:0x1601=1': node '2' is none of wheel (1), roller (5) or spray (3)");
+  EXPECT_EQ(error([&] { parse_saved_mapping("wheel:0x1600=0x60710010,", link); }),
+            "saved mapping 'wheel:0x1600=0x60710010,': '' is not an unsigned 32-bit integer (hex 0x.. or decimal)");
+  EXPECT_EQ(error([&] { parse_saved_mapping("wheel:0x10000=1", link); }),
+            "saved mapping 'wheel:0x10000=1': index '0x10000' is not a 16-bit object index");
+  EXPECT_EQ(error([&] { parse_absent_mapping("wheel:0x1A00=1", link); }),
+            "absent mapping 'wheel:0x1A00=1': expected NODE:INDEX, e.g. wheel:0x1A00");
+  EXPECT_EQ(error([&] { parse_saved_cob_id("wheel:0x1400=0x100000000", link); }),
+            "saved COB-ID 'wheel:0x1400=0x100000000': '0x100000000' is not an unsigned 32-bit integer (hex 0x.. or "
+            "decimal)");
+  EmulatorConfig ec;
+  ec.absent_mappings = {{2, 0x1600, {}}};
+  EXPECT_EQ(error([&] { Emulator e(ec); }), "absent mapping: node 2 has no PDO mapping parameter 0x1600");
+}

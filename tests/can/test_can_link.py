@@ -282,6 +282,40 @@ class Link(unittest.TestCase):
         else:
             print("log2asc not installed: candump -L syntax checked by regex only", file=sys.stderr)
 
+    def test_a_saved_mapping_given_to_emulate_is_refused_by_check_naming_the_entry_and_repaired_by_write(self):
+        # The emulated wheel boots with RPDO1's controlword and target torque swapped, the roller
+        # with TPDO2 invalid (COB-ID bit 31): a drive whose saved mapping differs from the master's.
+        self.emu.stop()
+        self.emu = Emulator(self.tmp, "--saved-mapping", "wheel:0x1600=0x60710010,0x60400010",
+                            "--saved-cob-id", "roller:0x1801=0xC0000282")
+        seq = os.path.join(self.tmp, "seq.json")
+        with open(seq, "w") as f:
+            json.dump(SEQUENCE, f)
+
+        def run(wheel, roller):
+            cfg = dict(RIG_CONFIG, wheel={"pdo_mapping": wheel}, roller={"pdo_mapping": roller})
+            path = os.path.join(self.tmp, f"rig-{wheel}-{roller}.json")
+            with open(path, "w") as f:
+                json.dump(cfg, f)
+            return subprocess.run([MATBENCH, "run", "--strategy", "flc", "--sequence", seq, "--rig",
+                                   "can:unix:" + self.emu.bus, "--rig-config", path, "--json"],
+                                  capture_output=True, text=True, timeout=60)
+
+        out = run("check", "check")
+        self.assertEqual(out.returncode, 1, out.stdout)
+        self.assertIn('CAN start-up: wheel (node 1): 0x1600:01 RPDO1 entry 1 maps 0x60710010 (0x6071:00, 16 bits), '
+                      'the master needs 0x60400010 (0x6040:00 controlword, 16 bits); wheel.pdo_mapping "write" makes '
+                      'the master write it', out.stderr)
+        out = run("write", "check")
+        self.assertEqual(out.returncode, 1, out.stdout)
+        self.assertIn('CAN start-up: roller (node 2): 0x1801:01 TPDO2 COB-ID is 0xC0000282 (PDO invalid: bit 31 set; '
+                      '11-bit CAN-ID 0x282), the master listens on 0x282: it needs 0x00000282 or 0x40000282 (PDO '
+                      'valid, 11-bit CAN-ID 0x282, bit 30 either); roller.pdo_mapping "write" makes the master write it',
+                      out.stderr)
+        out = run("write", "write")
+        self.assertEqual(out.returncode, 0, out.stderr)
+        self.assertEqual(json.loads(out.stdout)["status"], "completed")
+
     def test_bad_can_options_exit_non_zero_naming_the_problem(self):
         r = subprocess.run([MATBENCH, "serve", "--port", "0", "--rig", "can:unix:" + self.tmp + "/nobus"],
                            capture_output=True, text=True, timeout=20)
@@ -291,6 +325,14 @@ class Link(unittest.TestCase):
                            capture_output=True, text=True, timeout=20)
         self.assertEqual(r.returncode, 2)
         self.assertIn("fault injection 'explode:1'", r.stderr)
+        r = subprocess.run([MATBENCH, "emulate", "--can", "unix:" + self.tmp + "/b4", "--saved-mapping", "wheel:0x1700=1"],
+                           capture_output=True, text=True, timeout=20)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("saved mapping: node 1 has no PDO mapping parameter 0x1700", r.stderr)
+        r = subprocess.run([MATBENCH, "emulate", "--can", "unix:" + self.tmp + "/b5", "--saved-cob-id", "wheel:0x1400"],
+                           capture_output=True, text=True, timeout=20)
+        self.assertEqual(r.returncode, 2)
+        self.assertIn("saved COB-ID 'wheel:0x1400': expected NODE:INDEX=COBID", r.stderr)
         with open(os.path.join(self.tmp, "bad.json"), "w") as f:
             f.write('{"wheel": {"node": 0}}')
         r = subprocess.run([MATBENCH, "emulate", "--can", "unix:" + self.tmp + "/b3", "--rig-config",
