@@ -17,6 +17,7 @@ set(MATBENCH_CAN_LINK_TESTS
   Link.test_the_live_stream_carries_a_link_event_when_a_node_or_the_bus_changes
   Link.test_headless_run_on_the_can_rig_completes_and_the_traffic_log_parses_with_log2asc
   Link.test_bad_can_options_exit_non_zero_naming_the_problem
+  Link.test_a_saved_mapping_given_to_emulate_is_refused_by_check_naming_the_entry_and_repaired_by_write
 )
 foreach(t ${MATBENCH_CAN_LINK_TESTS})
   add_test(NAME can.${t}
