@@ -190,6 +190,10 @@ std::string object_id(std::uint16_t index, std::uint8_t sub) {
 void check_mapping_parameter(const std::map<std::uint32_t, EdsObject>& od, const PdoLayout& p,
                              std::vector<std::string>& problems) {
   const auto at = [&](std::uint8_t sub) { return od.find(static_cast<std::uint32_t>(p.map_index) << 8 | sub); };
+  const auto comm = static_cast<std::uint16_t>(p.map_index - 0x200);
+  const auto cob = od.find(static_cast<std::uint32_t>(comm) << 8 | 1);
+  if (cob != od.end() && cob->second.access == "wo")
+    problems.push_back(object_id(comm, 1) + " " + p.name + " COB-ID: AccessType wo, the master reads it back");
   std::string expected;
   for (const auto& e : p.entries) expected += (expected.empty() ? "" : ", ") + hex32(e.entry());
   const std::string head = object_id(p.map_index, 0).substr(0, 6) + " " + p.name + " mapping";
@@ -240,6 +244,11 @@ void check_mapping_writable(const std::map<std::uint32_t, EdsObject>& od, const 
       problems.push_back(head + "AccessType " + it->second.access + ", " + does + " (pdo_mapping \"write\")");
   };
   need(comm, 1, "COB-ID", false);
+  // The COB-ID is read before it is written (its bit 30 kept) and read back after.
+  const auto cob = od.find(static_cast<std::uint32_t>(comm) << 8 | 1);
+  if (cob != od.end() && cob->second.access == "wo")
+    problems.push_back(object_id(comm, 1) + " " + p.name +
+                       " COB-ID: AccessType wo, the master reads it before and after writing it (pdo_mapping \"write\")");
   need(p.map_index, 0, "mapping count", true);
   for (std::size_t i = 1; i <= p.entries.size(); ++i)
     need(p.map_index, static_cast<std::uint8_t>(i), "mapping entry " + std::to_string(i), true);

@@ -2,6 +2,7 @@
 // the right DataType and AccessType, named when not.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <unistd.h>
@@ -268,7 +269,17 @@ TEST(Eds, WithPdoMappingWriteTheDefaultsDoNotMatterButTheMappingMustBeWritable) 
   ASSERT_EQ(w2.size(), 1u);
   EXPECT_EQ(w2[0], "0x1800:01 TPDO1 COB-ID: AccessType ro, the master writes it (pdo_mapping \"write\")");
   replace_once(text, object("1800sub1", "0x0007", "ro", false, "0x181"), object("1800sub1", "0x0007", "wo", false, "0x181"));
-  EXPECT_TRUE(check_pdo_mapping(parse_eds(text), layouts, true).empty()) << "a COB-ID is only written";
+  // The COB-ID is read before it is written (bit 30 kept) and read back: write-only will not do,
+  // with "write" nor with "check".
+  const auto wo = check_pdo_mapping(parse_eds(text), layouts, true);
+  ASSERT_EQ(wo.size(), 1u);
+  EXPECT_EQ(wo[0], "0x1800:01 TPDO1 COB-ID: AccessType wo, the master reads it before and after writing it (pdo_mapping "
+                   "\"write\")");
+  const auto wo_check = check_pdo_mapping(parse_eds(text), layouts, false);
+  EXPECT_NE(std::find(wo_check.begin(), wo_check.end(), "0x1800:01 TPDO1 COB-ID: AccessType wo, the master reads it back"),
+            wo_check.end());
+  replace_once(text, object("1800sub1", "0x0007", "wo", false, "0x181"), object("1800sub1", "0x0007", "rw", false, "0x181"));
+  EXPECT_TRUE(check_pdo_mapping(parse_eds(text), layouts, true).empty());
   // An entry the master reads back after writing it cannot be write-only.
   replace_once(text, object("1600sub4", "0x0007", "rw", false, "0"), object("1600sub4", "0x0007", "wo", false, "0"));
   const auto w3 = check_pdo_mapping(parse_eds(text), layouts, true);
