@@ -68,10 +68,11 @@ void CanRig::connect(double timeout_s, const std::function<void()>& pump) {
   const RigLinkConfig& c = master_.config();
   if (!c.wheel.eds.empty())
     check_eds_file(c.wheel.eds, c.wheel.profile, "CAN start-up: wheel (node " + std::to_string(c.wheel.node) + ")",
-                   c.wheel.max_motor_speed_rpm != 0, c.wheel.speed_band_object, c.wheel.pdo_mapping == PdoMapping::write);
+                   c.wheel.max_motor_speed_rpm != 0, c.wheel.speed_band_object,
+                   c.wheel.pdo_mapping == PdoMapping::write || c.wheel.pdo_mapping == PdoMapping::store);
   if (!c.roller.eds.empty())
     check_eds_file(c.roller.eds, c.roller.profile, "CAN start-up: roller (node " + std::to_string(c.roller.node) + ")", false,
-                   0, c.roller.pdo_mapping == PdoMapping::write);
+                   0, c.roller.pdo_mapping == PdoMapping::write || c.roller.pdo_mapping == PdoMapping::store);
   const TimeNs t0 = now();
   master_.start(t0);
   flush();

@@ -93,6 +93,8 @@ Frame emcy_frame(std::uint8_t node, std::uint16_t code, std::uint8_t error_regis
 const char* emcy_text(std::uint16_t code);
 
 // ---- SDO -------------------------------------------------------------------------------------
+//! CiA 301 0x1010 store parameters signature "save" (little-endian UNSIGNED32).
+inline constexpr std::uint32_t kStoreSignature = 0x65766173;
 namespace abort {
 inline constexpr std::uint32_t toggle = 0x05030000;
 inline constexpr std::uint32_t timeout = 0x05040000;

@@ -150,6 +150,7 @@ Emulator::Emulator(const EmulatorConfig& cfg) : cfg_(cfg), rig_(cfg.rig, cfg.see
   spray_.id = cfg.link.spray_node;
   spray_.name = "spray";
   setup_od();
+  for (Node* n : {&wheel_, &roller_, &spray_}) n->stored = comm_parameters(*n);  // what it boots with
   sensors_ = rig_.sample(cfg.link.period_s);
 }
 
@@ -161,8 +162,14 @@ void Emulator::setup_od() {
     n.sdo.add({0x1008, 0, 0, true, false, false, 0, 0, 0, name});
     n.sdo.add({0x1017, 0, 2, true, true, false, 0, 65535, 0, ""});
   };
+  const auto store = [this](Node& n) {
+    if (cfg_.store_capability < 0) return;
+    n.sdo.add({0x1010, 0, 1, true, false, false, 0, 255, 1, ""});
+    n.sdo.add({0x1010, 1, 4, true, true, false, 0, 0xFFFFFFFF, cfg_.store_capability, ""});
+  };
   const auto mnm = [](double nm) { return static_cast<std::int64_t>(std::llround(nm * 1000)); };
   common(wheel_, 0x00020192, "matbench emulated wheel drive (CiA 402 CST)");
+  store(wheel_);
   wheel_.sdo.add({0x6040, 0, 2, true, true, false, 0, 0xFFFF, 0, ""});
   wheel_.sdo.add({0x6041, 0, 2, true, false, false, 0, 0xFFFF, 0x40, ""});
   wheel_.sdo.add({0x6060, 0, 1, true, true, true, 1, 10, 0, ""});  // modes 1..10; the master wants 10 (CST)
@@ -179,6 +186,7 @@ void Emulator::setup_od() {
   wheel_.sdo.add({band_index_, 2, 2, true, true, true, INT16_MIN, INT16_MAX, INT16_MAX, ""});
 
   common(roller_, 0x00010192, "VACON NXP OPT-C6 (emulated, CiA 402 VL)");
+  store(roller_);
   roller_.sdo.add({0x6040, 0, 2, true, true, false, 0, 0xFFFF, 0, ""});
   roller_.sdo.add({0x6041, 0, 2, true, false, false, 0, 0xFFFF, 0x40, ""});
   roller_.sdo.add({0x6060, 0, 1, true, true, true, 2, 2, 0, ""});  // VL only
@@ -187,6 +195,7 @@ void Emulator::setup_od() {
   roller_.sdo.add({0x6076, 0, 4, true, false, false, 0, 0xFFFFFFFF, mnm(cfg_.rig.T_rated_R), ""});
 
   common(spray_, 0x000F0191, "matbench emulated spray valve (CiA 401)");
+  store(spray_);
   spray_.sdo.add({0x6200, 0, 1, true, false, false, 0, 255, 1, ""});
   spray_.sdo.add({0x6200, 1, 1, true, true, false, 0, 255, 0, ""});
   setup_pdos();
@@ -288,6 +297,8 @@ std::uint32_t Emulator::check_pdo_count(const Pdo& p, std::int64_t count) {
 }
 
 std::uint32_t Emulator::check_pdo_write(Node& n, const OdEntry& e, std::int64_t v) {
+  // Store parameters: only the signature "save", and only when the node saves on command.
+  if (e.index == 0x1010 && e.sub == 1) return v == kStoreSignature && (cfg_.store_capability & 1) ? 0 : 0x08000020;
   for (const Pdo& p : pdos_) {
     if (p.node != &n) continue;
     if (e.index == p.comm && e.sub == 1) return (v & 0x3FFFFFFF) == p.cob ? 0 : abort::out_of_range;
@@ -299,6 +310,20 @@ std::uint32_t Emulator::check_pdo_write(Node& n, const OdEntry& e, std::int64_t 
     return can_map(p, e.sub, v) ? 0 : abort::not_mappable;
   }
   return 0;
+}
+
+std::vector<std::pair<OdEntry*, std::int64_t>> Emulator::comm_parameters(Node& n) {
+  std::vector<std::pair<OdEntry*, std::int64_t>> out;
+  const auto add = [&](std::uint16_t index, std::uint8_t sub) {
+    if (OdEntry* e = n.sdo.find(index, sub)) out.emplace_back(e, e->value);
+  };
+  add(0x1017, 0);
+  for (const Pdo& p : pdos_) {
+    if (p.node != &n) continue;
+    for (std::uint8_t s = 1; s <= 3; ++s) add(p.comm, s);
+    for (std::uint8_t s = 0; s <= 8; ++s) add(p.map, s);
+  }
+  return out;
 }
 
 bool Emulator::active(const Pdo& p) const {
@@ -412,6 +437,12 @@ void Emulator::nmt_command(Node& n, std::uint8_t cs, TimeNs now) {
     case 0x80: n.nmt = NmtState::preop; break;
     case 0x81:
     case 0x82:
+      // Reset: the communication parameters it boots with (the stored ones); reset node also
+      // resets the application (the power stage off).
+      for (auto& [e, v] : n.stored) e->value = v;
+      n.pdo_length_error = false;
+      n.sdo.find(0x1001, 0)->value = 0;
+      if (cs == 0x81 && n.state != cia402::State::fault) n.state = cia402::State::switch_on_disabled;
       n.nmt = NmtState::boot;
       if (!bus_off_) tx_.push_back(heartbeat_frame(n.id, NmtState::boot));
       n.nmt = NmtState::preop;
@@ -438,6 +469,10 @@ void Emulator::on_frame(const Frame& f, TimeNs now) {
       if (n->nmt == NmtState::stopped) return;  // SDO is off in stopped
       Frame out;
       if (n->sdo.on_frame(f, out) && !bus_off_) tx_.push_back(out);
+      if (OdEntry* s = n->sdo.find(0x1010, 1); s && s->value == kStoreSignature) {
+        n->stored = comm_parameters(*n);  // saved: it boots with these from now on
+        s->value = cfg_.store_capability;
+      }
       return;
     }
   }

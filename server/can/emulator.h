@@ -34,6 +34,10 @@
 // An RPDO with fewer data bytes than its mapping is not processed (CiA 301) and the node sends
 // EMCY 0x8210 "PDO not processed due to length error" (register 0x11) once, then EMCY 0x0000 on
 // the first RPDO long enough again; a longer one is processed (the bytes past the mapping unused).
+// Store (CiA 301 0x1010:01 = "save", 0x65766173; sub 1 reads 1: saves on command): each node's
+// communication parameters (heartbeat 0x1017, PDO COB-IDs, transmission types, inhibit times and
+// mappings) are kept as the ones it boots with; NMT reset node / reset communication restores
+// them (the boot values until a store), so an unstored mapping is lost at a reset.
 // Fault injection: drop or delay a node's TPDOs, freeze the wheel's feedback, a drive fault
 // with EMCY, heartbeat stop, bus-off.
 #include <nlohmann/json.hpp>
@@ -81,6 +85,9 @@ struct EmulatorConfig {
   //! no remote request), e.g. a PDO left invalid (bit 31) or on another CAN-ID. A PDO whose COB-ID
   //! is invalid or not its own CAN-ID (11-bit) is off. Unknown node or index: invalid_argument.
   std::vector<SavedCobId> saved_cob_ids;
+  //! Test hook: what 0x1010:01 (store parameters, save all) reads: 1 = saves on command (the
+  //! default), 0 = does not (a write of the signature aborts 0x08000020), -1 = no 0x1010.
+  std::int64_t store_capability = 1;
 };
 
 //! `matbench emulate` flags for the test hooks above, nodes named as in `link` (wheel, roller,
@@ -167,6 +174,10 @@ class Emulator {
     bool frozen = false;
     std::array<std::uint8_t, 8> frozen_bytes{};
     bool pdo_length_error = false;  //!< the last RPDO was shorter than its mapping (EMCY 0x8210 sent)
+    //! The communication parameters it boots with (0x1017, each PDO's sub 1..3 and mapping sub
+    //! 0..8): those of its configuration and the saved_* hooks, replaced by a 0x1010:01 store;
+    //! restored by NMT reset node / reset communication.
+    std::vector<std::pair<canopen::OdEntry*, std::int64_t>> stored;
   };
   //! A PDO of a node: communication and mapping parameter, COB-ID, the layout it implements and
   //! (the wheel's RPDO1 only) the entries it maps in any order.
@@ -201,6 +212,8 @@ class Emulator {
   std::uint16_t wheel_statusword() const;
   void set_wheel_speed_limit();
   void nmt_command(Node& n, std::uint8_t cs, TimeNs now);
+  //! The current values of n's communication parameters (Node::stored).
+  std::vector<std::pair<canopen::OdEntry*, std::int64_t>> comm_parameters(Node& n);
   std::uint16_t hb_ms(Node& n);
 
   EmulatorConfig cfg_;

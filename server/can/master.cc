@@ -133,6 +133,16 @@ void Master::start(TimeNs now) {
 
 void Master::add_pdo_jobs(std::uint8_t node, PdoMapping mode, const std::vector<PdoLayout>& pdos) {
   if (mode == PdoMapping::off) return;
+  if (mode == PdoMapping::store) {
+    // Write them all, then store (CiA 301 0x1010:01 "save all parameters", signature "save" =
+    // 0x65766173, after reading that the drive saves on command), then read them all back: the
+    // check reads what the drive holds after the store, which it boots with from then on.
+    for (const PdoLayout& p : pdos) add_pdo_write_jobs(node, p);
+    jobs_.push_back({node, false, 0x1010, 1, {}, "store parameters (save all)", Check::store_cap});
+    jobs_.push_back({node, true, 0x1010, 1, le(kStoreSignature, 4), "store parameters (save all) = 0x65766173 (\"save\")"});
+    for (const PdoLayout& p : pdos) add_pdo_check_jobs(node, p);
+    return;
+  }
   for (const PdoLayout& p : pdos) {
     if (mode == PdoMapping::write) add_pdo_write_jobs(node, p);
     add_pdo_check_jobs(node, p);
@@ -231,8 +241,8 @@ void Master::add_pdo_check_jobs(std::uint8_t node, const PdoLayout& p) {
 bool Master::check_cob_id(const Job& j, std::uint32_t got) {
   if ((got & ~0x40000000u) == j.expected) return true;
   const bool tpdo = j.index >= 0x1800;
-  const std::string hint = pdo_mode(j.node) == PdoMapping::write
-                               ? "; read back after the master wrote it"
+  const bool wrote = pdo_mode(j.node) == PdoMapping::write || pdo_mode(j.node) == PdoMapping::store;
+  const std::string hint = wrote ? "; read back after the master wrote it"
                                : std::string("; ") + node_name(j.node) + ".pdo_mapping \"write\" makes the master write it";
   fail_startup(j.node, object_id(j.index, j.sub) + " " + j.label + " COB-ID is " + cob_text(got) + ", the master " +
                            (tpdo ? "listens on " : "sends on ") + hex(j.expected, 3) + ": it needs " + j.need + hint);
@@ -245,7 +255,7 @@ bool Master::check_mapping(const Job& j, const std::vector<std::uint8_t>& data) 
   if (got == j.expected && data.size() <= 4) return true;
   const PdoMapping mode = pdo_mode(j.node);
   const std::string is = j.check == Check::count ? std::to_string(got) + " entries" : entry_text(got);
-  const std::string hint = mode == PdoMapping::write
+  const std::string hint = mode == PdoMapping::write || mode == PdoMapping::store
                                ? "; read back after the master wrote it"
                                : std::string("; ") + node_name(j.node) + ".pdo_mapping \"write\" makes the master write it";
   fail_startup(j.node, object_id(j.index, j.sub) + " " + j.label + " maps " + is + ", the master needs " + j.need + hint);
@@ -336,8 +346,20 @@ bool Master::on_job_done(const Job& j, const SdoClient& c) {
     if (j.check != Check::none)
       hint = std::string("; ") + node_name(j.node) + ".pdo_mapping \"off\" skips the mapping check";
     if (j.leaves_pdo_off) hint = "; that PDO is left off (COB-ID bit 31 set) until a start-up maps it again";
+    if (j.index == 0x1010)
+      hint = std::string("; the mapping is written but not stored; ") + node_name(j.node) +
+             ".pdo_mapping \"write\" maps without storing";
     fail_startup(j.node, std::string(j.write ? "write " : "read ") + object_id(j.index, j.sub) + " " + j.what + ": " + buf +
                              sdo_abort_text(c.abort_code()) + hint);
+    return false;
+  }
+  if (j.check == Check::store_cap) {
+    std::uint32_t got = 0;
+    for (std::size_t i = 0; i < c.data().size() && i < 4; ++i) got |= static_cast<std::uint32_t>(c.data()[i]) << (8 * i);
+    if (got & 1) return true;
+    fail_startup(j.node, object_id(j.index, j.sub) + " " + j.what + " reads " + hex(got, 8) +
+                             ": the drive does not save on command (bit 0 clear); " + node_name(j.node) +
+                             ".pdo_mapping \"write\" maps without storing");
     return false;
   }
   if (j.check == Check::cob_id || j.check == Check::cob_keep) {

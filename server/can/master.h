@@ -17,7 +17,9 @@
 //       bit 29 clear = 11-bit, the CAN-ID the master listens / sends on; bit 30 either); "write"
 //       first reads the COB-ID, then writes them (CiA 301: COB-ID bit 31 set, count 0, the
 //       entries, count n, COB-ID bit 31 clear, both COB-IDs keeping the drive's bit 30), then
-//       reads them back; "off" does neither.
+//       reads them back; "store" writes them all, reads 0x1010:01 (bit 0: the drive saves on
+//       command), writes 0x1010:01 = 0x65766173 ("save": save all parameters), then reads them
+//       all back; "off" does neither.
 //     then NMT start; an SDO abort or timeout ends start-up naming the node, object and code, a
 //     mapping that differs names the object:sub, the value read and the value the master needs.
 //  2. cyclic: cycle() queues the RPDOs (wheel RPDO1 [controlword, target torque per-mille], with
@@ -159,7 +161,8 @@ class Master {
   //! A read whose value is compared: none, a mapping count (sub 0), a mapping entry, a PDO's
   //! COB-ID (sub 1 of 0x1400.. / 0x1800..: valid, 11-bit, the CAN-ID the master uses), or (keep)
   //! the COB-ID read before "write" writes it, whose bit 30 the two COB-ID writes that follow keep.
-  enum class Check : std::uint8_t { none, count, entry, cob_id, cob_keep };
+  //! store_cap: 0x1010:01 read before "store" writes the signature (bit 0: saves on command).
+  enum class Check : std::uint8_t { none, count, entry, cob_id, cob_keep, store_cap };
   struct Job {
     std::uint8_t node;
     bool write;

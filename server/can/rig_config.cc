@@ -59,16 +59,17 @@ std::uint16_t object_index(const json& j, const std::string& key, const std::str
   return index;
 }
 
-//! "check" | "write" | "off" (PdoMapping).
+//! "check" | "write" | "store" | "off" (PdoMapping).
 PdoMapping pdo_mapping(const json& j, const std::string& path, PdoMapping def) {
   const std::string field = path + "pdo_mapping";
-  const std::string allowed = "'check' (read the PDO mappings back and compare), 'write' (write them, then check) or "
+  const std::string allowed = "'check' (read the PDO mappings back and compare), 'write' (write them, then check), "
+                              "'store' (write them, store them in the drive (0x1010:01 save all), then check) or "
                               "'off' (neither)";
   if (!j.contains("pdo_mapping")) return def;
   const json& v = j.at("pdo_mapping");
   if (!v.is_string()) throw ParamError(field, field + " must be one of " + allowed + ", got " + v.dump());
   const std::string s = v.get<std::string>();
-  for (PdoMapping m : {PdoMapping::check, PdoMapping::write, PdoMapping::off})
+  for (PdoMapping m : {PdoMapping::check, PdoMapping::write, PdoMapping::off, PdoMapping::store})
     if (s == pdo_mapping_name(m)) return m;
   throw ParamError(field, field + " = '" + s + "' must be one of " + allowed);
 }
@@ -127,6 +128,7 @@ const char* pdo_mapping_name(PdoMapping m) {
     case PdoMapping::check: return "check";
     case PdoMapping::write: return "write";
     case PdoMapping::off: return "off";
+    case PdoMapping::store: return "store";
   }
   return "check";
 }

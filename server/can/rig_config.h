@@ -36,8 +36,9 @@ enum class PdoMapping : std::uint8_t {
   check,  //!< read every mapping the master uses back by SDO and compare (the default)
   write,  //!< write them by SDO (CiA 301: COB-ID bit 31 set, count 0, entries, count, bit 31 clear), then check
   off,    //!< neither: trust the drive (and its EDS, when named)
+  store,  //!< write, then store them in the drive (0x1010:01 "save all" = "save"), then check
 };
-//! "check", "write", "off".
+//! "check", "write", "off", "store".
 const char* pdo_mapping_name(PdoMapping m);
 
 struct DriveConfig {

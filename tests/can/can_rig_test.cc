@@ -1423,3 +1423,119 @@ TEST(Emulator, SavedMappingAndCobIdFlagsAreParsedOrRejectedNamingTheText) {
   ec.absent_mappings = {{2, 0x1600, {}}};
   EXPECT_EQ(error([&] { Emulator e(ec); }), "absent mapping: node 2 has no PDO mapping parameter 0x1600");
 }
+
+// ---- "store": write, store (0x1010:01 = "save"), check; the drive boots with what was stored --
+
+namespace {
+//! Index in `frames` of the first SDO request to `node` for index:sub with command byte `cmd`
+//! (0x40 upload, 0x23 4-byte download), or -1.
+long first_request(const std::vector<Frame>& frames, std::uint8_t node, std::uint16_t index, std::uint8_t sub,
+                   std::uint8_t cmd, long from = 0) {
+  for (std::size_t i = static_cast<std::size_t>(from); i < frames.size(); ++i) {
+    const Frame& f = frames[i];
+    if (frame_id(f) == 0x600u + node && f.len == 8 && f.data[0] == cmd && get_u16(f.data + 1) == index && f.data[3] == sub)
+      return static_cast<long>(i);
+  }
+  return -1;
+}
+}  // namespace
+
+// "store" on the wheel of a drive whose saved RPDO1 has the band swapped: the 15 writes of
+// "write", then 0x1010:01 read (1: saves on command) and written 0x65766173 ("save" in ASCII,
+// little-endian: 73 61 76 65), then the read-back of both PDOs (two SDO requests more than
+// "write": 0x1010:01 read and written). After an NMT reset node the drive keeps the stored mapping;
+// with "write" (not stored) the saved swapped one returns at the reset and the next "check"
+// start-up refuses it.
+TEST(CanRigPdoMapping, StoreWritesThenSavesAllWithTheSignatureThenChecksAndTheDriveKeepsItAcrossAReset) {
+  const auto swapped = [](EmulatorConfig& ec) { ec.saved_mappings = {{1, 0x1600, kBandSwapped}}; };
+  const Mapping master{0x60400010, 0x60710010, 0x20800110, 0x20800210};
+  RigLinkConfig link = band_on();
+  link.wheel.pdo_mapping = PdoMapping::store;
+  Bench b(builtin_sequence("paper-dry-wet"), link, 1, swapped);
+  ASSERT_EQ(startup_error(b), "");
+  const std::vector<std::string> want{"1400:01=80000201", "1600:00=0",        "1600:01=60400010", "1600:02=60710010",
+                                      "1600:03=20800110", "1600:04=20800210", "1600:00=4",        "1400:01=201",
+                                      "1800:01=C0000181", "1A00:00=0",        "1A00:01=60410010", "1A00:02=60770010",
+                                      "1A00:03=606C0020", "1A00:00=3",        "1800:01=40000181"};
+  EXPECT_EQ(pdo_writes(b.from_master, 1), want);
+  const long on = first_request(b.from_master, 1, 0x1800, 1, 0x23, first_request(b.from_master, 1, 0x1800, 1, 0x23) + 1);
+  const long cap = first_request(b.from_master, 1, 0x1010, 1, 0x40);
+  const long save = first_request(b.from_master, 1, 0x1010, 1, 0x23);
+  const long check = first_request(b.from_master, 1, 0x1400, 1, 0x40, save);
+  ASSERT_GT(on, 0);
+  EXPECT_GT(cap, on) << "after the last write";
+  EXPECT_GT(save, cap);
+  EXPECT_GT(check, save) << "the check after the store";
+  EXPECT_EQ(get_u32(b.from_master[static_cast<std::size_t>(save)].data + 4), 0x65766173u);
+  EXPECT_EQ(b.from_master[static_cast<std::size_t>(save)].data[4], 's');
+  EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1600), (std::vector<int>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1010), std::vector<int>{1});
+  EXPECT_TRUE(sdo_read_subs(b.from_master, 2, 0x1010).empty()) << "the roller's pdo_mapping is check";
+  b.emu->on_frame(canopen::nmt_frame(canopen::NmtCommand::reset_node, 1), b.t);
+  EXPECT_EQ(b.emu->mapping(1, 0x1600), master) << "stored";
+  b.restart_master(band_on());
+  EXPECT_EQ(startup_error(b), "") << "check passes on the stored mapping";
+
+  RigLinkConfig write = band_on();
+  write.wheel.pdo_mapping = PdoMapping::write;
+  Bench w(builtin_sequence("paper-dry-wet"), write, 1, swapped);
+  ASSERT_EQ(startup_error(w), "");
+  EXPECT_EQ(w.emu->mapping(1, 0x1600), master);
+  const std::size_t write_requests = sdo_requests(w.from_master);
+  w.emu->on_frame(canopen::nmt_frame(canopen::NmtCommand::reset_node, 0), w.t);
+  EXPECT_EQ(w.emu->mapping(1, 0x1600), kBandSwapped) << "not stored: the saved mapping returns at a reset";
+  w.restart_master(band_on());
+  EXPECT_EQ(startup_error(w),
+            "CAN start-up: wheel (node 1): 0x1600:03 RPDO1 entry 3 maps 0x20800210 (0x2080:02, 16 bits), the master "
+            "needs 0x20800110 (0x2080:01 speed band min motor speed, 16 bits); wheel.pdo_mapping \"write\" makes the "
+            "master write it");
+  Bench again(builtin_sequence("paper-dry-wet"), link, 1, swapped);
+  ASSERT_EQ(startup_error(again), "");
+  EXPECT_EQ(sdo_requests(again.from_master) - write_requests, 2u) << "0x1010:01 read and written";
+}
+
+// A drive that does not save on command (0x1010:01 bit 0 clear), or has no 0x1010, stops a
+// "store" start-up before the signature is sent, naming it; the mapping is written by then.
+TEST(CanRigPdoMapping, StoreEndsStartUpNamingADriveThatDoesNotSaveOnCommand) {
+  RigLinkConfig link;
+  link.wheel.pdo_mapping = PdoMapping::store;
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), link, 1, [](EmulatorConfig& ec) { ec.store_capability = 0; });
+    EXPECT_EQ(startup_error(b), "CAN start-up: wheel (node 1): 0x1010:01 store parameters (save all) reads 0x00000000: "
+                                "the drive does not save on command (bit 0 clear); wheel.pdo_mapping \"write\" maps "
+                                "without storing");
+    EXPECT_EQ(first_request(b.from_master, 1, 0x1010, 1, 0x23), -1) << "no signature sent";
+  }
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), link, 1, [](EmulatorConfig& ec) { ec.store_capability = -1; });
+    EXPECT_EQ(startup_error(b), "CAN start-up: wheel (node 1): read 0x1010:01 store parameters (save all): abort "
+                                "0x06020000 object does not exist in the object dictionary; the mapping is written but "
+                                "not stored; wheel.pdo_mapping \"write\" maps without storing");
+  }
+}
+
+// The emulator's 0x1010:01: reads 1 (saves on command), takes only the signature "save"
+// (0x08000020 otherwise), reads 1 again after a store; a reset restores the stored
+// communication parameters (heartbeat time, COB-IDs, mappings), the boot ones until a store.
+TEST(Emulator, StoresTheCommunicationParametersOnSaveAndRestoresThemAtAReset) {
+  EmulatorConfig ec;
+  Emulator e(ec);
+  e.boot(0);
+  Frame o;
+  while (e.pop_tx(o)) {
+  }
+  EXPECT_EQ(emu_read(e, 2, 0x1010, 1), 1);
+  EXPECT_EQ(emu_write(e, 2, 0x1017, 0, 20, 2), 0u);
+  EXPECT_EQ(emu_write(e, 2, 0x1010, 1, 0x64616F6C, 4), 0x08000020u) << "'load' is not 'save'";
+  e.on_frame(canopen::nmt_frame(canopen::NmtCommand::reset_comm, 2), 0);
+  EXPECT_EQ(emu_read(e, 2, 0x1017, 0), 0) << "not stored: the boot value";
+  EXPECT_EQ(emu_write(e, 2, 0x1017, 0, 20, 2), 0u);
+  EXPECT_EQ(emu_write(e, 2, 0x1801, 1, 0xC0000282, 4), 0u);
+  EXPECT_EQ(emu_write(e, 2, 0x1010, 1, 0x65766173, 4), 0u);
+  EXPECT_EQ(emu_read(e, 2, 0x1010, 1), 1);
+  EXPECT_EQ(emu_write(e, 2, 0x1017, 0, 50, 2), 0u);
+  e.on_frame(canopen::nmt_frame(canopen::NmtCommand::reset_node, 2), 0);
+  EXPECT_EQ(emu_read(e, 2, 0x1017, 0), 20) << "stored";
+  EXPECT_EQ(emu_read(e, 2, 0x1801, 1), 0xC0000282);
+  EXPECT_EQ(emu_read(e, 1, 0x1017, 0), 0) << "another node: its own";
+}

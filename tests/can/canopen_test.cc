@@ -482,8 +482,13 @@ TEST(RigLinkConfig, PdoMappingIsCheckWriteOrOffPerNodePrintedBack) {
   EXPECT_EQ(back.wheel.pdo_mapping, PdoMapping::write) << "round trip";
   EXPECT_EQ(back.roller.pdo_mapping, PdoMapping::off);
   EXPECT_EQ(back.spray_pdo_mapping, PdoMapping::write);
+  const auto st = parse_rig_link_config(nlohmann::json::parse(R"({"wheel":{"pdo_mapping":"store"}})"));
+  EXPECT_EQ(st.wheel.pdo_mapping, PdoMapping::store);
+  EXPECT_EQ(to_json(st)["wheel"]["pdo_mapping"], "store");
+  EXPECT_EQ(parse_rig_link_config(to_json(st)).wheel.pdo_mapping, PdoMapping::store) << "round trip";
   const std::string allowed = "must be one of 'check' (read the PDO mappings back and compare), 'write' (write them, "
-                              "then check) or 'off' (neither)";
+                              "then check), 'store' (write them, store them in the drive (0x1010:01 save all), then "
+                              "check) or 'off' (neither)";
   EXPECT_EQ(config_error(R"({"wheel":{"pdo_mapping":"rewrite"}})"),
             "wheel.pdo_mapping | wheel.pdo_mapping = 'rewrite' " + allowed);
   EXPECT_EQ(config_error(R"({"spray":{"pdo_mapping":""}})"), "spray.pdo_mapping | spray.pdo_mapping = '' " + allowed);
