@@ -29,6 +29,12 @@ std::vector<std::uint8_t> le(std::uint32_t v, int n) {
   for (int i = 0; i < n; ++i) b[static_cast<std::size_t>(i)] = static_cast<std::uint8_t>(v >> (8 * i));
   return b;
 }
+//! The first 4 bytes of an upload (fewer: zero-extended), little-endian.
+std::uint32_t le_u32(const std::vector<std::uint8_t>& data) {
+  std::uint32_t v = 0;
+  for (std::size_t i = 0; i < data.size() && i < 4; ++i) v |= static_cast<std::uint32_t>(data[i]) << (8 * i);
+  return v;
+}
 std::string hex(unsigned v, int digits) {
   char buf[16];
   std::snprintf(buf, sizeof buf, "0x%0*X", digits, v);
@@ -250,8 +256,7 @@ bool Master::check_cob_id(const Job& j, std::uint32_t got) {
 }
 
 bool Master::check_mapping(const Job& j, const std::vector<std::uint8_t>& data) {
-  std::uint32_t got = 0;
-  for (std::size_t i = 0; i < data.size() && i < 4; ++i) got |= static_cast<std::uint32_t>(data[i]) << (8 * i);
+  const std::uint32_t got = le_u32(data);
   if (got == j.expected && data.size() <= 4) return true;
   const PdoMapping mode = pdo_mode(j.node);
   const std::string is = j.check == Check::count ? std::to_string(got) + " entries" : entry_text(got);
@@ -354,8 +359,7 @@ bool Master::on_job_done(const Job& j, const SdoClient& c) {
     return false;
   }
   if (j.check == Check::store_cap) {
-    std::uint32_t got = 0;
-    for (std::size_t i = 0; i < c.data().size() && i < 4; ++i) got |= static_cast<std::uint32_t>(c.data()[i]) << (8 * i);
+    const std::uint32_t got = le_u32(c.data());
     if (got & 1) return true;
     fail_startup(j.node, object_id(j.index, j.sub) + " " + j.what + " reads " + hex(got, 8) +
                              ": the drive does not save on command (bit 0 clear); " + node_name(j.node) +
@@ -363,8 +367,7 @@ bool Master::on_job_done(const Job& j, const SdoClient& c) {
     return false;
   }
   if (j.check == Check::cob_id || j.check == Check::cob_keep) {
-    std::uint32_t got = 0;
-    for (std::size_t i = 0; i < c.data().size() && i < 4; ++i) got |= static_cast<std::uint32_t>(c.data()[i]) << (8 * i);
+    const std::uint32_t got = le_u32(c.data());
     if (j.check == Check::cob_id) return check_cob_id(j, got);
     keep_cob_bits(j, got);
     return true;
