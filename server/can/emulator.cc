@@ -1,6 +1,7 @@
 #include "server/can/emulator.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <limits>
@@ -66,6 +67,80 @@ Injection parse_injection(const std::string& text) {
   return inj;
 }
 
+namespace {
+//! "NODE:INDEX[=VALUE]" -> node id, index, value text (npos when there is no '=').
+struct HookText {
+  std::uint8_t node = 0;
+  std::uint16_t index = 0;
+  bool has_value = false;
+  std::string value;
+};
+std::uint32_t parse_u32(const std::string& v, const std::string& what) {
+  std::size_t used = 0;
+  unsigned long long n = 0;
+  try {
+    if (!v.empty() && v[0] != '-' && v[0] != '+') n = std::stoull(v, &used, 0);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (v.empty() || used != v.size() || n > 0xFFFFFFFFull)
+    throw std::invalid_argument(what + ": '" + v + "' is not an unsigned 32-bit integer (hex 0x.. or decimal)");
+  return static_cast<std::uint32_t>(n);
+}
+HookText parse_hook(const std::string& text, const RigLinkConfig& link, const char* kind, bool value, const char* form) {
+  const std::string what = std::string(kind) + " '" + text + "'";
+  const auto colon = text.find(':');
+  const auto eq = text.find('=');
+  if (colon == std::string::npos || (value && (eq == std::string::npos || eq < colon)) || (!value && eq != std::string::npos))
+    throw std::invalid_argument(what + ": expected " + form);
+  HookText h;
+  const std::string node = text.substr(0, colon);
+  if (node == "wheel") h.node = link.wheel.node;
+  else if (node == "roller") h.node = link.roller.node;
+  else if (node == "spray") h.node = link.spray_node;
+  else {
+    const std::uint32_t n = node.empty() || !std::isdigit(static_cast<unsigned char>(node[0])) ? 0 : parse_u32(node, what);
+    if (n != link.wheel.node && n != link.roller.node && n != link.spray_node)
+      throw std::invalid_argument(what + ": node '" + node + "' is none of wheel (" + std::to_string(link.wheel.node) +
+                                  "), roller (" + std::to_string(link.roller.node) + ") or spray (" +
+                                  std::to_string(link.spray_node) + ")");
+    h.node = static_cast<std::uint8_t>(n);
+  }
+  const std::string index = text.substr(colon + 1, value ? eq - colon - 1 : std::string::npos);
+  const std::uint32_t i = parse_u32(index, what);
+  if (i > 0xFFFF) throw std::invalid_argument(what + ": index '" + index + "' is not a 16-bit object index");
+  h.index = static_cast<std::uint16_t>(i);
+  if (value) {
+    h.has_value = true;
+    h.value = text.substr(eq + 1);
+  }
+  return h;
+}
+}  // namespace
+
+SavedMapping parse_saved_mapping(const std::string& text, const RigLinkConfig& link) {
+  const HookText h = parse_hook(text, link, "saved mapping", true, "NODE:INDEX=ENTRY[,ENTRY...], e.g. wheel:0x1600=0x60710010,0x60400010");
+  SavedMapping m{h.node, h.index, {}};
+  for (std::size_t start = 0; !h.value.empty();) {  // "" = no entries (a count of 0)
+    const auto comma = h.value.find(',', start);
+    m.entries.push_back(parse_u32(h.value.substr(start, comma == std::string::npos ? std::string::npos : comma - start),
+                                  "saved mapping '" + text + "'"));
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return m;
+}
+
+SavedMapping parse_absent_mapping(const std::string& text, const RigLinkConfig& link) {
+  const HookText h = parse_hook(text, link, "absent mapping", false, "NODE:INDEX, e.g. wheel:0x1A00");
+  return {h.node, h.index, {}};
+}
+
+SavedCobId parse_saved_cob_id(const std::string& text, const RigLinkConfig& link) {
+  const HookText h = parse_hook(text, link, "saved COB-ID", true, "NODE:INDEX=COBID, e.g. roller:0x1801=0x80000282");
+  return {h.node, h.index, parse_u32(h.value, "saved COB-ID '" + text + "'")};
+}
+
 Emulator::Emulator(const EmulatorConfig& cfg) : cfg_(cfg), rig_(cfg.rig, cfg.seed) {
   if (cfg.link.wheel.speed_band_object != 0) band_index_ = cfg.link.wheel.speed_band_object;
   wheel_.id = cfg.link.wheel.node;
@@ -75,6 +150,7 @@ Emulator::Emulator(const EmulatorConfig& cfg) : cfg_(cfg), rig_(cfg.rig, cfg.see
   spray_.id = cfg.link.spray_node;
   spray_.name = "spray";
   setup_od();
+  for (Node* n : {&wheel_, &roller_, &spray_}) n->stored = comm_parameters(*n);  // what it boots with
   sensors_ = rig_.sample(cfg.link.period_s);
 }
 
@@ -86,8 +162,14 @@ void Emulator::setup_od() {
     n.sdo.add({0x1008, 0, 0, true, false, false, 0, 0, 0, name});
     n.sdo.add({0x1017, 0, 2, true, true, false, 0, 65535, 0, ""});
   };
+  const auto store = [this](Node& n) {
+    if (cfg_.store_capability < 0) return;
+    n.sdo.add({0x1010, 0, 1, true, false, false, 0, 255, 1, ""});
+    n.sdo.add({0x1010, 1, 4, true, true, false, 0, 0xFFFFFFFF, cfg_.store_capability, ""});
+  };
   const auto mnm = [](double nm) { return static_cast<std::int64_t>(std::llround(nm * 1000)); };
   common(wheel_, 0x00020192, "matbench emulated wheel drive (CiA 402 CST)");
+  store(wheel_);
   wheel_.sdo.add({0x6040, 0, 2, true, true, false, 0, 0xFFFF, 0, ""});
   wheel_.sdo.add({0x6041, 0, 2, true, false, false, 0, 0xFFFF, 0x40, ""});
   wheel_.sdo.add({0x6060, 0, 1, true, true, true, 1, 10, 0, ""});  // modes 1..10; the master wants 10 (CST)
@@ -104,6 +186,7 @@ void Emulator::setup_od() {
   wheel_.sdo.add({band_index_, 2, 2, true, true, true, INT16_MIN, INT16_MAX, INT16_MAX, ""});
 
   common(roller_, 0x00010192, "VACON NXP OPT-C6 (emulated, CiA 402 VL)");
+  store(roller_);
   roller_.sdo.add({0x6040, 0, 2, true, true, false, 0, 0xFFFF, 0, ""});
   roller_.sdo.add({0x6041, 0, 2, true, false, false, 0, 0xFFFF, 0x40, ""});
   roller_.sdo.add({0x6060, 0, 1, true, true, true, 2, 2, 0, ""});  // VL only
@@ -112,6 +195,7 @@ void Emulator::setup_od() {
   roller_.sdo.add({0x6076, 0, 4, true, false, false, 0, 0xFFFFFFFF, mnm(cfg_.rig.T_rated_R), ""});
 
   common(spray_, 0x000F0191, "matbench emulated spray valve (CiA 401)");
+  store(spray_);
   spray_.sdo.add({0x6200, 0, 1, true, false, false, 0, 255, 1, ""});
   spray_.sdo.add({0x6200, 1, 1, true, true, false, 0, 255, 0, ""});
   setup_pdos();
@@ -140,6 +224,16 @@ void Emulator::setup_pdos() {
   add_pdo(spray_, 0x1400, cob::rpdo(1, spray_.id), entries_of(pdo_layouts("cia401-do")[0]), {}, 0, 65535);
   for (Node* n : {&wheel_, &roller_, &spray_})
     n->sdo.validate = [this, n](const OdEntry& e, std::int64_t v) { return check_pdo_write(*n, e, v); };
+  for (const SavedMapping& m : cfg_.absent_mappings) {
+    bool known = false;
+    for (const Pdo& p : pdos_) known |= p.node->id == m.node && p.map == m.map_index;
+    if (!known) {
+      char b[96];
+      std::snprintf(b, sizeof b, "absent mapping: node %u has no PDO mapping parameter 0x%04X",
+                    static_cast<unsigned>(m.node), static_cast<unsigned>(m.map_index));
+      throw std::invalid_argument(b);
+    }
+  }
   for (const SavedMapping& m : cfg_.saved_mappings) {
     Node* n = node_by_id(m.node);
     const bool is_mapping = (m.map_index >= 0x1600 && m.map_index <= 0x17FF) || (m.map_index >= 0x1A00 && m.map_index <= 0x1BFF);
@@ -153,12 +247,26 @@ void Emulator::setup_pdos() {
     count->value = static_cast<std::int64_t>(m.entries.size());
     for (std::uint8_t i = 1; i <= 8; ++i) n->sdo.find(m.map_index, i)->value = i <= m.entries.size() ? m.entries[i - 1] : 0;
   }
+  for (const SavedCobId& c : cfg_.saved_cob_ids) {
+    Node* n = node_by_id(c.node);
+    const bool is_comm = (c.comm_index >= 0x1400 && c.comm_index <= 0x15FF) || (c.comm_index >= 0x1800 && c.comm_index <= 0x19FF);
+    OdEntry* e = n && is_comm ? n->sdo.find(c.comm_index, 1) : nullptr;
+    if (!e) {
+      char b[96];
+      std::snprintf(b, sizeof b, "saved COB-ID: node %u has no PDO communication parameter 0x%04X",
+                    static_cast<unsigned>(c.node), static_cast<unsigned>(c.comm_index));
+      throw std::invalid_argument(b);
+    }
+    e->value = c.cob_id;
+  }
 }
 
 void Emulator::add_pdo(Node& n, std::uint16_t comm, std::uint32_t cob, std::vector<std::uint32_t> layout,
                        std::vector<std::uint32_t> mappable, std::int64_t inhibit, std::int64_t inhibit_max) {
   const auto map = static_cast<std::uint16_t>(comm + 0x200);
-  n.sdo.add({comm, 1, 4, true, true, false, 0, 0xFFFFFFFF, cob, ""});       // COB-ID, bit 31 = PDO off
+  // COB-ID, bit 31 = PDO off; a TPDO's with bit 30 set (no remote request), as drives default it.
+  const std::int64_t cob_default = comm >= 0x1800 ? (cob | 0x40000000u) : cob;
+  n.sdo.add({comm, 1, 4, true, true, false, 0, 0xFFFFFFFF, cob_default, ""});
   n.sdo.add({comm, 2, 1, true, true, false, 0, 255, 255, ""});              // transmission type
   n.sdo.add({comm, 3, 2, true, true, false, 0, inhibit_max, inhibit, ""});  // inhibit time [100 us]
   bool absent = false;
@@ -189,6 +297,8 @@ std::uint32_t Emulator::check_pdo_count(const Pdo& p, std::int64_t count) {
 }
 
 std::uint32_t Emulator::check_pdo_write(Node& n, const OdEntry& e, std::int64_t v) {
+  // Store parameters: only the signature "save", and only when the node saves on command.
+  if (e.index == 0x1010 && e.sub == 1) return v == kStoreSignature && (cfg_.store_capability & 1) ? 0 : 0x08000020;
   for (const Pdo& p : pdos_) {
     if (p.node != &n) continue;
     if (e.index == p.comm && e.sub == 1) return (v & 0x3FFFFFFF) == p.cob ? 0 : abort::out_of_range;
@@ -202,9 +312,26 @@ std::uint32_t Emulator::check_pdo_write(Node& n, const OdEntry& e, std::int64_t 
   return 0;
 }
 
+std::vector<std::pair<OdEntry*, std::int64_t>> Emulator::comm_parameters(Node& n) {
+  std::vector<std::pair<OdEntry*, std::int64_t>> out;
+  const auto add = [&](std::uint16_t index, std::uint8_t sub) {
+    if (OdEntry* e = n.sdo.find(index, sub)) out.emplace_back(e, e->value);
+  };
+  add(0x1017, 0);
+  for (const Pdo& p : pdos_) {
+    if (p.node != &n) continue;
+    for (std::uint8_t s = 1; s <= 3; ++s) add(p.comm, s);
+    for (std::uint8_t s = 0; s <= 8; ++s) add(p.map, s);
+  }
+  return out;
+}
+
 bool Emulator::active(const Pdo& p) const {
   SdoServer& sdo = p.node->sdo;
-  if (sdo.find(p.comm, 1)->value & 0x80000000) return false;
+  // Off while invalid (bit 31), and on a 29-bit (bit 29) or another CAN-ID, which this node
+  // does not implement (it refuses to be written one; a saved one leaves the PDO off).
+  const std::int64_t cob_id = sdo.find(p.comm, 1)->value;
+  if ((cob_id & 0x80000000) || (cob_id & 0x3FFFFFFF) != p.cob) return false;
   const OdEntry* count = sdo.find(p.map, 0);
   if (!count) return true;  // no mapping parameter: a static PDO
   if (count->value == 0) return false;
@@ -224,10 +351,39 @@ std::vector<std::uint32_t> Emulator::mapping(std::uint8_t node, std::uint16_t ma
   return out;
 }
 
+std::size_t Emulator::mapped_bytes(const Pdo& p) const {
+  SdoServer& sdo = p.node->sdo;
+  const OdEntry* count = sdo.find(p.map, 0);
+  unsigned bits = 0;
+  if (!count)
+    for (std::uint32_t e : p.layout) bits += e & 0xFF;
+  for (std::uint8_t i = 1; count && i <= count->value; ++i) bits += static_cast<unsigned>(sdo.find(p.map, i)->value & 0xFF);
+  return (bits + 7) / 8;
+}
+
+bool Emulator::rpdo_length_ok(const Pdo& p, std::uint8_t len) {
+  Node& n = *p.node;
+  OdEntry* reg = n.sdo.find(0x1001, 0);
+  if (len < mapped_bytes(p)) {
+    if (!n.pdo_length_error) {
+      n.pdo_length_error = true;
+      reg->value |= 0x11;  // generic + communication error
+      if (!bus_off_) tx_.push_back(emcy_frame(n.id, 0x8210, static_cast<std::uint8_t>(reg->value)));
+    }
+    return false;
+  }
+  if (n.pdo_length_error) {
+    n.pdo_length_error = false;
+    reg->value &= ~std::int64_t{0x11};
+    if (!bus_off_) tx_.push_back(emcy_frame(n.id, 0x0000, static_cast<std::uint8_t>(reg->value)));
+  }
+  return true;
+}
+
 void Emulator::take_wheel_rpdo1(const Frame& f) {
-  // What the mapping says, entry by entry (all of them 16 bits); an entry past the frame's end
-  // is not set (a master with a shorter RPDO1), and a band bound not set is its side's limit,
-  // so a band left from a run that sent one does not linger into one that does not.
+  // What the mapping says, entry by entry (all of them 16 bits; the frame holds them all,
+  // rpdo_length_ok); a band bound not mapped is its side's limit, so a band left from a run
+  // that sent one does not linger into one whose mapping has no band.
   const Pdo& p = pdos_[kWheelRpdo1];
   const OdEntry* count = wheel_.sdo.find(p.map, 0);
   const std::uint32_t band = static_cast<std::uint32_t>(band_index_) << 16;
@@ -281,6 +437,12 @@ void Emulator::nmt_command(Node& n, std::uint8_t cs, TimeNs now) {
     case 0x80: n.nmt = NmtState::preop; break;
     case 0x81:
     case 0x82:
+      // Reset: the communication parameters it boots with (the stored ones); reset node also
+      // resets the application (the power stage off).
+      for (auto& [e, v] : n.stored) e->value = v;
+      n.pdo_length_error = false;
+      n.sdo.find(0x1001, 0)->value = 0;
+      if (cs == 0x81 && n.state != cia402::State::fault) n.state = cia402::State::switch_on_disabled;
       n.nmt = NmtState::boot;
       if (!bus_off_) tx_.push_back(heartbeat_frame(n.id, NmtState::boot));
       n.nmt = NmtState::preop;
@@ -307,20 +469,25 @@ void Emulator::on_frame(const Frame& f, TimeNs now) {
       if (n->nmt == NmtState::stopped) return;  // SDO is off in stopped
       Frame out;
       if (n->sdo.on_frame(f, out) && !bus_off_) tx_.push_back(out);
+      if (OdEntry* s = n->sdo.find(0x1010, 1); s && s->value == kStoreSignature) {
+        n->stored = comm_parameters(*n);  // saved: it boots with these from now on
+        s->value = cfg_.store_capability;
+      }
       return;
     }
   }
   // RPDOs, taken only when operational (CiA 301) and on (COB-ID valid, mapped), latched until
   // the next SYNC. The wheel's RPDO1 follows its mapping (take_wheel_rpdo1).
-  if (wheel_.nmt == NmtState::operational && id == cob::rpdo(1, wheel_.id) && f.len >= 2 && active(pdos_[kWheelRpdo1])) {
-    take_wheel_rpdo1(f);
-  } else if (roller_.nmt == NmtState::operational && id == cob::rpdo(2, roller_.id) && f.len >= 4 &&
-             active(pdos_[kRollerRpdo2])) {
+  // One shorter than its mapping is not processed (rpdo_length_ok: EMCY 0x8210).
+  if (wheel_.nmt == NmtState::operational && id == cob::rpdo(1, wheel_.id) && active(pdos_[kWheelRpdo1])) {
+    if (rpdo_length_ok(pdos_[kWheelRpdo1], f.len)) take_wheel_rpdo1(f);
+  } else if (roller_.nmt == NmtState::operational && id == cob::rpdo(2, roller_.id) && active(pdos_[kRollerRpdo2])) {
+    if (!rpdo_length_ok(pdos_[kRollerRpdo2], f.len)) return;
     roller_.cw_latched = get_u16(f.data);
     roller_.target_latched = get_i16(f.data + 2);
     roller_.rpdo_new = true;
-  } else if (spray_.nmt == NmtState::operational && id == cob::rpdo(1, spray_.id) && f.len >= 1 &&
-             active(pdos_[kSprayRpdo1])) {
+  } else if (spray_.nmt == NmtState::operational && id == cob::rpdo(1, spray_.id) && active(pdos_[kSprayRpdo1])) {
+    if (!rpdo_length_ok(pdos_[kSprayRpdo1], f.len)) return;
     spray_.sdo.find(0x6200, 1)->value = f.data[0];
   }
 }

@@ -8,8 +8,9 @@
 //                    (internal limit active) is set while it holds the torque; the
 //                    manufacturer-specific speed band (wheel.speed_band_object, else 0x2080)
 //                    sub 1 / sub 2 min / max motor speed INTEGER16 rpm, narrows it further: an
-//                    8-byte RPDO1 carries them in bytes 4..7 each SYNC, a 4-byte one (the
-//                    default layout) sets the full INT16 range (only 0x6080 limits)
+//                    8-byte RPDO1 carries them in bytes 4..7 each SYNC; with the default
+//                    2-entry mapping (4 bytes) the band is the full INT16 range (only 0x6080
+//                    limits), and a 4-byte RPDO1 against the band's 4 entries is not processed
 //   roller (node 2): VACON-like CiA 402 VL: RPDO2 0x300+n [controlword, VL target rpm],
 //                    TPDO2 0x280+n [statusword, VL actual rpm]; ramps to 0 when its ramp bits
 //                    (controlword bits 4..6) are not all set or it is not enabled
@@ -30,6 +31,13 @@
 // the speed band's sub 1 / sub 2 in any order and decodes what its mapping says (the default: the
 // layout of its configuration, with or without the band); every other PDO implements one layout
 // (eds.h pdo_layouts) and is off (neither sent nor taken) while its mapping is another one.
+// An RPDO with fewer data bytes than its mapping is not processed (CiA 301) and the node sends
+// EMCY 0x8210 "PDO not processed due to length error" (register 0x11) once, then EMCY 0x0000 on
+// the first RPDO long enough again; a longer one is processed (the bytes past the mapping unused).
+// Store (CiA 301 0x1010:01 = "save", 0x65766173; sub 1 reads 1: saves on command): each node's
+// communication parameters (heartbeat 0x1017, PDO COB-IDs, transmission types, inhibit times and
+// mappings) are kept as the ones it boots with; NMT reset node / reset communication restores
+// them (the boot values until a store), so an unstored mapping is lost at a reset.
 // Fault injection: drop or delay a node's TPDOs, freeze the wheel's feedback, a drive fault
 // with EMCY, heartbeat stop, bus-off.
 #include <nlohmann/json.hpp>
@@ -54,6 +62,13 @@ struct SavedMapping {
   std::vector<std::uint32_t> entries;  //!< CiA 301 entries, index << 16 | sub << 8 | bits
 };
 
+//! A node's PDO COB-ID (communication parameter 0x1400.. / 0x1800.. sub 1) and what it holds.
+struct SavedCobId {
+  std::uint8_t node = 0;
+  std::uint16_t comm_index = 0;
+  std::uint32_t cob_id = 0;
+};
+
 struct EmulatorConfig {
   RigLinkConfig link;
   plant::RigConfig rig;                //!< the simulated rig (normal force, curves set by the caller)
@@ -65,7 +80,26 @@ struct EmulatorConfig {
   //! Test hook: mapping parameters a node lacks (a drive with static PDOs; SDO abort 0x06020000),
   //! as SavedMapping without entries.
   std::vector<SavedMapping> absent_mappings;
+  //! Test hook: COB-IDs (communication parameter sub 1, 0x1400.. / 0x1800..) held at boot instead
+  //! of the default (RPDO 0x200 / 0x300 + node, TPDO 0x40000180 / 0x40000280 + node: bit 30 set,
+  //! no remote request), e.g. a PDO left invalid (bit 31) or on another CAN-ID. A PDO whose COB-ID
+  //! is invalid or not its own CAN-ID (11-bit) is off. Unknown node or index: invalid_argument.
+  std::vector<SavedCobId> saved_cob_ids;
+  //! Test hook: what 0x1010:01 (store parameters, save all) reads: 1 = saves on command (the
+  //! default), 0 = does not (a write of the signature aborts 0x08000020), -1 = no 0x1010.
+  std::int64_t store_capability = 1;
 };
+
+//! `matbench emulate` flags for the test hooks above, nodes named as in `link` (wheel, roller,
+//! spray) or by id, indices and values hex (0x..) or decimal; std::invalid_argument naming the text:
+//!   --saved-mapping NODE:INDEX=ENTRY[,ENTRY...]  "wheel:0x1600=0x60710010,0x60400010" (or
+//!                                                "wheel:0x1600=" for a count of 0)
+//!   --absent-mapping NODE:INDEX                  "wheel:0x1A00"
+//!   --saved-cob-id NODE:INDEX=COBID              "roller:0x1801=0x80000282"
+//! Whether the node has that parameter is checked when the Emulator is built (invalid_argument).
+SavedMapping parse_saved_mapping(const std::string& text, const RigLinkConfig& link);
+SavedMapping parse_absent_mapping(const std::string& text, const RigLinkConfig& link);
+SavedCobId parse_saved_cob_id(const std::string& text, const RigLinkConfig& link);
 
 //! What to inject, per node (node id as in the rig configuration).
 struct Injection {
@@ -139,6 +173,11 @@ class Emulator {
     std::int16_t band_min_latched = 0, band_max_latched = 0;
     bool frozen = false;
     std::array<std::uint8_t, 8> frozen_bytes{};
+    bool pdo_length_error = false;  //!< the last RPDO was shorter than its mapping (EMCY 0x8210 sent)
+    //! The communication parameters it boots with (0x1017, each PDO's sub 1..3 and mapping sub
+    //! 0..8): those of its configuration and the saved_* hooks, replaced by a 0x1010:01 store;
+    //! restored by NMT reset node / reset communication.
+    std::vector<std::pair<canopen::OdEntry*, std::int64_t>> stored;
   };
   //! A PDO of a node: communication and mapping parameter, COB-ID, the layout it implements and
   //! (the wheel's RPDO1 only) the entries it maps in any order.
@@ -160,6 +199,12 @@ class Emulator {
   static bool can_map(const Pdo& p, std::uint8_t sub, std::int64_t entry);
   //! The PDO is on: COB-ID valid, a count > 0 and (a fixed one) the layout it implements.
   bool active(const Pdo& p) const;
+  //! The data bytes the PDO's mapping holds (its entries' bits / 8, rounded up).
+  std::size_t mapped_bytes(const Pdo& p) const;
+  //! An RPDO of `len` bytes for `p`: true to process it; false (shorter than its mapping, CiA
+  //! 301: not processed) after an EMCY 0x8210 on the first of a run of them; the first one long
+  //! enough again sends EMCY 0x0000 (error reset). 0x1001 carries bit 4 (communication) meanwhile.
+  bool rpdo_length_ok(const Pdo& p, std::uint8_t len);
   void take_wheel_rpdo1(const Frame& f);
   Node* node_by_id(std::uint8_t id);
   void on_sync(TimeNs now);
@@ -167,6 +212,8 @@ class Emulator {
   std::uint16_t wheel_statusword() const;
   void set_wheel_speed_limit();
   void nmt_command(Node& n, std::uint8_t cs, TimeNs now);
+  //! The current values of n's communication parameters (Node::stored).
+  std::vector<std::pair<canopen::OdEntry*, std::int64_t>> comm_parameters(Node& n);
   std::uint16_t hb_ms(Node& n);
 
   EmulatorConfig cfg_;

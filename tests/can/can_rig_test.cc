@@ -53,7 +53,18 @@ struct Bench {
       emu->on_frame(f, t);
     }
     emu->on_time(t);
-    while (emu->pop_tx(f)) emu_side->send(f);
+    while (emu->pop_tx(f)) {
+      to_master.push_back(f);
+      emu_side->send(f);
+    }
+  }
+  //! A new master on the same emulator (as `serve` starts one per run), not yet connected.
+  void restart_master(const RigLinkConfig& link) {
+    auto [a, b2] = socketpair_bus();
+    emu_side = std::move(b2);
+    rig = std::make_unique<CanRig>(link, std::move(a), [this] { return t; });
+    from_master.clear();
+    to_master.clear();
   }
   void connect() {
     rig->connect(5.0, [this] {
@@ -67,7 +78,20 @@ struct Bench {
   std::unique_ptr<Emulator> emu;
   std::unique_ptr<CanRig> rig;
   std::vector<Frame> from_master;  //!< every frame the master sent, in order
+  std::vector<Frame> to_master;    //!< every frame the emulator sent, in order
 };
+
+//! The EMCYs (0x080 + node) the emulator sent, as "node:code", in order.
+std::vector<std::string> emcys(const std::vector<Frame>& frames) {
+  std::vector<std::string> out;
+  for (const Frame& f : frames)
+    if (frame_id(f) > 0x080 && frame_id(f) < 0x100 && f.len == 8) {
+      char b[16];
+      std::snprintf(b, sizeof b, "%u:%04X", frame_id(f) - 0x080, get_u16(f.data));
+      out.push_back(b);
+    }
+  return out;
+}
 
 //! The SDO requests to `node` that write object `index`:00 (expedited download, any size).
 std::vector<Frame> sdo_writes(const std::vector<Frame>& frames, std::uint8_t node, std::uint16_t index) {
@@ -465,8 +489,19 @@ TEST(CanRig, SpeedBandOffKeepsTheFourByteRpdo1AndOnly0x6080Limits) {
     const core::Command cmd = enabled_with_band(lo, hi);
     exchange(b, cmd, 3);
     ASSERT_EQ(b.emu->wheel_speed_band_max_rpm(), 1023);
-    b.emu->on_frame(make_frame(0x201, {0x0F, 0x00, 0x00, 0x00}), b.t);  // a master with the default layout
+    // A master with the default layout against the band's mapping: its 4-byte RPDO1 is shorter
+    // than the 8 bytes mapped, so it is not processed (CiA 301) and the band stays.
+    b.emu->on_frame(make_frame(0x201, {0x0F, 0x00, 0x00, 0x00}), b.t);
     b.emu->on_frame(canopen::sync_frame(), b.t);
+    EXPECT_EQ(b.emu->wheel_speed_band_max_rpm(), 1023);
+    // The next run's master writes its own 2-entry mapping: the band is no longer mapped and
+    // returns to the full range on its first RPDO1 (no stale band), only 0x6080 limits.
+    RigLinkConfig plain;
+    plain.wheel.pdo_mapping = PdoMapping::write;
+    b.restart_master(plain);
+    b.connect();
+    exchange(b, cmd, 3);
+    EXPECT_EQ(b.emu->mapping(1, 0x1600), (std::vector<std::uint32_t>{0x60400010, 0x60710010}));
     EXPECT_EQ(b.emu->wheel_speed_band_min_rpm(), -32768);
     EXPECT_EQ(b.emu->wheel_speed_band_max_rpm(), 32767);
     EXPECT_NEAR(b.emu->wheel_speed_max_rad_s(), 1146 * kRadSPerRpm, 1e-12);
@@ -1064,8 +1099,10 @@ TEST(CanRigPdoMapping, WriteEndsStartUpNamingAnEntryTheDriveCannotMap) {
 }
 
 // A start-up that outlasts its limit names the SDO transfer it was waiting for. The default
-// configuration is 29 transfers (15 of them the mapping reads of "check"); at 0.1 ms of simulated
-// time per round trip, 2 ms end while the master waits for the 15th.
+// configuration is 34 transfers (20 of them the COB-ID and mapping reads of "check"); at 0.1 ms
+// of simulated time per round trip the limit is passed after 21 round trips: the wheel's 5 writes
+// and 9 reads (COB-ID, count and entries of RPDO1 and TPDO1) and 0x6076 take 15, 0x1008's 43-byte
+// name 8 (initiate + 7 segments of 7 bytes), so the master is in the 16th transfer.
 TEST(CanRigPdoMapping, AStartUpOverItsTimeLimitNamesTheTransferItWaitedFor) {
   Bench b(builtin_sequence("paper-dry-wet"));
   try {
@@ -1075,24 +1112,164 @@ TEST(CanRigPdoMapping, AStartUpOverItsTimeLimitNamesTheTransferItWaitedFor) {
     });
     FAIL() << "start-up finished within 2 ms";
   } catch (const std::runtime_error& e) {
-    EXPECT_STREQ(e.what(), "CAN start-up did not finish within 0.002 s; waiting for roller (node 2): write 0x1017:00 "
-                           "heartbeat producer time, transfer 15 of 29");
+    EXPECT_STREQ(e.what(), "CAN start-up did not finish within 0.002 s; waiting for wheel (node 1): read 0x1008:00 "
+                           "device name, transfer 16 of 34");
   }
 }
 
-// "off" on every node: no mapping parameter is read. The check costs 15 uploads: wheel 3 + 4,
-// roller 3 + 3, spray 2 (count and entries of each PDO).
-TEST(CanRigPdoMapping, OffReadsNoMappingParameterAndCheckCostsFifteenUploads) {
+// "off" on every node: no mapping parameter nor COB-ID is read. The check costs 20 uploads: per
+// PDO its COB-ID, count and entries: wheel (1 + 1 + 2) + (1 + 1 + 3), roller (1 + 1 + 2) +
+// (1 + 1 + 2), spray 1 + 1 + 1 = 9 + 8 + 3 (15 before the COB-IDs were read).
+TEST(CanRigPdoMapping, OffReadsNoMappingParameterAndCheckCostsTwentyUploads) {
   RigLinkConfig off;
   off.wheel.pdo_mapping = off.roller.pdo_mapping = off.spray_pdo_mapping = PdoMapping::off;
   Bench a(builtin_sequence("paper-dry-wet"), off);
   a.connect();
   Bench c(builtin_sequence("paper-dry-wet"));
   c.connect();
-  for (std::uint16_t index : {0x1600, 0x1A00, 0x1601, 0x1A01})
+  for (std::uint16_t index : {0x1600, 0x1A00, 0x1601, 0x1A01, 0x1400, 0x1800, 0x1401, 0x1801})
     for (std::uint8_t n : {1, 2, 3}) EXPECT_TRUE(sdo_read_subs(a.from_master, n, index).empty()) << int(n) << " " << index;
-  EXPECT_EQ(sdo_requests(c.from_master) - sdo_requests(a.from_master), 15u);
+  EXPECT_EQ(sdo_requests(c.from_master) - sdo_requests(a.from_master), 20u);
+  // "write" everywhere: one upload more per PDO (its COB-ID before the write), 25.
+  RigLinkConfig write;
+  write.wheel.pdo_mapping = write.roller.pdo_mapping = write.spray_pdo_mapping = PdoMapping::write;
+  Bench w(builtin_sequence("paper-dry-wet"), write);
+  w.connect();
+  const auto uploads = [](const std::vector<Frame>& frames) {
+    std::size_t n = 0;
+    for (const Frame& f : frames) n += frame_id(f) > 0x600 && frame_id(f) < 0x680 && f.data[0] == 0x40;
+    return n;
+  };
+  EXPECT_EQ(uploads(w.from_master) - uploads(a.from_master), 25u);
+  EXPECT_EQ(uploads(c.from_master) - uploads(a.from_master), 20u);
   EXPECT_EQ(a.rig->master().phase(), Master::Phase::running);
+}
+
+// "check" reads each PDO's COB-ID (sub 1 of 0x1400.. / 0x1800..) before its mapping, and ends
+// start-up when the PDO is invalid (bit 31), 29-bit (bit 29) or on a CAN-ID other than the one
+// the master sends or listens on, naming node, object:sub, the value read and the values it
+// needs. Bit 30 (no remote request / reserved) is the drive's: either passes.
+TEST(CanRigPdoMapping, CheckReadsEveryCobIdAndEndsStartUpNamingAnInvalidOrForeignOne) {
+  {
+    Bench b(builtin_sequence("paper-dry-wet"));
+    ASSERT_EQ(startup_error(b), "");
+    for (std::uint16_t index : {0x1400, 0x1800}) EXPECT_EQ(sdo_read_subs(b.from_master, 1, index), std::vector<int>{1});
+    for (std::uint16_t index : {0x1401, 0x1801}) EXPECT_EQ(sdo_read_subs(b.from_master, 2, index), std::vector<int>{1});
+    EXPECT_EQ(sdo_read_subs(b.from_master, 3, 0x1400), std::vector<int>{1});
+  }
+  const auto with = [](std::uint8_t node, std::uint16_t comm, std::uint32_t v) {
+    return [=](EmulatorConfig& ec) { ec.saved_cob_ids = {{node, comm, v}}; };
+  };
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), {}, 1, with(1, 0x1400, 0x80000201));
+    EXPECT_EQ(startup_error(b),
+              "CAN start-up: wheel (node 1): 0x1400:01 RPDO1 COB-ID is 0x80000201 (PDO invalid: bit 31 set; 11-bit "
+              "CAN-ID 0x201), the master sends on 0x201: it needs 0x00000201 or 0x40000201 (PDO valid, 11-bit CAN-ID "
+              "0x201, bit 30 either); wheel.pdo_mapping \"write\" makes the master write it");
+    EXPECT_TRUE(sdo_read_subs(b.from_master, 1, 0x1600).empty()) << "the COB-ID is read before the mapping";
+    for (std::uint8_t n : {1, 2, 3}) EXPECT_NE(b.emu->nmt(n), canopen::NmtState::operational) << "no NMT start";
+  }
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), {}, 1, with(2, 0x1801, 0x40000292));
+    EXPECT_EQ(startup_error(b),
+              "CAN start-up: roller (node 2): 0x1801:01 TPDO2 COB-ID is 0x40000292 (11-bit CAN-ID 0x292), the master "
+              "listens on 0x282: it needs 0x00000282 or 0x40000282 (PDO valid, 11-bit CAN-ID 0x282, bit 30 either); "
+              "roller.pdo_mapping \"write\" makes the master write it");
+  }
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), {}, 1, with(3, 0x1400, 0x20000203));
+    EXPECT_EQ(startup_error(b),
+              "CAN start-up: spray (node 3): 0x1400:01 RPDO1 COB-ID is 0x20000203 (29-bit CAN-ID 0x00000203), the "
+              "master sends on 0x203: it needs 0x00000203 or 0x40000203 (PDO valid, 11-bit CAN-ID 0x203, bit 30 "
+              "either); spray.pdo_mapping \"write\" makes the master write it");
+  }
+  {
+    // Bit 30 clear on the wheel's TPDO1 (remote requests allowed): the master does not care.
+    Bench b(builtin_sequence("paper-dry-wet"), {}, 1, with(1, 0x1800, 0x181));
+    EXPECT_EQ(startup_error(b), "");
+  }
+  {
+    // "off" does not read it: the invalid TPDO then stays silent and the run faults on its absence.
+    RigLinkConfig off;
+    off.wheel.pdo_mapping = PdoMapping::off;
+    Bench b(builtin_sequence("paper-dry-wet"), off, 1, with(1, 0x1800, 0xC0000181));
+    EXPECT_EQ(startup_error(b), "");
+    EXPECT_TRUE(sdo_read_subs(b.from_master, 1, 0x1800).empty());
+    exchange(b, enabled_with_band(0, 0), 6);
+    EXPECT_EQ(b.rig->master().wheel().count, 0u);
+    EXPECT_EQ(b.rig->master().fault_text(), "wheel (node 1): no TPDO for 3 periods");
+  }
+  EXPECT_THROW(Emulator({.saved_cob_ids = {{1, 0x1600, 0x201}}}), std::invalid_argument) << "a mapping parameter";
+}
+
+// "write" reads each COB-ID before it writes it and keeps the drive's bit 30 (an RPDO's reserved
+// bit, a TPDO's no-remote-request) in both writes; bit 31 is the sequence's, bit 29 and the
+// CAN-ID the master's (11-bit 0x200 / 0x180 + node), so an invalid 29-bit COB-ID is repaired.
+// Per PDO one upload more than "check": the COB-ID before and after the write.
+TEST(CanRigPdoMapping, WriteReadsTheCobIdFirstKeepsItsBit30AndRepairsAnInvalidOne) {
+  RigLinkConfig link;
+  link.wheel.pdo_mapping = link.roller.pdo_mapping = PdoMapping::write;
+  Bench b(builtin_sequence("paper-dry-wet"), link, 1, [](EmulatorConfig& ec) {
+    ec.saved_cob_ids = {{1, 0x1400, 0x40000201}, {1, 0x1800, 0x181}, {2, 0x1401, 0xA0000302}};
+  });
+  ASSERT_EQ(startup_error(b), "");
+  EXPECT_EQ(pdo_writes(b.from_master, 1),
+            (std::vector<std::string>{"1400:01=C0000201", "1600:00=0", "1600:01=60400010", "1600:02=60710010",
+                                      "1600:00=2", "1400:01=40000201", "1800:01=80000181", "1A00:00=0",
+                                      "1A00:01=60410010", "1A00:02=60770010", "1A00:03=606C0020", "1A00:00=3",
+                                      "1800:01=181"}));
+  const std::vector<std::string> roller = pdo_writes(b.from_master, 2);
+  ASSERT_GE(roller.size(), 5u);
+  EXPECT_EQ(roller.front(), "1401:01=80000302") << "bit 29 cleared: the master sends 11-bit frames";
+  EXPECT_EQ(roller[5], "1401:01=302");
+  EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1400), (std::vector<int>{1, 1})) << "before and after the write";
+  EXPECT_EQ(sdo_read_subs(b.from_master, 2, 0x1801), (std::vector<int>{1, 1}));
+  // The read comes first: the first request to 0x1400:01 is an upload (0x40), not a download.
+  const auto first = std::find_if(b.from_master.begin(), b.from_master.end(), [](const Frame& f) {
+    return frame_id(f) == 0x601 && get_u16(f.data + 1) == 0x1400 && f.data[3] == 1;
+  });
+  ASSERT_NE(first, b.from_master.end());
+  EXPECT_EQ(first->data[0], 0x40);
+  exchange(b, enabled_with_band(0, 0), 4);  // the TPDOs of the first 3 SYNCs read
+  EXPECT_EQ(b.rig->master().wheel().count, 3u) << "TPDO1 on, 0x181";
+  EXPECT_EQ(b.rig->master().roller().count, 3u) << "TPDO2 on, 0x282";
+  EXPECT_FALSE(b.rig->master().faulted()) << b.rig->master().fault_text();
+}
+
+// CiA 301: an RPDO with fewer data bytes than its mapping is not processed, and the drive says
+// so with EMCY 0x8210 (register 0x11: generic + communication), once. A master without the band
+// ("off", so nothing checks) against a drive mapping it: its 4-byte RPDO1s never reach the drive
+// (it stays switch-on disabled, no torque), and the master faults the run on the EMCY, naming it.
+TEST(CanRig, AnRpdoShorterThanTheDrivesMappingIsNotProcessedAndItsEmcy8210FaultsTheRun) {
+  RigLinkConfig off;
+  off.wheel.pdo_mapping = PdoMapping::off;
+  Bench b(builtin_sequence("paper-dry-wet"), off, 1, [](EmulatorConfig& ec) { ec.link.wheel.speed_band_object = 0x2080; });
+  ASSERT_EQ(startup_error(b), "");
+  core::Command cmd = enabled_with_band(0, 0);
+  cmd.wheel_torque_Nm = 5;
+  exchange(b, cmd, 1);  // the first RPDO1 and SYNC; the EMCY answers the RPDO1
+  EXPECT_FALSE(b.rig->master().faulted());
+  exchange(b, cmd, 1);  // read at the start of the next period
+  EXPECT_TRUE(b.rig->master().faulted());
+  exchange(b, cmd, 8);
+  ASSERT_EQ(wheel_rpdos(b.from_master).size(), 10u);
+  EXPECT_EQ(wheel_rpdos(b.from_master)[0].len, 4);
+  EXPECT_EQ(emcys(b.to_master), std::vector<std::string>{"1:8210"}) << "one EMCY for 10 short RPDOs";
+  EXPECT_EQ(b.emu->wheel_state(), cia402::State::switch_on_disabled);
+  EXPECT_EQ(b.emu->wheel_torque_cmd(), 0.0);
+  EXPECT_EQ(b.rig->master().fault().kind, LinkFault::emcy);
+  EXPECT_EQ(b.rig->master().fault_text(), "wheel (node 1): EMCY 0x8210 PDO not processed due to length error (register 0x11)");
+  EXPECT_EQ(b.rig->master().status(b.t)["last_emcy"],
+            "0x8210 PDO not processed due to length error (register 0x11) from node 1");
+  // Control: the same drive with the master's mapping written takes the same RPDO1s.
+  RigLinkConfig write = off;
+  write.wheel.pdo_mapping = PdoMapping::write;
+  Bench w(builtin_sequence("paper-dry-wet"), write, 1, [](EmulatorConfig& ec) { ec.link.wheel.speed_band_object = 0x2080; });
+  ASSERT_EQ(startup_error(w), "");
+  exchange(w, cmd, 10);
+  EXPECT_TRUE(emcys(w.to_master).empty());
+  EXPECT_EQ(w.emu->wheel_state(), cia402::State::operation_enabled);
+  EXPECT_FALSE(w.rig->master().faulted()) << w.rig->master().fault_text();
 }
 
 namespace {
@@ -1145,4 +1322,220 @@ TEST(Emulator, RefusesPdoMappingWritesOutOfTheCiA301Sequence) {
   // In operational the mapping is fixed (CiA 301 allows it only in pre-operational here).
   e.on_frame(canopen::nmt_frame(canopen::NmtCommand::start, 0), 0);
   EXPECT_EQ(emu_write(e, 1, 0x1A00, 0, 0, 1), 0x08000022u);
+}
+
+namespace {
+//! An expedited upload straight to the emulator: the value answered (up to 4 bytes), or -1.
+std::int64_t emu_read(Emulator& e, std::uint8_t node, std::uint16_t index, std::uint8_t sub) {
+  Frame f = make_frame(0x600u + node, {0x40, 0, 0, sub, 0, 0, 0, 0});
+  put_u16(f.data + 1, index);
+  e.on_frame(f, 0);
+  Frame out;
+  std::int64_t v = -1;
+  while (e.pop_tx(out))
+    if (frame_id(out) == 0x580u + node && (out.data[0] & 0xE0) == 0x40) v = get_u32(out.data + 4);
+  return v;
+}
+//! Feeds `f` to the emulator and returns the EMCYs it sent ("node:code").
+std::vector<std::string> emu_emcys(Emulator& e, const Frame& f) {
+  e.on_frame(f, 0);
+  std::vector<Frame> out;
+  Frame o;
+  while (e.pop_tx(o)) out.push_back(o);
+  return emcys(out);
+}
+}  // namespace
+
+// Each emulated node: an RPDO shorter than its mapping (wheel RPDO1 2 entries = 4 bytes, roller
+// RPDO2 4 bytes, spray RPDO1 1 byte) is not processed; the first of a run of them sends EMCY
+// 0x8210 with 0x1001 = 0x11, the next ones nothing; the first long enough again is processed and
+// sends EMCY 0x0000 (error reset) with 0x1001 back to 0. A longer one is processed (CiA 301).
+TEST(Emulator, AnRpdoShorterThanItsMappingIsNotProcessedWithOneEmcy8210UntilALongEnoughOne) {
+  EmulatorConfig ec;
+  Emulator e(ec);
+  e.boot(0);
+  e.on_frame(canopen::nmt_frame(canopen::NmtCommand::start, 0), 0);
+  Frame o;
+  while (e.pop_tx(o)) {
+  }
+  EXPECT_EQ(emu_emcys(e, make_frame(0x302, {0x06, 0x00, 0x10})), std::vector<std::string>{"2:8210"});
+  EXPECT_EQ(emu_read(e, 2, 0x1001, 0), 0x11);
+  EXPECT_TRUE(emu_emcys(e, make_frame(0x302, {0x06, 0x00, 0x10})).empty()) << "once per run of short RPDOs";
+  e.on_frame(canopen::sync_frame(), 0);
+  EXPECT_EQ(e.roller_state(), cia402::State::switch_on_disabled) << "not processed";
+  EXPECT_EQ(emu_emcys(e, make_frame(0x302, {0x06, 0x00, 0x10, 0x00})), std::vector<std::string>{"2:0000"});
+  EXPECT_EQ(emu_read(e, 2, 0x1001, 0), 0);
+  e.on_frame(canopen::sync_frame(), 0);
+  EXPECT_EQ(e.roller_state(), cia402::State::ready_to_switch_on) << "controlword 0x06 taken";
+  // Spray: an empty RPDO1 is short, a 2-byte one is taken (byte 0 bit 0 = valve open).
+  EXPECT_EQ(emu_emcys(e, make_frame(0x203, {})), std::vector<std::string>{"3:8210"});
+  e.on_frame(canopen::sync_frame(), 0);
+  EXPECT_FALSE(e.spray_on());
+  EXPECT_EQ(emu_emcys(e, make_frame(0x203, {0x01, 0x00})), std::vector<std::string>{"3:0000"});
+  e.on_frame(canopen::sync_frame(), 0);
+  EXPECT_TRUE(e.spray_on());
+  // Wheel: 3 bytes for its 4 mapped is short; 8 bytes for 4 mapped is taken, bytes 4..7 unused.
+  EXPECT_EQ(emu_emcys(e, make_frame(0x201, {0x06, 0x00, 0x00})), std::vector<std::string>{"1:8210"});
+  EXPECT_EQ(emu_emcys(e, make_frame(0x201, {0x06, 0x00, 0x00, 0x00, 0x10, 0x00, 0x20, 0x00})),
+            std::vector<std::string>{"1:0000"});
+  e.on_frame(canopen::sync_frame(), 0);
+  EXPECT_EQ(e.wheel_state(), cia402::State::ready_to_switch_on);
+  EXPECT_EQ(e.wheel_speed_band_min_rpm(), -32768) << "the band is not mapped";
+}
+
+// `matbench emulate --saved-mapping / --absent-mapping / --saved-cob-id`: nodes by name (as the
+// rig configuration numbers them) or id, hex or decimal; every malformed text is named.
+TEST(Emulator, SavedMappingAndCobIdFlagsAreParsedOrRejectedNamingTheText) {
+  RigLinkConfig link;
+  link.roller.node = 5;
+  const SavedMapping m = parse_saved_mapping("wheel:0x1600=0x60710010,1614807056", link);
+  EXPECT_EQ(m.node, 1);
+  EXPECT_EQ(m.map_index, 0x1600);
+  EXPECT_EQ(m.entries, (std::vector<std::uint32_t>{0x60710010, 0x60400010}));
+  EXPECT_TRUE(parse_saved_mapping("3:0x1600=", link).entries.empty()) << "a count of 0";
+  EXPECT_EQ(parse_absent_mapping("roller:0x1A01", link).node, 5);
+  const SavedCobId c = parse_saved_cob_id("roller:6145=0x80000285", link);
+  EXPECT_EQ(c.node, 5);
+  EXPECT_EQ(c.comm_index, 0x1801);
+  EXPECT_EQ(c.cob_id, 0x80000285u);
+  const auto error = [&](const std::function<void()>& f) -> std::string {
+    try {
+      f();
+    } catch (const std::invalid_argument& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_EQ(error([&] { parse_saved_mapping("wheel=0x1600", link); }),
+            "saved mapping 'wheel=0x1600': expected NODE:INDEX=ENTRY[,ENTRY...], e.g. wheel:0x1600=0x60710010,0x60400010");
+  EXPECT_EQ(error([&] { parse_saved_mapping("2:0x1601=1", link); }),
+            "saved mapping '2:0x1601=1': node '2' is none of wheel (1), roller (5) or spray (3)");
+  EXPECT_EQ(error([&] { parse_saved_mapping("wheel:0x1600=0x60710010,", link); }),
+            "saved mapping 'wheel:0x1600=0x60710010,': '' is not an unsigned 32-bit integer (hex 0x.. or decimal)");
+  EXPECT_EQ(error([&] { parse_saved_mapping("wheel:0x10000=1", link); }),
+            "saved mapping 'wheel:0x10000=1': index '0x10000' is not a 16-bit object index");
+  EXPECT_EQ(error([&] { parse_absent_mapping("wheel:0x1A00=1", link); }),
+            "absent mapping 'wheel:0x1A00=1': expected NODE:INDEX, e.g. wheel:0x1A00");
+  EXPECT_EQ(error([&] { parse_saved_cob_id("wheel:0x1400=0x100000000", link); }),
+            "saved COB-ID 'wheel:0x1400=0x100000000': '0x100000000' is not an unsigned 32-bit integer (hex 0x.. or "
+            "decimal)");
+  EmulatorConfig ec;
+  ec.absent_mappings = {{2, 0x1600, {}}};
+  EXPECT_EQ(error([&] { Emulator e(ec); }), "absent mapping: node 2 has no PDO mapping parameter 0x1600");
+}
+
+// ---- "store": write, store (0x1010:01 = "save"), check; the drive boots with what was stored --
+
+namespace {
+//! Index in `frames` of the first SDO request to `node` for index:sub with command byte `cmd`
+//! (0x40 upload, 0x23 4-byte download), or -1.
+long first_request(const std::vector<Frame>& frames, std::uint8_t node, std::uint16_t index, std::uint8_t sub,
+                   std::uint8_t cmd, long from = 0) {
+  for (std::size_t i = static_cast<std::size_t>(from); i < frames.size(); ++i) {
+    const Frame& f = frames[i];
+    if (frame_id(f) == 0x600u + node && f.len == 8 && f.data[0] == cmd && get_u16(f.data + 1) == index && f.data[3] == sub)
+      return static_cast<long>(i);
+  }
+  return -1;
+}
+}  // namespace
+
+// "store" on the wheel of a drive whose saved RPDO1 has the band swapped: the 15 writes of
+// "write", then 0x1010:01 read (1: saves on command) and written 0x65766173 ("save" in ASCII,
+// little-endian: 73 61 76 65), then the read-back of both PDOs (two SDO requests more than
+// "write": 0x1010:01 read and written). After an NMT reset node the drive keeps the stored mapping;
+// with "write" (not stored) the saved swapped one returns at the reset and the next "check"
+// start-up refuses it.
+TEST(CanRigPdoMapping, StoreWritesThenSavesAllWithTheSignatureThenChecksAndTheDriveKeepsItAcrossAReset) {
+  const auto swapped = [](EmulatorConfig& ec) { ec.saved_mappings = {{1, 0x1600, kBandSwapped}}; };
+  const Mapping master{0x60400010, 0x60710010, 0x20800110, 0x20800210};
+  RigLinkConfig link = band_on();
+  link.wheel.pdo_mapping = PdoMapping::store;
+  Bench b(builtin_sequence("paper-dry-wet"), link, 1, swapped);
+  ASSERT_EQ(startup_error(b), "");
+  const std::vector<std::string> want{"1400:01=80000201", "1600:00=0",        "1600:01=60400010", "1600:02=60710010",
+                                      "1600:03=20800110", "1600:04=20800210", "1600:00=4",        "1400:01=201",
+                                      "1800:01=C0000181", "1A00:00=0",        "1A00:01=60410010", "1A00:02=60770010",
+                                      "1A00:03=606C0020", "1A00:00=3",        "1800:01=40000181"};
+  EXPECT_EQ(pdo_writes(b.from_master, 1), want);
+  const long on = first_request(b.from_master, 1, 0x1800, 1, 0x23, first_request(b.from_master, 1, 0x1800, 1, 0x23) + 1);
+  const long cap = first_request(b.from_master, 1, 0x1010, 1, 0x40);
+  const long save = first_request(b.from_master, 1, 0x1010, 1, 0x23);
+  const long check = first_request(b.from_master, 1, 0x1400, 1, 0x40, save);
+  ASSERT_GT(on, 0);
+  EXPECT_GT(cap, on) << "after the last write";
+  EXPECT_GT(save, cap);
+  EXPECT_GT(check, save) << "the check after the store";
+  EXPECT_EQ(get_u32(b.from_master[static_cast<std::size_t>(save)].data + 4), 0x65766173u);
+  EXPECT_EQ(b.from_master[static_cast<std::size_t>(save)].data[4], 's');
+  EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1600), (std::vector<int>{0, 1, 2, 3, 4}));
+  EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1010), std::vector<int>{1});
+  EXPECT_TRUE(sdo_read_subs(b.from_master, 2, 0x1010).empty()) << "the roller's pdo_mapping is check";
+  b.emu->on_frame(canopen::nmt_frame(canopen::NmtCommand::reset_node, 1), b.t);
+  EXPECT_EQ(b.emu->mapping(1, 0x1600), master) << "stored";
+  b.restart_master(band_on());
+  EXPECT_EQ(startup_error(b), "") << "check passes on the stored mapping";
+
+  RigLinkConfig write = band_on();
+  write.wheel.pdo_mapping = PdoMapping::write;
+  Bench w(builtin_sequence("paper-dry-wet"), write, 1, swapped);
+  ASSERT_EQ(startup_error(w), "");
+  EXPECT_EQ(w.emu->mapping(1, 0x1600), master);
+  const std::size_t write_requests = sdo_requests(w.from_master);
+  w.emu->on_frame(canopen::nmt_frame(canopen::NmtCommand::reset_node, 0), w.t);
+  EXPECT_EQ(w.emu->mapping(1, 0x1600), kBandSwapped) << "not stored: the saved mapping returns at a reset";
+  w.restart_master(band_on());
+  EXPECT_EQ(startup_error(w),
+            "CAN start-up: wheel (node 1): 0x1600:03 RPDO1 entry 3 maps 0x20800210 (0x2080:02, 16 bits), the master "
+            "needs 0x20800110 (0x2080:01 speed band min motor speed, 16 bits); wheel.pdo_mapping \"write\" makes the "
+            "master write it");
+  Bench again(builtin_sequence("paper-dry-wet"), link, 1, swapped);
+  ASSERT_EQ(startup_error(again), "");
+  EXPECT_EQ(sdo_requests(again.from_master) - write_requests, 2u) << "0x1010:01 read and written";
+}
+
+// A drive that does not save on command (0x1010:01 bit 0 clear), or has no 0x1010, stops a
+// "store" start-up before the signature is sent, naming it; the mapping is written by then.
+TEST(CanRigPdoMapping, StoreEndsStartUpNamingADriveThatDoesNotSaveOnCommand) {
+  RigLinkConfig link;
+  link.wheel.pdo_mapping = PdoMapping::store;
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), link, 1, [](EmulatorConfig& ec) { ec.store_capability = 0; });
+    EXPECT_EQ(startup_error(b), "CAN start-up: wheel (node 1): 0x1010:01 store parameters (save all) reads 0x00000000: "
+                                "the drive does not save on command (bit 0 clear); wheel.pdo_mapping \"write\" maps "
+                                "without storing");
+    EXPECT_EQ(first_request(b.from_master, 1, 0x1010, 1, 0x23), -1) << "no signature sent";
+  }
+  {
+    Bench b(builtin_sequence("paper-dry-wet"), link, 1, [](EmulatorConfig& ec) { ec.store_capability = -1; });
+    EXPECT_EQ(startup_error(b), "CAN start-up: wheel (node 1): read 0x1010:01 store parameters (save all): abort "
+                                "0x06020000 object does not exist in the object dictionary; the mapping is written but "
+                                "not stored; wheel.pdo_mapping \"write\" maps without storing");
+  }
+}
+
+// The emulator's 0x1010:01: reads 1 (saves on command), takes only the signature "save"
+// (0x08000020 otherwise), reads 1 again after a store; a reset restores the stored
+// communication parameters (heartbeat time, COB-IDs, mappings), the boot ones until a store.
+TEST(Emulator, StoresTheCommunicationParametersOnSaveAndRestoresThemAtAReset) {
+  EmulatorConfig ec;
+  Emulator e(ec);
+  e.boot(0);
+  Frame o;
+  while (e.pop_tx(o)) {
+  }
+  EXPECT_EQ(emu_read(e, 2, 0x1010, 1), 1);
+  EXPECT_EQ(emu_write(e, 2, 0x1017, 0, 20, 2), 0u);
+  EXPECT_EQ(emu_write(e, 2, 0x1010, 1, 0x64616F6C, 4), 0x08000020u) << "'load' is not 'save'";
+  e.on_frame(canopen::nmt_frame(canopen::NmtCommand::reset_comm, 2), 0);
+  EXPECT_EQ(emu_read(e, 2, 0x1017, 0), 0) << "not stored: the boot value";
+  EXPECT_EQ(emu_write(e, 2, 0x1017, 0, 20, 2), 0u);
+  EXPECT_EQ(emu_write(e, 2, 0x1801, 1, 0xC0000282, 4), 0u);
+  EXPECT_EQ(emu_write(e, 2, 0x1010, 1, 0x65766173, 4), 0u);
+  EXPECT_EQ(emu_read(e, 2, 0x1010, 1), 1);
+  EXPECT_EQ(emu_write(e, 2, 0x1017, 0, 50, 2), 0u);
+  e.on_frame(canopen::nmt_frame(canopen::NmtCommand::reset_node, 2), 0);
+  EXPECT_EQ(emu_read(e, 2, 0x1017, 0), 20) << "stored";
+  EXPECT_EQ(emu_read(e, 2, 0x1801, 1), 0xC0000282);
+  EXPECT_EQ(emu_read(e, 1, 0x1017, 0), 0) << "another node: its own";
 }
