@@ -963,6 +963,13 @@ std::string startup_error(Bench& b) {
 
 using Mapping = std::vector<std::uint32_t>;
 const Mapping kBandSwapped{0x60400010, 0x60710010, 0x20800210, 0x20800110};  // sub 2 before sub 1
+// The wheel's CiA 301 write sequence with the band on, as "object:sub=value": RPDO1 off (its
+// COB-ID read first, bit 31 set), count 0, the four entries, count 4, on again; then TPDO1 the same
+// way with its three entries, bit 30 kept set (no RTR).
+const std::vector<std::string> kWheelPdoWrites{
+    "1400:01=80000201", "1600:00=0",        "1600:01=60400010", "1600:02=60710010", "1600:03=20800110",
+    "1600:04=20800210", "1600:00=4",        "1400:01=201",      "1800:01=C0000181", "1A00:00=0",
+    "1A00:01=60410010", "1A00:02=60770010", "1A00:03=606C0020", "1A00:00=3",        "1800:01=40000181"};
 }  // namespace
 
 // "check" (the default): after its transmission types each node's mapping parameters are read,
@@ -1055,11 +1062,7 @@ TEST(CanRigPdoMapping, WriteRepairsASwappedBandAndTheBandThenArrivesDecodedRight
   {
     Bench b(builtin_sequence("paper-dry-wet"), link, 1, swapped);
     ASSERT_EQ(startup_error(b), "");
-    const std::vector<std::string> want{"1400:01=80000201", "1600:00=0",        "1600:01=60400010", "1600:02=60710010",
-                                        "1600:03=20800110", "1600:04=20800210", "1600:00=4",        "1400:01=201",
-                                        "1800:01=C0000181", "1A00:00=0",        "1A00:01=60410010", "1A00:02=60770010",
-                                        "1A00:03=606C0020", "1A00:00=3",        "1800:01=40000181"};
-    EXPECT_EQ(pdo_writes(b.from_master, 1), want);
+    EXPECT_EQ(pdo_writes(b.from_master, 1), kWheelPdoWrites);
     EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1600), (std::vector<int>{0, 1, 2, 3, 4})) << "read back after";
     EXPECT_EQ(b.emu->mapping(1, 0x1600), (Mapping{0x60400010, 0x60710010, 0x20800110, 0x20800210}));
     exchange(b, enabled_with_band(lo, hi), 3);
@@ -1453,11 +1456,7 @@ TEST(CanRigPdoMapping, StoreWritesThenSavesAllWithTheSignatureThenChecksAndTheDr
   link.wheel.pdo_mapping = PdoMapping::store;
   Bench b(builtin_sequence("paper-dry-wet"), link, 1, swapped);
   ASSERT_EQ(startup_error(b), "");
-  const std::vector<std::string> want{"1400:01=80000201", "1600:00=0",        "1600:01=60400010", "1600:02=60710010",
-                                      "1600:03=20800110", "1600:04=20800210", "1600:00=4",        "1400:01=201",
-                                      "1800:01=C0000181", "1A00:00=0",        "1A00:01=60410010", "1A00:02=60770010",
-                                      "1A00:03=606C0020", "1A00:00=3",        "1800:01=40000181"};
-  EXPECT_EQ(pdo_writes(b.from_master, 1), want);
+  EXPECT_EQ(pdo_writes(b.from_master, 1), kWheelPdoWrites);
   const long on = first_request(b.from_master, 1, 0x1800, 1, 0x23, first_request(b.from_master, 1, 0x1800, 1, 0x23) + 1);
   const long cap = first_request(b.from_master, 1, 0x1010, 1, 0x40);
   const long save = first_request(b.from_master, 1, 0x1010, 1, 0x23);

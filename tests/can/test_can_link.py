@@ -325,14 +325,13 @@ class Link(unittest.TestCase):
                            capture_output=True, text=True, timeout=20)
         self.assertEqual(r.returncode, 2)
         self.assertIn("fault injection 'explode:1'", r.stderr)
-        r = subprocess.run([MATBENCH, "emulate", "--can", "unix:" + self.tmp + "/b4", "--saved-mapping", "wheel:0x1700=1"],
-                           capture_output=True, text=True, timeout=20)
-        self.assertEqual(r.returncode, 2)
-        self.assertIn("saved mapping: node 1 has no PDO mapping parameter 0x1700", r.stderr)
-        r = subprocess.run([MATBENCH, "emulate", "--can", "unix:" + self.tmp + "/b5", "--saved-cob-id", "wheel:0x1400"],
-                           capture_output=True, text=True, timeout=20)
-        self.assertEqual(r.returncode, 2)
-        self.assertIn("saved COB-ID 'wheel:0x1400': expected NODE:INDEX=COBID", r.stderr)
+        for bus, flag, value, message in (
+                ("b4", "--saved-mapping", "wheel:0x1700=1", "saved mapping: node 1 has no PDO mapping parameter 0x1700"),
+                ("b5", "--saved-cob-id", "wheel:0x1400", "saved COB-ID 'wheel:0x1400': expected NODE:INDEX=COBID")):
+            r = subprocess.run([MATBENCH, "emulate", "--can", "unix:" + self.tmp + "/" + bus, flag, value],
+                               capture_output=True, text=True, timeout=20)
+            self.assertEqual(r.returncode, 2, flag)
+            self.assertIn(message, r.stderr)
         with open(os.path.join(self.tmp, "bad.json"), "w") as f:
             f.write('{"wheel": {"node": 0}}')
         r = subprocess.run([MATBENCH, "emulate", "--can", "unix:" + self.tmp + "/b3", "--rig-config",
