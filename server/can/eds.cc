@@ -187,12 +187,12 @@ std::string object_id(std::uint16_t index, std::uint8_t sub) {
 }
 
 //! The mapping parameter's problems: count (sub 0) and each entry's DefaultValue.
-void check_mapping_parameter(const std::map<std::uint32_t, EdsObject>& od, const PdoLayout& p,
+void check_mapping_parameter(const std::map<std::uint32_t, EdsObject>& od, const PdoLayout& p, bool reads_back,
                              std::vector<std::string>& problems) {
   const auto at = [&](std::uint8_t sub) { return od.find(static_cast<std::uint32_t>(p.map_index) << 8 | sub); };
   const auto comm = static_cast<std::uint16_t>(p.map_index - 0x200);
   const auto cob = od.find(static_cast<std::uint32_t>(comm) << 8 | 1);
-  if (cob != od.end() && cob->second.access == "wo")
+  if (reads_back && cob != od.end() && cob->second.access == "wo")
     problems.push_back(object_id(comm, 1) + " " + p.name + " COB-ID: AccessType wo, the master reads it back");
   std::string expected;
   for (const auto& e : p.entries) expected += (expected.empty() ? "" : ", ") + hex32(e.entry());
@@ -256,7 +256,7 @@ void check_mapping_writable(const std::map<std::uint32_t, EdsObject>& od, const 
 }  // namespace
 
 std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObject>& od,
-                                           const std::vector<PdoLayout>& pdos, bool writes_mapping) {
+                                           const std::vector<PdoLayout>& pdos, bool writes_mapping, bool reads_back) {
   std::vector<std::string> problems;
   for (const auto& p : pdos) {
     unsigned bits = 0;
@@ -272,20 +272,20 @@ std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObje
     if (writes_mapping)
       check_mapping_writable(od, p, problems);
     else
-      check_mapping_parameter(od, p, problems);
+      check_mapping_parameter(od, p, reads_back, problems);
   }
   return problems;
 }
 
 void check_eds_file(const std::string& path, const std::string& profile, const std::string& who, bool max_motor_speed,
-                    std::uint16_t speed_band_object, bool writes_mapping) {
+                    std::uint16_t speed_band_object, bool writes_mapping, bool reads_back) {
   std::ifstream f(path);
   if (!f) throw std::runtime_error(who + ": EDS '" + path + "' is not a readable file");
   std::stringstream ss;
   ss << f.rdbuf();
   const auto od = parse_eds(ss.str());
   auto problems = check_eds(od, eds_needs(profile, max_motor_speed, speed_band_object));
-  for (auto& p : check_pdo_mapping(od, pdo_layouts(profile, speed_band_object), writes_mapping)) problems.push_back(std::move(p));
+  for (auto& p : check_pdo_mapping(od, pdo_layouts(profile, speed_band_object), writes_mapping, reads_back)) problems.push_back(std::move(p));
   if (problems.empty()) return;
   std::string msg = who + ": EDS '" + path + "':";
   for (const auto& p : problems) msg += " " + p + ";";

@@ -65,11 +65,15 @@ std::vector<PdoLayout> pdo_layouts(const std::string& profile, std::uint16_t spe
 //! `writes_mapping` (pdo_mapping "write": the master maps the PDOs itself) the DefaultValues do
 //! not matter; the COB-ID (0x1400.. / 0x1800.. sub 1), the count and the entries must be
 //! writable instead ("0x1400:01 RPDO1 COB-ID: AccessType ro, the master writes it ...").
+//! `reads_back` (pdo_mapping "check", "write", "store"; false for "off"): the master reads the
+//! COB-IDs back, so a write-only one is a problem; with "off" it reads nothing.
 std::vector<std::string> check_pdo_mapping(const std::map<std::uint32_t, EdsObject>& od,
-                                           const std::vector<PdoLayout>& pdos, bool writes_mapping = false);
+                                           const std::vector<PdoLayout>& pdos, bool writes_mapping = false,
+                                           bool reads_back = true);
 //! Reads `path` and checks it for `profile` (check_eds and check_pdo_mapping); throws std::runtime_error naming the file and
 //! every problem.
 void check_eds_file(const std::string& path, const std::string& profile, const std::string& who,
-                    bool max_motor_speed = false, std::uint16_t speed_band_object = 0, bool writes_mapping = false);
+                    bool max_motor_speed = false, std::uint16_t speed_band_object = 0, bool writes_mapping = false,
+                    bool reads_back = true);
 
 }  // namespace matbench::can

@@ -301,7 +301,13 @@ std::uint32_t Emulator::check_pdo_write(Node& n, const OdEntry& e, std::int64_t 
   if (e.index == 0x1010 && e.sub == 1) return v == kStoreSignature && (cfg_.store_capability & 1) ? 0 : 0x08000020;
   for (const Pdo& p : pdos_) {
     if (p.node != &n) continue;
-    if (e.index == p.comm && e.sub == 1) return (v & 0x3FFFFFFF) == p.cob ? 0 : abort::out_of_range;
+    if (e.index == p.comm && e.sub == 1) {
+      // CiA 301: bits 0..29 change only while the PDO is invalid (bit 31 set); this drive takes
+      // its own CAN-ID, or the one it holds made invalid as it is.
+      const std::int64_t cur = e.value;
+      if (!(cur & 0x80000000) && ((v ^ cur) & 0x3FFFFFFF)) return abort::out_of_range;
+      return (v & 0x3FFFFFFF) == p.cob || (v & 0x3FFFFFFF) == (cur & 0x3FFFFFFF) ? 0 : abort::out_of_range;
+    }
     if (e.index != p.map) continue;
     // CiA 301: the mapping changes only with the PDO off (COB-ID bit 31) and, here, in pre-operational.
     if (n.nmt == NmtState::operational || !(n.sdo.find(p.comm, 1)->value & 0x80000000)) return abort::device_state;

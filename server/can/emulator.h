@@ -27,7 +27,8 @@
 // entries and count only while the PDO is off (COB-ID bit 31) and in pre-operational, entries
 // only while the count is 0 (else abort 0x08000022, the present device state), an entry the node
 // cannot map 0x06040041, a count whose entries do not fit 8 bytes 0x06040042, the COB-ID only
-// with its own CAN-ID (0x06090030). The wheel's RPDO1 maps any of controlword, target torque and
+// with its own CAN-ID or the one it holds, and bits 0..29 only while the PDO is invalid (else
+// 0x06090030, as CANopenNode). The wheel's RPDO1 maps any of controlword, target torque and
 // the speed band's sub 1 / sub 2 in any order and decodes what its mapping says (the default: the
 // layout of its configuration, with or without the band); every other PDO implements one layout
 // (eds.h pdo_layouts) and is off (neither sent nor taken) while its mapping is another one.

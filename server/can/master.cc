@@ -214,11 +214,15 @@ void Master::add_pdo_write_jobs(std::uint8_t node, const PdoLayout& p) {
 }
 
 void Master::keep_cob_bits(const Job& j, std::uint32_t got) {
+  // The first write (PDO off) sets only bit 31 of what the drive holds: CiA 301 allows no change
+  // of bits 0..29 while the PDO is valid (CANopenNode aborts 0x06090030), so a valid COB-ID on
+  // another CAN-ID or with bit 29 set is made invalid as it is; the second (PDO on) then writes
+  // the master's CAN-ID and clears bit 31 together, allowed since the PDO is invalid by then.
   int patched = 0;
   for (std::size_t k = job_ + 1; k < jobs_.size() && patched < 2; ++k) {
     Job& w = jobs_[k];
     if (!w.write || w.node != j.node || w.index != j.index || w.sub != 1) continue;
-    const std::uint32_t v = w.expected | (got & 0x40000000u);
+    const std::uint32_t v = patched == 0 ? got | 0x80000000u : w.expected | (got & 0x40000000u);
     w.data = le(v, 4);
     w.what = cob_write_what(j.label, v);
     ++patched;

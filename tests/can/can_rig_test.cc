@@ -1223,8 +1223,8 @@ TEST(CanRigPdoMapping, WriteReadsTheCobIdFirstKeepsItsBit30AndRepairsAnInvalidOn
                                       "1800:01=181"}));
   const std::vector<std::string> roller = pdo_writes(b.from_master, 2);
   ASSERT_GE(roller.size(), 5u);
-  EXPECT_EQ(roller.front(), "1401:01=80000302") << "bit 29 cleared: the master sends 11-bit frames";
-  EXPECT_EQ(roller[5], "1401:01=302");
+  EXPECT_EQ(roller.front(), "1401:01=A0000302") << "PDO off: the drive's own value, bits 0..29 as read";
+  EXPECT_EQ(roller[5], "1401:01=302") << "bit 29 cleared: the master sends 11-bit frames";
   EXPECT_EQ(sdo_read_subs(b.from_master, 1, 0x1400), (std::vector<int>{1, 1})) << "before and after the write";
   EXPECT_EQ(sdo_read_subs(b.from_master, 2, 0x1801), (std::vector<int>{1, 1}));
   // The read comes first: the first request to 0x1400:01 is an upload (0x40), not a download.
@@ -1236,6 +1236,24 @@ TEST(CanRigPdoMapping, WriteReadsTheCobIdFirstKeepsItsBit30AndRepairsAnInvalidOn
   exchange(b, enabled_with_band(0, 0), 4);  // the TPDOs of the first 3 SYNCs read
   EXPECT_EQ(b.rig->master().wheel().count, 3u) << "TPDO1 on, 0x181";
   EXPECT_EQ(b.rig->master().roller().count, 3u) << "TPDO2 on, 0x282";
+  EXPECT_FALSE(b.rig->master().faulted()) << b.rig->master().fault_text();
+}
+
+// A drive whose saved RPDO1 is valid on another CAN-ID (0x292): CiA 301 lets bits 0..29 change only
+// while the PDO is invalid, so "write" first sets bit 31 of what the drive holds (0x80000292) and
+// then writes the master's 0x201 valid; writing 0x80000201 at once would change the CAN-ID of a
+// valid PDO, which the drive refuses (0x06090030), and start-up ends naming the write.
+TEST(CanRigPdoMapping, WriteTurnsAValidPdoOnAnotherCanIdOffAsItIsBeforeMovingIt) {
+  RigLinkConfig link;
+  link.wheel.pdo_mapping = PdoMapping::write;
+  Bench b(builtin_sequence("paper-dry-wet"), link, 1,
+          [](EmulatorConfig& ec) { ec.saved_cob_ids = {{1, 0x1400, 0x00000292}}; });
+  ASSERT_EQ(startup_error(b), "");
+  const std::vector<std::string> w = pdo_writes(b.from_master, 1);
+  ASSERT_GE(w.size(), 6u);
+  EXPECT_EQ(w.front(), "1400:01=80000292");
+  EXPECT_EQ(w[5], "1400:01=201");
+  exchange(b, enabled_with_band(0, 0), 3);
   EXPECT_FALSE(b.rig->master().faulted()) << b.rig->master().fault_text();
 }
 
@@ -1296,6 +1314,21 @@ std::uint32_t emu_write(Emulator& e, std::uint8_t node, std::uint16_t index, std
 // they cannot map (0x06040041), a count whose entries are not a mapping they implement
 // (0x06040041 for an unmappable entry, 0x06040043 for a fixed PDO's other count), and a COB-ID
 // with another CAN-ID (0x06090030).
+TEST(Emulator, AValidPdosCanIdChangesOnlyOnceThePdoIsInvalid) {
+  EmulatorConfig ec;
+  ec.saved_cob_ids = {{1, 0x1400, 0x00000292}};
+  Emulator e(ec);
+  e.boot(0);
+  Frame out;
+  while (e.pop_tx(out)) {
+  }
+  EXPECT_EQ(emu_write(e, 1, 0x1400, 1, 0x80000201, 4), 0x06090030u) << "valid: bits 0..29 fixed";
+  EXPECT_EQ(emu_write(e, 1, 0x1400, 1, 0x80000303, 4), 0x06090030u);
+  EXPECT_EQ(emu_write(e, 1, 0x1400, 1, 0x80000292, 4), 0u) << "off, as it is";
+  EXPECT_EQ(emu_write(e, 1, 0x1400, 1, 0x80000303, 4), 0x06090030u) << "invalid, but a CAN-ID it does not take";
+  EXPECT_EQ(emu_write(e, 1, 0x1400, 1, 0x201, 4), 0u) << "invalid: moved to its own CAN-ID and on";
+}
+
 TEST(Emulator, RefusesPdoMappingWritesOutOfTheCiA301Sequence) {
   EmulatorConfig ec;
   Emulator e(ec);

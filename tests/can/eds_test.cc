@@ -278,6 +278,11 @@ TEST(Eds, WithPdoMappingWriteTheDefaultsDoNotMatterButTheMappingMustBeWritable) 
   const auto wo_check = check_pdo_mapping(parse_eds(text), layouts, false);
   EXPECT_NE(std::find(wo_check.begin(), wo_check.end(), "0x1800:01 TPDO1 COB-ID: AccessType wo, the master reads it back"),
             wo_check.end());
+  // With "off" the master reads nothing back: a write-only COB-ID is no problem there.
+  const auto wo_off = check_pdo_mapping(parse_eds(text), layouts, false, false);
+  EXPECT_EQ(std::find(wo_off.begin(), wo_off.end(), "0x1800:01 TPDO1 COB-ID: AccessType wo, the master reads it back"),
+            wo_off.end());
+  EXPECT_EQ(wo_off.size() + 1, wo_check.size());
   replace_once(text, object("1800sub1", "0x0007", "wo", false, "0x181"), object("1800sub1", "0x0007", "rw", false, "0x181"));
   EXPECT_TRUE(check_pdo_mapping(parse_eds(text), layouts, true).empty());
   // An entry the master reads back after writing it cannot be write-only.
