@@ -69,7 +69,7 @@ const ParamTable<ExtremumSeeking::Config>& ExtremumSeeking::Config::table() {
           "curve (its new peak may lie at much less slip behind a flat tail, where the gradient the "
           "dither measures is zero): the centre scans down in slip, the integrator frozen; 0 = off "
           "(default: each scan step takes a dither period, so at 0.1 the battery's recovery median "
-          "after a rise was 1.38 s rather than 0.91 s for the same phases < 0.97, docs/strategies.md)"},
+          "after a rise was 1.45 s rather than 0.92 s, phases < 0.97 13 -> 12, docs/strategies.md)"},
          &C::scan_rise},
       },
       scan_step_rows<C>(),
@@ -118,6 +118,7 @@ void ExtremumSeeking::reset() {
   engaged_ = false;
   ceiling_ = RunawayCeiling{};
   period_s_ = sum_mu_ = sum_v_ = 0;
+  jump_hold_s_ = 0;
 }
 
 double ExtremumSeeking::command_slope(double mu, double level, double dt) {
@@ -201,10 +202,23 @@ bool ExtremumSeeking::scan_update(const StrategyInput& in, double mu, double dt)
                                                   1.0, {}, st_.v_centre, scan);
     period_s_ = sum_mu_ = sum_v_ = 0;
     if (act == BestPoint::Action::scan || (was_scanning && act == BestPoint::Action::back_to_best)) {
-      st_.v_centre = std::clamp(st_.best.target(act, v_mean, 1.0), cfg_.v_min, cfg_.v_max);
+      const double target = std::clamp(st_.best.target(act, v_mean, 1.0), cfg_.v_min, cfg_.v_max);
+      if (target != st_.v_centre) {
+        // A jump of the centre is a step in the slip and the torque, which the high-passes pass
+        // and the demodulators read as the secant slope between the two points: the walk after
+        // the return climbed from 0.12 back to 0.29 m/s. The demodulators restart and the
+        // integrator holds for two dither periods while the high-passes settle.
+        for (LowPass* f : {&ti_, &tq_, &vi_, &vq_}) f->reset(0);
+        jump_hold_s_ = 2 * period;
+      }
+      st_.v_centre = target;
       return true;
     }
     held = st_.best.scanning();
+  }
+  if (jump_hold_s_ > 0) {
+    jump_hold_s_ -= dt;
+    return true;
   }
   return held;
 }
@@ -228,6 +242,7 @@ StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
     st_.gradient = st_.slope = 0;
     st_.best = BestPoint{};
     period_s_ = sum_mu_ = sum_v_ = 0;
+    jump_hold_s_ = 0;
     ceiling_.untrack();
     return {cfg_.v_start, v_r + cfg_.v_start};
   }

@@ -35,7 +35,7 @@
 // point seen, where the gradient walk resumes. The memory's go-backs and restarts are not used.
 // Off by default: each scan step needs a dither period, so the scan costs ~0.5 s of recovery after
 // every rise whose peak did not move to less slip (battery seeds 1-5: recovery after a rise
-// 0.91 -> 1.38 s at scan_rise 0.1; phases < 0.97 unchanged; docs/strategies.md).
+// 0.92 -> 1.45 s at scan_rise 0.1; phases < 0.97 13 -> 12; docs/strategies.md).
 #include "control/filters.h"
 #include "control/params.h"
 #include "control/strategies/best_point.h"
@@ -104,6 +104,7 @@ class ExtremumSeeking final : public Strategy {
   bool reached_ = false;  // the slip has reached v^ since engagement (lock-in form)
   // Means over the present dither period for the memory (scan after a rise).
   double period_s_ = 0, sum_mu_ = 0, sum_v_ = 0;
+  double jump_hold_s_ = 0;  // [s] the integrator holds after a jump of the centre by the scan
   bool scan_update(const StrategyInput& in, double mu, double dt);
 };
 

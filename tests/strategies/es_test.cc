@@ -72,9 +72,13 @@ TEST(ExtremumSeeking, FollowsTheCurveUpAndDownWithoutAReset) {
 TEST(ExtremumSeeking, ARiseToAPeakBehindAFlatTailIsFoundByTheScanAndMissedWithout) {
   // Settled at the old peak (0.45 m/s, mu 0.3); the curve then rises to a table with its peak mu
   // 0.49 at 0.058 m/s and a tail flat at 0.416 from 0.29 m/s on (battery-1-34's shape). At 0.45
-  // the dither (+-0.045) sees no slope: the gradient walk stays on the tail; the scan (0.416 >
-  // 1.1 x 0.3) steps the centre down 0.45 -> 0.225 -> 0.1125 -> 0.056 -> 0.03 while the period
-  // means stay within drop_rel of the best, then back to the best point, by the peak.
+  // the dither (+-0.045) sees no slope: the gradient walk stays on the tail. The scan (0.416 >
+  // 1.1 x 0.3) halves the centre while the period means stay within drop_rel of the best, and
+  // returns to the best period mean it read (0.12 m/s measured: at 0.06 the a_min dither of
+  // +-0.012 spans the sharp peak and that period's mean reads lower), off the tail, on the
+  // peak's falling side, where the gradient walk takes the centre on to the peak (0.10 m/s 1.5 s
+  // later). Without the restart of the demodulators and the hold after that jump, the step read
+  // as a positive slope and the walk climbed back to 0.29 m/s.
   const auto table = [](double v) {
     if (v <= 0.058) return 0.49 * v / 0.058;
     if (v <= 0.29) return 0.49 + (0.416 - 0.49) * (v - 0.058) / (0.29 - 0.058);
@@ -85,10 +89,14 @@ TEST(ExtremumSeeking, ARiseToAPeakBehindAFlatTailIsFoundByTheScanAndMissedWithou
     c.scan_rise = rise;
     ExtremumSeeking es(c);
     EXPECT_NEAR(run_on(es, parabola(0.3, 0.45), 8.0), 0.45, 0.03);
-    const double v = run_on(es, table, 6.0);
+    const double after_scan = run_on(es, table, 3.0);
+    const double v = run_on(es, table, 7.0);
     if (rise > 0) {
       EXPECT_EQ(es.status().best.scans(), 1);
-      EXPECT_NEAR(v, 0.058, 0.015) << "scan on";
+      EXPECT_FALSE(es.status().best.scanning());
+      EXPECT_LT(after_scan, 0.15) << "the scan left the tail";
+      EXPECT_GE(v, 0.05) << "scan on";
+      EXPECT_LE(v, 0.08) << "scan on";
     } else {
       EXPECT_EQ(es.status().best.scans(), 0);
       EXPECT_GT(v, 0.28) << "scan off: on the flat tail";
