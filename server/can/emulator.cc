@@ -79,7 +79,12 @@ std::uint32_t parse_u32(const std::string& v, const std::string& what) {
   std::size_t used = 0;
   unsigned long long n = 0;
   try {
-    if (!v.empty() && v[0] != '-' && v[0] != '+') n = std::stoull(v, &used, 0);
+    // Hex after "0x", decimal otherwise (a leading 0 is no octal here), no sign, no blanks.
+    const bool hex = v.size() > 2 && v[0] == '0' && (v[1] == 'x' || v[1] == 'X');
+    const std::string digits = hex ? v.substr(2) : v;
+    if (!digits.empty() && std::isxdigit(static_cast<unsigned char>(digits[0])))
+      n = std::stoull(digits, &used, hex ? 16 : 10);
+    if (hex) used += 2;
   } catch (const std::exception&) {
     used = 0;
   }

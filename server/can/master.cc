@@ -362,6 +362,13 @@ bool Master::on_job_done(const Job& j, const SdoClient& c) {
                              sdo_abort_text(c.abort_code()) + hint);
     return false;
   }
+  if ((j.check == Check::store_cap || j.check == Check::cob_id || j.check == Check::cob_keep) && c.data().size() != 4) {
+    // Both are UNSIGNED32: a reply of another length is no value of them (a 2-byte 0x0201
+    // passed as a COB-ID before).
+    fail_startup(j.node, "read " + object_id(j.index, j.sub) + " " + j.what + ": " + std::to_string(c.data().size()) +
+                             " bytes, an UNSIGNED32 has 4");
+    return false;
+  }
   if (j.check == Check::store_cap) {
     const std::uint32_t got = le_u32(c.data());
     if (got & 1) return true;

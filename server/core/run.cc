@@ -91,7 +91,7 @@ const ParamTable<SafetyConfig>& SafetyConfig::table() {
         "drive's speed-limit gain at the wheel surface (rig speed_limit_gain_Nms_per_rad), so the "
         "drive never limits the torque command near the reference but catches a runaway past a "
         "sharp peak within ~2 ms instead of at roller + drive_slip_band_mps (battery seeds 1-5: "
-        "slip-bound violations 120 -> 42 runs, phases < 0.97 262 -> 247; README \"Safety\"); 0 = off"},
+        "slip-bound violations 120 -> 42 runs, phases < 0.97 262 -> 246; README \"Safety\"); 0 = off"},
        &C::drive_runaway_mps},
       {{"drive_runaway_rel", "-", 1.0, 0, 10,
         "runaway edge: the share of |v*_slip| it lies beyond the reference (1: twice the reference "

@@ -1434,6 +1434,8 @@ TEST(Emulator, SavedMappingAndCobIdFlagsAreParsedOrRejectedNamingTheText) {
   EXPECT_EQ(c.node, 5);
   EXPECT_EQ(c.comm_index, 0x1801);
   EXPECT_EQ(c.cob_id, 0x80000285u);
+  // Decimal unless "0x": a leading zero is no octal (0640 is 640, not 416).
+  EXPECT_EQ(parse_saved_cob_id("wheel:0x1400=0640", link).cob_id, 640u);
   const auto error = [&](const std::function<void()>& f) -> std::string {
     try {
       f();
@@ -1442,6 +1444,9 @@ TEST(Emulator, SavedMappingAndCobIdFlagsAreParsedOrRejectedNamingTheText) {
     }
     return "";
   };
+  EXPECT_NE(error([&] { parse_saved_cob_id("wheel:0x1400= 513", link); }), "") << "no blanks";
+  EXPECT_NE(error([&] { parse_saved_cob_id("wheel:0x1400=0x", link); }), "");
+  EXPECT_NE(error([&] { parse_saved_cob_id("wheel:0x1400=0x-1", link); }), "");
   EXPECT_EQ(error([&] { parse_saved_mapping("wheel=0x1600", link); }),
             "saved mapping 'wheel=0x1600': expected NODE:INDEX=ENTRY[,ENTRY...], e.g. wheel:0x1600=0x60710010,0x60400010");
   EXPECT_EQ(error([&] { parse_saved_mapping("2:0x1601=1", link); }),

@@ -38,9 +38,6 @@ const char* kCase132 = R"({"name": "battery-1-132", "duration_s": 16.0, "normal_
 struct Outcome {
   RunResult result;
   double slip_max_after = 0;  // [m/s] max |v_slip| from 9 s (1 s after the change) to the end
-  double slip_max_drop = 0;   // [m/s] max |v_slip| in the first 0.2 s after the change
-  double ref_at_drop = 0;     // [m/s] |v*_slip| and |T''| just before the change
-  double torque_at_drop = 0;
 };
 
 Outcome run_case(const std::string& strategy, double accel_fb, bool braking = false, bool band = true,
@@ -56,11 +53,6 @@ Outcome run_case(const std::string& strategy, double accel_fb, bool braking = fa
   Outcome o;
   o.result = run_simulated(cfg, [&](const Sample& s) {
     if (s.t >= 9.0 && s.t <= 16.0 && std::isfinite(s.v_slip)) o.slip_max_after = std::max(o.slip_max_after, std::abs(s.v_slip));
-    if (s.t >= 8.0 && s.t <= 8.2 && std::isfinite(s.v_slip)) o.slip_max_drop = std::max(o.slip_max_drop, std::abs(s.v_slip));
-    if (s.t < 8.0) {
-      o.ref_at_drop = std::abs(s.v_slip_ref);
-      o.torque_at_drop = std::abs(s.torque_cmd);
-    }
   });
   return o;
 }
@@ -75,8 +67,9 @@ TEST(Runaway, WithoutSlipAccelerationFeedbackOrTheDrivesSpeedBandTheDropTripsOve
 TEST(Runaway, TheDrivesSpeedBandAloneHoldsTheWheelUnderTheOverspeedTrip) {
   // No slip-acceleration feedback: the host reacts late, but the drive's band (roller + 2 m/s,
   // here at 85 rpm (2.23 m/s) 126 rad/s, clamped at 120) takes the torque within ~2 ms: the run
-  // completes, and the wheel never passes the 130 rad/s trip.
-  const Outcome o = run_case("po", 0.0);
+  // completes, and the wheel never passes the 130 rad/s trip. (Without the runaway edge, so that
+  // the band alone is what holds it.)
+  const Outcome o = run_case("po", 0.0, false, true, /*runaway_edge=*/false);
   EXPECT_EQ(o.result.state, RunState::completed) << alarm_name(o.result.alarm);
 }
 
@@ -86,12 +79,18 @@ TEST(Runaway, EveryMatStrategyRidesThroughTheDropWithTheRecommendedFeedback) {
   // particle at 0.66 m/s on the falling side (3x the peak slip), where the slip limit-cycles
   // between 0.29 and 0.95 m/s at ~20 Hz: 0.95 m/s measured with the drive's runaway edge, 0.80
   // without it (the edge does not bind there, at 2 x 0.66 + |T''|/g + 0.05 ~ 1.6 m/s; the swarm's
-  // path before differs), so PSO is held to 1.0 m/s here, the issue's bound being missed by 2 %
-  // (the battery's PSO slip-bound violations fell 34 -> 16 with the edge).
+  // path before differs). So PSO misses the issue's bound here by 2 % with the edge (a known
+  // defect, issue 8; the battery's PSO slip-bound violations fell 34 -> 16 with the edge): its
+  // run with the edge is held to 1.0 m/s, and without the edge to the bound itself.
   for (const char* s : {"po", "sg", "flc", "pso", "es"}) {
     const Outcome o = run_case(s, 0.8);
     EXPECT_EQ(o.result.state, RunState::completed) << s << ": " << alarm_name(o.result.alarm);
-    EXPECT_LT(o.slip_max_after, std::string(s) == "pso" ? 1.0 : 0.93) << s;
+    if (std::string(s) != "pso") {
+      EXPECT_LT(o.slip_max_after, 0.93) << s;
+      continue;
+    }
+    EXPECT_LT(o.slip_max_after, 1.0) << "pso, with the runaway edge (0.95 measured)";
+    EXPECT_LT(run_case(s, 0.8, false, true, false).slip_max_after, 0.93) << "pso, without the edge (0.80 measured)";
   }
 }
 
