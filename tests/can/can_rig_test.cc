@@ -54,10 +54,13 @@ struct Bench {
     }
     emu->on_time(t);
     while (emu->pop_tx(f)) {
+      if (rewrite) rewrite(f);
       to_master.push_back(f);
       emu_side->send(f);
     }
   }
+  //! Test hook: changes a frame of the emulator's on its way to the master.
+  std::function<void(Frame&)> rewrite;
   //! A new master on the same emulator (as `serve` starts one per run), not yet connected.
   void restart_master(const RigLinkConfig& link) {
     auto [a, b2] = socketpair_bus();
@@ -1314,6 +1317,20 @@ std::uint32_t emu_write(Emulator& e, std::uint8_t node, std::uint16_t index, std
 // they cannot map (0x06040041), a count whose entries are not a mapping they implement
 // (0x06040041 for an unmappable entry, 0x06040043 for a fixed PDO's other count), and a COB-ID
 // with another CAN-ID (0x06090030).
+// The COB-ID is UNSIGNED32: an expedited upload reply of 2 bytes (command 0x4B: expedited, size
+// indicated, 2 bytes unused) is no value of it, even when its bytes read 0x0201, the CAN-ID
+// wanted; start-up ends naming the object and the length.
+TEST(CanRigPdoMapping, ACobIdReplyThatIsNotFourBytesEndsStartUp) {
+  Bench b(builtin_sequence("paper-dry-wet"));
+  b.rewrite = [](Frame& f) {
+    if (frame_id(f) == 0x581 && f.data[0] == 0x43 && get_u16(f.data + 1) == 0x1400 && f.data[3] == 1) {
+      f.data[0] = 0x4B;
+      f.data[6] = f.data[7] = 0;
+    }
+  };
+  EXPECT_EQ(startup_error(b), "CAN start-up: wheel (node 1): read 0x1400:01 RPDO1 COB-ID: 2 bytes, an UNSIGNED32 has 4");
+}
+
 TEST(Emulator, AValidPdosCanIdChangesOnlyOnceThePdoIsInvalid) {
   EmulatorConfig ec;
   ec.saved_cob_ids = {{1, 0x1400, 0x00000292}};
