@@ -480,6 +480,11 @@ ApiResponse Api::status() {
   json j = ctx_.runner->status_json();
   j["live"] = ctx_.live_status ? ctx_.live_status() : json::object();
   j["queues"]["ws_samples_dropped"] = j["live"].value("samples_dropped", 0);
+  // Work on the worker pool, queued or running, against its quota (--max-comparisons,
+  // --max-identify, --max-reports): what a request over it would be refused for.
+  j["queues"]["comparisons"] = comparisons_->load();
+  j["queues"]["identify"] = identifying_->load();
+  j["queues"]["reports"] = reporting_->load();
   j["version"] = ctx_.version;
   j["uptime_s"] = static_cast<double>(runtime::mono_ns() - started_ns_) * 1e-9;
   return json_response(200, j);

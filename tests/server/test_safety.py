@@ -880,19 +880,29 @@ class Retention(unittest.TestCase):
         self.assertEqual((st, r["keep"]), (200, False), r)
 
         # Both workers busy with comparisons: the first identification waits in its slot, so a
-        # second is refused at once, naming the limit; the first then completes. 10 seeds keep
-        # the workers busy for seconds (~0.4 s a seed here): with 2 an idle machine had finished
-        # them before the second report was asked for, and it was built instead of refused.
+        # second is refused at once, naming the limit; the first then completes. Each step waits
+        # until GET /status shows the work queued (queues.comparisons / identify / reports), and
+        # 10 seeds keep the workers busy for seconds (~0.4 s a seed here): with 2 seeds and fixed
+        # sleeps an idle machine had finished them before the second report was asked for, and
+        # it was built instead of refused.
+        def wait_queue(name, n):
+            deadline = time.time() + 30
+            while time.time() < deadline:
+                st, s = send(port, "GET", "/api/v1/status", headers=tok["ops"])
+                if st == 200 and s["queues"].get(name) == n:
+                    return s["queues"]
+                time.sleep(0.02)
+            self.fail(f"queues.{name} never reached {n}")
         for _ in range(2):
             threading.Thread(target=send, daemon=True,
                              args=(port, "POST", "/api/v1/comparisons",
                                    json.dumps({"sequence": "paper-dry-wet", "seeds": 10}), tok["ops"], 300)).start()
-        time.sleep(0.5)
+        wait_queue("comparisons", 2)
         first = {}
         t = threading.Thread(target=lambda: first.update(r=send(port, "POST", f"/api/v1/runs/{rid}/identify", "{}",
                                                                    tok["ops"], 300)))
         t.start()
-        time.sleep(0.5)
+        wait_queue("identify", 1)
         st, r = send(port, "POST", f"/api/v1/runs/{rid}/identify", "{}", tok["ops"])
         self.assertEqual((st, r["field"]), (503, "identify"), r)
         self.assertIn("--max-identify", r["error"])
@@ -901,7 +911,8 @@ class Retention(unittest.TestCase):
         t2 = threading.Thread(target=lambda: report.update(r=send(port, "GET", f"/api/v1/runs/{rid}/report",
                                                                   headers=tok["ops"], timeout=300)))
         t2.start()
-        time.sleep(0.5)
+        q = wait_queue("reports", 1)
+        self.assertEqual(q["comparisons"], 2, "the workers are still busy, so the first report waits")
         st, r = send(port, "GET", f"/api/v1/runs/{rid}/report", headers=tok["ops"])
         self.assertEqual((st, r["field"]), (503, "report"), r)
         self.assertIn("--max-reports", r["error"])
