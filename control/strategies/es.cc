@@ -192,7 +192,6 @@ bool ExtremumSeeking::scan_update(const StrategyInput& in, double mu, double dt)
   sum_mu_ += std::abs(mu) * dt;
   sum_v_ += finite_or(in.v_slip, st_.v_centre) * dt;
   const double period = 1.0 / cfg_.freq_hz;
-  bool held = st_.best.scanning();
   if (period_s_ >= period - 1e-9) {
     const bool was_scanning = st_.best.scanning();
     const double v_mean = sum_v_ / period_s_, mu_mean = sum_mu_ / period_s_;
@@ -214,13 +213,12 @@ bool ExtremumSeeking::scan_update(const StrategyInput& in, double mu, double dt)
       st_.v_centre = target;
       return true;
     }
-    held = st_.best.scanning();
   }
   if (jump_hold_s_ > 0) {
     jump_hold_s_ -= dt;
     return true;
   }
-  return held;
+  return st_.best.scanning();  // between a scan's steps the centre holds its last one
 }
 
 StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
