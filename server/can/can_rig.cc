@@ -69,12 +69,10 @@ void CanRig::connect(double timeout_s, const std::function<void()>& pump) {
   if (!c.wheel.eds.empty())
     check_eds_file(c.wheel.eds, c.wheel.profile, "CAN start-up: wheel (node " + std::to_string(c.wheel.node) + ")",
                    c.wheel.max_motor_speed_rpm != 0, c.wheel.speed_band_object,
-                   c.wheel.pdo_mapping == PdoMapping::write || c.wheel.pdo_mapping == PdoMapping::store,
-                   c.wheel.pdo_mapping != PdoMapping::off);
+                   writes_pdos(c.wheel.pdo_mapping), c.wheel.pdo_mapping != PdoMapping::off);
   if (!c.roller.eds.empty())
     check_eds_file(c.roller.eds, c.roller.profile, "CAN start-up: roller (node " + std::to_string(c.roller.node) + ")", false,
-                   0, c.roller.pdo_mapping == PdoMapping::write || c.roller.pdo_mapping == PdoMapping::store,
-                   c.roller.pdo_mapping != PdoMapping::off);
+                   0, writes_pdos(c.roller.pdo_mapping), c.roller.pdo_mapping != PdoMapping::off);
   const TimeNs t0 = now();
   master_.start(t0);
   flush();

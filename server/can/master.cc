@@ -196,9 +196,8 @@ void Master::add_pdo_write_jobs(std::uint8_t node, const PdoLayout& p) {
   Job keep{node, false, comm, 1, {}, name + " COB-ID (before the mapping write)", Check::cob_keep};
   keep.label = name;
   jobs_.push_back(keep);
-  Job off{node, true, comm, 1, le(cob | 0x80000000u, 4), cob_write_what(name, cob | 0x80000000u)};
-  off.expected = cob | 0x80000000u;
-  jobs_.push_back(off);
+  // (keep_cob_bits replaces the data of both COB-ID writes once the read has answered.)
+  jobs_.push_back({node, true, comm, 1, le(cob | 0x80000000u, 4), cob_write_what(name, cob | 0x80000000u)});
   const std::size_t first_off = jobs_.size();  // every step from here on has the PDO off
   jobs_.push_back({node, true, p.map_index, 0, le(0, 1), name + " mapping count = 0 (mapping off)"});
   for (std::uint8_t i = 1; i <= n; ++i) {
@@ -251,23 +250,23 @@ void Master::add_pdo_check_jobs(std::uint8_t node, const PdoLayout& p) {
 bool Master::check_cob_id(const Job& j, std::uint32_t got) {
   if ((got & ~0x40000000u) == j.expected) return true;
   const bool tpdo = j.index >= 0x1800;
-  const bool wrote = pdo_mode(j.node) == PdoMapping::write || pdo_mode(j.node) == PdoMapping::store;
-  const std::string hint = wrote ? "; read back after the master wrote it"
-                               : std::string("; ") + node_name(j.node) + ".pdo_mapping \"write\" makes the master write it";
   fail_startup(j.node, object_id(j.index, j.sub) + " " + j.label + " COB-ID is " + cob_text(got) + ", the master " +
-                           (tpdo ? "listens on " : "sends on ") + hex(j.expected, 3) + ": it needs " + j.need + hint);
+                           (tpdo ? "listens on " : "sends on ") + hex(j.expected, 3) + ": it needs " + j.need +
+                           mismatch_hint(j.node));
   return false;
+}
+
+std::string Master::mismatch_hint(std::uint8_t node) const {
+  return writes_pdos(pdo_mode(node)) ? "; read back after the master wrote it"
+                                     : std::string("; ") + node_name(node) + ".pdo_mapping \"write\" makes the master write it";
 }
 
 bool Master::check_mapping(const Job& j, const std::vector<std::uint8_t>& data) {
   const std::uint32_t got = le_u32(data);
   if (got == j.expected && data.size() <= 4) return true;
-  const PdoMapping mode = pdo_mode(j.node);
   const std::string is = j.check == Check::count ? std::to_string(got) + " entries" : entry_text(got);
-  const std::string hint = mode == PdoMapping::write || mode == PdoMapping::store
-                               ? "; read back after the master wrote it"
-                               : std::string("; ") + node_name(j.node) + ".pdo_mapping \"write\" makes the master write it";
-  fail_startup(j.node, object_id(j.index, j.sub) + " " + j.label + " maps " + is + ", the master needs " + j.need + hint);
+  fail_startup(j.node, object_id(j.index, j.sub) + " " + j.label + " maps " + is + ", the master needs " + j.need +
+                           mismatch_hint(j.node));
   return false;
 }
 

@@ -171,8 +171,8 @@ class Master {
     std::vector<std::uint8_t> data;
     std::string what;  // for errors
     Check check = Check::none;
-    std::uint32_t expected = 0;  // the value the master needs (Check::count / entry / cob_id; a
-                                 // COB-ID write: the value before the drive's bit 30 is added)
+    std::uint32_t expected = 0;  // the value the master needs (Check::count / entry / cob_id; the
+                                 // PDO-on COB-ID write: the value before the drive's bit 30 is added)
     std::string label;           // "RPDO1", "RPDO1 entry 3" (for a mismatch)
     std::string need;            // "4 (0x60400010, ...)", "0x20800110 (0x2080:01 ..., 16 bits)"
     bool leaves_pdo_off = false; // a step of the mapping write after the PDO was turned off
@@ -193,6 +193,9 @@ class Master {
   //! Check::cob_keep: the drive's bit 30 of `got` into the COB-ID writes of that PDO after job_.
   void keep_cob_bits(const Job& j, std::uint32_t got);
   PdoMapping pdo_mode(std::uint8_t node) const;
+  //! What a read-back that differs adds to its error: "; read back after the master wrote it", or
+  //! how to make the master write it.
+  std::string mismatch_hint(std::uint8_t node) const;
   //! Start-up ends: error_ = "<node> (node n): <text>", phase failed, fault config.
   void fail_startup(std::uint8_t node, const std::string& text);
   void set_fault(LinkFault k, std::uint8_t node, std::uint16_t code = 0, std::uint8_t reg = 0, std::uint16_t sw = 0);

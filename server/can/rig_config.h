@@ -40,6 +40,8 @@ enum class PdoMapping : std::uint8_t {
 };
 //! "check", "write", "off", "store".
 const char* pdo_mapping_name(PdoMapping m);
+//! The master writes the node's PDO mappings at start-up ("write", "store").
+inline bool writes_pdos(PdoMapping m) { return m == PdoMapping::write || m == PdoMapping::store; }
 
 struct DriveConfig {
   std::uint8_t node = 1;            //!< CANopen node id 1..127
