@@ -230,40 +230,34 @@ void Emulator::setup_pdos() {
   for (Node* n : {&wheel_, &roller_, &spray_})
     n->sdo.validate = [this, n](const OdEntry& e, std::int64_t v) { return check_pdo_write(*n, e, v); };
   for (const SavedMapping& m : cfg_.absent_mappings) {
-    bool known = false;
-    for (const Pdo& p : pdos_) known |= p.node->id == m.node && p.map == m.map_index;
-    if (!known) {
-      char b[96];
-      std::snprintf(b, sizeof b, "absent mapping: node %u has no PDO mapping parameter 0x%04X",
-                    static_cast<unsigned>(m.node), static_cast<unsigned>(m.map_index));
-      throw std::invalid_argument(b);
-    }
+    const Pdo* p = pdo_at(m.node, m.map_index);
+    if (!p || p->map != m.map_index) no_parameter("absent mapping", m.node, "mapping", m.map_index);
   }
   for (const SavedMapping& m : cfg_.saved_mappings) {
-    Node* n = node_by_id(m.node);
-    const bool is_mapping = (m.map_index >= 0x1600 && m.map_index <= 0x17FF) || (m.map_index >= 0x1A00 && m.map_index <= 0x1BFF);
-    OdEntry* count = n && is_mapping ? n->sdo.find(m.map_index, 0) : nullptr;
-    if (!count || m.entries.size() > 8) {
-      char b[96];
-      std::snprintf(b, sizeof b, "saved mapping: node %u has no PDO mapping parameter 0x%04X of up to 8 entries",
-                    static_cast<unsigned>(m.node), static_cast<unsigned>(m.map_index));
-      throw std::invalid_argument(b);
-    }
+    const Pdo* p = pdo_at(m.node, m.map_index);
+    OdEntry* count = p && p->map == m.map_index ? p->node->sdo.find(p->map, 0) : nullptr;  // none: absent
+    if (!count || m.entries.size() > 8) no_parameter("saved mapping", m.node, "mapping", m.map_index, " of up to 8 entries");
     count->value = static_cast<std::int64_t>(m.entries.size());
-    for (std::uint8_t i = 1; i <= 8; ++i) n->sdo.find(m.map_index, i)->value = i <= m.entries.size() ? m.entries[i - 1] : 0;
+    for (std::uint8_t i = 1; i <= 8; ++i) p->node->sdo.find(p->map, i)->value = i <= m.entries.size() ? m.entries[i - 1] : 0;
   }
   for (const SavedCobId& c : cfg_.saved_cob_ids) {
-    Node* n = node_by_id(c.node);
-    const bool is_comm = (c.comm_index >= 0x1400 && c.comm_index <= 0x15FF) || (c.comm_index >= 0x1800 && c.comm_index <= 0x19FF);
-    OdEntry* e = n && is_comm ? n->sdo.find(c.comm_index, 1) : nullptr;
-    if (!e) {
-      char b[96];
-      std::snprintf(b, sizeof b, "saved COB-ID: node %u has no PDO communication parameter 0x%04X",
-                    static_cast<unsigned>(c.node), static_cast<unsigned>(c.comm_index));
-      throw std::invalid_argument(b);
-    }
-    e->value = c.cob_id;
+    const Pdo* p = pdo_at(c.node, c.comm_index);
+    if (!p || p->comm != c.comm_index) no_parameter("saved COB-ID", c.node, "communication", c.comm_index);
+    p->node->sdo.find(p->comm, 1)->value = c.cob_id;
   }
+}
+
+const Emulator::Pdo* Emulator::pdo_at(std::uint8_t node, std::uint16_t index) const {
+  for (const Pdo& p : pdos_)
+    if (p.node->id == node && (p.comm == index || p.map == index)) return &p;
+  return nullptr;
+}
+
+void Emulator::no_parameter(const char* hook, std::uint8_t node, const char* kind, std::uint16_t index, const char* tail) {
+  char b[128];
+  std::snprintf(b, sizeof b, "%s: node %u has no PDO %s parameter 0x%04X%s", hook, static_cast<unsigned>(node), kind,
+                static_cast<unsigned>(index), tail);
+  throw std::invalid_argument(b);
 }
 
 void Emulator::add_pdo(Node& n, std::uint16_t comm, std::uint32_t cob, std::vector<std::uint32_t> layout,
@@ -364,11 +358,11 @@ std::vector<std::uint32_t> Emulator::mapping(std::uint8_t node, std::uint16_t ma
 
 std::size_t Emulator::mapped_bytes(const Pdo& p) const {
   SdoServer& sdo = p.node->sdo;
-  const OdEntry* count = sdo.find(p.map, 0);
   unsigned bits = 0;
-  if (!count)
+  if (const OdEntry* count = sdo.find(p.map, 0))
+    for (std::uint8_t i = 1; i <= count->value; ++i) bits += static_cast<unsigned>(sdo.find(p.map, i)->value & 0xFF);
+  else  // no mapping parameter: the static layout
     for (std::uint32_t e : p.layout) bits += e & 0xFF;
-  for (std::uint8_t i = 1; count && i <= count->value; ++i) bits += static_cast<unsigned>(sdo.find(p.map, i)->value & 0xFF);
   return (bits + 7) / 8;
 }
 

@@ -200,6 +200,11 @@ class Emulator {
   static bool can_map(const Pdo& p, std::uint8_t sub, std::int64_t entry);
   //! The PDO is on: COB-ID valid, a count > 0 and (a fixed one) the layout it implements.
   bool active(const Pdo& p) const;
+  //! The PDO of `node` whose communication or mapping parameter is `index`; nullptr when none.
+  const Pdo* pdo_at(std::uint8_t node, std::uint16_t index) const;
+  //! Throws invalid_argument "<hook>: node N has no PDO <kind> parameter 0xIIII<tail>".
+  [[noreturn]] static void no_parameter(const char* hook, std::uint8_t node, const char* kind, std::uint16_t index,
+                                        const char* tail = "");
   //! The data bytes the PDO's mapping holds (its entries' bits / 8, rounded up).
   std::size_t mapped_bytes(const Pdo& p) const;
   //! An RPDO of `len` bytes for `p`: true to process it; false (shorter than its mapping, CiA
