@@ -247,7 +247,8 @@ void set_speed_band(Command& c, const control::SlipControlOutput& co, const Safe
   if (s.drive_runaway_mps > 0 && co.active && g > 0 && std::isfinite(ref) && std::isfinite(c.wheel_torque_Nm)) {
     const double edge = (1 + s.drive_runaway_rel) * std::max(ref, 0.0) + std::abs(c.wheel_torque_Nm) / g +
                         s.drive_runaway_mps;
-    (co.direction > 0 ? above : below) = std::min(s.drive_slip_band_mps, edge);
+    double& side = co.direction > 0 ? above : below;  // the slip's side of the band
+    side = std::min(side, edge);
   }
   c.wheel_speed_max_rad_s = std::clamp((co.v_roller + above) * to_motor, -lim, lim);
   c.wheel_speed_min_rad_s = std::clamp((co.v_roller - below) * to_motor, -lim, lim);
