@@ -122,6 +122,7 @@ class FuzzyMat final : public Strategy {
     double ceiling_jump_mps = 0.05; //!< [m/s] ... a runaway: slip this far above the tracked command
     double ceiling_jump_rel = 0.25; //!< [-] ... and this fraction of it
     double ceiling_drop_release = 1;  //!< [-] 1 = a forget far below the last runaway's level releases it
+    double ceiling_drop_rel = 0.3;    //!< [-] ... far below: the level this fraction below it
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.

@@ -24,11 +24,12 @@ ParamRows<C> join_rows(std::initializer_list<ParamRows<C>> parts) {
   return out;
 }
 
-//! restart_rel, restart_drop: the memory's restart after a large drop.
+//! restart_rel, restart_drop: the memory's restart after a large drop, with the strategy's
+//! default for restart_drop [-] (0.3 in SG and FLC).
 template <class C>
-ParamRows<C> memory_restart_rows() {
+ParamRows<C> memory_restart_rows(double restart_drop = 0.3) {
   return {{{"restart_rel", "-", 0.5, 0.0, 1.0, kRestartRelDoc}, &C::restart_rel},
-          {{"restart_drop", "-", 0.3, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop}};
+          {{"restart_drop", "-", restart_drop, 0.0, 1.0, kRestartDropDoc}, &C::restart_drop}};
 }
 
 //! scan_rel, scan_settle_s: the steps of the scan after a rise (scan_rise is the strategy's own).
@@ -48,10 +49,11 @@ ParamRows<C> ceiling_rows(double hold_s, double jump_rel) {
           {{"ceiling_jump_rel", "-", jump_rel, 0.0, 100.0, kCeilingJumpRelDoc}, &C::ceiling_jump_rel}};
 }
 
-//! ceiling_drop_release, for a strategy with the memory (P&O, SG, FLC).
+//! ceiling_drop_release and ceiling_drop_rel, for a strategy with the memory (P&O, SG, FLC).
 template <class C>
 ParamRows<C> ceiling_drop_rows() {
-  return {{{"ceiling_drop_release", "-", 1.0, 0.0, 1.0, kCeilingDropReleaseDoc}, &C::ceiling_drop_release}};
+  return {{{"ceiling_drop_release", "-", 1.0, 0.0, 1.0, kCeilingDropReleaseDoc}, &C::ceiling_drop_release},
+          {{"ceiling_drop_rel", "-", 0.3, 0.0, 1.0, kCeilingDropRelDoc}, &C::ceiling_drop_rel}};
 }
 
 //! ceiling_release_rel, for a strategy without the memory (ES, PSO).

@@ -86,8 +86,15 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
           "244, 0.15 s 171, 0.2 s 188, 0.25 s 176, 0.5 s 193)"},
          &C::forget_s},
       },
-      memory_restart_rows<C>(),
+      memory_restart_rows<C>(0.35),
       ParamRows<C>{
+        {{"back_min_rel", "-", 0.4, 0.0, 10.0,
+          "change detection, best-point memory: a go-back whose target lies within this fraction of "
+          "the best point's slip from the present command is left to the search, whose steps cover it "
+          "in a few periods, since the jump's transient reverses the search (battery seeds 1-5 "
+          "braking/down recovery median 1.12 -> 0.73 s, slip violations 12 -> 8; paper-sim P2 "
+          "0.34 -> 0.23 s); 0 = every go-back is made"},
+         &C::back_min_rel},
         {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
         {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
         {{"scan_rise", "-", 0.0, 0.0, 1.0,
@@ -231,9 +238,10 @@ void PerturbObserve::apply_memory(double v_roller, double dt) {
   const BestPoint::Action act = st_.best.update(vs, st_.torque_now, cfg_.period_s, cfg_.drop_rel, cfg_.forget_s,
                                                 cfg_.restart_drop, verify(), v_cmd, scan());
   if (st_.best.forgets() != forgets && cfg_.ceiling_drop_release > 0.5 && cfg_.ceiling_hold_s > 0)
-    ceiling_.release_below(st_.torque_now, 1 - cfg_.restart_drop);  // a drop in steps (runaway_ceiling.h)
+    ceiling_.release_below(st_.torque_now, 1 - cfg_.ceiling_drop_rel);  // a drop in steps (runaway_ceiling.h)
   if (act == BestPoint::Action::none || !std::isfinite(v_roller)) return;
   const double target = st_.best.target(act, vs, cfg_.restart_rel);
+  if (act == BestPoint::Action::back_to_best && std::abs(v_cmd - target) < cfg_.back_min_rel * target) return;
   v_ref_ = v_roller + target;
   if (act == BestPoint::Action::restart) {
     st_.accelerating = true;

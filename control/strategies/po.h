@@ -54,7 +54,11 @@
 // the best since the last change sends v*_W back to v_R + the best point's slip once (P&O past a
 // sharp low-slip peak otherwise settles on its flat tail, where the torque barely falls); below it
 // for forget_s the memory restarts, and after a drop of restart_drop the search restarts at
-// restart_rel of the present slip under a_1.
+// restart_rel of the present slip under a_1. A go-back whose target lies within back_min_rel of
+// the present command is not made: the search's own steps (10 % of the slip per period) cover
+// that distance in a few periods, while the jump's transient (the wheel slowing reads as a torque
+// dip in the estimate) reverses the search and costs more (after paper-sim's P1 -> P2 drop the
+// go-back went from 0.21 to the old peak at 0.17 m/s, below the new one at 0.3).
 // Learned ceiling (ceiling_hold_s > 0 with the memory; control/strategies/runaway_ceiling.h, as
 // SG and FLC): two runaways of the wheel at one slip cap v*_W at v_R + just below it for
 // ceiling_hold_s, since past a sharp low-slip peak the PI cannot hold the wheel (needs v_R).
@@ -85,8 +89,9 @@ class PerturbObserve final : public Strategy {
     double bounds = 1;            //!< [-] 1 = the lead/lag safety bound around v_W, 0 = off (paper)
     double drop_rel = 0.05;       //!< [-] best-point memory: torque this far below the best goes back (0 = off)
     double forget_s = 0.15;       //!< [s] ... below it this long: the curve dropped, the memory restarts
-    double restart_drop = 0.3;    //!< [-] ... and a drop of at least this restarts the search lower
+    double restart_drop = 0.35;   //!< [-] ... and a drop of at least this restarts the search lower
     double restart_rel = 0.5;     //!< [-] ... at this fraction of the present slip
+    double back_min_rel = 0.4;    //!< [-] a go-back to within this fraction of the best point's slip is left to the search (0 = always)
     double verify = 0;            //!< [-] 1 = a go-back that finds threshold_Nm less than where P&O was is undone
     double verify_restart = 0;    //!< [-] 1 = restarts are verified too
     double scan_rise = 0;         //!< [-] > 0: torque this far above the best, settled, scans down (a rise of the curve)
@@ -98,6 +103,7 @@ class PerturbObserve final : public Strategy {
     double ceiling_jump_mps = 0.05;  //!< [m/s] ... a runaway: slip this far above the tracked command
     double ceiling_jump_rel = 0.25;  //!< [-] ... and this fraction of it
     double ceiling_drop_release = 1;  //!< [-] 1 = a forget far below the last runaway's level releases it
+    double ceiling_drop_rel = 0.3;    //!< [-] ... far below: the level this fraction below it
     static const ParamTable<Config>& table();
     //! The `paper` preset: values that make this strategy the algorithm as literally as the
     //! paper gives it (docs/strategies.md, "Presets"); applied before any `--set`.

@@ -27,7 +27,7 @@
 // Release: hold_s after the last runaway, or a restart of the memory (a large drop of the
 // curve); the memory's smaller changes (forgets) do not release it, since every runaway on a
 // sharp peak is itself one (releasing there left battery-1-56 at 86 %), unless the level has
-// fallen below (1 - restart_drop) of the level at the last runaway (ceiling_drop_release: a drop
+// fallen below (1 - ceiling_drop_rel) of the level at the last runaway (ceiling_drop_release: a drop
 // in steps, each below a restart's; battery-5-32, an up-change to a peak at 0.46 m/s that read
 // as a drop at the capped 0.08 m/s, P&O 70 -> 99.9 %). Plain value type.
 #include <algorithm>
@@ -55,10 +55,14 @@ inline constexpr const char* kCeilingJumpRelDoc =
 
 inline constexpr const char* kCeilingDropReleaseDoc =
     "learned ceiling, with the best-point memory: 1 = a detected change of the curve (a forget of "
-    "the memory) with the level below (1 - restart_drop) of the level at the last runaway "
+    "the memory) with the level below (1 - ceiling_drop_rel) of the level at the last runaway "
     "releases the cap, as a restart does, for a drop that came in steps each smaller than a "
     "restart's (an up-change to a peak at more slip reads as a drop at the capped slip); 0 = only "
     "a restart or the hold releases it";
+inline constexpr const char* kCeilingDropRelDoc =
+    "learned ceiling, ceiling_drop_release: the drop below the level at the last runaway that "
+    "releases the cap at a forget; 0.3, the restart's drop in SG and FLC (P&O restarts at 0.35, "
+    "but its ceiling releases at 0.3: battery-5-32 held at 0.78 of the peak otherwise)";
 inline constexpr const char* kCeilingReleaseRelDoc =
     "learned ceiling, for a strategy without the best-point memory (whose restart releases it): "
     "the cap is released when the strategy's adhesion level falls below this share of its value "

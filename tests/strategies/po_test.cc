@@ -218,6 +218,7 @@ TEST(PerturbObserve, BestPointMemoryGoesBackToTheBestSlipThenRestartsLowerAfterA
   c.forget_s = 0.3;
   c.restart_drop = 0.3;
   c.restart_rel = 0.5;
+  c.back_min_rel = 0;  // every go-back is made (the skip has its own test)
   c.accel_max = 0;  // a_W = 0
   c.threshold_Nm = 10;  // the search never reverses (drops <= 6 N*m): only the memory moves v*_W
   PerturbObserve po(c);
@@ -258,6 +259,48 @@ TEST(PerturbObserve, BestPointMemoryGoesBackToTheBestSlipThenRestartsLowerAfterA
   ASSERT_EQ(d2.size(), 1u);
   EXPECT_NEAR(d2[0], 299, 1.5);
   EXPECT_NEAR(refs2[d2[0]], 1.8, 2e-3);
+}
+
+TEST(PerturbObserve, AGoBackWithinBackMinRelOfTheCommandIsLeftToTheSearch) {
+  // As above: v*_W starts at its lower bound v_W - lag_max = 1.5 m/s and climbs at a_1 = 0.5 m/s^2
+  // (0.5e-3 m/s per 1 ms step after the first, which sets the bound): 1.5 + 499 x 0.5e-3 = 1.7495
+  // after the 0.5 s at slip 0.2 (best point 0.2 m/s, 10 N*m), 1.849 at the step before the second
+  // update below after the drop to 9 N*m (199 steps later). The command is then 1.849 - 1.6 =
+  // 0.249 m/s, 0.049 m/s = 0.245 x the best point's slip from it: a go-back is made at
+  // back_min_rel 0.2 (0.04 m/s) and left to the search at 0.3 (0.06 m/s).
+  auto run = [](double back_min_rel) {
+    auto c = cfg();
+    c.drop_rel = 0.05;
+    c.forget_s = 0.3;
+    c.restart_drop = 0.3;
+    c.back_min_rel = back_min_rel;
+    c.accel_max = 0;
+    c.threshold_Nm = 10;
+    PerturbObserve po(c);
+    auto at = [](double slip, double torque) {
+      StrategyInput s = in(torque);
+      s.v_wheel = 1.6 + slip;
+      s.v_slip = slip;
+      return s;
+    };
+    for (int k = 0; k < 500; ++k) po.step(at(0.2, 10.0));
+    std::vector<double> refs;
+    for (int k = 0; k < 250; ++k) refs.push_back(po.step(at(0.4, 9.0)).v_wheel_ref);
+    return refs;
+  };
+  const auto made = run(0.2);
+  const auto left = run(0.3);
+  EXPECT_NEAR(made[198], 1.849, 1e-9);
+  EXPECT_NEAR(left[198], 1.849, 1e-9);
+  int jump = -1;
+  for (int k = 1; k < static_cast<int>(made.size()); ++k)
+    if (made[k] < made[k - 1] - 0.02) jump = k;
+  ASSERT_GE(jump, 198);
+  ASSERT_LE(jump, 200);
+  EXPECT_NEAR(made[jump], 1.6 + 0.2, 2e-3);  // back to the best point's slip
+  for (int k = 1; k < static_cast<int>(left.size()); ++k)
+    ASSERT_NEAR(left[k] - left[k - 1], 0.5e-3, 1e-9) << "step " << k << ": the search's a_1 only";
+  EXPECT_NEAR(left.back(), 1.7495 + 250 * 0.5e-3, 1e-9);
 }
 
 TEST(PerturbObserve, ThePaperPresetHasNoMemory) {
