@@ -205,6 +205,29 @@ TEST(PerturbObserve, PaperPresetIntegratesWithoutBoundsAndTakesTheAccelerationAs
   EXPECT_NEAR(out.v_wheel_ref, 2.0 + 0.2, 1e-12) << "default: bounded by lead_max";
 }
 
+// The memory tests' set-up: drop_rel 5 %, forget_s 0.3 s, restart_drop 30 % at restart_rel 0.5,
+// a_W = 0, and a threshold the search never reaches (drops <= 6 N*m), so only the memory moves
+// v*_W against the search's steady a_1.
+PerturbObserve::Config memory_cfg(double back_min_rel) {
+  auto c = cfg();
+  c.drop_rel = 0.05;
+  c.forget_s = 0.3;
+  c.restart_drop = 0.3;
+  c.restart_rel = 0.5;
+  c.back_min_rel = back_min_rel;
+  c.accel_max = 0;
+  c.threshold_Nm = 10;
+  return c;
+}
+
+// Slip `slip` [m/s] over the roller at 1.6 m/s with torque estimate `torque` [N*m].
+StrategyInput at_slip(double slip, double torque) {
+  StrategyInput s = in(torque);
+  s.v_wheel = 1.6 + slip;
+  s.v_slip = slip;
+  return s;
+}
+
 TEST(PerturbObserve, BestPointMemoryGoesBackToTheBestSlipThenRestartsLowerAfterALargeDrop) {
   // Period 0.1 s, the memory read once per period. 0.5 s at slip 0.2 m/s and 10 N*m: the best
   // point is (|v_slip| over one period = 0.2, 10). Then slip 0.4 at 9 N*m (10 % below, past
@@ -213,26 +236,12 @@ TEST(PerturbObserve, BestPointMemoryGoesBackToTheBestSlipThenRestartsLowerAfterA
   // under restart_drop 30 %: the memory restarts there without moving v*_W. Then 4 N*m (56 %
   // below the new best of 9): back to 0.4 at the 2nd update (v*_W = 2.0), restart at the 3rd at
   // restart_rel 0.5 x 0.4: v*_W = 1.6 + 0.2 = 1.8 under a_1.
-  auto c = cfg();
-  c.drop_rel = 0.05;
-  c.forget_s = 0.3;
-  c.restart_drop = 0.3;
-  c.restart_rel = 0.5;
-  c.back_min_rel = 0;  // every go-back is made (the skip has its own test)
-  c.accel_max = 0;  // a_W = 0
-  c.threshold_Nm = 10;  // the search never reverses (drops <= 6 N*m): only the memory moves v*_W
-  PerturbObserve po(c);
-  auto at = [](double slip, double torque) {
-    StrategyInput s = in(torque);
-    s.v_wheel = 1.6 + slip;
-    s.v_slip = slip;
-    return s;
-  };
-  for (int k = 0; k < 500; ++k) po.step(at(0.2, 10.0));
+  PerturbObserve po(memory_cfg(0));  // every go-back is made (the skip has its own test)
+  for (int k = 0; k < 500; ++k) po.step(at_slip(0.2, 10.0));
   EXPECT_NEAR(po.status().best.mu_best(), 10.0, 1e-9);
   EXPECT_NEAR(po.status().best.v_best(), 0.2, 1e-3);
   std::vector<double> refs;
-  for (int k = 0; k < 300; ++k) refs.push_back(po.step(at(0.4, 9.0)).v_wheel_ref);
+  for (int k = 0; k < 300; ++k) refs.push_back(po.step(at_slip(0.4, 9.0)).v_wheel_ref);
   // Updates at 0.1 and 0.2 s after the change: the return is at the second (index 199 +- 1).
   // (a_1 moves v*_W by 0.5e-3 m/s per period: a drop of more than 0.02 is the memory.)
   auto drops = [](const std::vector<double>& r) {
@@ -250,7 +259,7 @@ TEST(PerturbObserve, BestPointMemoryGoesBackToTheBestSlipThenRestartsLowerAfterA
   EXPECT_EQ(po.status().best.forgets(), 1);  // at 0.3 s: the memory restarted at (0.4, 9)
   EXPECT_NEAR(po.status().best.mu_best(), 9.0, 1e-9);
   std::vector<double> refs2;
-  for (int k = 0; k < 300; ++k) refs2.push_back(po.step(at(0.4, 4.0)).v_wheel_ref);
+  for (int k = 0; k < 300; ++k) refs2.push_back(po.step(at_slip(0.4, 4.0)).v_wheel_ref);
   EXPECT_EQ(po.status().best.forgets(), 2);
   EXPECT_TRUE(po.status().accelerating);
   // Back to the best (0.39 m/s, where the memory restarted: v*_W = 1.99, a rise, not a
@@ -269,23 +278,10 @@ TEST(PerturbObserve, AGoBackWithinBackMinRelOfTheCommandIsLeftToTheSearch) {
   // 0.249 m/s, 0.049 m/s = 0.245 x the best point's slip from it: a go-back is made at
   // back_min_rel 0.2 (0.04 m/s) and left to the search at 0.3 (0.06 m/s).
   auto run = [](double back_min_rel) {
-    auto c = cfg();
-    c.drop_rel = 0.05;
-    c.forget_s = 0.3;
-    c.restart_drop = 0.3;
-    c.back_min_rel = back_min_rel;
-    c.accel_max = 0;
-    c.threshold_Nm = 10;
-    PerturbObserve po(c);
-    auto at = [](double slip, double torque) {
-      StrategyInput s = in(torque);
-      s.v_wheel = 1.6 + slip;
-      s.v_slip = slip;
-      return s;
-    };
-    for (int k = 0; k < 500; ++k) po.step(at(0.2, 10.0));
+    PerturbObserve po(memory_cfg(back_min_rel));
+    for (int k = 0; k < 500; ++k) po.step(at_slip(0.2, 10.0));
     std::vector<double> refs;
-    for (int k = 0; k < 250; ++k) refs.push_back(po.step(at(0.4, 9.0)).v_wheel_ref);
+    for (int k = 0; k < 250; ++k) refs.push_back(po.step(at_slip(0.4, 9.0)).v_wheel_ref);
     return refs;
   };
   const auto made = run(0.2);
