@@ -97,10 +97,13 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
          &C::back_min_rel},
         {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
         {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
-        {{"scan_rise", "-", 0.0, 0.0, 1.0,
-          "change detection, scan after a rise (as SG and FLC, on the filtered torque): 0 = off "
-          "(default: at 0.1 battery seeds 1-5 phases < 0.97 182 -> 182, recovery medians after a rise "
-          "0.60/0.64 -> 0.81/0.86 s, traction/braking; docs/strategies.md)"},
+        {{"scan_rise", "-", 0.1, 0.0, 1.0,
+          "change detection, scan after a rise (as SG and FLC, on the filtered torque): the torque "
+          "this fraction above the settled best scans down in slip, for a new peak at much less slip "
+          "behind a flat tail; 0 = off (on since session 14, with back_min_rel: battery phases < 0.97 "
+          "69 / 65 / 64 -> 64 / 61 / 66 and slip-bound violations 8 / 8 / 6 -> 3 / 6 / 5 on seeds "
+          "1-5 / 6-10 / 11-15, recovery medians after a rise 0.58 / 0.61 -> 0.75 / 0.77 s, "
+          "traction / braking; paper and wsp sequences unchanged; docs/strategies.md)"},
          &C::scan_rise},
       },
       scan_step_rows<C>(),

@@ -59,6 +59,10 @@
 // that distance in a few periods, while the jump's transient (the wheel slowing reads as a torque
 // dip in the estimate) reverses the search and costs more (after paper-sim's P1 -> P2 drop the
 // go-back went from 0.21 to the old peak at 0.17 m/s, below the new one at 0.3).
+// Scan after a rise (scan_rise > 0, best_point.h, as SG and FLC): the torque scan_rise above the
+// settled best steps v*_W down in slip (scan_rel per period, to scan_v_min) while the torque
+// holds, then back to the best point seen, for a curve that rose to a peak at much less slip
+// behind a flat tail, where the torque barely changes with the slip.
 // Learned ceiling (ceiling_hold_s > 0 with the memory; control/strategies/runaway_ceiling.h, as
 // SG and FLC): two runaways of the wheel at one slip cap v*_W at v_R + just below it for
 // ceiling_hold_s, since past a sharp low-slip peak the PI cannot hold the wheel (needs v_R).
@@ -94,7 +98,7 @@ class PerturbObserve final : public Strategy {
     double back_min_rel = 0.4;    //!< [-] a go-back to within this fraction of the best point's slip is left to the search (0 = always)
     double verify = 0;            //!< [-] 1 = a go-back that finds threshold_Nm less than where P&O was is undone
     double verify_restart = 0;    //!< [-] 1 = restarts are verified too
-    double scan_rise = 0;         //!< [-] > 0: torque this far above the best, settled, scans down (a rise of the curve)
+    double scan_rise = 0.1;       //!< [-] > 0: torque this far above the best, settled, scans down (a rise of the curve)
     double scan_rel = 0.5;        //!< [-] ... each scan step commands this fraction of the last
     double scan_settle_s = 1.0;   //!< [s] ... the best point settled this long before a rise counts
     double scan_v_min = 0.05;     //!< [m/s] ... down to this slip

@@ -150,5 +150,28 @@ TEST(Battery, AnUpChangeThatReadsAsADropAtTheCappedSlipReleasesTheCeiling) {
   EXPECT_LT(off[0].phases[1].utilisation, 0.80);  // measured 0.702
 }
 
+// battery-2-125 (seed 2, case 125; run seed 326 as the 5-seed battery numbers it): braking, a flat
+// table peak of 0.221 at 0.64 m/s, then up to a table peak of 0.371 at 0.114 m/s whose tail holds
+// 0.27 at 0.57 m/s. At the old slip the torque rose by a fifth and the tail barely falls with the
+// slip, so P&O's search walked out along it (to 1.1 m/s, 71.5 % of the new peak, over the slip
+// bound). The scan after a rise (scan_rise 0.1, P&O's default since session 14) steps down in
+// slip from the old peak to the new one.
+TEST(Battery, PerturbObserveScansDownAfterARiseToAPeakAtLessSlipBehindAFlatTail) {
+  const auto all = make_battery(200, 2);
+  ASSERT_EQ(all[125].sequence.name, "battery-2-125");
+  const std::vector<BatteryCase> one = {all[125]};
+  const auto on = run_battery(one, {"po"}, 1, 326);
+  const auto off = run_battery(one, {"po"}, 1, 326, {{"scan_rise", 0.0}});
+  ASSERT_EQ(on[0].state, RunState::completed);
+  ASSERT_EQ(off[0].state, RunState::completed);
+  ASSERT_EQ(on[0].phases.size(), 2u);
+  ASSERT_EQ(off[0].phases.size(), 2u);
+  EXPECT_GE(on[0].phases[1].utilisation, 0.97);   // measured 0.991
+  EXPECT_LT(off[0].phases[1].utilisation, 0.80);  // measured 0.715
+  EXPECT_NEAR(on[0].slip_limit, 3 * 0.114 + 0.3, 0.005);
+  EXPECT_LT(on[0].slip_max_after, on[0].slip_limit);    // measured 0.32 m/s: the scan's first step
+  EXPECT_GT(off[0].slip_max_after, off[0].slip_limit);  // measured 1.32 m/s: out along the tail
+}
+
 }  // namespace
 }  // namespace matbench::core
