@@ -79,10 +79,24 @@ const ParamTable<ExtremumSeeking::Config>& ExtremumSeeking::Config::table() {
           "fraction of the best; the memory the scan uses is only for it (no go-back on a drop: "
           "the gradient walk follows drops)"},
          &C::drop_rel},
-        {{"forget_s", "s", 0.5, 0.0, 10.0,
-          "scan after a rise: a level below the best by drop_rel this long (two dither periods) "
-          "restarts the memory, so a later rise is measured on the present curve"},
+        {{"forget_s", "s", 0.25, 0.0, 10.0,
+          "change detection, memory: a level below the best by drop_rel this long (one dither "
+          "period) restarts the memory, so a later rise is measured on the present curve, and after "
+          "a drop of restart_drop restarts the centre (0.5 until session 14, when the restart came; "
+          "at 0.5 with it the recovery medians after a fall were 1.04-1.09 s rather than 0.94-0.99)"},
          &C::forget_s},
+        {{"restart_drop", "-", 0.4, 0.0, 1.0,
+          "change detection, restart after a large drop: the period-mean |mu^| this fraction below "
+          "the best for forget_s moves the centre to restart_rel of the period-mean slip (demodulators "
+          "restarted), since on a new curve's flat tail the dither sees no slope and the walk took "
+          "seconds to come back past a sharp low-slip peak (battery seeds 1-5 / 6-10 / 11-15: slip-bound "
+          "violations 8 / 12 / 13 -> 2 / 9 / 6, phases < 0.97 27 / 18 / 30 -> 24 / 18 / 26; 0.3: 2 / 6 / 4 "
+          "violations but recovery after a fall 1.09-1.15 s on seeds 6-15); 1 = off"},
+         &C::restart_drop},
+        {{"restart_rel", "-", 0.7, 0.05, 1.0,
+          "restart after a large drop: the centre moves to this fraction of the period-mean slip "
+          "(0.5: recovery after a fall 1.00-1.03 s on seeds 6-15, 0.6 and 0.7: <= 1.00 s)"},
+         &C::restart_rel},
       },
   }));
   return t;
@@ -173,7 +187,8 @@ double ExtremumSeeking::lock_in_slope(const StrategyInput& in, double mu_level, 
   return g_t / std::abs(t_lev) * std::min(1.0, std::abs(mu_level) / cfg_.mu_floor);
 }
 
-// ES has no best-point memory whose restart releases the ceiling after a large drop of the curve
+// Before its restart after a large drop (session 14, memory_update below, which releases it too),
+// ES had no best-point memory whose restart releases the ceiling after a large drop of the curve
 // (runaway_ceiling.h): it releases when the mu level falls below ceiling_release_rel (0.7) of the
 // level at the last runaway. A drop runs the wheel away at the old peak's slip (the level is still the old
 // one, the 0.15 s low-pass) and again while the centre is still there, which confirmed a ceiling
@@ -181,13 +196,22 @@ double ExtremumSeeking::lock_in_slope(const StrategyInput& in, double mu_level, 
 // without the ceiling, 22 with it alone, 3 with this release; keep 0.5: 8, 0.85: 3, 0.95: 7;
 // all phases 81 -> 50 -> 28).
 
-// The scan after a rise (scan_rise > 0): the memory is updated once per dither period with the
+// [dither periods] the integrator holds after a restart's jump of the centre, while the
+// demodulators restart (a scan's jump holds two): a jump down reads as a secant slope for a
+// moment, but the walk after a fall must not wait (battery seeds 1-5, restart_drop 0.3: recovery
+// after a fall 1.24 / 1.28 s holding 2 periods, 1.04 / 1.10 at 1, 0.98 / 1.00 at 0.5, 1.00 / 1.04
+// at 0).
+constexpr double kRestartHoldPeriods = 0.5;
+
+// The memory (scan_rise > 0 or restart_drop < 1): updated once per dither period with the
 // period's means of |mu^| and of the measured slip, in which the dither cancels. While a scan is
 // under way the centre is the scan's command (held between updates; the integrator frozen); the
-// memory's return to the best point ends it and the gradient walk resumes there. True when the
-// scan set the centre at this step.
-bool ExtremumSeeking::scan_update(const StrategyInput& in, double mu, double dt) {
-  if (!(cfg_.scan_rise > 0)) return false;
+// memory's return to the best point ends it and the gradient walk resumes there. A restart after
+// a large drop moves the centre to restart_rel of the period-mean slip. The memory's other
+// go-backs are not used (the gradient walk follows small drops). True when the memory set or
+// holds the centre at this step.
+bool ExtremumSeeking::memory_update(const StrategyInput& in, double mu, double dt) {
+  if (!(cfg_.scan_rise > 0) && !(cfg_.restart_drop < 1)) return false;
   period_s_ += dt;
   sum_mu_ += std::abs(mu) * dt;
   sum_v_ += finite_or(in.v_slip, st_.v_centre) * dt;
@@ -196,20 +220,23 @@ bool ExtremumSeeking::scan_update(const StrategyInput& in, double mu, double dt)
     const bool was_scanning = st_.best.scanning();
     const double v_mean = sum_v_ / period_s_, mu_mean = sum_mu_ / period_s_;
     const BestPoint::Scan scan{cfg_.scan_rise, cfg_.scan_rel, cfg_.scan_settle_s, cfg_.v_min};
-    // restart_drop 1: the memory never asks for a restart (ES follows a drop by its gradient).
-    const BestPoint::Action act = st_.best.update(v_mean, mu_mean, period_s_, cfg_.drop_rel, cfg_.forget_s,
-                                                  1.0, {}, st_.v_centre, scan);
+    // The memory counts in whole dither periods (its forget_s of 0.25 s is one period), whatever
+    // the measured periods' jitter summed to.
+    const BestPoint::Action act = st_.best.update(v_mean, mu_mean, period, cfg_.drop_rel, cfg_.forget_s,
+                                                  cfg_.restart_drop, {}, st_.v_centre, scan);
     period_s_ = sum_mu_ = sum_v_ = 0;
-    if (act == BestPoint::Action::scan || (was_scanning && act == BestPoint::Action::back_to_best)) {
-      const double target = std::clamp(st_.best.target(act, v_mean, 1.0), cfg_.v_min, cfg_.v_max);
+    const bool restart = act == BestPoint::Action::restart;
+    if (restart || act == BestPoint::Action::scan || (was_scanning && act == BestPoint::Action::back_to_best)) {
+      const double target = std::clamp(st_.best.target(act, v_mean, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
       if (target != st_.v_centre) {
         // A jump of the centre is a step in the slip and the torque, which the high-passes pass
         // and the demodulators read as the secant slope between the two points: the walk after
-        // the return climbed from 0.12 back to 0.29 m/s. The demodulators restart and the
-        // integrator holds for two dither periods while the high-passes settle.
+        // a scan's return climbed from 0.12 back to 0.29 m/s. The demodulators restart and the
+        // integrator holds (two dither periods after a scan's jump) while the high-passes settle.
         for (LowPass* f : {&ti_, &tq_, &vi_, &vq_}) f->reset(0);
-        jump_hold_s_ = 2 * period;
+        jump_hold_s_ = (restart ? kRestartHoldPeriods : 2.0) * period;
       }
+      if (restart) ceiling_.release();  // a large drop: the ceiling learned on the old curve is gone
       st_.v_centre = target;
       return true;
     }
@@ -263,7 +290,7 @@ StrategyOutput ExtremumSeeking::step(const StrategyInput& in) {
   st_.slope = cfg_.demod > 0.5 ? lock_in_slope(in, level_f_.value(), dt) : command_slope(mu, level, dt);
   double rate = cfg_.gain * st_.v_centre * st_.v_centre * st_.slope;
   rate = std::isfinite(rate) ? std::clamp(rate, -cfg_.rate_max, cfg_.rate_max) : 0.0;
-  if (!scan_update(in, mu, dt))  // a scan sets the centre itself
+  if (!memory_update(in, mu, dt))  // a scan or a restart sets the centre itself
     st_.v_centre = std::clamp(st_.v_centre + rate * dt, cfg_.v_min, cfg_.v_max);
   double v_cmd = st_.v_centre + st_.amplitude * std::sin(st_.phase);
   if (cfg_.ceiling_hold_s > 0) {  // learned ceiling (runaway_ceiling.h)

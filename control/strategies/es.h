@@ -23,16 +23,22 @@
 // curves); the loop's lag cancels in the ratio. The centre holds while the wheel neither reaches
 // nor follows it (torque-limited), and does not climb after engagement before the slip reached it.
 //
-// Change detection: none is needed as a separate mechanism. The slope is estimated continuously
-// from the dither response, so a change of the curve up or down shows as a non-zero slope within
-// one LP time constant and the integrator walks to the new peak from where it is (schema:
-// "continuous gradient re-estimation"). Engagement starts v^ at v_start; no outside reset.
+// Change detection: mostly none is needed as a separate mechanism. The slope is estimated
+// continuously from the dither response, so a change of the curve up or down shows as a non-zero
+// slope within one LP time constant and the integrator walks to the new peak from where it is
+// (schema: "continuous gradient re-estimation"). Engagement starts v^ at v_start; no outside
+// reset. A large drop is the exception (the restart below).
 // One change the gradient cannot see: a curve that rises to a peak at much less slip behind a
 // flat tail, where the slope under the centre is zero. For it ES keeps the best-point memory of
-// SG and FLC (best_point.h) on the means of mu^ and the slip over each dither period, only for
-// its scan after a rise (scan_rise): a sudden rise of the settled memory's level steps the centre
+// SG and FLC (best_point.h) on the means of mu^ and the slip over each dither period, for its
+// scan after a rise (scan_rise): a sudden rise of the settled memory's level steps the centre
 // down in slip (integrator frozen, dither on) while the level holds, and returns it to the best
-// point seen, where the gradient walk resumes. The memory's go-backs and restarts are not used.
+// point seen, where the gradient walk resumes. And for a restart after a large drop (session 14,
+// restart_drop): the level restart_drop below the best for forget_s moves the centre to
+// restart_rel of the period's mean slip, the demodulators restarted. On a new curve's flat tail
+// the dither sees no slope, and the walk took seconds to come back past a sharp low-slip peak,
+// running the wheel away at each crossing. The memory's go-backs are not used (the gradient
+// walk follows small drops).
 // Off by default: each scan step needs a dither period, so the scan costs ~0.5 s of recovery after
 // every rise whose peak did not move to less slip (battery seeds 1-5: recovery after a rise
 // 0.92 -> 1.45 s at scan_rise 0.1; phases < 0.97 13 -> 12; docs/strategies.md).
@@ -70,7 +76,9 @@ class ExtremumSeeking final : public Strategy {
     double scan_rel = 0.5;      //!< [-] each scan step commands this fraction of the last centre
     double scan_settle_s = 1.0; //!< [s] the best point settled this long before a rise counts
     double drop_rel = 0.05;     //!< [-] the scan goes on while the level stays within this of the best
-    double forget_s = 0.5;      //!< [s] a level below the best by drop_rel this long restarts the memory
+    double forget_s = 0.25;     //!< [s] a level below the best by drop_rel this long restarts the memory
+    double restart_drop = 0.4;  //!< [-] ... and a drop of at least this restarts the centre lower (1 = off)
+    double restart_rel = 0.7;   //!< [-] ... at this fraction of the period-mean slip
     static const ParamTable<Config>& table();
   };
 
@@ -105,7 +113,7 @@ class ExtremumSeeking final : public Strategy {
   // Means over the present dither period for the memory (scan after a rise).
   double period_s_ = 0, sum_mu_ = 0, sum_v_ = 0;
   double jump_hold_s_ = 0;  // [s] the integrator holds after a jump of the centre by the scan
-  bool scan_update(const StrategyInput& in, double mu, double dt);
+  bool memory_update(const StrategyInput& in, double mu, double dt);
 };
 
 }  // namespace matbench::control

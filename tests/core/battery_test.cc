@@ -173,5 +173,28 @@ TEST(Battery, PerturbObserveScansDownAfterARiseToAPeakAtLessSlipBehindAFlatTail)
   EXPECT_GT(off[0].slip_max_after, off[0].slip_limit);  // measured 1.32 m/s: out along the tail
 }
 
+// battery-3-42 (seed 3, case 42; run seed 443): traction, a Polach curve of peak 0.107 at 0.51
+// m/s, then down to a table peak of 0.05 at 0.055 m/s whose tail is flat at 0.036 from 0.28 m/s.
+// On the tail the dither sees no slope and the drop's transient walked ES's command up to 0.73
+// m/s, then down over seconds, the wheel running away past the sharp peak (90 % of it, over the
+// slip bound). The restart after a large drop (restart_drop 0.4, session 14) moves the centre to
+// 0.7 of the slip one dither period after the drop.
+TEST(Battery, ExtremumSeekingRestartsLowerAfterALargeDropOntoAFlatTail) {
+  const auto all = make_battery(200, 3);
+  ASSERT_EQ(all[42].sequence.name, "battery-3-42");
+  const std::vector<BatteryCase> one = {all[42]};
+  const auto on = run_battery(one, {"es"}, 1, 443);
+  const auto off = run_battery(one, {"es"}, 1, 443, {{"restart_drop", 1.0}, {"forget_s", 0.5}});
+  ASSERT_EQ(on[0].state, RunState::completed);
+  ASSERT_EQ(off[0].state, RunState::completed);
+  ASSERT_EQ(on[0].phases.size(), 2u);
+  ASSERT_EQ(off[0].phases.size(), 2u);
+  EXPECT_GE(on[0].phases[1].utilisation, 0.97);   // measured 0.981
+  EXPECT_LT(off[0].phases[1].utilisation, 0.92);  // measured 0.900
+  EXPECT_NEAR(on[0].slip_limit, 3 * 0.055 + 0.3, 0.005);
+  EXPECT_LT(on[0].slip_max_after, on[0].slip_limit);
+  EXPECT_GT(off[0].slip_max_after, off[0].slip_limit);  // measured 0.589 against 0.466
+}
+
 }  // namespace
 }  // namespace matbench::core

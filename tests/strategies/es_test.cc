@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <functional>
+#include <utility>
 
 #include "control/strategies/es.h"
 #include "control/strategy.h"
@@ -198,18 +199,21 @@ namespace matbench::control {
 namespace {
 
 // Without dither (a_rel = a_min = a_max = 0) and on a constant torque the slope is zero, so the
-// centre rests at v_start = 0.15 m/s and the command is the centre: the ceiling's action is
-// all that moves it. One period of each input at 1 ms.
+// centre rests at v_start = 0.15 m/s and the command is the centre: the ceiling's action (and,
+// with restart_drop < 1, the memory's restart) is all that moves it. One period of each input at
+// 1 ms.
 struct CeilingRig {
   ExtremumSeeking es;
   explicit CeilingRig(double demod, double hold_s = 5.0, double release_rel = 0.7)
       : es(config(demod, hold_s, release_rel)) {}
+  explicit CeilingRig(ExtremumSeeking e) : es(std::move(e)) {}
   static ExtremumSeeking::Config config(double demod, double hold_s, double release_rel) {
     auto c = ExtremumSeeking::Config::table().defaults();
     c.a_rel = c.a_min = c.a_max = 0;
     c.demod = demod;
     c.ceiling_hold_s = hold_s;
     c.ceiling_release_rel = release_rel;
+    c.restart_drop = 1;  // the ceiling alone (the restart after a large drop has its own test)
     return c;
   }
   double step(double v_slip, double mu) {
@@ -271,6 +275,41 @@ TEST(ExtremumSeeking, ADropOfTheMuLevelReleasesTheCeilingsCandidate) {
   low.run_away(0.5);
   low.track(0.5, 0.2);
   EXPECT_NEAR(low.run_away(0.2), 0.135, 1e-12) << "a drop to 0.4 of the level is above 0.25 of it";
+}
+
+TEST(ExtremumSeeking, ALargeDropOfTheLevelRestartsTheCentreLowerOnceAndASmallOneDoesNot) {
+  // No dither, constant torque per level: the slope is zero, so only the memory moves the
+  // centre. The memory reads once per dither period (0.25 s) the period's mean |mu^| and slip.
+  // 1 s at mu 0.5 (slip 0.15 = the centre): best point (0.15, 0.5). Then mu 0.25 (50 % below,
+  // past restart_drop 40 %): at the first period below (forget_s = 0.25 s = one period) the
+  // memory restarts there and the centre moves to restart_rel 0.7 x the period-mean slip 0.15 =
+  // 0.105 m/s, once: from then on the memory holds (0.15, 0.25) and (0.105, 0.25), and the
+  // level is not below them. A 30 % drop restarts the memory but not the centre.
+  for (const double drop : {0.5, 0.3}) {
+    auto c = CeilingRig::config(0.0, 5.0, 0.7);
+    c.restart_drop = 0.4;
+    c.restart_rel = 0.7;
+    c.forget_s = 0.25;
+    CeilingRig r{ExtremumSeeking(c)};
+    EXPECT_DOUBLE_EQ(r.track(1.0, 0.5), 0.15);
+    const double after = r.track(0.6, 0.5 * (1 - drop));
+    const double later = r.track(1.0, 0.5 * (1 - drop));
+    if (drop > 0.4) {
+      EXPECT_NEAR(after, 0.7 * 0.15, 1e-9) << "restarted at restart_rel of the slip";
+      EXPECT_NEAR(later, 0.7 * 0.15, 1e-9) << "once";
+      EXPECT_EQ(r.es.status().best.forgets(), 1);
+    } else {
+      EXPECT_DOUBLE_EQ(after, 0.15) << "a 30 % drop: the memory restarts, the centre stays";
+      EXPECT_DOUBLE_EQ(later, 0.15);
+      EXPECT_EQ(r.es.status().best.forgets(), 1);
+    }
+  }
+  // restart_drop 1 (off): the 50 % drop leaves the centre where it is.
+  auto off = CeilingRig::config(0.0, 5.0, 0.7);
+  off.restart_drop = 1;
+  CeilingRig r{ExtremumSeeking(off)};
+  r.track(1.0, 0.5);
+  EXPECT_DOUBLE_EQ(r.track(1.6, 0.25), 0.15);
 }
 
 TEST(ExtremumSeeking, CeilingHoldZeroIsOff) {
