@@ -1,6 +1,7 @@
 #pragma once
-// Best-point memory shared by the slip-reference MAT strategies SG and FLC (issue 8, change
-// detection): the best (slip, |mu^|) seen since the last detected change. When |mu^| falls below
+// Best-point memory shared by the MAT strategies SG, FLC and P&O, and ES for its scan and its
+// restart after a large drop (issue 8, change detection): the best (slip, |mu^|) seen since the
+// last detected change. When |mu^| falls below
 // (1 - drop_rel) of the best, the strategy is told once to go back to the best point's slip (a
 // sharp peak crossed in one step, or a drop of the curve: the search restarts where the peak
 // was instead of walking down the falling side or to v_min). When |mu^| stays below for forget_s,
@@ -18,7 +19,7 @@
 // peaks at more slip, as paper-sim's P2 and P3 after P1's drop): the command goes back to where
 // the search was, the memory restarts there, and the search continues away from the target,
 // uphill by that gradient.
-// Scan down after a rise (Scan; off at rise_rel 0, on by default in SG and FLC): a curve that
+// Scan down after a rise (Scan; off at rise_rel 0, on by default in SG, FLC and P&O): a curve that
 // rises may now peak at much less slip behind a flat tail (a table whose tail is flat from
 // 0.29 m/s while its peak is at 0.06), where the local gradient is zero and no local search
 // finds the peak. Once the memory has settled (its best point's slip has stayed within
@@ -136,6 +137,9 @@ class BestPoint {
   double target(Action a, double v, double restart_rel) const {
     return a == Action::back_to_best ? v_ : a == Action::undo ? v_from_ : a == Action::scan ? v_scan_ : restart_rel * v;
   }
+  //! The strategy did not make the go-back this update asked for (P&O's back_min_rel: the
+  //! target was within reach of its search): there is no jump for the verification to judge.
+  void skip_jump() { pending_ = false; }
   double mu_best() const { return mu_; }    //!< [-] best |mu^| since the last detected change
   double v_best() const { return v_; }      //!< [m/s] slip where it was measured
   bool returned() const { return returned_; }  //!< went back in the present episode below

@@ -76,14 +76,17 @@ const ParamTable<ExtremumSeeking::Config>& ExtremumSeeking::Config::table() {
       ParamRows<C>{
         {{"drop_rel", "-", 0.05, 0.001, 0.9,
           "scan after a rise: the scan steps on while the period-mean |mu^| stays within this "
-          "fraction of the best; the memory the scan uses is only for it (no go-back on a drop: "
-          "the gradient walk follows drops)"},
+          "fraction of the best; a level this far below the best for forget_s restarts the memory "
+          "(and the centre after a drop of restart_drop); the memory's go-backs are not used (the "
+          "gradient walk follows small drops)"},
          &C::drop_rel},
         {{"forget_s", "s", 0.25, 0.0, 10.0,
           "change detection, memory: a level below the best by drop_rel this long (one dither "
-          "period) restarts the memory, so a later rise is measured on the present curve, and after "
+          "period at freq_hz 4) restarts the memory, so a later rise is measured on the present curve, and after "
           "a drop of restart_drop restarts the centre (0.5 until session 14, when the restart came; "
-          "at 0.5 with it the recovery medians after a fall were 1.04-1.09 s rather than 0.94-0.99)"},
+          "with restart_drop 0.4 and restart_rel 0.5, forget_s 0.5 gave recovery medians after a "
+          "fall of 1.04 / 1.04 s on seeds 1-5 and 1.09 / 1.05 s on 11-15, against 0.94 / 0.92 and "
+          "1.03 / 0.92 s at 0.25, traction / braking)"},
          &C::forget_s},
         {{"restart_drop", "-", 0.4, 0.0, 1.0,
           "change detection, restart after a large drop: the period-mean |mu^| this fraction below "
@@ -93,7 +96,7 @@ const ParamTable<ExtremumSeeking::Config>& ExtremumSeeking::Config::table() {
           "violations 8 / 12 / 13 -> 2 / 9 / 6, phases < 0.97 27 / 18 / 30 -> 24 / 18 / 26; 0.3: 2 / 6 / 4 "
           "violations but recovery after a fall 1.09-1.15 s on seeds 6-15); 1 = off"},
          &C::restart_drop},
-        {{"restart_rel", "-", 0.7, 0.05, 1.0,
+        {{"restart_rel", "-", 0.7, 0.0, 1.0,
           "restart after a large drop: the centre moves to this fraction of the period-mean slip "
           "(0.5: recovery after a fall 1.00-1.03 s on seeds 6-15, 0.6 and 0.7: <= 1.00 s)"},
          &C::restart_rel},

@@ -88,7 +88,7 @@ class ExtremumSeeking final : public Strategy {
     double gradient = 0;   //!< g: [-] the demodulated mu^ product (demod 0), [N*m/(m/s)] dT_l/dv (demod 1)
     double slope = 0;      //!< [1/(m/s)] s, the relative slope estimate
     double phase = 0;      //!< [rad] w t modulo 2 pi
-    BestPoint best;        //!< best-point memory over dither periods (scan after a rise only)
+    BestPoint best;        //!< best-point memory over dither periods (scan after a rise, restart after a drop)
   };
 
   explicit ExtremumSeeking(const Config& cfg);
@@ -110,9 +110,9 @@ class ExtremumSeeking final : public Strategy {
   RunawayCeiling ceiling_;  // learned slip ceiling after a runaway (ceiling_hold_s > 0)
   bool engaged_ = false;
   bool reached_ = false;  // the slip has reached v^ since engagement (lock-in form)
-  // Means over the present dither period for the memory (scan after a rise).
+  // Means over the present dither period for the memory (scan after a rise, restart after a drop).
   double period_s_ = 0, sum_mu_ = 0, sum_v_ = 0;
-  double jump_hold_s_ = 0;  // [s] the integrator holds after a jump of the centre by the scan
+  double jump_hold_s_ = 0;  // [s] the integrator holds after a jump of the centre by the memory
   bool memory_update(const StrategyInput& in, double mu, double dt);
 };
 

@@ -88,12 +88,13 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
       },
       memory_restart_rows<C>(0.35),
       ParamRows<C>{
-        {{"back_min_rel", "-", 0.4, 0.0, 10.0,
+        {{"back_min_rel", "-", 0.4, 0.0, 1.0,
           "change detection, best-point memory: a go-back whose target lies within this fraction of "
           "the best point's slip from the present command is left to the search, whose steps cover it "
-          "in a few periods, since the jump's transient reverses the search (battery seeds 1-5 "
-          "braking/down recovery median 1.12 -> 0.73 s, slip violations 12 -> 8; paper-sim P2 "
-          "0.34 -> 0.23 s); 0 = every go-back is made"},
+          "in a few periods, since the jump's transient reverses the search (with restart_drop 0.35, "
+          "battery seeds 1-5: braking/down recovery median 1.12 -> 0.74 s, slip violations 11 -> 8 "
+          "before the scan after a rise was on; paper-sim P2 / P3 0.34 / 0.36 -> 0.23 / 0.25 s); "
+          "0 = every go-back is made"},
          &C::back_min_rel},
         {{"verify", "-", 0.0, 0.0, 1.0, kVerifyDoc}, &C::verify},
         {{"verify_restart", "-", 0.0, 0.0, 1.0, kVerifyRestartDoc}, &C::verify_restart},
@@ -101,8 +102,8 @@ const ParamTable<PerturbObserve::Config>& PerturbObserve::Config::table() {
           "change detection, scan after a rise (as SG and FLC, on the filtered torque): the torque "
           "this fraction above the settled best scans down in slip, for a new peak at much less slip "
           "behind a flat tail; 0 = off (on since session 14, with back_min_rel: battery phases < 0.97 "
-          "69 / 65 / 64 -> 64 / 61 / 66 and slip-bound violations 8 / 8 / 6 -> 3 / 6 / 5 on seeds "
-          "1-5 / 6-10 / 11-15, recovery medians after a rise 0.58 / 0.61 -> 0.75 / 0.77 s, "
+          "69 / 65 / 64 -> 65 / 61 / 65 and slip-bound violations 8 / 8 / 6 -> 3 / 6 / 5 on seeds "
+          "1-5 / 6-10 / 11-15, recovery medians after a rise 0.58 / 0.61 -> 0.75 / 0.75 s, "
           "traction / braking; paper and wsp sequences unchanged; docs/strategies.md)"},
          &C::scan_rise},
       },
@@ -238,13 +239,18 @@ void PerturbObserve::apply_memory(double v_roller, double dt) {
   const double vs = slip_f_.value();
   const double v_cmd = std::isfinite(v_roller) ? v_ref_ - v_roller : vs;  // the search's slip command
   const int forgets = st_.best.forgets();
+  const bool was_scanning = st_.best.scanning();
   const BestPoint::Action act = st_.best.update(vs, st_.torque_now, cfg_.period_s, cfg_.drop_rel, cfg_.forget_s,
                                                 cfg_.restart_drop, verify(), v_cmd, scan());
   if (st_.best.forgets() != forgets && cfg_.ceiling_drop_release > 0.5 && cfg_.ceiling_hold_s > 0)
     ceiling_.release_below(st_.torque_now, 1 - cfg_.ceiling_drop_rel);  // a drop in steps (runaway_ceiling.h)
   if (act == BestPoint::Action::none || !std::isfinite(v_roller)) return;
   const double target = st_.best.target(act, vs, cfg_.restart_rel);
-  if (act == BestPoint::Action::back_to_best && std::abs(v_cmd - target) < cfg_.back_min_rel * target) return;
+  // A go-back within reach of the search is left to it (not a scan's return, which must land).
+  if (act == BestPoint::Action::back_to_best && !was_scanning && std::abs(v_cmd - target) < cfg_.back_min_rel * target) {
+    st_.best.skip_jump();
+    return;
+  }
   v_ref_ = v_roller + target;
   if (act == BestPoint::Action::restart) {
     st_.accelerating = true;

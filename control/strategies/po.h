@@ -54,11 +54,12 @@
 // the best since the last change sends v*_W back to v_R + the best point's slip once (P&O past a
 // sharp low-slip peak otherwise settles on its flat tail, where the torque barely falls); below it
 // for forget_s the memory restarts, and after a drop of restart_drop the search restarts at
-// restart_rel of the present slip under a_1. A go-back whose target lies within back_min_rel of
-// the present command is not made: the search's own steps (10 % of the slip per period) cover
-// that distance in a few periods, while the jump's transient (the wheel slowing reads as a torque
-// dip in the estimate) reverses the search and costs more (after paper-sim's P1 -> P2 drop the
-// go-back went from 0.21 to the old peak at 0.17 m/s, below the new one at 0.3).
+// restart_rel of the present slip under a_1. A go-back whose target lies within back_min_rel x
+// the best point's slip of the present command is not made (a scan's return always is): the
+// search's own steps (10 % of the slip per period) cover that distance in a few periods, while the
+// jump's transient (the wheel slowing reads as a torque dip in the estimate) reverses the search
+// and costs more (after paper-sim's P1 -> P2 drop the go-back went from 0.21 to the old peak at
+// 0.17 m/s, below the new one at 0.3).
 // Scan after a rise (scan_rise > 0, best_point.h, as SG and FLC): the torque scan_rise above the
 // settled best steps v*_W down in slip (scan_rel per period, to scan_v_min) while the torque
 // holds, then back to the best point seen, for a curve that rose to a peak at much less slip
@@ -95,7 +96,7 @@ class PerturbObserve final : public Strategy {
     double forget_s = 0.15;       //!< [s] ... below it this long: the curve dropped, the memory restarts
     double restart_drop = 0.35;   //!< [-] ... and a drop of at least this restarts the search lower
     double restart_rel = 0.5;     //!< [-] ... at this fraction of the present slip
-    double back_min_rel = 0.4;    //!< [-] a go-back to within this fraction of the best point's slip is left to the search (0 = always)
+    double back_min_rel = 0.4;    //!< [-] a go-back this x the best slip from the command or nearer is not made (0 = all made)
     double verify = 0;            //!< [-] 1 = a go-back that finds threshold_Nm less than where P&O was is undone
     double verify_restart = 0;    //!< [-] 1 = restarts are verified too
     double scan_rise = 0.1;       //!< [-] > 0: torque this far above the best, settled, scans down (a rise of the curve)

@@ -7,6 +7,8 @@
 #include <cmath>
 #include <cstdio>
 #include <set>
+#include <stdexcept>
+#include <string>
 
 #include "plant/adhesion.h"
 #include "server/core/battery.h"
@@ -131,23 +133,35 @@ TEST(Battery, EveryMatStrategyKeepsItsMeasuredDistributionOnSeedOne) {
 namespace matbench::core {
 namespace {
 
+// One battery case (seed `seed`, index `index`, named `name`) with `strategy` at `run_seed` (as the
+// 5-seed battery numbers it), with its defaults and with `off` set: both runs completed, with
+// both phases.
+struct OnOff {
+  BatteryResult on, off;
+};
+OnOff run_case(std::uint64_t seed, std::size_t index, const std::string& name, const std::string& strategy,
+               std::uint64_t run_seed, const control::ParamValues& off) {
+  const auto all = make_battery(200, seed);
+  EXPECT_EQ(all.at(index).sequence.name, name);
+  const std::vector<BatteryCase> one = {all.at(index)};
+  OnOff r{run_battery(one, {strategy}, 1, run_seed).at(0), run_battery(one, {strategy}, 1, run_seed, off).at(0)};
+  EXPECT_EQ(r.on.state, RunState::completed);
+  EXPECT_EQ(r.off.state, RunState::completed);
+  EXPECT_EQ(r.on.phases.size(), 2u);
+  EXPECT_EQ(r.off.phases.size(), 2u);
+  if (r.on.phases.size() != 2 || r.off.phases.size() != 2) throw std::runtime_error(name + ": not two phases");
+  return r;
+}
+
 // battery-5-32 (seed 5, case 32; run seed 833 as the 5-seed battery numbers it): traction, a sharp
 // peak of 0.405 at 0.083 m/s, then up to a table peak of 0.70 at 0.457 m/s. P&O's runaways on the
 // first curve cap its command at ~0.08 m/s; at that slip the new curve reads 35 % of its peak, a
 // drop of the torque in steps each below the restart's 30 %. Released on such a drop the search
 // climbs to the new peak; held, it stays capped until ceiling_hold_s after the last runaway.
 TEST(Battery, AnUpChangeThatReadsAsADropAtTheCappedSlipReleasesTheCeiling) {
-  const auto all = make_battery(200, 5);
-  ASSERT_EQ(all[32].sequence.name, "battery-5-32");
-  const std::vector<BatteryCase> one = {all[32]};
-  const auto on = run_battery(one, {"po"}, 1, 833);
-  const auto off = run_battery(one, {"po"}, 1, 833, {{"ceiling_drop_release", 0.0}});
-  ASSERT_EQ(on[0].state, RunState::completed);
-  ASSERT_EQ(off[0].state, RunState::completed);
-  ASSERT_EQ(on[0].phases.size(), 2u);
-  ASSERT_EQ(off[0].phases.size(), 2u);
-  EXPECT_GE(on[0].phases[1].utilisation, 0.99);   // measured 0.999
-  EXPECT_LT(off[0].phases[1].utilisation, 0.80);  // measured 0.702
+  const auto [on, off] = run_case(5, 32, "battery-5-32", "po", 833, {{"ceiling_drop_release", 0.0}});
+  EXPECT_GE(on.phases[1].utilisation, 0.99);   // measured 0.999
+  EXPECT_LT(off.phases[1].utilisation, 0.80);  // measured 0.702
 }
 
 // battery-2-125 (seed 2, case 125; run seed 326 as the 5-seed battery numbers it): braking, a flat
@@ -157,20 +171,12 @@ TEST(Battery, AnUpChangeThatReadsAsADropAtTheCappedSlipReleasesTheCeiling) {
 // bound). The scan after a rise (scan_rise 0.1, P&O's default since session 14) steps down in
 // slip from the old peak to the new one.
 TEST(Battery, PerturbObserveScansDownAfterARiseToAPeakAtLessSlipBehindAFlatTail) {
-  const auto all = make_battery(200, 2);
-  ASSERT_EQ(all[125].sequence.name, "battery-2-125");
-  const std::vector<BatteryCase> one = {all[125]};
-  const auto on = run_battery(one, {"po"}, 1, 326);
-  const auto off = run_battery(one, {"po"}, 1, 326, {{"scan_rise", 0.0}});
-  ASSERT_EQ(on[0].state, RunState::completed);
-  ASSERT_EQ(off[0].state, RunState::completed);
-  ASSERT_EQ(on[0].phases.size(), 2u);
-  ASSERT_EQ(off[0].phases.size(), 2u);
-  EXPECT_GE(on[0].phases[1].utilisation, 0.97);   // measured 0.991
-  EXPECT_LT(off[0].phases[1].utilisation, 0.80);  // measured 0.715
-  EXPECT_NEAR(on[0].slip_limit, 3 * 0.114 + 0.3, 0.005);
-  EXPECT_LT(on[0].slip_max_after, on[0].slip_limit);    // measured 0.32 m/s: the scan's first step
-  EXPECT_GT(off[0].slip_max_after, off[0].slip_limit);  // measured 1.32 m/s: out along the tail
+  const auto [on, off] = run_case(2, 125, "battery-2-125", "po", 326, {{"scan_rise", 0.0}});
+  EXPECT_GE(on.phases[1].utilisation, 0.97);   // measured 0.991
+  EXPECT_LT(off.phases[1].utilisation, 0.80);  // measured 0.715
+  EXPECT_NEAR(on.slip_limit, 3 * 0.114 + 0.3, 0.005);
+  EXPECT_LT(on.slip_max_after, on.slip_limit);    // measured 0.32 m/s: the scan's first step
+  EXPECT_GT(off.slip_max_after, off.slip_limit);  // measured 1.32 m/s: out along the tail
 }
 
 // battery-3-42 (seed 3, case 42; run seed 443): traction, a Polach curve of peak 0.107 at 0.51
@@ -180,20 +186,13 @@ TEST(Battery, PerturbObserveScansDownAfterARiseToAPeakAtLessSlipBehindAFlatTail)
 // slip bound). The restart after a large drop (restart_drop 0.4, session 14) moves the centre to
 // 0.7 of the slip one dither period after the drop.
 TEST(Battery, ExtremumSeekingRestartsLowerAfterALargeDropOntoAFlatTail) {
-  const auto all = make_battery(200, 3);
-  ASSERT_EQ(all[42].sequence.name, "battery-3-42");
-  const std::vector<BatteryCase> one = {all[42]};
-  const auto on = run_battery(one, {"es"}, 1, 443);
-  const auto off = run_battery(one, {"es"}, 1, 443, {{"restart_drop", 1.0}, {"forget_s", 0.5}});
-  ASSERT_EQ(on[0].state, RunState::completed);
-  ASSERT_EQ(off[0].state, RunState::completed);
-  ASSERT_EQ(on[0].phases.size(), 2u);
-  ASSERT_EQ(off[0].phases.size(), 2u);
-  EXPECT_GE(on[0].phases[1].utilisation, 0.97);   // measured 0.981
-  EXPECT_LT(off[0].phases[1].utilisation, 0.92);  // measured 0.900
-  EXPECT_NEAR(on[0].slip_limit, 3 * 0.055 + 0.3, 0.005);
-  EXPECT_LT(on[0].slip_max_after, on[0].slip_limit);
-  EXPECT_GT(off[0].slip_max_after, off[0].slip_limit);  // measured 0.589 against 0.466
+  const auto [on, off] =
+      run_case(3, 42, "battery-3-42", "es", 443, {{"restart_drop", 1.0}, {"forget_s", 0.5}});
+  EXPECT_GE(on.phases[1].utilisation, 0.97);   // measured 0.981
+  EXPECT_LT(off.phases[1].utilisation, 0.92);  // measured 0.900
+  EXPECT_NEAR(on.slip_limit, 3 * 0.055 + 0.3, 0.005);
+  EXPECT_LT(on.slip_max_after, on.slip_limit);
+  EXPECT_GT(off.slip_max_after, off.slip_limit);  // measured 0.589 against 0.466
 }
 
 }  // namespace

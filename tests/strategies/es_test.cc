@@ -5,6 +5,7 @@
 #include <cmath>
 #include <functional>
 #include <utility>
+#include <vector>
 
 #include "control/strategies/es.h"
 #include "control/strategy.h"
@@ -310,6 +311,76 @@ TEST(ExtremumSeeking, ALargeDropOfTheLevelRestartsTheCentreLowerOnceAndASmallOne
   CeilingRig r{ExtremumSeeking(off)};
   r.track(1.0, 0.5);
   EXPECT_DOUBLE_EQ(r.track(1.6, 0.25), 0.15);
+}
+
+TEST(ExtremumSeeking, TheRestartReleasesTheLearnedCeiling) {
+  // ceiling_release_rel 0, so only the restart can release a confirmed cap before its 5 s hold.
+  // Two runaways at the centre 0.15 cap it at 0.9 x 0.15 = 0.135 (as above). Then mu 0.5 -> 0.25:
+  // the restart moves the centre to 0.7 x the period-mean slip 0.135 = 0.0945 m/s and releases
+  // the cap, so the next runaway is a first one (a candidate: the command stays 0.0945).
+  // With restart_drop 1 the cap holds and the centre with it.
+  for (const bool restart : {true, false}) {
+    auto c = CeilingRig::config(0.0, 5.0, 0.0);
+    c.restart_drop = restart ? 0.4 : 1.0;
+    CeilingRig r{ExtremumSeeking(c)};
+    r.track(1.0);
+    r.run_away();
+    r.track(0.5);
+    EXPECT_NEAR(r.run_away(), 0.135, 1e-12) << "capped";
+    r.track(1.0, 0.5);
+    const double after = r.track(0.6, 0.25);
+    if (restart) {
+      EXPECT_NEAR(after, 0.7 * 0.135, 1e-9);
+      EXPECT_NEAR(r.run_away(0.25), 0.7 * 0.135, 1e-9) << "released: a first runaway is a candidate";
+      EXPECT_NEAR(r.track(0.1, 0.25), 0.7 * 0.135, 1e-9);
+      EXPECT_NEAR(r.run_away(0.25), 0.9 * 0.7 * 0.135, 1e-9) << "a second one caps anew";
+    } else {
+      EXPECT_NEAR(after, 0.135, 1e-12) << "no restart: still capped";
+    }
+  }
+}
+
+TEST(ExtremumSeeking, TheIntegratorHoldsHalfADitherPeriodAfterARestart) {
+  // Default dither on a parabola: settled at its peak 0.3 m/s (mu 0.5), then a drop to a wide
+  // peak of 0.25 at 0.15 m/s, mu = 0.25 (1 - ((v - 0.15) / 0.3)^2): 0.1875 at 0.3, 62.5 % below
+  // the best. The restart sets the centre once to 0.7 x the period-mean slip; for
+  // kRestartHoldPeriods = 0.5 dither periods (125 ms at 4 Hz) the centre stays exactly
+  // there, then the walk moves it towards 0.15.
+  ExtremumSeeking es(ExtremumSeeking::Config::table().defaults());
+  EXPECT_NEAR(run_on(es, parabola(0.5, 0.3), 8.0), 0.3, 0.015);
+  const auto low = [](double v) { return 0.25 * (1 - (v - 0.15) * (v - 0.15) / 0.09); };
+  StrategyInput in;
+  in.active = true;
+  in.v_roller = 1.5;
+  double v = es.status().v_centre;
+  std::vector<double> centre, slip;
+  for (int k = 0; k < 1000; ++k) {
+    slip.push_back(v);
+    in.v_slip = v;
+    in.v_wheel = 1.5 + v;
+    in.torque_est = kTorquePerMu * low(v);
+    in.mu_hat = low(v);
+    v = es.step(in).v_slip_ref;
+    centre.push_back(es.status().v_centre);
+  }
+  int jump = -1;
+  for (int k = 1; k < static_cast<int>(centre.size()); ++k)
+    if (centre[k] < centre[k - 1] - 0.05) {
+      jump = k;
+      break;
+    }
+  // The memory reads at the end of each 250-step dither period since engagement (8 s = 32
+  // periods), so the first reading on the new curve, already below, is at step 249: forget_s is
+  // one period, and the centre moves to 0.7 x that period's mean slip (the walk had already
+  // taken the centre down from 0.3 during the period).
+  ASSERT_EQ(jump, 249) << "no restart at the first period below";
+  EXPECT_EQ(es.status().best.forgets(), 1);
+  double mean = 0;
+  for (int k = 0; k < 250; ++k) mean += slip[k] / 250;
+  EXPECT_NEAR(centre[jump], 0.7 * mean, 1e-9);
+  for (int k = jump; k < jump + 124; ++k) ASSERT_EQ(centre[k], centre[jump]) << "held at step " << k - jump;
+  EXPECT_NE(centre[jump + 200], centre[jump]) << "the walk resumes after the hold";
+  EXPECT_LT(centre.back(), centre[jump]) << "towards the new peak at 0.15 m/s";
 }
 
 TEST(ExtremumSeeking, CeilingHoldZeroIsOff) {

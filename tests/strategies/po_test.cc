@@ -206,7 +206,7 @@ TEST(PerturbObserve, PaperPresetIntegratesWithoutBoundsAndTakesTheAccelerationAs
 }
 
 // The memory tests' set-up: drop_rel 5 %, forget_s 0.3 s, restart_drop 30 % at restart_rel 0.5,
-// a_W = 0, and a threshold the search never reaches (drops <= 6 N*m), so only the memory moves
+// no scan after a rise, a_W = 0, and a threshold the search never reaches (drops <= 6 N*m), so only the memory moves
 // v*_W against the search's steady a_1.
 PerturbObserve::Config memory_cfg(double back_min_rel) {
   auto c = cfg();
@@ -215,6 +215,7 @@ PerturbObserve::Config memory_cfg(double back_min_rel) {
   c.restart_drop = 0.3;
   c.restart_rel = 0.5;
   c.back_min_rel = back_min_rel;
+  c.scan_rise = 0;  // no scan after a rise (it has its battery test)
   c.accel_max = 0;
   c.threshold_Nm = 10;
   return c;
