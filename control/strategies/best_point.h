@@ -105,9 +105,11 @@ class BestPoint {
   //! found less than the point it left: the command goes back to v_from of that update.
   //! v_from [m/s] is the slip command the search holds at this update without the memory.
   //! scan (Scan): a rise of the curve starts a scan down, one step (Action::scan) per update,
-  //! which ends with back_to_best.
+  //! which ends with back_to_best. reach_rel > 0: a go-back whose target lies within reach_rel x
+  //! v_best() of v_from is not asked for (none; it counts as the episode's one return), the
+  //! search's own steps cover it (P&O's back_min_rel); a scan's return is always asked for.
   Action update(double v, double mu, double dt, double drop_rel, double forget_s, double restart_drop,
-                Verify verify = {}, double v_from = 0, Scan scan = {}) {
+                Verify verify = {}, double v_from = 0, Scan scan = {}, double reach_rel = 0) {
     if (drop_rel <= 0) return Action::none;
     const double m = std::abs(mu);
     if (scan.rise_rel > 0) {
@@ -124,7 +126,7 @@ class BestPoint {
         return Action::undo;
       }
     }
-    const Action a = decide(v, m, dt, drop_rel, forget_s, restart_drop);
+    const Action a = decide(v, m, dt, drop_rel, forget_s, restart_drop, v_from, reach_rel);
     if (verify.tol >= 0 && (a == Action::back_to_best || (a == Action::restart && verify.restarts))) {
       pending_ = true;
       v_from_ = v_from;
@@ -137,9 +139,6 @@ class BestPoint {
   double target(Action a, double v, double restart_rel) const {
     return a == Action::back_to_best ? v_ : a == Action::undo ? v_from_ : a == Action::scan ? v_scan_ : restart_rel * v;
   }
-  //! The strategy did not make the go-back this update asked for (P&O's back_min_rel: the
-  //! target was within reach of its search): there is no jump for the verification to judge.
-  void skip_jump() { pending_ = false; }
   double mu_best() const { return mu_; }    //!< [-] best |mu^| since the last detected change
   double v_best() const { return v_; }      //!< [m/s] slip where it was measured
   bool returned() const { return returned_; }  //!< went back in the present episode below
@@ -225,7 +224,8 @@ class BestPoint {
     v_anchor_ = v_;
     settled_s_ = 0;
   }
-  Action decide(double v, double m, double dt, double drop_rel, double forget_s, double restart_drop) {
+  Action decide(double v, double m, double dt, double drop_rel, double forget_s, double restart_drop, double v_from,
+                double reach_rel) {
     if (m >= mu_ || m >= (1 - drop_rel) * mu_) {
       if (m >= mu_) remember(v, m);
       below_s_ = 0;
@@ -244,7 +244,8 @@ class BestPoint {
       return large ? Action::restart : Action::none;
     }
     if (returned_ || below_s_ < 1.5 * dt) return Action::none;  // two updates below
-    returned_ = true;
+    returned_ = true;  // the episode's one return, made or left to the search
+    if (std::abs(v_from - v_) < reach_rel * v_) return Action::none;  // within the search's reach
     return Action::back_to_best;
   }
   void remember(double v, double m) {

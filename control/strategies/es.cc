@@ -205,6 +205,9 @@ double ExtremumSeeking::lock_in_slope(const StrategyInput& in, double mu_level, 
 // after a fall 1.24 / 1.28 s holding 2 periods, 1.04 / 1.10 at 1, 0.98 / 1.00 at 0.5, 1.00 / 1.04
 // at 0).
 constexpr double kRestartHoldPeriods = 0.5;
+// [dither periods] the same hold after a scan's jump (session 13: without it the walk after the
+// scan's return climbed from 0.12 back to 0.29 m/s).
+constexpr double kScanHoldPeriods = 2.0;
 
 // The memory (scan_rise > 0 or restart_drop < 1): updated once per dither period with the
 // period's means of |mu^| and of the measured slip, in which the dither cancels. While a scan is
@@ -235,9 +238,9 @@ bool ExtremumSeeking::memory_update(const StrategyInput& in, double mu, double d
         // A jump of the centre is a step in the slip and the torque, which the high-passes pass
         // and the demodulators read as the secant slope between the two points: the walk after
         // a scan's return climbed from 0.12 back to 0.29 m/s. The demodulators restart and the
-        // integrator holds (two dither periods after a scan's jump) while the high-passes settle.
+        // integrator holds while the high-passes settle.
         for (LowPass* f : {&ti_, &tq_, &vi_, &vq_}) f->reset(0);
-        jump_hold_s_ = (restart ? kRestartHoldPeriods : 2.0) * period;
+        jump_hold_s_ = (restart ? kRestartHoldPeriods : kScanHoldPeriods) * period;
       }
       if (restart) ceiling_.release();  // a large drop: the ceiling learned on the old curve is gone
       st_.v_centre = target;

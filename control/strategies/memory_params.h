@@ -1,7 +1,7 @@
 #pragma once
 // Schema rows that several strategies share word for word: the best-point memory's restart and
 // scan steps (P&O, SG, FLC; best_point.h) and the learned runaway ceiling (all five;
-// runaway_ceiling.h). Declared once here, bound to each strategy's Config by member name, so the
+// runaway_ceiling.h), and the one rule that joins the two (release_ceiling_on_forget). Declared once here, bound to each strategy's Config by member name, so the
 // five tables cannot drift apart; what differs per strategy (defaults, their own descriptions)
 // stays in that strategy's table.
 #include <initializer_list>
@@ -54,6 +54,17 @@ template <class C>
 ParamRows<C> ceiling_drop_rows() {
   return {{{"ceiling_drop_release", "-", 1.0, 0.0, 1.0, kCeilingDropReleaseDoc}, &C::ceiling_drop_release},
           {{"ceiling_drop_rel", "-", 0.3, 0.0, 1.0, kCeilingDropRelDoc}, &C::ceiling_drop_rel}};
+}
+
+//! The learned ceiling's release by a drop in steps (ceiling_drop_release, ceiling_drop_rel;
+//! runaway_ceiling.h) after a memory update that detected a change (a forget): a level below
+//! (1 - ceiling_drop_rel) of the level at the last runaway releases the cap. `forgets_before` is
+//! best.forgets() before that update; `level` the strategy's adhesion level (mu^ or torque).
+template <class C>
+void release_ceiling_on_forget(RunawayCeiling& ceiling, const C& cfg, const BestPoint& best, int forgets_before,
+                               double level) {
+  if (best.forgets() != forgets_before && cfg.ceiling_drop_release > 0.5 && cfg.ceiling_hold_s > 0)
+    ceiling.release_below(level, 1 - cfg.ceiling_drop_rel);
 }
 
 //! ceiling_release_rel, for a strategy without the memory (ES, PSO).

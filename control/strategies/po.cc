@@ -239,18 +239,11 @@ void PerturbObserve::apply_memory(double v_roller, double dt) {
   const double vs = slip_f_.value();
   const double v_cmd = std::isfinite(v_roller) ? v_ref_ - v_roller : vs;  // the search's slip command
   const int forgets = st_.best.forgets();
-  const bool was_scanning = st_.best.scanning();
   const BestPoint::Action act = st_.best.update(vs, st_.torque_now, cfg_.period_s, cfg_.drop_rel, cfg_.forget_s,
-                                                cfg_.restart_drop, verify(), v_cmd, scan());
-  if (st_.best.forgets() != forgets && cfg_.ceiling_drop_release > 0.5 && cfg_.ceiling_hold_s > 0)
-    ceiling_.release_below(st_.torque_now, 1 - cfg_.ceiling_drop_rel);  // a drop in steps (runaway_ceiling.h)
+                                                cfg_.restart_drop, verify(), v_cmd, scan(), cfg_.back_min_rel);
+  release_ceiling_on_forget(ceiling_, cfg_, st_.best, forgets, st_.torque_now);  // a drop in steps
   if (act == BestPoint::Action::none || !std::isfinite(v_roller)) return;
   const double target = st_.best.target(act, vs, cfg_.restart_rel);
-  // A go-back within reach of the search is left to it (not a scan's return, which must land).
-  if (act == BestPoint::Action::back_to_best && !was_scanning && std::abs(v_cmd - target) < cfg_.back_min_rel * target) {
-    st_.best.skip_jump();
-    return;
-  }
   v_ref_ = v_roller + target;
   if (act == BestPoint::Action::restart) {
     st_.accelerating = true;

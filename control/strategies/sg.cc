@@ -229,8 +229,7 @@ StrategyOutput SteepestGradient::step(const StrategyInput& in) {
     const int forgets = st_.best.forgets();
     const BestPoint::Action act = st_.best.update(vs, mu, cfg_.update_s, cfg_.drop_rel, cfg_.forget_s,
                                                   cfg_.restart_drop, verify(), v_cmd_, scan());
-    if (st_.best.forgets() != forgets && cfg_.ceiling_drop_release > 0.5 && cfg_.ceiling_hold_s > 0)
-      ceiling_.release_below(mu, 1 - cfg_.ceiling_drop_rel);  // a drop in steps (runaway_ceiling.h)
+    release_ceiling_on_forget(ceiling_, cfg_, st_.best, forgets, mu);  // a drop in steps
     if (act != BestPoint::Action::none) {
       const double target = std::clamp(st_.best.target(act, vs, cfg_.restart_rel), cfg_.v_min, cfg_.v_max);
       if (act == BestPoint::Action::undo) st_.direction = target > v_cmd_ ? 1 : -1;  // away from the jump's target

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <random>
+#include <utility>
 
 #include "control/strategies/best_point.h"
 
@@ -54,6 +55,30 @@ TEST(BestPoint, ARiseOnASettledMemoryScansDownWhileTheCurveIsFlatAndReturnsFromT
   // The search takes over: the memory settles anew before another rise counts.
   EXPECT_EQ(step(b, 0.075, 0.60), A::none);
   EXPECT_EQ(b.scans(), 1);
+}
+
+TEST(BestPoint, AGoBackWithinReachOfTheSearchIsNotAskedForButAScansReturnIs) {
+  // No scan. Best point (0.2, 10) (the first update), then mu 9 at slip 0.4 (10 % below, past
+  // drop_rel 5 %) with the search's command at v_from = 0.25: the second update below is the
+  // go-back, 0.05 m/s = 0.25 x the best slip from the command. reach_rel 0.2 (0.04 m/s): asked
+  // for; 0.3 (0.06 m/s): not (none), and it still counts as the episode's one return.
+  for (const double reach : {0.2, 0.3}) {
+    BestPoint b;
+    auto at = [&](double v, double mu) { return b.update(v, mu, kDt, kDrop, kForget, kRestartDrop, {}, 0.25, {}, reach); };
+    EXPECT_EQ(at(0.2, 10), A::none);
+    EXPECT_EQ(at(0.4, 9), A::none);  // one update below
+    EXPECT_EQ(at(0.4, 9), reach < 0.25 ? A::back_to_best : A::none) << reach;
+    EXPECT_TRUE(b.returned());
+    EXPECT_EQ(at(0.4, 9), A::none) << "once per episode";
+  }
+  // The scan of the test above ends at the floor with the command at 0.05 m/s and its best point
+  // at 0.075, within reach 0.4 (0.03 m/s): the return is asked for all the same.
+  BestPoint b = settled_at_old_peak();
+  auto at = [&](double v, double mu) { return b.update(v, mu, kDt, kDrop, kForget, kRestartDrop, {}, v, kScan, 0.4); };
+  for (const auto& [v, mu] : {std::pair{0.6, 0.40}, {0.6, 0.416}, {0.3, 0.416}, {0.15, 0.45}, {0.075, 0.49}})
+    EXPECT_EQ(at(v, mu), A::scan) << v;
+  EXPECT_EQ(at(0.05, 0.47), A::back_to_best);
+  EXPECT_NEAR(b.target(A::back_to_best, 0.05, 0.5), 0.075, 1e-12);
 }
 
 TEST(BestPoint, AScanStopsAtTheFirstWorsePointAndGoesBackToTheBest) {

@@ -78,8 +78,11 @@ TEST(FlcJson, DefaultFileEqualsTheBuiltInDefaultRuleBase) {
 TEST(Flc, OurTableDiffersFromThePapersOnlyWhereTheTorqueIncrementIsZero) {
   using enum FlcTerm;
   const FlcRuleBase ours = FlcRuleBase::matbench_default();
-  for (int i = 0; i < 5; ++i)
-    if (i != static_cast<int>(Z)) EXPECT_EQ(ours.rules[i], kPaper.rules[i]) << i;
+  for (int i = 0; i < 5; ++i) {
+    if (i != static_cast<int>(Z)) {
+      EXPECT_EQ(ours.rules[i], kPaper.rules[i]) << i;
+    }
+  }
   const std::array<FlcTerm, 5> z_row = {PS, PS, Z, NS, NS};  // slip up, no torque: step back
   EXPECT_EQ(ours.rules[static_cast<int>(Z)], z_row);
   EXPECT_EQ(kPaper.rules[static_cast<int>(Z)], (std::array<FlcTerm, 5>{Z, Z, Z, Z, Z}));
