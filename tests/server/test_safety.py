@@ -504,16 +504,18 @@ class Auth(unittest.TestCase):
         self.assertEqual(r.returncode, 0, r.stderr)
         self.srv = ServerWith(self.db, "--auth", "on")
         # Timing: a wrong password for a known and for an unknown name cost the same (one
-        # argon2id verify each; the unknown name used to pay a hash and a verify).
-        def median_login(user):
-            ts = []
-            for _ in range(7):
+        # argon2id verify each; the unknown name used to pay a hash and a verify). The two are
+        # measured interleaved, so a change of the machine's load (ctest runs other tests beside
+        # this one) falls on both medians alike; measured one block after the other, a load step
+        # between the blocks once read as a 1.7x leak.
+        times = {"ada": [], "nobody": []}
+        for _ in range(9):
+            for user in ("ada", "nobody"):
                 t0 = time.monotonic()
                 st, _, _ = self.login(user, "wrong")
-                ts.append(time.monotonic() - t0)
+                times[user].append(time.monotonic() - t0)
                 self.assertEqual(st, 401)
-            return sorted(ts)[3]
-        known, unknown = median_login("ada"), median_login("nobody")
+        known, unknown = sorted(times["ada"])[4], sorted(times["nobody"])[4]
         self.assertLess(unknown / known, 1.5, f"unknown {unknown:.4f} s vs known {known:.4f} s")
         # A flood: 24 clients sending wrong passwords for 3 s. One check runs at a time, the
         # others are told to retry, and an E-STOP from loopback answers at once throughout.
